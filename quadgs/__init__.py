@@ -1,0 +1,1 @@
+"""quadgs: ground station, simulator and recording analyzer for the thesis quadrotor."""
