@@ -1,0 +1,227 @@
+/*
+ * qg_core.h -- the flight program of the quadrotor (thesis appendix A.4) as plain C99.
+ *
+ * One core, two firmwares (shared/spec/MODEL.md, "Firmware"):
+ *   QG_KIND_THESIS  the A.4 listing exactly, defects included (missing `break` after case 1,
+ *                   psi covariance bug, W divided by 0.02 s, Wx starting at 1, integer
+ *                   offsets, one uplink packet per tick, motors running from boot, basic
+ *                   telemetry only);
+ *   QG_KIND_V2      the defects fixed plus the protocol extensions of PROTOCOL.md (boots
+ *                   disarmed, ARM with the stick down, KILL latched, heartbeat failsafe,
+ *                   telemetry profiles with `#fields` and `*HH` checksums, divider).
+ *
+ * The core does no I/O: no Arduino headers, no globals, no allocation, float only (on AVR
+ * `double` is a 32-bit float, so the listing computes in float; this core writes every
+ * literal with an `f` suffix so that a host build computes the very same float32 values).
+ * Build it with -ffp-contract=off (no fused multiply-add) and without -ffast-math: the
+ * simulator's Python twin (simulator/firmware.py) performs the same float32 operations in
+ * the same order, and tests/test_firmware_core.py requires them to agree tick by tick.
+ *
+ * Typical use (the Arduino sketch, or a host harness):
+ *
+ *     qg_state s;
+ *     qg_init(&s, QG_KIND_V2);               // nominal parameters, see qg_default_params
+ *     for (i = 0; i < s.params.offset_readings; i++)
+ *         qg_calibrate_add(&s, adc, mag);     // readings at rest, motors off
+ *     qg_calibrate_finish(&s);
+ *     every 20 ms:
+ *         qg_receive(&s, bytes, n);           // what arrived on UART0 since the last tick
+ *         flags = qg_tick(&s, millis(), adc, mag, servo_us, telemetry);
+ *         write servo_us[0..3] to the ESCs (0 = no pulse / stopped)
+ *         n = qg_format_line(&s, flags, telemetry, buf, sizeof buf); send buf[0..n)
+ *
+ * Boot (what the caller does around the core; simulator.firmware.boot_timeline describes
+ * the same with times):
+ *   thesis: print "Calculating offset. Please wait " (println), 5000 calibration readings
+ *           about 11 ms apart (each waits 10 ms for the compass), then write 0 us, 5 s later
+ *           1000 us, 5 s later 1200 us on the ESCs (the listing attaches only servo1; the
+ *           twin and this core's users drive all four), then the 20 ms loop starts at once.
+ *   v2:     servos at 0 us from power-up, print the same status line, 500 calibration
+ *           readings about 1 ms apart (no compass wait; the compass word is not needed for
+ *           the offsets), then the loop.
+ *
+ * Sensor input of a tick (as analogRead and the HMC6352 return them):
+ *   adc[7] = { ax, ay, az, gx, gy, gz, range }  counts 0..1023 (pins 10, 11, 12, 15, 14, 13, 8)
+ *   mag_tenths                                  heading word, tenths of degree, 0..3599
+ *
+ * Telemetry values of a tick, QG_FULL_FIELD_COUNT floats in PROTOCOL.md's full-profile order:
+ *   t_ms, armed, phi, theta, psi, z, w, p, q, r, ax, ay, az, heading, pwm1, pwm2, pwm3, pwm4,
+ *   phi_ref, theta_ref, z_ref
+ * (the thesis build fills them too, but only ever sends the basic line `z,w`).
+ */
+#ifndef QG_CORE_H
+#define QG_CORE_H
+
+#include <stdint.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define QG_KIND_THESIS 0
+#define QG_KIND_V2 1
+
+/* Uplink receive ring: the Arduino core's HardwareSerial ring of 128 bytes, which holds at
+ * most 127 (head may not catch up with tail); a byte arriving when it is full is dropped. */
+#define QG_RX_SIZE 128
+#define QG_RX_CAPACITY (QG_RX_SIZE - 1)
+
+#define QG_ADC_CHANNELS 7
+#define QG_OFFSET_CHANNELS 6
+#define QG_FULL_FIELD_COUNT 21
+
+/* qg_tick's return value: which downlink lines this tick sends. */
+#define QG_FLAG_BASIC 1  /* a basic line `height,W` */
+#define QG_FLAG_FULL 2   /* a full-profile data line with checksum */
+#define QG_FLAG_HEADER 4 /* a `#fields,...` line precedes the full line */
+
+/* Uplink variables (PROTOCOL.md). */
+#define QG_VAR_ROLL 1
+#define QG_VAR_PITCH 2
+#define QG_VAR_HEIGHT 3
+#define QG_VAR_MOTORS 4
+#define QG_VAR_HEARTBEAT 5
+#define QG_VAR_PROFILE 6
+#define QG_VAR_DIVIDER 7
+#define QG_START_BYTE 255
+#define QG_MOTORS_KILL 0
+#define QG_MOTORS_ARM 1
+#define QG_PROFILE_BASIC 0
+#define QG_PROFILE_FULL 1
+#define QG_DIVIDER_MAX 50
+
+/* Longest line qg_format_line can produce, header and data line together, with margin. */
+#define QG_LINE_MAX 512
+
+/* Tunable numbers, in their float32 form (simulator/params.py is their source; the defaults
+ * of qg_default_params are the nominal vehicle). Every field is 4 bytes, no padding, so a
+ * host can mirror this struct with ctypes. */
+typedef struct {
+    float gains[4][8];      /* K, rows per motor, columns e = (W,p,q,r,h_ref-h,phi-phi_ref,theta-theta_ref,psi) */
+    float servo_base_us[4]; /* 1254, 1250, 1265, 1322 */
+    float period_s;         /* Tin = 0.02, the EKF's integration step */
+    float q[3];             /* process noise diagonal */
+    float r_acc_x;          /* R[0][0] (theta from accelerometer x) */
+    float r_acc_y;          /* R[1][1] (phi from accelerometer y) */
+    float r_cos;            /* R[6][6] */
+    float r_sin;            /* R[7][7] */
+    float gravity;          /* the listing's 9.81 in C[0][1] = -g, C[1][0] = g */
+    float height_lowpass;   /* con = exp(-0.02 / 0.005) */
+    float w_divisor_s;      /* thesis 0.02 (the defect), v2 0.04 (heights 40 ms apart) */
+    float height_base_m;    /* h_ref = 0.5 + Throttle */
+    float landing_armed_above_m; /* 0.20 */
+    float landing_cut_below_m;   /* 0.15 */
+    float arm_max_height_ref_m;  /* v2: 0.05 */
+    float failsafe_step_m;       /* v2: h_ref decrease per tick, 0.2 m/s * 0.02 s */
+    float range_numerator;       /* 14883.6 */
+    float range_count_offset;    /* 92.8 */
+    float range_offset_cm;       /* 6.7 */
+    int32_t accel_z_offset_count; /* 101 */
+    int32_t failsafe_timeout_ms;  /* v2: 1000 */
+    int32_t header_period_ms;     /* v2: `#fields` repeated every 5000 ms */
+    int32_t offset_readings;      /* thesis 5000, v2 500 (what the boot loop feeds) */
+} qg_params;
+
+typedef struct {
+    qg_params params;
+    int32_t kind;
+
+    /* offsets: thesis ints (offset_int), v2 float means (offset); sums while calibrating */
+    int32_t offset_int[QG_OFFSET_CHANNELS];
+    float offset[QG_OFFSET_CHANNELS];
+    int32_t cal_sum[QG_OFFSET_CHANNELS];
+    int32_t cal_count;
+
+    /* estimator: sensor_value[0..9] of the listing, EKF state and covariance diagonal */
+    float sv[10];
+    float x[3];     /* phi, theta, psi [rad] */
+    float p[3];     /* P diagonal; the off-diagonal entries stay 0 in the listing */
+    float w;        /* vertical speed, NED (positive down) [m/s] */
+    float wx;       /* the height filter's low-pass state [m] */
+    int32_t range_phase; /* the listing's `flag`: 0 = read the range finder this tick */
+    int32_t wx_started;  /* v2: Wx initialised from the first height */
+    int32_t landing_armed; /* the listing's `anotherflag` */
+    int32_t stop_engine;   /* StopEngine: 1 = motors run */
+    int32_t heading_deg;   /* int(magReading / 10) */
+
+    /* setpoints */
+    float d_fi;     /* phi_ref [rad] */
+    float d_teta;   /* theta_ref [rad] */
+    float throttle; /* h_ref - 0.5 [m] */
+
+    /* v2 protocol state */
+    int32_t kill_latched;
+    int32_t failsafe;       /* latched until KILL then ARM */
+    int32_t last_packet_ms; /* t_ms of the tick that handled the last valid packet */
+    int32_t profile;        /* QG_PROFILE_BASIC or QG_PROFILE_FULL */
+    int32_t divider;        /* 1..50 */
+    int32_t ticks_since_line;
+    int32_t header_pending;
+    int32_t last_header_ms;
+
+    /* counters */
+    int32_t packets;       /* packets handled */
+    int32_t stray_bytes;   /* bytes dropped while looking for a start byte */
+    int32_t unknown_var;   /* packets with an unknown VAR (v2: ignored and counted) */
+    int32_t bad_value;     /* v2: known VAR with a value it refuses (profile 2, divider 0, ...) */
+    int32_t arm_refused;   /* v2: ARM while h_ref > 0.05 m or the failsafe is latched */
+    int32_t rx_overflow;   /* bytes dropped because the ring was full */
+
+    /* receive ring (Arduino HardwareSerial semantics) */
+    uint8_t rx[QG_RX_SIZE];
+    int32_t rx_head; /* next write position */
+    int32_t rx_tail; /* next read position */
+
+    int32_t servo_us[4]; /* last values written */
+} qg_state;
+
+/* Fill p with the nominal parameters of `kind` (the listing's literals, as floats). */
+void qg_default_params(qg_params *p, int kind);
+
+/* Reset s to power-up for `kind` with the nominal parameters (qg_default_params). A host may
+ * overwrite s->params afterwards (parameter variants) before calibrating. */
+void qg_init(qg_state *s, int kind);
+
+/* One offset-calibration reading at rest (motors off). thesis: offset = int(adc*0.9 +
+ * offset*0.1) per channel, in effect the last reading truncated; v2: summed for the mean.
+ * mag_tenths is read by the thesis (the listing's offsets 6 and 7 are never used) and
+ * ignored by v2. */
+void qg_calibrate_add(qg_state *s, const int16_t adc[QG_ADC_CHANNELS], int16_t mag_tenths);
+
+/* End the calibration. v2: offset = (float)sum / (float)count (exact sums); no-op for thesis. */
+void qg_calibrate_finish(qg_state *s);
+
+/* Append n received bytes to the ring; returns how many were accepted (the rest dropped,
+ * counted in rx_overflow). */
+int qg_receive(qg_state *s, const uint8_t *data, int n);
+
+/* One 20 ms control tick at millis() = t_ms: convert the readings, height filter, landing
+ * cut, EKF, uplink handling (thesis: at most one packet; v2: every complete packet), v2
+ * failsafe, LQR. Writes the four servo widths (int16 writeMicroseconds values: the float
+ * command (base - K.e) * StopEngine truncated toward zero; 0 = stopped) and the 21 telemetry
+ * values; returns QG_FLAG_* bits saying which lines this tick sends. */
+int qg_tick(qg_state *s, uint32_t t_ms, const int16_t adc[QG_ADC_CHANNELS], int16_t mag_tenths,
+            int16_t servo_us[4], float telemetry[QG_FULL_FIELD_COUNT]);
+
+/* The bytes of the lines a tick sends (flags from qg_tick), exactly as
+ * protocol.downlink.format_fields_header / format_full / format_basic produce them, each
+ * ending in "\r\n". Writes at most `size` bytes (no terminating NUL is counted); returns the
+ * number of bytes, or -1 if `size` is too small. */
+int qg_format_line(int flags, const float telemetry[QG_FULL_FIELD_COUNT], char *out, int size);
+
+/* The pieces of qg_format_line, same conventions. */
+int qg_format_basic(float height_m, float w_mps, char *out, int size);
+int qg_format_full(const float telemetry[QG_FULL_FIELD_COUNT], char *out, int size);
+int qg_format_fields_header(char *out, int size);
+
+/* Arduino's Print::printFloat(value, digits) (arduino-core-avr Print.cpp), in float
+ * arithmetic: "nan", "inf", "ovf" beyond +-4294967040, '-' then value + 0.5/10^digits split
+ * into the unsigned long integer part and digits taken one at a time by *10 and truncation.
+ * Every number of every line goes through it. */
+int qg_format_float(float value, int digits, char *out, int size);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* QG_CORE_H */
