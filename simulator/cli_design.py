@@ -94,6 +94,8 @@ def design_results(params: VehicleParams = NOMINAL) -> dict[str, Any]:
         name: float(np.abs(getattr(d.analytic, name) - getattr(d.numerical, name)).max())
         for name in ("A", "B", "C_forces", "D_forces", "C_gravity", "D_gravity")
     }
+    lin_diff["plant_A"] = float(np.abs(d.analytic.A - d.plant_A).max())
+    lin_diff["plant_B"] = float(np.abs(d.analytic.B - d.plant_B).max())
     rank_f, seen_f = dz.observable_states(d.analytic.A, d.analytic.C_forces)
     rank_g, seen_g = dz.observable_states(d.analytic.A, d.analytic.C_gravity)
     return {
@@ -170,8 +172,8 @@ def render(results: dict[str, Any]) -> str:
         out.append(f"  {dz.STATE_NAMES[i]:<6} {cells}")
     lin = results["linearization_max_abs_difference"]
     out.append(
-        "  analytic vs numerical linearization, max |difference|: "
-        + ", ".join(f"{k} {v:.1e}" for k, v in lin.items())
+        "  analytic vs numerical linearization (Euler model; plant_*: the simulator's "
+        "quaternion plant), max |difference|: " + ", ".join(f"{k} {v:.1e}" for k, v in lin.items())
     )
     obs = results["observability"]
     out += [

@@ -352,6 +352,84 @@ def numerical_linearization(
     return LinearModel(A, B, C_f, D_f, C_g, D_g)
 
 
+def euler_to_quaternion(phi: float, theta: float, psi: float) -> np.ndarray:
+    """Unit quaternion body -> NED, scalar first, of roll-pitch-yaw angles [rad] (yaw first)."""
+    cf, sf = math.cos(phi / 2), math.sin(phi / 2)
+    ct, st = math.cos(theta / 2), math.sin(theta / 2)
+    cp, sp = math.cos(psi / 2), math.sin(psi / 2)
+    return np.array(
+        [
+            cf * ct * cp + sf * st * sp,
+            sf * ct * cp - cf * st * sp,
+            cf * st * cp + sf * ct * sp,
+            cf * ct * sp - sf * st * cp,
+        ]
+    )
+
+
+def quaternion_to_euler(quat: np.ndarray) -> np.ndarray:
+    """Roll, pitch, yaw [rad] of a quaternion body -> NED, scalar first (need not be unit)."""
+    qw, qx, qy, qz = quat
+    n = qw * qw + qx * qx + qy * qy + qz * qz
+    phi = math.atan2(2.0 * (qw * qx + qy * qz), n - 2.0 * (qx * qx + qy * qy))
+    theta = math.asin(min(1.0, max(-1.0, 2.0 * (qw * qy - qz * qx) / n)))
+    psi = math.atan2(2.0 * (qw * qz + qx * qy), n - 2.0 * (qy * qy + qz * qz))
+    return np.array([phi, theta, psi])
+
+
+def plant_euler_derivative(
+    state: np.ndarray, omega_radps: np.ndarray, params: VehicleParams = NOMINAL
+) -> np.ndarray:
+    """dX/dt of the Euler-angle state computed by the simulator's own quaternion plant.
+
+    The state is mapped to :mod:`simulator.plant`'s quaternion state, its kernel
+    (``rigid_body_derivative``, free flight) gives the derivative, and the Euler rates
+    follow from the quaternion's rate by the chain rule (a central difference along it),
+    so nothing of the plant's kinematics is re-derived here.
+
+    Parameters
+    ----------
+    state : ndarray, shape (12,)
+        The Euler-angle state (see :func:`euler_state_derivative`).
+    omega_radps : ndarray, shape (4,)
+        Rotor speeds [rad/s].
+    params : VehicleParams
+        The vehicle.
+
+    Returns
+    -------
+    ndarray, shape (12,)
+        The time derivative of ``state``.
+    """
+    from simulator.plant import rigid_body_derivative
+
+    quat = euler_to_quaternion(*state[9:12])
+    rigid = np.concatenate([state[6:9], state[0:3], quat, state[3:6]])
+    d = rigid_body_derivative(rigid, np.asarray(omega_radps, dtype=float), params)
+    dquat = d[6:10]
+    h = 1e-6
+    deuler = (quaternion_to_euler(quat + h * dquat) - quaternion_to_euler(quat - h * dquat)) / (
+        2.0 * h
+    )
+    return np.concatenate([d[3:6], d[10:13], d[0:3], deuler])
+
+
+def plant_linearization(
+    params: VehicleParams = NOMINAL, hover: Trim | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """A (12, 12) and B (12, 4) [per us] by finite differences of the simulator's plant.
+
+    The check that the design model and the simulated vehicle are the same body: the
+    result must equal :func:`analytic_linearization`'s A and B.
+    """
+    hover = trim(params) if hover is None else hover
+    return numerical_jacobians(
+        lambda x, u: plant_euler_derivative(x, hover.omega_linear_radps(u), params),
+        hover_state(),
+        np.asarray(hover.pwm0_us),
+    )
+
+
 def zoh(A: np.ndarray, B: np.ndarray, period_s: float) -> tuple[np.ndarray, np.ndarray]:
     """Zero-order-hold discretization (eq 6.11), by one matrix exponential.
 
@@ -505,6 +583,8 @@ class Design:
         Table 6.1.
     analytic, numerical : LinearModel
         Eq 6.7 / 6.8 by Taylor expansion and by finite differences.
+    plant_A, plant_B : ndarray
+        A and B by finite differences of the simulator's quaternion plant.
     K12 : ndarray (4, 12)
         Continuous 12-state LQR of eq 8.5.
     poles12 : ndarray (12,) complex
@@ -528,6 +608,8 @@ class Design:
     trim: Trim
     analytic: LinearModel
     numerical: LinearModel
+    plant_A: np.ndarray
+    plant_B: np.ndarray
     K12: np.ndarray
     poles12: np.ndarray
     A8: np.ndarray
@@ -564,6 +646,7 @@ def design(params: VehicleParams = NOMINAL) -> Design:
     hover = trim(params)
     analytic = analytic_linearization(params, hover)
     numerical = numerical_linearization(params, hover)
+    plant_A, plant_B = plant_linearization(params, hover)
     A, B = analytic.A, analytic.B
     K12 = lqr(A, B, np.diag(Q_EQ_8_5), np.diag(R_EQ_8_5))
     poles12 = sort_poles(np.linalg.eigvals(A - B @ K12))
@@ -578,6 +661,8 @@ def design(params: VehicleParams = NOMINAL) -> Design:
         trim=hover,
         analytic=analytic,
         numerical=numerical,
+        plant_A=plant_A,
+        plant_B=plant_B,
         K12=K12,
         poles12=poles12,
         A8=A8,

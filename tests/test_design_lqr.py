@@ -64,6 +64,28 @@ def test_analytic_and_numerical_linearization_agree(design: dz.Design) -> None:
         np.testing.assert_allclose(n, a, atol=1e-7, err_msg=name)
 
 
+def test_simulator_plant_linearizes_to_the_same_matrices(design: dz.Design) -> None:
+    np.testing.assert_allclose(design.plant_A, design.analytic.A, atol=1e-7)
+    np.testing.assert_allclose(design.plant_B, design.analytic.B, atol=1e-7)
+
+
+def test_euler_model_matches_the_plant_away_from_hover() -> None:
+    rng = np.random.default_rng(7)
+    for _ in range(5):
+        state = rng.normal(size=12) * 0.4
+        omega = 400.0 + 40.0 * rng.normal(size=4)
+        np.testing.assert_allclose(
+            dz.plant_euler_derivative(state, omega),
+            dz.euler_state_derivative(state, omega),
+            atol=1e-8,
+        )
+
+
+def test_quaternion_round_trip() -> None:
+    angles = np.array([0.3, -0.4, 2.5])
+    np.testing.assert_allclose(dz.quaternion_to_euler(dz.euler_to_quaternion(*angles)), angles)
+
+
 def test_numerical_linearization_sees_a_changed_vehicle() -> None:
     # Twice the mass: the hover thrust doubles, so omega0 and the thrust slope change.
     heavy = replace(NOMINAL, body=replace(NOMINAL.body, mass_kg=2 * NOMINAL.body.mass_kg))
