@@ -1,0 +1,542 @@
+"""Whole flights in one compiled loop: :func:`simulate`, :func:`simulate_many`, :class:`SimResult`.
+
+A flight, from power-on:
+
+1. **Boot** (:func:`simulator.firmware.boot_timeline`): the vehicle stands on its feet, motors
+   off; the firmware's offset calibration reads the sensors at rest (with the motors-off
+   noise) at the boot's reading times; ``thesis`` takes about 65 s, ``v2`` 0.5 s. The ESC
+   writes of the boot are all below the dead zones, so the plant stays at its exact rest
+   equilibrium and is not integrated (a boot write that would turn a rotor is integrated).
+2. **Ticks** every 20 ms from the boot's first tick: uplink bytes that have arrived by the
+   tick go into the firmware's receive buffer (bytes finding it full are lost, as on the
+   board); the sensors are sampled at the tick's instant; the firmware computes its servo
+   widths and telemetry; the plant integrates the period with 20 RK4 steps of 1 ms, the
+   command reaching the motors after the ``latency`` effect (0 nominally).
+
+Command times are seconds since power-on (:mod:`simulator.commands`). Unless
+``profile=None``, a ``v2`` flight gets a telemetry-profile packet at t = 0 (full by default),
+as ``quadgs simulate`` sends; the thesis firmware only has the basic line.
+
+Noise comes from ``numpy.random.default_rng(seed)``, drawn before the compiled loop: the
+same seed gives the same flight, bit for bit, and :func:`simulate_many` flies every variant
+with the same draws (common random numbers: differences between variants are the
+parameters', not the noise's).
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import math
+import os
+from collections.abc import Iterable, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+
+import numpy as np
+from numba import njit
+
+from protocol.downlink import FIELD_DECIMALS, FULL_FIELDS
+from protocol.recording import TRUTH_PREFIX, RecordingWriter
+from protocol.uplink import PROFILE_BASIC, PROFILE_FULL, Var
+from quadgs.errors import QuadgsError
+from simulator import firmware as fw
+from simulator.commands import Command, CommandsLike, as_commands, uplink_stream
+from simulator.effects import Effect, build_model, parse_effects
+from simulator.params import NOMINAL, VehicleParams
+from simulator.plant import (
+    M_LATENCY,
+    PHYSICS_DT_S,
+    SERVO_HISTORY,
+    STATE_SIZE,
+    X_POS,
+    X_QUAT,
+    X_RATE,
+    X_ROTOR,
+    X_VEL,
+    plant_tick,
+    rest_state,
+    rk4_step,
+    rotor_target,
+)
+from simulator.sensors import ADC_SIZE, NOISE_SIZE, sample, sample_at_rest, standard_noise
+
+#: Physics steps per control tick: 1 kHz at the 50 Hz tick.
+SUBSTEPS = 20
+#: Names of the truth signals, in the order of :attr:`SimResult.truth` (PROTOCOL.md's truth
+#: topic): position north, east [m], height [m], body velocity [m/s], Euler angles [rad],
+#: body rates [rad/s], rotor speeds [rad/s].
+TRUTH_FIELDS: tuple[str, ...] = (
+    "x",
+    "y",
+    "h",
+    "u",
+    "v",
+    "w",
+    "phi",
+    "theta",
+    "psi",
+    "p",
+    "q",
+    "r",
+    "omega1",
+    "omega2",
+    "omega3",
+    "omega4",
+)
+PROFILES = ("full", "basic")
+_I_Z, _I_W = FULL_FIELDS.index("z"), FULL_FIELDS.index("w")
+
+
+class SimulationError(QuadgsError, ValueError):
+    """A simulation request that cannot be flown (bad duration, firmware or profile)."""
+
+
+@njit(cache=True, nogil=True)
+def _fly(
+    x: np.ndarray,
+    model: np.ndarray,
+    state: fw.FirmwareState,
+    t0_s: float,
+    period_s: float,
+    noise: np.ndarray,
+    up_data: np.ndarray,
+    up_tick: np.ndarray,
+    servo_hist: np.ndarray,
+    tel_out: np.ndarray,
+    flags_out: np.ndarray,
+    servo_out: np.ndarray,
+    truth_out: np.ndarray,
+) -> None:
+    n_ticks = tel_out.shape[0]
+    want_truth = truth_out.shape[0] == n_ticks
+    target = np.zeros(4)
+    work = np.zeros((5, x.shape[0]))
+    dx = np.zeros(x.shape[0])
+    adc = np.zeros(ADC_SIZE, dtype=np.int64)
+    servo = np.zeros(4, dtype=np.int64)
+    n_packets = up_tick.shape[0]
+    pk = 0
+    for k in range(n_ticks):
+        while pk < n_packets and up_tick[pk] <= k:
+            fw.firmware_receive(state, up_data[3 * pk : 3 * pk + 3])
+            pk += 1
+        t_s = t0_s + k * period_s
+        mag = sample(x, t_s, target, model, True, noise[k], adc, dx)
+        if want_truth:
+            truth_out[k, :] = x
+        t_ms = np.int64(math.floor(t_s * 1000.0 + 0.5))
+        flags_out[k] = fw.firmware_tick(state, t_ms, adc, mag, servo, tel_out[k])
+        for i in range(4):
+            servo_hist[k % SERVO_HISTORY, i] = servo[i]
+            servo_out[k, i] = servo[i]
+        plant_tick(x, k, t0_s, period_s, SUBSTEPS, servo_hist, model, True, target, work)
+
+
+def _boot(
+    kind: str, params: VehicleParams, model: np.ndarray, seed: int
+) -> tuple[np.ndarray, fw.FirmwareState, fw.BootTimeline]:
+    """Power-on to the first tick: calibrated firmware and the plant's state at that tick."""
+    timeline = fw.boot_timeline(kind, params)
+    x = rest_state(params, model)
+    state = fw.new_firmware_state(kind, params)
+    n = timeline.calibration_readings
+    # A stream apart from the flight's, so the flight's noise does not depend on the boot.
+    noise = np.random.default_rng([seed, 1]).standard_normal((n, NOISE_SIZE))
+    adc = np.zeros((n, ADC_SIZE), dtype=np.int64)
+    mag = np.zeros(n, dtype=np.int64)
+    sample_at_rest(
+        x, timeline.calibration_start_s, timeline.reading_period_s, model, noise, adc, mag
+    )
+    fw.firmware_calibrate(state, adc, mag)
+    _integrate_boot_writes(x, model, timeline)
+    return x, state, timeline
+
+
+def _integrate_boot_writes(x: np.ndarray, model: np.ndarray, timeline: fw.BootTimeline) -> None:
+    # The boot's ESC writes are below every dead zone: the rest state is an equilibrium and
+    # stays exact. Only a write that turns a rotor needs the plant integrated.
+    target = np.zeros(4)
+    work = np.zeros((5, STATE_SIZE))
+    writes = [w for w in timeline.servo_writes if w[0] < timeline.first_tick_s]
+    for j, (t_s, widths) in enumerate(writes):
+        rotor_target(np.array(widths, dtype=np.int64), model, target)
+        if not target.any() and not x[X_ROTOR : X_ROTOR + 4].any():
+            continue
+        end_s = writes[j + 1][0] if j + 1 < len(writes) else timeline.first_tick_s
+        steps = round((end_s - t_s) / PHYSICS_DT_S)
+        for s in range(steps):
+            rk4_step(x, t_s + s * PHYSICS_DT_S, PHYSICS_DT_S, target, model, True, work)
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One parameter variant for :func:`simulate_many`: a vehicle and its effects."""
+
+    effects: tuple[Effect, ...] = ()
+    params: VehicleParams = NOMINAL
+
+
+@dataclass(frozen=True, eq=False)
+class SimResult:
+    """A simulated flight, tick by tick.
+
+    Attributes
+    ----------
+    firmware : str
+        ``"thesis"`` or ``"v2"``.
+    effects : tuple of Effect
+        The effects injected.
+    seed : int
+        The noise seed.
+    params : VehicleParams
+        The vehicle.
+    duration_s : float
+        Flight length asked for, from power-on [s].
+    boot_s : float
+        Power-on to the first tick [s].
+    t_s : numpy.ndarray
+        ``float64[n]``: each tick's time since power-on [s].
+    flags : numpy.ndarray
+        ``int64[n]``: the firmware's line flags per tick (``simulator.firmware.FLAG_*``).
+    telemetry_raw : numpy.ndarray
+        ``float64[n, 21]``: the firmware's full-profile values per tick, unrounded.
+    servo_us : numpy.ndarray
+        ``int64[n, 4]``: the servo widths written per tick [us].
+    state : numpy.ndarray or None
+        ``float64[n, STATE_SIZE]``: the plant's state at each tick (``truth=True``).
+    started : str
+        ISO 8601 time the simulation ran (UTC).
+    """
+
+    firmware: str
+    effects: tuple[Effect, ...]
+    seed: int
+    params: VehicleParams
+    duration_s: float
+    boot_s: float
+    t_s: np.ndarray
+    flags: np.ndarray
+    telemetry_raw: np.ndarray
+    servo_us: np.ndarray
+    state: np.ndarray | None
+    started: str
+    _cache: dict = field(default_factory=dict, repr=False)
+
+    @property
+    def sent_full(self) -> np.ndarray:
+        """``bool[n]``: the ticks that sent a full-profile line."""
+        return (self.flags & fw.FLAG_FULL) != 0
+
+    @property
+    def sent_basic(self) -> np.ndarray:
+        """``bool[n]``: the ticks that sent a basic line."""
+        return (self.flags & fw.FLAG_BASIC) != 0
+
+    @property
+    def profile(self) -> str:
+        """``"full"`` if any tick sent a full line, else ``"basic"``."""
+        return "full" if self.sent_full.any() else "basic"
+
+    @property
+    def telemetry(self) -> dict[str, np.ndarray]:
+        """The 21 fields as the station logs them, per tick (``float64[n]`` each).
+
+        A full line's values are rounded as the firmware prints them (``FIELD_DECIMALS``);
+        a basic line carries ``z`` and ``w`` printed as ``Print::printFloat(x, 2)`` prints
+        them; ``t_ms`` is the tick's millis(). NaN where the tick sent nothing for a field.
+        """
+        if "telemetry" not in self._cache:
+            self._cache["telemetry"] = _logged(self.telemetry_raw, self.flags)
+        return self._cache["telemetry"]
+
+    @property
+    def truth(self) -> dict[str, np.ndarray]:
+        """Ground truth per tick by :data:`TRUTH_FIELDS` name; needs ``truth=True``."""
+        if self.state is None:
+            raise SimulationError("this flight was simulated without truth=True")
+        if "truth" not in self._cache:
+            self._cache["truth"] = truth_signals(self.state)
+        return self._cache["truth"]
+
+    def meta(self) -> dict[str, object]:
+        """The recording's comment lines (RECORDING.md)."""
+        return {
+            "source": "sim",
+            "vehicle": "sim",
+            "firmware": self.firmware,
+            "profile": self.profile,
+            "effects": " ".join(e.spec() for e in self.effects) or "none",
+            "seed": self.seed,
+            "duration_s": self.duration_s,
+            "boot_s": self.boot_s,
+            "started": self.started,
+        }
+
+    def write_recording(self, path: str | os.PathLike[str]) -> int:
+        """Write the flight as a quadrec/1 recording, the rows the station would have logged.
+
+        The full profile's columns (or ``t_ms, z, w`` for a basic-only flight), one row per
+        tick that sent a line; with truth, the ``true_`` columns of :data:`TRUTH_FIELDS`.
+        Rows of basic lines in a full recording have NaN in the fields they lack.
+
+        Returns
+        -------
+        int
+            Rows written.
+        """
+        tel = self.telemetry
+        columns = list(FULL_FIELDS) if self.profile == "full" else ["t_ms", "z", "w"]
+        rows = np.flatnonzero(self.flags & (fw.FLAG_FULL | fw.FLAG_BASIC))
+        table = [tel[c][rows] for c in columns]
+        ints = [FIELD_DECIMALS.get(c, 1) == 0 for c in columns]
+        if self.state is not None:
+            truth = self.truth
+            columns += [TRUTH_PREFIX + name for name in TRUTH_FIELDS]
+            table += [truth[name][rows] for name in TRUTH_FIELDS]
+            ints += [False] * len(TRUTH_FIELDS)
+        with RecordingWriter(path, self.meta(), columns) as writer:
+            for j in range(rows.size):
+                writer.write_row(
+                    [
+                        int(col[j]) if is_int and math.isfinite(col[j]) else float(col[j])
+                        for col, is_int in zip(table, ints, strict=True)
+                    ]
+                )
+        return int(rows.size)
+
+
+def truth_signals(state: np.ndarray) -> dict[str, np.ndarray]:
+    """Truth signals (:data:`TRUTH_FIELDS`) of plant states ``float64[n, STATE_SIZE]``."""
+    qw, qx, qy, qz = (state[:, X_QUAT + k] for k in range(4))
+    n = qw * qw + qx * qx + qy * qy + qz * qz
+    phi = np.arctan2(2.0 * (qw * qx + qy * qz), n - 2.0 * (qx * qx + qy * qy))
+    theta = np.arcsin(np.clip(2.0 * (qw * qy - qz * qx) / n, -1.0, 1.0))
+    psi = np.arctan2(2.0 * (qw * qz + qx * qy), n - 2.0 * (qy * qy + qz * qz))
+    values = [
+        state[:, X_POS],
+        state[:, X_POS + 1],
+        -state[:, X_POS + 2],
+        state[:, X_VEL],
+        state[:, X_VEL + 1],
+        state[:, X_VEL + 2],
+        phi,
+        theta,
+        psi,
+        state[:, X_RATE],
+        state[:, X_RATE + 1],
+        state[:, X_RATE + 2],
+        *(state[:, X_ROTOR + k] for k in range(4)),
+    ]
+    return dict(zip(TRUTH_FIELDS, values, strict=True))
+
+
+def _round_half_away(x: np.ndarray) -> np.ndarray:
+    return np.copysign(np.floor(np.abs(x) + 0.5), x)
+
+
+def round_full(values: np.ndarray, decimals: int) -> np.ndarray:
+    """Values as a full line prints and the station parses them (``format_value``, vectorised).
+
+    ``decimals > 0``: ``n = round_half_away(float32(x) * float32(10^d))``, value ``n / 10^d``
+    (IEEE division is correctly rounded, so it equals parsing the printed decimal).
+    """
+    values = np.asarray(values, dtype=np.float64)
+    if decimals == 0:
+        return _round_half_away(values)
+    scale = 10**decimals
+    scaled = (values.astype(np.float32) * np.float32(scale)).astype(np.float64)
+    return _round_half_away(scaled) / scale
+
+
+def round_basic(values: np.ndarray) -> np.ndarray:
+    """Values as ``Print::printFloat(x, 2)`` prints them on the AVR (float32), parsed back."""
+    v = np.asarray(values, dtype=np.float32)
+    negative = v < 0
+    number = np.abs(v)
+    rounding = np.float32(0.5) / np.float32(10.0) / np.float32(10.0)
+    number = number + rounding
+    whole = np.floor(number)
+    rem = number - whole
+    hundredths = whole.astype(np.float64) * 100.0
+    for weight in (10.0, 1.0):
+        rem = rem * np.float32(10.0)
+        digit = np.floor(rem)
+        hundredths += digit.astype(np.float64) * weight
+        rem = rem - digit
+    # The printed text "w.dd" parses to the nearest double of that decimal: n / 100.
+    out = hundredths / 100.0
+    return np.where(negative, -out, out)
+
+
+def _logged(raw: np.ndarray, flags: np.ndarray) -> dict[str, np.ndarray]:
+    full = (flags & fw.FLAG_FULL) != 0
+    basic = (flags & fw.FLAG_BASIC) != 0
+    out = {}
+    for j, name in enumerate(FULL_FIELDS):
+        col = np.full(raw.shape[0], np.nan)
+        col[full] = round_full(raw[full, j], FIELD_DECIMALS[name])
+        out[name] = col
+    t = out["t_ms"]
+    t[basic] = raw[basic, 0]
+    out["z"][basic] = round_basic(raw[basic, _I_Z])
+    out["w"][basic] = round_basic(raw[basic, _I_W])
+    return out
+
+
+def _prepare(commands: CommandsLike, firmware: str, profile: str | None) -> tuple[Command, ...]:
+    fw.firmware_kind(firmware)
+    cmds = as_commands(commands)
+    if profile is not None:
+        if profile not in PROFILES:
+            raise SimulationError(f"unknown profile {profile!r}: expected full or basic")
+        if firmware == "v2":
+            value = PROFILE_FULL if profile == "full" else PROFILE_BASIC
+            cmds = (Command(0.0, int(Var.PROFILE), value), *cmds)
+    return cmds
+
+
+def _run_one(
+    cmds: Sequence[Command],
+    duration_s: float,
+    firmware: str,
+    effects: tuple[Effect, ...],
+    seed: int,
+    params: VehicleParams,
+    truth: bool,
+    noise_cache: dict[int, np.ndarray],
+) -> SimResult:
+    model = build_model(effects, params)
+    x, state, timeline = _boot(firmware, params, model, seed)
+    period_s = params.firmware.period_s
+    t0 = timeline.first_tick_s
+    n_ticks = max(0, math.ceil((duration_s - t0) / period_s - 1e-9))
+    if n_ticks not in noise_cache:
+        noise_cache[n_ticks] = standard_noise(seed, n_ticks)
+    noise = noise_cache[n_ticks]
+    data, t_cmd = uplink_stream(cmds)
+    # Packet k is in the buffer at the first tick at or after its arrival.
+    up_tick = np.maximum(np.ceil((t_cmd - t0) / period_s - 1e-9), 0).astype(np.int64)
+    tel = np.zeros((n_ticks, len(FULL_FIELDS)))
+    flags = np.zeros(n_ticks, dtype=np.int64)
+    servo = np.zeros((n_ticks, 4), dtype=np.int64)
+    states = np.zeros((n_ticks if truth else 0, STATE_SIZE))
+    hist = np.zeros((SERVO_HISTORY, 4), dtype=np.int64)
+    if model[M_LATENCY] >= SERVO_HISTORY * period_s:
+        raise SimulationError("latency longer than the servo history")
+    _fly(x, model, state, t0, period_s, noise, data, up_tick, hist, tel, flags, servo, states)
+    return SimResult(
+        firmware=firmware,
+        effects=effects,
+        seed=seed,
+        params=params,
+        duration_s=float(duration_s),
+        boot_s=t0,
+        t_s=t0 + np.arange(n_ticks) * period_s,
+        flags=flags,
+        telemetry_raw=tel,
+        servo_us=servo,
+        state=states if truth else None,
+        started=_dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+    )
+
+
+def _check_duration(duration_s: float) -> float:
+    d = float(duration_s)
+    if not math.isfinite(d) or d <= 0:
+        raise SimulationError(f"duration must be a positive number of seconds, got {duration_s}")
+    return d
+
+
+def simulate(
+    commands: CommandsLike,
+    duration_s: float,
+    firmware: str = "v2",
+    effects: Iterable[str | Effect] = (),
+    seed: int = 0,
+    params: VehicleParams = NOMINAL,
+    truth: bool = False,
+    profile: str | None = "full",
+) -> SimResult:
+    """Fly a command script from power-on for ``duration_s`` seconds.
+
+    Parameters
+    ----------
+    commands : path, sequence of Command or of (t_s, var, value)
+        Uplink packets, times since power-on [s].
+    duration_s : float
+        Flight length from power-on [s] (the boot is part of it).
+    firmware : str
+        ``"v2"`` or ``"thesis"``.
+    effects : iterable of str or Effect
+        Effects to inject (``"ground_effect:k=2.0"``).
+    seed : int
+        Noise seed.
+    params : VehicleParams
+        The vehicle.
+    truth : bool
+        Keep the plant's state per tick (:attr:`SimResult.truth`).
+    profile : str or None
+        ``"full"`` or ``"basic"``: a v2 flight is sent this telemetry profile at t = 0;
+        ``None`` leaves it to the commands (v2 boots basic).
+
+    Returns
+    -------
+    SimResult
+    """
+    duration_s = _check_duration(duration_s)
+    cmds = _prepare(commands, firmware, profile)
+    return _run_one(
+        cmds, duration_s, firmware, parse_effects(effects), int(seed), params, truth, {}
+    )
+
+
+def simulate_many(
+    commands: CommandsLike,
+    duration_s: float,
+    variants: Sequence[Variant | Iterable[str | Effect] | VehicleParams],
+    firmware: str = "v2",
+    seed: int = 0,
+    truth: bool = False,
+    profile: str | None = "full",
+    workers: int = 1,
+) -> list[SimResult]:
+    """Fly the same commands with several vehicle variants (same seed: same noise draws).
+
+    Parameters
+    ----------
+    commands, duration_s, firmware, seed, truth, profile
+        As for :func:`simulate`.
+    variants : sequence
+        Each a :class:`Variant`, a :class:`VehicleParams` (no effects) or an iterable of
+        effect specs (nominal vehicle).
+    workers : int
+        Threads flying variants at once (the compiled loop releases the GIL).
+
+    Returns
+    -------
+    list of SimResult
+        In the order of ``variants``.
+    """
+    duration_s = _check_duration(duration_s)
+    cmds = _prepare(commands, firmware, profile)
+    runs = []
+    for v in variants:
+        if isinstance(v, Variant):
+            runs.append((parse_effects(v.effects), v.params))
+        elif isinstance(v, VehicleParams):
+            runs.append(((), v))
+        elif isinstance(v, Mapping):
+            raise SimulationError("a variant is a Variant, VehicleParams or effect specs")
+        else:
+            runs.append((parse_effects(v), NOMINAL))
+    cache: dict[int, np.ndarray] = {}
+
+    def one(run: tuple[tuple[Effect, ...], VehicleParams]) -> SimResult:
+        return _run_one(cmds, duration_s, firmware, run[0], int(seed), run[1], truth, cache)
+
+    if workers <= 1 or len(runs) <= 1:
+        return [one(r) for r in runs]
+    # The first flight compiles the kernels and fills the noise cache the threads share.
+    first = one(runs[0])
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        return [first, *pool.map(one, runs[1:])]
