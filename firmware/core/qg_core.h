@@ -152,12 +152,12 @@ typedef struct {
     /* v2 protocol state */
     int32_t kill_latched;
     int32_t failsafe;       /* latched until KILL then ARM */
-    int32_t last_packet_ms; /* t_ms of the tick that handled the last valid packet */
+    uint32_t last_packet_ms; /* t_ms of the tick that handled the last valid packet */
     int32_t profile;        /* QG_PROFILE_BASIC or QG_PROFILE_FULL */
     int32_t divider;        /* 1..50 */
     int32_t ticks_since_line;
     int32_t header_pending;
-    int32_t last_header_ms;
+    uint32_t last_header_ms;
 
     /* counters */
     int32_t packets;       /* packets handled */
@@ -173,7 +173,13 @@ typedef struct {
     int32_t rx_tail; /* next read position */
 
     int32_t servo_us[4]; /* last values written */
+    int32_t landed;      /* the landing cut stopped the motors (cleared by an accepted ARM) */
+    int32_t ticks;
+    float psi_gain;      /* diagnostic: the gain the last tick applied to the psi innovation */
 } qg_state;
+
+/* sizeof(qg_state), for hosts that mirror the struct (ctypes). */
+unsigned long qg_state_bytes(void);
 
 /* Fill p with the nominal parameters of `kind` (the listing's literals, as floats). */
 void qg_default_params(qg_params *p, int kind);

@@ -1,0 +1,202 @@
+"""Shared helpers of the firmware tests: the host-compiled C core and reading sequences.
+
+``build_core(dir)`` compiles ``firmware/core/qg_core.c`` with the host gcc
+(``-O2 -shared -fPIC -ffp-contract=off``) and loads it with ctypes; :class:`QgState`
+mirrors ``qg_state`` field for field (checked against ``qg_state_bytes()``).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+
+from simulator import firmware as fw
+from simulator.params import NOMINAL
+
+CORE_DIR = Path(__file__).resolve().parent.parent / "firmware" / "core"
+CFLAGS = ("-std=c99", "-O2", "-shared", "-fPIC", "-ffp-contract=off", "-Wall", "-Wextra")
+
+_f = ctypes.c_float
+_i32 = ctypes.c_int32
+_u32 = ctypes.c_uint32
+
+
+class QgParams(ctypes.Structure):
+    """ctypes mirror of ``qg_params``."""
+
+    _fields_ = (
+        ("gains", (_f * 8) * 4),
+        ("servo_base_us", _f * 4),
+        ("period_s", _f),
+        ("q", _f * 3),
+        ("r_acc_x", _f),
+        ("r_acc_y", _f),
+        ("r_cos", _f),
+        ("r_sin", _f),
+        ("gravity", _f),
+        ("height_lowpass", _f),
+        ("w_divisor_s", _f),
+        ("height_base_m", _f),
+        ("landing_armed_above_m", _f),
+        ("landing_cut_below_m", _f),
+        ("arm_max_height_ref_m", _f),
+        ("failsafe_step_m", _f),
+        ("range_numerator", _f),
+        ("range_count_offset", _f),
+        ("range_offset_cm", _f),
+        ("accel_z_offset_count", _i32),
+        ("failsafe_timeout_ms", _i32),
+        ("header_period_ms", _i32),
+        ("offset_readings", _i32),
+    )
+
+
+class QgState(ctypes.Structure):
+    """ctypes mirror of ``qg_state``."""
+
+    _fields_ = (
+        ("params", QgParams),
+        ("kind", _i32),
+        ("offset_int", _i32 * 6),
+        ("offset", _f * 6),
+        ("cal_sum", _i32 * 6),
+        ("cal_count", _i32),
+        ("sv", _f * 10),
+        ("x", _f * 3),
+        ("p", _f * 3),
+        ("w", _f),
+        ("wx", _f),
+        ("range_phase", _i32),
+        ("wx_started", _i32),
+        ("landing_armed", _i32),
+        ("stop_engine", _i32),
+        ("heading_deg", _i32),
+        ("d_fi", _f),
+        ("d_teta", _f),
+        ("throttle", _f),
+        ("kill_latched", _i32),
+        ("failsafe", _i32),
+        ("last_packet_ms", _u32),
+        ("profile", _i32),
+        ("divider", _i32),
+        ("ticks_since_line", _i32),
+        ("header_pending", _i32),
+        ("last_header_ms", _u32),
+        ("packets", _i32),
+        ("stray_bytes", _i32),
+        ("unknown_var", _i32),
+        ("bad_value", _i32),
+        ("arm_refused", _i32),
+        ("rx_overflow", _i32),
+        ("rx", ctypes.c_uint8 * 128),
+        ("rx_head", _i32),
+        ("rx_tail", _i32),
+        ("servo_us", _i32 * 4),
+        ("landed", _i32),
+        ("ticks", _i32),
+        ("psi_gain", _f),
+    )
+
+
+def build_core(out_dir: Path) -> ctypes.CDLL:
+    """Compile the C core for the host into ``out_dir`` and load it."""
+    gcc = shutil.which("gcc")
+    if gcc is None:
+        raise RuntimeError("gcc not found: the host build of firmware/core needs it")
+    lib_path = out_dir / "libqg_core.so"
+    subprocess.run(
+        [gcc, *CFLAGS, "-o", str(lib_path), str(CORE_DIR / "qg_core.c"), "-lm"],
+        check=True,
+        capture_output=True,
+    )
+    lib = ctypes.CDLL(str(lib_path))
+    p_state = ctypes.POINTER(QgState)
+    p_i16 = ctypes.POINTER(ctypes.c_int16)
+    p_f = ctypes.POINTER(ctypes.c_float)
+    lib.qg_state_bytes.restype = ctypes.c_ulong
+    lib.qg_init.argtypes = (p_state, ctypes.c_int)
+    lib.qg_default_params.argtypes = (ctypes.POINTER(QgParams), ctypes.c_int)
+    lib.qg_calibrate_add.argtypes = (p_state, p_i16, ctypes.c_int16)
+    lib.qg_calibrate_finish.argtypes = (p_state,)
+    lib.qg_receive.argtypes = (p_state, ctypes.POINTER(ctypes.c_uint8), ctypes.c_int)
+    lib.qg_receive.restype = ctypes.c_int
+    lib.qg_tick.argtypes = (p_state, ctypes.c_uint32, p_i16, ctypes.c_int16, p_i16, p_f)
+    lib.qg_tick.restype = ctypes.c_int
+    lib.qg_format_line.argtypes = (ctypes.c_int, p_f, ctypes.c_char_p, ctypes.c_int)
+    lib.qg_format_line.restype = ctypes.c_int
+    lib.qg_format_basic.argtypes = (ctypes.c_float, ctypes.c_float, ctypes.c_char_p, ctypes.c_int)
+    lib.qg_format_basic.restype = ctypes.c_int
+    lib.qg_format_full.argtypes = (p_f, ctypes.c_char_p, ctypes.c_int)
+    lib.qg_format_full.restype = ctypes.c_int
+    lib.qg_format_fields_header.argtypes = (ctypes.c_char_p, ctypes.c_int)
+    lib.qg_format_fields_header.restype = ctypes.c_int
+    lib.qg_format_float.argtypes = (ctypes.c_float, ctypes.c_int, ctypes.c_char_p, ctypes.c_int)
+    lib.qg_format_float.restype = ctypes.c_int
+    if lib.qg_state_bytes() != ctypes.sizeof(QgState):
+        raise RuntimeError(
+            f"qg_state is {lib.qg_state_bytes()} bytes in C, {ctypes.sizeof(QgState)} in the "
+            "ctypes mirror: update tests/firmware_support.py"
+        )
+    return lib
+
+
+class CoreRun:
+    """One C-core firmware instance driven like the Python twin."""
+
+    def __init__(self, lib: ctypes.CDLL, kind: str) -> None:
+        self.lib = lib
+        self.state = QgState()
+        lib.qg_init(ctypes.byref(self.state), fw.firmware_kind(kind))
+        self._adc = (ctypes.c_int16 * 7)()
+        self._servo = (ctypes.c_int16 * 4)()
+        self._tel = (ctypes.c_float * 21)()
+        self._line = ctypes.create_string_buffer(512)
+
+    def calibrate(self, adc_samples: np.ndarray, mag_samples: np.ndarray) -> None:
+        """Feed the boot readings and finish the calibration."""
+        for row, mag in zip(adc_samples, mag_samples, strict=True):
+            self._adc[:] = [int(v) for v in row]
+            self.lib.qg_calibrate_add(ctypes.byref(self.state), self._adc, int(mag))
+        self.lib.qg_calibrate_finish(ctypes.byref(self.state))
+
+    def receive(self, data: bytes) -> int:
+        """Bytes into the ring; returns how many were accepted."""
+        buf = (ctypes.c_uint8 * max(len(data), 1)).from_buffer_copy(data or b"\0")
+        return self.lib.qg_receive(ctypes.byref(self.state), buf, len(data))
+
+    def tick(self, t_ms: int, adc: np.ndarray, mag: int) -> tuple[int, np.ndarray, np.ndarray]:
+        """One tick: ``(flags, servo int64[4], telemetry float32[21])``."""
+        self._adc[:] = [int(v) for v in adc]
+        flags = self.lib.qg_tick(
+            ctypes.byref(self.state), t_ms, self._adc, int(mag), self._servo, self._tel
+        )
+        servo = np.array(self._servo[:], dtype=np.int64)
+        tel = np.array(self._tel[:], dtype=np.float32)
+        return flags, servo, tel
+
+    def format_line(self, flags: int, telemetry: np.ndarray) -> bytes:
+        """The bytes of the lines a tick sends."""
+        tel = (ctypes.c_float * 21)(*[float(v) for v in telemetry])
+        n = self.lib.qg_format_line(flags, tel, self._line, len(self._line))
+        if n < 0:
+            raise RuntimeError("qg_format_line: buffer too small")
+        return self._line.raw[:n]
+
+
+def rest_readings(n: int, seed: int, gyro_sigma_counts: float = 0.57) -> np.ndarray:
+    """``n`` ADC readings [int64, n x 7] of the vehicle at rest, motors off.
+
+    The rest levels of MODEL.md, gyro noise of about the motors-off figure, rounded to counts;
+    accelerometers quiet (0.01 m/s^2 rms is a tenth of a count).
+    """
+    s = NOMINAL.sensors
+    rng = np.random.default_rng(seed)
+    g = s.gyro_rest_count
+    base = np.array([*s.accel_rest_count, g, g, g, s.adc_max_count], dtype=float)
+    out = np.tile(base, (n, 1))
+    out[:, 3:6] += rng.normal(0.0, gyro_sigma_counts, size=(n, 3))
+    return np.clip(np.rint(out), 0, s.adc_max_count).astype(np.int64)
