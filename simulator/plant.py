@@ -462,9 +462,10 @@ def derivative(
 
     g = model[M_GRAVITY]
     # m dv/dt = F + m R^T g_I - m (omega x v)
-    dx[X_VEL] = fx / mass + g * r20 - (q * w - r * v)
-    dx[X_VEL + 1] = fy / mass + g * r21 - (r * u - p * w)
-    dx[X_VEL + 2] = fz / mass + g * r22 - (p * v - q * u)
+    inv_mass = 1.0 / mass
+    dx[X_VEL] = fx * inv_mass + g * r20 - (q * w - r * v)
+    dx[X_VEL + 1] = fy * inv_mass + g * r21 - (r * u - p * w)
+    dx[X_VEL + 2] = fz * inv_mass + g * r22 - (p * v - q * u)
     ix, iy, iz = model[M_INERTIA], model[M_INERTIA + 1], model[M_INERTIA + 2]
     # I domega/dt = M - omega x (I omega), I diagonal (eq 3.8)
     dx[X_RATE] = (mx - (iz - iy) * q * r) / ix
@@ -484,11 +485,11 @@ def derivative(
     battery = 1.0 - model[M_BATT_RATE_T] * t_s - model[M_BATT_RATE_Q] * x[X_CHARGE]
     battery = max(battery, 0.0)
     draw = 0.0
-    om0 = model[M_HOVER_OMEGA]
+    inv_om0 = 1.0 / model[M_HOVER_OMEGA]
     for i in range(MOTOR_COUNT):
         om = x[X_ROTOR + i]
         dx[X_ROTOR + i] = (target_radps[i] * battery - om) / model[M_TAU + i]
-        ratio = om / om0
+        ratio = om * inv_om0
         draw += ratio * ratio * ratio
     # Charge drawn in hover-seconds: the current grows as the rotor power, omega^3.
     dx[X_CHARGE] = 0.25 * draw
