@@ -132,10 +132,31 @@ def _fly(
         plant_tick(x, k, t0_s, period_s, SUBSTEPS, servo_hist, model, True, target, work)
 
 
-def _boot(
+def boot(
     kind: str, params: VehicleParams, model: np.ndarray, seed: int
 ) -> tuple[np.ndarray, fw.FirmwareState, fw.BootTimeline]:
-    """Power-on to the first tick: calibrated firmware and the plant's state at that tick."""
+    """Power-on to the first tick: the calibrated firmware and the plant at that tick.
+
+    Parameters
+    ----------
+    kind : str
+        Firmware, ``"thesis"`` or ``"v2"``.
+    params : VehicleParams
+        The vehicle.
+    model : numpy.ndarray
+        Its model vector (with effects).
+    seed : int
+        Noise seed (the boot's readings use their own stream derived from it).
+
+    Returns
+    -------
+    x : numpy.ndarray
+        Plant state at the first tick.
+    state : FirmwareState
+        The firmware after its offset calibration.
+    timeline : BootTimeline
+        The firmware's boot.
+    """
     timeline = fw.boot_timeline(kind, params)
     x = rest_state(params, model)
     state = fw.new_firmware_state(kind, params)
@@ -406,7 +427,7 @@ def _run_one(
     noise_cache: dict[int, np.ndarray],
 ) -> SimResult:
     model = build_model(effects, params)
-    x, state, timeline = _boot(firmware, params, model, seed)
+    x, state, timeline = boot(firmware, params, model, seed)
     period_s = params.firmware.period_s
     t0 = timeline.first_tick_s
     n_ticks = max(0, math.ceil((duration_s - t0) / period_s - 1e-9))
