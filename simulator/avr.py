@@ -1,0 +1,337 @@
+"""Firmware in the loop: the compiled v2 sketch in simavr, flying the simulator's plant.
+
+:class:`AvrVehicle` has the interface of :class:`simulator.vehicle.SimulatedVehicle`
+(``receive(data)``, ``step() -> (downlink bytes, truth)``), but its flight program is the
+real ``firmware/build/<mcu>/quadgs_v2.elf`` executing instruction by instruction in simavr,
+through the harness ``firmware/harness/fil.c`` (loaded here with ctypes). Each millisecond of
+simulated time, in lockstep:
+
+1. the plant's state is sampled by :func:`simulator.sensors.sample` (H2's kernels, with the
+   model vector of :func:`simulator.effects.build_model`) and the counts are set on the
+   emulated ADC pins (thesis A.2: 10, 11, 12, 15, 14, 13, 8) and the HMC6352 word on the
+   emulated I2C compass;
+2. the MCU runs 1 ms (16000 cycles); uplink bytes reach UART0 at the line rate;
+3. the ESC pulse widths the harness measured between the edges of the timer pins
+   (6, 7, 8, 5) drive :func:`simulator.plant.rotor_target`, and the plant takes one RK4 step
+   of :data:`simulator.plant.PHYSICS_DT_S`.
+
+The vehicle powers on at ``t = 0``: the sketch's boot (offset calibration, about 0.5 s)
+runs on the emulated board like on the real one.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import shutil
+import subprocess
+import threading
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+
+from quadgs.errors import QuadgsError
+from simulator import plant, sensors
+from simulator.effects import Effect, build_model
+from simulator.params import MOTOR_COUNT, NOMINAL, VehicleParams
+
+#: The firmware tree (firmware/Makefile builds the sketch and the harness there).
+FIRMWARE_DIR = Path(__file__).resolve().parent.parent / "firmware"
+MCUS = ("atmega1280", "atmega2560")
+#: The analogRead channel of each entry of ``simulator.sensors``' adc vector
+#: (ax, ay, az, gx, gy, gz, range): the pins of thesis A.2 / A.4.
+ADC_CHANNELS = (10, 11, 12, 15, 14, 13, 8)
+#: Plant step and emulator slice [s]: the plant's own integration step.
+STEP_S = plant.PHYSICS_DT_S
+#: Control period [s] of one :meth:`AvrVehicle.step`.
+TICK_S = NOMINAL.firmware.period_s
+_STEP_US = round(STEP_S * 1e6)
+_STEPS_PER_TICK = round(TICK_S / STEP_S)
+_FIL_OK = 0
+_DOWNLINK_CHUNK = 4096
+_NOISE_BLOCK = 1000
+#: make serialises builds of the same tree between vehicles of one process.
+_BUILD_LOCK = threading.Lock()
+
+
+class AvrError(QuadgsError, RuntimeError):
+    """The emulated firmware cannot be built, loaded or run; the message says why."""
+
+
+def _make(*args: str) -> None:
+    if shutil.which("avr-gcc") is None:
+        raise AvrError("avr-gcc not found: install gcc-avr, avr-libc and arduino-core-avr")
+    with _BUILD_LOCK:
+        done = subprocess.run(
+            ["make", "-s", "-C", str(FIRMWARE_DIR), *args],
+            capture_output=True,
+            text=True,
+            check=False,
+        )
+    if done.returncode != 0:
+        lines = [line for line in (done.stderr or done.stdout).splitlines() if line.strip()]
+        reason = lines[-1] if lines else f"exit status {done.returncode}"
+        raise AvrError(f"make -C {FIRMWARE_DIR} {' '.join(args)} failed: {reason}")
+
+
+def build_firmware(mcu: str = "atmega1280") -> Path:
+    """Build (if out of date) the sketch for ``mcu`` and return its ELF file.
+
+    Parameters
+    ----------
+    mcu : str
+        ``"atmega1280"`` or ``"atmega2560"``.
+
+    Returns
+    -------
+    pathlib.Path
+        ``firmware/build/<mcu>/quadgs_v2.elf``.
+    """
+    if mcu not in MCUS:
+        raise AvrError(f"unknown MCU {mcu!r}: choose one of {', '.join(MCUS)}")
+    _make(f"MCU={mcu}", f"build/{mcu}/quadgs_v2.elf")
+    return FIRMWARE_DIR / "build" / mcu / "quadgs_v2.elf"
+
+
+def build_harness() -> Path:
+    """Build (if out of date) the simavr harness and return the shared library."""
+    if not Path("/usr/include/simavr/sim_avr.h").exists():
+        raise AvrError("simavr headers not found: install simavr and libsimavr-dev")
+    _make("harness")
+    return FIRMWARE_DIR / "build" / "host" / "libquadgs_fil.so"
+
+
+def _load_harness(path: Path) -> ctypes.CDLL:
+    lib = ctypes.CDLL(str(path))
+    vp, i32p, i64p = ctypes.c_void_p, ctypes.POINTER(ctypes.c_int32), ctypes.POINTER(ctypes.c_int64)
+    u8p, u32p = ctypes.POINTER(ctypes.c_uint8), ctypes.POINTER(ctypes.c_uint32)
+    signatures = {
+        "fil_new": (vp, [ctypes.c_char_p, ctypes.c_char_p, ctypes.c_char_p, ctypes.c_int]),
+        "fil_free": (None, [vp]),
+        "fil_set_adcs": (None, [vp, i32p, i64p, ctypes.c_int]),
+        "fil_set_compass": (None, [vp, ctypes.c_int]),
+        "fil_uart_send": (ctypes.c_int, [vp, u8p, ctypes.c_int]),
+        "fil_uart_read": (ctypes.c_int, [vp, u8p, ctypes.c_int]),
+        "fil_run_us": (ctypes.c_int, [vp, ctypes.c_uint32]),
+        "fil_time_us": (ctypes.c_uint64, [vp]),
+        "fil_esc_halfus": (None, [vp, i32p]),
+        "fil_esc_pulses": (None, [vp, u32p]),
+        "fil_compass_counts": (None, [vp, u32p]),
+    }
+    for name, (restype, argtypes) in signatures.items():
+        fn = getattr(lib, name)
+        fn.restype = restype
+        fn.argtypes = argtypes
+    return lib
+
+
+def _ptr(array: np.ndarray, ctype: type) -> ctypes._Pointer:  # type: ignore[name-defined]
+    return array.ctypes.data_as(ctypes.POINTER(ctype))
+
+
+class AvrVehicle:
+    """The simulated vehicle flown by the compiled sketch in simavr.
+
+    Parameters
+    ----------
+    effects : iterable of str or Effect
+        Left-out effects injected into the plant (MODEL.md), as for the Python twin.
+    seed : int
+        Seed of the sensor noise.
+    params : VehicleParams
+        The vehicle.
+    mcu : str
+        The emulated board's MCU: ``"atmega1280"`` (the thesis's Mega) or ``"atmega2560"``.
+    elf : path, optional
+        A prebuilt firmware; by default the sketch is built (if out of date) by
+        ``make -C firmware``.
+    """
+
+    firmware = "avr"
+
+    def __init__(
+        self,
+        effects: Iterable[str | Effect] = (),
+        seed: int = 0,
+        params: VehicleParams = NOMINAL,
+        mcu: str = "atmega1280",
+        elf: str | os.PathLike[str] | None = None,
+    ) -> None:
+        self.params = params
+        self.mcu = mcu
+        self.elf = Path(elf) if elf is not None else build_firmware(mcu)
+        if not self.elf.is_file():
+            raise AvrError(f"{self.elf}: no such firmware file")
+        self._lib = _load_harness(build_harness())
+        err = ctypes.create_string_buffer(256)
+        handle = self._lib.fil_new(str(self.elf).encode(), mcu.encode(), err, len(err))
+        if not handle:
+            raise AvrError(f"simavr: {err.value.decode(errors='replace')}")
+        self._fil = ctypes.c_void_p(handle)
+
+        self._model = build_model(effects, params)
+        self._x = plant.rest_state(params, self._model)
+        self._dx = np.zeros(plant.STATE_SIZE)
+        self._work = np.zeros((5, plant.STATE_SIZE))
+        self._target = np.zeros(MOTOR_COUNT)
+        self._adc = np.zeros(sensors.ADC_SIZE, dtype=np.int64)
+        self._channels = np.array(ADC_CHANNELS, dtype=np.int32)
+        self._halfus = np.zeros(MOTOR_COUNT, dtype=np.int32)
+        self._rng = np.random.default_rng(seed)
+        self._noise = np.zeros((0, sensors.NOISE_SIZE))
+        self._noise_at = 0
+        # Commands in force by plant step, for the latency effect (the ESC chain's delay).
+        latency_steps = max(0, round(self._model[plant.M_LATENCY] / STEP_S))
+        self._pwm_delay = np.zeros((latency_steps + 1, MOTOR_COUNT), dtype=np.int64)
+        self._step_index = 0
+        self._down = np.zeros(_DOWNLINK_CHUNK, dtype=np.uint8)
+        self.t_s = 0.0
+
+    # -- the link ---------------------------------------------------------------------------
+    def receive(self, data: bytes) -> None:
+        """Uplink bytes arriving on UART0 from now on (at the line rate)."""
+        if not data:
+            return
+        buf = np.frombuffer(bytes(data), dtype=np.uint8).copy()
+        sent = 0
+        while sent < buf.size:
+            rest = buf[sent:]
+            n = self._lib.fil_uart_send(self._fil, _ptr(rest, ctypes.c_uint8), rest.size)
+            if n == 0:
+                # The harness queue is full: let the UART drain it.
+                self._run_steps(1)
+            sent += n
+
+    # -- time -------------------------------------------------------------------------------
+    def step(self) -> tuple[bytes, dict[str, float]]:
+        """Advance one control period (20 ms) of emulated firmware and plant.
+
+        Returns
+        -------
+        downlink : bytes
+            What the sketch sent on UART0 during the period.
+        truth : dict
+            PROTOCOL.md's truth record at the end of the period: t [s], x, y, h [m],
+            u, v, w [m/s], phi, theta, psi [rad], p, q, r [rad/s], omega1..omega4 [rad/s].
+        """
+        self._run_steps(_STEPS_PER_TICK)
+        return self._read_downlink(), self.truth()
+
+    def _next_noise(self) -> np.ndarray:
+        if self._noise_at == self._noise.shape[0]:
+            self._noise = self._rng.standard_normal((_NOISE_BLOCK, sensors.NOISE_SIZE))
+            self._noise_at = 0
+        row = self._noise[self._noise_at]
+        self._noise_at += 1
+        return row
+
+    def _run_steps(self, n: int) -> None:
+        lib, fil = self._lib, self._fil
+        for _ in range(n):
+            mag = sensors.sample(
+                self._x,
+                self.t_s,
+                self._target,
+                self._model,
+                True,
+                self._next_noise(),
+                self._adc,
+                self._dx,
+            )
+            lib.fil_set_adcs(
+                fil,
+                _ptr(self._channels, ctypes.c_int32),
+                _ptr(self._adc, ctypes.c_int64),
+                sensors.ADC_SIZE,
+            )
+            lib.fil_set_compass(fil, int(mag))
+            status = lib.fil_run_us(fil, _STEP_US)
+            if status != _FIL_OK:
+                raise AvrError(
+                    f"the emulated {self.mcu} stopped at t = {self.t_s:.3f} s "
+                    f"({'crashed' if status == -1 else 'halted'})"
+                )
+            lib.fil_esc_halfus(fil, _ptr(self._halfus, ctypes.c_int32))
+            slot = self._step_index % self._pwm_delay.shape[0]
+            # Widths come in 0.5 us steps; the ESC model takes whole microseconds.
+            self._pwm_delay[slot] = (self._halfus + 1) // 2
+            oldest = (self._step_index + 1) % self._pwm_delay.shape[0]
+            plant.rotor_target(self._pwm_delay[oldest], self._model, self._target)
+            plant.rk4_step(self._x, self.t_s, STEP_S, self._target, self._model, True, self._work)
+            self._step_index += 1
+            self.t_s = self._step_index * STEP_S
+
+    def _read_downlink(self) -> bytes:
+        chunks = []
+        while True:
+            down = self._down
+            n = self._lib.fil_uart_read(self._fil, _ptr(down, ctypes.c_uint8), down.size)
+            if n == 0:
+                return b"".join(chunks)
+            chunks.append(self._down[:n].tobytes())
+
+    # -- observation ------------------------------------------------------------------------
+    def truth(self) -> dict[str, float]:
+        """The plant's state now, as PROTOCOL.md's truth record (see :meth:`step`)."""
+        x = self._x
+        phi, theta, psi = plant.euler_angles(x)
+        record = {
+            "t": self.t_s,
+            "x": float(x[plant.X_POS]),
+            "y": float(x[plant.X_POS + 1]),
+            "h": float(-x[plant.X_POS + 2]),
+            "u": float(x[plant.X_VEL]),
+            "v": float(x[plant.X_VEL + 1]),
+            "w": float(x[plant.X_VEL + 2]),
+            "phi": float(phi),
+            "theta": float(theta),
+            "psi": float(psi),
+            "p": float(x[plant.X_RATE]),
+            "q": float(x[plant.X_RATE + 1]),
+            "r": float(x[plant.X_RATE + 2]),
+        }
+        for i in range(MOTOR_COUNT):
+            record[f"omega{i + 1}"] = float(x[plant.X_ROTOR + i])
+        return record
+
+    def esc_widths_us(self) -> tuple[float, ...]:
+        """The pulse widths last measured on the four ESC pins [us] (0 = no pulses)."""
+        self._lib.fil_esc_halfus(self._fil, _ptr(self._halfus, ctypes.c_int32))
+        return tuple(float(h) / 2.0 for h in self._halfus)
+
+    def esc_pulse_counts(self) -> tuple[int, ...]:
+        """Rising edges seen on each ESC pin since power-on."""
+        out = np.zeros(MOTOR_COUNT, dtype=np.uint32)
+        self._lib.fil_esc_pulses(self._fil, _ptr(out, ctypes.c_uint32))
+        return tuple(int(v) for v in out)
+
+    def compass_counts(self) -> dict[str, int]:
+        """HMC6352 bus traffic: 'A' commands, reads answered, reads refused (busy)."""
+        out = np.zeros(3, dtype=np.uint32)
+        self._lib.fil_compass_counts(self._fil, _ptr(out, ctypes.c_uint32))
+        return {"requests": int(out[0]), "reads": int(out[1]), "refused": int(out[2])}
+
+    @property
+    def emulated_time_s(self) -> float:
+        """The MCU's own clock since reset [s] (equals ``t_s`` in lockstep)."""
+        return float(self._lib.fil_time_us(self._fil)) * 1e-6
+
+    def close(self) -> None:
+        """Release the emulator (idempotent)."""
+        if self._fil is not None:
+            self._lib.fil_free(self._fil)
+            self._fil = None
+
+    def __enter__(self) -> AvrVehicle:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __del__(self) -> None:
+        if getattr(self, "_fil", None) is not None:
+            self.close()
+
+
+__all__ = ["ADC_CHANNELS", "MCUS", "AvrError", "AvrVehicle", "build_firmware", "build_harness"]
