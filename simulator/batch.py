@@ -28,7 +28,7 @@ from __future__ import annotations
 import datetime as _dt
 import math
 import os
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
@@ -84,6 +84,8 @@ TRUTH_FIELDS: tuple[str, ...] = (
     "omega4",
 )
 PROFILES = ("full", "basic")
+#: Ticks flown per compiled call when a progress callback wants to hear (10 min of flight).
+PROGRESS_CHUNK_TICKS = 30_000
 _I_Z, _I_W = FULL_FIELDS.index("z"), FULL_FIELDS.index("w")
 
 
@@ -106,7 +108,12 @@ def _fly(
     flags_out: np.ndarray,
     servo_out: np.ndarray,
     truth_out: np.ndarray,
+    k_start: int,
+    k_end: int,
+    cursor: np.ndarray,
 ) -> None:
+    # Ticks k_start..k_end-1; cursor[0] is the next packet to deliver, so a flight can be
+    # flown in pieces (for a progress bar) with the same result as in one piece.
     n_ticks = tel_out.shape[0]
     want_truth = truth_out.shape[0] == n_ticks
     target = np.zeros(4)
@@ -115,8 +122,8 @@ def _fly(
     adc = np.zeros(ADC_SIZE, dtype=np.int64)
     servo = np.zeros(4, dtype=np.int64)
     n_packets = up_tick.shape[0]
-    pk = 0
-    for k in range(n_ticks):
+    pk = cursor[0]
+    for k in range(k_start, k_end):
         while pk < n_packets and up_tick[pk] <= k:
             fw.firmware_receive(state, up_data[3 * pk : 3 * pk + 3])
             pk += 1
@@ -130,6 +137,7 @@ def _fly(
             servo_hist[k % SERVO_HISTORY, i] = servo[i]
             servo_out[k, i] = servo[i]
         plant_tick(x, k, t0_s, period_s, SUBSTEPS, servo_hist, model, True, target, work)
+    cursor[0] = pk
 
 
 def boot(
@@ -425,12 +433,13 @@ def _run_one(
     params: VehicleParams,
     truth: bool,
     noise_cache: dict[int, np.ndarray],
+    progress: Callable[[int], object] | None = None,
 ) -> SimResult:
     model = build_model(effects, params)
     x, state, timeline = boot(firmware, params, model, seed)
     period_s = params.firmware.period_s
     t0 = timeline.first_tick_s
-    n_ticks = max(0, math.ceil((duration_s - t0) / period_s - 1e-9))
+    n_ticks = _ticks(duration_s, t0, period_s)
     if n_ticks not in noise_cache:
         noise_cache[n_ticks] = standard_noise(seed, n_ticks)
     noise = noise_cache[n_ticks]
@@ -444,7 +453,30 @@ def _run_one(
     hist = np.zeros((SERVO_HISTORY, 4), dtype=np.int64)
     if model[M_LATENCY] >= SERVO_HISTORY * period_s:
         raise SimulationError("latency longer than the servo history")
-    _fly(x, model, state, t0, period_s, noise, data, up_tick, hist, tel, flags, servo, states)
+    cursor = np.zeros(1, dtype=np.int64)
+    chunk = n_ticks if progress is None else max(1, PROGRESS_CHUNK_TICKS)
+    for k0 in range(0, n_ticks, chunk):
+        k1 = min(n_ticks, k0 + chunk)
+        _fly(
+            x,
+            model,
+            state,
+            t0,
+            period_s,
+            noise,
+            data,
+            up_tick,
+            hist,
+            tel,
+            flags,
+            servo,
+            states,
+            k0,
+            k1,
+            cursor,
+        )
+        if progress is not None:
+            progress(k1 - k0)
     return SimResult(
         firmware=firmware,
         effects=effects,
@@ -477,6 +509,7 @@ def simulate(
     params: VehicleParams = NOMINAL,
     truth: bool = False,
     profile: str | None = "full",
+    progress: Callable[[int], object] | None = None,
 ) -> SimResult:
     """Fly a command script from power-on for ``duration_s`` seconds.
 
@@ -499,6 +532,9 @@ def simulate(
     profile : str or None
         ``"full"`` or ``"basic"``: a v2 flight is sent this telemetry profile at t = 0;
         ``None`` leaves it to the commands (v2 boots basic).
+    progress : callable, optional
+        Called with the number of ticks flown after each piece of the flight (e.g. a tqdm
+        bar's ``update``); :func:`tick_count` gives the total.
 
     Returns
     -------
@@ -507,8 +543,18 @@ def simulate(
     duration_s = _check_duration(duration_s)
     cmds = _prepare(commands, firmware, profile)
     return _run_one(
-        cmds, duration_s, firmware, parse_effects(effects), int(seed), params, truth, {}
+        cmds, duration_s, firmware, parse_effects(effects), int(seed), params, truth, {}, progress
     )
+
+
+def tick_count(duration_s: float, firmware: str = "v2", params: VehicleParams = NOMINAL) -> int:
+    """Firmware ticks in a flight of ``duration_s`` seconds from power-on."""
+    t0 = fw.boot_timeline(firmware, params).first_tick_s
+    return _ticks(duration_s, t0, params.firmware.period_s)
+
+
+def _ticks(duration_s: float, t0_s: float, period_s: float) -> int:
+    return max(0, math.ceil((duration_s - t0_s) / period_s - 1e-9))
 
 
 def simulate_many(
