@@ -27,8 +27,11 @@ Parsing (:class:`TelemetryParser`), one line at a time:
 
 1. a byte outside printable ASCII (0x20..0x7E, tab) -> rejected ``non_ascii``;
    longer than ``max_line`` bytes -> ``too_long``;
-2. ``#fields,...`` (an optional ``*HH`` is checked) -> :class:`FieldsHeader`, which sets the
-   field list; names must be identifiers, unique (``bad_header`` otherwise);
+2. ``#fields,...`` -> :class:`FieldsHeader`, which sets the field list; names must be
+   identifiers, unique (``bad_header`` otherwise). :func:`format_fields_header` ends the line
+   with ``*HH`` like a data line, and then any names go. A header without ``*HH`` is taken
+   only if every name is one of :data:`FIELD_DECIMALS`: a header cut short (``...,z_``) or
+   with a flipped letter must not relabel the data lines that follow;
 3. a line that starts with a digit, ``-`` or ``.`` is data: with a ``*`` it is a full line
    (``checksum``, then ``field_count``, then ``not_a_number``); without, a basic line: two
    fields (``field_count``), each ``-?digits.dd`` (``not_a_number``). A two-field line with
@@ -236,9 +239,9 @@ def _check_fields(fields: Sequence[str]) -> tuple[str, ...]:
 
 
 def format_fields_header(fields: Sequence[str] = FULL_FIELDS) -> bytes:
-    """The ``#fields,<name>,...\\r\\n`` line that announces the data lines' order."""
-    names = _check_fields(fields)
-    return (",".join((FIELDS_PREFIX, *names))).encode("ascii") + LINE_END
+    """The ``#fields,<name>,...*HH\\r\\n`` line that announces the data lines' order."""
+    body = ",".join((FIELDS_PREFIX, *_check_fields(fields))).encode("ascii")
+    return body + b"*" + f"{checksum(body):02X}".encode("ascii") + LINE_END
 
 
 def format_full(
@@ -399,10 +402,8 @@ class TelemetryParser:
         return Rejected(reason, line)
 
     def parse(self, line: bytes) -> Parsed:
-        """Classify one line (without its line end); never raises on any bytes."""
-        line = bytes(line)
-        if line.endswith(b"\r"):
-            line = line[:-1]
+        """Classify one line (a trailing line end is ignored); never raises on any bytes."""
+        line = bytes(line).rstrip(b"\r\n")
         if len(line) > self.max_line:
             return self._reject("too_long", line)
         if not _PRINTABLE.issuperset(line):
@@ -427,14 +428,17 @@ class TelemetryParser:
         return body, checksum(body.encode("ascii")) == int(hh, 16)
 
     def _parse_header(self, text: str, line: bytes) -> Parsed:
-        if "*" in text:
-            checked = self._split_checksum(text)
-            if checked is None or not checked[1]:
+        checked = "*" in text
+        if checked:
+            split = self._split_checksum(text)
+            if split is None or not split[1]:
                 return self._reject("checksum", line)
-            text = checked[0]
+            text = split[0]
         try:
             names = _check_fields(text.split(",")[1:])
         except ProtocolError:
+            return self._reject("bad_header", line)
+        if not checked and not all(name in FIELD_DECIMALS for name in names):
             return self._reject("bad_header", line)
         self.fields = names
         self.accepted["header"] += 1

@@ -1,0 +1,121 @@
+"""Fixtures shared by every test module.
+
+- ``HYPOTHESIS_PROFILE=thorough`` runs property tests with 20x the examples (on demand;
+  the default profile keeps the suite fast).
+- ``zenoh_endpoint``: a free ``tcp/127.0.0.1:PORT`` endpoint string.
+- ``zenoh_sessions``: a factory ``open(listen=None, connect=None, mode="peer")`` of real
+  zenoh sessions on loopback (multicast scouting off), every one closed at teardown.
+- ``zenoh_pair``: a listening and a connected peer, already connected to each other.
+- ``pty_device``: a fake serial device: a pseudo-terminal whose slave is reached through a
+  stable symlink, so a test can unplug it and plug it back in at the same path.
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import tty
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, settings
+
+settings.register_profile("default", deadline=None)
+settings.register_profile(
+    "thorough", max_examples=2000, deadline=None, suppress_health_check=[HealthCheck.too_slow]
+)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
+
+
+def free_tcp_port() -> int:
+    """A TCP port on 127.0.0.1 that nothing listens on right now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+@pytest.fixture
+def zenoh_endpoint() -> str:
+    """A free zenoh endpoint on loopback, e.g. ``tcp/127.0.0.1:40123``."""
+    return f"tcp/127.0.0.1:{free_tcp_port()}"
+
+
+@pytest.fixture
+def zenoh_sessions() -> Iterator:
+    """Open real zenoh sessions; all are closed at teardown (an open one hangs the exit)."""
+    import zenoh
+    from protocol.links.zenoh_keys import zenoh_config
+
+    opened: list = []
+
+    def open_session(listen: str | None = None, connect: str | None = None, mode: str = "peer"):
+        session = zenoh.open(zenoh_config(listen=listen, connect=connect, mode=mode))
+        opened.append(session)
+        return session
+
+    yield open_session
+    for session in reversed(opened):
+        session.close()
+
+
+@pytest.fixture
+def zenoh_pair(zenoh_sessions, zenoh_endpoint):
+    """Two peers on loopback: ``(listener, connector, endpoint)``, connected."""
+    listener = zenoh_sessions(listen=zenoh_endpoint)
+    connector = zenoh_sessions(connect=zenoh_endpoint)
+    return listener, connector, zenoh_endpoint
+
+
+@dataclass
+class PtyDevice:
+    """A pseudo-terminal playing a serial device at ``path`` (a symlink to the pty slave).
+
+    The test is the vehicle: it reads and writes ``master_fd``. ``unplug()`` closes the
+    master and removes the link (the device is gone); ``plug()`` makes a new pty behind the
+    same path.
+    """
+
+    path: Path
+    master_fd: int = -1
+
+    def plug(self) -> None:
+        master, slave = os.openpty()
+        tty.setraw(slave)  # no echo, no line editing before the link sets its own mode
+        os.symlink(os.ttyname(slave), self.path)
+        os.close(slave)
+        self.master_fd = master
+
+    def unplug(self) -> None:
+        if self.master_fd >= 0:
+            os.close(self.master_fd)
+            self.master_fd = -1
+        if self.path.is_symlink():
+            self.path.unlink()
+
+    def write(self, data: bytes) -> None:
+        os.write(self.master_fd, data)
+
+    def read_exactly(self, n: int, timeout_s: float = 2.0) -> bytes:
+        """``n`` bytes from the link, or fewer if ``timeout_s`` [s] passes first."""
+        import select
+        import time
+
+        out = b""
+        deadline = time.monotonic() + timeout_s
+        while len(out) < n:
+            left = deadline - time.monotonic()
+            if left <= 0 or not select.select([self.master_fd], [], [], left)[0]:
+                break
+            out += os.read(self.master_fd, n - len(out))
+        return out
+
+
+@pytest.fixture
+def pty_device(tmp_path) -> Iterator[PtyDevice]:
+    """A plugged-in :class:`PtyDevice` at ``tmp_path / "ttyQUAD"``, unplugged at teardown."""
+    device = PtyDevice(tmp_path / "ttyQUAD")
+    device.plug()
+    yield device
+    device.unplug()
