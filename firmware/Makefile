@@ -17,7 +17,7 @@ PORT ?= /dev/ttyACM0
 # The estimator/controller core, shared with the host build of the twin tests.
 QG_CORE_DIR ?= core
 
-BUILD := build/$(MCU)
+BUILD ?= build/$(MCU)
 HOST_BUILD := build/host
 SKETCH := quadgs_v2
 CORE_DIR := $(ARDUINO_DIR)/cores/arduino

@@ -33,7 +33,7 @@ import numpy as np
 
 from quadgs.errors import QuadgsError
 from simulator import plant, sensors
-from simulator.effects import Effect, build_model
+from simulator.effects import Effect, build_model, parse_effects
 from simulator.params import MOTOR_COUNT, NOMINAL, VehicleParams
 
 #: The firmware tree (firmware/Makefile builds the sketch and the harness there).
@@ -135,6 +135,9 @@ class AvrVehicle:
 
     Parameters
     ----------
+    firmware : str
+        ``"avr"`` (or ``"v2"``: the sketch is the v2 firmware); the same first parameter as
+        :class:`simulator.vehicle.SimulatedVehicle`.
     effects : iterable of str or Effect
         Left-out effects injected into the plant (MODEL.md), as for the Python twin.
     seed : int
@@ -148,17 +151,22 @@ class AvrVehicle:
         ``make -C firmware``.
     """
 
-    firmware = "avr"
-
     def __init__(
         self,
+        firmware: str = "avr",
         effects: Iterable[str | Effect] = (),
         seed: int = 0,
         params: VehicleParams = NOMINAL,
         mcu: str = "atmega1280",
         elf: str | os.PathLike[str] | None = None,
     ) -> None:
+        if firmware not in ("avr", "v2"):
+            raise AvrError(f"the emulated board runs the v2 sketch, not firmware {firmware!r}")
+        self.firmware = "avr"
+        self.effects = parse_effects(effects)
+        self.seed = int(seed)
         self.params = params
+        self.period_s = TICK_S
         self.mcu = mcu
         self.elf = Path(elf) if elf is not None else build_firmware(mcu)
         if not self.elf.is_file():
@@ -170,7 +178,7 @@ class AvrVehicle:
             raise AvrError(f"simavr: {err.value.decode(errors='replace')}")
         self._fil = ctypes.c_void_p(handle)
 
-        self._model = build_model(effects, params)
+        self._model = build_model(self.effects, params)
         self._x = plant.rest_state(params, self._model)
         self._dx = np.zeros(plant.STATE_SIZE)
         self._work = np.zeros((5, plant.STATE_SIZE))
@@ -212,11 +220,12 @@ class AvrVehicle:
         downlink : bytes
             What the sketch sent on UART0 during the period.
         truth : dict
-            PROTOCOL.md's truth record at the end of the period: t [s], x, y, h [m],
+            PROTOCOL.md's truth record at the start of the period: t [s], x, y, h [m],
             u, v, w [m/s], phi, theta, psi [rad], p, q, r [rad/s], omega1..omega4 [rad/s].
         """
+        truth = self.truth()
         self._run_steps(_STEPS_PER_TICK)
-        return self._read_downlink(), self.truth()
+        return self._read_downlink(), truth
 
     def _next_noise(self) -> np.ndarray:
         if self._noise_at == self._noise.shape[0]:
@@ -294,6 +303,22 @@ class AvrVehicle:
         for i in range(MOTOR_COUNT):
             record[f"omega{i + 1}"] = float(x[plant.X_ROTOR + i])
         return record
+
+    def info(self) -> dict[str, object]:
+        """What the vehicle is, for the ``info`` queryable."""
+        return {
+            "firmware": "v2",
+            "runtime": f"compiled sketch in simavr ({self.mcu})",
+            "elf": str(self.elf),
+            "model": "quadgs nominal (MODEL.md)",
+            "effects": [e.spec() for e in self.effects],
+            "seed": self.seed,
+        }
+
+    @property
+    def servo_us(self) -> tuple[int, ...]:
+        """The widths last measured on the ESC pins, in whole microseconds (0 = stopped)."""
+        return tuple(int(w) for w in self.esc_widths_us())
 
     def esc_widths_us(self) -> tuple[float, ...]:
         """The pulse widths last measured on the four ESC pins [us] (0 = no pulses)."""
