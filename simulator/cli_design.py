@@ -8,17 +8,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import scipy.optimize
 
 from quadgs.errors import QuadgsError
 from reproduce import thesis_values as tv
 from simulator import design as dz
 from simulator.params import NOMINAL, VehicleParams
-
-#: Eq 8.5 with the u and v weights at 1 instead of the printed 5: this reproduces table 8.1's
-#: slow poles (-0.75 +- 0.90j twice, -1.41 twice), so the table was most likely computed
-#: with it; reported beside the printed weights, never used for the checks.
-Q_TABLE_8_1_VARIANT = (1.0, 1.0, *dz.Q_EQ_8_5[2:])
 
 
 class DesignOutputError(QuadgsError, OSError):
@@ -32,24 +26,6 @@ def _pct(project: float, thesis: float) -> float | None:
 
 def _poles_pairs(poles: np.ndarray) -> list[list[float]]:
     return [[float(p.real), float(p.imag)] for p in poles]
-
-
-def match_poles(project: np.ndarray, thesis: np.ndarray) -> np.ndarray:
-    """``project``'s poles reordered so that the i-th is the one nearest the i-th of ``thesis``.
-
-    A one-to-one assignment minimising the total distance in the complex plane, so that a
-    table printed in another order compares pole with pole.
-    """
-    cost = np.abs(np.asarray(project)[None, :] - np.asarray(thesis)[:, None])
-    _, cols = scipy.optimize.linear_sum_assignment(cost)
-    return np.asarray(project)[cols]
-
-
-def variant_poles(params: VehicleParams, q: tuple[float, ...]) -> np.ndarray:
-    """Table-8.1 poles [rad/s] of the 12-state LQR with weights ``q`` (R of eq 8.5)."""
-    lin = dz.analytic_linearization(params)
-    K = dz.lqr(lin.A, lin.B, np.diag(q), np.diag(dz.R_EQ_8_5))
-    return dz.sort_poles(np.linalg.eigvals(lin.A - lin.B @ K))
 
 
 def design_results(params: VehicleParams = NOMINAL) -> dict[str, Any]:
@@ -84,8 +60,8 @@ def design_results(params: VehicleParams = NOMINAL) -> dict[str, Any]:
         B_dev = np.where(B_thesis != 0, 100 * (d.analytic.B - B_thesis) / np.abs(B_thesis), 0.0)
     poles_thesis = np.array(tv.TABLE_8_1)
     thesis_complex = poles_thesis[:, 0] + 1j * poles_thesis[:, 1]
-    matched = match_poles(d.poles12, thesis_complex)
-    variant = match_poles(variant_poles(params, Q_TABLE_8_1_VARIANT), thesis_complex)
+    matched = dz.match_poles(d.poles12, thesis_complex)
+    variant = dz.match_poles(dz.variant_poles(params, dz.Q_TABLE_8_1_VARIANT), thesis_complex)
     K_a4 = np.array(params.firmware.gains)
     big = np.abs(K_a4) > 1.0
     dev_lqrd = 100 * (d.K8_lqrd - K_a4) / np.abs(K_a4)

@@ -40,6 +40,10 @@ Q_EQ_10_2 = (10.0, 100.0, 100.0, 50.0, 10.0, 150.0, 150.0, 60.0)
 #: LQR weights of eq 10.3 (8-state controller re-tuned for the EKF: the firmware's gains).
 Q_EQ_10_3 = (60.0, 5.0, 5.0, 20.0, 100.0, 10.0, 10.0, 30.0)
 R_EQ_10_3 = (0.01, 0.01, 0.01, 0.01)
+#: Eq 8.5 with the u and v weights at 1 instead of the printed 5: this reproduces table 8.1's
+#: slow poles (-0.75 +- 0.90j twice, -1.41 twice), so the table was most likely computed
+#: with it; reported beside the printed weights, never used for the checks.
+Q_TABLE_8_1_VARIANT = (1.0, 1.0, *Q_EQ_8_5[2:])
 
 #: Relative step of the central differences of :func:`numerical_jacobians`.
 _FD_STEP = 1e-6
@@ -103,7 +107,7 @@ def trim(params: VehicleParams = NOMINAL) -> Trim:
     return Trim(omega0, tuple(pwm0), tuple(gain), tuple(deq))
 
 
-def _rotation_body_to_ned(phi: float, theta: float, psi: float) -> np.ndarray:
+def rotation_body_to_ned(phi: float, theta: float, psi: float) -> np.ndarray:
     """R (3, 3), body to NED, yaw applied first: ``Rz(psi) Ry(theta) Rx(phi)``."""
     cf, sf = math.cos(phi), math.sin(phi)
     ct, st = math.cos(theta), math.sin(theta)
@@ -163,7 +167,7 @@ def euler_state_derivative(
     )
     dvel = np.array([0.0, 0.0, -thrust_N / m]) + gravity_body - np.cross(rates, vel)
     drates = (moments - np.cross(rates, inertia * rates)) / inertia
-    dpos = _rotation_body_to_ned(phi, theta, psi) @ vel
+    dpos = rotation_body_to_ned(phi, theta, psi) @ vel
     p, q, r = rates
     sf, cf = math.sin(phi), math.cos(phi)
     tt, ct = math.tan(theta), math.cos(theta)
@@ -213,7 +217,7 @@ def sensor_output(
         accel = np.array([0.0, 0.0, thrust_N / params.body.mass_kg])
     else:
         raise ValueError(f"accelerometer must be 'gravity' or 'forces', not {accelerometer!r}")
-    north_body = _rotation_body_to_ned(phi, theta, psi).T @ np.array([1.0, 0.0, 0.0])
+    north_body = rotation_body_to_ned(phi, theta, psi).T @ np.array([1.0, 0.0, 0.0])
     return np.concatenate([accel - lever, rates, [north_body[0], north_body[1], 0.0]])
 
 
@@ -676,3 +680,21 @@ def design(params: VehicleParams = NOMINAL) -> Design:
         poles8_dlqr=np.linalg.eigvals(Ad8 - Bd8 @ K_dlqr),
         period_s=T,
     )
+
+
+def match_poles(project: np.ndarray, thesis: np.ndarray) -> np.ndarray:
+    """``project``'s poles reordered so that the i-th is the one nearest the i-th of ``thesis``.
+
+    A one-to-one assignment minimising the total distance in the complex plane, so that a
+    table printed in another order compares pole with pole.
+    """
+    cost = np.abs(np.asarray(project)[None, :] - np.asarray(thesis)[:, None])
+    _, cols = scipy.optimize.linear_sum_assignment(cost)
+    return np.asarray(project)[cols]
+
+
+def variant_poles(params: VehicleParams, q: tuple[float, ...]) -> np.ndarray:
+    """Table-8.1 poles [rad/s] of the 12-state LQR with weights ``q`` (R of eq 8.5)."""
+    lin = analytic_linearization(params)
+    K = lqr(lin.A, lin.B, np.diag(q), np.diag(R_EQ_8_5))
+    return sort_poles(np.linalg.eigvals(lin.A - lin.B @ K))

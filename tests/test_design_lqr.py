@@ -13,7 +13,7 @@ import pytest
 
 from reproduce import thesis_values as tv
 from simulator import design as dz
-from simulator.cli_design import design_results, match_poles
+from simulator.cli_design import design_results
 from simulator.params import NOMINAL
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -123,7 +123,7 @@ def test_uv_weight_variant_reproduces_the_slow_poles() -> None:
 def test_match_poles_pairs_nearest() -> None:
     project = np.array([-1.0 + 1j, -5.0, -1.0 - 1j])
     thesis = np.array([-5.1, -1.0 - 0.9j, -1.0 + 0.9j])
-    np.testing.assert_array_equal(match_poles(project, thesis), [-5.0, -1.0 - 1j, -1.0 + 1j])
+    np.testing.assert_array_equal(dz.match_poles(project, thesis), [-5.0, -1.0 - 1j, -1.0 + 1j])
 
 
 def test_lqrd_reproduces_every_a4_gain_above_one_within_one_percent(design: dz.Design) -> None:
