@@ -1,0 +1,99 @@
+"""Helpers shared by the simulator's tests: command scripts and a plant-only test controller."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from protocol.uplink import Var
+from simulator import plant
+from simulator.commands import Command
+from simulator.effects import build_model
+
+STICK_DOWN = 254  # VAR 3 VALUE for h_ref = 0 (D = +10)
+STICK_MID = 127  # h_ref = 0.5 m
+HEARTBEAT_PERIOD_S = 0.05
+
+
+def heartbeats(t_start_s: float, t_end_s: float) -> list[Command]:
+    """VAR 5 packets every 50 ms in [t_start_s, t_end_s)."""
+    n = round((t_end_s - t_start_s) / HEARTBEAT_PERIOD_S)
+    return [
+        Command(t_start_s + k * HEARTBEAT_PERIOD_S, int(Var.HEARTBEAT), k % 255) for k in range(n)
+    ]
+
+
+def v2_takeoff(
+    arm_s: float = 1.0, rise_s: float = 1.5, link_until_s: float = 60.0
+) -> list[Command]:
+    """Stick down, ARM, stick to mid (h_ref 0.5 m), heartbeats until ``link_until_s``."""
+    return [
+        Command(arm_s - 0.1, int(Var.HEIGHT), STICK_DOWN),
+        Command(arm_s, int(Var.MOTORS), 1),
+        Command(rise_s, int(Var.HEIGHT), STICK_MID),
+        *heartbeats(0.6, link_until_s),
+    ]
+
+
+class PlantRig:
+    """The plant alone, stepped tick by tick with servo widths chosen by the test."""
+
+    def __init__(self, effects=(), x=None, ground: bool = True) -> None:
+        self.model = build_model(effects)
+        self.x = plant.rest_state(model=self.model) if x is None else np.array(x, dtype=float)
+        self.ground = ground
+        self.hist = np.zeros((plant.SERVO_HISTORY, 4), dtype=np.int64)
+        self.target = np.zeros(4)
+        self.work = np.zeros((5, plant.STATE_SIZE))
+        self.tick = 0
+
+    def step(self, servo_us) -> None:
+        """Hold ``servo_us`` for one 20 ms tick."""
+        self.hist[self.tick % plant.SERVO_HISTORY] = np.asarray(servo_us, dtype=np.int64)
+        plant.plant_tick(
+            self.x,
+            self.tick,
+            0.0,
+            0.02,
+            20,
+            self.hist,
+            self.model,
+            self.ground,
+            self.target,
+            self.work,
+        )
+        self.tick += 1
+
+    @property
+    def height_m(self) -> float:
+        return float(-self.x[plant.X_POS + 2])
+
+    @property
+    def euler(self) -> tuple[float, float, float]:
+        return plant.euler_angles(self.x)
+
+
+def hover_controller(rig: PlantRig, h_ref_m: float) -> np.ndarray:
+    """A test-only PD controller on the true state (not the firmware): servo widths [us].
+
+    Collective on height and vertical speed, differential on attitude and rate, around the
+    servo bases of A.4. Enough to lift the plant, hold it and put it down.
+    """
+    phi, theta, psi = rig.euler
+    x = rig.x
+    w = x[plant.X_VEL + 2]
+    p, q, r = x[plant.X_RATE : plant.X_RATE + 3]
+    h = rig.height_m
+    collective = 60.0 * (h_ref_m - h) + 30.0 * w
+    roll = -(40.0 * phi + 8.0 * p)
+    pitch = -(40.0 * theta + 8.0 * q)
+    yaw = -(30.0 * psi + 10.0 * r)
+    base = np.array([1254, 1250, 1265, 1322], dtype=float)
+    mix = np.array(
+        [
+            collective + pitch + yaw,
+            collective + roll - yaw,
+            collective - pitch + yaw,
+            collective - roll - yaw,
+        ]
+    )
+    return np.clip(base + mix, 1000, 2000).astype(np.int64)
