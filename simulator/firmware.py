@@ -524,13 +524,15 @@ def _receive_v2(state, t_ms):
             _rx_pop(state, 1)
             ist[_T_STRAY] += 1
             continue
-        if n < 3:
+        if n < 2:
             return
         var = _rx_peek(state, 1)
         if var == _START:
             _rx_pop(state, 1)
             ist[_T_STRAY] += 1
             continue
+        if n < 3:
+            return
         value = _rx_peek(state, 2)
         if value == _START:
             _rx_pop(state, 2)
@@ -595,7 +597,10 @@ def firmware_tick(state, t_ms, adc, mag_reading, servo_out, telemetry_out):
     fst[_S_SV + 3] = d3 * _F_ADC_REF_V / _F_ADC_FULL / _F_GYRO_V_PER_DEGPS * _F_PI / _F_180
     fst[_S_SV + 4] = d4 * _F_ADC_REF_V / _F_ADC_FULL / _F_GYRO_V_PER_DEGPS * _F_PI / _F_180
     fst[_S_SV + 5] = d5 * _F_ADC_REF_V / _F_ADC_FULL / _F_GYRO_V_PER_DEGPS * _F_PI / _F_180
-    heading_deg = mag_reading // 10
+    # int(magReading/10): C division truncates toward zero
+    heading_deg = abs(mag_reading) // 10
+    if mag_reading < 0:
+        heading_deg = -heading_deg
     ist[_T_HEADING] = heading_deg
     mag_rad = np.float32(heading_deg) * _F_PI / _F_180
     fst[_S_SV + 6] = math.cos(mag_rad)
@@ -659,16 +664,28 @@ def firmware_tick(state, t_ms, adc, mag_reading, servo_out, telemetry_out):
         ist[_T_SERVO + i] = us
         servo_out[i] = us
 
+    _write_telemetry(state, t_ms, heading_deg, telemetry_out)
+    ist[_T_TICKS] += 1
+    if thesis:
+        return FLAG_BASIC
+    return _telemetry_flags(state, t_ms)
+
+
+@njit(cache=True)
+def _write_telemetry(state, t_ms, heading_deg, telemetry_out):
+    # The only float64 of a tick: the float32 values widened for the caller.
+    fst = state.fst
+    ist = state.ist
     telemetry_out[0] = np.float64(t_ms)
     telemetry_out[1] = np.float64(ist[_T_STOP])
     telemetry_out[2] = fst[_S_X + 0]
     telemetry_out[3] = fst[_S_X + 1]
     telemetry_out[4] = fst[_S_X + 2]
     telemetry_out[5] = fst[_S_SV + 9]
-    telemetry_out[6] = w
-    telemetry_out[7] = p
-    telemetry_out[8] = q
-    telemetry_out[9] = r
+    telemetry_out[6] = fst[_S_W]
+    telemetry_out[7] = fst[_S_SV + 3]
+    telemetry_out[8] = fst[_S_SV + 4]
+    telemetry_out[9] = fst[_S_SV + 5]
     telemetry_out[10] = fst[_S_SV + 0]
     telemetry_out[11] = fst[_S_SV + 1]
     telemetry_out[12] = fst[_S_SV + 2]
@@ -677,12 +694,7 @@ def firmware_tick(state, t_ms, adc, mag_reading, servo_out, telemetry_out):
         telemetry_out[14 + i] = np.float64(ist[_T_SERVO + i])
     telemetry_out[18] = fst[_S_DFI]
     telemetry_out[19] = fst[_S_DTETA]
-    telemetry_out[20] = fpar[_P_HBASE] + fst[_S_THR]
-
-    ist[_T_TICKS] += 1
-    if thesis:
-        return FLAG_BASIC
-    return _telemetry_flags(state, t_ms)
+    telemetry_out[20] = state.fpar[_P_HBASE] + fst[_S_THR]
 
 
 @njit(cache=True)

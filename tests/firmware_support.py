@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from protocol.downlink import FULL_FIELDS
 from simulator import firmware as fw
 from simulator.params import NOMINAL
 
@@ -200,3 +201,46 @@ def rest_readings(n: int, seed: int, gyro_sigma_counts: float = 0.57) -> np.ndar
     out = np.tile(base, (n, 1))
     out[:, 3:6] += rng.normal(0.0, gyro_sigma_counts, size=(n, 3))
     return np.clip(np.rint(out), 0, s.adc_max_count).astype(np.int64)
+
+
+def range_count(height_m: float) -> int:
+    """The range finder count whose firmware height is nearest to ``height_m`` [m] (level)."""
+    s = NOMINAL.sensors
+    count = s.range_numerator / (100.0 * height_m + s.range_offset_cm) - s.range_count_offset
+    return int(np.clip(round(count), 0, s.adc_max_count))
+
+
+def level_adc(height_m: float) -> np.ndarray:
+    """One tick's readings [int64, 7] of the vehicle level and still at ``height_m`` [m]."""
+    s = NOMINAL.sensors
+    g = s.gyro_rest_count
+    return np.array([*s.accel_rest_count, g, g, g, range_count(height_m)], dtype=np.int64)
+
+
+class Twin:
+    """A Python-twin firmware, calibrated at rest, ticked every 20 ms from ``t0_ms``."""
+
+    def __init__(self, kind: str, seed: int = 0, t0_ms: int = 500, params=NOMINAL) -> None:
+        self.kind = kind
+        self.state = fw.new_firmware_state(kind, params)
+        n = fw.boot_timeline(kind, params).calibration_readings
+        fw.firmware_calibrate(self.state, rest_readings(n, seed), np.zeros(n, dtype=np.int64))
+        self.servo = np.zeros(4, dtype=np.int64)
+        self.tel = np.zeros(fw.FULL_FIELD_COUNT)
+        self.t_ms = t0_ms
+
+    def send(self, data: bytes) -> int:
+        """Bytes into the receive ring."""
+        return fw.firmware_receive(self.state, np.frombuffer(data, dtype=np.uint8))
+
+    def tick(self, adc: np.ndarray | None = None, mag: int = 0) -> int:
+        """One tick with ``adc`` (level at 0.058 m by default); returns the line flags."""
+        if adc is None:
+            adc = level_adc(NOMINAL.rest_height_m)
+        flags = fw.firmware_tick(self.state, self.t_ms, adc, mag, self.servo, self.tel)
+        self.t_ms += 20
+        return int(flags)
+
+    def value(self, name: str) -> float:
+        """This tick's telemetry value ``name`` (FULL_FIELDS)."""
+        return float(self.tel[FULL_FIELDS.index(name)])

@@ -280,7 +280,7 @@ static void receive_v2(qg_state *s, uint32_t t_ms)
             s->stray_bytes++;
             continue;
         }
-        if (n < 3)
+        if (n < 2)
             return;
         var = rx_peek(s, 1);
         if (var == QG_START_BYTE) {
@@ -288,6 +288,8 @@ static void receive_v2(qg_state *s, uint32_t t_ms)
             s->stray_bytes++;
             continue;
         }
+        if (n < 3)
+            return;
         value = rx_peek(s, 2);
         if (value == QG_START_BYTE) {
             rx_pop(s, 2);
