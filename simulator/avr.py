@@ -51,6 +51,7 @@ _STEPS_PER_TICK = round(TICK_S / STEP_S)
 _FIL_OK = 0
 _DOWNLINK_CHUNK = 4096
 _NOISE_BLOCK = 1000
+_PULSE_CHUNK = 256
 #: make serialises builds of the same tree between vehicles of one process.
 _BUILD_LOCK = threading.Lock()
 
@@ -117,6 +118,10 @@ def _load_harness(path: Path) -> ctypes.CDLL:
         "fil_time_us": (ctypes.c_uint64, [vp]),
         "fil_esc_halfus": (None, [vp, i32p]),
         "fil_esc_pulses": (None, [vp, u32p]),
+        "fil_esc_take_pulses": (
+            ctypes.c_int,
+            [vp, ctypes.c_int, ctypes.POINTER(ctypes.c_uint64), i32p, ctypes.c_int],
+        ),
         "fil_compass_counts": (None, [vp, u32p]),
     }
     for name, (restype, argtypes) in signatures.items():
@@ -149,6 +154,8 @@ class AvrVehicle:
     elf : path, optional
         A prebuilt firmware; by default the sketch is built (if out of date) by
         ``make -C firmware``.
+    record_pulses : bool
+        Keep every ESC pulse measured (:attr:`pulses`), for tests and plots.
     """
 
     def __init__(
@@ -159,6 +166,7 @@ class AvrVehicle:
         params: VehicleParams = NOMINAL,
         mcu: str = "atmega1280",
         elf: str | os.PathLike[str] | None = None,
+        record_pulses: bool = False,
     ) -> None:
         if firmware not in ("avr", "v2"):
             raise AvrError(f"the emulated board runs the v2 sketch, not firmware {firmware!r}")
@@ -194,6 +202,12 @@ class AvrVehicle:
         self._pwm_delay = np.zeros((latency_steps + 1, MOTOR_COUNT), dtype=np.int64)
         self._step_index = 0
         self._down = np.zeros(_DOWNLINK_CHUNK, dtype=np.uint8)
+        self._record_pulses = record_pulses
+        #: Per ESC, the pulses measured so far as (rise time [s], width [us]) when
+        #: ``record_pulses``.
+        self.pulses: tuple[list[tuple[float, float]], ...] = tuple([] for _ in range(MOTOR_COUNT))
+        self._rise = np.zeros(_PULSE_CHUNK, dtype=np.uint64)
+        self._width = np.zeros(_PULSE_CHUNK, dtype=np.int32)
         self.t_s = 0.0
 
     # -- the link ---------------------------------------------------------------------------
@@ -225,7 +239,23 @@ class AvrVehicle:
         """
         truth = self.truth()
         self._run_steps(_STEPS_PER_TICK)
+        if self._record_pulses:
+            self._take_pulses()
         return self._read_downlink(), truth
+
+    def _take_pulses(self) -> None:
+        rise, width = self._rise, self._width
+        for esc in range(MOTOR_COUNT):
+            n = self._lib.fil_esc_take_pulses(
+                self._fil,
+                esc,
+                _ptr(rise, ctypes.c_uint64),
+                _ptr(width, ctypes.c_int32),
+                rise.size,
+            )
+            self.pulses[esc].extend(
+                (float(rise[i]) * 1e-6, float(width[i]) / 2.0) for i in range(n)
+            )
 
     def _next_noise(self) -> np.ndarray:
         if self._noise_at == self._noise.shape[0]:

@@ -49,6 +49,10 @@ typedef struct {
     int high;
     uint32_t width_cycles;
     uint32_t pulses;
+    /* completed pulses not yet taken: rise cycle and width */
+    avr_cycle_count_t log_rise[FIL_PULSE_LOG];
+    uint32_t log_width[FIL_PULSE_LOG];
+    int log_head, log_count;
 } esc_pin_t;
 
 struct fil {
@@ -188,7 +192,20 @@ static void on_esc_pin(struct avr_irq_t *irq, uint32_t value, void *param)
         pin->pulses++;
     } else if (pin->pulses > 0) {
         pin->width_cycles = (uint32_t)(now - pin->rise_cycle);
+        if (pin->log_count == FIL_PULSE_LOG) {
+            pin->log_head = (pin->log_head + 1) % FIL_PULSE_LOG;
+            pin->log_count--;
+        }
+        const int at = (pin->log_head + pin->log_count) % FIL_PULSE_LOG;
+        pin->log_rise[at] = pin->rise_cycle;
+        pin->log_width[at] = pin->width_cycles;
+        pin->log_count++;
     }
+}
+
+static int32_t to_halfus(uint32_t width_cycles)
+{
+    return (int32_t)((width_cycles + CYCLES_PER_HALF_US / 2u) / CYCLES_PER_HALF_US);
 }
 
 static void compass_reply(fil_t *f, uint8_t msg, uint8_t data)
@@ -442,10 +459,25 @@ void fil_esc_halfus(fil_t *f, int32_t out[FIL_ESC_COUNT])
     for (int i = 0; i < FIL_ESC_COUNT; i++) {
         const esc_pin_t *pin = &f->esc[i];
         const int stale = pin->pulses == 0 || now - pin->rise_cycle > ESC_STALE_CYCLES;
-        out[i] = stale ? 0
-                       : (int32_t)((pin->width_cycles + CYCLES_PER_HALF_US / 2u) /
-                                   CYCLES_PER_HALF_US);
+        out[i] = stale ? 0 : to_halfus(pin->width_cycles);
     }
+}
+
+int fil_esc_take_pulses(fil_t *f, int esc, uint64_t *rise_us, int32_t *halfus, int size)
+{
+    if (esc < 0 || esc >= FIL_ESC_COUNT) {
+        return 0;
+    }
+    esc_pin_t *pin = &f->esc[esc];
+    int n = 0;
+    while (n < size && pin->log_count > 0) {
+        rise_us[n] = pin->log_rise[pin->log_head] / CYCLES_PER_US;
+        halfus[n] = to_halfus(pin->log_width[pin->log_head]);
+        pin->log_head = (pin->log_head + 1) % FIL_PULSE_LOG;
+        pin->log_count--;
+        n++;
+    }
+    return n;
 }
 
 void fil_esc_pulses(fil_t *f, uint32_t out[FIL_ESC_COUNT])

@@ -48,6 +48,11 @@ uint64_t fil_time_us(fil_t *f);
 /* Last complete pulse width of each ESC output, in 0.5 us steps; 0 for an output that has
  * not pulsed for 25 ms (stopped). */
 void fil_esc_halfus(fil_t *f, int32_t out[FIL_ESC_COUNT]);
+/* Pulses completed on ESC output `esc` since the last call, oldest first (at most `size`;
+ * the harness keeps the last FIL_PULSE_LOG): rise time [us since reset] and width [0.5 us
+ * steps]. Returns the count. */
+#define FIL_PULSE_LOG 256
+int fil_esc_take_pulses(fil_t *f, int esc, uint64_t *rise_us, int32_t *halfus, int size);
 /* Number of rising edges on each ESC output since reset. */
 void fil_esc_pulses(fil_t *f, uint32_t out[FIL_ESC_COUNT]);
 /* Compass transactions: 'A' commands, reads answered, reads refused (busy or absent). */
