@@ -8,15 +8,20 @@ mirrors ``qg_state`` field for field (checked against ``qg_state_bytes()``).
 from __future__ import annotations
 
 import ctypes
+import math
 import shutil
 import subprocess
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
 from protocol.downlink import FULL_FIELDS
 from simulator import firmware as fw
+from simulator.effects import build_model
 from simulator.params import NOMINAL
+from simulator.plant import SERVO_HISTORY, STATE_SIZE, X_POS, plant_tick, rest_state
+from simulator.sensors import ADC_SIZE, NOISE_SIZE, sample, sample_at_rest, standard_noise
 
 CORE_DIR = Path(__file__).resolve().parent.parent / "firmware" / "core"
 CFLAGS = ("-std=c99", "-O2", "-shared", "-fPIC", "-ffp-contract=off", "-Wall", "-Wextra")
@@ -244,3 +249,87 @@ class Twin:
     def value(self, name: str) -> float:
         """This tick's telemetry value ``name`` (FULL_FIELDS)."""
         return float(self.tel[FULL_FIELDS.index(name)])
+
+
+class Flight(NamedTuple):
+    """A closed-loop flight of the Python twin, with everything needed to replay it.
+
+    ``cal_adc``/``cal_mag`` are the boot readings; per tick ``k``: ``t_ms[k]``,
+    ``chunks[k]`` (the uplink bytes that arrived for the tick), ``adc[k]``, ``mag[k]``,
+    and the twin's ``flags[k]``, ``servo[k]``, ``tel[k]``.
+    """
+
+    kind: str
+    cal_adc: np.ndarray
+    cal_mag: np.ndarray
+    t_ms: np.ndarray
+    chunks: list[bytes]
+    adc: np.ndarray
+    mag: np.ndarray
+    flags: np.ndarray
+    servo: np.ndarray
+    tel: np.ndarray
+    height_m: np.ndarray
+
+
+def fly(kind: str, commands: list[tuple[float, bytes]], duration_s: float, seed: int) -> Flight:
+    """Fly the twin in the simulator's plant (simulator.plant, simulator.sensors).
+
+    ``commands`` are ``(t_s since power-on, bytes)``; bytes reach the receive buffer at the
+    first tick at or after their time. The boot follows :func:`simulator.firmware.boot_timeline`
+    (the vehicle at rest, motors off). Stepped from Python: slow but plain.
+    """
+    model = build_model((), NOMINAL)
+    x = rest_state(NOMINAL, model)
+    timeline = fw.boot_timeline(kind)
+    n_cal = timeline.calibration_readings
+    cal_noise = np.random.default_rng([seed, 1]).standard_normal((n_cal, NOISE_SIZE))
+    cal_adc = np.zeros((n_cal, ADC_SIZE), dtype=np.int64)
+    cal_mag = np.zeros(n_cal, dtype=np.int64)
+    sample_at_rest(
+        x,
+        timeline.calibration_start_s,
+        timeline.reading_period_s,
+        model,
+        cal_noise,
+        cal_adc,
+        cal_mag,
+    )
+    state = fw.new_firmware_state(kind)
+    fw.firmware_calibrate(state, cal_adc, cal_mag)
+    period_s = NOMINAL.firmware.period_s
+    t0_s = timeline.first_tick_s
+    n = round((duration_s - t0_s) / period_s)
+    noise = standard_noise(seed, n)
+    commands = sorted(commands, key=lambda c: c[0])
+    chunks = [b""] * n
+    for t_s, data in commands:
+        k = max(0, math.ceil((t_s - t0_s) / period_s - 1e-9))
+        if k < n:
+            chunks[k] += data
+    adc_all = np.zeros((n, ADC_SIZE), dtype=np.int64)
+    mag_all = np.zeros(n, dtype=np.int64)
+    flags = np.zeros(n, dtype=np.int64)
+    servo_all = np.zeros((n, 4), dtype=np.int64)
+    tel_all = np.zeros((n, fw.FULL_FIELD_COUNT))
+    height = np.zeros(n)
+    t_ms = np.zeros(n, dtype=np.int64)
+    hist = np.zeros((SERVO_HISTORY, 4), dtype=np.int64)
+    target = np.zeros(4)
+    work = np.zeros((5, STATE_SIZE))
+    dx = np.zeros(STATE_SIZE)
+    servo = np.zeros(4, dtype=np.int64)
+    for k in range(n):
+        if chunks[k]:
+            fw.firmware_receive(state, np.frombuffer(chunks[k], dtype=np.uint8))
+        t_s = t0_s + k * period_s
+        t_ms[k] = math.floor(t_s * 1000.0 + 0.5)
+        mag_all[k] = sample(x, t_s, target, model, True, noise[k], adc_all[k], dx)
+        height[k] = -x[X_POS + 2]
+        flags[k] = fw.firmware_tick(state, t_ms[k], adc_all[k], mag_all[k], servo, tel_all[k])
+        servo_all[k] = servo
+        hist[k % SERVO_HISTORY] = servo
+        plant_tick(x, k, t0_s, period_s, 20, hist, model, True, target, work)
+    return Flight(
+        kind, cal_adc, cal_mag, t_ms, chunks, adc_all, mag_all, flags, servo_all, tel_all, height
+    )

@@ -616,6 +616,23 @@ int qg_format_basic(float height_m, float w_mps, char *out, int size)
     return len;
 }
 
+/* `*HH` (XOR of every byte of the line so far, two upper-case hex digits) and "\r\n". */
+static int put_checksum_end(char *out, int size, int *len)
+{
+    static const char hex[] = "0123456789ABCDEF";
+    unsigned char sum = 0;
+    char tail[3];
+    int i;
+    for (i = 0; i < *len; i++)
+        sum ^= (unsigned char)out[i];
+    tail[0] = '*';
+    tail[1] = hex[sum >> 4];
+    tail[2] = hex[sum & 0x0F];
+    if (put_bytes(out, size, len, tail, 3) || put_str(out, size, len, "\r\n"))
+        return -1;
+    return 0;
+}
+
 int qg_format_fields_header(char *out, int size)
 {
     int len = 0, i;
@@ -624,29 +641,21 @@ int qg_format_fields_header(char *out, int size)
     for (i = 0; i < QG_FULL_FIELD_COUNT; i++)
         if (put_str(out, size, &len, ",") || put_str(out, size, &len, qg_field_names[i]))
             return -1;
-    if (put_str(out, size, &len, "\r\n"))
+    if (put_checksum_end(out, size, &len))
         return -1;
     return len;
 }
 
 int qg_format_full(const float telemetry[QG_FULL_FIELD_COUNT], char *out, int size)
 {
-    static const char hex[] = "0123456789ABCDEF";
     int len = 0, i;
-    unsigned char sum = 0;
-    char tail[3];
     for (i = 0; i < QG_FULL_FIELD_COUNT; i++) {
         if (i > 0 && put_str(out, size, &len, ","))
             return -1;
         if (put_fixed(out, size, &len, telemetry[i], qg_field_decimals[i]))
             return -1;
     }
-    for (i = 0; i < len; i++)
-        sum ^= (unsigned char)out[i];
-    tail[0] = '*';
-    tail[1] = hex[sum >> 4];
-    tail[2] = hex[sum & 0x0F];
-    if (put_bytes(out, size, &len, tail, 3) || put_str(out, size, &len, "\r\n"))
+    if (put_checksum_end(out, size, &len))
         return -1;
     return len;
 }

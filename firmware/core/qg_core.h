@@ -28,7 +28,7 @@
  *         qg_receive(&s, bytes, n);           // what arrived on UART0 since the last tick
  *         flags = qg_tick(&s, millis(), adc, mag, servo_us, telemetry);
  *         write servo_us[0..3] to the ESCs (0 = no pulse / stopped)
- *         n = qg_format_line(&s, flags, telemetry, buf, sizeof buf); send buf[0..n)
+ *         n = qg_format_line(flags, telemetry, buf, sizeof buf); send buf[0..n)
  *
  * Boot (what the caller does around the core; simulator.firmware.boot_timeline describes
  * the same with times):
