@@ -214,7 +214,7 @@ class SimulatedVehicle:
         """What the vehicle is: firmware, model name, effects and parameters (for ``info``)."""
         return {
             "firmware": self.firmware,
-            "model": "quadgs nominal (MODEL.md)",
+            "model": "quadgs nominal thesis quadrotor (MODEL.md)",
             "effects": [e.spec() for e in self.effects],
             "seed": self.seed,
             "parameters": _params_dict(self.params),

@@ -1,0 +1,64 @@
+"""``quadgs vehicle``: the simulated vehicle alone, as a zenoh service (CLI.md, PROTOCOL.md)."""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+
+from protocol.links.zenoh_keys import DEFAULT_ENDPOINT, DEFAULT_VEHICLE
+from simulator.service import FIRMWARE_CHOICES, VehicleService
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Flags of ``quadgs vehicle``."""
+    parser.add_argument("--vehicle", default=DEFAULT_VEHICLE, metavar="ID", help="vehicle id")
+    parser.add_argument(
+        "--listen", default=DEFAULT_ENDPOINT, metavar="ENDPOINT", help="zenoh endpoint"
+    )
+    parser.add_argument("--firmware", choices=FIRMWARE_CHOICES, default="v2")
+    parser.add_argument(
+        "--effect",
+        action="append",
+        default=[],
+        metavar="SPEC",
+        help="effect to inject, e.g. ground_effect:k=2.0 (repeatable)",
+    )
+    parser.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+    parser.add_argument(
+        "--speed", type=float, default=1.0, help="simulated seconds per second (default 1)"
+    )
+    parser.add_argument("--zenoh-config", default=None, metavar="FILE", help="zenoh JSON5 file")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Serve until Ctrl-C (or SIGTERM); returns the exit code."""
+    service = VehicleService(
+        vehicle_id=args.vehicle,
+        listen=args.listen,
+        firmware=args.firmware,
+        effects=args.effect,
+        seed=args.seed,
+        speed=args.speed,
+        config_file=args.zenoh_config,
+    )
+    done = threading.Event()
+    previous = signal.signal(signal.SIGTERM, lambda *_: done.set())
+    service.start()
+    try:
+        print(
+            f"vehicle {args.vehicle!r} ({args.firmware}) listening on {args.listen}; "
+            f"keys quad/{args.vehicle}/*; Ctrl-C to stop",
+            file=sys.stderr,
+            flush=True,
+        )
+        while not done.wait(0.5):
+            pass
+    except KeyboardInterrupt:
+        pass
+    finally:
+        service.stop()
+        signal.signal(signal.SIGTERM, previous)
+    print(f"vehicle {args.vehicle!r} stopped after {service.ticks} ticks", file=sys.stderr)
+    return 0
