@@ -1,0 +1,113 @@
+"""The page's pure parts: the attitude converter, the state and link text, plot thinning."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from groundstation.app import (
+    MAX_POINTS,
+    _fill_gaps,
+    _thin,
+    euler_ned_to_viser_wxyz,
+    link_html,
+    readout_html,
+    status_html,
+)
+from groundstation.control import Sticks
+from groundstation.station import StationStatus
+
+
+@pytest.mark.parametrize(
+    "angles", [(0.0, 0.0, 0.0), (0.2, 0.0, 0.0), (0.0, -0.3, 0.0), (0.1, 0.2, 2.5), (-0.4, 0.3, -1)]
+)
+def test_attitude_converter_matches_the_ned_frd_rotation_seen_from_z_up(angles):
+    phi, theta, psi = angles
+    R_ned = Rotation.from_euler("ZYX", [psi, theta, phi]).as_matrix()
+    T = np.diag([1.0, -1.0, -1.0])  # NED -> north-west-up and FRD -> forward-left-up
+    wxyz = euler_ned_to_viser_wxyz(phi, theta, psi)
+    R_scene = Rotation.from_quat([*wxyz[1:], wxyz[0]]).as_matrix()
+    np.testing.assert_allclose(R_scene, T @ R_ned @ T, atol=1e-12)
+    assert np.linalg.norm(wxyz) == pytest.approx(1.0)
+
+
+def test_a_positive_roll_lowers_the_right_arm_in_the_scene():
+    # FRD: positive roll is right wing down. The right arm is -y in the drawn (FLU) frame.
+    R = Rotation.from_quat(np.roll(euler_ned_to_viser_wxyz(0.3, 0.0, 0.0), -1)).as_matrix()
+    right_arm_tip = R @ np.array([0.0, -1.0, 0.0])
+    assert right_arm_tip[2] < -0.2
+    # Positive pitch is nose up.
+    R = Rotation.from_quat(np.roll(euler_ned_to_viser_wxyz(0.0, 0.3, 0.0), -1)).as_matrix()
+    assert (R @ np.array([1.0, 0.0, 0.0]))[2] > 0.2
+
+
+def status(**changes) -> StationStatus:
+    base = dict(
+        firmware="v2",
+        link_state="UP",
+        armed=False,
+        failsafe=False,
+        landing_cut=False,
+        kill_latched=False,
+        kill_pending=False,
+        kill_confirmed=False,
+        streaming=True,
+        sticks=Sticks(),
+        profile="full",
+        last_line_age_s=0.012,
+        rx_Bps=7250.0,
+        tx_Bps=240.0,
+        baud=115200,
+        baud_use=0.63,
+        lines=1234,
+        rejected={"checksum": 3, "field_count": 0},
+    )
+    base.update(changes)
+    return StationStatus(**base)
+
+
+def test_state_at_a_glance_names_every_flag():
+    text = status_html(
+        status(armed=True, failsafe=True, landing_cut=True, kill_latched=True, kill_pending=True),
+        pilot=False,
+        holder_known=True,
+    )
+    for word in ("link up", "ARMED", "FAILSAFE", "landing cut", "KILL latched", "firmware v2"):
+        assert word in text
+    assert "watching" in text and "re-sending" in text
+    quiet = status_html(status(link_state="DOWN", armed=None), pilot=True, holder_known=True)
+    assert "link down" in quiet and "armed ?" in quiet and "you fly" in quiet
+    assert "FAILSAFE" not in quiet
+    assert "nobody flies" in status_html(status(), pilot=False, holder_known=False)
+
+
+def test_link_health_shows_rates_use_age_and_rejects_by_reason():
+    text = link_html(status())
+    for piece in ("7250 B/s", "240 B/s", "63% of 115200 baud", "0.01 s ago", "checksum 3"):
+        assert piece in text
+    assert "field_count" not in text
+    assert "no serial limit" in link_html(status(baud=None, baud_use=None))
+
+
+def test_readout_carries_the_rows_wall_clock_receive_time():
+    latest = {"z": 0.48, "z_ref": 0.5, "w": -0.1, "phi": 0.01, "theta": 0.0, "rx_s": 10.0}
+    text = readout_html(latest | {f"pwm{i}": 1250.0 for i in range(1, 5)} | {"armed": 1.0}, 1e9)
+    assert 'data-rx="1000000010.0000"' in text
+    assert ">0.48<" in text and "climb +0.10" in text
+    assert "data-rx" not in readout_html(latest, None)
+    assert "no telemetry yet" in readout_html({"z": math.nan}, 0.0)
+
+
+def test_thinning_bounds_the_points_and_keeps_the_newest():
+    for n in (10, MAX_POINTS, MAX_POINTS + 1, 3001, 6000):
+        idx = np.arange(n)[_thin(n)]
+        assert len(idx) <= MAX_POINTS and idx[-1] == n - 1
+
+
+def test_gaps_are_held_for_the_plot():
+    np.testing.assert_array_equal(
+        _fill_gaps(np.array([np.nan, 1.0, np.nan, np.nan, 3.0])), [0.0, 1.0, 1.0, 1.0, 3.0]
+    )
