@@ -123,6 +123,7 @@ def _load_harness(path: Path) -> ctypes.CDLL:
             [vp, ctypes.c_int, ctypes.POINTER(ctypes.c_uint64), i32p, ctypes.c_int],
         ),
         "fil_compass_counts": (None, [vp, u32p]),
+        "fil_cycle_counts": (None, [vp, ctypes.POINTER(ctypes.c_uint64)]),
     }
     for name, (restype, argtypes) in signatures.items():
         fn = getattr(lib, name)
@@ -366,6 +367,17 @@ class AvrVehicle:
         out = np.zeros(3, dtype=np.uint32)
         self._lib.fil_compass_counts(self._fil, _ptr(out, ctypes.c_uint32))
         return {"requests": int(out[0]), "reads": int(out[1]), "refused": int(out[2])}
+
+    def cpu_cycles(self) -> tuple[int, int]:
+        """CPU cycles since power-on: all of them, and those the sketch spent asleep."""
+        out = np.zeros(2, dtype=np.uint64)
+        self._lib.fil_cycle_counts(self._fil, _ptr(out, ctypes.c_uint64))
+        return int(out[0]), int(out[1])
+
+    def cpu_load(self) -> float:
+        """Fraction of the cycles since power-on the sketch was awake (boot included)."""
+        total, asleep = self.cpu_cycles()
+        return (total - asleep) / total if total else 0.0
 
     @property
     def emulated_time_s(self) -> float:

@@ -80,6 +80,7 @@ struct fil {
     uint32_t compass_counts[3];
 
     int run_done;
+    avr_cycle_count_t sleep_cycles;
 };
 
 /* ADCL read: the conversion result of the selected single-ended channel. */
@@ -440,7 +441,12 @@ int fil_run_us(fil_t *f, uint32_t us)
     avr_cycle_timer_register(avr, (avr_cycle_count_t)us * CYCLES_PER_US, on_run_deadline, f);
     feed_uart(f);
     while (!f->run_done) {
+        const avr_cycle_count_t before = avr->cycle;
+        const int asleep = avr->state == cpu_Sleeping;
         const int state = avr_run(avr);
+        if (asleep) {
+            f->sleep_cycles += avr->cycle - before;
+        }
         if (state == cpu_Crashed) {
             return FIL_CRASHED;
         }
@@ -485,6 +491,12 @@ void fil_esc_pulses(fil_t *f, uint32_t out[FIL_ESC_COUNT])
     for (int i = 0; i < FIL_ESC_COUNT; i++) {
         out[i] = f->esc[i].pulses;
     }
+}
+
+void fil_cycle_counts(fil_t *f, uint64_t out[2])
+{
+    out[0] = f->avr->cycle;
+    out[1] = f->sleep_cycles;
 }
 
 void fil_compass_counts(fil_t *f, uint32_t out[3])

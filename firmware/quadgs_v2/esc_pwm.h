@@ -28,7 +28,8 @@ extern "C" {
 /* Widths the ESC outputs accept [us]; 0 means no pulse at all (output held low). */
 #define ESC_MAX_US 2200u
 /* The tick comes this long before each frame's rising edge [us]. The tick's work up to
- * the ESC write must fit in it (about 3.7 ms measured in simavr, see firmware/README.md). */
+ * the ESC write must fit in it: 3.4 ms on average, 3.5 ms at most in simavr (firmware/
+ * README.md); a later write still lands, one frame late, and is counted. */
 #define ESC_TICK_LEAD_US 6000u
 
 /* Configure timers 3 and 4, the four pins (low, no pulses) and the tick interrupt. */
