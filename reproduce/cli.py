@@ -171,6 +171,8 @@ def run(args: argparse.Namespace) -> int:
         raise ReproduceArgumentError(
             f"--duration {args.duration}: the flight must outlast its last step (26 s) by 10 s"
         )
+    if args.json is not None and not args.json.parent.is_dir():
+        raise ReproduceOutputError(f"cannot write {args.json}: no directory {args.json.parent}")
     scenario = Scenario(duration_s=args.duration)
     with tqdm(total=rs.work_units(scenario), desc="reproduce", unit="sample", leave=False) as bar:
         rep = rs.reproduce(NOMINAL, scenario, args.seed, bar.update)

@@ -229,6 +229,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Compute the design of the nominal vehicle, print it, optionally write JSON."""
+    if args.json is not None and not args.json.parent.is_dir():
+        raise DesignOutputError(f"cannot write {args.json}: no directory {args.json.parent}")
     results = design_results(NOMINAL)
     print(render(results))
     if args.json is not None:

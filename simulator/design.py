@@ -23,6 +23,7 @@ import numpy as np
 import scipy.linalg
 import scipy.optimize
 
+from quadgs.errors import QuadgsError
 from simulator.params import MOTOR_COUNT, NOMINAL, VehicleParams
 
 #: Names of the 12 states, in the thesis's order (6.1).
@@ -44,6 +45,11 @@ R_EQ_10_3 = (0.01, 0.01, 0.01, 0.01)
 #: slow poles (-0.75 +- 0.90j twice, -1.41 twice), so the table was most likely computed
 #: with it; reported beside the printed weights, never used for the checks.
 Q_TABLE_8_1_VARIANT = (1.0, 1.0, *Q_EQ_8_5[2:])
+
+
+class DesignError(QuadgsError, ValueError):
+    """A design function was asked for something it does not model."""
+
 
 #: Relative step of the central differences of :func:`numerical_jacobians`.
 _FD_STEP = 1e-6
@@ -216,7 +222,7 @@ def sensor_output(
         thrust_N, _ = _forces_moments(omega_radps, params)
         accel = np.array([0.0, 0.0, thrust_N / params.body.mass_kg])
     else:
-        raise ValueError(f"accelerometer must be 'gravity' or 'forces', not {accelerometer!r}")
+        raise DesignError(f"accelerometer must be 'gravity' or 'forces', not {accelerometer!r}")
     north_body = rotation_body_to_ned(phi, theta, psi).T @ np.array([1.0, 0.0, 0.0])
     return np.concatenate([accel - lever, rates, [north_body[0], north_body[1], 0.0]])
 
@@ -569,6 +575,37 @@ def controllability_rank(A: np.ndarray, B: np.ndarray, tol: float = 1e-9) -> int
     ctrb = np.hstack(blocks)
     s = np.linalg.svd(ctrb, compute_uv=False)
     return int((s > tol * max(1.0, s[0])).sum())
+
+
+def firmware_error(
+    state: np.ndarray, height_ref_m: float, phi_ref_rad: float = 0.0, theta_ref_rad: float = 0.0
+) -> np.ndarray:
+    """The firmware's error vector of A.4 for a 12-state ``state``.
+
+    ``e = (W, p, q, r, h_ref - h, phi - phi_ref, theta - theta_ref, psi)`` with W the NED
+    vertical speed (positive down) and ``h = -z``: it is the 8-state deviation of eq 10.1
+    from its reference, so ``servo = base - K e`` is ``u = -K (x - x_ref)``.
+
+    Parameters
+    ----------
+    state : ndarray (12,)
+        The Euler-angle state.
+    height_ref_m : float
+        h_ref [m].
+    phi_ref_rad, theta_ref_rad : float
+        Attitude setpoints [rad].
+
+    Returns
+    -------
+    ndarray (8,)
+        e, in the firmware's order and signs.
+    """
+    w, p, q, r = state[2], state[3], state[4], state[5]
+    height_m = -state[8]
+    phi, theta, psi = state[9], state[10], state[11]
+    return np.array(
+        [w, p, q, r, height_ref_m - height_m, phi - phi_ref_rad, theta - theta_ref_rad, psi]
+    )
 
 
 def reduce_to_8(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

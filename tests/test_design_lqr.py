@@ -144,6 +144,31 @@ def test_plain_dlqr_is_three_to_four_percent_off_on_roll_and_pitch(design: dz.De
     assert min(dev[i, j] for i, j in roll_pitch) > 2.0
 
 
+def test_a4_gains_in_the_firmware_convention_stabilise_the_model(design: dz.Design) -> None:
+    # Fly the ZOH model of eq 10.1 with the firmware's own law, servo = base - K e, e built
+    # from the full state exactly as A.4 builds it; a sign or order slip would diverge.
+    K_a4 = np.array(NOMINAL.firmware.gains)
+    Ad, Bd = dz.zoh(design.analytic.A, design.analytic.B, 0.02)
+    h_ref = 0.5
+    for sign in (1.0, -1.0):
+        x = dz.hover_state(0.3)
+        x[9], x[10], x[11] = 0.1, -0.1, 0.2
+        for _ in range(500):
+            du = -sign * K_a4 @ dz.firmware_error(x, h_ref)
+            x = Ad @ x + Bd @ du
+        e = dz.firmware_error(x, h_ref)
+        if sign > 0:
+            assert np.abs(e).max() < 1e-3
+        else:
+            assert np.abs(e).max() > 1.0
+    assert np.array_equal(dz.firmware_error(x, h_ref)[[0, 1, 2, 3]], x[[2, 3, 4, 5]])
+
+
+def test_sensor_output_rejects_an_unknown_accelerometer() -> None:
+    with pytest.raises(dz.DesignError, match="'specific'"):
+        dz.sensor_output(dz.hover_state(), np.full(4, 400.0), NOMINAL, "specific")
+
+
 def test_discrete_closed_loop_is_stable(design: dz.Design) -> None:
     assert np.abs(design.poles8_lqrd).max() < 1.0
     assert np.abs(design.poles8_dlqr).max() < 1.0
@@ -161,7 +186,7 @@ def test_lqrd_cost_discretisation_matches_a_quadrature(design: dz.Design) -> Non
     F[:8, :8], F[:8, 8:] = A, B
     W = np.zeros((12, 12))
     W[:8, :8], W[8:, 8:] = Q, R
-    ts = np.linspace(0, 0.02, 201)
+    ts = np.linspace(0, 0.02, 41)
     vals = np.array([expm(F * t).T @ W @ expm(F * t) for t in ts])
     h = ts[1] - ts[0]
     integral = h / 3 * (vals[0] + vals[-1] + 4 * vals[1:-1:2].sum(0) + 2 * vals[2:-1:2].sum(0))
