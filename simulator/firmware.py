@@ -416,13 +416,13 @@ def _rx_available(ist):
 
 
 @njit(cache=True)
-def _rx_peek(state, offset):
-    return np.int64(state.rx[(state.ist[_T_RX_TAIL] + offset) % RX_SIZE])
+def _rx_peek(ist, rx, offset):
+    return np.int64(rx[(ist[_T_RX_TAIL] + offset) % RX_SIZE])
 
 
 @njit(cache=True)
-def _rx_pop(state, count):
-    state.ist[_T_RX_TAIL] = (state.ist[_T_RX_TAIL] + count) % RX_SIZE
+def _rx_pop(ist, count):
+    ist[_T_RX_TAIL] = (ist[_T_RX_TAIL] + count) % RX_SIZE
 
 
 @njit(cache=True)
@@ -432,17 +432,15 @@ def _decode_d(value):
 
 
 @njit(cache=True)
-def _receive_thesis(state):
+def _receive_thesis(ist, fst, rx):
     # ReceiveData(): at most one packet per tick; a byte that is not 255 costs the tick.
-    ist = state.ist
-    fst = state.fst
     if _rx_available(ist) > 2:
-        start = _rx_peek(state, 0)
-        _rx_pop(state, 1)
+        start = _rx_peek(ist, rx, 0)
+        _rx_pop(ist, 1)
         if start == _START:
-            var = _rx_peek(state, 0)
-            value = _rx_peek(state, 1)
-            _rx_pop(state, 2)
+            var = _rx_peek(ist, rx, 0)
+            value = _rx_peek(ist, rx, 1)
+            _rx_pop(ist, 2)
             ist[_T_PACKETS] += 1
             d = _decode_d(value)
             if var == _VAR_ROLL:
@@ -457,10 +455,7 @@ def _receive_thesis(state):
 
 
 @njit(cache=True)
-def _handle_v2(state, var, value, t_ms):
-    ist = state.ist
-    fst = state.fst
-    fpar = state.fpar
+def _handle_v2(ist, fst, fpar, var, value, t_ms):
     if _VAR_ROLL <= var <= _VAR_HEIGHT:
         ist[_T_LAST_PKT_MS] = t_ms
         if ist[_T_FAILSAFE] != 0:
@@ -513,34 +508,33 @@ def _handle_v2(state, var, value, t_ms):
 
 
 @njit(cache=True)
-def _receive_v2(state, t_ms):
+def _receive_v2(ist, fst, fpar, rx, t_ms):
     # Every complete packet in the ring; resynchronise on 255 (never a VAR or a VALUE).
-    ist = state.ist
     while True:
         n = _rx_available(ist)
         if n == 0:
             return
-        if _rx_peek(state, 0) != _START:
-            _rx_pop(state, 1)
+        if _rx_peek(ist, rx, 0) != _START:
+            _rx_pop(ist, 1)
             ist[_T_STRAY] += 1
             continue
         if n < 2:
             return
-        var = _rx_peek(state, 1)
+        var = _rx_peek(ist, rx, 1)
         if var == _START:
-            _rx_pop(state, 1)
+            _rx_pop(ist, 1)
             ist[_T_STRAY] += 1
             continue
         if n < 3:
             return
-        value = _rx_peek(state, 2)
+        value = _rx_peek(ist, rx, 2)
         if value == _START:
-            _rx_pop(state, 2)
+            _rx_pop(ist, 2)
             ist[_T_STRAY] += 2
             continue
-        _rx_pop(state, 3)
+        _rx_pop(ist, 3)
         ist[_T_PACKETS] += 1
-        _handle_v2(state, var, value, t_ms)
+        _handle_v2(ist, fst, fpar, var, value, t_ms)
 
 
 # --------------------------------------------------------------------------------------
@@ -571,23 +565,23 @@ def firmware_tick(state, t_ms, adc, mag_reading, servo_out, telemetry_out):
     int
         FLAG_BASIC | FLAG_FULL | FLAG_HEADER bits of the lines this tick sends.
     """
-    fst = state.fst
-    ist = state.ist
-    fpar = state.fpar
-    thesis = state.ipar[_I_KIND] == KIND_THESIS
+    # Helpers take the arrays, not the tuple: passing a tuple of arrays into a compiled
+    # function costs a reference count update per array (about 50 ns a call here).
+    gains, fpar, ipar, fst, ist, rx = state
+    thesis = ipar[_I_KIND] == KIND_THESIS
 
     # sensor conversions, in the listing's evaluation order
     if thesis:
         d0 = np.float32(adc[0] - ist[_T_OFF_INT + 0])
         d1 = np.float32(-adc[1] + ist[_T_OFF_INT + 1])
-        d2 = np.float32(adc[2] - ist[_T_OFF_INT + 2] + state.ipar[_I_AZ_OFFSET])
+        d2 = np.float32(adc[2] - ist[_T_OFF_INT + 2] + ipar[_I_AZ_OFFSET])
         d3 = np.float32(adc[3] - ist[_T_OFF_INT + 3])
         d4 = np.float32(adc[4] - ist[_T_OFF_INT + 4])
         d5 = np.float32(-adc[5] + ist[_T_OFF_INT + 5])
     else:
         d0 = np.float32(adc[0]) - fst[_S_OFF + 0]
         d1 = np.float32(-adc[1]) + fst[_S_OFF + 1]
-        d2 = (np.float32(adc[2]) - fst[_S_OFF + 2]) + np.float32(state.ipar[_I_AZ_OFFSET])
+        d2 = (np.float32(adc[2]) - fst[_S_OFF + 2]) + np.float32(ipar[_I_AZ_OFFSET])
         d3 = np.float32(adc[3]) - fst[_S_OFF + 3]
         d4 = np.float32(adc[4]) - fst[_S_OFF + 4]
         d5 = np.float32(-adc[5]) + fst[_S_OFF + 5]
@@ -632,13 +626,13 @@ def firmware_tick(state, t_ms, adc, mag_reading, servo_out, telemetry_out):
             ist[_T_LANDED] = 1
         ist[_T_STOP] = 0
 
-    _ekf(state, thesis)
+    _ekf(fst, fpar, thesis)
 
     if thesis:
-        _receive_thesis(state)
+        _receive_thesis(ist, fst, rx)
     else:
-        _receive_v2(state, t_ms)
-        _failsafe(state, t_ms)
+        _receive_v2(ist, fst, fpar, rx, t_ms)
+        _failsafe(ist, fst, fpar, ipar, t_ms)
 
     # LQR: PWMi = sum_j K_ij e_j in the listing's order; servo = (base - PWMi) * StopEngine
     w = fst[_S_W]
@@ -650,7 +644,7 @@ def firmware_tick(state, t_ms, adc, mag_reading, servo_out, telemetry_out):
     e_theta = fst[_S_X + 1] - fst[_S_DTETA]
     psi = fst[_S_X + 2]
     stop = np.float32(ist[_T_STOP])
-    g = state.gains
+    g = gains
     for i in range(4):
         pwm = g[i, 0] * w
         pwm = pwm + g[i, 1] * p
@@ -664,18 +658,16 @@ def firmware_tick(state, t_ms, adc, mag_reading, servo_out, telemetry_out):
         ist[_T_SERVO + i] = us
         servo_out[i] = us
 
-    _write_telemetry(state, t_ms, heading_deg, telemetry_out)
+    _write_telemetry(fst, ist, fpar, t_ms, heading_deg, telemetry_out)
     ist[_T_TICKS] += 1
     if thesis:
         return FLAG_BASIC
-    return _telemetry_flags(state, t_ms)
+    return _telemetry_flags(ist, ipar, t_ms)
 
 
 @njit(cache=True)
-def _write_telemetry(state, t_ms, heading_deg, telemetry_out):
+def _write_telemetry(fst, ist, fpar, t_ms, heading_deg, telemetry_out):
     # The only float64 of a tick: the float32 values widened for the caller.
-    fst = state.fst
-    ist = state.ist
     telemetry_out[0] = np.float64(t_ms)
     telemetry_out[1] = np.float64(ist[_T_STOP])
     telemetry_out[2] = fst[_S_X + 0]
@@ -694,14 +686,12 @@ def _write_telemetry(state, t_ms, heading_deg, telemetry_out):
         telemetry_out[14 + i] = np.float64(ist[_T_SERVO + i])
     telemetry_out[18] = fst[_S_DFI]
     telemetry_out[19] = fst[_S_DTETA]
-    telemetry_out[20] = state.fpar[_P_HBASE] + fst[_S_THR]
+    telemetry_out[20] = fpar[_P_HBASE] + fst[_S_THR]
 
 
 @njit(cache=True)
-def _ekf(state, thesis):
+def _ekf(fst, fpar, thesis):
     # Three decoupled scalar filters; names as in the listing.
-    fst = state.fst
-    fpar = state.fpar
     g = fpar[_P_GRAVITY]
     c01 = -g
     c10 = g
@@ -751,14 +741,11 @@ def _ekf(state, thesis):
 
 
 @njit(cache=True)
-def _failsafe(state, t_ms):
-    ist = state.ist
-    fst = state.fst
-    fpar = state.fpar
+def _failsafe(ist, fst, fpar, ipar, t_ms):
     if (
         ist[_T_STOP] != 0
         and ist[_T_FAILSAFE] == 0
-        and t_ms - ist[_T_LAST_PKT_MS] >= state.ipar[_I_FS_TIMEOUT_MS]
+        and t_ms - ist[_T_LAST_PKT_MS] >= ipar[_I_FS_TIMEOUT_MS]
     ):
         ist[_T_FAILSAFE] = 1
         ist[_T_LAND_ARMED] = 1
@@ -772,8 +759,7 @@ def _failsafe(state, t_ms):
 
 
 @njit(cache=True)
-def _telemetry_flags(state, t_ms):
-    ist = state.ist
+def _telemetry_flags(ist, ipar, t_ms):
     ist[_T_SINCE_LINE] += 1
     if ist[_T_SINCE_LINE] < ist[_T_DIVIDER]:
         return 0
@@ -781,7 +767,7 @@ def _telemetry_flags(state, t_ms):
     if ist[_T_PROFILE] != PROFILE_FULL:
         return FLAG_BASIC
     flags = FLAG_FULL
-    if ist[_T_HDR_PENDING] != 0 or t_ms - ist[_T_LAST_HDR_MS] >= state.ipar[_I_HEADER_MS]:
+    if ist[_T_HDR_PENDING] != 0 or t_ms - ist[_T_LAST_HDR_MS] >= ipar[_I_HEADER_MS]:
         flags |= FLAG_HEADER
         ist[_T_HDR_PENDING] = 0
         ist[_T_LAST_HDR_MS] = t_ms

@@ -490,10 +490,11 @@ def test_landing_cut_arms_above_0_2_m_and_cuts_below_0_15_m():
 def test_kernels_compute_in_float32_only(kernel):
     state = fw.new_firmware_state("v2")
     i64, a64 = types.int64, types.Array(types.int64, 1, "C")
+    f32 = types.Array(types.float32, 1, "C")
     sigs = {
         "firmware_tick": (typeof(state), i64, a64, i64, a64, types.Array(types.float64, 1, "C")),
-        "_ekf": (typeof(state), types.boolean),
-        "_failsafe": (typeof(state), i64),
+        "_ekf": (f32, f32, types.boolean),
+        "_failsafe": (a64, f32, f32, a64, i64),
         "_decode_d": (i64,),
         "firmware_calibrate": (typeof(state), types.Array(types.int64, 2, "C"), a64),
     }
