@@ -51,10 +51,12 @@ DEFINES := -DF_CPU=$(F_CPU) -DARDUINO=10807 -D$(BOARD_DEFINE) -DARDUINO_ARCH_AVR
   -DQUADGS_BAUD=$(BAUD)UL
 INCLUDES := -I$(CORE_DIR) -I$(ARDUINO_DIR)/variants/mega -I$(WIRE_DIR) -I$(WIRE_DIR)/utility \
   -I$(QG_CORE_DIR) -I$(SKETCH)
-COMMON := -mmcu=$(MCU) -Os -g -Wall -ffunction-sections -fdata-sections $(DEFINES) $(INCLUDES)
+COMMON := -mmcu=$(MCU) -Os -g -ffunction-sections -fdata-sections $(DEFINES) $(INCLUDES)
+# Warnings for our code only: Debian's Arduino core and Wire have their own (fallthrough).
+WARN := -Wall -Wextra
 CFLAGS := $(COMMON) -std=gnu11
 # The estimator core is checked against its host build: no contraction of a*b+c.
-CORE_CFLAGS := $(CFLAGS) -ffp-contract=off -Wextra
+CORE_CFLAGS := $(CFLAGS) -ffp-contract=off $(WARN)
 CXXFLAGS := $(COMMON) -std=gnu++11 -fno-exceptions -fno-threadsafe-statics -fpermissive
 LDFLAGS := -mmcu=$(MCU) -Os -Wl,--gc-sections
 LDLIBS := -lm
@@ -80,15 +82,16 @@ $(BUILD)/arduino/%.o: $(CORE_DIR)/%.cpp | $(BUILD)/arduino
 	$(CXX) $(CXXFLAGS) -c $< -o $@
 $(BUILD)/arduino/Wire.o: $(WIRE_DIR)/Wire.cpp | $(BUILD)/arduino
 	$(CXX) $(CXXFLAGS) -c $< -o $@
+# gcc-avr 5.4 does not know the fallthrough attribute Debian's twi.c uses.
 $(BUILD)/arduino/twi.o: $(WIRE_DIR)/utility/twi.c | $(BUILD)/arduino
-	$(CC) $(CFLAGS) -c $< -o $@
+	$(CC) $(CFLAGS) -w -c $< -o $@
 $(BUILD)/core/%.o: $(QG_CORE_DIR)/%.c $(wildcard $(QG_CORE_DIR)/*.h) | $(BUILD)/core
 	$(CC) $(CORE_CFLAGS) -c $< -o $@
 $(BUILD)/sketch/%.o: $(SKETCH)/%.cpp $(wildcard $(SKETCH)/*.h core/*.h) | $(BUILD)/sketch
-	$(CXX) $(CXXFLAGS) -Wextra -c $< -o $@
+	$(CXX) $(CXXFLAGS) $(WARN) -c $< -o $@
 # The .ino is plain C++ here: it declares its own functions, so no prototypes are generated.
 $(BUILD)/sketch/$(SKETCH).o: $(SKETCH)/$(SKETCH).ino $(wildcard $(SKETCH)/*.h core/*.h) | $(BUILD)/sketch
-	$(CXX) $(CXXFLAGS) -Wextra -x c++ -c $< -o $@
+	$(CXX) $(CXXFLAGS) $(WARN) -x c++ -c $< -o $@
 
 $(BUILD)/$(SKETCH).elf: $(OBJS)
 	$(CC) $(LDFLAGS) $^ $(LDLIBS) -o $@
