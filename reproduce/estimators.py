@@ -325,9 +325,10 @@ class LinearKalman(_Kalman):
         hover = dz.trim(params)
         lin = dz.analytic_linearization(params, hover)
         s, o = np.array(self._STATES), np.array(self._OUTPUTS)
-        A, B = lin.A[np.ix_(s, s)], lin.B[s]
+        self._A, self._B = lin.A[np.ix_(s, s)], lin.B[s]
         self._C, self._D = lin.C_gravity[np.ix_(o, s)], lin.D_gravity[o]
-        self._Ad, self._Bd = dz.zoh(A, B, params.firmware.period_s)
+        # ZOH models by step length [us]: a recording at a telemetry divider has longer steps.
+        self._models: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._pwm0 = np.asarray(hover.pwm0_us)
         self._Q = np.diag(LINEAR_KF_Q) * params.firmware.period_s
         self._R = _r_diag(params, params.firmware.period_s, tuple(range(6)))
@@ -340,8 +341,12 @@ class LinearKalman(_Kalman):
 
     def _update(self, sample: SensorSample, dt: float, first: bool) -> tuple[float, float, float]:
         if not first:
-            self._x = self._Ad @ self._x + self._Bd @ self._u
-            self._P = self._Ad @ self._P @ self._Ad.T + self._Q
+            key = round(dt * 1e6)
+            if key not in self._models:
+                self._models[key] = dz.zoh(self._A, self._B, dt)
+            Ad, Bd = self._models[key]
+            self._x = Ad @ self._x + Bd @ self._u
+            self._P = Ad @ self._P @ Ad.T + self._Q * (dt / self.period_s)
         pwm = self._pwm0 if sample.pwm_us is None else np.asarray(sample.pwm_us, dtype=float)
         self._u = np.where(pwm > 0, pwm - self._pwm0, 0.0)
         y = np.concatenate(

@@ -164,6 +164,25 @@ def test_estimators_follow_a_simulated_recording(flight_recording: Path, name: s
         assert np.corrcoef(est[:, i], truth[:, i])[0, 1] > 0.5
 
 
+def test_estimators_take_a_recording_at_a_telemetry_divider(flight_recording: Path) -> None:
+    # Every other row, as a station logging at divider 2 keeps them: 40 ms steps.
+    full = read_recording(flight_recording)
+    half = type(full)(
+        path=full.path,
+        meta=full.meta,
+        columns=full.columns,
+        data={k: v[::2] for k, v in full.data.items()},
+    )
+    truth = np.column_stack([half.data[f"true_{a}"] for a in ("phi", "theta", "psi")])
+    for name in est_mod.ESTIMATORS:
+        est = np.column_stack(est_mod.run_estimator(name, half))
+        rms_deg = np.degrees(np.sqrt(np.mean(est_mod.wrap_angle(est - truth) ** 2, axis=0)))
+        # The linear filter integrates the PWM through its model: held over 40 ms it sees
+        # half the command changes, and its pitch error doubles (about 8.6 deg rms).
+        limit = [10.0, 12.0, 4.0] if name == "linear_kalman" else [5.0, 5.0, 4.0]
+        assert np.all(rms_deg < limit), (name, rms_deg)
+
+
 def test_run_estimator_names_the_recording_when_columns_are_missing(tmp_path: Path) -> None:
     path = tmp_path / "basic.csv"
     path.write_text("# format: quadrec/1\nt_ms,z,w\n0,0.06,0.0\n20,0.06,0.0\n")
