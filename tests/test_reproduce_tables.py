@@ -153,8 +153,9 @@ def test_estimator_ranking_and_magnitude_against_the_thesis_seed_0(doc: dict) ->
 
 def test_cli_reproduce_writes_json_and_figures(tmp_path: Path) -> None:
     out, rep = tmp_path / "r.json", tmp_path / "report"
+    flags = ["--duration", "40", "--json", str(out), "--report", str(rep)]
     proc = subprocess.run(
-        [sys.executable, "-m", "quadgs.cli", "reproduce", "--json", str(out), "--report", str(rep)],
+        [sys.executable, "-m", "quadgs.cli", "reproduce", *flags],
         cwd=ROOT,
         capture_output=True,
         text=True,
