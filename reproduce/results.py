@@ -260,6 +260,8 @@ STOCHASTIC_NOTES = (
     "improved_kalman and ekf are one filter for phi and theta (the EKF linearizes only the "
     "compass output, algorithm 9.3), so the project cannot separate them there; the thesis "
     "reports the EKF 15 to 25 % better on phi and theta.",
+    "The thesis's mean errors are all positive (magnitudes, or signed means that happen to "
+    "be positive); the project's are signed: compare their sizes.",
     "first_complementary: its psi error is dominated by the jumps where the gyro-integrated "
     "yaw (the 0.93 (deg/s)/s ramp integrates to more than 1000 deg in 50 s) wraps through "
     "atan2: how many jumps land in the run decides the MSE, so only the order of magnitude "
