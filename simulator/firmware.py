@@ -27,6 +27,10 @@ Firmwares (``shared/spec/MODEL.md``, "Firmware"; ``PROTOCOL.md``):
     failsafe) stops the motors below 0.15 m; the failsafe stays latched (setpoint packets and
     ARM refused) until KILL, then ARM; telemetry profiles basic/full, ``#fields`` header when
     the full profile is selected and every 5 s, divider 1..50; unknown VAR ignored and counted.
+    Details this module settles: a valid packet is one with a known VAR (1..7), whatever its
+    value (a refused value is counted in ``bad_value``); ARM while armed changes nothing (it
+    would disarm the landing cut in flight); the `#fields` line waits for the next tick that
+    sends a line when the divider skips ticks; a line goes out on every ``divider``-th tick.
 
 Kernels, all ``numba.njit`` and callable from other compiled code (no Python objects, no
 allocation per tick): :func:`firmware_calibrate`, :func:`firmware_receive`,
@@ -668,7 +672,8 @@ def firmware_tick(state, t_ms, adc, mag_reading, servo_out, telemetry_out):
 @njit(cache=True)
 def _write_telemetry(fst, ist, fpar, t_ms, heading_deg, telemetry_out):
     # The only float64 of a tick: the float32 values widened for the caller.
-    telemetry_out[0] = np.float64(t_ms)
+    # t_ms travels as a float, like every field of the C core's telemetry array
+    telemetry_out[0] = np.float64(np.float32(t_ms))
     telemetry_out[1] = np.float64(ist[_T_STOP])
     telemetry_out[2] = fst[_S_X + 0]
     telemetry_out[3] = fst[_S_X + 1]
