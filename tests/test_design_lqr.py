@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from reproduce import thesis_values as tv
 from simulator import design as dz
@@ -81,9 +83,26 @@ def test_euler_model_matches_the_plant_away_from_hover() -> None:
         )
 
 
-def test_quaternion_round_trip() -> None:
-    angles = np.array([0.3, -0.4, 2.5])
-    np.testing.assert_allclose(dz.quaternion_to_euler(dz.euler_to_quaternion(*angles)), angles)
+@settings(max_examples=200, deadline=None)
+@given(
+    phi=st.floats(-3.1, 3.1),
+    theta=st.floats(-1.5, 1.5),
+    psi=st.floats(-3.1, 3.1),
+)
+def test_quaternion_round_trip_and_rotation_agree(phi: float, theta: float, psi: float) -> None:
+    quat = dz.euler_to_quaternion(phi, theta, psi)
+    assert np.linalg.norm(quat) == pytest.approx(1.0)
+    np.testing.assert_allclose(dz.quaternion_to_euler(quat), [phi, theta, psi], atol=1e-9)
+    # the quaternion's rotation (the plant's formula) is the Euler matrix of the design model
+    qw, qx, qy, qz = quat
+    R_quat = np.array(
+        [
+            [1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy)],
+            [2 * (qx * qy + qw * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qw * qx)],
+            [2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx * qx + qy * qy)],
+        ]
+    )
+    np.testing.assert_allclose(R_quat, dz.rotation_body_to_ned(phi, theta, psi), atol=1e-12)
 
 
 def test_numerical_linearization_sees_a_changed_vehicle() -> None:
