@@ -44,10 +44,32 @@
  *   adc[7] = { ax, ay, az, gx, gy, gz, range }  counts 0..1023 (pins 10, 11, 12, 15, 14, 13, 8)
  *   mag_tenths                                  heading word, tenths of degree, 0..3599
  *
+ * v2 protocol details (the same in simulator/firmware.py):
+ *   - every complete packet in the ring is handled each tick; a byte that is not 255 where a
+ *     packet should start, a 255 followed by 255, or 255,VAR,255 is dropped (stray_bytes),
+ *     exactly as protocol.uplink.UplinkDecoder resynchronises;
+ *   - a valid packet (it feeds the heartbeat) is one with a known VAR 1..7, whatever its
+ *     value; a refused value counts in bad_value; an unknown VAR counts in unknown_var;
+ *   - ARM: refused (arm_refused) while h_ref > 0.05 m or the failsafe is latched; while
+ *     already armed it changes nothing (clearing the landing flags in flight would disable
+ *     the landing cut); accepted, it sets StopEngine = 1 and clears the landing and KILL flags;
+ *   - KILL: StopEngine = 0 in this very tick, clears the failsafe latch;
+ *   - failsafe: armed and (t_ms - last valid packet) >= 1000 ms -> phi_ref = theta_ref = 0,
+ *     the landing cut armed, h_ref lowered by 0.004 m per tick down to 0; while latched the
+ *     setpoint packets are ignored; the landing cut then stops the motors below 0.15 m;
+ *   - telemetry: a line on every divider-th tick; the `#fields` line goes with the first full
+ *     line after the profile is selected, and then whenever 5000 ms have passed since the
+ *     last one.
+ *
  * Telemetry values of a tick, QG_FULL_FIELD_COUNT floats in PROTOCOL.md's full-profile order:
  *   t_ms, armed, phi, theta, psi, z, w, p, q, r, ax, ay, az, heading, pwm1, pwm2, pwm3, pwm4,
  *   phi_ref, theta_ref, z_ref
  * (the thesis build fills them too, but only ever sends the basic line `z,w`).
+ *
+ * Agreement with the twin: on the host (glibc sinf/cosf/expf, which numba also calls) the
+ * core and simulator/firmware.py agree bit for bit (tests/test_firmware_core.py). On the AVR,
+ * avr-libc's sin/cos/exp are not glibc's and may differ in the last bits, so a board and the
+ * twin drift apart by float noise over a flight; +, -, *, / and conversions are the same.
  */
 #ifndef QG_CORE_H
 #define QG_CORE_H
