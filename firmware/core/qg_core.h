@@ -69,7 +69,8 @@
  * Agreement with the twin: on the host (glibc sinf/cosf/expf, which numba also calls) the
  * core and simulator/firmware.py agree bit for bit (tests/test_firmware_core.py). On the AVR,
  * avr-libc's sin/cos/exp are not glibc's and may differ in the last bits, so a board and the
- * twin drift apart by float noise over a flight; +, -, *, / and conversions are the same.
+ * twin drift apart by float noise over a flight (avr-libc also flushes subnormals to zero);
+ * the simavr test (firmware/harness) measures how far.
  */
 #ifndef QG_CORE_H
 #define QG_CORE_H
