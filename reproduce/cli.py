@@ -71,6 +71,7 @@ def render(doc: dict[str, Any]) -> str:
                 f"  {name:<4} {label:<8}                            {_num(p, '6.2f')}  "
                 f"{t:6.2f} {_dev(p, t)}  ({_num(lag, '5.2f')})"
             )
+    out += ["  " + note for note in t82["notes"]]
     for key, title in (("table_9_1", "Table 9.1"), ("table_9_2", "Table 9.2")):
         table = doc[key]
         out += [

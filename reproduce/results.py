@@ -269,6 +269,16 @@ STOCHASTIC_NOTES = (
 )
 
 
+#: Why table 8.2's Z differs (measured; see tests/test_reproduce_tables.py).
+TABLE_8_2_NOTES = (
+    "Step times are read off figure 8.5's axes (Z at 0 s, psi at 6 s, X at 16 s, Y at 26 s).",
+    "Z: the thesis's own height poles of table 8.1 (-1.06 +- 0.96j) give a 90 % rise of 1.93 s "
+    "and a 2 % settling of 4.06 s as a second-order step, so its 1.58 s and 2.70 s cannot come "
+    "from that linear loop; the project's 2.00 s and 3.74 s can. With the 0.162 s motor lag "
+    "the project gets 1.82 s and 2.20 s.",
+)
+
+
 def _steps_json(steps: dict[str, sc.StepMetrics]) -> dict[str, dict[str, float | None]]:
     def clean(v: float) -> float | None:
         return None if math.isnan(v) else v
@@ -349,6 +359,7 @@ def to_json(rep: Reproduction, params: VehicleParams = NOMINAL) -> dict[str, Any
             "project": _steps_json(rep.steps),
             "thesis": tv.TABLE_8_2,
             "project_with_motor_lag": _steps_json(rep.steps_with_motor_lag),
+            "notes": list(TABLE_8_2_NOTES),
             "steps": [
                 {"name": s.name, "time_s": s.time_s, "initial": s.initial, "final": s.final}
                 for s in rep.scenario.steps

@@ -85,6 +85,17 @@ def test_table_8_2_step_responses(doc: dict, name: str) -> None:
     assert project["settling_s"] == pytest.approx(thesis["settling_s"], rel=tol)
 
 
+def test_table_8_1_height_poles_cannot_give_table_8_2_z() -> None:
+    # The note in the JSON: a second-order step with table 8.1's height pair -1.06 +- 0.96j.
+    sigma, omega = 1.06, 0.96
+    t = np.linspace(0.0, 10.0, 10001)
+    y = 1.0 - np.exp(-sigma * t) * (np.cos(omega * t) + sigma / omega * np.sin(omega * t))
+    m = sc.step_metrics(t, y, sc.StepReference("Z", 0.0, 0.0, 1.0))
+    assert m.rise_s == pytest.approx(1.93, abs=0.01)
+    assert m.settling_s == pytest.approx(4.06, abs=0.01)
+    assert m.rise_s > 1.2 * tv.TABLE_8_2["Z"]["rise_s"]
+
+
 def test_step_metrics_definitions() -> None:
     t = np.linspace(0.0, 10.0, 1001)
     y = 1.0 - np.exp(-t)  # first order, tau = 1 s
