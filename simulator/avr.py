@@ -103,6 +103,21 @@ def build_harness() -> Path:
     return FIRMWARE_DIR / "build" / "host" / "libquadgs_fil.so"
 
 
+_ELF_MAGIC = b"\x7fELF"
+_EM_AVR = 83
+
+
+def _check_avr_elf(path: Path) -> None:
+    # simavr 1.6 "loads" any file without complaint and then runs empty flash.
+    try:
+        with path.open("rb") as f:
+            head = f.read(20)
+    except OSError as exc:
+        raise AvrError(f"{path}: cannot read the firmware ({exc.strerror})") from None
+    if len(head) < 20 or head[:4] != _ELF_MAGIC or int.from_bytes(head[18:20], "little") != _EM_AVR:
+        raise AvrError(f"{path}: not an AVR ELF file (build it with make -C firmware)")
+
+
 def _load_harness(path: Path) -> ctypes.CDLL:
     lib = ctypes.CDLL(str(path))
     vp, i32p, i64p = ctypes.c_void_p, ctypes.POINTER(ctypes.c_int32), ctypes.POINTER(ctypes.c_int64)
@@ -169,6 +184,9 @@ class AvrVehicle:
         elf: str | os.PathLike[str] | None = None,
         record_pulses: bool = False,
     ) -> None:
+        # receive() may come from a link's thread while step() runs on the clock's.
+        self._lock = threading.Lock()
+        self._fil: ctypes.c_void_p | None = None
         if firmware not in ("avr", "v2"):
             raise AvrError(f"the emulated board runs the v2 sketch, not firmware {firmware!r}")
         self.firmware = "avr"
@@ -177,9 +195,10 @@ class AvrVehicle:
         self.params = params
         self.period_s = TICK_S
         self.mcu = mcu
+        # Bad effects are refused before anything is built or loaded.
+        self._model = build_model(self.effects, params)
         self.elf = Path(elf) if elf is not None else build_firmware(mcu)
-        if not self.elf.is_file():
-            raise AvrError(f"{self.elf}: no such firmware file")
+        _check_avr_elf(self.elf)
         self._lib = _load_harness(build_harness())
         err = ctypes.create_string_buffer(256)
         handle = self._lib.fil_new(str(self.elf).encode(), mcu.encode(), err, len(err))
@@ -187,7 +206,6 @@ class AvrVehicle:
             raise AvrError(f"simavr: {err.value.decode(errors='replace')}")
         self._fil = ctypes.c_void_p(handle)
 
-        self._model = build_model(self.effects, params)
         self._x = plant.rest_state(params, self._model)
         self._dx = np.zeros(plant.STATE_SIZE)
         self._work = np.zeros((5, plant.STATE_SIZE))
@@ -204,6 +222,8 @@ class AvrVehicle:
         self._step_index = 0
         self._down = np.zeros(_DOWNLINK_CHUNK, dtype=np.uint8)
         self._record_pulses = record_pulses
+        #: False unplugs the compass: the emulated HMC6352 stops answering on the bus.
+        self.compass_connected = True
         #: Per ESC, the pulses measured so far as (rise time [s], width [us]) when
         #: ``record_pulses``.
         self.pulses: tuple[list[tuple[float, float]], ...] = tuple([] for _ in range(MOTOR_COUNT))
@@ -213,9 +233,13 @@ class AvrVehicle:
 
     # -- the link ---------------------------------------------------------------------------
     def receive(self, data: bytes) -> None:
-        """Uplink bytes arriving on UART0 from now on (at the line rate)."""
+        """Uplink bytes arriving on UART0 from now on (at the line rate); thread-safe."""
         if not data:
             return
+        with self._lock:
+            self._receive(data)
+
+    def _receive(self, data: bytes) -> None:
         buf = np.frombuffer(bytes(data), dtype=np.uint8).copy()
         sent = 0
         while sent < buf.size:
@@ -238,11 +262,12 @@ class AvrVehicle:
             PROTOCOL.md's truth record at the start of the period: t [s], x, y, h [m],
             u, v, w [m/s], phi, theta, psi [rad], p, q, r [rad/s], omega1..omega4 [rad/s].
         """
-        truth = self.truth()
-        self._run_steps(_STEPS_PER_TICK)
-        if self._record_pulses:
-            self._take_pulses()
-        return self._read_downlink(), truth
+        with self._lock:
+            truth = self.truth()
+            self._run_steps(_STEPS_PER_TICK)
+            if self._record_pulses:
+                self._take_pulses()
+            return self._read_downlink(), truth
 
     def _take_pulses(self) -> None:
         rise, width = self._rise, self._width
@@ -285,7 +310,7 @@ class AvrVehicle:
                 _ptr(self._adc, ctypes.c_int64),
                 sensors.ADC_SIZE,
             )
-            lib.fil_set_compass(fil, int(mag))
+            lib.fil_set_compass(fil, int(mag) if self.compass_connected else -1)
             status = lib.fil_run_us(fil, _STEP_US)
             if status != _FIL_OK:
                 raise AvrError(
@@ -386,9 +411,10 @@ class AvrVehicle:
 
     def close(self) -> None:
         """Release the emulator (idempotent)."""
-        if self._fil is not None:
-            self._lib.fil_free(self._fil)
-            self._fil = None
+        with self._lock:
+            if self._fil is not None:
+                self._lib.fil_free(self._fil)
+                self._fil = None
 
     def __enter__(self) -> AvrVehicle:
         return self

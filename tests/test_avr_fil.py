@@ -27,7 +27,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import queue
 import shutil
+import socket
+import time
 from pathlib import Path
 
 import numpy as np
@@ -254,3 +257,108 @@ def test_kill_stops_the_pulses_within_a_frame() -> None:
         for _ in range(5):
             avr.step()
         assert avr.esc_pulse_counts() == stopped_at  # the pins stay low: no pulse at all
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_vehicle_service_serves_the_emulated_sketch_on_zenoh() -> None:
+    """``quadgs vehicle --firmware avr``: the sketch's own lines arrive over zenoh."""
+    import zenoh
+
+    from protocol.links.zenoh_keys import downlink_key, uplink_key, zenoh_config
+    from simulator.avr import AvrVehicle
+    from simulator.service import VehicleService
+
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    lines: queue.Queue[bytes] = queue.Queue()
+    splitter = LineSplitter()
+    with VehicleService(listen=endpoint, firmware="avr", speed=2.0) as service:
+        session = zenoh.open(zenoh_config(connect=endpoint))
+        try:
+            subscriber = session.declare_subscriber(
+                downlink_key("sim"),
+                lambda sample: [lines.put(x) for x in splitter.feed(sample.payload.to_bytes())],
+            )
+            publisher = session.declare_publisher(uplink_key("sim"))
+            parser = TelemetryParser()
+            full = []
+            deadline = time.monotonic() + 20.0
+            while len(full) < 5 and time.monotonic() < deadline:
+                publisher.put(encode(Var.PROFILE, 1))
+                try:
+                    parsed = parser.parse(lines.get(timeout=0.5))
+                except queue.Empty:
+                    continue
+                if isinstance(parsed, FullTelemetry):
+                    full.append(parsed.values)
+            subscriber.undeclare()
+            publisher.undeclare()
+        finally:
+            session.close()
+        assert isinstance(service.vehicle, AvrVehicle)
+    assert len(full) >= 5, parser.rejected
+    assert sum(parser.rejected.values()) == 0
+    # Disarmed on the floor: motors at 0 us, the range finder's rest reading.
+    assert all(v["armed"] == 0.0 and v["pwm1"] == 0.0 for v in full)
+    assert all(abs(v["z"] - 0.066) < 0.02 for v in full)
+
+
+def _full_lines(vehicle, ticks: int, splitter: LineSplitter, parser: TelemetryParser, uplink=None):
+    out = []
+    for tick in range(ticks):
+        if uplink is not None:
+            vehicle.receive(uplink(tick))
+        down, _ = vehicle.step()
+        out += [
+            p.values for p in map(parser.parse, splitter.feed(down)) if isinstance(p, FullTelemetry)
+        ]
+    return out
+
+
+def test_heartbeat_failsafe_lands_and_latches_on_the_board() -> None:
+    from simulator.avr import AvrVehicle
+
+    splitter, parser = LineSplitter(), TelemetryParser()
+    silent_from = round(2.5 / TICK_S)
+
+    def pilot(tick: int) -> bytes:
+        return script(tick) if tick < silent_from else b""
+
+    with AvrVehicle(params=quiet_params(), seed=2) as avr:
+        flight = _full_lines(avr, round(7.0 / TICK_S), splitter, parser, pilot)
+        t = np.array([v["t_ms"] for v in flight]) / 1000.0
+        z_ref = np.array([v["z_ref"] for v in flight])
+        # 1 s of silence, then h_ref ramps down at 0.2 m/s (0.004 m per tick) ...
+        ramp = (t > 2.5 + 1.1) & (z_ref > 0.05) & (z_ref < 0.45)
+        assert ramp.sum() > 20
+        assert np.allclose(np.diff(z_ref[ramp]), -0.004, atol=1e-3)
+        assert np.all(z_ref[(t > 2.5) & (t < 3.45)] == 0.5)
+        # ... and the landing cut stops the motors.
+        assert flight[-1]["armed"] == 0.0 and flight[-1]["pwm1"] == 0.0
+        assert avr.truth()["omega1"] < 50.0
+        # Latched: ARM alone is refused, KILL then ARM is accepted.
+        stick_down = encode(Var.HEIGHT, STICK_DOWN)
+        avr.receive(stick_down + encode(Var.MOTORS, 1))
+        assert _full_lines(avr, 5, splitter, parser)[-1]["armed"] == 0.0
+        avr.receive(stick_down + encode(Var.MOTORS, 0) + encode(Var.MOTORS, 1))
+        assert _full_lines(avr, 5, splitter, parser)[-1]["armed"] == 1.0
+    assert sum(parser.rejected.values()) == 0
+
+
+def test_the_loop_keeps_time_without_a_compass() -> None:
+    from simulator.avr import AvrVehicle
+
+    splitter, parser = LineSplitter(), TelemetryParser()
+    with AvrVehicle(params=quiet_params(), seed=2) as avr:
+        avr.compass_connected = False
+        lines = _full_lines(avr, round(1.5 / TICK_S), splitter, parser, script)
+        counts = avr.compass_counts()
+    assert counts["reads"] == 0 and counts["requests"] == 0
+    assert len(lines) > 40
+    t_ms = np.array([v["t_ms"] for v in lines])
+    assert np.all(np.abs(np.diff(t_ms) - 20.0) <= 1.0)  # the bus timeout never stalls a tick
+    assert {v["heading"] for v in lines} == {0.0}
