@@ -174,6 +174,8 @@ def run(args: argparse.Namespace) -> int:
         )
     if args.json is not None and not args.json.parent.is_dir():
         raise ReproduceOutputError(f"cannot write {args.json}: no directory {args.json.parent}")
+    if args.report is not None and args.report.exists() and not args.report.is_dir():
+        raise ReproduceOutputError(f"--report {args.report}: exists and is not a directory")
     scenario = Scenario(duration_s=args.duration)
     with tqdm(total=rs.work_units(scenario), desc="reproduce", unit="sample", leave=False) as bar:
         rep = rs.reproduce(NOMINAL, scenario, args.seed, bar.update)

@@ -194,3 +194,18 @@ def test_cli_reproduce_rejects_a_too_short_flight() -> None:
     assert proc.returncode == 2
     assert "--duration 20" in proc.stderr and "Traceback" not in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_cli_reproduce_report_onto_a_file_is_one_line(tmp_path: Path) -> None:
+    target = tmp_path / "taken"
+    target.write_text("not a directory")
+    proc = subprocess.run(
+        [sys.executable, "-m", "quadgs.cli", "reproduce", "--report", str(target)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert proc.returncode == 2
+    assert str(target) in proc.stderr and "Traceback" not in proc.stderr
+    assert target.read_text() == "not a directory"
