@@ -1,0 +1,190 @@
+"""Weighted, prewhitened least squares over the stacked channels, with the tests of selection.
+
+Each channel's samples go through the same linear steps, for the data and for every
+regressor: weight (inverse noise scale), removal of the per-segment nuisance polynomial
+(the free start values of the level form), scaling by the channel's noise level and an AR(2)
+prewhitening filter, both estimated once from the nominal residual. After that a residual is
+about N(0, 1) white on every channel, so chi-square differences are log-likelihood ratios.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.signal import lfilter
+
+from analyzer.model import Channel
+
+#: Time blocks of the blocked cross-validation.
+CV_BLOCKS = 5
+#: Newey-West lag (samples) of the robust covariance.
+HAC_LAG = 12
+
+
+def project(ch: Channel, v: np.ndarray) -> np.ndarray:
+    """Remove the weighted per-segment nuisance polynomial from ``v`` (channel samples)."""
+    if ch.order < 0:
+        return v.copy()
+    seg = ch.seg
+    nseg = int(seg.max()) + 1 if len(seg) else 0
+    w2 = ch.w**2
+    s0 = np.bincount(seg, w2, nseg)
+    sv = np.bincount(seg, w2 * v, nseg)
+    if ch.order == 0:
+        return v - (sv / s0)[seg]
+    tm = np.bincount(seg, w2 * ch.t_s, nseg) / s0
+    tau = ch.t_s - tm[seg]
+    s2 = np.bincount(seg, w2 * tau**2, nseg)
+    stv = np.bincount(seg, w2 * tau * v, nseg)
+    slope = np.where(s2 > 0, stv / np.where(s2 > 0, s2, 1.0), 0.0)
+    return v - (sv / s0)[seg] - slope[seg] * tau
+
+
+@dataclass
+class ChannelPrep:
+    """The fixed linear steps of one channel: noise scale and whitening filter."""
+
+    channel: Channel
+    sigma: float
+    ar: np.ndarray
+
+    def apply(self, v: np.ndarray) -> np.ndarray:
+        """Weight, project, scale and whiten a vector of this channel's samples."""
+        x = project(self.channel, v) * self.channel.w / self.sigma
+        return lfilter(np.concatenate([[1.0], -self.ar]), [1.0], x)
+
+
+def _robust_sigma(x: np.ndarray) -> float:
+    if len(x) < 10:
+        return float(np.std(x) or 1.0)
+    mad = np.median(np.abs(x - np.median(x)))
+    return float(1.4826 * mad) or float(np.std(x)) or 1.0
+
+
+def prepare_channel(ch: Channel) -> ChannelPrep:
+    """Noise scale and AR(2) whitening from the channel's nominal residual."""
+    e = project(ch, ch.y) * ch.w
+    s = max(_robust_sigma(e), ch.sigma_floor)
+    u = e / s
+    ar = np.zeros(2)
+    if len(u) > 200:
+        u = np.clip(u, -5, 5)
+        r = np.array([np.dot(u[: len(u) - k], u[k:]) / len(u) for k in range(3)])
+        toeplitz = np.array([[r[0], r[1]], [r[1], r[0]]])
+        if r[0] > 0 and abs(np.linalg.det(toeplitz)) > 1e-9 * r[0] ** 2:
+            ar = np.linalg.solve(toeplitz, r[1:3])
+    prep = ChannelPrep(ch, 1.0, ar)
+    white = prep.apply(ch.y)
+    prep.sigma = max(_robust_sigma(white), ch.sigma_floor)
+    return prep
+
+
+class Stack:
+    """The channels stacked into one regression.
+
+    Parameters
+    ----------
+    channels : mapping of str to Channel
+        The channels to use.
+    """
+
+    def __init__(self, channels: Mapping[str, Channel]) -> None:
+        self.preps = {name: prepare_channel(ch) for name, ch in channels.items() if ch.n > 20}
+        self.names = list(self.preps)
+        self.offsets: dict[str, slice] = {}
+        start = 0
+        for name in self.names:
+            n = self.preps[name].channel.n
+            self.offsets[name] = slice(start, start + n)
+            start += n
+        self.n = start
+        self.y = self.vector({name: self.preps[name].channel.y for name in self.names})
+        t = np.concatenate([self.preps[n].channel.t_s for n in self.names])
+        self.t_s = t
+        edges = np.quantile(t, np.linspace(0, 1, CV_BLOCKS + 1))
+        self.block = np.clip(np.searchsorted(edges, t, side="right") - 1, 0, CV_BLOCKS - 1)
+        self.channel_index = np.concatenate(
+            [np.full(self.preps[n].channel.n, i) for i, n in enumerate(self.names)]
+        )
+
+    def vector(self, columns: Mapping[str, np.ndarray]) -> np.ndarray:
+        """Stack per-channel raw columns (missing channels are zero) after the fixed steps."""
+        out = np.zeros(self.n)
+        for name, v in columns.items():
+            if name in self.preps:
+                out[self.offsets[name]] = self.preps[name].apply(np.asarray(v, dtype=float))
+        return out
+
+
+@dataclass
+class LinearFit:
+    """A least-squares fit of the stacked system."""
+
+    beta: np.ndarray
+    rss: float
+    resid: np.ndarray
+    cov: np.ndarray
+    cov_hac: np.ndarray
+
+
+def solve(y: np.ndarray, X: np.ndarray, mask: np.ndarray | None = None) -> LinearFit:
+    """Least squares of ``y`` on the columns of ``X`` (rows in ``mask`` only)."""
+    if X.shape[1] == 0:
+        return LinearFit(np.zeros(0), float(y @ y), y.copy(), np.zeros((0, 0)), np.zeros((0, 0)))
+    if mask is not None:
+        y, X = y[mask], X[mask]
+    xtx = X.T @ X
+    scale = np.sqrt(np.maximum(np.diag(xtx), 1e-300))
+    xs = X / scale
+    inv = np.linalg.pinv(xs.T @ xs)
+    beta = (inv @ (xs.T @ y)) / scale
+    resid = y - X @ beta
+    rss = float(resid @ resid)
+    cov = inv / np.outer(scale, scale)
+    cov_hac = _hac(xs, resid, inv) / np.outer(scale, scale)
+    return LinearFit(beta, rss, resid, cov, cov_hac)
+
+
+def _hac(xs: np.ndarray, e: np.ndarray, inv: np.ndarray) -> np.ndarray:
+    u = xs * e[:, None]
+    s = u.T @ u
+    for lag in range(1, HAC_LAG + 1):
+        weight = 1.0 - lag / (HAC_LAG + 1.0)
+        g = u[lag:].T @ u[:-lag]
+        s += weight * (g + g.T)
+    return inv @ s @ inv
+
+
+def cv_gain(y: np.ndarray, X0: np.ndarray, X1: np.ndarray, block: np.ndarray) -> np.ndarray:
+    """Held-out chi-square gain of model X1 over X0 per time block (fit on the others)."""
+    gains = np.zeros(CV_BLOCKS)
+    for b in range(CV_BLOCKS):
+        test = block == b
+        train = ~test
+        rss = []
+        for X in (X0, X1):
+            fit = solve(y, X, train)
+            e = y[test] - (X[test] @ fit.beta if X.shape[1] else 0.0)
+            rss.append(float(e @ e))
+        gains[b] = rss[0] - rss[1]
+    return gains
+
+
+def heldout_rms(stack: Stack, X: np.ndarray, offset: np.ndarray | None = None) -> dict[str, float]:
+    """RMS held-out residual per channel (each block predicted from a fit on the others),
+    in the channel's own units (the whitening undone only in scale)."""
+    y = stack.y - (offset if offset is not None else 0.0)
+    resid = np.zeros(stack.n)
+    for b in range(CV_BLOCKS):
+        test = stack.block == b
+        fit = solve(y, X, ~test)
+        resid[test] = y[test] - (X[test] @ fit.beta if X.shape[1] else 0.0)
+    out = {}
+    for name in stack.names:
+        sl = stack.offsets[name]
+        prep = stack.preps[name]
+        w = np.median(prep.channel.w)
+        out[name] = float(np.sqrt(np.mean(resid[sl] ** 2)) * prep.sigma / w)
+    return out
