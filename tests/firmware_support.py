@@ -61,6 +61,12 @@ class QgParams(ctypes.Structure):
     )
 
 
+#: The float fields of qg_params after the gains, in the order of FirmwareState.fpar.
+FLOAT_PARAM_NAMES = tuple(
+    name for name, ctype in QgParams._fields_[1:] if ctype is _f or issubclass(ctype, ctypes.Array)
+)
+
+
 class QgState(ctypes.Structure):
     """ctypes mirror of ``qg_state``."""
 
@@ -161,6 +167,24 @@ class CoreRun:
         self._servo = (ctypes.c_int16 * 4)()
         self._tel = (ctypes.c_float * 21)()
         self._line = ctypes.create_string_buffer(512)
+
+    def set_params(self, state: fw.FirmwareState) -> None:
+        """Give the core the parameters baked into a twin's state (a parameter variant)."""
+        p = self.state.params
+        for i in range(4):
+            p.gains[i][:] = [float(g) for g in state.gains[i]]
+        names = [name for name, _ in QgParams._fields_[1:]]
+        floats = iter(float(v) for v in state.fpar)
+        for name in names:
+            field = getattr(p, name)
+            if isinstance(field, ctypes.Array):
+                field[:] = [next(floats) for _ in range(len(field))]
+            elif name in FLOAT_PARAM_NAMES:
+                setattr(p, name, next(floats))
+        p.accel_z_offset_count = int(state.ipar[fw._I_AZ_OFFSET])
+        p.failsafe_timeout_ms = int(state.ipar[fw._I_FS_TIMEOUT_MS])
+        p.header_period_ms = int(state.ipar[fw._I_HEADER_MS])
+        p.offset_readings = int(state.ipar[fw._I_OFFSET_READINGS])
 
     def calibrate(self, adc_samples: np.ndarray, mag_samples: np.ndarray) -> None:
         """Feed the boot readings and finish the calibration."""

@@ -12,10 +12,11 @@ differ by an ulp (measured here: 0 ulp over whole flights).
 from __future__ import annotations
 
 import ctypes
+import dataclasses
 
 import numpy as np
 import pytest
-from firmware_support import CoreRun, Flight, build_core, fly
+from firmware_support import CoreRun, Flight, Twin, build_core, fly, level_adc, rest_readings
 
 from protocol.downlink import (
     FIELD_DECIMALS,
@@ -38,6 +39,7 @@ from protocol.uplink import (
     roll_ref_to_value,
 )
 from simulator import firmware as fw
+from simulator.params import NOMINAL
 
 ULP_TOLERANCE = 4
 
@@ -190,6 +192,45 @@ def test_core_defaults_are_the_twins_parameters(lib, kind):
     assert p.offset_readings == fw.boot_timeline(kind).calibration_readings
     assert core.state.stop_engine == int(fw.firmware_armed(state))
     assert core.state.wx == state.fst[fw._S_WX]
+
+
+@pytest.mark.parametrize("kind", fw.FIRMWARES)
+def test_core_and_twin_agree_on_a_parameter_variant(lib, kind):
+    fwp = NOMINAL.firmware
+    variant = dataclasses.replace(
+        NOMINAL,
+        firmware=dataclasses.replace(
+            fwp,
+            gains=tuple(tuple(0.9 * g for g in row) for row in fwp.gains),
+            servo_base_us=(1260, 1255, 1270, 1330),
+            process_noise=(1e-4, 1e-4, 5e-4),
+            failsafe_timeout_s=0.5,
+            height_base_m=0.4,
+        ),
+        sensors=dataclasses.replace(NOMINAL.sensors, range_numerator=15000.0),
+    )
+    twin = Twin(kind, params=variant)
+    core = CoreRun(lib, kind)
+    core.set_params(twin.state)
+    n = fw.boot_timeline(kind, variant).calibration_readings
+    cal = rest_readings(n, seed=0)
+    core.calibrate(cal, np.zeros(n, dtype=np.int64))
+    rng = np.random.default_rng(4)
+    twin.send(encode(Var.HEIGHT, 254) + arm_packet())
+    core.receive(encode(Var.HEIGHT, 254) + arm_packet())
+    for k in range(400):
+        adc = level_adc(0.3 + 0.2 * np.sin(k / 40)) + rng.integers(-15, 16, 7) * (np.arange(7) < 6)
+        mag = int(rng.integers(0, 3600))
+        if k == 5:
+            twin.send(encode(Var.HEIGHT, 100))
+            core.receive(encode(Var.HEIGHT, 100))
+        t_ms = twin.t_ms
+        flags = twin.tick(adc, mag)
+        c_flags, servo, tel = core.tick(t_ms, adc, mag)
+        assert c_flags == flags
+        np.testing.assert_array_equal(servo, twin.servo)
+        np.testing.assert_array_equal(tel, twin.tel.astype(np.float32))
+    assert fw.firmware_failsafe_active(twin.state) == (kind == "v2")  # after 0.5 s
 
 
 def _special_values(rng: np.random.Generator, decimals: int, n: int) -> np.ndarray:
