@@ -1,0 +1,87 @@
+"""Bad input to ``quadgs analyze``: one clear line naming the file and line, exit 2."""
+
+from __future__ import annotations
+
+import pytest
+
+from analyzer.scenarios import commands_for
+from quadgs.cli import main
+from simulator.batch import simulate
+
+
+def _schedule(t: float) -> tuple[float, float, float]:
+    return (0.0, 0.0, 0.4) if 2.0 <= t < 20.0 else (0.0, 0.0, 0.0)
+
+
+@pytest.fixture(scope="module")
+def good_lines(tmp_path_factory):
+    path = tmp_path_factory.mktemp("rec") / "good.csv"
+    simulate(commands_for(_schedule, 22.0), 22.0, seed=1).write_recording(path)
+    return path.read_text().splitlines(keepends=True)
+
+
+def _run(tmp_path, text, capsys):
+    path = tmp_path / "bad.csv"
+    path.write_text(text)
+    code = main(["analyze", str(path), "--json", str(tmp_path / "o.json"), "--no-replay"])
+    err = capsys.readouterr().err.strip()
+    return code, err, path
+
+
+def _header_index(lines):
+    return next(i for i, s in enumerate(lines) if not s.startswith("#"))
+
+
+def test_missing_columns(tmp_path, good_lines, capsys):
+    h = _header_index(good_lines)
+    rows = [",".join(s.rstrip("\n").split(",")[:-3]) + "\n" for s in good_lines[h:]]
+    code, err, path = _run(tmp_path, "".join(good_lines[:h] + rows), capsys)
+    assert code == 2
+    assert len(err.splitlines()) == 1
+    assert str(path) in err and f"line {h + 1}" in err
+    assert "missing columns" in err and "z_ref" in err
+
+
+def test_non_number(tmp_path, good_lines, capsys):
+    h = _header_index(good_lines)
+    lines = list(good_lines)
+    cells = lines[h + 40].split(",")
+    cells[5] = "abc"
+    lines[h + 40] = ",".join(cells)
+    code, err, path = _run(tmp_path, "".join(lines), capsys)
+    assert code == 2 and len(err.splitlines()) == 1
+    assert f"line {h + 41}" in err and "not a number" in err and str(path) in err
+
+
+def test_nan_cell(tmp_path, good_lines, capsys):
+    h = _header_index(good_lines)
+    lines = list(good_lines)
+    cells = lines[h + 60].split(",")
+    cells[2] = "nan"
+    lines[h + 60] = ",".join(cells)
+    code, err, _ = _run(tmp_path, "".join(lines), capsys)
+    assert code == 2 and len(err.splitlines()) == 1
+    assert f"line {h + 61}" in err and "phi" in err
+
+
+def test_truncated_file(tmp_path, good_lines, capsys):
+    h = _header_index(good_lines)
+    text = "".join(good_lines[: h + 120])[:-30]  # cut inside a row, a few seconds in
+    code, err, path = _run(tmp_path, text, capsys)
+    assert code == 2 and len(err.splitlines()) == 1
+    assert str(path) in err and "rows" in err
+
+
+def test_basic_profile(tmp_path, capsys):
+    path = tmp_path / "basic.csv"
+    simulate(commands_for(_schedule, 22.0), 22.0, seed=1, profile="basic").write_recording(path)
+    code = main(["analyze", str(path), "--json", str(tmp_path / "o.json"), "--no-replay"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1
+    assert str(path) in err and "basic-profile" in err and "line" in err
+
+
+def test_missing_file(tmp_path, capsys):
+    code = main(["analyze", str(tmp_path / "none.csv"), "--json", str(tmp_path / "o.json")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "none.csv" in err and len(err.splitlines()) == 1
