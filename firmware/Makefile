@@ -4,6 +4,7 @@
 #   make                      build/atmega1280/quadgs_v2.{elf,hex} and the size report
 #   make MCU=atmega2560       the same for a Mega 2560 (build/atmega2560/)
 #   make BAUD=57600           another UART0 baud rate (default: PROTOCOL.md's 115200)
+#   make EXTRA_DEFINES=-DESC_TICK_LEAD_US=4000u BUILD=/tmp/x   experiments
 #   make harness              build/host/libquadgs_fil.so (simavr, loaded by simulator/avr.py)
 #   make ide                  build/ide/quadgs_v2/: one folder the Arduino IDE opens
 #   make flash PORT=/dev/ttyACM0   avrdude through the Mega's bootloader
@@ -48,7 +49,7 @@ SIZE := avr-size
 # enlarged so that a full telemetry line (about 145 bytes) never blocks the tick.
 DEFINES := -DF_CPU=$(F_CPU) -DARDUINO=10807 -D$(BOARD_DEFINE) -DARDUINO_ARCH_AVR \
   -DDECIMAL_DIG=__DECIMAL_DIG__ -DSERIAL_TX_BUFFER_SIZE=256 -DSERIAL_RX_BUFFER_SIZE=128 \
-  -DQUADGS_BAUD=$(BAUD)UL
+  -DQUADGS_BAUD=$(BAUD)UL $(EXTRA_DEFINES)
 INCLUDES := -I$(CORE_DIR) -I$(ARDUINO_DIR)/variants/mega -I$(WIRE_DIR) -I$(WIRE_DIR)/utility \
   -I$(QG_CORE_DIR) -I$(SKETCH)
 COMMON := -mmcu=$(MCU) -Os -g -ffunction-sections -fdata-sections $(DEFINES) $(INCLUDES)

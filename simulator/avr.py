@@ -104,6 +104,7 @@ def build_harness() -> Path:
 
 
 _ELF_MAGIC = b"\x7fELF"
+_DATA_OFFSET = 0x800000
 _EM_AVR = 83
 
 
@@ -139,6 +140,7 @@ def _load_harness(path: Path) -> ctypes.CDLL:
         ),
         "fil_compass_counts": (None, [vp, u32p]),
         "fil_cycle_counts": (None, [vp, ctypes.POINTER(ctypes.c_uint64)]),
+        "fil_peek": (ctypes.c_int, [vp, ctypes.c_uint32, u8p, ctypes.c_int]),
     }
     for name, (restype, argtypes) in signatures.items():
         fn = getattr(lib, name)
@@ -224,6 +226,7 @@ class AvrVehicle:
         self._record_pulses = record_pulses
         #: False unplugs the compass: the emulated HMC6352 stops answering on the bus.
         self.compass_connected = True
+        self._symbols: dict[str, tuple[int, int]] | None = None
         #: Per ESC, the pulses measured so far as (rise time [s], width [us]) when
         #: ``record_pulses``.
         self.pulses: tuple[list[tuple[float, float]], ...] = tuple([] for _ in range(MOTOR_COUNT))
@@ -392,6 +395,39 @@ class AvrVehicle:
         out = np.zeros(3, dtype=np.uint32)
         self._lib.fil_compass_counts(self._fil, _ptr(out, ctypes.c_uint32))
         return {"requests": int(out[0]), "reads": int(out[1]), "refused": int(out[2])}
+
+    def peek(self, address: int, size: int) -> bytes:
+        """``size`` bytes of the MCU's data space (registers, I/O, SRAM) at ``address``."""
+        out = np.zeros(size, dtype=np.uint8)
+        n = self._lib.fil_peek(self._fil, address, _ptr(out, ctypes.c_uint8), size)
+        return out[:n].tobytes()
+
+    def symbol(self, name: str) -> tuple[int, int]:
+        """Data-space address and size [bytes] of the sketch's variable ``name``.
+
+        ``name`` is the ELF symbol as ``avr-nm`` lists it (C++ statics are mangled, e.g.
+        ``_ZL13g_late_writes``).
+        """
+        if self._symbols is None:
+            listing = subprocess.run(
+                ["avr-nm", "-S", str(self.elf)], capture_output=True, text=True, check=False
+            )
+            if listing.returncode != 0:
+                raise AvrError(f"avr-nm cannot list {self.elf}: {listing.stderr.strip()}")
+            self._symbols = {}
+            for line in listing.stdout.splitlines():
+                parts = line.split()
+                if len(parts) == 4 and parts[2] in "bBdD":
+                    # AVR data addresses carry the 0x800000 data-space offset.
+                    self._symbols[parts[3]] = (int(parts[0], 16) - _DATA_OFFSET, int(parts[1], 16))
+        if name not in self._symbols:
+            raise AvrError(f"{self.elf}: no variable {name!r}")
+        return self._symbols[name]
+
+    def read_uint(self, name: str) -> int:
+        """The sketch's unsigned little-endian variable ``name`` now."""
+        address, size = self.symbol(name)
+        return int.from_bytes(self.peek(address, size), "little")
 
     def cpu_cycles(self) -> tuple[int, int]:
         """CPU cycles since power-on: all of them, and those the sketch spent asleep."""

@@ -66,6 +66,10 @@ HORIZONTAL_TOL_M = 0.4
 PWM_MEAN_TOL_US = 2.0
 LANDING_TIME_TOL_S = 0.1
 RISE_JITTER_S = 2e-6
+#: The watchdog's control register (ATmega1280/2560 data space) and its value for a 120 ms
+#: reset timeout: WDE | WDP1 | WDP0.
+WDTCSR = 0x60
+WDT_RESET_120MS = 0x0B
 
 
 def quiet_params() -> VehicleParams:
@@ -139,6 +143,9 @@ def flights() -> tuple[Flight, Flight]:
         emulated = fly(avr)
         emulated.compass = avr.compass_counts()  # type: ignore[attr-defined]
         emulated.pulses = avr.pulses  # type: ignore[attr-defined]
+        emulated.late_writes = avr.read_uint("_ZL13g_late_writes")  # type: ignore[attr-defined]
+        emulated.ticks = avr.read_uint("_ZL7g_ticks")  # type: ignore[attr-defined]
+        emulated.wdtcsr = avr.peek(WDTCSR, 1)[0]  # type: ignore[attr-defined]
     twin = fly(SimulatedVehicle("v2", params=params, seed=3))
     return emulated, twin
 
@@ -220,6 +227,17 @@ def test_both_arm_and_land_on_the_cut(flights: tuple[Flight, Flight]) -> None:
         omegas = [flight.truth[f"omega{i}"][-1] for i in range(1, 5)]
         assert max(omegas) < 1.0  # stopped on the floor
         assert flight.telemetry[-1]["pwm1"] == 0.0
+
+
+def test_every_esc_write_met_its_frame_and_the_watchdog_is_armed(
+    flights: tuple[Flight, Flight],
+) -> None:
+    emulated, _ = flights
+    # The tick timer ran the whole flight (it starts about 1 ms after reset) ...
+    assert abs(emulated.ticks - FLIGHT_TICKS) <= 1  # type: ignore[attr-defined]
+    # ... and no tick wrote its widths after its frame had started (ESC_TICK_LEAD_US held).
+    assert emulated.late_writes == 0  # type: ignore[attr-defined]
+    assert emulated.wdtcsr == WDT_RESET_120MS  # type: ignore[attr-defined]
 
 
 def test_compass_read_is_split_across_ticks(flights: tuple[Flight, Flight]) -> None:

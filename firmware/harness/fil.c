@@ -493,6 +493,16 @@ void fil_esc_pulses(fil_t *f, uint32_t out[FIL_ESC_COUNT])
     }
 }
 
+int fil_peek(fil_t *f, uint32_t addr, uint8_t *out, int n)
+{
+    int copied = 0;
+    while (copied < n && addr + (uint32_t)copied <= f->avr->ramend) {
+        out[copied] = f->avr->data[addr + (uint32_t)copied];
+        copied++;
+    }
+    return copied;
+}
+
 void fil_cycle_counts(fil_t *f, uint64_t out[2])
 {
     out[0] = f->avr->cycle;

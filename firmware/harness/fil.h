@@ -55,6 +55,9 @@ void fil_esc_halfus(fil_t *f, int32_t out[FIL_ESC_COUNT]);
 int fil_esc_take_pulses(fil_t *f, int esc, uint64_t *rise_us, int32_t *halfus, int size);
 /* Number of rising edges on each ESC output since reset. */
 void fil_esc_pulses(fil_t *f, uint32_t out[FIL_ESC_COUNT]);
+/* Copy `n` bytes of the MCU's data space (registers, I/O, SRAM) from `addr` into out;
+ * returns the count copied (0 beyond the data space). */
+int fil_peek(fil_t *f, uint32_t addr, uint8_t *out, int n);
 /* CPU cycles since reset: out[0] all, out[1] spent asleep (SLEEP_MODE_IDLE). */
 void fil_cycle_counts(fil_t *f, uint64_t out[2]);
 /* Compass transactions: 'A' commands, reads answered, reads refused (busy or absent). */

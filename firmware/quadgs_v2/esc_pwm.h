@@ -30,7 +30,9 @@ extern "C" {
 /* The tick comes this long before each frame's rising edge [us]. The tick's work up to
  * the ESC write must fit in it: 3.4 ms on average, 3.5 ms at most in simavr (firmware/
  * README.md); a later write still lands, one frame late, and is counted. */
+#ifndef ESC_TICK_LEAD_US
 #define ESC_TICK_LEAD_US 6000u
+#endif
 
 /* Configure timers 3 and 4, the four pins (low, no pulses) and the tick interrupt. */
 void esc_begin(void);

@@ -11,6 +11,9 @@
  *   ESCs     pins 6, 7, 8, 5 for M1..M4, hardware PWM at 50 Hz from timers 4 and 3 (esc_pwm.h)
  *   link     UART0 (pins 0, 1, the XBee shield) at QUADGS_BAUD, 115200 by default
  *   tick     every 20 ms from timer 3, ESC_TICK_LEAD_US before the ESC frame starts
+ *   watchdog 120 ms: the ESC pulses are hardware PWM and would go on at the last width if
+ *            the program hung; the reset instead leaves the pins floating (no pulses) and
+ *            the sketch boots disarmed
  *
  * The plain avr-gcc build (firmware/Makefile) compiles this file as C++, so every function
  * is declared before use and no prototypes need generating.
@@ -18,6 +21,7 @@
 #include <Arduino.h>
 #include <avr/interrupt.h>
 #include <avr/sleep.h>
+#include <avr/wdt.h>
 
 #include "compass.h"
 #include "esc_pwm.h"
@@ -41,6 +45,10 @@ static void control_tick(void);
 
 void setup()
 {
+    /* After a watchdog reset the watchdog stays on at its shortest period: off until the
+     * calibration is over (WDRF must be cleared first or WDE cannot be). */
+    MCUSR = 0;
+    wdt_disable();
     esc_begin();
     analogReference(EXTERNAL);
     Serial.begin(QUADGS_BAUD);
@@ -56,6 +64,7 @@ void setup()
     }
     qg_calibrate_finish(&g_core);
     g_last_tick = esc_ticks();
+    wdt_enable(WDTO_120MS);
 }
 
 void loop()
@@ -107,6 +116,7 @@ static uint8_t receive_uplink(void)
 
 static void control_tick(void)
 {
+    wdt_reset();
     const uint32_t t_ms = millis();
     int16_t adc[QG_ADC_CHANNELS];
     read_adc(adc);
