@@ -143,7 +143,8 @@ _I_AZ_OFFSET = 1  # counts added to the z accelerometer
 _I_FS_TIMEOUT_MS = 2
 _I_HEADER_MS = 3
 _I_OFFSET_READINGS = 4
-_NIPAR = 5
+_I_RANGE_TICKS = 5  # the range finder is read every this many ticks (the listing: 2)
+_NIPAR = 6
 
 # float32 state slots (FirmwareState.fst)
 _S_SV = 0  # 10 slots: sensor_value[0..9]
@@ -217,7 +218,7 @@ class FirmwareState(NamedTuple):
         ``(W, p, q, r, h_ref - h, phi - phi_ref, theta - theta_ref, psi)``.
     fpar : ndarray, float32[23]
         Float parameters (servo bases, Tin, Q, R, thresholds, range finder constants).
-    ipar : ndarray, int64[5]
+    ipar : ndarray, int64[6]
         Integer parameters (kind, z offset count, failsafe and header periods [ms]).
     fst : ndarray, float32[28]
         Float state: sensor_value[0..9], X, P diagonal, W, Wx, setpoints, v2 offsets.
@@ -298,6 +299,7 @@ def new_firmware_state(kind: str, params: VehicleParams = NOMINAL) -> FirmwareSt
     ipar[_I_AZ_OFFSET] = sensors.accel_z_firmware_offset_count
     ipar[_I_FS_TIMEOUT_MS] = round(fw.failsafe_timeout_s * 1000.0)
     ipar[_I_HEADER_MS] = HEADER_PERIOD_MS
+    ipar[_I_RANGE_TICKS] = sensors.range_period_ticks
     ipar[_I_OFFSET_READINGS] = (
         fw.thesis_offset_readings if k == KIND_THESIS else fw.v2_offset_readings
     )
@@ -619,7 +621,10 @@ def firmware_tick(state, t_ms, adc, mag_reading, servo_out, telemetry_out):
         wx = fst[_S_WX]
         fst[_S_W] = (wx - h) / fpar[_P_WDIV]
         fst[_S_WX] = con * wx + (_F1 - con) * h
-    ist[_T_RANGE_PHASE] = 1 - ist[_T_RANGE_PHASE]
+    # `flag=!flag;` for the listing's 2 ticks
+    ist[_T_RANGE_PHASE] += 1
+    if ist[_T_RANGE_PHASE] >= ipar[_I_RANGE_TICKS]:
+        ist[_T_RANGE_PHASE] = 0
 
     # landing cut
     h = fst[_S_SV + 9]

@@ -58,6 +58,7 @@ class QgParams(ctypes.Structure):
         ("failsafe_timeout_ms", _i32),
         ("header_period_ms", _i32),
         ("offset_readings", _i32),
+        ("range_period_ticks", _i32),
     )
 
 
@@ -185,6 +186,7 @@ class CoreRun:
         p.failsafe_timeout_ms = int(state.ipar[fw._I_FS_TIMEOUT_MS])
         p.header_period_ms = int(state.ipar[fw._I_HEADER_MS])
         p.offset_readings = int(state.ipar[fw._I_OFFSET_READINGS])
+        p.range_period_ticks = int(state.ipar[fw._I_RANGE_TICKS])
 
     def calibrate(self, adc_samples: np.ndarray, mag_samples: np.ndarray) -> None:
         """Feed the boot readings and finish the calibration."""

@@ -190,6 +190,7 @@ def test_core_defaults_are_the_twins_parameters(lib, kind):
     assert p.failsafe_timeout_ms == state.ipar[fw._I_FS_TIMEOUT_MS]
     assert p.header_period_ms == state.ipar[fw._I_HEADER_MS]
     assert p.offset_readings == fw.boot_timeline(kind).calibration_readings
+    assert p.range_period_ticks == state.ipar[fw._I_RANGE_TICKS]
     assert core.state.stop_engine == int(fw.firmware_armed(state))
     assert core.state.wx == state.fst[fw._S_WX]
 
@@ -207,7 +208,7 @@ def test_core_and_twin_agree_on_a_parameter_variant(lib, kind):
             failsafe_timeout_s=0.5,
             height_base_m=0.4,
         ),
-        sensors=dataclasses.replace(NOMINAL.sensors, range_numerator=15000.0),
+        sensors=dataclasses.replace(NOMINAL.sensors, range_numerator=15000.0, range_period_ticks=3),
     )
     twin = Twin(kind, params=variant)
     core = CoreRun(lib, kind)

@@ -69,6 +69,7 @@ void qg_default_params(qg_params *p, int kind)
     p->failsafe_timeout_ms = 1000;
     p->header_period_ms = 5000;
     p->offset_readings = kind == QG_KIND_THESIS ? 5000 : 500;
+    p->range_period_ticks = 2;
 }
 
 unsigned long qg_state_bytes(void)
@@ -440,7 +441,9 @@ int qg_tick(qg_state *s, uint32_t t_ms, const int16_t adc[QG_ADC_CHANNELS], int1
         s->w = (s->wx - h) / pr->w_divisor_s;
         s->wx = con * s->wx + (1.0f - con) * h;
     }
-    s->range_phase = !s->range_phase;
+    /* `flag=!flag;` for the listing's 2 ticks */
+    if (++s->range_phase >= pr->range_period_ticks) /* no division on the AVR */
+        s->range_phase = 0;
 
     /* landing cut */
     h = s->sv[9];

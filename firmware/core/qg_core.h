@@ -143,6 +143,7 @@ typedef struct {
     int32_t failsafe_timeout_ms;  /* v2: 1000 */
     int32_t header_period_ms;     /* v2: `#fields` repeated every 5000 ms */
     int32_t offset_readings;      /* thesis 5000, v2 500 (what the boot loop feeds) */
+    int32_t range_period_ticks;   /* the range finder is read every this many ticks: 2 */
 } qg_params;
 
 typedef struct {
