@@ -206,6 +206,7 @@ def link_html(status: StationStatus) -> str:
             "never" if status.last_line_age_s is None else f"{status.last_line_age_s:.2f} s ago",
         ),
         ("telemetry lines", f"{status.lines}"),
+        ("could not send", f"{status.unsent_bytes} B"),
         ("profile", status.profile or "unknown"),
     ]
     rejected = {k: v for k, v in status.rejected.items() if v}

@@ -54,6 +54,9 @@ FRAME_PERIOD_S = 0.05
 THESIS_PACKET_PERIOD_S = 0.025
 #: KILL goes out this many times at once.
 KILL_BURST = 3
+#: ARM is repeated in this many further frames unless telemetry shows the vehicle armed
+#: first (a lost packet would otherwise leave the pilot wondering).
+ARM_REPEATS = 4
 #: After the pilot is lost, v2 keeps streaming centred setpoints this long, then goes silent.
 CENTRE_HOLD_S = 0.25
 #: Largest roll or pitch setpoint the uplink can express [rad] (D = +-10 deg).
@@ -155,6 +158,7 @@ class CommandScheduler:
         self._kill_latched = False
         self._kill_resend = False
         self._kill_confirmed = False
+        self._arm_repeats = 0
 
     # -- state -----------------------------------------------------------------------------
 
@@ -257,6 +261,7 @@ class CommandScheduler:
         self._kill_resend = False
         self._kill_confirmed = False
         self._one_offs.append(Packet(int(Var.MOTORS), MOTORS_ARM))
+        self._arm_repeats = ARM_REPEATS
         return Decision(True, "ARM sent")
 
     def kill(self, now_s: float) -> list[Packet]:
@@ -274,6 +279,7 @@ class CommandScheduler:
         """
         self._kill_latched = True
         self._kill_confirmed = False
+        self._arm_repeats = 0
         self._one_offs = deque(p for p in self._one_offs if p.var != int(Var.MOTORS))
         self._sticks = replace(self._sticks, height_ref_m=0.0)
         if self.firmware == "thesis":
@@ -333,6 +339,8 @@ class CommandScheduler:
         """
         if armed is None or pwm_us is None:
             return
+        if armed:
+            self._arm_repeats = 0
         stopped = not armed and all(p == 0 for p in pwm_us)
         if self._kill_latched and stopped:
             self._kill_confirmed = True
@@ -377,6 +385,10 @@ class CommandScheduler:
         if self._kill_resend:
             out.append(Packet(int(Var.MOTORS), MOTORS_KILL))
         out.extend(self._sticks.packets())
+        arm = Packet(int(Var.MOTORS), MOTORS_ARM)
+        if self._arm_repeats > 0 and arm not in self._one_offs:
+            out.append(arm)
+            self._arm_repeats -= 1
         out.extend(self._one_offs)
         self._one_offs.clear()
         out.append(Packet(int(Var.HEARTBEAT), self._heartbeat))

@@ -46,9 +46,9 @@ RING_COLUMNS: tuple[str, ...] = ("rx_s", *FULL_FIELDS, *TRUTH_COLUMNS)
 #: Truth JSON keys (PROTOCOL.md) -> ring column.
 _TRUTH_KEYS = {"phi": "true_phi", "theta": "true_theta", "psi": "true_psi", "h": "true_h"}
 _PWM = ("pwm1", "pwm2", "pwm3", "pwm4")
-_RATE_WINDOW_S = 1.0
-_BITS_PER_BYTE = 10  # 8N1 on the serial line
 _FAILSAFE_SAG_M = 0.02
+#: A telemetry request is repeated after this long [s] if the other profile still arrives.
+PROFILE_RETRY_S = 1.0
 
 
 class Ring:
@@ -153,6 +153,7 @@ class StationStatus:
     baud: int | None
     baud_use: float | None
     lines: int
+    unsent_bytes: int = 0
     rejected: dict[str, int] = field(default_factory=dict)
     recording: str | None = None
 
@@ -198,12 +199,11 @@ class Station:
         self._profile: str | None = None
         self._last_line_s: float | None = None
         self._last_sent_s: float | None = None
-        self._rx_log: deque[tuple[float, int]] = deque()
-        self._tx_log: deque[tuple[float, int]] = deque()
-        self._rx_bytes = 0
-        self._tx_bytes = 0
         self._line_listeners: list[Callable[[str, float, dict[str, float]], None]] = []
         self._thread: threading.Thread | None = None
+        self._wanted_profile: tuple[bool, int] | None = None
+        self._profile_requested_s = -math.inf
+        self._seen_up = False
 
     # -- life cycle ------------------------------------------------------------------------
 
@@ -214,7 +214,7 @@ class Station:
         self.link.open()
         self._thread = threading.Thread(target=self._sender, name="quadgs-sender", daemon=True)
         self._thread.start()
-        if self._link_up():
+        if self._link_up() and not self._seen_up:
             self._on_link_state(self.link.state)
 
     def close(self) -> None:
@@ -289,12 +289,26 @@ class Station:
             self._scheduler.release_kill()
 
     def request_telemetry(self, full: bool, divider: int) -> Decision:
-        """Ask a v2 vehicle for a telemetry profile and divider that fit the baud rate."""
+        """Ask a v2 vehicle for a telemetry profile and divider that fit the baud rate.
+
+        The request is repeated while the telemetry still shows the other profile (a packet
+        lost on the way, a vehicle that rebooted), at most every :data:`PROFILE_RETRY_S`.
+        """
         profile = PROFILE_FULL if full else PROFILE_BASIC
         with self._lock:
             decision = self._scheduler.request_telemetry(profile, divider, self.min_divider(full))
+            if decision.accepted:
+                self._wanted_profile = (full, divider)
+                self._profile_requested_s = self.clock()
         self._wake.set()
         return decision
+
+    def _check_profile(self, now: float, full: bool) -> None:
+        wanted = self._wanted_profile
+        if wanted is None or wanted[0] == full or now - self._profile_requested_s < PROFILE_RETRY_S:
+            return
+        self.log(f"the vehicle still sends the {'full' if full else 'basic'} profile: asking again")
+        self.request_telemetry(*wanted)
 
     def min_divider(self, full: bool) -> int:
         """The smallest telemetry divider under 80 % of the baud rate (1 with no baud)."""
@@ -332,8 +346,7 @@ class Station:
             scheduler = self._scheduler
             armed = self._armed
             full = self._last_full
-            rx_Bps = self._rate(self._rx_log, now)
-            tx_Bps = self._rate(self._tx_log, now)
+            link = self.link.stats()
             pwm_zero = bool(full) and all(full.get(p, 1.0) == 0.0 for p in _PWM)
             silent_s = math.inf if self._last_sent_s is None else now - self._last_sent_s
             sag = (
@@ -359,10 +372,11 @@ class Station:
                 sticks=scheduler.sticks,
                 profile=self._profile,
                 last_line_age_s=None if self._last_line_s is None else now - self._last_line_s,
-                rx_Bps=rx_Bps,
-                tx_Bps=tx_Bps,
+                rx_Bps=link.rx_bytes_per_s,
+                tx_Bps=link.tx_bytes_per_s,
                 baud=baud,
-                baud_use=None if baud is None else rx_Bps * _BITS_PER_BYTE / baud,
+                baud_use=link.rx_use,
+                unsent_bytes=link.unsent_bytes,
                 lines=self.ring.total,
                 rejected=dict(self._decoder.rejected),
                 recording=None if self.recorder is None else self.recorder.active_name,
@@ -377,25 +391,25 @@ class Station:
         state = self.link.state
         return getattr(state, "name", str(state))
 
-    def _rate(self, log: deque[tuple[float, int]], now: float) -> float:
-        while log and log[0][0] < now - _RATE_WINDOW_S:
-            log.popleft()
-        return sum(n for _, n in log) / _RATE_WINDOW_S
-
     def _send(self, data: bytes) -> float:
         with self._send_lock:
             self.link.send(data)
             now = self.clock()
         with self._lock:
-            self._tx_bytes += len(data)
-            self._tx_log.append((now, len(data)))
             self._last_sent_s = now
         return now
 
     def _on_link_state(self, state) -> None:
         name = getattr(state, "name", str(state))
         self.log(f"link {name.lower()}")
-        if name == "UP" and self.config.firmware == "v2" and self.config.full_profile_on_connect:
+        if name == "UP":
+            self._seen_up = True
+        if (
+            name == "UP"
+            and self.config.firmware == "v2"
+            and self.config.full_profile_on_connect
+            and self._wanted_profile is None
+        ):
             divider = self.min_divider(True)
             decision = self.request_telemetry(True, divider)
             self.log(f"asked the vehicle for the full telemetry profile, divider {divider}")
@@ -424,8 +438,6 @@ class Station:
     def _on_bytes(self, data: bytes) -> None:
         now = self.clock()
         with self._lock:
-            self._rx_bytes += len(data)
-            self._rx_log.append((now, len(data)))
             parsed = self._decoder.feed(data)
         for item in parsed:
             if isinstance(item, FullTelemetry):
@@ -450,6 +462,7 @@ class Station:
         return row
 
     def _on_full(self, now: float, values: dict[str, float]) -> None:
+        self._check_profile(now, full=True)
         with self._lock:
             self._profile = "full"
             self._last_line_s = now
@@ -468,6 +481,7 @@ class Station:
             listener("full", now, values)
 
     def _on_basic(self, now: float, item: BasicTelemetry) -> None:
+        self._check_profile(now, full=False)
         values = {"z": item.height_m, "w": item.w_mps}
         with self._lock:
             self._profile = "basic"

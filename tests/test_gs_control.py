@@ -8,6 +8,7 @@ import math
 import pytest
 
 from groundstation.control import (
+    ARM_REPEATS,
     CENTRE_HOLD_S,
     FRAME_PERIOD_S,
     KILL_BURST,
@@ -115,7 +116,14 @@ def test_arm_rides_after_the_height_packet_of_the_next_frame():
     frame = s.poll(FRAME_PERIOD_S)
     assert [p.var for p in frame] == [Var.ROLL, Var.PITCH, Var.HEIGHT, Var.MOTORS, Var.HEARTBEAT]
     assert frame[3].value == MOTORS_ARM
-    assert Var.MOTORS not in [p.var for p in s.poll(2 * FRAME_PERIOD_S)]
+    # Repeated (a lost packet) until telemetry shows the vehicle armed, ARM_REPEATS at most.
+    again = s.poll(2 * FRAME_PERIOD_S)
+    assert [p.var for p in again].count(Var.MOTORS) == 1
+    s.observe_telemetry(armed=True, pwm_us=(1200, 1200, 1200, 1200))
+    assert Var.MOTORS not in [p.var for p in s.poll(3 * FRAME_PERIOD_S)]
+    s.request_arm()
+    arms = [p for _, p in run(s, 0.2, 1.0) if p.var == Var.MOTORS]
+    assert len(arms) == 1 + ARM_REPEATS
 
 
 def test_v2_kill_burst_then_resend_until_telemetry_shows_motors_stopped():

@@ -1,0 +1,178 @@
+"""The dashboard in real headless chromium against the real ``quadgs`` on a free port.
+
+One ``quadgs`` process (with its built-in simulated vehicle) and one browser serve the whole
+module; the tests run in file order and each leaves the vehicle in a known state. What the
+vehicle does is judged by an independent zenoh session on the vehicle itself (its telemetry
+and its ground truth), not by what the station believes.
+"""
+
+from __future__ import annotations
+
+import shutil
+import time
+from pathlib import Path
+
+import pytest
+
+from tests.gs_support import (
+    CHROMIUM,
+    VehicleObserver,
+    kill_from_page,
+    launch_chromium,
+    motors_stopped,
+    open_dashboard_page,
+    set_height,
+    slider,
+    start_dashboard,
+)
+
+pytestmark = [
+    pytest.mark.browser,
+    pytest.mark.skipif(shutil.which(CHROMIUM) is None, reason="needs Debian's chromium"),
+]
+playwright_api = pytest.importorskip("playwright.sync_api")
+
+KILL_BUDGET_S = 0.200
+DOCS_SCREENSHOT = Path(__file__).resolve().parents[1] / "docs" / "screenshot.png"
+
+
+@pytest.fixture(scope="module")
+def dashboard():
+    dash = start_dashboard()
+    yield dash
+    assert dash.stop() == 0, "\n".join(dash.output)
+
+
+@pytest.fixture(scope="module")
+def vehicle(dashboard):
+    observer = VehicleObserver(dashboard.endpoint)
+    yield observer
+    observer.close()
+
+
+@pytest.fixture(scope="module")
+def browser():
+    with playwright_api.sync_playwright() as p:
+        chromium = launch_chromium(p)
+        yield chromium
+        chromium.close()
+
+
+@pytest.fixture(scope="module")
+def page(browser, dashboard, vehicle):
+    tab = open_dashboard_page(browser, dashboard.url)
+    yield tab
+    if not tab.is_closed():
+        tab.close()
+
+
+def arm_on_the_floor(page, vehicle) -> None:
+    set_height(page, 0.0)
+    time.sleep(0.3)
+    page.get_by_role("button", name="ARM (height stick down)").click()
+    assert vehicle.wait_line(lambda v: v["armed"] == 1, timeout_s=5.0), "ARM did not arm"
+
+
+def test_page_loads_with_state_and_help(page, vehicle, tmp_path):
+    assert vehicle.wait_line(lambda v: True, timeout_s=20.0), "no telemetry from the vehicle"
+    page.get_by_text("link up").wait_for(timeout=10_000)
+    page.get_by_text("you fly").wait_for()
+    page.get_by_text("firmware v2").wait_for()
+    page.get_by_text("How to fly (one minute)").wait_for()
+    assert page.locator(".uplot").count() >= 5
+    page.screenshot(path=str(tmp_path / "loaded.png"))
+    assert (tmp_path / "loaded.png").stat().st_size > 10_000
+
+
+def test_arm_is_refused_unless_the_stick_is_down_then_arms(page, vehicle):
+    set_height(page, 0.3)
+    time.sleep(0.3)
+    page.get_by_role("button", name="ARM (height stick down)").click()
+    page.get_by_text("ARM refused:").first.wait_for(timeout=5000)
+    assert vehicle.latest()["armed"] == 0
+    arm_on_the_floor(page, vehicle)
+
+
+def test_raising_height_climbs_in_truth_and_on_the_page(page, vehicle, tmp_path):
+    start = time.time()
+    set_height(page, 0.5)
+    truth = vehicle.wait_truth(lambda t: t["h"] > 0.35, timeout_s=10.0, after_s=start)
+    assert truth is not None, "the vehicle did not climb above 0.35 m in its truth"
+    line = vehicle.wait_line(lambda v: v["z"] > 0.35 and v["z_ref"] > 0.45, timeout_s=5.0)
+    assert line is not None
+    # The page's readout (the same pipeline as the plots) shows the climb too.
+    page.wait_for_function(
+        "() => parseFloat(document.getElementById('quadgs-z')?.textContent) > 0.3",
+        timeout=5000,
+    )
+    time.sleep(1.5)
+    page.screenshot(path=str(tmp_path / "flying.png"))
+    DOCS_SCREENSHOT.parent.mkdir(exist_ok=True)
+    page.screenshot(path=str(DOCS_SCREENSHOT))
+
+
+def test_kill_stops_the_motors_within_200_ms_of_the_click(page, vehicle):
+    assert vehicle.wait_line(lambda v: v["pwm1"] > 0, timeout_s=2.0), "motors not running"
+    clicked_s = kill_from_page(page)
+    line = vehicle.wait_line(motors_stopped, timeout_s=2.0, after_s=clicked_s)
+    assert line is not None, "KILL did not stop the motors"
+    assert line.wall_s - clicked_s < KILL_BUDGET_S, f"{(line.wall_s - clicked_s) * 1e3:.0f} ms"
+    page.get_by_text("KILL latched").wait_for(timeout=3000)
+
+
+def test_kill_survives_another_input_within_50_ms(page, vehicle):
+    arm_on_the_floor(page, vehicle)
+    set_height(page, 0.4)
+    assert vehicle.wait_line(lambda v: v["pwm1"] > 1100, timeout_s=5.0), "motors not running"
+    thumb = slider(page, "Roll [deg]")
+    thumb.focus()
+    # The click, then at once another input: the race that loses a control-panel click.
+    race = page.evaluate(
+        """() => {
+            const b = document.getElementById('quadgs-kill');
+            const thumb = document.activeElement;
+            b.dispatchEvent(new PointerEvent('pointerdown', {bubbles: true}));
+            const t0 = window.__quadgsKill;
+            thumb.dispatchEvent(new KeyboardEvent('keydown', {key: 'ArrowRight', bubbles: true}));
+            return [t0 / 1000, (Date.now() - t0) / 1000];
+        }"""
+    )
+    clicked_s, gap_s = race
+    assert gap_s < 0.050
+    line = vehicle.wait_line(motors_stopped, timeout_s=2.0, after_s=clicked_s)
+    assert line is not None, "KILL was lost in the race"
+    assert line.wall_s - clicked_s < KILL_BUDGET_S, f"{(line.wall_s - clicked_s) * 1e3:.0f} ms"
+
+
+def test_take_over_and_the_pilot_leaving_centres_and_lets_the_failsafe_land(
+    browser, dashboard, page, vehicle
+):
+    arm_on_the_floor(page, vehicle)
+    set_height(page, 0.5)
+    watcher = open_dashboard_page(browser, dashboard.url, size=(900, 600))
+    try:
+        watcher.get_by_text("watching").wait_for(timeout=10_000)
+        assert slider(watcher, "Height [m]").get_attribute("aria-disabled") == "true"
+        watcher.get_by_role("button", name="Take control").click()
+        watcher.get_by_text("you fly").wait_for(timeout=5000)
+        page.get_by_text("watching").wait_for(timeout=5000)
+        # The new pilot rolls right with the keyboard (the roll slider's arrow keys).
+        thumb = slider(watcher, "Roll [deg]")
+        thumb.focus()
+        for _ in range(6):
+            thumb.press("ArrowRight")
+        rolled = vehicle.wait_line(lambda v: v["phi_ref"] > 0.02, timeout_s=3.0)
+        assert rolled is not None, "the new pilot's roll did not reach the vehicle"
+        left_s = time.time()
+        watcher.close()
+        centred = vehicle.wait_line(lambda v: abs(v["phi_ref"]) < 1e-3, 3.0, after_s=left_s)
+        assert centred is not None, "roll did not return to centre"
+        assert centred.values["z_ref"] > 0.45, "the height reference changed silently"
+        # Then the station falls silent and the vehicle's own failsafe brings it down.
+        landing = vehicle.wait_line(lambda v: v["z_ref"] < 0.35, 4.0, after_s=left_s)
+        assert landing is not None, "the failsafe did not take over"
+    finally:
+        if not watcher.is_closed():
+            watcher.close()
+    kill_from_page(page)
+    assert vehicle.wait_line(motors_stopped, timeout_s=2.0)
