@@ -531,10 +531,18 @@ static int put_ulong(char *out, int size, int *len, unsigned long v)
 {
     char digits[24];
     int n = (int)sizeof digits;
-    do {
+    unsigned int low;
+    /* 32-bit division is a slow library call on the AVR: only the digits above 16 bits
+     * need it (a full line has about 120 digits, nearly all below 65536). */
+    while (v > 0xFFFFUL) {
         digits[--n] = (char)('0' + (int)(v % 10UL));
         v /= 10UL;
-    } while (v != 0UL);
+    }
+    low = (unsigned int)v;
+    do {
+        digits[--n] = (char)('0' + (int)(low % 10u));
+        low /= 10u;
+    } while (low != 0u);
     return put_bytes(out, size, len, digits + n, (int)sizeof digits - n);
 }
 
@@ -598,8 +606,14 @@ static int put_fixed(char *out, int size, int *len, float x, int decimals)
     if (put_ulong(out, size, len, whole) || put_str(out, size, len, "."))
         return -1;
     for (i = decimals - 1; i >= 0; i--) {
-        frac_digits[i] = (char)('0' + (int)(frac % 10UL));
-        frac /= 10UL;
+        if (frac > 0xFFFFUL) { /* 32-bit division only while needed, as in put_ulong */
+            frac_digits[i] = (char)('0' + (int)(frac % 10UL));
+            frac /= 10UL;
+        } else {
+            unsigned int low = (unsigned int)frac;
+            frac_digits[i] = (char)('0' + (int)(low % 10u));
+            frac = (unsigned long)(low / 10u);
+        }
     }
     return put_bytes(out, size, len, frac_digits, decimals);
 }
