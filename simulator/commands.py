@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from protocol.uplink import MAX_VALUE, Var, encode
+from protocol.uplink import MAX_VALUE, START_BYTE, Var, encode
 from quadgs.errors import QuadgsError
 
 HEADER = ("t", "var", "value")
@@ -158,5 +158,8 @@ def uplink_stream(commands: Sequence[Command]) -> tuple[np.ndarray, np.ndarray]:
     t_s : numpy.ndarray
         ``float64[n]``, packet ``k`` occupies ``data[3k:3k+3]``.
     """
-    data = np.frombuffer(b"".join(c.to_bytes() for c in commands), dtype=np.uint8).copy()
-    return data, np.array([c.t_s for c in commands], dtype=float)
+    packets = np.empty((len(commands), 3), dtype=np.uint8)
+    packets[:, 0] = START_BYTE
+    packets[:, 1] = [c.var for c in commands]
+    packets[:, 2] = [c.value for c in commands]
+    return packets.reshape(-1), np.array([c.t_s for c in commands], dtype=float)

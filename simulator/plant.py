@@ -343,7 +343,7 @@ def rotor_target(pwm_us: np.ndarray, model: np.ndarray, out_radps: np.ndarray) -
         out_radps[i] = max(a * u * u + b * u + c, 0.0) * model[M_MOTOR_SCALE + i]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def derivative(
     x: np.ndarray,
     t_s: float,
@@ -495,7 +495,7 @@ def derivative(
     dx[X_CHARGE] = 0.25 * draw
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def rk4_step(
     x: np.ndarray,
     t_s: float,
@@ -559,8 +559,8 @@ def plant_tick(
         RK4 steps per period.
     servo_history : numpy.ndarray
         ``int64[SERVO_HISTORY, 4]`` ring of servo widths [us] by tick; the command in force
-        at time t is the one of tick ``floor((t - t0 - latency) / period)`` (ticks before
-        0 mean stopped).
+        at time t is the one of tick ``floor((t - t0 - latency) / period)``, the latency
+        rounded to whole steps (ticks before 0 mean stopped).
     model : numpy.ndarray
         Model vector.
     ground : bool
@@ -569,16 +569,17 @@ def plant_tick(
         Scratch: ``float64[4]`` and ``float64[5, STATE_SIZE]``.
     """
     dt = period_s / substeps
-    latency = model[M_LATENCY]
-    stopped = np.zeros(MOTOR_COUNT, dtype=np.int64)
+    # The latency in whole physics steps: the command of tick j drives the motors from
+    # step j * substeps + lag on (1 ms resolution at 1 kHz).
+    lag = round(model[M_LATENCY] / dt)
     active = -(1 << 62)
     for s in range(substeps):
         t = t0_s + tick * period_s + s * dt
-        # The half-step guard makes a latency that is a whole number of steps exact.
-        j = math.floor((t - t0_s - latency) / period_s + 1e-9)
+        j = (tick * substeps + s - lag) // substeps
         if j != active:
             if j < 0 or tick - j >= SERVO_HISTORY:
-                rotor_target(stopped, model, target)
+                for i in range(MOTOR_COUNT):
+                    target[i] = 0.0
             else:
                 rotor_target(servo_history[j % SERVO_HISTORY], model, target)
             active = j
