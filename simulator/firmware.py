@@ -57,6 +57,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from protocol import uplink
 from quadgs.errors import QuadgsError
 from simulator.params import NOMINAL, VehicleParams
 
@@ -76,20 +77,21 @@ FULL_FIELD_COUNT = 21
 ADC_CHANNELS = 7
 OFFSET_CHANNELS = 6
 
-# Uplink (PROTOCOL.md); protocol.uplink has the same names for the station's side.
-_START = 255
-_VAR_ROLL = 1
-_VAR_PITCH = 2
-_VAR_HEIGHT = 3
-_VAR_MOTORS = 4
-_VAR_HEARTBEAT = 5
-_VAR_PROFILE = 6
-_VAR_DIVIDER = 7
-_MOTORS_KILL = 0
-_MOTORS_ARM = 1
-PROFILE_BASIC = 0
-PROFILE_FULL = 1
-DIVIDER_MAX = 50
+# Uplink (PROTOCOL.md), as plain ints for the compiled code.
+_START = int(uplink.START_BYTE)
+_VAR_ROLL = int(uplink.Var.ROLL)
+_VAR_PITCH = int(uplink.Var.PITCH)
+_VAR_HEIGHT = int(uplink.Var.HEIGHT)
+_VAR_MOTORS = int(uplink.Var.MOTORS)
+_VAR_HEARTBEAT = int(uplink.Var.HEARTBEAT)
+_VAR_PROFILE = int(uplink.Var.PROFILE)
+_VAR_DIVIDER = int(uplink.Var.DIVIDER)
+_MOTORS_KILL = int(uplink.MOTORS_KILL)
+_MOTORS_ARM = int(uplink.MOTORS_ARM)
+PROFILE_BASIC = int(uplink.PROFILE_BASIC)
+PROFILE_FULL = int(uplink.PROFILE_FULL)
+DIVIDER_MIN = int(uplink.DIVIDER_MIN)
+DIVIDER_MAX = int(uplink.DIVIDER_MAX)
 #: v2: the ``#fields`` header is repeated this often while the full profile runs [ms].
 HEADER_PERIOD_MS = 5000
 
@@ -111,7 +113,6 @@ _F_0_1 = np.float32(0.1)
 _F_127 = np.float32(127.0)
 _F_12_7 = np.float32(12.7)
 _F_5 = np.float32(5.0)
-_F_0_5 = np.float32(0.5)
 # writeMicroseconds takes an AVR int (16 bits)
 _INT16_MIN = -32768
 _INT16_MAX = 32767
@@ -505,7 +506,7 @@ def _handle_v2(ist, fst, fpar, var, value, t_ms):
             ist[_T_BAD_VALUE] += 1
     elif var == _VAR_DIVIDER:
         ist[_T_LAST_PKT_MS] = t_ms
-        if value >= 1 and value <= DIVIDER_MAX:
+        if value >= DIVIDER_MIN and value <= DIVIDER_MAX:
             ist[_T_DIVIDER] = value
         else:
             ist[_T_BAD_VALUE] += 1
