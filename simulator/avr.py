@@ -226,6 +226,8 @@ class AvrVehicle:
         self._record_pulses = record_pulses
         #: False unplugs the compass: the emulated HMC6352 stops answering on the bus.
         self.compass_connected = True
+        #: Uplink bytes refused because the queue to UART0 was full.
+        self.uplink_dropped = 0
         self._symbols: dict[str, tuple[int, int]] | None = None
         #: Per ESC, the pulses measured so far as (rise time [s], width [us]) when
         #: ``record_pulses``.
@@ -243,15 +245,16 @@ class AvrVehicle:
             self._receive(data)
 
     def _receive(self, data: bytes) -> None:
+        self._check_open()
         buf = np.frombuffer(bytes(data), dtype=np.uint8).copy()
-        sent = 0
-        while sent < buf.size:
-            rest = buf[sent:]
-            n = self._lib.fil_uart_send(self._fil, _ptr(rest, ctypes.c_uint8), rest.size)
-            if n == 0:
-                # The harness queue is full: let the UART drain it.
-                self._run_steps(1)
-            sent += n
+        n = self._lib.fil_uart_send(self._fil, _ptr(buf, ctypes.c_uint8), buf.size)
+        # More than the harness queue holds (4 KiB, 0.35 s of line time) is lost, as on a
+        # link that sends faster than UART0 takes.
+        self.uplink_dropped += buf.size - n
+
+    def _check_open(self) -> None:
+        if self._fil is None:
+            raise AvrError("the emulated vehicle is closed")
 
     # -- time -------------------------------------------------------------------------------
     def step(self) -> tuple[bytes, dict[str, float]]:
@@ -266,6 +269,7 @@ class AvrVehicle:
             u, v, w [m/s], phi, theta, psi [rad], p, q, r [rad/s], omega1..omega4 [rad/s].
         """
         with self._lock:
+            self._check_open()
             truth = self.truth()
             self._run_steps(_STEPS_PER_TICK)
             if self._record_pulses:

@@ -80,6 +80,7 @@ struct fil {
     uint32_t compass_counts[3];
 
     int run_done;
+    avr_cycle_count_t run_target; /* absolute, so that overshoots do not accumulate */
     avr_cycle_count_t sleep_cycles;
 };
 
@@ -290,6 +291,11 @@ fil_t *fil_new(const char *elf_path, const char *mcu, char *err, int err_size)
         avr->log = LOG_ERROR;
         avr_load_firmware(avr, &fw);
     }
+    /* avr_load_firmware copied what it needs. */
+    free(fw.flash);
+    free(fw.eeprom);
+    free(fw.fuse);
+    free(fw.lockbits);
     fflush(stdout);
     if (saved_stdout >= 0 && devnull >= 0) {
         dup2(saved_stdout, STDOUT_FILENO);
@@ -371,8 +377,10 @@ void fil_free(fil_t *f)
     if (!f) {
         return;
     }
-    /* simavr 1.6 has no call that releases an avr_t; terminate stops its peripherals. */
+    /* avr_terminate frees the flash, the data space and the peripherals; the avr_t itself
+     * is the malloc'd copy avr_make_mcu_by_name made of the core's template. */
     avr_terminate(f->avr);
+    free(f->avr);
     free(f);
 }
 
@@ -437,8 +445,14 @@ int fil_run_us(fil_t *f, uint32_t us)
     avr_t *avr = f->avr;
     avr->sleep = sleep_not;
     f->run_done = 0;
-    /* A cycle timer at the deadline also bounds how far a sleeping CPU jumps ahead. */
-    avr_cycle_timer_register(avr, (avr_cycle_count_t)us * CYCLES_PER_US, on_run_deadline, f);
+    /* A cycle timer at the deadline also bounds how far a sleeping CPU jumps ahead. The
+     * deadline is absolute: the run ends at the first instruction boundary past it, and the
+     * next run makes up for those few cycles. */
+    f->run_target += (avr_cycle_count_t)us * CYCLES_PER_US;
+    if (f->run_target <= avr->cycle) {
+        return FIL_OK;
+    }
+    avr_cycle_timer_register(avr, f->run_target - avr->cycle, on_run_deadline, f);
     feed_uart(f);
     while (!f->run_done) {
         const avr_cycle_count_t before = avr->cycle;

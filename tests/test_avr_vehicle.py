@@ -1,0 +1,94 @@
+"""AvrVehicle's contract: clear one-line errors, the SimulatedVehicle interface, the harness's
+peripherals seen from the sketch."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+
+from protocol.downlink import BasicTelemetry, LineSplitter, StatusLine, TelemetryParser
+from protocol.uplink import Var, encode
+from quadgs.errors import QuadgsError
+from simulator.effects import EffectError
+
+pytestmark = [
+    pytest.mark.avr,
+    pytest.mark.skipif(
+        shutil.which("avr-gcc") is None, reason="avr-gcc not installed (Debian: gcc-avr)"
+    ),
+    pytest.mark.skipif(
+        not Path("/usr/include/simavr/sim_avr.h").exists(),
+        reason="simavr headers not installed (Debian: libsimavr-dev)",
+    ),
+]
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "error", "message"),
+    [
+        ({"mcu": "atmega328p"}, "AvrError", "unknown MCU 'atmega328p'"),
+        ({"firmware": "thesis"}, "AvrError", "runs the v2 sketch, not firmware 'thesis'"),
+        ({"elf": "/nonexistent/quadgs.elf"}, "AvrError", "cannot read the firmware"),
+        ({"elf": __file__}, "AvrError", "not an AVR ELF file"),
+        ({"effects": ["no_such_effect"]}, "EffectError", "no_such_effect"),
+    ],
+)
+def test_bad_arguments_raise_one_line_errors(kwargs, error, message) -> None:
+    from simulator.avr import AvrError, AvrVehicle
+
+    expected = {"AvrError": AvrError, "EffectError": EffectError}[error]
+    with pytest.raises(expected) as caught:
+        AvrVehicle(**kwargs)
+    assert isinstance(caught.value, QuadgsError)
+    assert message in str(caught.value)
+    assert "\n" not in str(caught.value)
+
+
+def test_a_closed_vehicle_refuses_to_run() -> None:
+    from simulator.avr import AvrError, AvrVehicle
+
+    vehicle = AvrVehicle()
+    vehicle.step()
+    vehicle.close()
+    vehicle.close()
+    with pytest.raises(AvrError, match="closed"):
+        vehicle.step()
+    with pytest.raises(AvrError, match="closed"):
+        vehicle.receive(b"\xff\x04\x00")
+
+
+def test_boot_prints_its_status_line_then_basic_telemetry() -> None:
+    from simulator.avr import AvrVehicle
+
+    splitter, parser = LineSplitter(), TelemetryParser()
+    with AvrVehicle(seed=4) as vehicle:
+        assert vehicle.firmware == "avr" and vehicle.info()["firmware"] == "v2"
+        parsed = []
+        for _ in range(20):
+            down, truth = vehicle.step()
+            parsed += [parser.parse(line) for line in splitter.feed(down)]
+        assert truth["t"] == pytest.approx(19 * 0.02)
+        # Lockstep: the MCU's own clock is the plant's, to the cycle.
+        assert vehicle.emulated_time_s == pytest.approx(20 * 0.02, abs=1e-6)
+        # Calibrating (about 0.5 s): the status line only; then basic telemetry every tick.
+        assert isinstance(parsed[0], StatusLine)
+        assert parsed[0].text.startswith("Calculating offset")
+        assert len(parsed) == 1
+        for _ in range(20):
+            down, _ = vehicle.step()
+            parsed += [parser.parse(line) for line in splitter.feed(down)]
+        basic = [p for p in parsed[1:] if isinstance(p, BasicTelemetry)]
+        assert len(basic) >= 14
+        assert all(p.height_m == pytest.approx(0.07) for p in basic)
+        assert sum(parser.rejected.values()) == 0
+
+
+def test_uplink_beyond_the_uart_queue_is_dropped_and_counted() -> None:
+    from simulator.avr import AvrVehicle
+
+    with AvrVehicle() as vehicle:
+        vehicle.receive(encode(Var.HEARTBEAT, 1) * 2000)  # 6000 bytes, 0.5 s of line time
+        assert vehicle.uplink_dropped == 6000 - 4096
+        vehicle.step()
