@@ -394,7 +394,7 @@ def firmware_receive(state, data):
     ----------
     state : FirmwareState
         Updated in place.
-    data : ndarray, uint8[:]
+    data : ndarray, uint8[:], or bytes
         Bytes in arrival order.
 
     Returns
@@ -405,7 +405,7 @@ def firmware_receive(state, data):
     ist = state.ist
     rx = state.rx
     stored = 0
-    for k in range(data.shape[0]):
+    for k in range(len(data)):
         head = ist[_T_RX_HEAD]
         nxt = (head + 1) % RX_SIZE
         if nxt != ist[_T_RX_TAIL]:

@@ -231,7 +231,7 @@ def test_receive_ring_holds_127_bytes_and_drops_the_rest():
     assert twin.send(encode(Var.HEARTBEAT, 1) * 70) == fw.RX_CAPACITY
     assert fw.firmware_counters(twin.state)["rx_overflow"] == 210 - fw.RX_CAPACITY
     twin.tick()  # one packet read: three places free
-    assert twin.send(b"\x01\x02\x03\x04") == 3
+    assert fw.firmware_receive(twin.state, b"\x01\x02\x03\x04") == 3  # bytes work too
 
 
 # ---------------------------------------------------------------- v2 protocol
