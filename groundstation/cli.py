@@ -76,6 +76,8 @@ def run(args: argparse.Namespace) -> int:
         )
     if not 0 < args.port < 65536:
         raise DashboardArgumentError(f"--port {args.port} is not a TCP port (1..65535)")
+    if args.serial is not None and not Path(args.serial).exists():
+        raise DashboardArgumentError(f"--serial {args.serial}: no such device")
     if args.record is not None and Path(args.record).is_file():
         raise DashboardArgumentError(f"--record {args.record} is a file, not a directory")
 

@@ -87,8 +87,6 @@ def open_session(args: argparse.Namespace) -> Iterator[Session]:
                     seed=args.seed,
                     speed=1.0,
                 )
-                service.start()
-                stack.callback(service.stop)
                 description = (
                     f"flying the built-in simulated vehicle {args.vehicle!r} ({firmware}), "
                     f"on zenoh at {endpoint}"
@@ -116,6 +114,10 @@ def open_session(args: argparse.Namespace) -> Iterator[Session]:
             vehicle_label=f"{args.vehicle} · {firmware}",
         )
         stack.callback(dashboard.close)
+        if source == "sim":
+            # After the page: a busy web port is reported before the vehicle is started.
+            service.start()
+            stack.callback(service.stop)
         station.start()
         stack.callback(station.close)
         if truth and isinstance(link, ZenohLink):

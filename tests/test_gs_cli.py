@@ -1,0 +1,63 @@
+"""``quadgs`` (the dashboard form) on bad input: one line, exit 2, nothing started for nothing."""
+
+from __future__ import annotations
+
+import socket
+import subprocess
+import sys
+import time
+
+from tests.gs_support import REPO, free_port
+
+
+def quadgs(*args: str, timeout_s: float = 60.0) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "quadgs.cli", *args],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=timeout_s,
+    )
+
+
+def test_a_busy_port_is_one_line_and_exit_2_before_the_vehicle_starts():
+    zport = free_port()
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.2", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        started = time.monotonic()
+        result = quadgs(
+            "--host", "127.0.0.2", "--port", str(port), "--sim-listen", f"tcp/127.0.0.1:{zport}"
+        )
+        elapsed_s = time.monotonic() - started
+    assert result.returncode == 2, result.stderr
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert lines[0].startswith("quadgs: warning: serving on 127.0.0.2, not 127.0.0.1")
+    assert len(lines) == 2 and lines[1].startswith(f"quadgs: port {port} on 127.0.0.2 is in use")
+    assert "Traceback" not in result.stderr
+    # The simulated vehicle was never started: its endpoint is still free.
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", zport))
+    assert elapsed_s < 30
+
+
+def test_record_into_a_file_is_refused_by_name(tmp_path):
+    target = tmp_path / "flight.csv"
+    target.write_text("not a directory")
+    result = quadgs("--record", str(target), "--port", str(free_port()))
+    assert result.returncode == 2
+    assert result.stderr.strip() == f"quadgs: --record {target} is a file, not a directory"
+
+
+def test_serial_and_zenoh_together_are_refused():
+    result = quadgs("--serial", "/dev/null", "--zenoh", "tcp/127.0.0.1:7447")
+    assert result.returncode == 2
+    assert "not allowed with argument" in result.stderr
+
+
+def test_a_missing_serial_device_is_one_line(tmp_path):
+    result = quadgs("--serial", str(tmp_path / "ttyNONE"), "--port", str(free_port()))
+    assert "Traceback" not in result.stderr
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.strip() == f"quadgs: --serial {tmp_path / 'ttyNONE'}: no such device"

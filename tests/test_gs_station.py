@@ -1,0 +1,185 @@
+"""The station without a page, over real pyserial on a pseudo-terminal: the test is the vehicle.
+
+What the station sends is read off the pty (with arrival times); what it receives is real
+telemetry written into the pty by the protocol's own formatters.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import select
+import time
+
+import pytest
+
+from groundstation.control import CENTRE_HOLD_S, KILL_BURST
+from groundstation.recorder import FlightRecorder
+from groundstation.station import Station, StationConfig
+from protocol.budget import divider_for_baud
+from protocol.downlink import FULL_FIELDS, format_full
+from protocol.links import LinkState, open_link
+from protocol.recording import read_recording
+from protocol.uplink import MOTORS_KILL, PROFILE_FULL, UplinkDecoder, Var
+
+
+def full_line(k: int, armed: bool, pwm_us: float = 1250.0, z_m: float = 0.3) -> bytes:
+    values = dict.fromkeys(FULL_FIELDS, 0.0)
+    values.update(t_ms=20 * k, armed=int(armed), z=z_m, z_ref=0.5, az=9.8)
+    values.update({f"pwm{i}": pwm_us if armed else 0 for i in range(1, 5)})
+    return format_full(values)
+
+
+class Vehicle:
+    """The pty's master end, read with arrival times and decoded into packets."""
+
+    def __init__(self, device) -> None:
+        self.device = device
+        self.decoder = UplinkDecoder()
+
+    def packets(self, duration_s: float) -> list[tuple[float, object]]:
+        out = []
+        deadline = time.monotonic() + duration_s
+        while (left := deadline - time.monotonic()) > 0:
+            if select.select([self.device.master_fd], [], [], left)[0]:
+                now = time.monotonic()
+                out.extend(
+                    (now, p) for p in self.decoder.feed(os.read(self.device.master_fd, 4096))
+                )
+        return out
+
+
+@pytest.fixture
+def station_on_pty(pty_device, tmp_path):
+    made = []
+
+    def make(firmware: str = "v2", baud: int = 115200, record: bool = False) -> Station:
+        recorder = (
+            FlightRecorder(tmp_path / "rec", {"source": "serial", "firmware": firmware}, auto=True)
+            if record
+            else None
+        )
+        station = Station(
+            open_link(f"serial://{pty_device.path}?baud={baud}"),
+            StationConfig(firmware=firmware, source="serial", baud=baud),
+            recorder=recorder,
+        )
+        station.start()
+        made.append(station)
+        assert station.link.wait_for_state(LinkState.UP, 5.0)
+        return station
+
+    yield make, Vehicle(pty_device)
+    for station in made:
+        station.close()
+
+
+def test_v2_asks_for_the_full_profile_within_the_baud_then_streams_at_20_hz(station_on_pty):
+    make, vehicle = station_on_pty
+    station = make(baud=9600)
+    first = vehicle.packets(0.3)
+    assert [(p.var, p.value) for _, p in first] == [
+        (Var.PROFILE, PROFILE_FULL),
+        (Var.DIVIDER, divider_for_baud(9600, "full")),
+    ]
+    station.pilot_present(True)
+    sent = vehicle.packets(1.0)
+    beats = [t for t, p in sent if p.var == Var.HEARTBEAT]
+    assert 17 <= len(beats) <= 22
+    assert [p.var for _, p in sent[:4]] == [Var.ROLL, Var.PITCH, Var.HEIGHT, Var.HEARTBEAT]
+    counters = [p.value for _, p in sent if p.var == Var.HEARTBEAT]
+    assert counters == list(range(counters[0], counters[0] + len(counters)))
+
+
+def test_telemetry_state_rejects_and_status_lines(station_on_pty, pty_device):
+    make, _ = station_on_pty
+    station = make()
+    bad = bytearray(full_line(1, True))
+    bad[3] ^= 0x01  # a flipped bit: the checksum must catch it
+    pty_device.write(full_line(0, True) + bytes(bad) + b"Calculating offset. Please wait\r\n")
+    pty_device.write(full_line(2, True))
+    deadline = time.monotonic() + 3.0
+    while station.status().lines < 2 and time.monotonic() < deadline:
+        time.sleep(0.02)
+    status = station.status()
+    assert status.lines == 2 and status.armed is True and status.profile == "full"
+    assert status.rejected["checksum"] == 1
+    assert any("Calculating offset" in text for _, text in station.messages)
+    window = station.window(5.0)
+    assert list(window["t_ms"]) == [0.0, 40.0]  # the rejected line is never plotted
+    assert status.last_line_age_s is not None and status.last_line_age_s < 1.0
+
+
+def test_kill_burst_then_resend_until_telemetry_shows_the_motors_stopped(
+    station_on_pty, pty_device
+):
+    make, vehicle = station_on_pty
+    station = make()
+    station.pilot_present(True)
+    pty_device.write(full_line(0, True))
+    vehicle.packets(0.3)
+    kill_s = station.kill()
+    sent = vehicle.packets(0.4)
+    kills = [(t, p) for t, p in sent if p.var == Var.MOTORS and p.value == MOTORS_KILL]
+    assert kills[0][0] - kill_s < 0.05
+    # The burst arrives ahead of any frame: the first packets after the kill are KILLs.
+    assert [p.var for _, p in sent[:KILL_BURST]] == [Var.MOTORS] * KILL_BURST
+    assert len(kills) >= KILL_BURST + 5  # and again with every frame
+    assert station.status().kill_pending
+    pty_device.write(full_line(1, False))
+    deadline = time.monotonic() + 2.0
+    while station.status().kill_pending and time.monotonic() < deadline:
+        time.sleep(0.01)
+    status = station.status()
+    assert status.kill_confirmed and status.kill_latched and not status.kill_pending
+    vehicle.packets(0.1)
+    assert not any(p.var == Var.MOTORS for _, p in vehicle.packets(0.4))
+
+
+def test_pilot_lost_centres_then_falls_silent_so_the_failsafe_acts(station_on_pty):
+    make, vehicle = station_on_pty
+    station = make()
+    station.set_sticks(roll_ref_rad=0.1, pitch_ref_rad=0.1, height_ref_m=0.6)
+    station.pilot_present(True)
+    vehicle.packets(0.3)
+    lost_s = time.monotonic()
+    station.pilot_present(False)
+    sent = vehicle.packets(1.0)
+    assert sent, "no centred frames were sent"
+    assert max(t for t, _ in sent) - lost_s < CENTRE_HOLD_S + 0.1
+    rolls = {p.value for _, p in sent if p.var in (Var.ROLL, Var.PITCH)}
+    assert rolls == {127}  # centre
+    assert {p.value for _, p in sent if p.var == Var.HEIGHT} == {
+        next(p.value for _, p in sent if p.var == Var.HEIGHT)
+    }
+    assert station.sticks.height_ref_m == pytest.approx(0.6)
+
+
+def test_thesis_gets_one_packet_per_25_ms_and_no_profile_request(station_on_pty):
+    make, vehicle = station_on_pty
+    station = make(firmware="thesis")
+    station.pilot_present(True)
+    sent = vehicle.packets(1.0)
+    assert {p.var for _, p in sent} == {Var.ROLL, Var.PITCH, Var.HEIGHT}
+    assert 30 <= len(sent) <= 41
+    gaps = [b[0] - a[0] for a, b in itertools.pairwise(sent)]
+    assert sorted(gaps)[len(gaps) // 10] > 0.018  # the pty may merge reads, not the station
+
+
+def test_record_flag_writes_the_flight_as_it_flies(station_on_pty, pty_device, tmp_path):
+    make, _ = station_on_pty
+    station = make(record=True)
+    lines = b"".join(full_line(k, k < 40) for k in range(60))
+    pty_device.write(lines)
+    deadline = time.monotonic() + 3.0
+    while station.status().lines < 60 and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert station.status().recording is not None
+    (info,) = station.recorder.recordings()
+    assert info.active and info.rows == 60  # still within AFTER_DISARM_S of the disarm
+    station.recorder.flush_if_due()
+    station.close()
+    recording = read_recording(info.path)
+    assert recording.meta["source"] == "serial"
+    assert len(recording) == 60 and recording.data["armed"][0] == 1.0
+    assert "true_h" not in recording.columns
