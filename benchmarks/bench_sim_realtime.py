@@ -1,0 +1,121 @@
+"""Live vehicle timing: tick lateness of ``VehicleService`` and its CPU cost.
+
+Serves the v2 vehicle on a loopback zenoh endpoint for ``--seconds`` (an independent client
+session subscribed to the downlink and truth, as a station would be, and sending the
+station's 20 Hz uplink), then reports how late each 50 Hz tick started after its monotonic
+deadline (p50, p99, max) and the process's CPU use. The target of issue 3: p99 < 5 ms.
+Also the real-time factor the vehicle could reach: one ``SimulatedVehicle.step`` from
+Python, timed alone.
+
+Run: ``.venv/bin/python benchmarks/bench_sim_realtime.py [--seconds 20] [--plot DIR]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import socket
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import zenoh
+
+from protocol.links.zenoh_keys import zenoh_config
+from protocol.uplink import encode
+from simulator.service import VehicleService
+from simulator.vehicle import SimulatedVehicle
+
+
+def _port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _step_cost(steps: int = 3000) -> float:
+    vehicle = SimulatedVehicle("v2")
+    for _ in range(40):
+        vehicle.step()
+    t0 = time.perf_counter()
+    for k in range(steps):
+        vehicle.receive(encode(5, k % 255))
+        vehicle.step()
+    return (time.perf_counter() - t0) / steps
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=20.0)
+    parser.add_argument("--plot", default=None, metavar="DIR", help="write a histogram PNG")
+    args = parser.parse_args()
+
+    endpoint = f"tcp/127.0.0.1:{_port()}"
+    received = [0]
+    stop = threading.Event()
+    with VehicleService(listen=endpoint) as service:
+        session = zenoh.open(zenoh_config(connect=endpoint))
+        try:
+            subs = [
+                session.declare_subscriber(
+                    "quad/sim/downlink", lambda s: received.__setitem__(0, received[0] + 1)
+                ),
+                session.declare_subscriber("quad/sim/truth", lambda s: None),
+            ]
+            uplink = session.declare_publisher("quad/sim/uplink")
+
+            def station() -> None:
+                k = 0
+                while not stop.wait(0.05):
+                    uplink.put(encode(5, k % 255))
+                    k += 1
+
+            sender = threading.Thread(target=station)
+            sender.start()
+            c0, w0 = time.process_time(), time.monotonic()
+            time.sleep(args.seconds)
+            cpu, wall = time.process_time() - c0, time.monotonic() - w0
+            stop.set()
+            sender.join()
+            lateness = service.lateness_s()
+            ticks = service.ticks
+            for sub in subs:
+                sub.undeclare()
+            uplink.undeclare()
+        finally:
+            session.close()
+    ms = lateness * 1e3
+    p50, p99 = np.percentile(ms, [50, 99])
+    step_s = _step_cost()
+    print(
+        f"{ticks} ticks in {wall:.1f} s ({ticks / wall:.2f} Hz); lateness p50 {p50:.3f} ms, "
+        f"p99 {p99:.3f} ms, max {ms.max():.3f} ms (target p99 < 5 ms: "
+        f"{'met' if p99 < 5 else 'MISSED'}); downlink samples at the client {received[0]}"
+    )
+    print(
+        f"CPU of vehicle + client in this process: {100 * cpu / wall:.1f} % of a core; "
+        f"one step from Python {step_s * 1e6:.0f} us: real-time factor up to "
+        f"{0.02 / step_s:.0f}x"
+    )
+    if args.plot:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        out = Path(args.plot)
+        out.mkdir(parents=True, exist_ok=True)
+        fig, ax = plt.subplots(figsize=(6, 3.5))
+        ax.hist(ms, bins=60, log=True)
+        ax.axvline(5.0, color="r", linestyle="--", label="5 ms target (p99)")
+        ax.set_xlabel("tick lateness [ms]")
+        ax.set_ylabel("ticks")
+        ax.set_title(f"VehicleService, {ticks} ticks: p99 {p99:.2f} ms")
+        ax.legend()
+        fig.tight_layout()
+        fig.savefig(out / "sim_tick_lateness.png", dpi=120)
+        print(f"wrote {out / 'sim_tick_lateness.png'}")
+
+
+if __name__ == "__main__":
+    main()
