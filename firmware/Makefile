@@ -13,6 +13,9 @@
 MCU ?= atmega1280
 F_CPU ?= 16000000L
 BAUD ?= 115200
+# UART0 rings [bytes]: the Arduino core's default is 64 each (what an IDE build gets).
+TX_BUFFER ?= 256
+RX_BUFFER ?= 128
 ARDUINO_DIR ?= /usr/share/arduino/hardware/arduino/avr
 PORT ?= /dev/ttyACM0
 # The estimator/controller core, shared with the host build of the twin tests.
@@ -48,7 +51,8 @@ SIZE := avr-size
 # Debian's core with gcc-avr 5.4 needs DECIMAL_DIG spelled out. The serial buffers are
 # enlarged so that a full telemetry line (about 145 bytes) never blocks the tick.
 DEFINES := -DF_CPU=$(F_CPU) -DARDUINO=10807 -D$(BOARD_DEFINE) -DARDUINO_ARCH_AVR \
-  -DDECIMAL_DIG=__DECIMAL_DIG__ -DSERIAL_TX_BUFFER_SIZE=256 -DSERIAL_RX_BUFFER_SIZE=128 \
+  -DDECIMAL_DIG=__DECIMAL_DIG__ -DSERIAL_TX_BUFFER_SIZE=$(TX_BUFFER) \
+  -DSERIAL_RX_BUFFER_SIZE=$(RX_BUFFER) \
   -DQUADGS_BAUD=$(BAUD)UL $(EXTRA_DEFINES)
 INCLUDES := -I$(CORE_DIR) -I$(ARDUINO_DIR)/variants/mega -I$(WIRE_DIR) -I$(WIRE_DIR)/utility \
   -I$(QG_CORE_DIR) -I$(SKETCH)

@@ -145,6 +145,7 @@ def flights() -> tuple[Flight, Flight]:
         emulated.pulses = avr.pulses  # type: ignore[attr-defined]
         emulated.late_writes = avr.read_uint("_ZL13g_late_writes")  # type: ignore[attr-defined]
         emulated.ticks = avr.read_uint("_ZL7g_ticks")  # type: ignore[attr-defined]
+        emulated.missed = avr.read_uint("_ZL14g_missed_ticks")  # type: ignore[attr-defined]
         emulated.wdtcsr = avr.peek(WDTCSR, 1)[0]  # type: ignore[attr-defined]
     twin = fly(SimulatedVehicle("v2", params=params, seed=3))
     return emulated, twin
@@ -235,7 +236,9 @@ def test_every_esc_write_met_its_frame_and_the_watchdog_is_armed(
     emulated, _ = flights
     # The tick timer ran the whole flight (it starts about 1 ms after reset) ...
     assert abs(emulated.ticks - FLIGHT_TICKS) <= 1  # type: ignore[attr-defined]
-    # ... and no tick wrote its widths after its frame had started (ESC_TICK_LEAD_US held).
+    # ... no tick came while the previous one still ran, and none wrote its widths after its
+    # frame had started (ESC_TICK_LEAD_US held).
+    assert emulated.missed == 0  # type: ignore[attr-defined]
     assert emulated.late_writes == 0  # type: ignore[attr-defined]
     assert emulated.wdtcsr == WDT_RESET_120MS  # type: ignore[attr-defined]
 

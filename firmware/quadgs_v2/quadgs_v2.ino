@@ -37,6 +37,8 @@ static const uint8_t kAdcChannels[QG_ADC_CHANNELS] = {10, 11, 12, 15, 14, 13, 8}
 static qg_state g_core;
 static int16_t g_mag_tenths;
 static uint16_t g_last_tick;
+/* Ticks that came while the previous one was still running, and were skipped. */
+static uint16_t g_missed_ticks;
 static char g_line[QG_LINE_MAX];
 
 static void read_adc(int16_t adc[QG_ADC_CHANNELS]);
@@ -84,6 +86,7 @@ void loop()
     sei();
     const uint16_t tick = esc_ticks();
     if (tick != g_last_tick) {
+        g_missed_ticks += (uint16_t)(tick - g_last_tick - 1u);
         g_last_tick = tick;
         control_tick();
     }
