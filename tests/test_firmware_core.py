@@ -13,10 +13,21 @@ from __future__ import annotations
 
 import ctypes
 import dataclasses
+import shutil
+import subprocess
 
 import numpy as np
 import pytest
-from firmware_support import CoreRun, Flight, Twin, build_core, fly, level_adc, rest_readings
+from firmware_support import (
+    CORE_DIR,
+    CoreRun,
+    Flight,
+    Twin,
+    build_core,
+    fly,
+    level_adc,
+    rest_readings,
+)
 
 from protocol.downlink import (
     FIELD_DECIMALS,
@@ -275,3 +286,34 @@ def test_core_receive_ring_drops_what_does_not_fit(lib):
     core = CoreRun(lib, "thesis")
     assert core.receive(bytes(200)) == fw.RX_CAPACITY
     assert core.state.rx_overflow == 200 - fw.RX_CAPACITY
+
+
+STRICT = ("-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Wdouble-promotion", "-Werror")
+
+
+def _compile(out_dir) -> tuple[str, ...]:
+    return ("-c", str(CORE_DIR / "qg_core.c"), "-o", str(out_dir / "qg_core.o"))
+
+
+def test_core_is_float_only_c99_on_the_host(tmp_path):
+    # -Wdouble-promotion flags any double arithmetic (a literal without f, a double libm call)
+    result = subprocess.run(
+        ["gcc", *STRICT, "-Wconversion", "-O2", "-ffp-contract=off", *_compile(tmp_path)],
+        capture_output=True,
+        text=True,
+    )
+    assert result.returncode == 0, result.stderr
+
+
+@pytest.mark.avr
+@pytest.mark.parametrize("mcu", ["atmega1280", "atmega2560"])
+def test_core_compiles_for_the_mega_without_warnings(tmp_path, mcu):
+    avr_gcc = shutil.which("avr-gcc")
+    if avr_gcc is None:
+        pytest.skip("avr-gcc is not installed")
+    result = subprocess.run(
+        [avr_gcc, *STRICT, f"-mmcu={mcu}", "-Os", "-ffp-contract=off", *_compile(tmp_path)],
+        capture_output=True,
+        text=True,
+    )
+    assert result.returncode == 0, result.stderr
