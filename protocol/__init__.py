@@ -1,1 +1,13 @@
-"""protocol package."""
+"""The wire format between ground station and vehicle, and the links that carry it.
+
+- :mod:`protocol.uplink`: 3-byte packets, the stick and setpoint mappings, the decoder,
+  each firmware's reading of a packet;
+- :mod:`protocol.downlink`: telemetry lines (basic, full with ``#fields`` and ``*HH``),
+  formatters byte-identical to the firmware's, the splitter and the parser;
+- :mod:`protocol.budget`: bytes per second, the divider under 80 % of a baud rate;
+- :mod:`protocol.recording`: the quadrec/1 CSV recording;
+- :mod:`protocol.links`: serial (pyserial) and zenoh links behind one interface;
+- :mod:`protocol.cli_bridge`: ``quadgs bridge``.
+
+The codecs are pure (no I/O, no threads); only ``links`` and ``cli_bridge`` do I/O.
+"""

@@ -105,3 +105,12 @@ def stop_after_exit(process: subprocess.Popen) -> tuple[int, str]:
         process.kill()
         pytest.fail("the bridge kept running on a port in use")
     return process.returncode, err
+
+
+def test_bridge_refuses_a_bad_baud_rate_in_one_line(capsys):
+    from quadgs.cli import main
+
+    assert main(["bridge", "--serial", "/dev/null", "--baud", "0"]) == 2
+    assert capsys.readouterr().err.strip() == (
+        "quadgs bridge: baud rate must be a positive integer, got 0"
+    )

@@ -175,3 +175,15 @@ def test_writer_refuses_what_it_cannot_write(tmp_path):
             writer.write_row([1])
         with pytest.raises(RecordingError, match="missing \\['b'\\]"):
             writer.write_row({"a": 1})
+
+
+@given(st.text(alphabet='#:, \r\n0123456789.-abcz_"', max_size=200))
+def test_any_text_reads_or_fails_with_a_recording_error(tmp_path_factory, text):
+    path = tmp_path_factory.mktemp("fuzz") / "f.csv"
+    path.write_text("# format: quadrec/1\n" + text, encoding="utf-8")
+    try:
+        rec = read_recording(path)
+    except RecordingError as error:
+        assert str(path) in str(error)
+    else:
+        assert all(len(v) == len(rec) for v in rec.data.values())
