@@ -91,6 +91,7 @@ def measure_link(path: str, samples: int) -> np.ndarray:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, default=2000)
+    parser.add_argument("--plot", metavar="PNG", help="also draw the round-trip distributions")
     parser.add_argument("--echo-fd", type=int, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.echo_fd is not None:
@@ -118,6 +119,29 @@ def main() -> None:
         med, p99 = np.median(t), np.percentile(t, 99)
         print(f"{label:28} {med * 1e6:10.0f} {p99 * 1e6:10.0f} {med / AIR_TIME_S:16.3f}")
     print(f"{'air time one way, 9600 baud':28} {AIR_TIME_S * 1e6:10.0f}")
+    if args.plot:
+        plot(args.plot, rows)
+
+
+def plot(path: str, rows) -> None:
+    """Cumulative distributions of the round trips, log time axis."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    for label, t in rows:
+        ax.plot(np.sort(t) * 1e6, np.linspace(0, 1, len(t)), label=label)
+    ax.axvline(AIR_TIME_S * 1e6, color="k", ls="--", label="air time one way, 9600 baud")
+    ax.set_xscale("log")
+    ax.set_xlabel("round trip of a 3-byte packet [us]")
+    ax.set_ylabel("fraction of samples")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    print(f"plot: {path}")
 
 
 if __name__ == "__main__":

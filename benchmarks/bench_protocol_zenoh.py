@@ -132,6 +132,7 @@ def _loop(samples: int, label: str, send, back: threading.Event) -> np.ndarray:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, default=2000)
+    parser.add_argument("--plot", metavar="PNG", help="also draw the round-trip distributions")
     parser.add_argument("--echo", nargs=2, metavar=("KIND", "WHERE"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.echo:
@@ -148,6 +149,28 @@ def main() -> None:
     for label, t in (("plain UDP echo", udp), ("zenoh (ZenohLink)", zen)):
         med, p99 = np.median(t) * 1e6, np.percentile(t, 99) * 1e6
         print(f"{label:24} {med:10.0f} {p99:10.0f} {med / (np.median(udp) * 1e6):15.1f}")
+    if args.plot:
+        plot(args.plot, (("plain UDP echo", udp), ("zenoh (ZenohLink)", zen)))
+
+
+def plot(path: str, rows) -> None:
+    """Cumulative distributions of the round trips, log time axis."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    for label, t in rows:
+        ax.plot(np.sort(t) * 1e6, np.linspace(0, 1, len(t)), label=label)
+    ax.set_xscale("log")
+    ax.set_xlabel("round trip of a 3-byte packet [us]")
+    ax.set_ylabel("fraction of samples")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    print(f"plot: {path}")
 
 
 if __name__ == "__main__":
