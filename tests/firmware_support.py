@@ -132,6 +132,7 @@ def build_core(out_dir: Path) -> ctypes.CDLL:
     p_f = ctypes.POINTER(ctypes.c_float)
     lib.qg_state_bytes.restype = ctypes.c_ulong
     lib.qg_init.argtypes = (p_state, ctypes.c_int)
+    lib.qg_init.restype = ctypes.c_int
     lib.qg_default_params.argtypes = (ctypes.POINTER(QgParams), ctypes.c_int)
     lib.qg_calibrate_add.argtypes = (p_state, p_i16, ctypes.c_int16)
     lib.qg_calibrate_finish.argtypes = (p_state,)
@@ -163,7 +164,8 @@ class CoreRun:
     def __init__(self, lib: ctypes.CDLL, kind: str) -> None:
         self.lib = lib
         self.state = QgState()
-        lib.qg_init(ctypes.byref(self.state), fw.firmware_kind(kind))
+        if lib.qg_init(ctypes.byref(self.state), fw.firmware_kind(kind)) != 0:
+            raise RuntimeError(f"qg_init refused firmware {kind!r}")
         self._adc = (ctypes.c_int16 * 7)()
         self._servo = (ctypes.c_int16 * 4)()
         self._tel = (ctypes.c_float * 21)()

@@ -282,6 +282,12 @@ def test_formatted_lines_are_byte_identical_to_protocol_downlink(lib):
     assert core.format_line(fw.FLAG_FULL, nan_row) == format_full(nan_row.astype(np.float64))
 
 
+def test_core_init_refuses_an_unknown_kind(lib):
+    state = CoreRun(lib, "thesis").state
+    assert lib.qg_init(ctypes.byref(state), 7) == -1
+    assert state.kind == fw.KIND_V2
+
+
 def test_core_receive_ring_drops_what_does_not_fit(lib):
     core = CoreRun(lib, "thesis")
     assert core.receive(bytes(200)) == fw.RX_CAPACITY

@@ -77,7 +77,7 @@ unsigned long qg_state_bytes(void)
     return (unsigned long)sizeof(qg_state);
 }
 
-void qg_init(qg_state *s, int kind)
+int qg_init(qg_state *s, int kind)
 {
     memset(s, 0, sizeof *s);
     s->kind = kind == QG_KIND_THESIS ? QG_KIND_THESIS : QG_KIND_V2;
@@ -87,6 +87,7 @@ void qg_init(qg_state *s, int kind)
     s->stop_engine = s->kind == QG_KIND_THESIS ? 1 : 0;
     s->profile = QG_PROFILE_BASIC;
     s->divider = 1;
+    return kind == QG_KIND_THESIS || kind == QG_KIND_V2 ? 0 : -1;
 }
 
 /* float -> int as the firmware's int conversions do for every value they can meet; NaN and

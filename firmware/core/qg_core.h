@@ -209,8 +209,9 @@ unsigned long qg_state_bytes(void);
 void qg_default_params(qg_params *p, int kind);
 
 /* Reset s to power-up for `kind` with the nominal parameters (qg_default_params). A host may
- * overwrite s->params afterwards (parameter variants) before calibrating. */
-void qg_init(qg_state *s, int kind);
+ * overwrite s->params afterwards (parameter variants) before calibrating. Returns 0, or -1
+ * for an unknown kind (s is then set up as v2). */
+int qg_init(qg_state *s, int kind);
 
 /* One offset-calibration reading at rest (motors off). thesis: offset = int(adc*0.9 +
  * offset*0.1) per channel, in effect the last reading truncated; v2: summed for the mean.
