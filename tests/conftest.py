@@ -5,6 +5,7 @@
 - ``zenoh_endpoint``: a free ``tcp/127.0.0.1:PORT`` endpoint string.
 - ``zenoh_sessions``: a factory ``open(listen=None, connect=None, mode="peer")`` of real
   zenoh sessions on loopback (multicast scouting off), every one closed at teardown.
+- ``zenoh_peer``: ``(session, endpoint)``, a peer listening on a free loopback endpoint.
 - ``zenoh_pair``: a listening and a connected peer, already connected to each other.
 - ``pty_device``: a fake serial device: a pseudo-terminal whose slave is reached through a
   stable symlink, so a test can unplug it and plug it back in at the same path.
@@ -13,14 +14,19 @@
 from __future__ import annotations
 
 import os
+import select
 import socket
+import time
 import tty
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+import zenoh
 from hypothesis import HealthCheck, settings
+
+from protocol.links.zenoh_keys import zenoh_config
 
 settings.register_profile("default", deadline=None)
 settings.register_profile(
@@ -45,9 +51,6 @@ def zenoh_endpoint() -> str:
 @pytest.fixture
 def zenoh_sessions() -> Iterator:
     """Open real zenoh sessions; all are closed at teardown (an open one hangs the exit)."""
-    import zenoh
-    from protocol.links.zenoh_keys import zenoh_config
-
     opened: list = []
 
     def open_session(listen: str | None = None, connect: str | None = None, mode: str = "peer"):
@@ -58,6 +61,13 @@ def zenoh_sessions() -> Iterator:
     yield open_session
     for session in reversed(opened):
         session.close()
+
+
+@pytest.fixture
+def zenoh_peer(zenoh_sessions):
+    """A peer listening on a free endpoint of its own: ``(session, endpoint)``."""
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    return zenoh_sessions(listen=endpoint), endpoint
 
 
 @pytest.fixture
@@ -99,8 +109,6 @@ class PtyDevice:
 
     def read_exactly(self, n: int, timeout_s: float = 2.0) -> bytes:
         """``n`` bytes from the link, or fewer if ``timeout_s`` [s] passes first."""
-        import select
-        import time
 
         out = b""
         deadline = time.monotonic() + timeout_s

@@ -253,3 +253,17 @@ def test_zenoh_link_ignores_other_vehicles(zenoh_sessions, zenoh_endpoint):
     with ZenohLink(zenoh_endpoint, "mine") as link:
         assert not link.wait_for_state(LinkState.UP, 0.5)
         assert link.state is LinkState.CONNECTING
+
+
+def test_conftest_zenoh_fixtures_carry_a_sample(zenoh_pair, zenoh_peer):
+    listener, connector, _ = zenoh_pair
+    got = Collector()
+    listener.declare_subscriber("fixture/test", lambda s: got.data(s.payload.to_bytes()))
+    publisher = connector.declare_publisher("fixture/test")
+    deadline = time.monotonic() + 3
+    while not publisher.matching_status.matching and time.monotonic() < deadline:
+        time.sleep(0.01)
+    publisher.put(b"hello")
+    assert got.wait_for_bytes(5) == b"hello"
+    session, endpoint = zenoh_peer
+    assert endpoint.startswith("tcp/127.0.0.1:") and session.info.zid() is not None
