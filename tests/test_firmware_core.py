@@ -12,7 +12,9 @@ differ by an ulp (measured here: 0 ulp over whole flights).
 from __future__ import annotations
 
 import ctypes
+import ctypes.util
 import dataclasses
+import math
 import shutil
 import subprocess
 
@@ -28,6 +30,7 @@ from firmware_support import (
     level_adc,
     rest_readings,
 )
+from numba import njit
 
 from protocol.downlink import (
     FIELD_DECIMALS,
@@ -53,6 +56,14 @@ from simulator import firmware as fw
 from simulator.params import NOMINAL
 
 ULP_TOLERANCE = 4
+
+
+@njit(cache=True)
+def _numba_float32_functions(x, out):
+    for i in range(x.size):
+        out[0, i] = math.sin(x[i])
+        out[1, i] = math.cos(x[i])
+        out[2, i] = math.exp(x[i])
 
 
 @pytest.fixture(scope="module")
@@ -168,6 +179,20 @@ def test_host_core_flies_the_thesis_flight_of_the_twin_tick_by_tick(lib, thesis_
     result = _replay(lib, f)
     assert result["worst_ulp"] == 0
     assert result["lines"] == f.t_ms.size
+
+
+def test_numba_float32_sin_cos_exp_are_libms_sinf_cosf_expf():
+    # the reason the twin and the host core can agree bit for bit
+    libm = ctypes.CDLL(ctypes.util.find_library("m"))
+    rng = np.random.default_rng(1)
+    x = np.concatenate([rng.uniform(-7, 7, 3000), rng.uniform(-80, 80, 1000)]).astype(np.float32)
+    ours = np.zeros((3, x.size), dtype=np.float32)
+    _numba_float32_functions(x, ours)
+    for row, name in enumerate(("sinf", "cosf", "expf")):
+        f = getattr(libm, name)
+        f.restype, f.argtypes = ctypes.c_float, (ctypes.c_float,)
+        theirs = np.array([f(float(v)) for v in x], dtype=np.float32)
+        assert _ulps(ours[row], theirs).max() == 0, name
 
 
 @pytest.mark.parametrize("kind", fw.FIRMWARES)
