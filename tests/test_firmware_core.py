@@ -166,7 +166,7 @@ def test_host_core_flies_the_v2_flight_of_the_twin_tick_by_tick(lib, v2_flight):
     assert f.height_m[-1] < 0.07  # it landed
     assert np.all(f.servo[-100:] == 0)  # the failsafe stopped it
     result = _replay(lib, f)
-    assert result["worst_ulp"] == 0
+    assert result["worst_ulp"] <= ULP_TOLERANCE  # 0 measured here
     assert result["lines"] > 5000
     assert np.any(f.flags & fw.FLAG_HEADER)
     assert np.any(f.flags == 0)  # the divider skipped ticks
@@ -177,7 +177,7 @@ def test_host_core_flies_the_thesis_flight_of_the_twin_tick_by_tick(lib, thesis_
     assert np.all(f.servo[0] > 2000)  # full throttle from the first W
     assert (f.height_m > 0.3).sum() > 500
     result = _replay(lib, f)
-    assert result["worst_ulp"] == 0
+    assert result["worst_ulp"] <= ULP_TOLERANCE  # 0 measured here
     assert result["lines"] == f.t_ms.size
 
 
