@@ -143,6 +143,17 @@ def main() -> int:
         print(f"{label:32s} {wall:6.2f} s wall, real-time factor {s / wall:6.2f}")
     print(f"sketch CPU load (cycles awake / all, boot included): {load:.1%}")
     print(f"twin / FIL speed: {avr_wall / twin_wall:.0f}x")
+    # The two flights draw different noise: compare them as two flights, by their statistics.
+    lo, hi = 3.0, args.seconds - 2.5
+    for label, truth in (("sketch in simavr", avr_truth), ("Python twin", twin_truth)):
+        hover = [r for r in truth if lo <= r["t"] < hi]
+        h = np.array([r["h"] for r in hover])
+        roll = np.degrees([r["phi"] for r in hover])
+        pitch = np.degrees([r["theta"] for r in hover])
+        print(
+            f"hover {lo:.0f}-{hi:.1f} s, {label:17s}: h {h.mean():.3f} +- {h.std():.3f} m, "
+            f"roll sd {roll.std():.2f} deg, pitch sd {pitch.std():.2f} deg"
+        )
     if args.plot:
         plot(args.plot, avr_truth, twin_truth, pulses)
         print(f"plot: {args.plot}")

@@ -92,3 +92,43 @@ def test_uplink_beyond_the_uart_queue_is_dropped_and_counted() -> None:
         vehicle.receive(encode(Var.HEARTBEAT, 1) * 2000)  # 6000 bytes, 0.5 s of line time
         assert vehicle.uplink_dropped == 6000 - 4096
         vehicle.step()
+
+
+def _arm_and_collect(vehicle, ms_after_arm: int) -> list[tuple[float, float]]:
+    for _ in range(30):
+        vehicle.step()
+    vehicle.receive(encode(Var.HEIGHT, 254) + encode(Var.MOTORS, 1))
+    for _ in range(ms_after_arm // 20):
+        vehicle.step()
+    return vehicle.pulses[0]
+
+
+def test_the_mega_2560_build_runs_too() -> None:
+    from simulator.avr import AvrVehicle
+
+    with AvrVehicle(mcu="atmega2560", record_pulses=True) as vehicle:
+        pulses = _arm_and_collect(vehicle, 200)
+    assert len(pulses) >= 8
+    assert all(1100.0 < width < 1400.0 for _, width in pulses)
+
+
+def test_latency_effect_delays_the_motors_not_the_pins() -> None:
+    """The ``latency`` effect sits between the measured pins and the plant's motors."""
+    from simulator.avr import AvrVehicle
+
+    def first_pulse_and_spin_s(effects: list[str]) -> tuple[float, float]:
+        with AvrVehicle(effects=effects, record_pulses=True) as vehicle:
+            for _ in range(30):
+                vehicle.step()
+            vehicle.receive(encode(Var.HEIGHT, 254) + encode(Var.MOTORS, 1))
+            spin = None
+            for _ in range(20):
+                _, truth = vehicle.step()
+                if spin is None and truth["omega1"] > 1.0:
+                    spin = truth["t"]
+            return vehicle.pulses[0][0][0], spin
+
+    pin_now, spin_now = first_pulse_and_spin_s([])
+    pin_late, spin_late = first_pulse_and_spin_s(["latency:s=0.1"])
+    assert pin_late == pytest.approx(pin_now, abs=1e-6)  # the sketch itself is unchanged
+    assert spin_late - spin_now == pytest.approx(0.1, abs=0.021)  # a step is 20 ms
