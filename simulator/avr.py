@@ -105,6 +105,8 @@ def build_harness() -> Path:
 
 _ELF_MAGIC = b"\x7fELF"
 _DATA_OFFSET = 0x800000
+#: Last SRAM address of the ATmega1280 and ATmega2560 (8 KiB from 0x200).
+_RAMEND = 0x21FF
 _EM_AVR = 83
 
 
@@ -421,9 +423,16 @@ class AvrVehicle:
             self._symbols = {}
             for line in listing.stdout.splitlines():
                 parts = line.split()
+                # "address size type name", or "address type name" for unsized markers
+                # such as _end; AVR data addresses carry the 0x800000 data-space offset.
                 if len(parts) == 4 and parts[2] in "bBdD":
-                    # AVR data addresses carry the 0x800000 data-space offset.
-                    self._symbols[parts[3]] = (int(parts[0], 16) - _DATA_OFFSET, int(parts[1], 16))
+                    address, size = int(parts[0], 16), int(parts[1], 16)
+                elif len(parts) == 3 and parts[1] in "bBdDN":
+                    address, size = int(parts[0], 16), 0
+                else:
+                    continue
+                if address >= _DATA_OFFSET:
+                    self._symbols[parts[-1]] = (address - _DATA_OFFSET, size)
         if name not in self._symbols:
             raise AvrError(f"{self.elf}: no variable {name!r}")
         return self._symbols[name]
@@ -432,6 +441,18 @@ class AvrVehicle:
         """The sketch's unsigned little-endian variable ``name`` now."""
         address, size = self.symbol(name)
         return int.from_bytes(self.peek(address, size), "little")
+
+    def stack_depth(self) -> int:
+        """Deepest the stack has reached since power-on [bytes], from RAMEND down.
+
+        simavr starts the SRAM zeroed and nothing but the stack writes between the end of
+        the static data (``_end``) and RAMEND (the sketch allocates nothing), so the lowest
+        non-zero byte there marks the deepest push (a zero pushed last is missed).
+        """
+        low = self.symbol("_end")[0]
+        free = self.peek(low, _RAMEND + 1 - low)
+        untouched = len(free) - len(free.lstrip(b"\x00"))
+        return len(free) - untouched
 
     def cpu_cycles(self) -> tuple[int, int]:
         """CPU cycles since power-on: all of them, and those the sketch spent asleep."""

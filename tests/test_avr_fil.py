@@ -70,6 +70,7 @@ RISE_JITTER_S = 2e-6
 #: reset timeout: WDE | WDP1 | WDP0.
 WDTCSR = 0x60
 WDT_RESET_120MS = 0x0B
+STACK_BUDGET_BYTES = 1024
 
 
 def quiet_params() -> VehicleParams:
@@ -147,6 +148,7 @@ def flights() -> tuple[Flight, Flight]:
         emulated.ticks = avr.read_uint("_ZL7g_ticks")  # type: ignore[attr-defined]
         emulated.missed = avr.read_uint("_ZL14g_missed_ticks")  # type: ignore[attr-defined]
         emulated.wdtcsr = avr.peek(WDTCSR, 1)[0]  # type: ignore[attr-defined]
+        emulated.stack = avr.stack_depth()  # type: ignore[attr-defined]
     twin = fly(SimulatedVehicle("v2", params=params, seed=3))
     return emulated, twin
 
@@ -230,7 +232,7 @@ def test_both_arm_and_land_on_the_cut(flights: tuple[Flight, Flight]) -> None:
         assert flight.telemetry[-1]["pwm1"] == 0.0
 
 
-def test_every_esc_write_met_its_frame_and_the_watchdog_is_armed(
+def test_timing_watchdog_and_stack_on_the_board(
     flights: tuple[Flight, Flight],
 ) -> None:
     emulated, _ = flights
@@ -241,6 +243,8 @@ def test_every_esc_write_met_its_frame_and_the_watchdog_is_armed(
     assert emulated.missed == 0  # type: ignore[attr-defined]
     assert emulated.late_writes == 0  # type: ignore[attr-defined]
     assert emulated.wdtcsr == WDT_RESET_120MS  # type: ignore[attr-defined]
+    # The stack stays far from the static data (measured: about 300 of 5.9 KiB free).
+    assert 100 < emulated.stack < STACK_BUDGET_BYTES  # type: ignore[attr-defined]
 
 
 def test_compass_read_is_split_across_ticks(flights: tuple[Flight, Flight]) -> None:
