@@ -19,7 +19,9 @@ digits. Each field is printed with the fixed number of decimals of :data:`FIELD_
   ``|n| % 10^d`` with ``d`` digits, zero padded. No exponent, never ``-0.000``.
 - ``d == 0``: the field is an integer in the firmware (millis, StopEngine, heading,
   servo widths), printed as a ``long``; a float given here is rounded half away from zero.
-- a value that is NaN or infinite prints ``nan`` (the parser rejects that line).
+- a value that is NaN or infinite, or whose ``|x * 10^d|`` reaches 2^31 (where ``lroundf``
+  stops being defined on the AVR's 32-bit long), prints ``nan`` (the parser rejects that
+  line); the firmware checks the same before calling ``lroundf``.
 
 The C firmware prints the same bytes with integer arithmetic on ``n``.
 
@@ -133,6 +135,7 @@ REJECT_REASONS: tuple[str, ...] = (
 )
 
 _F32 = np.float32
+_LONG_LIMIT = 2.0**31  # lroundf returns a 32-bit long on the AVR
 _ARDUINO_OVF = 4294967040.0
 _BASIC_NUMBER = re.compile(r"-?[0-9]+\.[0-9]{2}")
 _FULL_NUMBER = re.compile(r"-?[0-9]+(?:\.[0-9]+)?")
@@ -170,12 +173,15 @@ def format_value(x: float, decimals: int) -> str:
         e.g. ``format_value(-0.01234, 4) == "-0.0123"``.
     """
     x = float(x)
-    if not math.isfinite(x):
+    if not abs(x) * 10**decimals < 2 * _LONG_LIMIT:  # also NaN; spares float32 an overflow
         return "nan"
+    scaled = x if decimals == 0 else float(_F32(x) * _F32(10**decimals))
+    if not math.isfinite(scaled) or abs(scaled) >= _LONG_LIMIT:
+        return "nan"
+    n = _round_half_away(scaled)
     if decimals == 0:
-        return str(_round_half_away(x))
+        return str(n)
     scale = 10**decimals
-    n = _round_half_away(float(_F32(x) * _F32(scale)))
     sign = "-" if n < 0 else ""
     whole, frac = divmod(abs(n), scale)
     return f"{sign}{whole}.{frac:0{decimals}d}"

@@ -87,6 +87,11 @@ def test_format_rules_table():
         (9.81, 2, "9.81"),
         (float("nan"), 3, "nan"),
         (float("inf"), 2, "nan"),
+        (1e38, 4, "nan"),  # overflows float32 times 10^4
+        (100000.0, 4, "100000.0000"),
+        (214749.0, 4, "nan"),  # over 2^31 / 10^4: beyond a 32-bit long
+        (2.0**31, 0, "nan"),
+        (-(2.0**31) + 1, 0, "-2147483647"),
     ]:
         assert format_value(x, decimals) == text, (x, decimals)
 
