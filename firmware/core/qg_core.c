@@ -594,9 +594,11 @@ static int put_fixed(char *out, int size, int *len, float x, int decimals)
     unsigned long mag, whole, frac;
     int i;
     char frac_digits[8];
-    if (x != x || isinf(x))
+    float scaled = decimals == 0 ? x : x * scale_f[decimals];
+    /* NaN, infinite, or beyond the AVR's 32-bit long, where lroundf is undefined */
+    if (!(scaled < 2147483648.0f && scaled > -2147483648.0f))
         return put_str(out, size, len, "nan");
-    n = lroundf(decimals == 0 ? x : x * scale_f[decimals]);
+    n = lroundf(scaled);
     if (n < 0 && put_str(out, size, len, "-"))
         return -1;
     mag = n < 0 ? (unsigned long)(-(n + 1)) + 1UL : (unsigned long)n;
