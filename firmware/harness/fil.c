@@ -44,7 +44,6 @@
 
 typedef struct {
     fil_t *owner;
-    int index;
     avr_cycle_count_t rise_cycle;
     int high;
     uint32_t width_cycles;
@@ -170,8 +169,7 @@ static void on_uart_output(struct avr_irq_t *irq, uint32_t value, void *param)
     (void)irq;
     fil_t *f = param;
     if (f->down_count == DOWNLINK_QUEUE) {
-        /* The reader fell behind: keep the newest bytes, like a serial port would not, but
-         * without blocking the emulation. */
+        /* The reader fell 64 KiB behind: drop the oldest byte rather than stall the MCU. */
         f->down_head = (f->down_head + 1) % DOWNLINK_QUEUE;
         f->down_count--;
     }
@@ -361,7 +359,6 @@ fil_t *fil_new(const char *elf_path, const char *mcu, char *err, int err_size)
     static const int esc_bit[FIL_ESC_COUNT] = {3, 4, 5, 3};
     for (int i = 0; i < FIL_ESC_COUNT; i++) {
         f->esc[i].owner = f;
-        f->esc[i].index = i;
         avr_irq_register_notify(avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ(esc_port[i]),
                                               esc_bit[i]),
                                 on_esc_pin, &f->esc[i]);

@@ -3,7 +3,8 @@
  * simulator/avr.py drives through ctypes, in lockstep with the Python plant.
  *
  * The harness plays every part the sketch talks to on the real board:
- *   ADC      16 analog inputs, set in counts (converted to millivolts against AREF = 3.3 V)
+ *   ADC      16 analog inputs, set in counts of the 3.3 V AREF (read against AVCC they
+ *            come out scaled, as on the board); simavr still times each conversion
  *   HMC6352  an I2C slave at 0x21: 'G' (RAM write) is accepted, 'A' latches the heading
  *            word set by fil_set_compass and answers a read 6 ms later (NACK before that)
  *   UART0    uplink bytes queued and fed at the line rate; downlink bytes collected
