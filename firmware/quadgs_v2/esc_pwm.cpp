@@ -9,9 +9,6 @@
 #define COUNTS_PER_US 2u
 #define FRAME_TOP 39999u
 #define TICK_COUNT (FRAME_TOP - COUNTS_PER_US * ESC_TICK_LEAD_US)
-/* Past the longest pulse: an ESC write with the counter beyond this lands in the buffer
- * for the next frame, never inside a running pulse. */
-#define LAST_PULSE_END (COUNTS_PER_US * ESC_MAX_US)
 
 static volatile uint16_t g_ticks;
 static uint16_t g_late_writes;
@@ -100,7 +97,10 @@ void esc_write_us(uint8_t esc, uint16_t width_us)
             break;
         }
     }
-    if (tcnt < LAST_PULSE_END) {
+    /* A tick's writes belong between its interrupt and TOP; a counter below the tick's
+     * count means the frame they were meant for has begun: they take effect one frame
+     * late. */
+    if (tcnt < TICK_COUNT) {
         g_late_writes++;
     }
 }
