@@ -1,10 +1,11 @@
 """Closed-loop flights: plant + sensors + firmware twin through simulator.batch.
 
 Steady-state figures measured with seeds 0, 1, 2 (reported, asserted loosely; the LQR has
-no integral action): v2 hovers 0.051 / 0.053 / 0.058 m below h_ref = 0.5 m, thesis 0.121 /
-0.129 / 0.132 m below (its W is doubled). A 5.04 deg roll setpoint moves the mean roll by
-2.4 / 5.4 / 3.6 deg, a 5.04 deg pitch setpoint the mean pitch by 4.8 / 6.7 / 5.7 deg: with
-1 us servo steps and no integral action the attitude wanders by a few degrees.
+no integral action): v2 hovers 0.051 / 0.053 / 0.058 m below h_ref = 0.5 m, thesis 0.129 /
+0.135 / 0.132 m below (its W is doubled). A 5.04 deg roll setpoint moves the mean roll by
+2.4 / 5.4 / 3.6 deg (v2) and 5.6 / 5.3 / 7.0 deg (thesis), a 5.04 deg pitch setpoint the
+mean pitch by 4.8 / 6.7 / 5.7 deg (v2) and 7.4 / 4.9 / 5.4 deg (thesis): with 1 us servo
+steps and no integral action the attitude wanders by a few degrees.
 """
 
 from __future__ import annotations
@@ -51,8 +52,19 @@ def v2_flight():
 
 @pytest.fixture(scope="module")
 def thesis_flight():
-    cmds = [Command(90.0, int(Var.HEIGHT), STICK_DOWN)]  # the landing
-    return simulate(cmds, 100.0, firmware="thesis", truth=True)
+    # Flies from boot (65 s); roll +5 deg at 80-88 s, each roll packet followed by a pitch
+    # packet one tick later (the missing `break` sets theta_ref too); pitch packet +5 deg
+    # at 92-100 s; stick down at 104 s: the landing.
+    cmds = [
+        Command(80.0, int(Var.ROLL), D5_VALUE),
+        Command(80.02, int(Var.PITCH), 127),
+        Command(88.0, int(Var.ROLL), 127),
+        Command(88.02, int(Var.PITCH), 127),
+        Command(92.0, int(Var.PITCH), D5_VALUE),
+        Command(100.0, int(Var.PITCH), 127),
+        Command(104.0, int(Var.HEIGHT), STICK_DOWN),
+    ]
+    return simulate(cmds, 114.0, firmware="thesis", truth=True)
 
 
 def test_open_loop_from_hover_diverges():
@@ -128,11 +140,15 @@ def test_thesis_flies_from_boot_holds_height_and_lands(thesis_flight):
     assert result.t_s[0] == pytest.approx(65.0)  # 55 s of calibration + 10 s ESC arming
     assert result.truth["h"][0] == pytest.approx(REST_H, abs=1e-9)
     assert result.sent_basic.all() and not result.sent_full.any()
-    h = _window(result, "h", 75.0, 90.0)
+    h = _window(result, "h", 70.0, 80.0)
     error = h.mean() - 0.5
     assert abs(error) < 0.2, f"steady-state height error {error:.3f} m"
-    assert h.min() > 0.2
-    # Stick down at 90 s: it descends, the landing cut stops the motors, it rests.
+    assert _window(result, "h", 70.0, 104.0).min() > 0.2
+    roll_step = _window(result, "phi", 83, 88).mean() - _window(result, "phi", 75, 80).mean()
+    assert 0.3 * D5_RAD < roll_step < 1.5 * D5_RAD
+    pitch_step = _window(result, "theta", 95, 100).mean() - _window(result, "theta", 87, 92).mean()
+    assert 0.3 * D5_RAD < -pitch_step < 1.5 * D5_RAD
+    # Stick down at 104 s: it descends, the landing cut stops the motors, it rests.
     assert (result.servo_us[-25:] == 0).all()
     assert result.truth["h"][-1] == pytest.approx(REST_H, abs=2e-3)
 
