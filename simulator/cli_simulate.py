@@ -21,7 +21,12 @@ PROGRESS_MIN_TICKS = 150_000
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Flags of ``quadgs simulate``."""
-    parser.add_argument("--commands", required=True, metavar="CMDS.csv", help="command script")
+    parser.add_argument(
+        "--commands",
+        required=True,
+        metavar="CMDS.csv",
+        help="command script: header t,var,value; t in seconds since power-on",
+    )
     parser.add_argument(
         "--duration", required=True, type=float, metavar="S", help="seconds from power-on"
     )
