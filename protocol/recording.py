@@ -14,7 +14,6 @@ cell, a non-number, or a row with too many cells anywhere else raises
 from __future__ import annotations
 
 import io
-import math
 import os
 import time
 from collections.abc import Mapping, Sequence
@@ -36,16 +35,12 @@ FLUSH_INTERVAL_S = 1.0
 
 
 def _format_cell(value: object) -> str:
-    if isinstance(value, bool | np.bool_):
-        return str(int(value))
-    if isinstance(value, int | np.integer):
-        return str(int(value))
-    x = float(value)  # type: ignore[arg-type]
-    if math.isnan(x):
-        return "nan"
-    if x.is_integer() and abs(x) < 1e15:
-        return str(int(x))
-    return repr(x)
+    if type(value) is not float:
+        if isinstance(value, int | np.integer):
+            return str(int(value))
+        value = float(value)  # type: ignore[arg-type]
+    # whole numbers (t_ms, pwm) as integers; the rest in the shortest exact form
+    return str(int(value)) if value.is_integer() and abs(value) < 1e15 else repr(value)
 
 
 class RecordingWriter:
@@ -113,6 +108,8 @@ class RecordingWriter:
 
     def write_row(self, values: Sequence[object] | Mapping[str, object]) -> None:
         """Append one row: a value per column, in order or by name."""
+        if isinstance(values, np.ndarray):
+            values = values.tolist()  # Python numbers format several times faster
         if isinstance(values, Mapping):
             missing = [c for c in self.columns if c not in values]
             extra = [k for k in values if k not in self.columns]
@@ -276,7 +273,9 @@ def _parse(text: str, name: str, strict: bool) -> Recording:
         if columns is None:
             columns = _header(line, name, number, meta, strict, warnings)
             continue
-        cells = [_strip_cell(c) for c in line.split(",")]
+        cells = line.split(",")
+        if '"' in line:
+            cells = [_strip_cell(c) for c in cells]
         is_last = index == last_content
         cut_short = is_last and not ends_with_newline
         if len(cells) > len(columns):
@@ -347,11 +346,10 @@ def _header(
 
 def _row(cells: list[str], columns: tuple[str, ...], name: str, number: int) -> list[float]:
     try:
-        if all(cells):
-            return [float(c) for c in cells]
+        return [float(c) for c in cells]  # float() itself ignores surrounding spaces
     except ValueError:
         pass
-    return [_number(c, name, number, col) for c, col in zip(cells, columns, strict=True)]
+    return [_number(c.strip(), name, number, col) for c, col in zip(cells, columns, strict=True)]
 
 
 def _number(cell: str, name: str, number: int, column: str) -> float:
