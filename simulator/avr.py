@@ -236,6 +236,10 @@ class AvrVehicle:
         self.pulses: tuple[list[tuple[float, float]], ...] = tuple([] for _ in range(MOTOR_COUNT))
         self._rise = np.zeros(_PULSE_CHUNK, dtype=np.uint64)
         self._width = np.zeros(_PULSE_CHUNK, dtype=np.int32)
+        # The arrays never move: their ctypes pointers are made once, not every millisecond.
+        self._channels_p = _ptr(self._channels, ctypes.c_int32)
+        self._adc_p = _ptr(self._adc, ctypes.c_int64)
+        self._halfus_p = _ptr(self._halfus, ctypes.c_int32)
         self.t_s = 0.0
 
     # -- the link ---------------------------------------------------------------------------
@@ -313,12 +317,7 @@ class AvrVehicle:
                 self._adc,
                 self._dx,
             )
-            lib.fil_set_adcs(
-                fil,
-                _ptr(self._channels, ctypes.c_int32),
-                _ptr(self._adc, ctypes.c_int64),
-                sensors.ADC_SIZE,
-            )
+            lib.fil_set_adcs(fil, self._channels_p, self._adc_p, sensors.ADC_SIZE)
             lib.fil_set_compass(fil, int(mag) if self.compass_connected else -1)
             status = lib.fil_run_us(fil, _STEP_US)
             if status != _FIL_OK:
@@ -326,7 +325,7 @@ class AvrVehicle:
                     f"the emulated {self.mcu} stopped at t = {self.t_s:.3f} s "
                     f"({'crashed' if status == -1 else 'halted'})"
                 )
-            lib.fil_esc_halfus(fil, _ptr(self._halfus, ctypes.c_int32))
+            lib.fil_esc_halfus(fil, self._halfus_p)
             slot = self._step_index % self._pwm_delay.shape[0]
             # Widths come in 0.5 us steps; the ESC model takes whole microseconds.
             self._pwm_delay[slot] = (self._halfus + 1) // 2
