@@ -227,7 +227,7 @@ def test_zenoh_link_state_follows_the_liveliness_token(zenoh_sessions, zenoh_end
         assert link.wait_for_state(LinkState.UP, 2.0)
     finally:
         link.close()
-    assert c.states == [LinkState.UP, LinkState.DOWN, LinkState.UP]
+    assert c.states == [LinkState.UP, LinkState.DOWN, LinkState.UP, LinkState.DOWN]  # closed
 
 
 def test_zenoh_link_sees_a_vehicle_session_close_and_another_start(zenoh_sessions, zenoh_endpoint):

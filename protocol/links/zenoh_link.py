@@ -95,6 +95,7 @@ class ZenohLink(Link):
         session, self._session, self._publisher = self._session, None, None
         if session is not None:
             session.close()
+            self._set_state(LinkState.DOWN)  # as a closed serial link: nothing is carried
 
     def _on_downlink(self, sample: zenoh.Sample) -> None:
         if not self._closed:
