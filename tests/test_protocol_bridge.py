@@ -114,3 +114,24 @@ def test_bridge_refuses_a_bad_baud_rate_in_one_line(capsys):
     assert capsys.readouterr().err.strip() == (
         "quadgs bridge: baud rate must be a positive integer, got 0"
     )
+
+
+def test_a_frozen_bridge_is_down_after_its_1_s_lease_and_back_when_it_runs(
+    pty_device, zenoh_endpoint
+):
+    bridge = start_bridge("--serial", str(pty_device.path), "--listen", zenoh_endpoint)
+    try:
+        with ZenohLink(zenoh_endpoint, "sim") as station:
+            assert station.wait_for_state(LinkState.UP, 10.0)
+            bridge.send_signal(signal.SIGSTOP)  # the bridge's host hangs
+            t0 = time.monotonic()
+            try:
+                assert station.wait_for_state(LinkState.DOWN, 5.0)
+                down_s = time.monotonic() - t0
+            finally:
+                bridge.send_signal(signal.SIGCONT)
+            assert down_s < 3.0  # the lease is 1 s (zenoh's default would be 10 s)
+            assert station.wait_for_state(LinkState.UP, 5.0)
+    finally:
+        code, err = stop(bridge)
+    assert code == 0, err
