@@ -343,7 +343,7 @@ def rotor_target(pwm_us: np.ndarray, model: np.ndarray, out_radps: np.ndarray) -
         out_radps[i] = max(a * u * u + b * u + c, 0.0) * model[M_MOTOR_SCALE + i]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def derivative(
     x: np.ndarray,
     t_s: float,
@@ -495,7 +495,7 @@ def derivative(
     dx[X_CHARGE] = 0.25 * draw
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def rk4_step(
     x: np.ndarray,
     t_s: float,
