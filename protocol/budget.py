@@ -10,6 +10,8 @@ Pure: no I/O, no threads.
 
 from __future__ import annotations
 
+from types import MappingProxyType
+
 from protocol.downlink import (
     FULL_FIELDS,
     format_basic,
@@ -25,31 +27,33 @@ MAX_USE = 0.8
 HEADER_PERIOD_S = 5.0
 """The v2 firmware repeats the ``#fields`` line every 5 s (PROTOCOL.md)."""
 
-PROFILES = {"basic": PROFILE_BASIC, "full": PROFILE_FULL}
+PROFILES = MappingProxyType({"basic": PROFILE_BASIC, "full": PROFILE_FULL})
 
-_WORST_FULL = {
-    "t_ms": 99_999_999,  # 27 hours of millis()
-    "armed": 1,
-    "phi": -3.1416,
-    "theta": -1.5708,
-    "psi": -3.1416,
-    "z": -10.0,
-    "w": -10.0,
-    "p": -10.0,
-    "q": -10.0,
-    "r": -10.0,
-    "ax": -20.0,
-    "ay": -20.0,
-    "az": -20.0,
-    "heading": 359,
-    "pwm1": 2000,
-    "pwm2": 2000,
-    "pwm3": 2000,
-    "pwm4": 2000,
-    "phi_ref": -0.1745,
-    "theta_ref": -0.1745,
-    "z_ref": 1.0,
-}
+_WORST_FULL = MappingProxyType(
+    {
+        "t_ms": 99_999_999,  # 27 hours of millis()
+        "armed": 1,
+        "phi": -3.1416,
+        "theta": -1.5708,
+        "psi": -3.1416,
+        "z": -10.0,
+        "w": -10.0,
+        "p": -10.0,
+        "q": -10.0,
+        "r": -10.0,
+        "ax": -20.0,
+        "ay": -20.0,
+        "az": -20.0,
+        "heading": 359,
+        "pwm1": 2000,
+        "pwm2": 2000,
+        "pwm3": 2000,
+        "pwm4": 2000,
+        "phi_ref": -0.1745,
+        "theta_ref": -0.1745,
+        "z_ref": 1.0,
+    }
+)
 
 
 def _profile(profile: str | int) -> int:

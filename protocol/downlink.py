@@ -59,6 +59,7 @@ import math
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from types import MappingProxyType
 
 import numpy as np
 
@@ -92,29 +93,31 @@ FULL_FIELDS: tuple[str, ...] = (
 BASIC_FIELDS: tuple[str, ...] = ("z", "w")
 """What the two values of a basic line are, by full-profile name."""
 
-FIELD_DECIMALS: Mapping[str, int] = {
-    "t_ms": 0,
-    "armed": 0,
-    "phi": 4,
-    "theta": 4,
-    "psi": 4,
-    "z": 3,
-    "w": 3,
-    "p": 3,
-    "q": 3,
-    "r": 3,
-    "ax": 2,
-    "ay": 2,
-    "az": 2,
-    "heading": 0,
-    "pwm1": 0,
-    "pwm2": 0,
-    "pwm3": 0,
-    "pwm4": 0,
-    "phi_ref": 4,
-    "theta_ref": 4,
-    "z_ref": 3,
-}
+FIELD_DECIMALS: Mapping[str, int] = MappingProxyType(
+    {
+        "t_ms": 0,
+        "armed": 0,
+        "phi": 4,
+        "theta": 4,
+        "psi": 4,
+        "z": 3,
+        "w": 3,
+        "p": 3,
+        "q": 3,
+        "r": 3,
+        "ax": 2,
+        "ay": 2,
+        "az": 2,
+        "heading": 0,
+        "pwm1": 0,
+        "pwm2": 0,
+        "pwm3": 0,
+        "pwm4": 0,
+        "phi_ref": 4,
+        "theta_ref": 4,
+        "z_ref": 3,
+    }
+)
 """Decimals printed per field: finer than each sensor's resolution (1e-4 rad is 0.006 deg;
 1 mm; the accelerometer's ADC step is about 0.09 m/s^2), so the print adds no error that
 matters, and a full line stays near 140 bytes."""

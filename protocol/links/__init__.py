@@ -7,6 +7,7 @@
 
 from __future__ import annotations
 
+from types import MappingProxyType
 from urllib.parse import parse_qs, urlsplit
 
 from protocol.errors import LinkError
@@ -17,7 +18,13 @@ from protocol.links.zenoh_link import ZenohLink
 
 __all__ = ["Link", "LinkState", "LinkStats", "SerialLink", "ZenohLink", "open_link"]
 
-_OPTIONS = {"serial": {"baud"}, "loop": {"baud"}, "zenoh": {"vehicle", "config"}}
+_OPTIONS = MappingProxyType(
+    {
+        "serial": frozenset({"baud"}),
+        "loop": frozenset({"baud"}),
+        "zenoh": frozenset({"vehicle", "config"}),
+    }
+)
 
 
 def _options(url: str, scheme: str, query: str) -> dict[str, str]:
