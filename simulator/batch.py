@@ -53,6 +53,7 @@ from simulator.plant import (
     X_RATE,
     X_ROTOR,
     X_VEL,
+    derivative,
     plant_tick,
     rest_state,
     rk4_step,
@@ -167,6 +168,7 @@ def boot(
     """
     timeline = fw.boot_timeline(kind, params)
     x = rest_state(params, model)
+    _settle(x, model)
     state = fw.new_firmware_state(kind, params)
     n = timeline.calibration_readings
     # A stream apart from the flight's, so the flight's noise does not depend on the boot.
@@ -179,6 +181,23 @@ def boot(
     fw.firmware_calibrate(state, adc, mag)
     _integrate_boot_writes(x, model, timeline)
     return x, state, timeline
+
+
+#: Longest a vehicle is let settle onto its feet before the boot's readings [s].
+SETTLE_S = 2.0
+
+
+def _settle(x: np.ndarray, model: np.ndarray) -> None:
+    # The level rest state is an exact equilibrium unless an effect (a centre-of-mass
+    # offset) loads the feet unequally: then let the craft settle onto its tilt first.
+    dx = np.zeros(STATE_SIZE)
+    target = np.zeros(4)
+    derivative(x, 0.0, target, model, True, dx)
+    if np.abs(dx).max() < 1e-9:
+        return
+    work = np.zeros((5, STATE_SIZE))
+    for s in range(round(SETTLE_S / PHYSICS_DT_S)):
+        rk4_step(x, s * PHYSICS_DT_S, PHYSICS_DT_S, target, model, True, work)
 
 
 def _integrate_boot_writes(x: np.ndarray, model: np.ndarray, timeline: fw.BootTimeline) -> None:
