@@ -118,9 +118,10 @@ FIELD_DECIMALS: Mapping[str, int] = MappingProxyType(
         "z_ref": 3,
     }
 )
-"""Decimals printed per field: finer than each sensor's resolution (1e-4 rad is 0.006 deg;
-1 mm; the accelerometer's ADC step is about 0.09 m/s^2), so the print adds no error that
-matters, and a full line stays near 140 bytes."""
+"""Decimals printed per field: finer than each sensor's resolution (angles 1e-4 rad, 0.006
+deg; heights 1 mm; one ADC step is 0.017 rad/s of gyro and 0.096 m/s^2 of accelerometer,
+thesis A.4's scalings), so the print adds no error that matters, and a full line stays near
+140 bytes."""
 
 BASIC_DECIMALS = 2
 LINE_END = b"\r\n"
