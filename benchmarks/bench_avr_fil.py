@@ -18,7 +18,6 @@ Usage: ``.venv/bin/python benchmarks/bench_avr_fil.py [--seconds 10] [--plot fil
 from __future__ import annotations
 
 import argparse
-import ctypes
 import time
 from pathlib import Path
 
@@ -26,7 +25,7 @@ import numpy as np
 from tqdm import tqdm
 
 from protocol.uplink import Var, encode
-from simulator.avr import AvrVehicle, build_firmware, build_harness
+from simulator.avr import AvrBoard, AvrVehicle
 from simulator.params import NOMINAL
 from simulator.vehicle import SimulatedVehicle
 
@@ -62,30 +61,18 @@ def fly(vehicle, seconds: float, label: str) -> tuple[float, list[dict[str, floa
 
 def emulator_alone(seconds: float, mcu: str) -> float:
     """Wall time [s] of ``seconds`` of the bare emulator (sensors constant, no plant)."""
-    lib = ctypes.CDLL(str(build_harness()))
-    lib.fil_new.restype = ctypes.c_void_p
-    lib.fil_new.argtypes = [ctypes.c_char_p, ctypes.c_char_p, ctypes.c_char_p, ctypes.c_int]
-    lib.fil_run_us.argtypes = [ctypes.c_void_p, ctypes.c_uint32]
-    lib.fil_set_adc.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_int]
-    lib.fil_uart_send.argtypes = [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_int]
-    lib.fil_free.argtypes = [ctypes.c_void_p]
-    err = ctypes.create_string_buffer(256)
-    fil = lib.fil_new(str(build_firmware(mcu)).encode(), mcu.encode(), err, len(err))
-    if not fil:
-        raise SystemExit(err.value.decode())
     # At rest: accelerometer at 0 g on x, y and 1 g on z, gyros at rest, range finder close.
-    for channel, count in ((10, 512), (11, 512), (12, 614), (13, 381), (14, 381), (15, 381)):
-        lib.fil_set_adc(fil, channel, count)
-    lib.fil_set_adc(fil, 8, 1023)
-    start = time.perf_counter()
-    for tick in range(round(seconds / TICK_S)):
-        data = script(tick, seconds)
-        if data:
-            lib.fil_uart_send(fil, data, len(data))
-        lib.fil_run_us(fil, round(TICK_S * 1e6))
-    wall = time.perf_counter() - start
-    lib.fil_free(fil)
-    return wall
+    rest = np.array([512, 512, 614, 381, 381, 381, 1023])
+    with AvrBoard(mcu) as board:
+        board.set_inputs(rest, 0)
+        start = time.perf_counter()
+        for tick in range(round(seconds / TICK_S)):
+            data = script(tick, seconds)
+            if data:
+                board.send(data)
+            board.run_us(round(TICK_S * 1e6))
+            board.read_downlink()
+        return time.perf_counter() - start
 
 
 def plot(path: Path, avr_truth, twin_truth, pulses) -> None:
@@ -128,7 +115,7 @@ def main() -> int:
     with AvrVehicle(mcu=args.mcu, seed=0, record_pulses=True) as avr:
         avr_wall, avr_truth = fly(avr, args.seconds, "simavr")
         pulses = avr.pulses
-        load = avr.cpu_load()
+        load = avr.board.cpu_load()
     alone_wall = emulator_alone(args.seconds, args.mcu)
     twin_wall, twin_truth = fly(SimulatedVehicle("v2", seed=0), args.seconds, "twin")
 

@@ -155,52 +155,24 @@ def _ptr(array: np.ndarray, ctype: type) -> ctypes._Pointer:  # type: ignore[nam
     return array.ctypes.data_as(ctypes.POINTER(ctype))
 
 
-class AvrVehicle:
-    """The simulated vehicle flown by the compiled sketch in simavr.
+class AvrBoard:
+    """The emulated Arduino Mega running a sketch, with the peripherals the harness plays.
+
+    No plant: the caller sets the sensor inputs, sends uplink bytes and advances time. Not
+    thread-safe (:class:`AvrVehicle` serialises its callers).
 
     Parameters
     ----------
-    firmware : str
-        ``"avr"`` (or ``"v2"``: the sketch is the v2 firmware); the same first parameter as
-        :class:`simulator.vehicle.SimulatedVehicle`.
-    effects : iterable of str or Effect
-        Left-out effects injected into the plant (MODEL.md), as for the Python twin.
-    seed : int
-        Seed of the sensor noise.
-    params : VehicleParams
-        The vehicle.
     mcu : str
-        The emulated board's MCU: ``"atmega1280"`` (the thesis's Mega) or ``"atmega2560"``.
+        ``"atmega1280"`` (the thesis's Mega) or ``"atmega2560"``.
     elf : path, optional
         A prebuilt firmware; by default the sketch is built (if out of date) by
         ``make -C firmware``.
-    record_pulses : bool
-        Keep every ESC pulse measured (:attr:`pulses`), for tests and plots.
     """
 
-    def __init__(
-        self,
-        firmware: str = "avr",
-        effects: Iterable[str | Effect] = (),
-        seed: int = 0,
-        params: VehicleParams = NOMINAL,
-        mcu: str = "atmega1280",
-        elf: str | os.PathLike[str] | None = None,
-        record_pulses: bool = False,
-    ) -> None:
-        # receive() may come from a link's thread while step() runs on the clock's.
-        self._lock = threading.Lock()
+    def __init__(self, mcu: str = "atmega1280", elf: str | os.PathLike[str] | None = None):
         self._fil: ctypes.c_void_p | None = None
-        if firmware not in ("avr", "v2"):
-            raise AvrError(f"the emulated board runs the v2 sketch, not firmware {firmware!r}")
-        self.firmware = "avr"
-        self.effects = parse_effects(effects)
-        self.seed = int(seed)
-        self.params = params
-        self.period_s = TICK_S
         self.mcu = mcu
-        # Bad effects are refused before anything is built or loaded.
-        self._model = build_model(self.effects, params)
         self.elf = Path(elf) if elf is not None else build_firmware(mcu)
         _check_avr_elf(self.elf)
         self._lib = _load_harness(build_harness())
@@ -209,202 +181,120 @@ class AvrVehicle:
         if not handle:
             raise AvrError(f"simavr: {err.value.decode(errors='replace')}")
         self._fil = ctypes.c_void_p(handle)
-
-        self._x = plant.rest_state(params, self._model)
-        self._dx = np.zeros(plant.STATE_SIZE)
-        self._work = np.zeros((5, plant.STATE_SIZE))
-        self._target = np.zeros(MOTOR_COUNT)
+        self._symbols: dict[str, tuple[int, int]] | None = None
+        #: Uplink bytes refused because the queue to UART0 was full.
+        self.uplink_dropped = 0
         self._adc = np.zeros(sensors.ADC_SIZE, dtype=np.int64)
         self._channels = np.array(ADC_CHANNELS, dtype=np.int32)
         self._halfus = np.zeros(MOTOR_COUNT, dtype=np.int32)
-        self._rng = np.random.default_rng(seed)
-        self._noise = np.zeros((0, sensors.NOISE_SIZE))
-        self._noise_at = 0
-        # Commands in force by plant step, for the latency effect (the ESC chain's delay).
-        latency_steps = max(0, round(self._model[plant.M_LATENCY] / STEP_S))
-        self._pwm_delay = np.zeros((latency_steps + 1, MOTOR_COUNT), dtype=np.int64)
-        self._step_index = 0
         self._down = np.zeros(_DOWNLINK_CHUNK, dtype=np.uint8)
-        self._record_pulses = record_pulses
-        #: False unplugs the compass: the emulated HMC6352 stops answering on the bus.
-        self.compass_connected = True
-        #: Uplink bytes refused because the queue to UART0 was full.
-        self.uplink_dropped = 0
-        self._symbols: dict[str, tuple[int, int]] | None = None
-        #: Per ESC, the pulses measured so far as (rise time [s], width [us]) when
-        #: ``record_pulses``.
-        self.pulses: tuple[list[tuple[float, float]], ...] = tuple([] for _ in range(MOTOR_COUNT))
         self._rise = np.zeros(_PULSE_CHUNK, dtype=np.uint64)
         self._width = np.zeros(_PULSE_CHUNK, dtype=np.int32)
         # The arrays never move: their ctypes pointers are made once, not every millisecond.
         self._channels_p = _ptr(self._channels, ctypes.c_int32)
         self._adc_p = _ptr(self._adc, ctypes.c_int64)
         self._halfus_p = _ptr(self._halfus, ctypes.c_int32)
-        self.t_s = 0.0
 
-    # -- the link ---------------------------------------------------------------------------
-    def receive(self, data: bytes) -> None:
-        """Uplink bytes arriving on UART0 from now on (at the line rate); thread-safe."""
-        if not data:
-            return
-        with self._lock:
-            self._receive(data)
-
-    def _receive(self, data: bytes) -> None:
-        self._check_open()
-        buf = np.frombuffer(bytes(data), dtype=np.uint8).copy()
-        n = self._lib.fil_uart_send(self._fil, _ptr(buf, ctypes.c_uint8), buf.size)
-        # More than the harness queue holds (4 KiB, 0.35 s of line time) is lost, as on a
-        # link that sends faster than UART0 takes.
-        self.uplink_dropped += buf.size - n
-
-    def _check_open(self) -> None:
+    def _open(self) -> ctypes.c_void_p:
         if self._fil is None:
-            raise AvrError("the emulated vehicle is closed")
+            raise AvrError("the emulated board is closed")
+        return self._fil
 
-    # -- time -------------------------------------------------------------------------------
-    def step(self) -> tuple[bytes, dict[str, float]]:
-        """Advance one control period (20 ms) of emulated firmware and plant.
+    # -- inputs and time ----------------------------------------------------------------------
+    def set_inputs(self, adc: np.ndarray, compass_tenths: int | None) -> None:
+        """The sensors from now on.
 
-        Returns
-        -------
-        downlink : bytes
-            What the sketch sent on UART0 during the period.
-        truth : dict
-            PROTOCOL.md's truth record at the start of the period: t [s], x, y, h [m],
-            u, v, w [m/s], phi, theta, psi [rad], p, q, r [rad/s], omega1..omega4 [rad/s].
+        Parameters
+        ----------
+        adc : array of int
+            ``[ax, ay, az, gx, gy, gz, range]`` counts (0..1023), as
+            :func:`simulator.sensors.sample` gives them; set on the pins of
+            :data:`ADC_CHANNELS`.
+        compass_tenths : int or None
+            The heading word the HMC6352 latches at its next 'A' [tenths of degree];
+            ``None``: no compass on the bus.
         """
-        with self._lock:
-            self._check_open()
-            truth = self.truth()
-            self._run_steps(_STEPS_PER_TICK)
-            if self._record_pulses:
-                self._take_pulses()
-            return self._read_downlink(), truth
+        fil = self._open()
+        self._adc[:] = adc
+        self._lib.fil_set_adcs(fil, self._channels_p, self._adc_p, sensors.ADC_SIZE)
+        self._lib.fil_set_compass(fil, -1 if compass_tenths is None else int(compass_tenths))
 
-    def _take_pulses(self) -> None:
-        rise, width = self._rise, self._width
-        for esc in range(MOTOR_COUNT):
-            n = self._lib.fil_esc_take_pulses(
-                self._fil,
-                esc,
-                _ptr(rise, ctypes.c_uint64),
-                _ptr(width, ctypes.c_int32),
-                rise.size,
+    def send(self, data: bytes) -> int:
+        """Queue uplink bytes for UART0 (they arrive at the line rate); returns how many.
+
+        More than the harness queue holds (4 KiB, 0.35 s of line time) is lost, as on a link
+        that sends faster than UART0 takes, and counted in :attr:`uplink_dropped`.
+        """
+        fil = self._open()
+        buf = np.frombuffer(bytes(data), dtype=np.uint8).copy()
+        n = self._lib.fil_uart_send(fil, _ptr(buf, ctypes.c_uint8), buf.size)
+        self.uplink_dropped += buf.size - n
+        return n
+
+    def run_us(self, us: int) -> None:
+        """Run the MCU for ``us`` microseconds of simulated time."""
+        status = self._lib.fil_run_us(self._open(), us)
+        if status != _FIL_OK:
+            raise AvrError(
+                f"the emulated {self.mcu} stopped at t = {self.time_s:.3f} s "
+                f"({'crashed' if status == -1 else 'halted'})"
             )
-            self.pulses[esc].extend(
-                (float(rise[i]) * 1e-6, float(width[i]) / 2.0) for i in range(n)
-            )
-
-    def _next_noise(self) -> np.ndarray:
-        if self._noise_at == self._noise.shape[0]:
-            self._noise = self._rng.standard_normal((_NOISE_BLOCK, sensors.NOISE_SIZE))
-            self._noise_at = 0
-        row = self._noise[self._noise_at]
-        self._noise_at += 1
-        return row
-
-    def _run_steps(self, n: int) -> None:
-        lib, fil = self._lib, self._fil
-        for _ in range(n):
-            mag = sensors.sample(
-                self._x,
-                self.t_s,
-                self._target,
-                self._model,
-                True,
-                self._next_noise(),
-                self._adc,
-                self._dx,
-            )
-            lib.fil_set_adcs(fil, self._channels_p, self._adc_p, sensors.ADC_SIZE)
-            lib.fil_set_compass(fil, int(mag) if self.compass_connected else -1)
-            status = lib.fil_run_us(fil, _STEP_US)
-            if status != _FIL_OK:
-                raise AvrError(
-                    f"the emulated {self.mcu} stopped at t = {self.t_s:.3f} s "
-                    f"({'crashed' if status == -1 else 'halted'})"
-                )
-            lib.fil_esc_halfus(fil, self._halfus_p)
-            slot = self._step_index % self._pwm_delay.shape[0]
-            # Widths come in 0.5 us steps; the ESC model takes whole microseconds.
-            self._pwm_delay[slot] = (self._halfus + 1) // 2
-            oldest = (self._step_index + 1) % self._pwm_delay.shape[0]
-            plant.rotor_target(self._pwm_delay[oldest], self._model, self._target)
-            plant.rk4_step(self._x, self.t_s, STEP_S, self._target, self._model, True, self._work)
-            self._step_index += 1
-            self.t_s = self._step_index * STEP_S
-
-    def _read_downlink(self) -> bytes:
-        chunks = []
-        while True:
-            down = self._down
-            n = self._lib.fil_uart_read(self._fil, _ptr(down, ctypes.c_uint8), down.size)
-            if n == 0:
-                return b"".join(chunks)
-            chunks.append(self._down[:n].tobytes())
-
-    # -- observation ------------------------------------------------------------------------
-    def truth(self) -> dict[str, float]:
-        """The plant's state now, as PROTOCOL.md's truth record (see :meth:`step`)."""
-        x = self._x
-        phi, theta, psi = plant.euler_angles(x)
-        record = {
-            "t": self.t_s,
-            "x": float(x[plant.X_POS]),
-            "y": float(x[plant.X_POS + 1]),
-            "h": float(-x[plant.X_POS + 2]),
-            "u": float(x[plant.X_VEL]),
-            "v": float(x[plant.X_VEL + 1]),
-            "w": float(x[plant.X_VEL + 2]),
-            "phi": float(phi),
-            "theta": float(theta),
-            "psi": float(psi),
-            "p": float(x[plant.X_RATE]),
-            "q": float(x[plant.X_RATE + 1]),
-            "r": float(x[plant.X_RATE + 2]),
-        }
-        for i in range(MOTOR_COUNT):
-            record[f"omega{i + 1}"] = float(x[plant.X_ROTOR + i])
-        return record
-
-    def info(self) -> dict[str, object]:
-        """What the vehicle is, for the ``info`` queryable."""
-        return {
-            "firmware": "v2",
-            "runtime": f"compiled sketch in simavr ({self.mcu})",
-            "elf": str(self.elf),
-            "model": "quadgs nominal (MODEL.md)",
-            "effects": [e.spec() for e in self.effects],
-            "seed": self.seed,
-        }
 
     @property
-    def servo_us(self) -> tuple[int, ...]:
-        """The widths last measured on the ESC pins, in whole microseconds (0 = stopped)."""
-        return tuple(int(w) for w in self.esc_widths_us())
+    def time_s(self) -> float:
+        """The MCU's clock since reset [s]."""
+        return float(self._lib.fil_time_us(self._open())) * 1e-6
+
+    def read_downlink(self) -> bytes:
+        """What the sketch transmitted on UART0 since the last call."""
+        fil, down, chunks = self._open(), self._down, []
+        while True:
+            n = self._lib.fil_uart_read(fil, _ptr(down, ctypes.c_uint8), down.size)
+            if n == 0:
+                return b"".join(chunks)
+            chunks.append(down[:n].tobytes())
+
+    # -- the ESC pins ---------------------------------------------------------------------------
+    def esc_halfus(self) -> np.ndarray:
+        """Last complete pulse on each ESC pin, in 0.5 us steps (0: no pulse for 25 ms).
+
+        The array is reused by the next call.
+        """
+        self._lib.fil_esc_halfus(self._open(), self._halfus_p)
+        return self._halfus
 
     def esc_widths_us(self) -> tuple[float, ...]:
         """The pulse widths last measured on the four ESC pins [us] (0 = no pulses)."""
-        self._lib.fil_esc_halfus(self._fil, _ptr(self._halfus, ctypes.c_int32))
-        return tuple(float(h) / 2.0 for h in self._halfus)
+        return tuple(float(h) / 2.0 for h in self.esc_halfus())
 
     def esc_pulse_counts(self) -> tuple[int, ...]:
         """Rising edges seen on each ESC pin since power-on."""
         out = np.zeros(MOTOR_COUNT, dtype=np.uint32)
-        self._lib.fil_esc_pulses(self._fil, _ptr(out, ctypes.c_uint32))
+        self._lib.fil_esc_pulses(self._open(), _ptr(out, ctypes.c_uint32))
         return tuple(int(v) for v in out)
 
+    def take_pulses(self) -> tuple[list[tuple[float, float]], ...]:
+        """Per ESC, the pulses completed since the last call: (rise time [s], width [us])."""
+        fil, rise, width = self._open(), self._rise, self._width
+        out: tuple[list[tuple[float, float]], ...] = tuple([] for _ in range(MOTOR_COUNT))
+        for esc in range(MOTOR_COUNT):
+            n = self._lib.fil_esc_take_pulses(
+                fil, esc, _ptr(rise, ctypes.c_uint64), _ptr(width, ctypes.c_int32), rise.size
+            )
+            out[esc].extend((float(rise[i]) * 1e-6, float(width[i]) / 2.0) for i in range(n))
+        return out
+
+    # -- inspection -----------------------------------------------------------------------------
     def compass_counts(self) -> dict[str, int]:
         """HMC6352 bus traffic: 'A' commands, reads answered, reads refused (busy)."""
         out = np.zeros(3, dtype=np.uint32)
-        self._lib.fil_compass_counts(self._fil, _ptr(out, ctypes.c_uint32))
+        self._lib.fil_compass_counts(self._open(), _ptr(out, ctypes.c_uint32))
         return {"requests": int(out[0]), "reads": int(out[1]), "refused": int(out[2])}
 
     def peek(self, address: int, size: int) -> bytes:
         """``size`` bytes of the MCU's data space (registers, I/O, SRAM) at ``address``."""
         out = np.zeros(size, dtype=np.uint8)
-        n = self._lib.fil_peek(self._fil, address, _ptr(out, ctypes.c_uint8), size)
+        n = self._lib.fil_peek(self._open(), address, _ptr(out, ctypes.c_uint8), size)
         return out[:n].tobytes()
 
     def symbol(self, name: str) -> tuple[int, int]:
@@ -456,7 +346,7 @@ class AvrVehicle:
     def cpu_cycles(self) -> tuple[int, int]:
         """CPU cycles since power-on: all of them, and those the sketch spent asleep."""
         out = np.zeros(2, dtype=np.uint64)
-        self._lib.fil_cycle_counts(self._fil, _ptr(out, ctypes.c_uint64))
+        self._lib.fil_cycle_counts(self._open(), _ptr(out, ctypes.c_uint64))
         return int(out[0]), int(out[1])
 
     def cpu_load(self) -> float:
@@ -464,19 +354,13 @@ class AvrVehicle:
         total, asleep = self.cpu_cycles()
         return (total - asleep) / total if total else 0.0
 
-    @property
-    def emulated_time_s(self) -> float:
-        """The MCU's own clock since reset [s] (equals ``t_s`` in lockstep)."""
-        return float(self._lib.fil_time_us(self._fil)) * 1e-6
-
     def close(self) -> None:
         """Release the emulator (idempotent)."""
-        with self._lock:
-            if self._fil is not None:
-                self._lib.fil_free(self._fil)
-                self._fil = None
+        if self._fil is not None:
+            self._lib.fil_free(self._fil)
+            self._fil = None
 
-    def __enter__(self) -> AvrVehicle:
+    def __enter__(self) -> AvrBoard:
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -487,4 +371,215 @@ class AvrVehicle:
             self.close()
 
 
-__all__ = ["ADC_CHANNELS", "MCUS", "AvrError", "AvrVehicle", "build_firmware", "build_harness"]
+class AvrVehicle:
+    """The simulated vehicle flown by the compiled sketch in simavr.
+
+    Parameters
+    ----------
+    firmware : str
+        ``"avr"`` (or ``"v2"``: the sketch is the v2 firmware); the same first parameter as
+        :class:`simulator.vehicle.SimulatedVehicle`.
+    effects : iterable of str or Effect
+        Left-out effects injected into the plant (MODEL.md), as for the Python twin.
+    seed : int
+        Seed of the sensor noise.
+    params : VehicleParams
+        The vehicle.
+    mcu : str
+        The emulated board's MCU: ``"atmega1280"`` (the thesis's Mega) or ``"atmega2560"``.
+    elf : path, optional
+        A prebuilt firmware; by default the sketch is built (if out of date) by
+        ``make -C firmware``.
+    record_pulses : bool
+        Keep every ESC pulse measured (:attr:`pulses`), for tests and plots.
+    """
+
+    def __init__(
+        self,
+        firmware: str = "avr",
+        effects: Iterable[str | Effect] = (),
+        seed: int = 0,
+        params: VehicleParams = NOMINAL,
+        mcu: str = "atmega1280",
+        elf: str | os.PathLike[str] | None = None,
+        record_pulses: bool = False,
+    ) -> None:
+        # receive() may come from a link's thread while step() runs on the clock's.
+        self._lock = threading.Lock()
+        self.board: AvrBoard | None = None
+        if firmware not in ("avr", "v2"):
+            raise AvrError(f"the emulated board runs the v2 sketch, not firmware {firmware!r}")
+        self.firmware = "avr"
+        self.effects = parse_effects(effects)
+        self.seed = int(seed)
+        self.params = params
+        self.period_s = TICK_S
+        self.mcu = mcu
+        # Bad effects are refused before anything is built or loaded.
+        self._model = build_model(self.effects, params)
+        #: The emulated Mega (pins, memory, counters), for inspection.
+        self.board = AvrBoard(mcu, elf)
+        self.elf = self.board.elf
+
+        self._x = plant.rest_state(params, self._model)
+        self._dx = np.zeros(plant.STATE_SIZE)
+        self._work = np.zeros((5, plant.STATE_SIZE))
+        self._target = np.zeros(MOTOR_COUNT)
+        self._adc = np.zeros(sensors.ADC_SIZE, dtype=np.int64)
+        self._rng = np.random.default_rng(seed)
+        self._noise = np.zeros((0, sensors.NOISE_SIZE))
+        self._noise_at = 0
+        # Commands in force by plant step, for the latency effect (the ESC chain's delay).
+        latency_steps = max(0, round(self._model[plant.M_LATENCY] / STEP_S))
+        self._pwm_delay = np.zeros((latency_steps + 1, MOTOR_COUNT), dtype=np.int64)
+        self._step_index = 0
+        self._record_pulses = record_pulses
+        #: False unplugs the compass: the emulated HMC6352 stops answering on the bus.
+        self.compass_connected = True
+        #: Per ESC, the pulses measured so far as (rise time [s], width [us]) when
+        #: ``record_pulses``.
+        self.pulses: tuple[list[tuple[float, float]], ...] = tuple([] for _ in range(MOTOR_COUNT))
+        self.t_s = 0.0
+
+    def _board(self) -> AvrBoard:
+        if self.board is None:
+            raise AvrError("the emulated vehicle is closed")
+        return self.board
+
+    # -- the link ---------------------------------------------------------------------------
+    def receive(self, data: bytes) -> None:
+        """Uplink bytes arriving on UART0 from now on (at the line rate); thread-safe.
+
+        Beyond the 4 KiB the harness queues, bytes are lost and counted
+        (:attr:`uplink_dropped`).
+        """
+        if not data:
+            return
+        with self._lock:
+            self._board().send(data)
+
+    @property
+    def uplink_dropped(self) -> int:
+        """Uplink bytes refused because the queue to UART0 was full."""
+        return self._board().uplink_dropped
+
+    # -- time -------------------------------------------------------------------------------
+    def step(self) -> tuple[bytes, dict[str, float]]:
+        """Advance one control period (20 ms) of emulated firmware and plant.
+
+        Returns
+        -------
+        downlink : bytes
+            What the sketch sent on UART0 during the period.
+        truth : dict
+            PROTOCOL.md's truth record at the start of the period: t [s], x, y, h [m],
+            u, v, w [m/s], phi, theta, psi [rad], p, q, r [rad/s], omega1..omega4 [rad/s].
+        """
+        with self._lock:
+            board = self._board()
+            truth = self.truth()
+            self._run_steps(board, _STEPS_PER_TICK)
+            if self._record_pulses:
+                for mine, new in zip(self.pulses, board.take_pulses(), strict=True):
+                    mine.extend(new)
+            return board.read_downlink(), truth
+
+    def _next_noise(self) -> np.ndarray:
+        if self._noise_at == self._noise.shape[0]:
+            self._noise = self._rng.standard_normal((_NOISE_BLOCK, sensors.NOISE_SIZE))
+            self._noise_at = 0
+        row = self._noise[self._noise_at]
+        self._noise_at += 1
+        return row
+
+    def _run_steps(self, board: AvrBoard, n: int) -> None:
+        for _ in range(n):
+            mag = sensors.sample(
+                self._x,
+                self.t_s,
+                self._target,
+                self._model,
+                True,
+                self._next_noise(),
+                self._adc,
+                self._dx,
+            )
+            board.set_inputs(self._adc, int(mag) if self.compass_connected else None)
+            board.run_us(_STEP_US)
+            slot = self._step_index % self._pwm_delay.shape[0]
+            # Widths come in 0.5 us steps; the ESC model takes whole microseconds.
+            self._pwm_delay[slot] = (board.esc_halfus() + 1) // 2
+            oldest = (self._step_index + 1) % self._pwm_delay.shape[0]
+            plant.rotor_target(self._pwm_delay[oldest], self._model, self._target)
+            plant.rk4_step(self._x, self.t_s, STEP_S, self._target, self._model, True, self._work)
+            self._step_index += 1
+            self.t_s = self._step_index * STEP_S
+
+    # -- observation ------------------------------------------------------------------------
+    def truth(self) -> dict[str, float]:
+        """The plant's state now, as PROTOCOL.md's truth record (see :meth:`step`)."""
+        x = self._x
+        phi, theta, psi = plant.euler_angles(x)
+        record = {
+            "t": self.t_s,
+            "x": float(x[plant.X_POS]),
+            "y": float(x[plant.X_POS + 1]),
+            "h": float(-x[plant.X_POS + 2]),
+            "u": float(x[plant.X_VEL]),
+            "v": float(x[plant.X_VEL + 1]),
+            "w": float(x[plant.X_VEL + 2]),
+            "phi": float(phi),
+            "theta": float(theta),
+            "psi": float(psi),
+            "p": float(x[plant.X_RATE]),
+            "q": float(x[plant.X_RATE + 1]),
+            "r": float(x[plant.X_RATE + 2]),
+        }
+        for i in range(MOTOR_COUNT):
+            record[f"omega{i + 1}"] = float(x[plant.X_ROTOR + i])
+        return record
+
+    def info(self) -> dict[str, object]:
+        """What the vehicle is, for the ``info`` queryable."""
+        return {
+            "firmware": "v2",
+            "runtime": f"compiled sketch in simavr ({self.mcu})",
+            "elf": str(self.elf),
+            "model": "quadgs nominal (MODEL.md)",
+            "effects": [e.spec() for e in self.effects],
+            "seed": self.seed,
+        }
+
+    @property
+    def servo_us(self) -> tuple[int, ...]:
+        """The widths last measured on the ESC pins, in whole microseconds (0 = stopped)."""
+        return tuple(int(w) for w in self._board().esc_widths_us())
+
+    @property
+    def emulated_time_s(self) -> float:
+        """The MCU's own clock since reset [s] (equals ``t_s`` in lockstep)."""
+        return self._board().time_s
+
+    def close(self) -> None:
+        """Release the emulator (idempotent)."""
+        with self._lock:
+            if self.board is not None:
+                self.board.close()
+                self.board = None
+
+    def __enter__(self) -> AvrVehicle:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+__all__ = [
+    "ADC_CHANNELS",
+    "MCUS",
+    "AvrBoard",
+    "AvrError",
+    "AvrVehicle",
+    "build_firmware",
+    "build_harness",
+]

@@ -111,6 +111,14 @@ class Flight:
     telemetry: list[dict[str, float]]
     headers: int
     parser: TelemetryParser
+    # What the emulated board reports about itself (None for the twin).
+    compass: dict[str, int] | None = None
+    pulses: tuple[list[tuple[float, float]], ...] = ()
+    late_writes: int | None = None
+    ticks: int | None = None
+    missed: int | None = None
+    wdtcsr: int | None = None
+    stack: int | None = None
 
 
 def fly(vehicle) -> Flight:
@@ -142,13 +150,13 @@ def flights() -> tuple[Flight, Flight]:
     params = quiet_params()
     with AvrVehicle(params=params, seed=3, record_pulses=True) as avr:
         emulated = fly(avr)
-        emulated.compass = avr.compass_counts()  # type: ignore[attr-defined]
-        emulated.pulses = avr.pulses  # type: ignore[attr-defined]
-        emulated.late_writes = avr.read_uint("_ZL13g_late_writes")  # type: ignore[attr-defined]
-        emulated.ticks = avr.read_uint("_ZL7g_ticks")  # type: ignore[attr-defined]
-        emulated.missed = avr.read_uint("_ZL14g_missed_ticks")  # type: ignore[attr-defined]
-        emulated.wdtcsr = avr.peek(WDTCSR, 1)[0]  # type: ignore[attr-defined]
-        emulated.stack = avr.stack_depth()  # type: ignore[attr-defined]
+        emulated.compass = avr.board.compass_counts()
+        emulated.pulses = avr.pulses
+        emulated.late_writes = avr.board.read_uint("_ZL13g_late_writes")
+        emulated.ticks = avr.board.read_uint("_ZL7g_ticks")
+        emulated.missed = avr.board.read_uint("_ZL14g_missed_ticks")
+        emulated.wdtcsr = avr.board.peek(WDTCSR, 1)[0]
+        emulated.stack = avr.board.stack_depth()
     twin = fly(SimulatedVehicle("v2", params=params, seed=3))
     return emulated, twin
 
@@ -198,7 +206,7 @@ def test_same_commands_reach_the_motors(flights: tuple[Flight, Flight]) -> None:
 
 def test_esc_pins_carry_exactly_the_written_widths(flights: tuple[Flight, Flight]) -> None:
     emulated, _ = flights
-    pulses = emulated.pulses  # type: ignore[attr-defined]
+    pulses = emulated.pulses
     rises = [np.array([p[0] for p in esc]) for esc in pulses]
     # One frame every 20.000 ms, all four outputs rising together (timers 3 and 4 started
     # on the same clock edge). simavr moves a pin at the end of the instruction running when
@@ -237,19 +245,19 @@ def test_timing_watchdog_and_stack_on_the_board(
 ) -> None:
     emulated, _ = flights
     # The tick timer ran the whole flight (it starts about 1 ms after reset) ...
-    assert abs(emulated.ticks - FLIGHT_TICKS) <= 1  # type: ignore[attr-defined]
+    assert abs(emulated.ticks - FLIGHT_TICKS) <= 1
     # ... no tick came while the previous one still ran, and none wrote its widths after its
     # frame had started (ESC_TICK_LEAD_US held).
-    assert emulated.missed == 0  # type: ignore[attr-defined]
-    assert emulated.late_writes == 0  # type: ignore[attr-defined]
-    assert emulated.wdtcsr == WDT_RESET_120MS  # type: ignore[attr-defined]
+    assert emulated.missed == 0
+    assert emulated.late_writes == 0
+    assert emulated.wdtcsr == WDT_RESET_120MS
     # The stack stays far from the static data (measured: about 300 of 5.9 KiB free).
-    assert 100 < emulated.stack < STACK_BUDGET_BYTES  # type: ignore[attr-defined]
+    assert 100 < emulated.stack < STACK_BUDGET_BYTES
 
 
 def test_compass_read_is_split_across_ticks(flights: tuple[Flight, Flight]) -> None:
     emulated, _ = flights
-    counts = emulated.compass  # type: ignore[attr-defined]
+    counts = emulated.compass
     ticks = len(emulated.telemetry)
     # One 'A' and one read per tick, and the read never comes before the 6 ms conversion.
     assert counts["requests"] >= ticks
@@ -268,20 +276,20 @@ def test_kill_stops_the_pulses_within_a_frame() -> None:
     with AvrVehicle(params=quiet_params(), seed=1) as avr:
         for _ in range(round(0.7 / TICK_S)):
             avr.step()
-        assert avr.esc_pulse_counts() == (0, 0, 0, 0)  # boots disarmed: no pulses at all
+        assert avr.board.esc_pulse_counts() == (0, 0, 0, 0)  # boots disarmed: no pulses at all
         avr.receive(encode(Var.HEIGHT, STICK_DOWN) + encode(Var.MOTORS, 1))
         for _ in range(5):
             avr.step()
-        idle = avr.esc_widths_us()
+        idle = avr.board.esc_widths_us()
         assert all(1000.0 <= w <= 1400.0 for w in idle), idle
         avr.receive(encode(Var.MOTORS, 0))
         avr.step()
         avr.step()
-        stopped_at = avr.esc_pulse_counts()
-        assert avr.esc_widths_us() == (0.0, 0.0, 0.0, 0.0)
+        stopped_at = avr.board.esc_pulse_counts()
+        assert avr.board.esc_widths_us() == (0.0, 0.0, 0.0, 0.0)
         for _ in range(5):
             avr.step()
-        assert avr.esc_pulse_counts() == stopped_at  # the pins stay low: no pulse at all
+        assert avr.board.esc_pulse_counts() == stopped_at  # the pins stay low: no pulse at all
 
 
 def _free_port() -> int:
@@ -381,7 +389,7 @@ def test_the_loop_keeps_time_without_a_compass() -> None:
     with AvrVehicle(params=quiet_params(), seed=2) as avr:
         avr.compass_connected = False
         lines = _full_lines(avr, round(1.5 / TICK_S), splitter, parser, script)
-        counts = avr.compass_counts()
+        counts = avr.board.compass_counts()
     assert counts["reads"] == 0 and counts["requests"] == 0
     assert len(lines) > 40
     t_ms = np.array([v["t_ms"] for v in lines])
