@@ -114,6 +114,7 @@ class Bridge:
 def run(args: argparse.Namespace) -> int:
     """Bridge until SIGINT or SIGTERM; exit 0 then."""
     link = SerialLink(args.serial, args.baud)
+    alive_key(args.vehicle)  # a bad vehicle id is refused before anything opens
     config = zenoh_config(
         listen=args.listen, connect=args.connect, config_file=args.zenoh_config, lease_ms=LEASE_MS
     )
@@ -122,7 +123,11 @@ def run(args: argparse.Namespace) -> int:
     previous = {
         sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)
     }
-    bridge = Bridge(session, link, args.vehicle)
+    try:
+        bridge = Bridge(session, link, args.vehicle)
+    except BaseException:
+        session.close()
+        raise
     try:
         link.open()
         print(

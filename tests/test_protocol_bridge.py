@@ -135,3 +135,10 @@ def test_a_frozen_bridge_is_down_after_its_1_s_lease_and_back_when_it_runs(
     finally:
         code, err = stop(bridge)
     assert code == 0, err
+
+
+def test_bridge_refuses_a_vehicle_id_that_cannot_be_a_key(capsys):
+    from quadgs.cli import main
+
+    assert main(["bridge", "--serial", "/dev/null", "--vehicle", "a/b"]) == 2
+    assert "vehicle id 'a/b' must be letters" in capsys.readouterr().err
