@@ -4,7 +4,8 @@ Runs ``simulator.firmware.firmware_tick`` inside a compiled loop (as ``simulator
 calls it) and the same readings through ``firmware/core/qg_core.c`` built with
 ``gcc -O2 -ffp-contract=off`` and driven by a C loop, so the ratio says what numba costs
 over plain C on this machine. Also times one tick called from Python (the live vehicle's
-path) and checks that both loops produce the same servo checksum.
+path) and checks that both loops produce the same servo checksum. Times are this process's
+CPU time (``time.process_time``), best of ``--repeat``, so a busy machine inflates them less.
 
 Run: ``.venv/bin/python benchmarks/bench_firmware_tick.py [--ticks N]``.
 """
@@ -111,10 +112,10 @@ def main(argv: list[str] | None = None) -> int:
             best_nb = best_c = float("inf")
             for _ in range(args.repeat):
                 state = _state(kind, cal)
-                t0 = time.perf_counter()
+                t0 = time.process_time()
                 sum_nb = _numba_ticks(state, adc, mag)
-                best_nb = min(best_nb, time.perf_counter() - t0)
-                t0 = time.perf_counter()
+                best_nb = min(best_nb, time.process_time() - t0)
+                t0 = time.process_time()
                 sum_c = lib.bench_ticks(
                     fw.firmware_kind(kind),
                     args.ticks,
@@ -123,7 +124,7 @@ def main(argv: list[str] | None = None) -> int:
                     cal16.ctypes.data_as(ctypes.c_void_p),
                     cal16.shape[0],
                 )
-                best_c = min(best_c, time.perf_counter() - t0)
+                best_c = min(best_c, time.process_time() - t0)
             us_nb = best_nb / args.ticks * 1e6
             us_c = best_c / args.ticks * 1e6
             same = "same" if sum_nb == sum_c else f"DIFFER {sum_nb} != {sum_c}"
@@ -133,10 +134,10 @@ def main(argv: list[str] | None = None) -> int:
         servo = np.zeros(4, dtype=np.int64)
         tel = np.zeros(fw.FULL_FIELD_COUNT)
         n_py = min(args.ticks, 100_000)
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         for k in range(n_py):
             fw.firmware_tick(state, 500 + 20 * k, adc[k], mag[k], servo, tel)
-        us_py = (time.perf_counter() - t0) / n_py * 1e6
+        us_py = (time.process_time() - t0) / n_py * 1e6
         print(f"v2 tick called from Python (live vehicle path): {us_py:.2f} us")
         budget_us = 120.0 / 1000.0 / 6000 * 1e6
         print(f"budget of the whole 1 kHz tick at 1000x real time: {budget_us:.0f} us per tick")
