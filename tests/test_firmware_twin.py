@@ -8,6 +8,8 @@ import math
 import numpy as np
 import pytest
 from firmware_support import Twin, level_adc, range_count, rest_readings
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from numba import njit, typeof, types
 
 from protocol.downlink import FULL_FIELDS
@@ -226,6 +228,26 @@ def test_v2_handles_every_complete_packet_in_the_buffer_like_the_decoder():
     assert fw.firmware_unknown_var_count(twin.state) > 0
 
 
+@settings(max_examples=60, deadline=None)
+@given(
+    kind=st.sampled_from(fw.FIRMWARES),
+    chunks=st.lists(st.binary(max_size=60), max_size=30),
+)
+def test_every_uplink_byte_is_accounted_for_and_stops_mean_zero_us(kind, chunks):
+    twin = Twin(kind, seed=1)
+    sent = 0
+    for chunk in chunks:
+        sent += len(chunk)
+        twin.send(chunk)
+        twin.tick()
+        if not fw.firmware_armed(twin.state):
+            assert np.all(twin.servo == 0)
+    c = fw.firmware_counters(twin.state)
+    used = 3 * c["packets"] + c["stray_bytes"] + c["rx_pending"] + c["rx_overflow"]
+    assert used == sent
+    assert c["rx_pending"] <= (2 if kind == "v2" else fw.RX_CAPACITY)
+
+
 def test_receive_ring_holds_127_bytes_and_drops_the_rest():
     twin = Twin("thesis")
     assert twin.send(encode(Var.HEARTBEAT, 1) * 70) == fw.RX_CAPACITY
@@ -317,6 +339,28 @@ def test_v2_heartbeat_failsafe_ramps_h_ref_down_and_lands_latched():
     twin.tick()
     assert fw.firmware_armed(twin.state)
     assert not fw.firmware_failsafe_active(twin.state)
+    assert not fw.firmware_landing_latched(twin.state)
+
+
+def test_v2_landing_cut_latches_until_arm_and_arm_in_flight_changes_nothing():
+    twin = armed_v2()
+    for h in (0.1, 0.25, 0.25, 0.3, 0.3):
+        twin.send(heartbeat_packet(1))
+        twin.tick(level_adc(h))
+    twin.send(arm_packet())  # stick still down, already armed: the cut stays armed
+    twin.tick(level_adc(0.3))
+    for _ in range(2):
+        twin.send(heartbeat_packet(2))
+        twin.tick(level_adc(0.12))
+    assert not fw.firmware_armed(twin.state)
+    assert fw.firmware_landing_latched(twin.state)
+    twin.send(encode(Var.HEIGHT, 127) + arm_packet())  # stick up: refused
+    twin.tick()
+    assert not fw.firmware_armed(twin.state)
+    twin.send(encode(Var.HEIGHT, STICK_DOWN) + arm_packet())
+    for _ in range(4):  # on the floor at 0.066 m: the cut is disarmed again
+        twin.tick()
+        assert fw.firmware_armed(twin.state)
     assert not fw.firmware_landing_latched(twin.state)
 
 
