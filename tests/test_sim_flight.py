@@ -266,3 +266,30 @@ def test_simulate_many_matches_simulate_and_orders_variants():
     np.testing.assert_array_equal(many[0].telemetry_raw, single.telemetry_raw)
     assert many[1].effects[0].id == "mass" and many[2].effects[0].id == "ground_effect"
     assert not np.array_equal(many[1].telemetry_raw, single.telemetry_raw)
+
+
+def test_a_flight_flown_in_pieces_for_progress_is_the_same_flight(monkeypatch):
+    import simulator.batch as batch
+
+    cmds = v2_takeoff(link_until_s=6.0)
+    whole = simulate(cmds, 6.0, truth=True)
+    monkeypatch.setattr(batch, "PROGRESS_CHUNK_TICKS", 37)
+    done: list[int] = []
+    pieces = simulate(cmds, 6.0, truth=True, progress=done.append)
+    assert sum(done) == whole.t_s.size == batch.tick_count(6.0) and len(done) > 5
+    np.testing.assert_array_equal(pieces.telemetry_raw, whole.telemetry_raw)
+    np.testing.assert_array_equal(pieces.state, whole.state)
+
+
+def test_live_thesis_vehicle_prints_its_status_line_then_nothing_until_65_s():
+    vehicle = SimulatedVehicle("thesis")
+    first, truth = vehicle.step()
+    assert first == b"Calculating offset. Please wait \r\n"
+    assert truth["h"] == pytest.approx(REST_H)
+    quiet = b""
+    while vehicle.t_s < 65.0 - 1e-9:
+        quiet += vehicle.step()[0]
+    assert quiet == b"" and vehicle.ticks == 0
+    line, truth = vehicle.step()
+    assert vehicle.ticks == 1 and truth["t"] == pytest.approx(65.0)
+    assert line.endswith(b"\r\n") and line.count(b",") == 1  # height,W
