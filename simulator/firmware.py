@@ -268,41 +268,41 @@ def new_firmware_state(kind: str, params: VehicleParams = NOMINAL) -> FirmwareSt
         divider 1. Offsets are zero until :func:`firmware_calibrate`.
     """
     k = firmware_kind(kind)
-    fw = params.firmware
+    fwp = params.firmware
     sensors = params.sensors
-    gains = np.array(fw.gains, dtype=np.float32)
+    gains = np.array(fwp.gains, dtype=np.float32)
     if gains.shape != (4, 8):
         raise FirmwareError(f"firmware gains must be 4 rows of 8, got shape {gains.shape}")
     fpar = np.zeros(_NFPAR, dtype=np.float32)
-    fpar[_P_BASE : _P_BASE + 4] = np.array(fw.servo_base_us, dtype=np.float32)
-    fpar[_P_PERIOD] = np.float32(fw.period_s)
-    fpar[_P_Q : _P_Q + 3] = np.array(fw.process_noise, dtype=np.float32)
-    fpar[_P_R_ACC_X] = np.float32(fw.measurement_noise[0])
-    fpar[_P_R_ACC_Y] = np.float32(fw.measurement_noise[1])
-    fpar[_P_R_COS] = np.float32(fw.measurement_noise[6])
-    fpar[_P_R_SIN] = np.float32(fw.measurement_noise[7])
+    fpar[_P_BASE : _P_BASE + 4] = np.array(fwp.servo_base_us, dtype=np.float32)
+    fpar[_P_PERIOD] = np.float32(fwp.period_s)
+    fpar[_P_Q : _P_Q + 3] = np.array(fwp.process_noise, dtype=np.float32)
+    fpar[_P_R_ACC_X] = np.float32(fwp.measurement_noise[0])
+    fpar[_P_R_ACC_Y] = np.float32(fwp.measurement_noise[1])
+    fpar[_P_R_COS] = np.float32(fwp.measurement_noise[6])
+    fpar[_P_R_SIN] = np.float32(fwp.measurement_noise[7])
     fpar[_P_GRAVITY] = _F_G
     fpar[_P_CON] = _height_lowpass(
-        np.float32(fw.period_s), np.float32(fw.height_filter_time_constant_s)
+        np.float32(fwp.period_s), np.float32(fwp.height_filter_time_constant_s)
     )
-    range_dt_s = fw.period_s * (sensors.range_period_ticks if k == KIND_V2 else 1)
+    range_dt_s = fwp.period_s * (sensors.range_period_ticks if k == KIND_V2 else 1)
     fpar[_P_WDIV] = np.float32(range_dt_s)
-    fpar[_P_HBASE] = np.float32(fw.height_base_m)
-    fpar[_P_LAND_ABOVE] = np.float32(fw.landing_armed_above_m)
-    fpar[_P_LAND_BELOW] = np.float32(fw.landing_cut_below_m)
-    fpar[_P_ARM_MAX] = np.float32(fw.arm_max_height_ref_m)
-    fpar[_P_FS_STEP] = np.float32(fw.failsafe_descent_mps * fw.period_s)
+    fpar[_P_HBASE] = np.float32(fwp.height_base_m)
+    fpar[_P_LAND_ABOVE] = np.float32(fwp.landing_armed_above_m)
+    fpar[_P_LAND_BELOW] = np.float32(fwp.landing_cut_below_m)
+    fpar[_P_ARM_MAX] = np.float32(fwp.arm_max_height_ref_m)
+    fpar[_P_FS_STEP] = np.float32(fwp.failsafe_descent_mps * fwp.period_s)
     fpar[_P_RANGE_NUM] = np.float32(sensors.range_numerator)
     fpar[_P_RANGE_COUNT_OFF] = np.float32(sensors.range_count_offset)
     fpar[_P_RANGE_OFF_CM] = np.float32(sensors.range_offset_cm)
     ipar = np.zeros(_NIPAR, dtype=np.int64)
     ipar[_I_KIND] = k
     ipar[_I_AZ_OFFSET] = sensors.accel_z_firmware_offset_count
-    ipar[_I_FS_TIMEOUT_MS] = round(fw.failsafe_timeout_s * 1000.0)
+    ipar[_I_FS_TIMEOUT_MS] = round(fwp.failsafe_timeout_s * 1000.0)
     ipar[_I_HEADER_MS] = HEADER_PERIOD_MS
     ipar[_I_RANGE_TICKS] = sensors.range_period_ticks
     ipar[_I_OFFSET_READINGS] = (
-        fw.thesis_offset_readings if k == KIND_THESIS else fw.v2_offset_readings
+        fwp.thesis_offset_readings if k == KIND_THESIS else fwp.v2_offset_readings
     )
     fst = np.zeros(_NFST, dtype=np.float32)
     # thesis defect (4): `float Wx=1;`
@@ -944,10 +944,10 @@ def boot_timeline(kind: str, params: VehicleParams = NOMINAL) -> BootTimeline:
     BootTimeline
     """
     k = firmware_kind(kind)
-    fw = params.firmware
+    fwp = params.firmware
     status = ((0.0, BOOT_STATUS_LINE),)
     if k == KIND_THESIS:
-        n = fw.thesis_offset_readings
+        n = fwp.thesis_offset_readings
         cal_end_s = n * THESIS_READING_PERIOD_S
         writes = tuple(
             (cal_end_s + j * THESIS_ESC_ARMING_DELAY_S, (us, us, us, us))
@@ -955,7 +955,7 @@ def boot_timeline(kind: str, params: VehicleParams = NOMINAL) -> BootTimeline:
         )
         first_tick_s = cal_end_s + (len(THESIS_ESC_ARMING_US) - 1) * THESIS_ESC_ARMING_DELAY_S
         return BootTimeline(kind, status, 0.0, n, THESIS_READING_PERIOD_S, writes, first_tick_s)
-    n = fw.v2_offset_readings
+    n = fwp.v2_offset_readings
     return BootTimeline(
         kind,
         status,
