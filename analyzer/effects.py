@@ -383,12 +383,23 @@ class ComOffset(Candidate):
 # ---------------------------------------------------------------------- sensor effects
 @dataclass
 class GyroBiasDrift(Candidate):
-    """Gyro bias ramping at (x, y, z) [deg/s per s] since power-on."""
+    """Gyro bias ramping at (x, y, z) [deg/s per s] since power-on.
+
+    In flight the level form's free start values absorb a bias, so the evidence is the
+    attitude estimator's: its gyro-integrated prediction drifts from the accelerometer's
+    tilt, and in steady state its innovation (the accelerometer residual against the prior
+    attitude) has mean ``-T b / K`` on roll and ``+T b / |K|`` on pitch, K its steady gain.
+    At rest on the floor the gyro reads the bias directly.
+    """
 
     def design(self, basis: Basis, theta: object) -> Design:
+        T = basis.params.firmware.period_s
+        gain = steady_ekf_gain(basis)
         cols = []
-        for axis in ("p", "q", "r"):
+        for axis, acc, sign in (("p", "ay", -1.0), ("q", "ax", 1.0), ("r", None, 0.0)):
             c: Columns = {axis: basis.flight.t_s[basis.channels[axis].rows]}
+            if acc is not None and acc in basis.channels:
+                c[acc] = sign * T / gain * basis.channels[acc].t_s
             rest = f"rest_{axis}"
             if rest in basis.channels:
                 c[rest] = basis.channels[rest].t_s
@@ -403,7 +414,20 @@ class GyroBiasDrift(Candidate):
         )
 
     def implausible(self, basis, theta, beta, se):
-        return "under 0.03 deg/s per s" if np.degrees(np.max(np.abs(beta))) < 0.03 else ""
+        return "under 0.01 deg/s per s" if np.degrees(np.max(np.abs(beta))) < 0.01 else ""
+
+
+def steady_ekf_gain(basis: Basis) -> float:
+    """Steady Kalman gain [rad per m/s^2] of the firmware's roll and pitch filters (A.4)."""
+    fw = basis.params.firmware
+    g = basis.params.body.gravity_mps2
+    q, r = fw.process_noise[0], fw.measurement_noise[0]
+    p = 0.0
+    for _ in range(5000):
+        p2 = p + q
+        k = g * p2 / (g * g * p2 + r)
+        p = (1.0 - k * g) * p2
+    return k
 
 
 @dataclass
@@ -443,9 +467,15 @@ class AccelSpecificForce(Candidate):
         g = basis.params.body.gravity_mps2
         php, thp = basis.phi_prior, basis.theta_prior
         thrust = basis.nominal.thrust_N.sum(axis=1)[basis.tick] / basis.params.body.mass_kg
-        # Only z: on x and y the difference is g times the tilt, and the estimated tilt
-        # carries the estimator's own error, which is also in those channels' residual.
-        return Design([{"az": basis.at_rows("az", thrust - g * np.cos(thp) * np.cos(php))}])
+        # On x and y the difference is g times the prior tilt, whose estimation error is also
+        # in those channels' nominal residual with the opposite sign: that can only pull the
+        # fitted fraction below zero, never towards the physical 1 that the sign rule wants.
+        full = {
+            "ax": g * np.sin(thp),
+            "ay": -g * np.cos(thp) * np.sin(php),
+            "az": thrust - g * np.cos(thp) * np.cos(php),
+        }
+        return Design([{k: basis.at_rows(k, v) for k, v in full.items()}])
 
     def parameters(self, basis, theta, beta, se, theta_se):
         return {"_fraction": float(beta[0])}, {"_fraction": float(se[0])}
@@ -464,8 +494,8 @@ class MagInclination(Candidate):
     def _column(self, basis: Basis, incl_deg: float) -> np.ndarray:
         key = ("incl", round(incl_deg, 2))
         if key not in basis.cache:
-            col = basis.flight.col
-            phi, theta, psi = col["phi"], col["theta"], basis.psi_prior
+            phi, theta = basis.smoothed_attitude()
+            psi = basis.psi_prior
             nominal = _compass_reading_deg(phi, theta, psi, 0.0)
             tilted = _compass_reading_deg(phi, theta, psi, np.radians(incl_deg))
             diff = (tilted - nominal + 180.0) % 360.0 - 180.0
@@ -523,7 +553,14 @@ class CompassSoftIron(Candidate):
         )
 
     def implausible(self, basis, theta, beta, se):
-        return "under 2 deg" if np.degrees(np.max(np.abs(beta))) < 2.0 else ""
+        psi = np.degrees(basis.psi_prior[basis.channels["heading"].rows])
+        spread = np.percentile(psi, 95) - np.percentile(psi, 5)
+        if spread < 60.0:
+            return f"the heading spans only {spread:.0f} deg; a heading-dependent error needs turns"
+        amplitude = np.degrees(np.max(np.abs(beta)))
+        if amplitude > 30.0:
+            return f"a {amplitude:.0f} deg amplitude is not a compass error"
+        return "under 2 deg" if amplitude < 2.0 else ""
 
 
 def library() -> list[Candidate]:

@@ -56,17 +56,20 @@ class ChannelPrep:
         return lfilter(np.concatenate([[1.0], -self.ar]), [1.0], x)
 
 
-def _robust_sigma(x: np.ndarray) -> float:
+def _robust_sigma(x: np.ndarray, floor: float = 0.0) -> float:
     if len(x) < 10:
-        return float(np.std(x) or 1.0)
-    mad = np.median(np.abs(x - np.median(x)))
-    return float(1.4826 * mad) or float(np.std(x)) or 1.0
+        return max(float(np.std(x)), floor) or 1.0
+    mad = float(1.4826 * np.median(np.abs(x - np.median(x))))
+    if mad <= floor:
+        # A quantised channel (most samples on one count): the MAD says nothing.
+        return max(float(np.std(x)), floor) or 1.0
+    return mad
 
 
 def prepare_channel(ch: Channel) -> ChannelPrep:
     """Noise scale and AR(2) whitening from the channel's nominal residual."""
     e = project(ch, ch.y) * ch.w
-    s = max(_robust_sigma(e), ch.sigma_floor)
+    s = _robust_sigma(e, ch.sigma_floor)
     u = e / s
     ar = np.zeros(2)
     if len(u) > 200:
@@ -77,7 +80,7 @@ def prepare_channel(ch: Channel) -> ChannelPrep:
             ar = np.linalg.solve(toeplitz, r[1:3])
     prep = ChannelPrep(ch, 1.0, ar)
     white = prep.apply(ch.y)
-    prep.sigma = max(_robust_sigma(white), ch.sigma_floor)
+    prep.sigma = _robust_sigma(white, ch.sigma_floor)
     return prep
 
 

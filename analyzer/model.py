@@ -20,7 +20,7 @@ import itertools
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import lfilter
+from scipy.signal import butter, filtfilt, lfilter
 
 from analyzer.flight import RANGE_HOLD_FROM_M, Flight
 from simulator.params import NOMINAL, VehicleParams
@@ -116,6 +116,32 @@ class Basis:
         self.channels = self._channels()
         #: The nominal prediction's level-form columns (height and gyro channels).
         self.nominal_columns = self.dynamic_columns(self.nominal_accelerations())
+
+    def smoothed_attitude(self) -> tuple[np.ndarray, np.ndarray]:
+        """Roll and pitch [rad] per row from the gyros and accelerometers alone, two-sided.
+
+        The integrated gyro is exact over short spans and drifts slowly; the accelerometer's
+        tilt (eq 4.13) is unbiased but noisy: a zero-phase low-pass of their difference
+        (crossover near 4 s, where the two errors are about equal) added back to the gyro
+        integral is about three times more accurate than the firmware's estimate, whose
+        0.4 s correction time lets the accelerometer noise through. It never reads the
+        compass, so its errors are independent of the compass's noise.
+        """
+        if "attitude" not in self.cache:
+            col = self.flight.col
+            g = self.params.body.gravity_mps2
+            T = self.params.firmware.period_s
+            tilt_acc = (
+                np.arcsin(np.clip(col["ay"] / g, -0.5, 0.5)),
+                np.arcsin(np.clip(-col["ax"] / g, -0.5, 0.5)),
+            )
+            b, a = butter(2, 0.05 / (0.5 / T))
+            out = []
+            for rate, acc in zip((col["p"], col["q"]), tilt_acc, strict=True):
+                gyro = np.cumsum(rate) * T
+                out.append(gyro + filtfilt(b, a, acc - gyro))
+            self.cache["attitude"] = (out[0], out[1])
+        return self.cache["attitude"]  # type: ignore[return-value]
 
     # ----------------------------------------------------------------- the actuator chain
     def replay(

@@ -30,6 +30,10 @@ CV_MIN = 10.0
 WALD_MIN = 25.0
 TIE_CHI2 = 10.0
 MAX_EFFECTS = 4
+#: A later effect must also gain this fraction of the first one's chi-square: a strong
+#: effect's small shape error (or a side effect the library models differently) must not
+#: be read as a second effect.
+SECONDARY_FRACTION = 0.01
 
 
 @dataclass
@@ -255,8 +259,11 @@ def forward_select(
         scored.sort(key=lambda s: -s.ic_gain)
         rounds.append(scored)
         winner = None
+        floor = SECONDARY_FRACTION * scores[0].chi2_gain if scores else 0.0
         for s in scored[:6]:
             test_candidate(stack, basis, s, accepted)
+            if s.accepted and s.ic_gain < floor:
+                s.reason = f"gain {s.ic_gain:.0f} under 1 % of the first effect's"
             if s.accepted:
                 winner = s
                 break

@@ -34,7 +34,7 @@ EFFECTS: dict[str, tuple[str, float, list[str]]] = {
         ["motor=2,scale=0.98", "motor=4,scale=0.96", "motor=1,scale=0.92"],
     ),
     "mass": ("delta_kg", 0.0, ["delta_kg=0.02", "delta_kg=0.05", "delta_kg=0.1"]),
-    "latency": ("s", 0.0, ["s=0.01", "s=0.02", "s=0.04"]),
+    "latency": ("s", 0.0, ["s=0.005", "s=0.01", "s=0.02"]),
     "gyro_scale": (
         "x",
         1.0,
@@ -44,7 +44,7 @@ EFFECTS: dict[str, tuple[str, float, list[str]]] = {
     "motor_lag": ("tau", 0.162, ["tau=0.19", "tau=0.22", "tau=0.3"]),
     "com_offset": ("x", 0.0, ["x=0.003,y=0", "x=0.01,y=0", "x=0.02,y=0"]),
     "inertia": ("ix", 0.0081, ["scale=1.05", "scale=1.1", "scale=1.2"]),
-    "gyro_bias_drift": ("x", 0.0, ["x=0.02,y=0.02,z=0", "x=0.05,y=0.05,z=0", "x=0.2,y=0.2,z=0"]),
+    "gyro_bias_drift": ("x", 0.0, ["x=0.05,y=0.05,z=0", "x=0.1,y=0.1,z=0", "x=0.4,y=0.4,z=0"]),
     "accel_bias": ("z", 0.0, ["x=0,y=0,z=0.1", "x=0,y=0,z=0.2", "x=0,y=0,z=0.5"]),
     "accel_specific_force": ("", 0.0, [""]),
     "compass_soft_iron": ("a", 0.0, ["a=2,c=0", "a=5,c=0", "a=10,c=0"]),
