@@ -20,6 +20,7 @@ import argparse
 import json
 import statistics
 import time
+from pathlib import Path
 
 import numpy as np
 from numba import njit
@@ -136,6 +137,7 @@ def main() -> None:
     parser.add_argument("--variants", type=int, default=16)
     parser.add_argument("--json", default=None, help="write the figures here")
     parser.add_argument("--no-rotorpy", action="store_true")
+    parser.add_argument("--plot", default=None, metavar="DIR", help="write a bar chart PNG")
     args = parser.parse_args()
 
     cmds = _commands()
@@ -202,6 +204,36 @@ def main() -> None:
     if args.json:
         with open(args.json, "w", encoding="utf-8") as f:
             json.dump(report, f, indent=2)
+    if args.plot:
+        _plot(report, args.plot)
+
+
+def _plot(report: dict, directory: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    bars = {
+        "quadgs simulate\n(full fidelity)": report["simulate"]["cpu_best_s"],
+        "plant alone\n(compiled RK4)": report["plant_compiled_cpu_s"],
+        "plant alone\n(plain Python RK4)": report["plant_python_cpu_s_scaled"],
+    }
+    if report["rotorpy"].get("available"):
+        bars["RotorPy hover\n(Hummingbird, SE3)"] = report["rotorpy"]["cpu_s_scaled_to_120_s"]
+    fig, ax = plt.subplots(figsize=(7, 3.8))
+    ax.bar(list(bars), list(bars.values()), color=["C0", "C1", "C2", "C3"][: len(bars)])
+    ax.set_yscale("log")
+    ax.axhline(0.12, color="r", linestyle="--", label="target: 0.12 s (1000x real time)")
+    ax.set_ylabel("CPU seconds for 120 s of flight")
+    for i, v in enumerate(bars.values()):
+        ax.text(i, v, f"{v:.3g} s", ha="center", va="bottom")
+    ax.legend(loc="upper left")
+    fig.tight_layout()
+    out = Path(directory)
+    out.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out / "sim_batch_speed.png", dpi=120)
+    print(f"wrote {out / 'sim_batch_speed.png'}")
 
 
 if __name__ == "__main__":
