@@ -473,7 +473,7 @@ def _run_one(
     if model[M_LATENCY] >= SERVO_HISTORY * period_s:
         raise SimulationError("latency longer than the servo history")
     cursor = np.zeros(1, dtype=np.int64)
-    chunk = n_ticks if progress is None else max(1, PROGRESS_CHUNK_TICKS)
+    chunk = max(1, n_ticks if progress is None else PROGRESS_CHUNK_TICKS)
     for k0 in range(0, n_ticks, chunk):
         k1 = min(n_ticks, k0 + chunk)
         _fly(
