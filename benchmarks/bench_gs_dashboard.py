@@ -37,6 +37,7 @@ from tests.gs_support import (
     launch_chromium,
     motors_stopped,
     open_dashboard_page,
+    press,
     set_height,
     slider,
     start_dashboard,
@@ -57,7 +58,7 @@ LATENCY_SCRIPT = """() => {
 def arm_and_hover(page, vehicle: VehicleObserver, height_m: float = 0.4) -> None:
     set_height(page, 0.0)
     time.sleep(0.3)
-    page.get_by_role("button", name="ARM (height stick down)").click()
+    press(page, "ARM (height stick down)")
     if vehicle.wait_line(lambda v: v["armed"] == 1, timeout_s=5.0) is None:
         raise RuntimeError("ARM did not arm the vehicle")
     set_height(page, height_m)

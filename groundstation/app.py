@@ -15,6 +15,7 @@ centring hotkey.
 from __future__ import annotations
 
 import html
+import logging
 import math
 import threading
 import time
@@ -32,6 +33,8 @@ from groundstation.station import Station, StationStatus
 from protocol.errors import RecordingError
 from quadgs.errors import QuadgsError
 from simulator.params import NOMINAL
+
+log = logging.getLogger(__name__)
 
 #: Plots and 3D poses are redrawn this often [Hz] (viser.md: 10-25 Hz keeps up).
 PUSH_HZ = 25.0
@@ -282,7 +285,7 @@ class _Plot:
             axes=({"label": "t [s]"}, {"label": y_label, "size": 52}),
             legend={"show": True, "live": False},
             cursor={"show": False},
-            aspect=2.2,
+            aspect=2.8,
         )
 
     def push(self, x: np.ndarray, columns: dict[str, np.ndarray]) -> None:
@@ -427,6 +430,11 @@ class _TabView:
         with panel.add_tab("Plots", viser.Icon.CHART_LINE):
             self.window = gui.add_button_group("Window [s]", TIME_WINDOWS_S)
             self.window.on_click(self._on_window)
+            gui.add_markdown(
+                "3D: dark body = the vehicle's own estimate at its height"
+                + (", green ghost = true attitude" if dash.truth else "")
+                + ", orange ring = height reference."
+            )
             self.mode = gui.add_markdown("**Live**")
             self.readout = gui.add_html("")
             self.last_readout = ""
@@ -504,7 +512,6 @@ class _TabView:
         scene = self.client.scene
         scene.configure_environment_map(hdri=None)
         scene.configure_default_lights(cast_shadow=False)
-        scene.set_up_direction("+z")
         scene.add_grid("/floor", width=4.0, height=4.0, cell_size=0.25, shadow_opacity=0.0)
         self.body = self._add_vehicle("/vehicle", opacity=None, colour=(60, 64, 72))
         self.ghost = (
@@ -512,14 +519,14 @@ class _TabView:
             if self.dash.truth
             else None
         )
-        self.href = scene.add_cylinder(
+        # The height reference: an orange ring at h_ref around the vehicle.
+        angle = np.linspace(0.0, 2 * math.pi, 49)
+        ring = np.stack([0.42 * np.cos(angle), 0.42 * np.sin(angle), np.zeros_like(angle)], 1)
+        self.href = scene.add_line_segments(
             "/href",
-            radius=0.38,
-            height=0.004,
-            color=(255, 127, 14),
-            opacity=0.25,
-            cast_shadow=False,
-            receive_shadow=False,
+            points=np.stack([ring[:-1], ring[1:]], 1),
+            colors=(255, 127, 14),
+            line_width=3.0,
         )
         self.pole = scene.add_line_segments(
             "/pole",
@@ -527,8 +534,6 @@ class _TabView:
             colors=(120, 120, 120),
             line_width=2.0,
         )
-        self.client.camera.position = (1.1, -1.3, 0.9)
-        self.client.camera.look_at = (0.0, 0.0, 0.35)
 
     def _add_vehicle(self, name: str, opacity: float | None, colour: tuple[int, int, int]):
         scene = self.client.scene
@@ -776,17 +781,16 @@ class _TabView:
             self.cursor.value = round(self.replay.cursor_s(time.monotonic()), 2)
 
     def _show_sticks(self, height_m: float, roll_rad: float, pitch_rad: float) -> None:
-        # Only what the station changed by itself (spring-back, kill, keys, another pilot):
-        # echoing the pilot's own drag back would fight the slider under the pointer.
+        # A slider that shows what it sent agrees with the station and is left alone; any
+        # other difference is the station's own change (spring-back, kill, keys, another
+        # pilot) and is shown.
         pairs = (
             (self.height, height_m),
             (self.roll, math.degrees(roll_rad)),
             (self.pitch, math.degrees(pitch_rad)),
         )
         for handle, value in pairs:
-            if abs(float(handle.value) - value) > 1e-6 and (
-                not self._pilot() or value == 0.0 or handle is self.height
-            ):
+            if abs(float(handle.value) - value) > 1e-6:
                 handle.value = round(value, 3)
 
 
@@ -830,6 +834,7 @@ class Dashboard:
         self._stop = threading.Event()
         self._link_log: deque[tuple[float, float, float]] = deque(maxlen=int(60 * TEXT_HZ) + 1)
         self._push_times: deque[float] = deque(maxlen=200)
+        self._push_errors = 0
         self.server = viser.ViserServer(host=host, port=port, verbose=False)
         if self.server.get_port() != port:
             taken = self.server.get_port()
@@ -840,6 +845,10 @@ class Dashboard:
         self.port = port
         self.host = host
         self.server.gui.configure_theme(show_share_button=False)
+        self.server.scene.set_up_direction("+z")
+        # Behind and to the right of the vehicle, looking at its hover height.
+        self.server.initial_camera.position = (-1.2, -1.0, 0.95)
+        self.server.initial_camera.look_at = (0.0, 0.0, 0.3)
         self._commands()
         self.server.on_client_connect(self._on_connect)
         self.server.on_client_disconnect(self._on_disconnect)
@@ -975,17 +984,22 @@ class Dashboard:
             next_push = max(next_push + period, now)
             with self._views_lock:
                 views = list(self._views.values())
-            for view in views:
-                if view.closed:
-                    continue
-                if self.arbiter.may_fly(view.id):
-                    view.expire_keys(now)
-                view.push(now)
-            if now >= next_text:
-                next_text = now + 1.0 / TEXT_HZ
-                self._refresh_text(views, now)
+            try:
+                for view in views:
+                    if view.closed:
+                        continue
+                    if self.arbiter.may_fly(view.id):
+                        view.expire_keys(now)
+                    view.push(now)
+                if now >= next_text:
+                    next_text = now + 1.0 / TEXT_HZ
+                    self._refresh_text(views, now)
+                self.server.flush()
+            except Exception:  # the page must keep drawing whatever one frame did
+                self._push_errors += 1
+                if self._push_errors == 1:
+                    log.exception("dashboard: drawing failed (logged once; drawing goes on)")
             self._push_times.append(now)
-            self.server.flush()
 
     def _refresh_text(self, views: list[_TabView], now: float) -> None:
         status = self.station.status()

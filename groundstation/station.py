@@ -15,6 +15,7 @@ Vehicle state the telemetry cannot state directly is inferred and named as such:
 
 from __future__ import annotations
 
+import logging
 import math
 import threading
 import time
@@ -38,6 +39,8 @@ from protocol.downlink import (
 )
 from protocol.uplink import PROFILE_BASIC, PROFILE_FULL
 from simulator.params import NOMINAL
+
+log = logging.getLogger(__name__)
 
 #: Ground truth kept beside each telemetry row for a simulated vehicle (sample and hold).
 TRUTH_COLUMNS: tuple[str, ...] = ("true_phi", "true_theta", "true_psi", "true_h", "true_w")
@@ -422,14 +425,18 @@ class Station:
 
     def _sender(self) -> None:
         while not self._stop.is_set():
-            with self._lock:
-                now = self.clock()
-                packets = self._scheduler.poll(now)
-                deadline = self._scheduler.next_deadline_s()
-            if packets:
-                self._send(b"".join(p.to_bytes() for p in packets))
-            if self.recorder is not None:
-                self.recorder.flush_if_due()
+            try:
+                with self._lock:
+                    now = self.clock()
+                    packets = self._scheduler.poll(now)
+                    deadline = self._scheduler.next_deadline_s()
+                if packets:
+                    self._send(b"".join(p.to_bytes() for p in packets))
+                if self.recorder is not None:
+                    self.recorder.flush_if_due()
+            except Exception:  # the setpoint stream must outlive any one failure
+                log.exception("station: sending failed; going on")
+                deadline = None
             wait_s = 0.1 if deadline is None else min(0.1, max(0.0, deadline - self.clock()))
             if wait_s > 0:
                 self._wake.wait(wait_s)

@@ -227,3 +227,9 @@ def set_height(page, height_m: float) -> None:
     box = thumb.locator("xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]//input").last
     box.fill(f"{height_m:g}")
     box.press("Enter")
+
+
+def press(page, name: str) -> None:
+    """Click the button ``name`` by a DOM click event: the same handlers as a mouse click,
+    without Playwright's actionability waits (about 1.5 s each at a few frames per second)."""
+    page.get_by_role("button", name=name, exact=True).dispatch_event("click")

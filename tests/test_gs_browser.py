@@ -21,6 +21,7 @@ from tests.gs_support import (
     launch_chromium,
     motors_stopped,
     open_dashboard_page,
+    press,
     set_height,
     slider,
     start_dashboard,
@@ -37,8 +38,13 @@ DOCS_SCREENSHOT = Path(__file__).resolve().parents[1] / "docs" / "screenshot.png
 
 
 @pytest.fixture(scope="module")
-def dashboard():
-    dash = start_dashboard()
+def record_dir(tmp_path_factory):
+    return tmp_path_factory.mktemp("recordings")
+
+
+@pytest.fixture(scope="module")
+def dashboard(record_dir):
+    dash = start_dashboard(["--record", str(record_dir)])
     yield dash
     assert dash.stop() == 0, "\n".join(dash.output)
 
@@ -68,8 +74,8 @@ def page(browser, dashboard, vehicle):
 
 def arm_on_the_floor(page, vehicle) -> None:
     set_height(page, 0.0)
-    time.sleep(0.3)
-    page.get_by_role("button", name="ARM (height stick down)").click()
+    time.sleep(0.3)  # the height must not share viser's 50 ms input window with the click
+    press(page, "ARM (height stick down)")
     assert vehicle.wait_line(lambda v: v["armed"] == 1, timeout_s=5.0), "ARM did not arm"
 
 
@@ -87,7 +93,7 @@ def test_page_loads_with_state_and_help(page, vehicle, tmp_path):
 def test_arm_is_refused_unless_the_stick_is_down_then_arms(page, vehicle):
     set_height(page, 0.3)
     time.sleep(0.3)
-    page.get_by_role("button", name="ARM (height stick down)").click()
+    page.get_by_role("button", name="ARM (height stick down)").click()  # a real mouse click
     page.get_by_text("ARM refused:").first.wait_for(timeout=5000)
     assert vehicle.latest()["armed"] == 0
     arm_on_the_floor(page, vehicle)
@@ -106,6 +112,7 @@ def test_raising_height_climbs_in_truth_and_on_the_page(page, vehicle, tmp_path)
         timeout=5000,
     )
     time.sleep(1.5)
+    dismiss_notifications(page)
     page.screenshot(path=str(tmp_path / "flying.png"))
     DOCS_SCREENSHOT.parent.mkdir(exist_ok=True)
     page.screenshot(path=str(DOCS_SCREENSHOT))
@@ -153,13 +160,13 @@ def test_take_over_and_the_pilot_leaving_centres_and_lets_the_failsafe_land(
     try:
         watcher.get_by_text("watching").wait_for(timeout=10_000)
         assert slider(watcher, "Height [m]").get_attribute("aria-disabled") == "true"
-        watcher.get_by_role("button", name="Take control").click()
+        press(watcher, "Take control")
         watcher.get_by_text("you fly").wait_for(timeout=5000)
         page.get_by_text("watching").wait_for(timeout=5000)
         # The new pilot rolls right with the keyboard (the roll slider's arrow keys).
         thumb = slider(watcher, "Roll [deg]")
         thumb.focus()
-        for _ in range(6):
+        for _ in range(4):  # 0.5 deg a step
             thumb.press("ArrowRight")
         rolled = vehicle.wait_line(lambda v: v["phi_ref"] > 0.02, timeout_s=3.0)
         assert rolled is not None, "the new pilot's roll did not reach the vehicle"
@@ -176,3 +183,39 @@ def test_take_over_and_the_pilot_leaving_centres_and_lets_the_failsafe_land(
             watcher.close()
     kill_from_page(page)
     assert vehicle.wait_line(motors_stopped, timeout_s=2.0)
+
+
+def test_every_flight_was_recorded_and_replays_into_the_plots(page, vehicle, record_dir):
+    files = sorted(record_dir.glob("*.csv"))
+    assert len(files) >= 3  # one per ARM above, each ended by its KILL
+    page.get_by_role("tab", name="Record").click()
+    listed = page.get_by_text(files[0].name)
+    listed.first.wait_for(timeout=5000)
+    choose(page, "Recording", files[0].name)
+    press(page, "Replay this recording")
+    page.get_by_text(f"Replay of {files[0].name}").wait_for(timeout=5000)
+    page.wait_for_function(
+        "() => !document.getElementById('quadgs-readout')?.dataset.rx"
+        " && document.getElementById('quadgs-z')",
+        timeout=5000,
+    )
+    press(page, "Play / pause")
+    press(page, "Back to live")
+    page.get_by_text("Live", exact=True).wait_for(timeout=5000)
+
+
+def choose(page, label: str, option: str) -> None:
+    """Pick ``option`` in the viser dropdown labelled ``label``."""
+    target = page.locator("label", has_text=label).first.get_attribute("for")
+    page.locator(f'[id="{target}"]').click()
+    page.get_by_role("option", name=option).click()
+
+
+def dismiss_notifications(page) -> None:
+    """Close viser's own toasts (the software-WebGL warning) so the screenshot shows the page."""
+    buttons = page.locator(".mantine-Notification-closeButton")
+    for _ in range(5):
+        if buttons.count() == 0:
+            return
+        buttons.first.dispatch_event("click")
+        time.sleep(0.3)  # the toast animates out

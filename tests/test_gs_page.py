@@ -17,7 +17,7 @@ from groundstation.app import (
     readout_html,
     status_html,
 )
-from groundstation.control import Sticks
+from groundstation.control import Sticks, kill_capability
 from groundstation.station import StationStatus
 
 
@@ -111,3 +111,9 @@ def test_gaps_are_held_for_the_plot():
     np.testing.assert_array_equal(
         _fill_gaps(np.array([np.nan, 1.0, np.nan, np.nan, 3.0])), [0.0, 1.0, 1.0, 1.0, 3.0]
     )
+
+
+def test_kill_says_what_it_can_do_on_each_firmware():
+    assert "VAR 4 = 0" in kill_capability("v2")
+    thesis = kill_capability("thesis")
+    assert "h_ref = 0" in thesis and "motors keep running" in thesis
