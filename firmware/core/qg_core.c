@@ -604,8 +604,14 @@ static int put_fixed(char *out, int size, int *len, float x, int decimals)
     mag = n < 0 ? (unsigned long)(-(n + 1)) + 1UL : (unsigned long)n;
     if (decimals == 0)
         return put_ulong(out, size, len, mag);
-    whole = mag / (unsigned long)scale_l[decimals];
-    frac = mag % (unsigned long)scale_l[decimals];
+    if (mag <= 0xFFFFUL && scale_l[decimals] <= 0xFFFFL) { /* 16-bit division on the AVR */
+        unsigned int low = (unsigned int)mag, scale = (unsigned int)scale_l[decimals];
+        whole = (unsigned long)(low / scale);
+        frac = (unsigned long)(low % scale);
+    } else {
+        whole = mag / (unsigned long)scale_l[decimals];
+        frac = mag % (unsigned long)scale_l[decimals];
+    }
     if (put_ulong(out, size, len, whole) || put_str(out, size, len, "."))
         return -1;
     for (i = decimals - 1; i >= 0; i--) {

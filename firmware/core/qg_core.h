@@ -68,9 +68,12 @@
  *
  * Agreement with the twin: on the host (glibc sinf/cosf/expf, which numba also calls) the
  * core and simulator/firmware.py agree bit for bit (tests/test_firmware_core.py). On the AVR,
- * avr-libc's sin/cos/exp are not glibc's and may differ in the last bits, so a board and the
- * twin drift apart by float noise over a flight (avr-libc also flushes subnormals to zero);
- * the simavr test (firmware/harness) measures how far.
+ * avr-libc's sin/cos/exp are not glibc's and nothing guarantees the same last bits (nor
+ * subnormals); tests/test_avr_twin.py compares the emulated board's lines with the twin's
+ * (identical so far).
+ *
+ * The core takes the compass word it is given: the v2 sketch passes the one it collected at
+ * this tick, the answer to the request of the previous tick (firmware/CORE_REQUESTS.md).
  */
 #ifndef QG_CORE_H
 #define QG_CORE_H
