@@ -34,7 +34,7 @@ def _free_state(rates=(2.0, -1.5, 3.0), vel=(1.0, -0.5, 0.3)) -> np.ndarray:
 def test_energy_is_conserved_with_motors_off_in_free_flight():
     # Motors off, no floor: only gravity works, and the tumbling body's kinetic energy
     # moves between axes (the Euler terms). RK4 at 1 kHz over 10 s keeps the total energy
-    # to 1e-9 of its value (measured: about 1e-12).
+    # to 1e-9 of its value (measured: 1.8e-12).
     rig = PlantRig(x=_free_state(), ground=False)
     e0 = _energy(rig.x, rig.model)
     for _ in range(500):
