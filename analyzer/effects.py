@@ -607,7 +607,7 @@ def library() -> list[Candidate]:
             "throttle rate",
             lag_hint,
             "timing",
-            grid_values=list(range(4, 82, 2)),
+            grid_values=[*range(2, 32, 2), *range(32, 84, 4)],
         ),
         MotorLag(
             "motor_lag",
@@ -617,7 +617,7 @@ def library() -> list[Candidate]:
             "throttle rate",
             lag_hint,
             "timing",
-            grid_values=[0.06, 0.08, 0.10, 0.12, 0.135, 0.19, 0.21, 0.24, 0.28, 0.33, 0.40],
+            grid_values=[0.06, 0.09, 0.12, 0.14, 0.185, 0.21, 0.24, 0.28, 0.33, 0.40],
             motor=0,
         ),
     ]
@@ -631,7 +631,7 @@ def library() -> list[Candidate]:
                 "throttle rate",
                 lag_hint,
                 "timing",
-                grid_values=[0.06, 0.08, 0.10, 0.12, 0.135, 0.19, 0.21, 0.24, 0.28, 0.33, 0.40],
+                grid_values=[0.08, 0.12, 0.19, 0.24, 0.32],
                 motor=m,
             )
         )

@@ -132,8 +132,11 @@ class LinearFit:
     cov_hac: np.ndarray
 
 
-def solve(y: np.ndarray, X: np.ndarray, mask: np.ndarray | None = None) -> LinearFit:
-    """Least squares of ``y`` on the columns of ``X`` (rows in ``mask`` only)."""
+def solve(
+    y: np.ndarray, X: np.ndarray, mask: np.ndarray | None = None, hac: bool = True
+) -> LinearFit:
+    """Least squares of ``y`` on the columns of ``X`` (rows in ``mask`` only); the robust
+    covariance only when ``hac`` (it costs more than the fit)."""
     if X.shape[1] == 0:
         return LinearFit(np.zeros(0), float(y @ y), y.copy(), np.zeros((0, 0)), np.zeros((0, 0)))
     if mask is not None:
@@ -146,7 +149,7 @@ def solve(y: np.ndarray, X: np.ndarray, mask: np.ndarray | None = None) -> Linea
     resid = y - X @ beta
     rss = float(resid @ resid)
     cov = inv / np.outer(scale, scale)
-    cov_hac = _hac(xs, resid, inv) / np.outer(scale, scale)
+    cov_hac = _hac(xs, resid, inv) / np.outer(scale, scale) if hac else cov
     return LinearFit(beta, rss, resid, cov, cov_hac)
 
 
@@ -168,7 +171,7 @@ def cv_gain(y: np.ndarray, X0: np.ndarray, X1: np.ndarray, block: np.ndarray) ->
         train = ~test
         rss = []
         for X in (X0, X1):
-            fit = solve(y, X, train)
+            fit = solve(y, X, train, hac=False)
             e = y[test] - (X[test] @ fit.beta if X.shape[1] else 0.0)
             rss.append(float(e @ e))
         gains[b] = rss[0] - rss[1]
@@ -182,7 +185,7 @@ def heldout_rms(stack: Stack, X: np.ndarray, offset: np.ndarray | None = None) -
     resid = np.zeros(stack.n)
     for b in range(CV_BLOCKS):
         test = stack.block == b
-        fit = solve(y, X, ~test)
+        fit = solve(y, X, ~test, hac=False)
         resid[test] = y[test] - (X[test] @ fit.beta if X.shape[1] else 0.0)
     out = {}
     for name in stack.names:

@@ -77,9 +77,13 @@ def _stack_term(stack: Stack, design: Design) -> tuple[np.ndarray, np.ndarray]:
 
 
 def build_term(stack: Stack, basis: Basis, cand: Candidate, theta: object) -> Term:
-    """The candidate's processed regressors at ``theta``."""
-    design = cand.design(basis, theta)
-    X, off = _stack_term(stack, design)
+    """The candidate's processed regressors at ``theta`` (cached on the basis)."""
+    key = ("term", cand.label, theta)
+    if key not in basis.cache:
+        design = cand.design(basis, theta)
+        X, off = _stack_term(stack, design)
+        basis.cache[key] = (design, X, off)
+    design, X, off = basis.cache[key]  # type: ignore[misc]
     return Term(cand, theta, design, X, off)
 
 
@@ -110,14 +114,14 @@ def _profile_se(values: list[float], rss: list[float], best: int) -> tuple[float
 def fit_candidate(stack: Stack, basis: Basis, cand: Candidate, accepted: Sequence[Term]) -> Scored:
     """Profile and refine a candidate on top of ``accepted``; returns its best fit."""
     X0, off0 = combined(accepted, stack.n)
-    base = solve(stack.y - off0, X0)
+    base = solve(stack.y - off0, X0, hac=False)
     grid = list(cand.grid(basis))
     best: tuple[float, Term, LinearFit] | None = None
     rss_curve: list[float] = []
     for theta in grid:
         term = build_term(stack, basis, cand, theta)
         for _ in range(4):
-            fit = solve(stack.y - off0 - term.offset, np.column_stack([X0, term.X]))
+            fit = solve(stack.y - off0 - term.offset, np.column_stack([X0, term.X]), hac=False)
             new = cand.refine(term.theta, fit.beta[X0.shape[1] :])
             if new is None or abs(float(new) - float(term.theta or 0.0)) < 1e-3:  # type: ignore[arg-type]
                 break
@@ -138,7 +142,7 @@ def fit_candidate(stack: Stack, basis: Basis, cand: Candidate, accepted: Sequenc
             term = build_term(stack, basis, cand, rounded)
             term.theta_se = se
             term.profile = [(float(g), r) for g, r in zip(grid, rss_curve, strict=True)]  # type: ignore[arg-type]
-            fit = solve(stack.y - off0 - term.offset, np.column_stack([X0, term.X]))
+    fit = solve(stack.y - off0 - term.offset, np.column_stack([X0, term.X]))
     k = max(1, term.X.shape[1])
     chi2_gain = base.rss - fit.rss
     ic_gain = chi2_gain - k * np.log(stack.n) - (2 * np.log(n_grid) if n_grid > 1 else 0.0)

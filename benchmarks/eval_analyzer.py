@@ -64,7 +64,7 @@ COMBOS = [
 ]
 
 
-def plan(quick: bool) -> list[dict[str, object]]:
+def plan(quick: bool, reps: int) -> list[dict[str, object]]:
     """Every job: script, seed, effect specs, and what to score."""
     jobs: list[dict[str, object]] = []
     n_nominal = 10 if quick else 30
@@ -72,7 +72,6 @@ def plan(quick: bool) -> list[dict[str, object]]:
     for k in range(n_nominal):
         script = scripts[k % len(scripts)] if k < 28 else "long_hover"
         jobs.append({"script": script, "seed": 100 + k, "effects": [], "kind": "none"})
-    reps = 1 if quick else 2
     for effect, (_, _, levels) in EFFECTS.items():
         for level, tail in enumerate(levels):
             spec = effect + (":" + tail if tail else "")
@@ -229,7 +228,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--out", default="/tmp/quadgs_eval", help="directory for recordings")
     parser.add_argument("--workers", type=int, default=2, help="processes (at most 2 here)")
-    parser.add_argument("--quick", action="store_true", help="a smaller set (one per level)")
+    parser.add_argument("--quick", action="store_true", help="10 no-effect flights, no combos")
+    parser.add_argument("--reps", type=int, default=1, help="flights per effect and magnitude")
     parser.add_argument("--table-only", action="store_true", help="reprint from results.json")
     args = parser.parse_args(argv)
     out = Path(args.out)
@@ -240,7 +240,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     from tqdm import tqdm
 
-    jobs = plan(args.quick)
+    jobs = plan(args.quick, args.reps)
     rows: list[dict[str, object]] = []
     with ProcessPoolExecutor(max_workers=max(1, min(args.workers, 2))) as pool:
         futures = [pool.submit(run_job, job, str(out)) for job in jobs]
