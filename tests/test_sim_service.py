@@ -103,7 +103,9 @@ def client(endpoint, service):
 def test_uplink_from_an_independent_client_gets_checksummed_telemetry(service, client):
     client.wait_until_matched()
     assert client.wait_for(lambda: len(client.truth) > 5)
-    client.uplink.put(encode(6, 1))  # full profile
+    packet = encode(6, 1)  # full profile, in two pieces: any chunking is allowed
+    client.uplink.put(packet[:1])
+    client.uplink.put(packet[1:])
     splitter, parser = LineSplitter(), TelemetryParser()
     full: list[FullTelemetry] = []
 
