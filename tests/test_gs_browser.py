@@ -118,6 +118,27 @@ def test_raising_height_climbs_in_truth_and_on_the_page(page, vehicle, tmp_path)
     page.screenshot(path=str(DOCS_SCREENSHOT))
 
 
+def test_roll_stick_springs_back_on_release_and_keys_nudge(page, vehicle):
+    thumb = slider(page, "Roll [deg]")
+    box = thumb.bounding_box()
+    x, y = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+    page.mouse.move(x, y)
+    page.mouse.down()
+    page.mouse.move(x + 60, y, steps=4)
+    held = vehicle.wait_line(lambda v: v["phi_ref"] > 0.02, timeout_s=3.0, after_s=time.time())
+    assert held is not None, "dragging the roll stick did not roll the setpoint"
+    released_s = time.time()
+    page.mouse.up()
+    back = vehicle.wait_line(lambda v: abs(v["phi_ref"]) < 1e-3, 2.0, after_s=released_s)
+    assert back is not None, "the roll stick did not spring back on release"
+    # Key 4 rolls left while pressed (auto-repeat), then springs back by itself.
+    pressed_s = time.time()
+    page.locator("body").press("4")
+    nudged = vehicle.wait_line(lambda v: v["phi_ref"] < -0.05, 2.0, after_s=pressed_s)
+    assert nudged is not None, "key 4 did not roll left"
+    assert vehicle.wait_line(lambda v: abs(v["phi_ref"]) < 1e-3, 3.0, after_s=nudged.wall_s)
+
+
 def test_kill_stops_the_motors_within_200_ms_of_the_click(page, vehicle):
     assert vehicle.wait_line(lambda v: v["pwm1"] > 0, timeout_s=2.0), "motors not running"
     clicked_s = kill_from_page(page)
