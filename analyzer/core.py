@@ -169,6 +169,21 @@ class AnalysisResult:
         for u in self.unexplained:
             lines.append("")
             lines.append(str(u["description"]))
+        cl = self.closed_loop
+        if "nominal" in cl:
+            nominal = cl["nominal"]
+            text = (
+                "Closed-loop replay of the recorded setpoints in the simulator: the nominal "
+                f"model differs from the recording by {nominal['height_rms_difference_m']:.3f}"
+                f" m RMS in height and {nominal['mean_pwm_difference_us']:+.1f} us in mean PWM"
+            )
+            if "corrected" in cl:
+                text += (
+                    f"; with the findings by {cl['corrected']['height_rms_difference_m']:.3f} m "
+                    f"and {cl['corrected']['mean_pwm_difference_us']:+.1f} us"
+                )
+            lines.append("")
+            lines.append(text + ".")
         if self.findings:
             lines.append("")
             lines.append("Verdict: " + ", ".join(self.verdict) + ".")
@@ -350,6 +365,11 @@ def _where(flight: Flight, win: Windows | None) -> str:
     return f"most visible in {flight.regime_name(mask)} ({t.min():.0f}-{t.max():.0f} s)"
 
 
+def _first_sentence(doc: str) -> str:
+    text = " ".join(doc.replace("``", "").split())
+    return text.split(". ")[0].rstrip(".") + "."
+
+
 def _fmt_params(params: dict[str, float], unc: dict[str, float]) -> str:
     parts = []
     for k, v in params.items():
@@ -400,7 +420,7 @@ def _findings(
         }
         lead = cand.channel
         text = (
-            f"{cand.label}: {cand.__doc__.split(chr(10))[0].strip() if cand.__doc__ else ''} "
+            f"{cand.label}: {_first_sentence(cand.__doc__ or '')} "
             f"Fitted {_fmt_params(params, unc)}. It shows in {', '.join(channels)}, {where}; "
             f"on held-out time blocks the residual RMS of {lead} goes from "
             f"{fit_before.get(lead, float('nan')):.4g} to {fit_after.get(lead, float('nan')):.4g}"

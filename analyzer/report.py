@@ -103,6 +103,9 @@ def write_report(
             if sims.corrected is not None:
                 ax.plot(sims.t_s, sims.corrected[key], "C0", lw=0.8, label="corrected simulation")
             ax.set_ylabel(f"{'height' if key == 'z' else 'mean PWM'} [{unit}]")
+            if key == "pwm" and flight.airborne.any():
+                lo, hi = np.percentile(sims.recorded[key][flight.airborne], [0.5, 99.5])
+                ax.set_ylim(lo - 0.3 * (hi - lo), hi + 0.3 * (hi - lo))
         axes[0].legend(fontsize=7, loc="upper right")
         axes[0].set_title("closed-loop replay of the recorded setpoints")
         axes[1].set_xlabel("time [s]")
