@@ -1,9 +1,10 @@
 """Live vehicle timing: tick lateness of ``VehicleService`` and its CPU cost.
 
-Serves the v2 vehicle on a loopback zenoh endpoint for ``--seconds`` (an independent client
-session subscribed to the downlink and truth, as a station would be, and sending the
-station's 20 Hz uplink), then reports how late each 50 Hz tick started after its monotonic
-deadline (p50, p99, max) and the process's CPU use. The target of issue 3: p99 < 5 ms.
+Serves the v2 vehicle on a loopback zenoh endpoint for ``--seconds``, as ``quadgs vehicle``
+runs it (same GIL switch interval), with a station in another process (subscribed to the
+downlink and truth, sending the station's 20 Hz uplink), then reports how late each 50 Hz
+tick started after its monotonic deadline (p50, p99, max) and the vehicle process's CPU
+use. The target of issue 3: p99 < 5 ms.
 Also the real-time factor the vehicle could reach: one ``SimulatedVehicle.step`` from
 Python, timed alone.
 
@@ -14,15 +15,15 @@ from __future__ import annotations
 
 import argparse
 import socket
-import threading
+import subprocess
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
-import zenoh
 
-from protocol.links.zenoh_keys import zenoh_config
 from protocol.uplink import encode
+from simulator.cli_vehicle import VEHICLE_SWITCH_INTERVAL_S
 from simulator.service import VehicleService
 from simulator.vehicle import SimulatedVehicle
 
@@ -31,6 +32,29 @@ def _port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+# The station: another process, as in real use, counting downlink samples.
+_STATION = """
+import sys, time, zenoh
+from protocol.links.zenoh_keys import zenoh_config
+from protocol.uplink import encode
+count = [0]
+with zenoh.open(zenoh_config(connect=sys.argv[1])) as s:
+    d = s.declare_subscriber("quad/sim/downlink", lambda x: count.__setitem__(0, count[0] + 1))
+    t = s.declare_subscriber("quad/sim/truth", lambda x: None)
+    up = s.declare_publisher("quad/sim/uplink")
+    end = time.monotonic() + float(sys.argv[2])
+    k = 0
+    while time.monotonic() < end:
+        up.put(encode(5, k % 255))
+        k += 1
+        time.sleep(0.05)
+    d.undeclare()
+    t.undeclare()
+    up.undeclare()
+print(count[0])
+"""
 
 
 def _step_cost(steps: int = 3000) -> float:
@@ -51,39 +75,19 @@ def main() -> None:
     args = parser.parse_args()
 
     endpoint = f"tcp/127.0.0.1:{_port()}"
-    received = [0]
-    stop = threading.Event()
+    sys.setswitchinterval(VEHICLE_SWITCH_INTERVAL_S)
     with VehicleService(listen=endpoint) as service:
-        session = zenoh.open(zenoh_config(connect=endpoint))
-        try:
-            subs = [
-                session.declare_subscriber(
-                    "quad/sim/downlink", lambda s: received.__setitem__(0, received[0] + 1)
-                ),
-                session.declare_subscriber("quad/sim/truth", lambda s: None),
-            ]
-            uplink = session.declare_publisher("quad/sim/uplink")
-
-            def station() -> None:
-                k = 0
-                while not stop.wait(0.05):
-                    uplink.put(encode(5, k % 255))
-                    k += 1
-
-            sender = threading.Thread(target=station)
-            sender.start()
-            c0, w0 = time.process_time(), time.monotonic()
-            time.sleep(args.seconds)
-            cpu, wall = time.process_time() - c0, time.monotonic() - w0
-            stop.set()
-            sender.join()
-            lateness = service.lateness_s()
-            ticks = service.ticks
-            for sub in subs:
-                sub.undeclare()
-            uplink.undeclare()
-        finally:
-            session.close()
+        station = subprocess.Popen(
+            [sys.executable, "-c", _STATION, endpoint, str(args.seconds + 1.0)],
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+        c0, w0 = time.process_time(), time.monotonic()
+        time.sleep(args.seconds)
+        cpu, wall = time.process_time() - c0, time.monotonic() - w0
+        lateness = service.lateness_s()
+        ticks = service.ticks
+        received = [int(station.communicate(timeout=30)[0].strip() or 0)]
     ms = lateness * 1e3
     p50, p99 = np.percentile(ms, [50, 99])
     step_s = _step_cost()
@@ -93,7 +97,7 @@ def main() -> None:
         f"{'met' if p99 < 5 else 'MISSED'}); downlink samples at the client {received[0]}"
     )
     print(
-        f"CPU of vehicle + client in this process: {100 * cpu / wall:.1f} % of a core; "
+        f"CPU of the vehicle process: {100 * cpu / wall:.1f} % of a core; "
         f"one step from Python {step_s * 1e6:.0f} us: real-time factor up to "
         f"{0.02 / step_s:.0f}x"
     )

@@ -10,6 +10,10 @@ import threading
 from protocol.links.zenoh_keys import DEFAULT_ENDPOINT, DEFAULT_VEHICLE
 from simulator.service import FIRMWARE_CHOICES, VehicleService
 
+#: The process's GIL switch interval [s] (Python's default is 5 ms): a tick whose thread
+#: wakes while a zenoh callback holds the GIL waits at most this long for it.
+VEHICLE_SWITCH_INTERVAL_S = 0.0005
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Flags of ``quadgs vehicle``."""
@@ -43,6 +47,7 @@ def run(args: argparse.Namespace) -> int:
         speed=args.speed,
         config_file=args.zenoh_config,
     )
+    sys.setswitchinterval(VEHICLE_SWITCH_INTERVAL_S)
     done = threading.Event()
     previous = signal.signal(signal.SIGTERM, lambda *_: done.set())
     service.start()
