@@ -182,6 +182,15 @@ def load_flight(source: object, params: VehicleParams = NOMINAL) -> Flight:
             )
         raise AnalysisError(f"{where} (header): missing columns {', '.join(missing)}")
     col = {c: np.asarray(recording.data[c], dtype=float) for c in REQUIRED_COLUMNS}
+    # Rows of basic lines in a full recording (before the profile switched) carry only
+    # t_ms, z and w; they are left out. A full row with a hole is an error.
+    full_only = [c for c in REQUIRED_COLUMNS if c not in ("t_ms", "z", "w")]
+    basic_row = np.all([np.isnan(col[c]) for c in full_only], axis=0)
+    if basic_row.any():
+        keep = ~basic_row
+        col = {c: v[keep] for c, v in col.items()}
+        row_lines = row_lines[:n][keep]
+        n = int(keep.sum())
     for c in REQUIRED_COLUMNS:
         bad = np.flatnonzero(~np.isfinite(col[c]))
         if len(bad):
@@ -198,6 +207,12 @@ def load_flight(source: object, params: VehicleParams = NOMINAL) -> Flight:
         raise AnalysisError(
             f"{recording.path} line {row_lines[back[0] + 1]}: t_ms does not increase "
             f"({t_ms[back[0]]} then {t_ms[back[0] + 1]})"
+        )
+    period_ms = float(np.median(np.diff(t_ms)))
+    if period_ms > 30.0:
+        raise AnalysisError(
+            f"{where} (header): rows are {period_ms:.0f} ms apart (a telemetry divider above "
+            "1?); the analysis replays every PWM the firmware wrote and needs every 20 ms tick"
         )
     t_s = t_ms / 1000.0
     pwm = np.stack([col[f"pwm{i}"] for i in range(1, 5)], axis=1)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 
 from analyzer.scenarios import commands_for
+from protocol.uplink import Var
 from quadgs.cli import main
 from simulator.batch import simulate
 
@@ -85,3 +86,13 @@ def test_missing_file(tmp_path, capsys):
     code = main(["analyze", str(tmp_path / "none.csv"), "--json", str(tmp_path / "o.json")])
     err = capsys.readouterr().err.strip()
     assert code == 2 and "none.csv" in err and len(err.splitlines()) == 1
+
+
+def test_telemetry_divider_is_refused(tmp_path, capsys):
+    path = tmp_path / "divided.csv"
+    cmds = [(0.2, int(Var.DIVIDER), 2), *commands_for(_schedule, 22.0)]
+    simulate(cmds, 22.0, seed=1).write_recording(path)
+    code = main(["analyze", str(path), "--json", str(tmp_path / "o.json"), "--no-replay"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1
+    assert str(path) in err and "40 ms apart" in err
