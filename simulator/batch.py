@@ -6,7 +6,8 @@ A flight, from power-on:
    off; the firmware's offset calibration reads the sensors at rest (with the motors-off
    noise) at the boot's reading times; ``thesis`` takes about 65 s, ``v2`` 0.5 s. The ESC
    writes of the boot are all below the dead zones, so the plant stays at its exact rest
-   equilibrium and is not integrated (a boot write that would turn a rotor is integrated).
+   equilibrium and is not integrated (a boot write that would turn a rotor is integrated;
+   a vehicle whose rest is not level, with a ``com_offset``, first settles for 2 s).
 2. **Ticks** every 20 ms from the boot's first tick: uplink bytes that have arrived by the
    tick go into the firmware's receive buffer (bytes finding it full are lost, as on the
    board); the sensors are sampled at the tick's instant; the firmware computes its servo
