@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -138,3 +140,13 @@ def test_quadgs_simulate_missing_or_bad_script(tmp_path, capsys):
     bad = _write(tmp_path, "t,var,value\n1,1,oops\n", "bad.csv")
     assert main(["simulate", "--commands", str(bad), "--duration", "2", "--out", out]) == 2
     assert "bad.csv:2: value 'oops'" in capsys.readouterr().err
+
+
+def test_the_shipped_example_script_takes_off_and_lands(tmp_path):
+    example = Path(__file__).resolve().parents[1] / "simulator" / "examples" / "v2_hover.csv"
+    out = tmp_path / "hover.csv"
+    args = ["simulate", "--commands", str(example), "--duration", "30", "--out", str(out)]
+    assert main([*args, "--truth"]) == 0
+    data = read_recording(out).data
+    assert data["true_h"].max() > 0.35
+    assert data["armed"][-1] == 0 and data["true_h"][-1] < 0.06
