@@ -89,6 +89,10 @@ PROFILES = ("full", "basic")
 #: Ticks flown per compiled call when a progress callback wants to hear (10 min of flight).
 PROGRESS_CHUNK_TICKS = 30_000
 _I_Z, _I_W = FULL_FIELDS.index("z"), FULL_FIELDS.index("w")
+#: lroundf's 32-bit long on the AVR, and Print::printFloat's "ovf" limit, as protocol.downlink
+#: prints them (tests/test_sim_batch.py holds the two to the same bytes).
+LONG_LIMIT = 2.0**31
+ARDUINO_OVF = 4294967040.0
 
 
 class SimulationError(QuadgsError, ValueError):
@@ -325,7 +329,8 @@ class SimResult:
         """Write the flight as a quadrec/1 recording, the rows the station would have logged.
 
         The full profile's columns (or ``t_ms, z, w`` for a basic-only flight), one row per
-        tick that sent a line; with truth, the ``true_`` columns of :data:`TRUTH_FIELDS`.
+        tick whose line the station would have accepted; with truth, the ``true_`` columns of
+        :data:`TRUTH_FIELDS`.
         Rows of basic lines in a full recording have NaN in the fields they lack.
 
         Returns
@@ -335,7 +340,8 @@ class SimResult:
         """
         tel = self.telemetry
         columns = list(FULL_FIELDS) if self.profile == "full" else ["t_ms", "z", "w"]
-        rows = np.flatnonzero(self.flags & (fw.FLAG_FULL | fw.FLAG_BASIC))
+        # The ticks whose line the station accepted.
+        rows = np.flatnonzero(np.isfinite(tel["t_ms"]))
         table = [tel[c][rows] for c in columns]
         ints = [FIELD_DECIMALS.get(c, 1) == 0 for c in columns]
         if self.state is not None:
@@ -387,19 +393,29 @@ def round_full(values: np.ndarray, decimals: int) -> np.ndarray:
     """Values as a full line prints and the station parses them (``format_value``, vectorised).
 
     ``decimals > 0``: ``n = round_half_away(float32(x) * float32(10^d))``, value ``n / 10^d``
-    (IEEE division is correctly rounded, so it equals parsing the printed decimal).
+    (IEEE division is correctly rounded, so it equals parsing the printed decimal). A value
+    the firmware cannot print (beyond a 32-bit long once scaled, or not finite) is NaN: the
+    line carries ``nan`` there and the station rejects it.
     """
     values = np.asarray(values, dtype=np.float64)
-    if decimals == 0:
-        return _round_half_away(values)
-    scale = 10**decimals
-    scaled = (values.astype(np.float32) * np.float32(scale)).astype(np.float64)
-    return _round_half_away(scaled) / scale
+    with np.errstate(over="ignore", invalid="ignore"):
+        if decimals == 0:
+            scaled = values
+        else:
+            scaled = (values.astype(np.float32) * np.float32(10**decimals)).astype(np.float64)
+        printable = np.isfinite(scaled) & (np.abs(scaled) < LONG_LIMIT)
+        printable &= np.abs(values) * 10**decimals < 2 * LONG_LIMIT
+        n = np.where(printable, _round_half_away(np.where(printable, scaled, 0.0)), np.nan)
+    return n if decimals == 0 else n / 10**decimals
 
 
 def round_basic(values: np.ndarray) -> np.ndarray:
     """Values as ``Print::printFloat(x, 2)`` prints them on the AVR (float32), parsed back."""
-    v = np.asarray(values, dtype=np.float32)
+    with np.errstate(over="ignore", invalid="ignore"):
+        v = np.asarray(values, dtype=np.float64).astype(np.float32)
+    # Print::printFloat writes nan, inf or ovf here: the station rejects the line.
+    printable = np.isfinite(v) & (np.abs(v) <= np.float32(ARDUINO_OVF))
+    v = np.where(printable, v, np.float32(0.0))
     negative = v < 0
     number = np.abs(v)
     rounding = np.float32(0.5) / np.float32(10.0) / np.float32(10.0)
@@ -414,22 +430,25 @@ def round_basic(values: np.ndarray) -> np.ndarray:
         rem = rem - digit
     # The printed text "w.dd" parses to the nearest double of that decimal: n / 100.
     out = hundredths / 100.0
-    return np.where(negative, -out, out)
+    return np.where(printable, np.where(negative, -out, out), np.nan)
 
 
 def _logged(raw: np.ndarray, flags: np.ndarray) -> dict[str, np.ndarray]:
     full = (flags & fw.FLAG_FULL) != 0
     basic = (flags & fw.FLAG_BASIC) != 0
-    out = {}
+    table = np.full(raw.shape, np.nan)
     for j, name in enumerate(FULL_FIELDS):
-        col = np.full(raw.shape[0], np.nan)
-        col[full] = round_full(raw[full, j], FIELD_DECIMALS[name])
-        out[name] = col
-    t = out["t_ms"]
-    t[basic] = raw[basic, 0]
-    out["z"][basic] = round_basic(raw[basic, _I_Z])
-    out["w"][basic] = round_basic(raw[basic, _I_W])
-    return out
+        table[full, j] = round_full(raw[full, j], FIELD_DECIMALS[name])
+    table[basic, _I_Z] = round_basic(raw[basic, _I_Z])
+    table[basic, _I_W] = round_basic(raw[basic, _I_W])
+    table[basic, 0] = raw[basic, 0]
+    # A line with a field the firmware printed as nan fails the station's parser: the
+    # station logs nothing for that tick.
+    rejected = (full & np.isnan(table).any(axis=1)) | (
+        basic & np.isnan(table[:, [_I_Z, _I_W]]).any(axis=1)
+    )
+    table[rejected] = np.nan
+    return {name: table[:, j] for j, name in enumerate(FULL_FIELDS)}
 
 
 def _prepare(commands: CommandsLike, firmware: str, profile: str | None) -> tuple[Command, ...]:
