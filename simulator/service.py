@@ -22,6 +22,7 @@ from __future__ import annotations
 import collections
 import dataclasses
 import json
+import math
 import threading
 import time
 from collections.abc import Iterable
@@ -127,7 +128,7 @@ class VehicleService:
         params: VehicleParams = NOMINAL,
         config_file: str | None = None,
     ) -> None:
-        if not speed > 0 or speed != speed:
+        if not 0 < speed < math.inf:
             raise ServiceError(f"speed must be a positive number, got {speed}")
         if firmware not in FIRMWARE_CHOICES:
             raise ServiceError(

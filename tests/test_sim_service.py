@@ -183,8 +183,9 @@ def test_port_in_use_is_a_one_line_link_error(endpoint, service):
 
 
 def test_bad_settings_are_refused():
-    with pytest.raises(ServiceError, match="speed must be a positive number"):
-        VehicleService(speed=0)
+    for speed in (0, -1, float("nan"), float("inf")):
+        with pytest.raises(ServiceError, match="speed must be a positive number"):
+            VehicleService(speed=speed)
     with pytest.raises(ServiceError, match="unknown firmware 'v3'"):
         VehicleService(firmware="v3")
 
