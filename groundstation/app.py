@@ -97,6 +97,7 @@ _COLORS = {
     "pwm": ("#1f77b4", "#d62728", "#2ca02c", "#9467bd"),
     "rx": "#1f77b4",
     "tx": "#d62728",
+    "overlay": ("#9467bd", "#8c564b"),
 }
 
 
@@ -125,6 +126,23 @@ def euler_ned_to_viser_wxyz(phi_rad: float, theta_rad: float, psi_rad: float) ->
     y = cr * sp * cy + sr * cp * sy
     z = cr * cp * sy - sr * sp * cy
     return np.array([w, x, -y, -z])
+
+
+def estimator_names() -> tuple[str, ...]:
+    """The chapter-9 estimators ``reproduce`` offers for the replay overlay (none without it)."""
+    try:
+        from reproduce.estimators import ESTIMATORS
+    except ImportError:
+        return ()
+    return tuple(ESTIMATORS)
+
+
+def overlay(name: str, replay: Replay) -> tuple[np.ndarray, np.ndarray]:
+    """Roll and pitch [rad] of estimator ``name`` run over the replayed recording."""
+    from reproduce.estimators import run_estimator
+
+    phi, theta, _ = run_estimator(name, replay.recording)
+    return np.asarray(phi, dtype=float), np.asarray(theta, dtype=float)
 
 
 def _thin(n: int) -> slice:
@@ -271,6 +289,7 @@ class _Plot:
         title: str,
         series: list[tuple[str, str, Callable[[dict[str, np.ndarray]], np.ndarray]]],
         y_label: str,
+        visible: bool = True,
     ) -> None:
         self.getters = [get for _, _, get in series]
         empty = tuple(np.zeros(2) for _ in range(len(series) + 1))
@@ -286,10 +305,11 @@ class _Plot:
             legend={"show": True, "live": False},
             cursor={"show": False},
             aspect=2.8,
+            visible=visible,
         )
 
     def push(self, x: np.ndarray, columns: dict[str, np.ndarray]) -> None:
-        if len(x) < 2:
+        if len(x) < 2 or not self.handle.visible:
             return
         sl = _thin(len(x))
         ys = tuple(_fill_gaps(get(columns)[sl]) for get in self.getters)
@@ -404,9 +424,11 @@ class _TabView:
                 )
         with tabs.add_tab("Record", viser.Icon.DEVICE_FLOPPY):
             if dash.recorder is None:
-                gui.add_markdown("Recording is off: start with `--record DIR`.")
                 self.record = None
             else:
+                where = dash.recorder.directory.resolve()
+                every = "every flight is recorded" if dash.recorder.auto else "record by hand"
+                gui.add_markdown(f"Files go to `{where}` ({every}).")
                 self.record = gui.add_button("Start recording", color="red")
                 self.record.on_click(self._on_record)
             self.recordings = gui.add_html("")
@@ -421,6 +443,12 @@ class _TabView:
             self.cursor.on_update(self._on_seek)
             live = gui.add_button("Back to live")
             live.on_click(self._on_live)
+            names = estimator_names()
+            self.overlay_pick = (
+                gui.add_dropdown("Overlay estimator", ("(none)", *names)) if names else None
+            )
+            if self.overlay_pick is not None:
+                self.overlay_pick.on_update(self._on_overlay)
         with tabs.add_tab("Log", viser.Icon.LIST):
             self.log = gui.add_html("")
         with tabs.add_tab("Analyze", viser.Icon.CHART_DOTS):
@@ -503,6 +531,20 @@ class _TabView:
                     "B/s",
                 ),
             ]
+            deg = 180 / math.pi
+            self.overlay_plot = _Plot(
+                gui,
+                "Estimator overlay (replay)",
+                [
+                    ("firmware roll", _COLORS["est"], _col("phi", deg)),
+                    ("overlay roll", _COLORS["overlay"][0], _col("overlay_phi", deg)),
+                    ("firmware pitch", _COLORS["ref"], _col("theta", deg)),
+                    ("overlay pitch", _COLORS["overlay"][1], _col("overlay_theta", deg)),
+                ],
+                "deg",
+                visible=False,
+            )
+            self.plots.append(self.overlay_plot)
         panel.dock_right()
         panel.set_width(520)
         self._build_scene()
@@ -663,9 +705,13 @@ class _TabView:
         if recorder.recording:
             path = recorder.stop()
             self.dash.station.log(f"recording stopped: {path.name if path else 'nothing written'}")
-        else:
+            return
+        try:
             recorder.start()
-            self.dash.station.log("recording started")
+        except RecordingError as error:
+            self.say(f"**Cannot record:** {error}")
+            return
+        self.dash.station.log("recording started")
 
     def _on_window(self, event: viser.GuiEvent) -> None:
         self.window_s = float(self.window.value)
@@ -688,6 +734,28 @@ class _TabView:
         self.play.disabled = False
         replay.play(time.monotonic())
         self.mode.content = f"**Replay** of `{name}` ({replay.duration_s:.1f} s)"
+        self._apply_overlay()
+
+    def _on_overlay(self, event: viser.GuiEvent) -> None:
+        if event.client is not None:
+            self._apply_overlay()
+
+    def _apply_overlay(self) -> None:
+        """Run the chosen chapter-9 estimator over the replayed recording and plot it."""
+        name = "(none)" if self.overlay_pick is None else self.overlay_pick.value
+        if self.replay is None or name == "(none)":
+            self.overlay_plot.handle.visible = False
+            return
+        try:
+            phi, theta = overlay(name, self.replay)
+        except QuadgsError as error:
+            self.say(f"**No overlay:** {error}")
+            self.overlay_plot.handle.visible = False
+            return
+        self.replay.data["overlay_phi"] = phi
+        self.replay.data["overlay_theta"] = theta
+        self.overlay_plot.handle.visible = True
+        self.say(f"Overlay: the {name} estimator run over this recording.")
 
     def _on_play(self, event: viser.GuiEvent) -> None:
         if self.replay is None:
@@ -704,6 +772,7 @@ class _TabView:
 
     def _on_live(self, event: viser.GuiEvent) -> None:
         self.replay = None
+        self.overlay_plot.handle.visible = False
         self.cursor.disabled = True
         self.play.disabled = True
         self.mode.content = "**Live**"

@@ -79,7 +79,7 @@ class FlightRecorder:
     Parameters
     ----------
     directory : str or Path
-        Where the files go (created if missing).
+        Where the files go: created at once with ``auto``, else by the first :meth:`start`.
     meta : dict
         Comment lines for every file (source, vehicle, firmware, baud); ``started`` and
         ``profile`` are added per file.
@@ -89,14 +89,10 @@ class FlightRecorder:
 
     def __init__(self, directory: str | Path, meta: dict[str, object], auto: bool = False) -> None:
         self.directory = Path(directory)
-        try:
-            self.directory.mkdir(parents=True, exist_ok=True)
-        except OSError as error:
-            raise RecordingError(
-                f"cannot create the recordings directory {self.directory}: {error.strerror}"
-            ) from error
         self.meta = dict(meta)
         self.auto = auto
+        if auto:
+            self._make_directory()
         self._lock = threading.Lock()
         self._writer: RecordingWriter | None = None
         self._kind: str | None = None
@@ -113,8 +109,23 @@ class FlightRecorder:
         writer = self._writer
         return None if writer is None or writer.path is None else writer.path.name
 
+    def _make_directory(self) -> None:
+        try:
+            self.directory.mkdir(parents=True, exist_ok=True)
+        except OSError as error:
+            raise RecordingError(
+                f"cannot create the recordings directory {self.directory}: {error.strerror}"
+            ) from error
+
     def start(self) -> None:
-        """Record from the next telemetry line until :meth:`stop`."""
+        """Record from the next telemetry line until :meth:`stop`.
+
+        Raises
+        ------
+        RecordingError
+            The directory cannot be created.
+        """
+        self._make_directory()
         with self._lock:
             self._manual = True
 
@@ -216,6 +227,8 @@ class FlightRecorder:
             active = None if self._writer is None else self._writer.path
             live = (self._first, self._last, self._writer.rows if self._writer else 0)
         out = []
+        if not self.directory.is_dir():
+            return []
         for path in sorted(self.directory.glob("*.csv"), key=_mtime, reverse=True):
             if path == active:
                 first, last, rows = live

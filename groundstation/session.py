@@ -18,6 +18,8 @@ from groundstation.station import Station, StationConfig
 from protocol.links import ZenohLink, open_link
 from protocol.links.zenoh_keys import truth_key
 
+#: Where the page's Record button writes when ``--record`` was not given.
+DEFAULT_RECORD_DIR = "recordings"
 #: How long to wait for a remote vehicle's info reply [s].
 INFO_TIMEOUT_S = 2.0
 
@@ -47,12 +49,14 @@ def feed_truth(link: ZenohLink, station: Station) -> None:
     link.session.declare_subscriber(truth_key(link.vehicle_id), on_sample)
 
 
-def _recorder(args: argparse.Namespace, source: str, firmware: str) -> FlightRecorder | None:
-    if args.record is None:
-        return None
+def _recorder(args: argparse.Namespace, source: str, firmware: str) -> FlightRecorder:
+    """``--record DIR`` records every flight; without it the page's button records into
+    :data:`DEFAULT_RECORD_DIR` (created only when asked)."""
     meta: dict[str, object] = {"source": source, "vehicle": args.vehicle, "firmware": firmware}
     if source == "serial":
         meta["baud"] = args.baud
+    if args.record is None:
+        return FlightRecorder(DEFAULT_RECORD_DIR, meta, auto=False)
     return FlightRecorder(args.record, meta, auto=True)
 
 

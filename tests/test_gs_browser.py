@@ -208,7 +208,9 @@ def test_take_over_and_the_pilot_leaving_centres_and_lets_the_failsafe_land(
 
 def test_every_flight_was_recorded_and_replays_into_the_plots(page, vehicle, record_dir):
     files = sorted(record_dir.glob("*.csv"))
-    assert len(files) >= 3  # one per ARM above, each ended by its KILL
+    # A flight ends 2 s after telemetry shows the vehicle disarmed: the three ARMs above make
+    # two or three files, depending on how soon each followed the previous KILL.
+    assert len(files) >= 2
     page.get_by_role("tab", name="Record").click()
     listed = page.get_by_text(files[0].name)
     listed.first.wait_for(timeout=5000)
@@ -220,6 +222,10 @@ def test_every_flight_was_recorded_and_replays_into_the_plots(page, vehicle, rec
         " && document.getElementById('quadgs-z')",
         timeout=5000,
     )
+    # A chapter-9 estimator run over the recording, drawn beside the firmware's own.
+    choose(page, "Overlay estimator", "ekf")
+    page.get_by_text("Overlay: the ekf estimator run over this recording.").wait_for(timeout=10_000)
+    page.get_by_text("Estimator overlay (replay)").wait_for(timeout=5000)
     press(page, "Play / pause")
     press(page, "Back to live")
     page.get_by_text("Live", exact=True).wait_for(timeout=5000)
@@ -229,7 +235,7 @@ def choose(page, label: str, option: str) -> None:
     """Pick ``option`` in the viser dropdown labelled ``label``."""
     target = page.locator("label", has_text=label).first.get_attribute("for")
     page.locator(f'[id="{target}"]').click()
-    page.get_by_role("option", name=option).click()
+    page.get_by_role("option", name=option, exact=True).click()
 
 
 def dismiss_notifications(page) -> None:

@@ -104,7 +104,11 @@ def test_recordings_directory_that_is_a_file_is_a_clear_error(tmp_path):
     target = tmp_path / "file"
     target.write_text("x")
     with pytest.raises(RecordingError, match="cannot create the recordings directory"):
-        FlightRecorder(target / "sub", META)
+        FlightRecorder(target / "sub", META, auto=True)
+    by_hand = FlightRecorder(target / "sub", META)  # nothing made until asked
+    assert by_hand.recordings() == []
+    with pytest.raises(RecordingError, match="cannot create the recordings directory"):
+        by_hand.start()
 
 
 def test_replay_plays_pauses_and_seeks(tmp_path):

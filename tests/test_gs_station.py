@@ -122,8 +122,11 @@ def test_kill_burst_then_resend_until_telemetry_shows_the_motors_stopped(
     sent = vehicle.packets(0.4)
     kills = [(t, p) for t, p in sent if p.var == Var.MOTORS and p.value == MOTORS_KILL]
     assert kills[0][0] - kill_s < 0.05
-    # The burst arrives ahead of any frame: the first packets after the kill are KILLs.
-    assert [p.var for _, p in sent[:KILL_BURST]] == [Var.MOTORS] * KILL_BURST
+    # The burst goes ahead of anything queued: at most the one frame already handed to the
+    # device before kill() was called comes first, then the KILLs back to back.
+    first = next(i for i, (_, p) in enumerate(sent) if p.var == Var.MOTORS)
+    assert first in (0, 4)
+    assert [p.var for _, p in sent[first : first + KILL_BURST]] == [Var.MOTORS] * KILL_BURST
     assert len(kills) >= KILL_BURST + 5  # and again with every frame
     assert station.status().kill_pending
     pty_device.write(full_line(1, False))
