@@ -66,6 +66,20 @@ Keys: **8 / 2** pitch, **4 / 6** roll (held while pressed), **5** level,
 Only the tab that holds control flies; others watch and may take over.
 """
 
+HOW_TO_FLY_THESIS = """\
+**How to fly the thesis firmware**
+
+1. Wait for its calibration after power-on (about 65 s; "no telemetry yet" until then).
+   It has no ARM: its motors run as soon as its program does.
+2. Keep **Height** at the bottom until you want to take off, then raise it to 0.5 m.
+3. Drag **Roll** / **Pitch** to tilt it; let go and they spring back to level.
+4. **KILL** (or key **K**) can only command the stick-down height (h_ref = 0) and holds it
+   there until **Release KILL**; to stop the motors, cut the vehicle's power.
+
+Keys: **8 / 2** pitch, **4 / 6** roll, **5** level, **9 / 3** height, **0** floor, **K** KILL.
+It sends only height and vertical speed (basic profile): the attitude plots stay empty.
+"""
+
 ANALYZE_TEXT = """\
 The recording analyzer compares a recording with the model and names the physics it lacks.
 Until its panel lands here, run it on a file from the Record tab:
@@ -312,7 +326,10 @@ class _Plot:
         if len(x) < 2 or not self.handle.visible:
             return
         sl = _thin(len(x))
-        ys = tuple(_fill_gaps(get(columns)[sl]) for get in self.getters)
+        raw = [get(columns)[sl] for get in self.getters]
+        if not any(np.isfinite(y).any() for y in raw):
+            return  # nothing to show (a basic-profile link has no attitude): no fake zeros
+        ys = tuple(_fill_gaps(y) for y in raw)
         self.handle.data = (np.asarray(x[sl], dtype=float), *ys)
 
 
@@ -406,7 +423,7 @@ class _TabView:
 
         tabs = gui.add_tab_group()
         with tabs.add_tab("Help", viser.Icon.HELP):
-            gui.add_markdown(HOW_TO_FLY)
+            gui.add_markdown(HOW_TO_FLY_THESIS if thesis else HOW_TO_FLY)
         with tabs.add_tab("Link", viser.Icon.ANTENNA):
             self.link = gui.add_html("")
             if station.config.firmware == "v2":
@@ -463,7 +480,7 @@ class _TabView:
                 + (", green ghost = true attitude" if dash.truth else "")
                 + ", orange ring = height reference."
             )
-            self.mode = gui.add_markdown("**Live**")
+            self.mode = gui.add_markdown(f"**Live** · last {self.window_s:g} s")
             self.readout = gui.add_html("")
             self.last_readout = ""
             truth = dash.truth
@@ -715,6 +732,8 @@ class _TabView:
 
     def _on_window(self, event: viser.GuiEvent) -> None:
         self.window_s = float(self.window.value)
+        if self.replay is None:
+            self.mode.content = f"**Live** · last {self.window_s:g} s"
 
     def _on_load(self, event: viser.GuiEvent) -> None:
         recorder = self.dash.recorder
@@ -775,7 +794,7 @@ class _TabView:
         self.overlay_plot.handle.visible = False
         self.cursor.disabled = True
         self.play.disabled = True
-        self.mode.content = "**Live**"
+        self.mode.content = f"**Live** · last {self.window_s:g} s"
 
     # -- drawing ---------------------------------------------------------------------------
 

@@ -228,7 +228,7 @@ def test_every_flight_was_recorded_and_replays_into_the_plots(page, vehicle, rec
     page.get_by_text("Estimator overlay (replay)").wait_for(timeout=5000)
     press(page, "Play / pause")
     press(page, "Back to live")
-    page.get_by_text("Live", exact=True).wait_for(timeout=5000)
+    page.get_by_text("Live · last 10 s").wait_for(timeout=5000)
 
 
 def choose(page, label: str, option: str) -> None:
