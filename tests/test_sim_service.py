@@ -156,9 +156,12 @@ def test_ticks_hold_time():
 
 def test_speed_runs_faster_than_real_time():
     with VehicleService(listen=f"tcp/127.0.0.1:{_free_port()}", speed=4.0) as svc:
+        started = time.monotonic()
         time.sleep(1.0)
         ticks = svc.ticks
-    assert 180 <= ticks <= 205
+        elapsed = time.monotonic() - started
+    # 200 ticks per wall-clock second (measured, not assumed: a loaded machine oversleeps).
+    assert abs(ticks - elapsed * 200) <= 8
 
 
 def test_two_vehicles_with_their_own_ids(endpoint):
