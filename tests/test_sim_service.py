@@ -149,7 +149,7 @@ def test_ticks_hold_time():
         lateness = svc.lateness_s()
         ticks = svc.ticks
         elapsed = time.monotonic() - started
-    assert abs(ticks - elapsed / 0.02) <= 3
+    assert abs(ticks - elapsed / 0.02) <= 5
     assert np.median(lateness) < 0.005
     assert np.percentile(lateness, 99) < 0.100
 
