@@ -163,8 +163,14 @@ class GroundEffect(Candidate):
             col = f.col
             h_row = col["z"] * np.cos(col["phi"]) * np.cos(col["theta"])
             rog = basis.row_of_grid
-            h = h_row[rog]
-            phi, theta = col["phi"][rog], col["theta"][rog]
+            # Height between range reads by interpolation: in a fast take-off the held
+            # reading lags by up to 40 ms, centimetres where the gain changes fastest. Only
+            # the last 40 ms before a sample see that sample's reading, a negligible weight
+            # in the double integral the column enters.
+            upd = np.flatnonzero(f.range_update)
+            h = np.interp(basis.grid_t_s, f.t_s[upd], h_row[upd])
+            phi_s, theta_s = basis.smoothed_attitude()
+            phi, theta = phi_s[rog], theta_s[rog]
             radius = basis.params.rotor.radius_m
             layout = _rotor_layout(basis)
             d_thrust = np.zeros_like(basis.nominal.thrust_N)
@@ -174,7 +180,10 @@ class GroundEffect(Candidate):
                 c = np.where(h > 0.7, 0.0, c)
                 lin = c / np.maximum(1.0 - k0 * c, 0.2)
                 d_thrust[:, i] = basis.nominal.thrust_N[:, i] * lin
-            basis.cache[key] = thrust_columns(basis, d_thrust)
+            # Height channel only: the gain's moment (the lower rotor lifts more) hangs on
+            # the tilt estimate's error at the rotors' 0.29 m arm, and in the strong gyro
+            # channels that error would set the fitted strength.
+            basis.cache[key] = {"z": thrust_columns(basis, d_thrust)["z"]}
         return basis.cache[key]
 
     def design(self, basis: Basis, theta: object) -> Design:

@@ -113,11 +113,20 @@ def run_job(job: dict[str, object], out_dir: str) -> dict[str, object]:
     simulate(cmds, scen.duration_s, seed=int(job["seed"]), effects=job["effects"]).write_recording(
         path
     )
-    t0 = time.perf_counter()
-    result = analyze(path, closed_loop=False)
-    elapsed = time.perf_counter() - t0
+    from quadgs.errors import QuadgsError
+
     out = dict(job)
     out["file"] = name
+    t0 = time.perf_counter()
+    try:
+        result = analyze(path, closed_loop=False)
+    except QuadgsError as error:
+        # A flight the analyzer refuses (e.g. it never got airborne for 10 s): scored as
+        # not detected, and listed.
+        out.update(elapsed_s=time.perf_counter() - t0, verdict=[], findings=[], unexplained=0)
+        out["error"] = str(error)
+        return out
+    elapsed = time.perf_counter() - t0
     out["elapsed_s"] = elapsed
     out["verdict"] = result.verdict
     out["findings"] = [
@@ -215,6 +224,12 @@ def table(rows: list[dict[str, object]]) -> str:
     lines.append("Smallest magnitude detected at least half the time:")
     for effect in EFFECTS:
         lines.append(f"- {effect}: {smallest.get(effect, 'not detected at these magnitudes')}")
+    refused = [r for r in rows if r.get("error")]
+    if refused:
+        lines.append("")
+        lines.append("Recordings the analyzer refused (scored as not detected):")
+        for r in refused:
+            lines.append(f"- {r['file']} ({' + '.join(r['effects']) or 'no effect'}): {r['error']}")  # type: ignore[arg-type]
     times = sorted(float(r["elapsed_s"]) for r in rows)  # type: ignore[arg-type]
     lines.append("")
     lines.append(
