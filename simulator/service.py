@@ -51,7 +51,6 @@ LATENESS_WINDOW = 3000
 MAX_BACKLOG_S = 1.0
 #: The session's lease [ms]: peers see the token vanish this soon after a freeze.
 LEASE_MS = 1000
-MODEL_NAME = "quadgs nominal thesis quadrotor (MODEL.md)"
 
 
 class ServiceError(QuadgsError, ValueError):
@@ -225,18 +224,16 @@ class VehicleService:
             self.vehicle.receive(data)
 
     def info(self) -> dict[str, object]:
-        """The info record: vehicle id, firmware, model, parameters, effects, seed, speed."""
-        return {
-            "vehicle": self.vehicle_id,
-            # The AVR runtime runs the v2 sketch itself.
-            "firmware": "v2" if self.firmware == "avr" else self.firmware,
-            "runtime": "simavr" if self.firmware == "avr" else "python twin",
-            "model": MODEL_NAME,
-            "effects": [e.spec() for e in self.effects],
-            "seed": self.seed,
-            "speed": self.speed,
-            "parameters": dataclasses.asdict(self.params),
-        }
+        """The info record: vehicle id, the vehicle's own description, parameters, speed.
+
+        The vehicle describes itself (``info()`` of ``SimulatedVehicle`` or ``AvrVehicle``):
+        firmware (``thesis`` or ``v2``), runtime, model name, effects, seed.
+        """
+        record: dict[str, object] = {"vehicle": self.vehicle_id, **self.vehicle.info()}
+        record.setdefault("runtime", "python twin")
+        record.setdefault("parameters", dataclasses.asdict(self.params))
+        record["speed"] = self.speed
+        return record
 
     def _on_info(self, query: zenoh.Query) -> None:
         query.reply(self.keys["info"], json.dumps(self.info()))
