@@ -12,7 +12,8 @@ Sending policy (PROTOCOL.md):
   telemetry profile, divider) ride in the next frame after the height packet, so that ARM
   meets the stick-down height the vehicle has just been told.
 - ``thesis`` reads one packet per 20 ms tick: ``VAR 1, 2, 3`` round-robin, one packet per
-  25 ms, so its 128-byte receive buffer never fills.
+  25 ms on average and never two within one 20 ms tick, so its 128-byte receive buffer
+  never fills.
 - KILL goes out at once, three times, ahead of anything queued. ``v2``: ``VAR 4 = 0`` and then
   once per frame period until a full-profile line shows ``armed = 0`` and all four PWM at 0.
   ``thesis`` has no motors command: KILL can only force the stick-down height
@@ -52,6 +53,8 @@ FIRMWARES = ("v2", "thesis")
 FRAME_PERIOD_S = 0.05
 #: thesis: at most one packet every this many seconds (PROTOCOL.md).
 THESIS_PACKET_PERIOD_S = 0.025
+#: thesis: never two packets closer than one firmware tick (it reads one per tick).
+THESIS_MIN_GAP_S = NOMINAL.firmware.period_s
 #: KILL goes out this many times at once.
 KILL_BURST = 3
 #: ARM is repeated in this many further frames unless telemetry shows the vehicle armed
@@ -378,8 +381,12 @@ class CommandScheduler:
             self._one_offs.clear()  # nothing but VAR 1, 2, 3 exists there
             packet = self._sticks.packets()[self._round_robin]
             self._round_robin = (self._round_robin + 1) % 3
-            # A gap, never a cadence: "at most one packet per 25 ms" holds even when late.
-            self._next_s = now_s + THESIS_PACKET_PERIOD_S
+            # A 25 ms cadence on average; a late wake-up catches up by at most one packet per
+            # firmware tick, which the firmware drains, so its buffer never fills.
+            assert self._next_s is not None
+            self._next_s = max(
+                round(self._next_s + THESIS_PACKET_PERIOD_S, 9), now_s + THESIS_MIN_GAP_S
+            )
             return [packet]
         out = []
         if self._kill_resend:

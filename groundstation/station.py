@@ -47,7 +47,13 @@ TRUTH_COLUMNS: tuple[str, ...] = ("true_phi", "true_theta", "true_psi", "true_h"
 #: Columns of the ring: the station's receive time, the full profile, the truth.
 RING_COLUMNS: tuple[str, ...] = ("rx_s", *FULL_FIELDS, *TRUTH_COLUMNS)
 #: Truth JSON keys (PROTOCOL.md) -> ring column.
-_TRUTH_KEYS = {"phi": "true_phi", "theta": "true_theta", "psi": "true_psi", "h": "true_h"}
+_TRUTH_KEYS = {
+    "phi": "true_phi",
+    "theta": "true_theta",
+    "psi": "true_psi",
+    "h": "true_h",
+    "w": "true_w",
+}
 _PWM = ("pwm1", "pwm2", "pwm3", "pwm4")
 _FAILSAFE_SAG_M = 0.02
 #: A telemetry request is repeated after this long [s] if the other profile still arrives.
@@ -325,8 +331,6 @@ class Station:
         for key, column in _TRUTH_KEYS.items():
             if key in truth:
                 values[TRUTH_COLUMNS.index(column)] = float(truth[key])
-        if "w" in truth:
-            values[TRUTH_COLUMNS.index("true_w")] = float(truth["w"])
         with self._lock:
             self._truth = values
 

@@ -80,6 +80,7 @@ def test_thesis_round_robin_one_packet_per_25_ms_and_the_glitch_lasts_one_packet
     sent = run(s, 0.0, 0.5)
     times = [t for t, _ in sent]
     assert min(b - a for a, b in itertools.pairwise(times)) >= THESIS_PACKET_PERIOD_S - 1e-9
+    assert len(times) == 21  # 0, 25, ... 500 ms
     assert [p.var for _, p in sent[:6]] == [1, 2, 3, 1, 2, 3]
     assert not any(p.var in (Var.MOTORS, Var.HEARTBEAT, Var.PROFILE) for _, p in sent)
     # The missing break: after the roll packet pitch is wrong, after the pitch packet right.
@@ -216,6 +217,19 @@ def test_telemetry_request_respects_the_baud_rate():
     sent = s.poll(0.0)  # no stream: one-offs still go out
     assert [(p.var, p.value) for p in sent] == [(Var.PROFILE, PROFILE_FULL), (Var.DIVIDER, 5)]
     assert not CommandScheduler("thesis").request_telemetry(PROFILE_FULL, 1).accepted
+
+
+def test_thesis_catches_up_after_a_late_wake_up_by_one_packet_per_tick_at_most():
+    s = CommandScheduler("thesis")
+    s.start_stream(0.0)
+    s.poll(0.0)
+    assert len(s.poll(0.040)) == 1  # 15 ms late
+    assert s.next_deadline_s() == pytest.approx(0.060)  # not 0.050: one tick apart
+    assert s.poll(0.055) == []
+    assert len(s.poll(0.060)) == 1
+    assert s.next_deadline_s() == pytest.approx(0.085)  # back on the 25 ms cadence
+    assert len(s.poll(1.0)) == 1  # a long stall: one packet, no burst
+    assert s.next_deadline_s() == pytest.approx(1.02)
 
 
 def test_a_stall_resumes_the_cadence_without_a_catch_up_burst():
