@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import gc
 import signal
 import sys
 import threading
@@ -51,6 +52,9 @@ def run(args: argparse.Namespace) -> int:
     done = threading.Event()
     previous = signal.signal(signal.SIGTERM, lambda *_: done.set())
     service.start()
+    # Everything loaded so far (numba's compiled kernels, zenoh) stays: keep it out of the
+    # collector's way so that a full collection does not stall a tick.
+    gc.freeze()
     try:
         print(
             f"vehicle {args.vehicle!r} ({args.firmware}) listening on {args.listen}; "
