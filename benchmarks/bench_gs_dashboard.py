@@ -94,10 +94,11 @@ def cpu_share(dash, window_s: float) -> float:
     return (dash.cpu_s() - c0) / (time.monotonic() - t0)
 
 
-def summary(values: list[float]) -> dict[str, float]:
+def summary(values: list[float]) -> dict[str, object]:
     a = np.asarray(values)
     return {
         "n": len(a),
+        "values_ms": [round(float(v) * 1e3, 1) for v in a],
         "p50_ms": float(np.percentile(a, 50) * 1e3),
         "p95_ms": float(np.percentile(a, 95) * 1e3),
         "max_ms": float(a.max() * 1e3),
@@ -109,6 +110,11 @@ def main() -> int:
     parser.add_argument("--out", default="/tmp/bench_gs", help="directory for JSON and PNG")
     parser.add_argument("--kills", type=int, default=10, help="KILL trials per case")
     parser.add_argument("--window", type=float, default=10.0, help="CPU window [s]")
+    parser.add_argument(
+        "--viewport",
+        default="1600x1000",
+        help="the measured tab's size WxH (software WebGL costs CPU per pixel)",
+    )
     args = parser.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -122,7 +128,8 @@ def main() -> int:
         with sync_playwright() as p:
             browser = launch_chromium(p)
             baseline = cpu_share(dash, args.window)
-            page = open_dashboard_page(browser, dash.url)
+            width, height = (int(v) for v in args.viewport.split("x"))
+            page = open_dashboard_page(browser, dash.url, size=(width, height))
             for race in (False, True):
                 name = "kill_race" if race else "kill_alone"
                 trials = [
@@ -139,13 +146,16 @@ def main() -> int:
                 **summary(latencies),
                 "updates_per_s": updates / args.window,
             }
-            watchers = [open_dashboard_page(browser, dash.url) for _ in range(2)]
+            watchers = [
+                open_dashboard_page(browser, dash.url, size=(width, height)) for _ in range(2)
+            ]
             time.sleep(2.0)
             three_tabs = cpu_share(dash, args.window)
             for tab in watchers:
                 tab.close()
             kill_from_page(page)
             browser.close()
+        results["viewport"] = args.viewport
         results["cpu"] = {
             "baseline_0_tabs": baseline,
             "one_tab": one_tab,
@@ -188,7 +198,7 @@ def plot(results: dict, path: Path) -> None:
         [100 * cpu["baseline_0_tabs"], 100 * cpu["one_tab"], 100 * cpu["three_tabs"]],
     )
     ax2.set_ylabel("% of one core")
-    ax2.set_title("quadgs process CPU, 50 Hz telemetry")
+    ax2.set_title(f"quadgs process CPU, 50 Hz telemetry ({results['viewport']} tabs)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
 

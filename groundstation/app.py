@@ -710,6 +710,9 @@ class _TabView:
                     self.dash.station.set_sticks(pitch_ref_rad=0.0)
 
     def _on_telemetry(self, event: viser.GuiEvent) -> None:
+        if not self._pilot():
+            self.say("Only the tab that holds control can change the telemetry: take control.")
+            return
         decision = self.dash.station.request_telemetry(
             self.profile.value == "full", int(self.divider.value)
         )
