@@ -211,12 +211,18 @@ class MotorGain(Candidate):
     motor: int = 1
 
     def design(self, basis: Basis, theta: object) -> Design:
-        key = ("gain", self.motor)
+        # Thrust x scale^2: (s^2 - 1) = (s + 1)(s - 1), linear in s - 1 at a fixed s + 1,
+        # exact once the refinement has converged.
+        s0 = 1.0 if theta is None else float(theta)  # type: ignore[arg-type]
+        key = ("gain", self.motor, round(s0, 4))
         if key not in basis.cache:
             d_thrust = np.zeros_like(basis.nominal.thrust_N)
-            d_thrust[:, self.motor - 1] = 2.0 * basis.nominal.thrust_N[:, self.motor - 1]
+            d_thrust[:, self.motor - 1] = (s0 + 1.0) * basis.nominal.thrust_N[:, self.motor - 1]
             basis.cache[key] = thrust_columns(basis, d_thrust)
         return Design([basis.cache[key]])
+
+    def refine(self, theta, beta):
+        return float(np.clip(1.0 + beta[0], 0.5, 1.5))
 
     def parameters(self, basis, theta, beta, se, theta_se):
         return {"motor": float(self.motor), "scale": float(1 + beta[0])}, {
@@ -237,7 +243,8 @@ class Mass(Candidate):
 
     def grid(self, basis: Basis) -> Sequence[object]:
         t_air = basis.flight.t_s[basis.flight.airborne]
-        times = np.arange(t_air[0] + 5.0, t_air[-1] - 5.0, 5.0)
+        # Not within 10 s of the take-off, where a step would mimic ground effect.
+        times = np.arange(t_air[0] + 10.0, t_air[-1] - 5.0, 5.0)
         return [None, *[float(t) for t in times]]
 
     def design(self, basis: Basis, theta: object) -> Design:
@@ -346,6 +353,8 @@ class GyroScale(Candidate):
         return out, unc
 
     def implausible(self, basis, theta, beta, se):
+        if np.max(np.abs(beta)) > 0.3:
+            return "a scale error over 30 % is not a gyro's"
         return "every axis within 2 %" if np.max(np.abs(beta)) < 0.02 else ""
 
 
@@ -366,6 +375,8 @@ class Inertia(Candidate):
         return out, unc
 
     def implausible(self, basis, theta, beta, se):
+        if np.min(beta) < -0.5 or np.max(beta) > 1.0:
+            return "an inertia off by more than a factor 2"
         return "every axis within 2 %" if np.max(np.abs(beta)) < 0.02 else ""
 
 

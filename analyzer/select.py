@@ -144,6 +144,9 @@ def fit_candidate(stack: Stack, basis: Basis, cand: Candidate, accepted: Sequenc
             term.profile = [(float(g), r) for g, r in zip(grid, rss_curve, strict=True)]  # type: ignore[arg-type]
     fit = solve(stack.y - off0 - term.offset, np.column_stack([X0, term.X]))
     k = max(1, term.X.shape[1])
+    if term.cand.effect == "mass" and term.theta is not None:
+        # A free change time is a parameter too (pitfall: steps overfit drifts).
+        k += 1
     chi2_gain = base.rss - fit.rss
     ic_gain = chi2_gain - k * np.log(stack.n) - (2 * np.log(n_grid) if n_grid > 1 else 0.0)
     nb = X0.shape[1]
