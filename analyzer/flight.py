@@ -219,7 +219,13 @@ def load_flight(source: object, params: VehicleParams = NOMINAL) -> Flight:
     motors_on = pwm.max(axis=1) > 0
     armed = col["armed"] > 0.5
     z = col["z"]
-    airborne = armed & motors_on & (z > AIRBORNE_ABOVE_M)
+    # Clear of the floor: the lowest foot (under a motor, d_feet out, h_feet below the centre
+    # of mass) above it with a margin, so that a tilted low hover's touching foot is out too.
+    ground = params.ground
+    height = z * np.cos(col["phi"]) * np.cos(col["theta"])
+    lean = np.maximum(np.abs(np.sin(col["phi"])), np.abs(np.sin(col["theta"])))
+    lowest_foot = height - ground.feet_below_com_m - ground.feet_from_centre_m * lean
+    airborne = armed & motors_on & (z > AIRBORNE_ABOVE_M) & (lowest_foot > 0.02)
     airborne = _drop_short_runs(airborne, t_s, 0.5)
     if airborne.sum() < 500:
         raise AnalysisError(
