@@ -108,9 +108,18 @@ class Ring:
             return self._data[idx].copy()
 
     def since(self, t0: float, time_column: str = "rx_s") -> np.ndarray:
-        """A copy of the rows whose ``time_column`` is at least ``t0``, oldest first."""
-        rows = self.last()
-        return rows[rows[:, self.index[time_column]] >= t0]
+        """A copy of the rows whose ``time_column`` is at least ``t0``, oldest first.
+
+        ``time_column`` must not decrease from row to row (the receive time does not). Only
+        the rows returned are copied: a short window of a long ring stays cheap.
+        """
+        column = self.index[time_column]
+        with self._lock:
+            kept = min(self._count, self.capacity)
+            end = self._count % self.capacity
+            idx = np.arange(end - kept, end) % self.capacity
+            first = int(np.searchsorted(self._data[idx, column], t0, side="left"))
+            return self._data[idx[first:]].copy()
 
 
 @dataclass(frozen=True)
