@@ -240,9 +240,8 @@ def choose(page, label: str, option: str) -> None:
 
 def dismiss_notifications(page) -> None:
     """Close viser's own toasts (the software-WebGL warning) so the screenshot shows the page."""
-    buttons = page.locator(".mantine-Notification-closeButton")
-    for _ in range(5):
-        if buttons.count() == 0:
-            return
-        buttons.first.dispatch_event("click")
-        time.sleep(0.3)  # the toast animates out
+    page.evaluate(
+        "() => document.querySelectorAll('.mantine-Notification-closeButton')"
+        ".forEach(b => b.click())"
+    )
+    time.sleep(0.5)  # the toasts animate out
