@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from groundstation.app import Dashboard
 from groundstation.recorder import FlightRecorder
 from groundstation.station import Station, StationConfig
-from protocol.links import ZenohLink, open_link
+from protocol.links import LinkState, ZenohLink, open_link
 from protocol.links.zenoh_keys import truth_key
 
 #: Where the page's Record button writes when ``--record`` was not given.
@@ -101,11 +101,17 @@ def open_session(args: argparse.Namespace) -> Iterator[Session]:
             # Ask the remote vehicle what it is before flying it (open() is idempotent).
             link.open()
             stack.callback(link.close)
-            info = link.info(timeout_s=INFO_TIMEOUT_S)
+            # The session connects in the background: ask once the vehicle's token is seen.
+            up = link.wait_for_state(LinkState.UP, INFO_TIMEOUT_S)
+            info = link.info(timeout_s=INFO_TIMEOUT_S) if up else None
             if info is not None:
                 if args.firmware is None and info.get("firmware") in ("v2", "thesis"):
                     firmware = str(info["firmware"])
                 truth = "model" in info  # a simulated vehicle publishes its ground truth
+            if info is None and args.firmware is None:
+                description += " (it did not answer yet: firmware v2 assumed, --firmware sets it)"
+            else:
+                description += f", firmware {firmware}"
         config = StationConfig(firmware=firmware, source=source, vehicle_id=args.vehicle, baud=baud)
         recorder = _recorder(args, source, firmware)
         station = Station(link, config, recorder=recorder)

@@ -343,6 +343,11 @@ class Station:
         with self._lock:
             self._truth = values
 
+    def latest_truth(self) -> dict[str, float]:
+        """The newest ground truth by ring column (NaN before any, or for a real vehicle)."""
+        with self._lock:
+            return dict(zip(TRUTH_COLUMNS, (float(v) for v in self._truth), strict=True))
+
     def add_line_listener(self, callback: Callable[[str, float, dict[str, float]], None]) -> None:
         """Call ``callback(kind, rx_s, values)`` on the link's thread for every data line."""
         self._line_listeners.append(callback)
