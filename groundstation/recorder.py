@@ -65,6 +65,36 @@ def _mtime(path: Path) -> float:
         return 0.0
 
 
+def _scan(path: Path) -> tuple[float, int] | None:
+    """Length [s] and rows of a recording from its first and last rows only.
+
+    The list is redrawn while flying: reading every file in full (0.3 s for ten minutes of
+    telemetry) would stall the page. ``None`` when the file is not a plain quadrec/1 table.
+    """
+    try:
+        lines = [line for line in path.read_bytes().split(b"\n") if line.strip()]
+    except OSError:
+        return None
+    body = [line for line in lines if not line.startswith(b"#")]
+    if not lines or lines[0].strip() != b"# format: quadrec/1" or not body:
+        return None
+    header = body[0].decode("utf-8", "replace").strip().split(",")
+    rows = body[1:]
+    for column, scale in (("t_ms", 1e-3), ("rx_s", 1.0)):
+        if column not in header:
+            continue
+        i = header.index(column)
+        try:
+            # Both rows whole and numeric, or the full reader decides.
+            ends = [[float(cell) for cell in row.split(b",")] for row in (rows[0], rows[-1])]
+        except (IndexError, ValueError):
+            return None
+        if any(len(cells) != len(header) for cells in ends):
+            return None
+        return (ends[1][i] - ends[0][i]) * scale, len(rows)
+    return None
+
+
 def _length_s(data: dict, rows: int) -> float:
     for column, scale in (("t_ms", 1e-3), ("rx_s", 1.0)):
         values = data.get(column)
@@ -249,11 +279,13 @@ class FlightRecorder:
         cached = self._lengths.get(path)
         if cached is not None and cached[2] == mtime:
             return RecordingInfo(path, cached[0], cached[1], False)
-        try:
-            recording = read_recording(path, strict=False)
-        except (RecordingError, OSError) as error:
-            return RecordingInfo(path, math.nan, 0, False, str(error))
-        rows = len(recording)
-        length = _length_s(recording.data, rows)
+        scanned = _scan(path)
+        if scanned is None:  # not the simple shape: the reader says what is wrong, or reads it
+            try:
+                recording = read_recording(path, strict=False)
+            except (RecordingError, OSError) as error:
+                return RecordingInfo(path, math.nan, 0, False, str(error))
+            scanned = (_length_s(recording.data, len(recording)), len(recording))
+        length, rows = scanned
         self._lengths[path] = (length, rows, mtime)
         return RecordingInfo(path, length, rows, False)

@@ -139,3 +139,16 @@ def test_replay_refuses_a_recording_without_time(tmp_path):
     path.write_text("# format: quadrec/1\nz,w\n0.1,0.0\n0.2,0.0\n")
     with pytest.raises(RecordingError, match="no t_ms or rx_s"):
         Replay.open(str(path))
+
+
+def test_a_crashed_recordings_cut_last_line_still_lists_its_length(tmp_path):
+    rec = FlightRecorder(tmp_path, META)
+    rec.start()
+    for k in range(100):
+        rec.write(full_row(k, True), armed=True, now_s=0.0)
+    path = rec.stop()
+    with open(path, "a") as f:
+        f.write("2000,1,0.0")  # the station died mid-line
+    (info,) = FlightRecorder(tmp_path, META).recordings()
+    assert info.rows == 100 and info.length_s == pytest.approx(99 * 0.02)
+    assert info.problem is None
