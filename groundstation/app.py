@@ -27,7 +27,7 @@ import numpy as np
 import viser
 
 from groundstation.control import MAX_ANGLE_RAD, ControlArbiter, kill_capability
-from groundstation.recorder import FlightRecorder
+from groundstation.recorder import FlightRecorder, RecordingInfo
 from groundstation.replay import Replay
 from groundstation.station import Station, StationStatus
 from protocol.errors import RecordingError
@@ -284,6 +284,24 @@ def readout_html(latest: dict[str, float], wall_offset_s: float | None) -> str:
         f"climb {num('w', '+.2f', -1.0)} m/s · roll {num('phi', '+.1f', deg)}° · "
         f"pitch {num('theta', '+.1f', deg)}°<br>PWM {pwm} us · armed {num('armed', '.0f')}</div>"
     )
+
+
+def recordings_html(items: list[RecordingInfo]) -> str:
+    """The recordings list, newest first, with lengths (and why a file cannot be read)."""
+    if not items:
+        return '<div style="font:13px system-ui;color:#666">No recordings yet.</div>'
+
+    def length(i: RecordingInfo) -> str:
+        if i.problem is not None:
+            return html.escape(i.problem)
+        return "?" if math.isnan(i.length_s) else f"{i.length_s:.1f} s"
+
+    rows = "".join(
+        f"<tr><td>{html.escape(i.path.name)}{' (recording)' if i.active else ''}</td>"
+        f'<td style="text-align:right;padding-left:8px">{length(i)}</td></tr>'
+        for i in items[:20]
+    )
+    return f'<table style="font:13px system-ui,sans-serif">{rows}</table>'
 
 
 @dataclass
@@ -840,7 +858,9 @@ class _TabView:
                 )
                 self.ghost.position = (0.0, 0.0, _finite_or(latest.get("true_h", math.nan), z))
 
-    def refresh_text(self, status: StationStatus, log: str, recordings: list[str]) -> None:
+    def refresh_text(
+        self, status: StationStatus, log: str, listing: str, recordings: list[str]
+    ) -> None:
         """Status badges, link table, log and recordings list; sent only when changed."""
         holder = self.dash.arbiter.holder
         text = status_html(status, holder == self.id, holder is not None)
@@ -854,11 +874,12 @@ class _TabView:
         if log != self.last_log:
             self.log.content = log
             self.last_log = log
-        listing = "\n".join(recordings)
         if listing != self.last_recordings:
             self.last_recordings = listing
-            self.recordings.content = self.dash.recordings_html()
-            self.replay_pick.options = ("(none)", *recordings) if recordings else ("(none)",)
+            self.recordings.content = listing
+        options = ("(none)", *recordings)
+        if tuple(self.replay_pick.options) != options:
+            self.replay_pick.options = options
         if self.record is not None:
             label = "Stop recording" if self.dash.recorder.recording else "Start recording"
             if self.record.label != label:
@@ -1048,21 +1069,6 @@ class Dashboard:
             columns["link_tx_Bps"] = np.interp(columns["rx_s"], link[:, 0], link[:, 2])
         return x, columns
 
-    def recordings_html(self) -> str:
-        """The recordings list, newest first, with lengths."""
-        if self.recorder is None:
-            return ""
-        items = self.recorder.recordings()
-        if not items:
-            return '<div style="font:13px system-ui;color:#666">No recordings yet.</div>'
-        rows = "".join(
-            f"<tr><td>{html.escape(i.path.name)}{' (recording)' if i.active else ''}</td>"
-            f'<td style="text-align:right;padding-left:8px">'
-            f"{'?' if math.isnan(i.length_s) else f'{i.length_s:.1f} s'}</td></tr>"
-            for i in items[:20]
-        )
-        return f'<table style="font:13px system-ui,sans-serif">{rows}</table>'
-
     def _push_loop(self) -> None:
         period = 1.0 / PUSH_HZ
         next_push = time.monotonic()
@@ -1103,12 +1109,12 @@ class Dashboard:
             for t, text in reversed(lines)
         )
         log = f'<div style="font:12px ui-monospace,monospace">{log or "nothing yet"}</div>'
-        recordings = (
-            [] if self.recorder is None else [i.path.name for i in self.recorder.recordings()]
-        )
+        infos = [] if self.recorder is None else self.recorder.recordings()
+        listing = recordings_html(infos)
+        names = [i.path.name for i in infos if i.problem is None]
         for view in views:
             if not view.closed:
-                view.refresh_text(status, log, recordings)
+                view.refresh_text(status, log, listing, names)
 
     def close(self) -> None:
         """Stop the pusher and the web server (the station is the caller's to close)."""

@@ -12,8 +12,10 @@ import shutil
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from protocol.recording import read_recording
 from tests.gs_support import (
     CHROMIUM,
     VehicleObserver,
@@ -208,9 +210,14 @@ def test_take_over_and_the_pilot_leaving_centres_and_lets_the_failsafe_land(
 
 def test_every_flight_was_recorded_and_replays_into_the_plots(page, vehicle, record_dir):
     files = sorted(record_dir.glob("*.csv"))
-    # A flight ends 2 s after telemetry shows the vehicle disarmed: the three ARMs above make
-    # two or three files, depending on how soon each followed the previous KILL.
-    assert len(files) >= 2
+    # A flight ends 2 s after telemetry shows the vehicle disarmed, so the ARMs above fill
+    # one to three files, depending on how soon each followed the previous KILL; together
+    # they hold every take-off.
+    take_offs = 0
+    for path in files:
+        armed = read_recording(path, strict=False).data["armed"]
+        take_offs += int(armed[0] == 1) + int(np.sum(np.diff(armed) > 0))
+    assert take_offs >= 3
     page.get_by_role("tab", name="Record").click()
     listed = page.get_by_text(files[0].name)
     listed.first.wait_for(timeout=5000)

@@ -15,9 +15,11 @@ from groundstation.app import (
     euler_ned_to_viser_wxyz,
     link_html,
     readout_html,
+    recordings_html,
     status_html,
 )
 from groundstation.control import Sticks, kill_capability
+from groundstation.recorder import RecordingInfo
 from groundstation.station import StationStatus
 
 
@@ -117,3 +119,17 @@ def test_kill_says_what_it_can_do_on_each_firmware():
     assert "VAR 4 = 0" in kill_capability("v2")
     thesis = kill_capability("thesis")
     assert "h_ref = 0" in thesis and "motors keep running" in thesis
+
+
+def test_recordings_list_shows_lengths_the_active_file_and_problems():
+    from pathlib import Path
+
+    items = [
+        RecordingInfo(Path("/r/flight-2.csv"), 12.34, 617, True),
+        RecordingInfo(Path("/r/flight-1.csv"), 60.0, 3001, False),
+        RecordingInfo(Path("/r/bad.csv"), math.nan, 0, False, "bad.csv line 3: not a number"),
+    ]
+    text = recordings_html(items)
+    assert "flight-2.csv (recording)" in text and "12.3 s" in text and "60.0 s" in text
+    assert "bad.csv line 3: not a number" in text
+    assert "No recordings yet" in recordings_html([])
