@@ -78,3 +78,25 @@ def test_cli_writes_json_report_and_summary(tmp_path, commands, capsys):
     assert "residual_vs_time.png" in pngs and "closed_loop.png" in pngs
     assert any(p.startswith("finding1_mass") for p in pngs)
     assert "mass" in capsys.readouterr().out
+
+
+def test_truth_columns_and_metadata_are_never_read(tmp_path, commands):
+    """Scrambling the true_ columns and the comment lines changes nothing."""
+    path = _flight(tmp_path, commands, ["mass:delta_kg=0.08"], seed=7)
+    first = analyze(path, closed_loop=False).to_json()
+    lines = path.read_text().splitlines(keepends=True)
+    header = next(i for i, s in enumerate(lines) if not s.startswith("#"))
+    names = lines[header].strip().split(",")
+    truth = [i for i, n in enumerate(names) if n.startswith("true_")]
+    assert truth
+    out = ["# format: quadrec/1\n", "# effects: ground_effect:k=3 latency:s=0.05\n"]
+    out.append(lines[header])
+    for k, row in enumerate(lines[header + 1 :]):
+        cells = row.rstrip("\n").split(",")
+        for i in truth:
+            cells[i] = str((k * 7919 % 1000) / 100.0)
+        out.append(",".join(cells) + "\n")
+    path.write_text("".join(out))
+    second = analyze(path, closed_loop=False).to_json()
+    assert second["verdict"] == first["verdict"] == ["mass"]
+    assert second["findings"][0]["parameters"] == first["findings"][0]["parameters"]
