@@ -353,8 +353,8 @@ class GyroScale(Candidate):
         return out, unc
 
     def implausible(self, basis, theta, beta, se):
-        if np.max(np.abs(beta)) > 0.3:
-            return "a scale error over 30 % is not a gyro's"
+        if np.max(np.abs(beta)) > 0.25:
+            return "a scale error over 25 % is not a gyro's"
         return "every axis within 2 %" if np.max(np.abs(beta)) < 0.02 else ""
 
 
