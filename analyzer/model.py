@@ -299,8 +299,14 @@ class Basis:
         h_pred = self.integrate_twice(acc["z"])
         channels["z"] = self._make("z", "m", rows, (h_meas - h_pred)[rows], 1.0 / sigma[rows], 1)
 
-        # Gyro rates: after offsets, in body axes.
-        rows = np.flatnonzero(air)
+        # Gyro rates: after offsets, in body axes; a sample with any gyro at its +-300 deg/s
+        # stop is left out (the level form compares the reading itself).
+        rate_max = np.max(np.abs(np.stack([col["p"], col["q"], col["r"]])), axis=0)
+        acc_max = np.max(np.abs(np.stack([col["ax"], col["ay"], col["az"]])), axis=0)
+        unsaturated = (rate_max < 0.98 * sens.gyro_saturation_radps) & (
+            acc_max < 0.98 * sens.accel_saturation_mps2
+        )
+        rows = np.flatnonzero(air & unsaturated)
         for name in ("p", "q", "r"):
             pred = self.integrate_once(acc[name])
             channels[name] = self._make(
