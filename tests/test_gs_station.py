@@ -150,8 +150,9 @@ def test_pilot_lost_centres_then_falls_silent_so_the_failsafe_acts(station_on_pt
     sent = vehicle.packets(1.0)
     assert sent, "no centred frames were sent"
     assert max(t for t, _ in sent) - lost_s < CENTRE_HOLD_S + 0.1
-    rolls = {p.value for _, p in sent if p.var in (Var.ROLL, Var.PITCH)}
-    assert rolls == {127}  # centre
+    # After the one frame that may already have been on the wire, roll and pitch are centred.
+    rolls = {p.value for _, p in sent[4:] if p.var in (Var.ROLL, Var.PITCH)}
+    assert rolls == {127}
     assert {p.value for _, p in sent if p.var == Var.HEIGHT} == {
         next(p.value for _, p in sent if p.var == Var.HEIGHT)
     }
