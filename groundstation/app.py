@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 import viser
 
+from groundstation.analyze_panel import AnalysisRunner, AnalyzePanel
 from groundstation.control import MAX_ANGLE_RAD, ControlArbiter, kill_capability
 from groundstation.recorder import FlightRecorder, RecordingInfo
 from groundstation.replay import Replay
@@ -78,12 +79,6 @@ HOW_TO_FLY_THESIS = """\
 
 Keys: **8 / 2** pitch, **4 / 6** roll, **5** level, **9 / 3** height, **0** floor, **K** KILL.
 It sends only height and vertical speed (basic profile): the attitude plots stay empty.
-"""
-
-ANALYZE_TEXT = """\
-The recording analyzer compares a recording with the model and names the physics it lacks.
-Until its panel lands here, run it on a file from the Record tab:
-`quadgs analyze RECORDING.csv --json out.json --report DIR`.
 """
 
 _KILL_HTML = """\
@@ -487,7 +482,7 @@ class _TabView:
         with tabs.add_tab("Log", viser.Icon.LIST):
             self.log = gui.add_html("")
         with tabs.add_tab("Analyze", viser.Icon.CHART_DOTS):
-            gui.add_markdown(ANALYZE_TEXT)
+            self.analyze = AnalyzePanel(gui, dash.analysis, dash.recorder)
 
         panel = gui.add_panel()
         with panel.add_tab("Plots", viser.Icon.CHART_LINE):
@@ -889,6 +884,7 @@ class _TabView:
         if ui != self.last_ui_sticks:
             self.last_ui_sticks = ui
             self._show_sticks(*ui)
+        self.analyze.refresh(recordings)
         if self.replay is not None and self.replay.playing:
             self.cursor.value = round(self.replay.cursor_s(time.monotonic()), 2)
 
@@ -936,6 +932,8 @@ class Dashboard:
     ) -> None:
         self.station = station
         self.recorder = recorder
+        #: The Analyze panel's runner, shared by all tabs (one analysis at a time).
+        self.analysis = AnalysisRunner()
         self.truth = truth
         self.vehicle_label = vehicle_label
         self.arbiter = ControlArbiter()
@@ -1120,6 +1118,7 @@ class Dashboard:
         """Stop the pusher and the web server (the station is the caller's to close)."""
         self._stop.set()
         self._pusher.join(timeout=2.0)
+        self.analysis.close()
         self.server.stop()
 
 

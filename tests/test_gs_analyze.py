@@ -1,0 +1,143 @@
+"""The Analyze panel's controller without a browser: a real simulated flight analysed in the
+child process, a second request refused while it runs, bad files named in one line, and the
+panel's widgets (on a real viser server) filled with the verdict, findings and plots."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import viser
+
+from analyzer.scenarios import commands_for
+from groundstation.analyze_panel import (
+    NO_RECORDING,
+    AnalysisRunner,
+    AnalyzePanel,
+    finding_markdown,
+    load_image,
+    report_dir_for,
+    verdict_markdown,
+)
+from groundstation.recorder import FlightRecorder
+from simulator.batch import simulate
+from tests.gs_support import free_port
+
+DURATION_S = 30.0
+TIMEOUT_S = 60.0
+
+
+def _schedule(t: float) -> tuple[float, float, float]:
+    if t < 2.0 or t >= 28.0:
+        return 0.0, 0.0, 0.0
+    if 14.0 <= t < 16.0:
+        return 0.1, 0.0, 0.45
+    return 0.0, 0.0, 0.4
+
+
+@pytest.fixture(scope="module")
+def flights(tmp_path_factory):
+    """The recorder's directory with a payload flight in it."""
+    folder = tmp_path_factory.mktemp("recordings")
+    commands = commands_for(_schedule, DURATION_S)
+    flight = simulate(commands, DURATION_S, seed=5, effects=["mass:delta_kg=0.08"], truth=True)
+    flight.write_recording(folder / "payload.csv")
+    return folder
+
+
+@pytest.fixture
+def runner():
+    r = AnalysisRunner()
+    yield r
+    r.close()
+
+
+@pytest.fixture
+def server():
+    s = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
+    yield s
+    s.stop()
+
+
+def test_a_payload_flight_is_analysed_in_the_background(flights, runner):
+    recorder = FlightRecorder(flights, {})
+    rec = flights / "payload.csv"
+    report = report_dir_for(rec, recorder, runner)
+    assert report == flights / "analysis" / "payload"
+    assert runner.start(rec, report) == ""
+    assert runner.busy
+    refusal = runner.start(rec, report)
+    assert "already analysing payload.csv" in refusal
+    snap = runner.wait(TIMEOUT_S)
+    assert snap.state == "done", snap.error
+    data = snap.result
+    assert data["verdict"] == ["mass"]
+    finding = data["findings"][0]
+    assert finding["parameters"]["delta_kg"] == pytest.approx(0.08, rel=0.2)
+    text = finding_markdown(1, finding)
+    assert "delta_kg = " in text and "±" in text
+    assert f"z {finding['fit_before']['z']:.4g} → {finding['fit_after']['z']:.4g}" in text
+    assert finding["fit_after"]["z"] < finding["fit_before"]["z"]
+    assert "the nominal model lacks 1 effect: mass" in verdict_markdown(snap)
+    assert "summary" in data and "mass" in data["summary"]
+    assert len(data["report_files"]) >= 2
+    for path in data["report_files"]:
+        image = load_image(path)
+        assert image.dtype == np.uint8 and image.ndim == 3 and image.shape[2] == 3
+        assert image.shape[1] <= 900 and image.std() > 10  # a plot, not a blank page
+    # The recordings list is unchanged by the report folder beside it.
+    assert [i.path.name for i in recorder.recordings()] == ["payload.csv"]
+
+
+@pytest.mark.parametrize(
+    ("content", "expected"),
+    [
+        ("time,height\n1,2\n", "quadrec"),
+        (None, "line"),  # a real recording cut mid-line and with a non-number
+    ],
+)
+def test_a_bad_file_fails_with_one_line(flights, runner, tmp_path, content, expected):
+    bad = tmp_path / "bad.csv"
+    if content is None:
+        lines = (flights / "payload.csv").read_text().splitlines()
+        header_end = next(k for k, line in enumerate(lines) if not line.startswith("#")) + 1
+        row = lines[header_end + 40].split(",")
+        row[3] = "abc"
+        lines[header_end + 40] = ",".join(row)
+        content = "\n".join(lines[: header_end + 200]) + "\n" + lines[header_end + 200][:7]
+    bad.write_text(content)
+    assert runner.start(bad, tmp_path / "report") == ""
+    snap = runner.wait(TIMEOUT_S)
+    assert snap.state == "failed"
+    assert expected in snap.error and "bad.csv" in snap.error
+    assert "\n" not in snap.error and "Traceback" not in snap.error
+    assert snap.result is None
+
+
+def test_a_missing_file_is_refused_at_once(runner, tmp_path):
+    assert runner.start(tmp_path / "nope.csv", tmp_path) == f"{tmp_path / 'nope.csv'}: no such file"
+    assert not runner.busy and runner.snapshot().state == "idle"
+
+
+def test_the_panel_shows_progress_then_the_result(flights, runner, server):
+    recorder = FlightRecorder(flights, {})
+    panel = AnalyzePanel(server.gui, runner, recorder)
+    assert "pick a recording" in panel.request()
+    panel.refresh(["payload.csv"])
+    assert tuple(panel.pick.options) == (NO_RECORDING, "payload.csv")
+    panel.pick.value = "payload.csv"
+    assert panel.request() == ""
+    panel.refresh(["payload.csv"])
+    assert panel.progress.visible and "Analysing **payload.csv**" in panel.status.content
+    assert "already analysing" in panel.request()
+    assert "already analysing" in panel.message.content
+    runner.wait(TIMEOUT_S)
+    panel.refresh(["payload.csv"])
+    assert not panel.progress.visible and panel.status.content.startswith("Done in")
+    assert panel.result.visible
+    texts = [h.content for h in panel._result_handles if hasattr(h, "content")]
+    assert any("Verdict: the nominal model lacks 1 effect: mass" in t for t in texts)
+    images = [h for h in panel._result_handles if isinstance(h, viser.GuiImageHandle)]
+    assert len(images) == len(runner.snapshot().result["report_files"])
+    # A typed path wins over the list; a bad one replaces the result by its one-line reason.
+    panel.path.value = str(flights / "missing.csv")
+    assert "no such file" in panel.request()
