@@ -422,6 +422,10 @@ def status_markdown(snap: Snapshot) -> str:
 class AnalyzePanel:
     """The Analyze tab's contents in one browser tab (build it inside the tab's context).
 
+    The tab holds the picker, the button, progress and the verdict; the full report
+    (findings, mismatches, unexplained structure, plots) opens in a floating panel of its own
+    over the 3D view, wide enough to read the plots, which the user may move, dock or hide.
+
     Parameters
     ----------
     gui : viser GuiApi
@@ -439,17 +443,21 @@ class AnalyzePanel:
         self.runner = runner
         self.recorder = recorder
         self._shown: tuple[object, ...] | None = None
-        self._generation = -1
+        self._generation = runner.snapshot().generation - 1
         self._result_handles: list[object] = []
+        self.report_panel: viser.PanelHandle | None = None
+        self._report_tab = None
         gui.add_markdown(INTRO)
-        self.pick = gui.add_dropdown("Recording", (NO_RECORDING,))
-        self.path = gui.add_text("Or CSV path", initial_value="")
+        self.pick = gui.add_dropdown("File to analyze", (NO_RECORDING,))
+        self.path = gui.add_text("Or any CSV path", initial_value="")
         self.button = gui.add_button("Analyze", color="blue", icon=viser.Icon.CHART_DOTS)
         self.button.on_click(lambda event: self.request())
         self.progress = gui.add_progress_bar(0.0, visible=False, animated=True)
         self.status = gui.add_markdown("No analysis yet.")
         self.message = gui.add_markdown("")
-        self.result = gui.add_folder("Result", expand_by_default=True, visible=False)
+        self.verdict = gui.add_markdown("")
+        self.toggle = gui.add_button("Show / hide the report", visible=False)
+        self.toggle.on_click(lambda event: self.toggle_report())
 
     def selected(self) -> Path | None:
         """The file the user asked for: the typed path, else the picked recording."""
@@ -471,6 +479,11 @@ class AnalyzePanel:
         self.message.content = f"⚠ {why}" if why else ""
         return why
 
+    def toggle_report(self) -> None:
+        """Show or hide the report panel."""
+        if self.report_panel is not None:
+            self.report_panel.visible = not self.report_panel.visible
+
     def refresh(self, recordings: list[str]) -> None:
         """Bring the list, progress and result up to date (the dashboard's text tick)."""
         options = (NO_RECORDING, *recordings)
@@ -478,29 +491,37 @@ class AnalyzePanel:
             self.pick.options = options
         snap = self.runner.snapshot()
         shown = (snap.state, snap.stage, snap.done, int(snap.elapsed_s), snap.generation)
-        if shown != self._shown:
-            self._shown = shown
-            running = snap.state == "running"
-            self.progress.visible = running
-            if running:
-                self.progress.value = 100.0 * snap.done / snap.total if snap.total else 0.0
-            self.status.content = status_markdown(snap)
-        if snap.generation != self._generation and snap.state != "running":
+        if shown == self._shown:
+            return
+        self._shown = shown
+        running = snap.state == "running"
+        self.progress.visible = running
+        if running:
+            self.progress.value = 100.0 * snap.done / snap.total if snap.total else 0.0
+        self.status.content = status_markdown(snap)
+        if snap.generation != self._generation:
             self._generation = snap.generation
+            if not running:
+                self.message.content = ""  # a refusal is stale once the analysis ended
             self._show_result(snap)
-        elif snap.state == "running" and self.result.visible:
-            self.result.visible = False
 
     def _show_result(self, snap: Snapshot) -> None:
         for handle in self._result_handles:
             handle.remove()
         self._result_handles = []
         data = snap.result
+        self.verdict.content = "" if data is None else verdict_markdown(snap)
+        self.toggle.visible = data is not None
         if data is None:
-            self.result.visible = False
+            if self.report_panel is not None:
+                self.report_panel.visible = False
             return
+        if self.report_panel is None:
+            self.report_panel = self.gui.add_panel()
+            self._report_tab = self.report_panel.add_tab("Analysis report", viser.Icon.CHART_DOTS)
+            self.report_panel.float(x=12, y=12, width=660)
         add = self._result_handles.append
-        with self.result:
+        with self._report_tab:
             add(self.gui.add_markdown(verdict_markdown(snap)))
             for k, finding in enumerate(data.get("findings", []), start=1):
                 add(self.gui.add_markdown(finding_markdown(k, finding)))
@@ -512,5 +533,7 @@ class AnalyzePanel:
                 except OSError as error:
                     add(self.gui.add_markdown(f"{Path(path).name}: {error}"))
                     continue
-                add(self.gui.add_image(image, label=Path(path).stem, format="png"))
-        self.result.visible = True
+                label = Path(path).stem.replace("_", " ")
+                add(self.gui.add_image(image, label=label, format="png"))
+            add(self.gui.add_markdown(f"Files: `{snap.report_dir}`"))
+        self.report_panel.visible = True

@@ -133,7 +133,9 @@ def test_the_panel_shows_progress_then_the_result(flights, runner, server):
     runner.wait(TIMEOUT_S)
     panel.refresh(["payload.csv"])
     assert not panel.progress.visible and panel.status.content.startswith("Done in")
-    assert panel.result.visible
+    assert panel.message.content == ""  # the refusal went with the analysis it refused
+    assert "Verdict: the nominal model lacks 1 effect: mass" in panel.verdict.content
+    assert panel.report_panel is not None and panel.report_panel.visible
     texts = [h.content for h in panel._result_handles if hasattr(h, "content")]
     assert any("Verdict: the nominal model lacks 1 effect: mass" in t for t in texts)
     images = [h for h in panel._result_handles if isinstance(h, viser.GuiImageHandle)]
@@ -141,3 +143,5 @@ def test_the_panel_shows_progress_then_the_result(flights, runner, server):
     # A typed path wins over the list; a bad one replaces the result by its one-line reason.
     panel.path.value = str(flights / "missing.csv")
     assert "no such file" in panel.request()
+    panel.toggle_report()
+    assert not panel.report_panel.visible
