@@ -32,8 +32,9 @@ from pathlib import Path
 import numpy as np
 
 from quadgs.errors import QuadgsError
+from simulator import firmware as fw
 from simulator import plant, sensors
-from simulator.effects import Effect, build_model, parse_effects
+from simulator.effects import Effect, build_model, calibration_model, parse_effects
 from simulator.params import MOTOR_COUNT, NOMINAL, VehicleParams
 
 #: The firmware tree (firmware/Makefile builds the sketch and the harness there).
@@ -417,6 +418,9 @@ class AvrVehicle:
         self.mcu = mcu
         # Bad effects are refused before anything is built or loaded.
         self._model = build_model(self.effects, params)
+        # The sketch's offset calibration reads the sensors as the twin's v2 boot does.
+        self._boot_model = calibration_model(self._model)
+        self._boot_end_s = fw.boot_timeline("v2", params).first_tick_s
         #: The emulated Mega (pins, memory, counters), for inspection.
         self.board = AvrBoard(mcu, elf)
         self.elf = self.board.elf
@@ -498,7 +502,7 @@ class AvrVehicle:
                 self._x,
                 self.t_s,
                 self._target,
-                self._model,
+                self._model if self.t_s >= self._boot_end_s else self._boot_model,
                 True,
                 self._next_noise(),
                 self._adc,

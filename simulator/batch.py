@@ -42,7 +42,7 @@ from protocol.uplink import PROFILE_BASIC, PROFILE_FULL, Var
 from quadgs.errors import QuadgsError
 from simulator import firmware as fw
 from simulator.commands import Command, CommandsLike, as_commands, uplink_stream
-from simulator.effects import Effect, build_model, parse_effects
+from simulator.effects import Effect, build_model, calibration_model, parse_effects
 from simulator.params import NOMINAL, VehicleParams
 from simulator.plant import (
     M_LATENCY,
@@ -181,7 +181,13 @@ def boot(
     adc = np.zeros((n, ADC_SIZE), dtype=np.int64)
     mag = np.zeros(n, dtype=np.int64)
     sample_at_rest(
-        x, timeline.calibration_start_s, timeline.reading_period_s, model, noise, adc, mag
+        x,
+        timeline.calibration_start_s,
+        timeline.reading_period_s,
+        calibration_model(model),
+        noise,
+        adc,
+        mag,
     )
     fw.firmware_calibrate(state, adc, mag)
     _integrate_boot_writes(x, model, timeline)

@@ -265,6 +265,28 @@ def _build(effect_id: str, given: Mapping[str, str], text: str) -> Effect:
     return Effect(effect_id, tuple(values))
 
 
+def calibration_model(model: np.ndarray) -> np.ndarray:
+    """The model vector the boot's offset calibration sees.
+
+    ``accel_bias`` is a bias that appears after the calibration (a temperature change in
+    flight, MODEL.md): the readings at rest that the firmware averages into its offsets
+    must not carry it, or the calibration would remove it.
+
+    Parameters
+    ----------
+    model : numpy.ndarray
+        A model vector of :func:`build_model`.
+
+    Returns
+    -------
+    numpy.ndarray
+        A copy without the post-calibration biases.
+    """
+    boot = model.copy()
+    boot[plant.M_ACCEL_BIAS : plant.M_ACCEL_BIAS + 3] = 0.0
+    return boot
+
+
 def parse_effects(specs: Iterable[str | Effect]) -> tuple[Effect, ...]:
     """Parse several specs (strings or :class:`Effect`), keeping their order."""
     return tuple(s if isinstance(s, Effect) else parse_effect(s) for s in specs)

@@ -270,3 +270,14 @@ def test_rangefinder_bias_scales_and_offsets_the_distance():
     adc, _ = _read(build_model(["rangefinder_bias:s=1.1,b=0.02"]), x)
     d = 1.1 * 0.4 + 0.02
     assert adc[sensors.ADC_RANGE] == math.floor(14883.6 / (100 * d + 6.7) - 92.8 + 0.5)
+
+
+def test_accel_bias_appears_after_the_offset_calibration():
+    # MODEL.md: a bias "after calibration"; were it in the boot's readings too, the offsets
+    # would absorb it and no flight could ever show it.
+    from simulator.batch import simulate
+
+    nominal = simulate([], 3.0, seed=4)
+    biased = simulate([], 3.0, seed=4, effects=["accel_bias:x=0.3,y=0,z=0"])
+    ax = biased.telemetry["ax"]
+    assert np.nanmean(ax) - np.nanmean(nominal.telemetry["ax"]) == pytest.approx(0.3, abs=0.1)
