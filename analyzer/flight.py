@@ -13,32 +13,11 @@ from pathlib import Path
 import numpy as np
 
 from analyzer.errors import AnalysisError
+from protocol.downlink import FULL_FIELDS
 from simulator.params import NOMINAL, VehicleParams
 
-#: Columns the analysis needs (the full profile of PROTOCOL.md).
-REQUIRED_COLUMNS: tuple[str, ...] = (
-    "t_ms",
-    "armed",
-    "phi",
-    "theta",
-    "psi",
-    "z",
-    "w",
-    "p",
-    "q",
-    "r",
-    "ax",
-    "ay",
-    "az",
-    "heading",
-    "pwm1",
-    "pwm2",
-    "pwm3",
-    "pwm4",
-    "phi_ref",
-    "theta_ref",
-    "z_ref",
-)
+#: Columns the analysis needs: the full profile of PROTOCOL.md.
+REQUIRED_COLUMNS: tuple[str, ...] = FULL_FIELDS
 
 #: Flight regimes of RECORDING.md, in the order used for labels.
 REGIMES: tuple[str, ...] = (
