@@ -94,7 +94,14 @@ def _traces(result: object, t_ms: np.ndarray) -> dict[str, np.ndarray]:
     return {"z": tel["z"][ok][idx], "pwm": pwm[idx]}
 
 
-def closed_loop_replay(flight: Flight, effects: list[str], seed: int = 0) -> ClosedLoop | None:
+#: Noise seed of the replays. Not 0: a recording made by this project's simulator with its
+#: default seed would otherwise be matched sample by sample, a picture no real flight gets.
+REPLAY_SEED = 7919
+
+
+def closed_loop_replay(
+    flight: Flight, effects: list[str], seed: int = REPLAY_SEED
+) -> ClosedLoop | None:
     """Fly the recorded setpoints nominally and with ``effects`` (simulator specs).
 
     Returns None when the recording's setpoints cannot be flown (the simulator refuses the
