@@ -58,17 +58,23 @@ def server():
     s.stop()
 
 
-def test_a_payload_flight_is_analysed_in_the_background(flights, runner):
+def test_the_panel_analyses_a_payload_flight_in_the_background(flights, runner, server):
     recorder = FlightRecorder(flights, {})
-    rec = flights / "payload.csv"
-    report = report_dir_for(rec, recorder, runner)
-    assert report == flights / "analysis" / "payload"
-    assert runner.start(rec, report) == ""
+    panel = AnalyzePanel(server.gui, runner, recorder)
+    assert "pick a recording" in panel.request()
+    panel.refresh(["payload.csv"])
+    assert tuple(panel.pick.options) == (NO_RECORDING, "payload.csv")
+    panel.pick.value = "payload.csv"
+    assert panel.request() == ""
     assert runner.busy
-    refusal = runner.start(rec, report)
-    assert "already analysing payload.csv" in refusal
+    panel.refresh(["payload.csv"])
+    assert panel.progress.visible and "Analysing **payload.csv**" in panel.status.content
+    assert "already analysing payload.csv" in panel.request()
+    assert "already analysing" in panel.message.content
     snap = runner.wait(TIMEOUT_S)
     assert snap.state == "done", snap.error
+    assert snap.report_dir == str(flights / "analysis" / "payload")
+
     data = snap.result
     assert data["verdict"] == ["mass"]
     finding = data["findings"][0]
@@ -78,7 +84,7 @@ def test_a_payload_flight_is_analysed_in_the_background(flights, runner):
     assert f"z {finding['fit_before']['z']:.4g} → {finding['fit_after']['z']:.4g}" in text
     assert finding["fit_after"]["z"] < finding["fit_before"]["z"]
     assert "the nominal model lacks 1 effect: mass" in verdict_markdown(snap)
-    assert "summary" in data and "mass" in data["summary"]
+    assert "mass" in data["summary"]
     assert len(data["report_files"]) >= 2
     for path in data["report_files"]:
         image = load_image(path)
@@ -86,6 +92,29 @@ def test_a_payload_flight_is_analysed_in_the_background(flights, runner):
         assert image.shape[1] <= 900 and image.std() > 10  # a plot, not a blank page
     # The recordings list is unchanged by the report folder beside it.
     assert [i.path.name for i in recorder.recordings()] == ["payload.csv"]
+
+    panel.refresh(["payload.csv"])
+    assert not panel.progress.visible and panel.status.content.startswith("Done in")
+    assert panel.message.content == ""  # the refusal went with the analysis it refused
+    assert "Verdict: the nominal model lacks 1 effect: mass" in panel.verdict.content
+    assert panel.report_panel is not None and panel.report_panel.visible
+    texts = [h.content for h in panel._result_handles if hasattr(h, "content")]
+    assert any(f"delta_kg = {finding['parameters']['delta_kg']:.4g}" in t for t in texts)
+    images = [h for h in panel._result_handles if isinstance(h, viser.GuiImageHandle)]
+    assert len(images) == len(data["report_files"])
+    # A typed path wins over the list.
+    panel.path.value = str(flights / "missing.csv")
+    assert "no such file" in panel.request()
+    panel.toggle_report()
+    assert not panel.report_panel.visible
+
+
+def test_a_file_outside_the_recorder_reports_into_a_temporary_folder(flights, runner, tmp_path):
+    recorder = FlightRecorder(flights, {})
+    report = report_dir_for(tmp_path / "other.csv", recorder, runner)
+    assert report.parent == runner.scratch_dir() and report.name.startswith("other-")
+    runner.close()
+    assert not report.parent.exists()
 
 
 @pytest.mark.parametrize(
@@ -118,30 +147,21 @@ def test_a_missing_file_is_refused_at_once(runner, tmp_path):
     assert not runner.busy and runner.snapshot().state == "idle"
 
 
-def test_the_panel_shows_progress_then_the_result(flights, runner, server):
-    recorder = FlightRecorder(flights, {})
-    panel = AnalyzePanel(server.gui, runner, recorder)
-    assert "pick a recording" in panel.request()
-    panel.refresh(["payload.csv"])
-    assert tuple(panel.pick.options) == (NO_RECORDING, "payload.csv")
-    panel.pick.value = "payload.csv"
-    assert panel.request() == ""
-    panel.refresh(["payload.csv"])
-    assert panel.progress.visible and "Analysing **payload.csv**" in panel.status.content
-    assert "already analysing" in panel.request()
-    assert "already analysing" in panel.message.content
-    runner.wait(TIMEOUT_S)
-    panel.refresh(["payload.csv"])
-    assert not panel.progress.visible and panel.status.content.startswith("Done in")
-    assert panel.message.content == ""  # the refusal went with the analysis it refused
-    assert "Verdict: the nominal model lacks 1 effect: mass" in panel.verdict.content
-    assert panel.report_panel is not None and panel.report_panel.visible
-    texts = [h.content for h in panel._result_handles if hasattr(h, "content")]
-    assert any("Verdict: the nominal model lacks 1 effect: mass" in t for t in texts)
-    images = [h for h in panel._result_handles if isinstance(h, viser.GuiImageHandle)]
-    assert len(images) == len(runner.snapshot().result["report_files"])
-    # A typed path wins over the list; a bad one replaces the result by its one-line reason.
-    panel.path.value = str(flights / "missing.csv")
-    assert "no such file" in panel.request()
-    panel.toggle_report()
-    assert not panel.report_panel.visible
+def test_an_analyzer_that_crashes_ends_in_one_line_and_the_runner_carries_on(flights, tmp_path):
+    # A child that dies of SIGSEGV, as a fault in compiled code would end it.
+    crash = tmp_path / "crashing-python"
+    crash.write_text(
+        "#!/bin/sh\necho 'Fatal Python error: Segmentation fault' >&2\nkill -SEGV $$\n"
+    )
+    crash.chmod(0o755)
+    broken = AnalysisRunner(python=str(crash))
+    try:
+        assert broken.start(flights / "payload.csv", tmp_path / "report") == ""
+        snap = broken.wait(TIMEOUT_S)
+        assert snap.state == "failed"
+        assert snap.error == (
+            "the analyzer was stopped (signal 11) (Fatal Python error: Segmentation fault)"
+        )
+        assert not broken.busy  # the next analysis may start
+    finally:
+        broken.close()

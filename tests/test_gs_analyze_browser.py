@@ -25,7 +25,8 @@ pytestmark = [
 ]
 playwright_api = pytest.importorskip("playwright.sync_api")
 
-DURATION_S = 30.0
+DURATION_S = 20.0
+IDLE_S = 1.5
 VERDICT = "Verdict: the nominal model lacks 1 effect: mass."
 
 #: Counts the live readout's updates and the longest gap between two of them [s].
@@ -42,17 +43,19 @@ UPDATES_SCRIPT = """() => {
 
 
 def _schedule(t: float) -> tuple[float, float, float]:
-    if t < 2.0 or t >= 28.0:
+    if t < 2.0 or t >= 18.0:
         return 0.0, 0.0, 0.0
-    if 14.0 <= t < 16.0:
+    if 9.0 <= t < 11.0:
         return 0.1, 0.0, 0.45
     return 0.0, 0.0, 0.4
 
 
 def choose(page, label: str, option: str) -> None:
+    """Pick ``option`` in the viser dropdown labelled ``label`` (DOM clicks: Playwright's
+    actionability waits cost about a second each at a few frames per second)."""
     target = page.locator("label", has_text=label).first.get_attribute("for")
     page.locator(f'[id="{target}"]').click()
-    page.get_by_role("option", name=option, exact=True).click()
+    page.get_by_role("option", name=option, exact=True).dispatch_event("click")
 
 
 def _counts(page) -> tuple[int, float]:
@@ -77,7 +80,7 @@ def test_analyze_panel_runs_a_recording_and_shows_the_verdict(tmp_path):
             choose(page, "File to analyze", "payload.csv")
             time.sleep(0.3)  # the click must not share viser's 50 ms input window
             page.evaluate(UPDATES_SCRIPT)
-            time.sleep(2.0)
+            time.sleep(IDLE_S)
             idle_updates, _ = _counts(page)
             page.evaluate("window.__updates = 0; window.__gap = 0; window.__last = Date.now()")
             started = time.monotonic()
@@ -99,10 +102,10 @@ def test_analyze_panel_runs_a_recording_and_shows_the_verdict(tmp_path):
                 "() => document.querySelectorAll('.mantine-Notification-closeButton')"
                 ".forEach(b => b.click())"
             )
-            time.sleep(1.0)
+            time.sleep(0.5)
             page.screenshot(path=str(tmp_path / "analyze.png"), full_page=True)
             shutil.copy(tmp_path / "analyze.png", "/tmp/h8_analyze.png")
-            idle_rate = idle_updates / 2.0
+            idle_rate = idle_updates / IDLE_S
             busy_rate = busy_updates / busy_s
             print(
                 f"\nreadout updates/s idle {idle_rate:.1f}, during the analysis {busy_rate:.1f}"
