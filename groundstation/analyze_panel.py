@@ -445,6 +445,9 @@ class AnalyzePanel:
         self._shown: tuple[object, ...] | None = None
         self._generation = runner.snapshot().generation - 1
         self._result_handles: list[object] = []
+        # The report pops up only in tabs that were open while it ran; a tab opened later
+        # shows the verdict and keeps the report behind its button (not over the 3D view).
+        self._watched = False
         self.report_panel: viser.PanelHandle | None = None
         self._report_tab = None
         gui.add_markdown(INTRO)
@@ -497,6 +500,7 @@ class AnalyzePanel:
         running = snap.state == "running"
         self.progress.visible = running
         if running:
+            self._watched = True
             self.progress.value = 100.0 * snap.done / snap.total if snap.total else 0.0
         self.status.content = status_markdown(snap)
         if snap.generation != self._generation:
@@ -520,6 +524,7 @@ class AnalyzePanel:
             self.report_panel = self.gui.add_panel()
             self._report_tab = self.report_panel.add_tab("Analysis report", viser.Icon.CHART_DOTS)
             self.report_panel.float(x=12, y=12, width=660)
+            self.report_panel.visible = False
         add = self._result_handles.append
         with self._report_tab:
             add(self.gui.add_markdown(verdict_markdown(snap)))
@@ -536,4 +541,6 @@ class AnalyzePanel:
                 label = Path(path).stem.replace("_", " ")
                 add(self.gui.add_image(image, label=label, format="png"))
             add(self.gui.add_markdown(f"Files: `{snap.report_dir}`"))
-        self.report_panel.visible = True
+        if self._watched:
+            self.report_panel.visible = True
+        self._watched = False

@@ -107,6 +107,12 @@ def test_the_panel_analyses_a_payload_flight_in_the_background(flights, runner, 
     assert "no such file" in panel.request()
     panel.toggle_report()
     assert not panel.report_panel.visible
+    # A tab opened afterwards shows the verdict; its report waits behind the button.
+    late = AnalyzePanel(server.gui, runner, recorder)
+    late.refresh(["payload.csv"])
+    assert "lacks 1 effect: mass" in late.verdict.content and not late.report_panel.visible
+    late.toggle_report()
+    assert late.report_panel.visible
 
 
 def test_a_file_outside_the_recorder_reports_into_a_temporary_folder(flights, runner, tmp_path):
@@ -165,3 +171,12 @@ def test_an_analyzer_that_crashes_ends_in_one_line_and_the_runner_carries_on(fli
         assert not broken.busy  # the next analysis may start
     finally:
         broken.close()
+
+
+def test_closing_the_dashboard_stops_a_running_analysis(flights, tmp_path):
+    runner = AnalysisRunner()
+    assert runner.start(flights / "payload.csv", tmp_path / "report") == ""
+    runner.close()
+    snap = runner.snapshot()
+    assert snap.state == "failed" and "signal 15" in snap.error
+    assert runner.start(flights / "payload.csv", tmp_path) == "the dashboard is closing"
