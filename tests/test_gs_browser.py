@@ -9,6 +9,7 @@ and its ground truth), not by what the station believes.
 from __future__ import annotations
 
 import shutil
+import os
 import time
 from pathlib import Path
 
@@ -36,6 +37,8 @@ pytestmark = [
 playwright_api = pytest.importorskip("playwright.sync_api")
 
 KILL_BUDGET_S = 0.200
+#: The README's picture; refreshed only on request (QUADGS_UPDATE_SCREENSHOT=1), so that a
+#: test run leaves the checkout as it found it.
 DOCS_SCREENSHOT = Path(__file__).resolve().parents[1] / "docs" / "screenshot.png"
 
 
@@ -116,8 +119,8 @@ def test_raising_height_climbs_in_truth_and_on_the_page(page, vehicle, tmp_path)
     time.sleep(1.5)
     dismiss_notifications(page)
     page.screenshot(path=str(tmp_path / "flying.png"))
-    DOCS_SCREENSHOT.parent.mkdir(exist_ok=True)
-    page.screenshot(path=str(DOCS_SCREENSHOT))
+    if os.environ.get("QUADGS_UPDATE_SCREENSHOT") == "1":
+        page.screenshot(path=str(DOCS_SCREENSHOT))
 
 
 def test_roll_stick_springs_back_on_release_and_keys_nudge(page, vehicle):
