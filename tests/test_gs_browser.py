@@ -8,8 +8,8 @@ and its ground truth), not by what the station believes.
 
 from __future__ import annotations
 
-import shutil
 import os
+import shutil
 import time
 from pathlib import Path
 
