@@ -13,6 +13,7 @@ import threading
 from pathlib import Path
 
 from quadgs.errors import QuadgsError
+from simulator.effects import add_effect_arguments
 
 DEFAULT_PORT = 8080
 DEFAULT_HOST = "127.0.0.1"
@@ -54,14 +55,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="ENDPOINT",
         help="where the built-in simulated vehicle listens (default tcp/127.0.0.1:7447)",
     )
-    parser.add_argument(
-        "--effect",
-        action="append",
-        default=[],
-        metavar="SPEC",
-        help="an effect injected into the built-in simulated vehicle (MODEL.md ids)",
-    )
-    parser.add_argument("--seed", type=int, default=0, help="the simulated vehicle's seed")
+    add_effect_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:

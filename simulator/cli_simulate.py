@@ -12,7 +12,7 @@ import sys
 import time
 
 from simulator.batch import PROFILES, simulate, tick_count
-from simulator.effects import parse_effects
+from simulator.effects import add_effect_arguments, parse_effects
 from simulator.firmware import FIRMWARES
 
 #: Show a progress bar when the flight has more ticks than this (about 2 s of work).
@@ -32,14 +32,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--out", required=True, metavar="REC.csv", help="recording to write")
     parser.add_argument("--firmware", choices=FIRMWARES, default="v2")
-    parser.add_argument(
-        "--effect",
-        action="append",
-        default=[],
-        metavar="SPEC",
-        help="effect to inject, e.g. ground_effect:k=2.0 (repeatable)",
-    )
-    parser.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+    add_effect_arguments(parser)
     parser.add_argument("--truth", action="store_true", help="add the true_ columns")
     parser.add_argument(
         "--profile", choices=PROFILES, default="full", help="v2 telemetry profile (default full)"

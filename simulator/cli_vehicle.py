@@ -9,6 +9,7 @@ import sys
 import threading
 
 from protocol.links.zenoh_keys import DEFAULT_ENDPOINT, DEFAULT_VEHICLE
+from simulator.effects import add_effect_arguments
 from simulator.service import FIRMWARE_CHOICES, VehicleService
 
 #: The process's GIL switch interval [s] (Python's default is 5 ms): a tick whose thread
@@ -23,14 +24,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--listen", default=DEFAULT_ENDPOINT, metavar="ENDPOINT", help="zenoh endpoint"
     )
     parser.add_argument("--firmware", choices=FIRMWARE_CHOICES, default="v2")
-    parser.add_argument(
-        "--effect",
-        action="append",
-        default=[],
-        metavar="SPEC",
-        help="effect to inject, e.g. ground_effect:k=2.0 (repeatable)",
-    )
-    parser.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+    add_effect_arguments(parser)
     parser.add_argument(
         "--speed", type=float, default=1.0, help="simulated seconds per second (default 1)"
     )

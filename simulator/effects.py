@@ -43,6 +43,7 @@ rangefinder_bias            s (1.05), b (0) [m]: the range reads s d + b
 
 from __future__ import annotations
 
+import argparse
 import math
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
@@ -263,6 +264,24 @@ def _build(effect_id: str, given: Mapping[str, str], text: str) -> Effect:
             )
         values.append((name, value))
     return Effect(effect_id, tuple(values))
+
+
+def add_effect_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the ``--effect SPEC`` (repeatable) and ``--seed N`` flags of a simulated vehicle.
+
+    Every command that starts a simulated vehicle (``quadgs``, ``quadgs vehicle``,
+    ``quadgs simulate``) takes them with the same meaning; ``parse_effects(args.effect)``
+    turns them into effects.
+    """
+    parser.add_argument(
+        "--effect",
+        action="append",
+        default=[],
+        metavar="SPEC",
+        help="effect to inject, an id of MODEL.md's last table with its parameters, "
+        "e.g. ground_effect:k=2.0 (repeatable)",
+    )
+    parser.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
 
 
 def calibration_model(model: np.ndarray) -> np.ndarray:
