@@ -26,6 +26,7 @@ import time
 import tty
 
 import numpy as np
+from round_trip_plot import plot_round_trips
 from tqdm import tqdm
 
 PACKET = bytes((255, 3, 127))
@@ -120,28 +121,7 @@ def main() -> None:
         print(f"{label:28} {med * 1e6:10.0f} {p99 * 1e6:10.0f} {med / AIR_TIME_S:16.3f}")
     print(f"{'air time one way, 9600 baud':28} {AIR_TIME_S * 1e6:10.0f}")
     if args.plot:
-        plot(args.plot, rows)
-
-
-def plot(path: str, rows) -> None:
-    """Cumulative distributions of the round trips, log time axis."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6, 3.5))
-    for label, t in rows:
-        ax.plot(np.sort(t) * 1e6, np.linspace(0, 1, len(t)), label=label)
-    ax.axvline(AIR_TIME_S * 1e6, color="k", ls="--", label="air time one way, 9600 baud")
-    ax.set_xscale("log")
-    ax.set_xlabel("round trip of a 3-byte packet [us]")
-    ax.set_ylabel("fraction of samples")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    print(f"plot: {path}")
+        plot_round_trips(args.plot, rows, AIR_TIME_S, "air time one way, 9600 baud")
 
 
 if __name__ == "__main__":

@@ -22,6 +22,7 @@ import threading
 import time
 
 import numpy as np
+from round_trip_plot import plot_round_trips
 from tqdm import tqdm
 
 VEHICLE = "bench"
@@ -150,27 +151,7 @@ def main() -> None:
         med, p99 = np.median(t) * 1e6, np.percentile(t, 99) * 1e6
         print(f"{label:24} {med:10.0f} {p99:10.0f} {med / (np.median(udp) * 1e6):15.1f}")
     if args.plot:
-        plot(args.plot, (("plain UDP echo", udp), ("zenoh (ZenohLink)", zen)))
-
-
-def plot(path: str, rows) -> None:
-    """Cumulative distributions of the round trips, log time axis."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6, 3.5))
-    for label, t in rows:
-        ax.plot(np.sort(t) * 1e6, np.linspace(0, 1, len(t)), label=label)
-    ax.set_xscale("log")
-    ax.set_xlabel("round trip of a 3-byte packet [us]")
-    ax.set_ylabel("fraction of samples")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    print(f"plot: {path}")
+        plot_round_trips(args.plot, (("plain UDP echo", udp), ("zenoh (ZenohLink)", zen)))
 
 
 if __name__ == "__main__":
