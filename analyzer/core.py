@@ -135,9 +135,13 @@ class AnalysisResult:
             "report_files": self.report_files,
         }
 
-    def write_json(self, path: str | os.PathLike[str]) -> None:
-        """Write :meth:`to_json` to ``path``."""
-        Path(path).write_text(json.dumps(_clean(self.to_json()), indent=2) + "\n")
+    def write_json(
+        self, path: str | os.PathLike[str], extra: dict[str, object] | None = None
+    ) -> None:
+        """Write :meth:`to_json` to ``path``, with ``extra`` keys beside RECORDING.md's."""
+        data = self.to_json()
+        data.update(extra or {})
+        Path(path).write_text(json.dumps(_clean(data), indent=2) + "\n")
 
     def summary(self) -> str:
         """Plain-language summary: one paragraph per finding, then what remains."""

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import json
 import sys
-from pathlib import Path
 
 from quadgs.errors import QuadgsError
 
@@ -55,10 +54,7 @@ def main(argv: list[str]) -> int:
     except OSError as error:
         _say({"error": f"{recording}: {error.strerror or error}"})
         return 2
-    result.write_json(out_json)
-    data = json.loads(Path(out_json).read_text())
-    data["summary"] = result.summary()
-    Path(out_json).write_text(json.dumps(data, indent=2) + "\n")
+    result.write_json(out_json, extra={"summary": result.summary()})
     _say({"done": out_json})
     return 0
 

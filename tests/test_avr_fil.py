@@ -28,10 +28,8 @@ from __future__ import annotations
 import dataclasses
 import math
 import queue
-import shutil
 import socket
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -39,17 +37,9 @@ import pytest
 from protocol.downlink import FieldsHeader, FullTelemetry, LineSplitter, TelemetryParser
 from protocol.uplink import Var, encode
 from simulator.params import NOMINAL, VehicleParams
+from tests.avr_support import NEEDS_AVR_EMULATOR
 
-pytestmark = [
-    pytest.mark.avr,
-    pytest.mark.skipif(
-        shutil.which("avr-gcc") is None, reason="avr-gcc not installed (Debian: gcc-avr)"
-    ),
-    pytest.mark.skipif(
-        not Path("/usr/include/simavr/sim_avr.h").exists(),
-        reason="simavr headers not installed (Debian: libsimavr-dev)",
-    ),
-]
+pytestmark = NEEDS_AVR_EMULATOR
 
 TICK_S = NOMINAL.firmware.period_s
 FLIGHT_TICKS = 375  # 7.5 s

@@ -19,9 +19,6 @@ the test allows at most 1 % of lines to differ, each only in the last digit of a
 
 from __future__ import annotations
 
-import shutil
-from pathlib import Path
-
 import numpy as np
 import pytest
 
@@ -29,17 +26,9 @@ from protocol.downlink import FULL_FIELDS, format_fields_header, format_full
 from protocol.uplink import Var, encode
 from simulator import firmware as fw
 from simulator.params import NOMINAL
+from tests.avr_support import NEEDS_AVR_EMULATOR
 
-pytestmark = [
-    pytest.mark.avr,
-    pytest.mark.skipif(
-        shutil.which("avr-gcc") is None, reason="avr-gcc not installed (Debian: gcc-avr)"
-    ),
-    pytest.mark.skipif(
-        not Path("/usr/include/simavr/sim_avr.h").exists(),
-        reason="simavr headers not installed (Debian: libsimavr-dev)",
-    ),
-]
+pytestmark = NEEDS_AVR_EMULATOR
 
 TICKS = 300
 TICK_US = round(NOMINAL.firmware.period_s * 1e6)

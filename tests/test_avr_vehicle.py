@@ -3,26 +3,15 @@ peripherals seen from the sketch."""
 
 from __future__ import annotations
 
-import shutil
-from pathlib import Path
-
 import pytest
 
 from protocol.downlink import BasicTelemetry, LineSplitter, StatusLine, TelemetryParser
 from protocol.uplink import Var, encode
 from quadgs.errors import QuadgsError
 from simulator.effects import EffectError
+from tests.avr_support import NEEDS_AVR_EMULATOR
 
-pytestmark = [
-    pytest.mark.avr,
-    pytest.mark.skipif(
-        shutil.which("avr-gcc") is None, reason="avr-gcc not installed (Debian: gcc-avr)"
-    ),
-    pytest.mark.skipif(
-        not Path("/usr/include/simavr/sim_avr.h").exists(),
-        reason="simavr headers not installed (Debian: libsimavr-dev)",
-    ),
-]
+pytestmark = NEEDS_AVR_EMULATOR
 
 
 @pytest.mark.parametrize(
