@@ -64,29 +64,40 @@ COMBOS = [
 ]
 
 
-def plan(quick: bool, reps: int) -> list[dict[str, object]]:
-    """Every job: script, seed, effect specs, and what to score."""
+def plan(
+    quick: bool, reps: int, only: set[str] | None = None, n_nominal: int | None = None
+) -> list[dict[str, object]]:
+    """Every job: script, seed, effect specs, and what to score.
+
+    ``only`` keeps the effects named (and the combinations only if ``"combo"`` is named);
+    ``n_nominal`` overrides the number of no-effect flights. Seeds and scripts do not depend
+    on either, so a subset reruns exactly the flights of the full set.
+    """
     jobs: list[dict[str, object]] = []
-    n_nominal = 10 if quick else 30
+    base = 10 if quick else 30
+    if n_nominal is None:
+        n_nominal = base
     scripts = [*SCRIPTS, "long_hover"]
     for k in range(n_nominal):
         script = scripts[k % len(scripts)] if k < 28 else "long_hover"
         jobs.append({"script": script, "seed": 100 + k, "effects": [], "kind": "none"})
+    index = base
     for effect, (_, _, levels) in EFFECTS.items():
         for level, tail in enumerate(levels):
             spec = effect + (":" + tail if tail else "")
             for rep in range(reps):
-                script = SCRIPTS[(level + 2 * rep + len(jobs)) % len(SCRIPTS)]
+                script = SCRIPTS[(level + 2 * rep + index) % len(SCRIPTS)]
+                index += 1
                 jobs.append(
                     {
                         "script": script,
-                        "seed": 200 + len(jobs),
+                        "seed": 200 + index - 1,
                         "effects": [spec],
                         "kind": effect,
                         "level": level,
                     }
                 )
-    if not quick:
+    if not quick and (only is None or "combo" in only):
         for k, combo in enumerate(COMBOS):
             jobs.append(
                 {
@@ -96,6 +107,8 @@ def plan(quick: bool, reps: int) -> list[dict[str, object]]:
                     "kind": "combo",
                 }
             )
+    if only is not None:
+        jobs = [j for j in jobs if j["kind"] in only or j["kind"] in ("none", "combo")]
     return jobs
 
 
@@ -246,7 +259,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="10 no-effect flights, no combos")
     parser.add_argument("--reps", type=int, default=1, help="flights per effect and magnitude")
     parser.add_argument("--table-only", action="store_true", help="reprint from results.json")
+    parser.add_argument(
+        "--only", help="comma-separated effect ids to evaluate (add 'combo' for the combinations)"
+    )
+    parser.add_argument("--nominal", type=int, help="number of no-effect flights (default 30)")
     args = parser.parse_args(argv)
+    only = set(args.only.split(",")) if args.only else None
+    if only is not None and not only <= {*EFFECTS, "combo"}:
+        parser.error(f"--only: unknown ids {sorted(only - {*EFFECTS, 'combo'})}")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     results_path = out / "results.json"
@@ -255,7 +275,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     from tqdm import tqdm
 
-    jobs = plan(args.quick, args.reps)
+    jobs = plan(args.quick, args.reps, only, args.nominal)
     rows: list[dict[str, object]] = []
     with ProcessPoolExecutor(max_workers=max(1, min(args.workers, 2))) as pool:
         futures = [pool.submit(run_job, job, str(out)) for job in jobs]
