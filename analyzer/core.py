@@ -94,6 +94,8 @@ class AnalysisResult:
         dependence on conditioning variables) before the fit.
     candidates : list of dict
         The first round of forward selection: every candidate's gain and verdict.
+    read_warnings : list of str
+        What was unusual about the file (no format line, a cut last line, missing ticks).
     """
 
     recording: str
@@ -105,6 +107,7 @@ class AnalysisResult:
     duration_s: float
     airborne_s: float
     notes: list[str] = field(default_factory=list)
+    read_warnings: list[str] = field(default_factory=list)
     closed_loop: dict[str, object] = field(default_factory=dict)
     report_files: list[str] = field(default_factory=list)
 
@@ -132,6 +135,7 @@ class AnalysisResult:
             "candidates": self.candidates,
             "closed_loop": self.closed_loop,
             "notes": self.notes,
+            "warnings": self.read_warnings,
             "report_files": self.report_files,
         }
 
@@ -147,6 +151,7 @@ class AnalysisResult:
         """Plain-language summary: one paragraph per finding, then what remains."""
         lines = [
             f"{self.recording}: {self.airborne_s:.0f} s airborne of {self.duration_s:.0f} s.",
+            *(f"Note: {w}" for w in self.read_warnings),
         ]
         if self.mismatches:
             parts = [
@@ -283,8 +288,9 @@ def analyze(
         diagnostics=diagnostics,
         candidates=_candidate_table(selection),
         duration_s=flight.duration_s,
-        airborne_s=float(flight.airborne.sum() * 0.02),
+        airborne_s=flight.airborne_s,
         notes=[f"{k} is not tested: {v}" for k, v in NOT_OBSERVABLE.items()],
+        read_warnings=list(flight.warnings),
     )
     sims = None
     if closed_loop:

@@ -66,6 +66,9 @@ class Flight:
         int index into :data:`REGIMES` per row.
     lines : numpy.ndarray
         The file's line number (1-based) of each row.
+    warnings : tuple of str
+        What was unusual about the file (no format line, a cut last line, ticks missing),
+        for the report.
     """
 
     name: str
@@ -78,6 +81,7 @@ class Flight:
     range_update: np.ndarray
     regime: np.ndarray
     lines: np.ndarray
+    warnings: tuple[str, ...] = ()
 
     @property
     def n(self) -> int:
@@ -88,6 +92,11 @@ class Flight:
     def duration_s(self) -> float:
         """Time [s] from the first to the last row."""
         return float(self.t_s[-1] - self.t_s[0])
+
+    @property
+    def airborne_s(self) -> float:
+        """Time [s] in the air."""
+        return _masked_duration_s(self.airborne, self.t_s)
 
     def regime_name(self, mask: np.ndarray) -> str:
         """The most common regime among the rows of ``mask``."""
@@ -140,7 +149,7 @@ def load_flight(source: object, params: VehicleParams = NOMINAL) -> Flight:
     if isinstance(source, Recording):
         recording = source
     elif isinstance(source, str | os.PathLike):
-        recording = read_recording(source)
+        recording = read_recording(source, strict=False)
     else:
         raise AnalysisError(f"cannot analyze a {type(source).__name__}: give a recording's path")
     path = Path(recording.path)
@@ -176,10 +185,8 @@ def load_flight(source: object, params: VehicleParams = NOMINAL) -> Flight:
             raise AnalysisError(
                 f"{recording.path} line {row_lines[bad[0]]}: column {c!r} is not a finite number"
             )
-    if n < 500:
-        raise AnalysisError(
-            f"{recording.path}: only {n} rows ({n * 0.02:.1f} s); the analysis needs at least 10 s"
-        )
+    if n < 2:
+        raise AnalysisError(f"{recording.path}: only {n} rows; the analysis needs at least 10 s")
     t_ms = col["t_ms"].astype(np.int64)
     back = np.flatnonzero(np.diff(t_ms) <= 0)
     if len(back):
@@ -187,8 +194,21 @@ def load_flight(source: object, params: VehicleParams = NOMINAL) -> Flight:
             f"{recording.path} line {row_lines[back[0] + 1]}: t_ms does not increase "
             f"({t_ms[back[0]]} then {t_ms[back[0] + 1]})"
         )
+    span_s = (t_ms[-1] - t_ms[0]) / 1000.0
+    if span_s < 10.0:
+        raise AnalysisError(
+            f"{recording.path}: only {n} rows ({span_s:.1f} s); the analysis needs at least 10 s"
+        )
     period_ms = float(np.median(np.diff(t_ms)))
+    # Every other tick (a divider of 2, as at 57600 baud) still works: the PWM is held over
+    # the missing tick, inside the motors' 0.16 s lag; sparser rows lose too much of it.
+    warnings = list(recording.warnings)
     if period_ms > 30.0:
+        warnings.append(
+            f"{name}: rows are {period_ms:.0f} ms apart, not 20 ms: the PWM of each missing "
+            "tick is taken as the one before, so short windows in p and q may differ"
+        )
+    if period_ms > 45.0:
         raise AnalysisError(
             f"{where} (header): rows are {period_ms:.0f} ms apart (a telemetry divider above "
             "1?); the analysis replays every PWM the firmware wrote and needs every 20 ms tick"
@@ -206,9 +226,10 @@ def load_flight(source: object, params: VehicleParams = NOMINAL) -> Flight:
     lowest_foot = height - ground.feet_below_com_m - ground.feet_from_centre_m * lean
     airborne = armed & motors_on & (z > AIRBORNE_ABOVE_M) & (lowest_foot > 0.02)
     airborne = _drop_short_runs(airborne, t_s, 0.5)
-    if airborne.sum() < 500:
+    airborne_s = _masked_duration_s(airborne, t_s)
+    if airborne_s < 10.0:
         raise AnalysisError(
-            f"{recording.path}: only {airborne.sum() * 0.02:.1f} s airborne; the analysis "
+            f"{recording.path}: only {airborne_s:.1f} s airborne; the analysis "
             "needs at least 10 s of flight (armed, motors on, off the floor)"
         )
     stopped_since = _time_since_true_start(~motors_on, t_s)
@@ -224,8 +245,15 @@ def load_flight(source: object, params: VehicleParams = NOMINAL) -> Flight:
         range_update=_range_updates(z, t_ms),
         regime=_regimes(col, t_s, airborne),
         lines=row_lines[:n],
+        warnings=tuple(warnings),
     )
     return flight
+
+
+def _masked_duration_s(mask: np.ndarray, t_s: np.ndarray) -> float:
+    """Time [s] covered by the rows in ``mask``, each row standing for the step to the next."""
+    step = np.diff(t_s, append=t_s[-1] + np.median(np.diff(t_s)))
+    return float(np.sum(np.minimum(step, MAX_GAP_S * 2)[mask]))
 
 
 def _drop_short_runs(mask: np.ndarray, t_s: np.ndarray, min_s: float) -> np.ndarray:

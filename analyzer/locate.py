@@ -82,7 +82,7 @@ def conditioning_variables(basis: Basis) -> dict[str, np.ndarray]:
     f = basis.flight
     col = f.col
     throttle = f.pwm_us.mean(axis=1)
-    rate = np.concatenate([[0.0], np.diff(throttle)]) / 0.02
+    rate = np.concatenate([[0.0], np.diff(throttle) / np.diff(f.t_s)])
     rate = np.convolve(rate, np.ones(10) / 10, mode="full")[: len(rate)]
     omega0 = basis.params.hover_omega_radps
     load = np.mean((basis.nominal.omega_radps / omega0) ** 3, axis=1)

@@ -169,8 +169,7 @@ class Basis:
         if tau_s is None:
             tau_s = (motor.time_constant_s,) * 4
         if self._targets is None:
-            row = self.row_of_grid
-            pwm = np.where(row[:, None] >= 0, self.flight.pwm_us[np.maximum(row, 0)], 0.0)
+            pwm = self._written_pwm_grid()
             self._targets = np.stack(
                 [
                     np.where(pwm[:, i] > 0, motor.omega_ss_radps(pwm[:, i], i), 0.0)
@@ -193,6 +192,40 @@ class Basis:
         k_t = self.params.rotor.thrust_coeff_N_per_radps2
         thrust = 0.5 * k_t * (omega[:-1] ** 2 + omega[1:] ** 2)
         return Replay(omega[:-1], thrust)
+
+    def _written_pwm_grid(self) -> np.ndarray:
+        """The width each motor was last written [us] at every grid instant, ``(G, 4)``.
+
+        A tick missing from the recording (a lost line, or every other tick under a
+        telemetry divider of 2) was still written by the firmware: it is filled in at the
+        period's spacing by linear interpolation between the rows beside it. Holding the
+        earlier row instead would delay the replay by half the gap on average, which reads
+        as a slower motor or a larger inertia.
+        """
+        t_ms = self.flight.t_ms
+        pwm = self.flight.pwm_us.astype(float)
+        period_ms = round(self.params.firmware.period_s * 1000)
+        gaps = np.flatnonzero(np.diff(t_ms) > 1.5 * period_ms)
+        if len(gaps):
+            fill = np.concatenate(
+                [
+                    np.arange(t_ms[i] + period_ms, t_ms[i + 1] - period_ms // 2, period_ms)
+                    for i in gaps
+                ]
+            )
+            both = np.concatenate([t_ms, fill])
+            order = np.argsort(both, kind="stable")
+            filled = np.stack([np.interp(fill, t_ms, pwm[:, i]) for i in range(4)], axis=1)
+            # A motor stopped on either side stays stopped (0 means not driven, not 0 us).
+            stopped = np.stack(
+                [np.interp(fill, t_ms, (pwm[:, i] <= 0).astype(float)) > 0 for i in range(4)],
+                axis=1,
+            )
+            filled[stopped] = 0.0
+            t_ms, pwm = both[order], np.concatenate([pwm, filled])[order]
+        grid_ms = self.t0_ms + np.arange(self.n_grid)
+        row = np.searchsorted(t_ms, grid_ms, side="right") - 1
+        return np.where(row[:, None] >= 0, pwm[np.maximum(row, 0)], 0.0)
 
     def accelerations(self, thrust_N: np.ndarray) -> dict[str, np.ndarray]:
         """Vertical and angular accelerations on the grid from rotor thrusts.

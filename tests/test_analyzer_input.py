@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import pytest
 
 from analyzer.scenarios import commands_for
@@ -88,11 +90,50 @@ def test_missing_file(tmp_path, capsys):
     assert code == 2 and "none.csv" in err and len(err.splitlines()) == 1
 
 
-def test_telemetry_divider_is_refused(tmp_path, capsys):
+def test_sparse_telemetry_is_refused(tmp_path, capsys):
     path = tmp_path / "divided.csv"
-    cmds = [(0.2, int(Var.DIVIDER), 2), *commands_for(_schedule, 22.0)]
+    cmds = [(0.2, int(Var.DIVIDER), 5), *commands_for(_schedule, 22.0)]
     simulate(cmds, 22.0, seed=1).write_recording(path)
     code = main(["analyze", str(path), "--json", str(tmp_path / "o.json"), "--no-replay"])
     err = capsys.readouterr().err.strip()
     assert code == 2 and len(err.splitlines()) == 1
-    assert str(path) in err and "40 ms apart" in err
+    assert str(path) in err and "100 ms apart" in err
+
+
+def test_every_other_tick_is_analyzed_with_a_note(tmp_path, capsys):
+    # A divider of 2 (57600 baud) records every other tick: still analyzable, and said so.
+    path = tmp_path / "divided.csv"
+    cmds = [(0.2, int(Var.DIVIDER), 2), *commands_for(_schedule, 22.0)]
+    simulate(cmds, 22.0, seed=1).write_recording(path)
+    out_json = tmp_path / "o.json"
+    code = main(["analyze", str(path), "--json", str(out_json), "--no-replay"])
+    out = capsys.readouterr().out
+    assert code == 0
+    assert "40 ms apart" in out
+    result = json.loads(out_json.read_text())
+    assert result["verdict"] == [] and any("40 ms apart" in w for w in result["warnings"])
+    assert result["airborne_s"] > 15.0
+
+
+def test_another_tools_csv_is_read(tmp_path, good_lines, capsys):
+    # No comment lines, columns in another order, an extra column, CRLF line ends: the
+    # analysis reads it, says what was unusual, and reaches the verdict of the original.
+    h = _header_index(good_lines)
+    names = good_lines[h].strip().split(",")
+    order = names[::-1]
+    rows = ["vbat_v," + ",".join(order)]
+    for line in good_lines[h + 1 :]:
+        cells = dict(zip(names, line.strip().split(","), strict=True))
+        rows.append("11.1," + ",".join(cells[c] for c in order))
+    path = tmp_path / "foreign.csv"
+    path.write_bytes(("\r\n".join(rows) + "\r\n").encode())
+    original = tmp_path / "original.csv"
+    original.write_text("".join(good_lines))
+    verdicts = []
+    for p in (path, original):
+        out_json = tmp_path / (p.stem + ".json")
+        assert main(["analyze", str(p), "--json", str(out_json), "--no-replay"]) == 0
+        verdicts.append(json.loads(out_json.read_text())["verdict"])
+    out = capsys.readouterr().out
+    assert "no '# format: quadrec/1' line" in out
+    assert verdicts[0] == verdicts[1] == []
