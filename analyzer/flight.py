@@ -200,18 +200,20 @@ def load_flight(source: object, params: VehicleParams = NOMINAL) -> Flight:
             f"{recording.path}: only {n} rows ({span_s:.1f} s); the analysis needs at least 10 s"
         )
     period_ms = float(np.median(np.diff(t_ms)))
-    # Every other tick (a divider of 2, as at 57600 baud) still works: the PWM is held over
-    # the missing tick, inside the motors' 0.16 s lag; sparser rows lose too much of it.
-    warnings = list(recording.warnings)
     if period_ms > 30.0:
-        warnings.append(
-            f"{name}: rows are {period_ms:.0f} ms apart, not 20 ms: the PWM of each missing "
-            "tick is taken as the one before, so short windows in p and q may differ"
-        )
-    if period_ms > 45.0:
+        # Measured: with every other tick (a divider of 2) and the missing PWM interpolated,
+        # 4 of 20 no-effect flights got a false finding in the height channel.
         raise AnalysisError(
             f"{where} (header): rows are {period_ms:.0f} ms apart (a telemetry divider above "
-            "1?); the analysis replays every PWM the firmware wrote and needs every 20 ms tick"
+            "1?); the analysis replays every PWM the firmware wrote and needs every 20 ms "
+            "tick (divider 1, 115200 baud)"
+        )
+    warnings = list(recording.warnings)
+    missing = int(np.sum(np.round(np.diff(t_ms) / 20.0) - 1))
+    if missing > 0:
+        warnings.append(
+            f"{name}: {missing} ticks missing ({100 * missing / (n + missing):.1f} %); the PWM "
+            "written at each was interpolated from the rows beside it"
         )
     t_s = t_ms / 1000.0
     pwm = np.stack([col[f"pwm{i}"] for i in range(1, 5)], axis=1)

@@ -90,29 +90,29 @@ def test_missing_file(tmp_path, capsys):
     assert code == 2 and "none.csv" in err and len(err.splitlines()) == 1
 
 
-def test_sparse_telemetry_is_refused(tmp_path, capsys):
+def test_telemetry_divider_is_refused(tmp_path, capsys):
     path = tmp_path / "divided.csv"
-    cmds = [(0.2, int(Var.DIVIDER), 5), *commands_for(_schedule, 22.0)]
+    cmds = [(0.2, int(Var.DIVIDER), 2), *commands_for(_schedule, 22.0)]
     simulate(cmds, 22.0, seed=1).write_recording(path)
     code = main(["analyze", str(path), "--json", str(tmp_path / "o.json"), "--no-replay"])
     err = capsys.readouterr().err.strip()
     assert code == 2 and len(err.splitlines()) == 1
-    assert str(path) in err and "100 ms apart" in err
+    assert str(path) in err and "40 ms apart" in err
 
 
-def test_every_other_tick_is_analyzed_with_a_note(tmp_path, capsys):
-    # A divider of 2 (57600 baud) records every other tick: still analyzable, and said so.
-    path = tmp_path / "divided.csv"
-    cmds = [(0.2, int(Var.DIVIDER), 2), *commands_for(_schedule, 22.0)]
-    simulate(cmds, 22.0, seed=1).write_recording(path)
+def test_lost_lines_are_filled_in_and_said(tmp_path, good_lines, capsys):
+    # One line in twenty lost on the radio: analyzed, the gap's PWM interpolated, and said.
+    h = _header_index(good_lines)
+    kept = [line for i, line in enumerate(good_lines[h + 1 :]) if i % 20 != 7]
+    path = tmp_path / "lossy.csv"
+    path.write_text("".join(good_lines[: h + 1] + kept))
     out_json = tmp_path / "o.json"
-    code = main(["analyze", str(path), "--json", str(out_json), "--no-replay"])
-    out = capsys.readouterr().out
-    assert code == 0
-    assert "40 ms apart" in out
+    assert main(["analyze", str(path), "--json", str(out_json), "--no-replay"]) == 0
     result = json.loads(out_json.read_text())
-    assert result["verdict"] == [] and any("40 ms apart" in w for w in result["warnings"])
-    assert result["airborne_s"] > 15.0
+    lost = len(good_lines) - h - 1 - len(kept)
+    assert any(f"{lost} ticks missing" in w for w in result["warnings"])
+    assert result["verdict"] == []
+    assert f"{lost} ticks missing" in capsys.readouterr().out
 
 
 def test_another_tools_csv_is_read(tmp_path, good_lines, capsys):
