@@ -47,17 +47,25 @@ NOT_OBSERVABLE: dict[str, str] = {
 }
 
 
+#: Lag [control ticks] of an instrument: the AR(2) whitening spreads each processed sample
+#: over two earlier ones, and a written width carries the noise of its own tick's sensors.
+IV_LAG_TICKS = 3
+
+
 @dataclass
 class Design:
     """A candidate's regressors at one value of its nonlinear parameter.
 
     ``linear``: one raw column set per free coefficient; ``offset``: a fixed part (the
     difference between the nominal prediction and the prediction with the parameter),
-    subtracted with coefficient 1.
+    subtracted with coefficient 1; ``instruments``: when given, values at each sample built
+    only from data at least :data:`IV_LAG_TICKS` ticks earlier, and the linear columns enter
+    through two-stage least squares on them (:func:`analyzer.fit.two_stage`).
     """
 
     linear: list[Columns]
     offset: Columns | None = None
+    instruments: list[Columns] = field(default_factory=list)
 
 
 @dataclass
@@ -400,6 +408,102 @@ class ComOffset(Candidate):
         return "under 2 mm" if np.hypot(beta[0], beta[1]) < 0.002 else ""
 
 
+# ------------------------------------------------------------- the yaw axis (instruments)
+def yaw_design(basis: Basis) -> Design:
+    """The yaw rate's response to the modelled thrust yaw moment, with its instruments.
+
+    With no yaw command the yaw moment is mostly the controller's answer to the gyro and
+    compass noise, so the column (the moment over Iz, integrated in level form) is driven by
+    the noise of the residual it is compared with, and least squares is biased. Two-stage
+    least squares on instruments from :data:`IV_LAG_TICKS` ticks earlier removes that: the
+    column then, and the yaw moment that the widths written then are heading to (the
+    rotors' 0.162 s lag carries both into the present), plus a constant.
+    """
+    if ("yaw",) not in basis.cache:
+        body, rotor, motor = basis.params.body, basis.params.rotor, basis.params.motor
+        k_t = rotor.thrust_coeff_N_per_radps2
+        arm = rotor.yaw_arm_m / body.inertia_kgm2[2]
+        yaw_acc = basis.accelerations(basis.nominal.thrust_N)["r"]
+        level = basis.integrate_once(yaw_acc)
+        pwm = basis.flight.pwm_us
+        thrust_target = np.stack(
+            [
+                k_t * np.where(pwm[:, i] > 0, motor.omega_ss_radps(pwm[:, i], i), 0.0) ** 2
+                for i in range(4)
+            ],
+            axis=1,
+        )
+        target = arm * (thrust_target @ np.array([1.0, -1.0, 1.0, -1.0]))
+        rows = basis.channels["r"].rows
+        lagged = np.maximum(rows - IV_LAG_TICKS, 0)
+        instruments: list[Columns] = [
+            {"r": level[lagged]},
+            # The widths written on the tick before: the last ones acting at that time.
+            {"r": target[np.maximum(lagged - 1, 0)]},
+            {"r": np.ones(len(rows))},
+        ]
+        basis.cache[("yaw",)] = Design([{"r": level[rows]}], None, instruments)
+    return basis.cache[("yaw",)]  # type: ignore[return-value]
+
+
+@dataclass
+class YawTorque(Candidate):
+    """The rotors' reaction torque per newton of thrust, K = K_M / K_T, differs from 0.026 m:
+    the yaw rate answers the motors' yaw moment by K / K_nominal."""
+
+    def design(self, basis: Basis, theta: object) -> Design:
+        return yaw_design(basis)
+
+    def parameters(self, basis, theta, beta, se, theta_se):
+        k0 = basis.params.rotor.yaw_arm_m
+        return {"k": float(k0 * (1 + beta[0]))}, {"k": float(k0 * se[0])}
+
+    def implausible(self, basis, theta, beta, se):
+        return _yaw_scale_implausible(beta[0])
+
+
+@dataclass
+class GyroScaleZ(Candidate):
+    """The yaw gyro's scale factor differs: the measured yaw rate is scale x rate."""
+
+    def design(self, basis: Basis, theta: object) -> Design:
+        return yaw_design(basis)
+
+    def parameters(self, basis, theta, beta, se, theta_se):
+        return {"z": float(1 + beta[0])}, {"z": float(se[0])}
+
+    def implausible(self, basis, theta, beta, se):
+        return _yaw_scale_implausible(beta[0])
+
+    def sim_spec(self, params):
+        return [f"gyro_scale:x=1,y=1,z={params['z']:.6g}"]
+
+
+@dataclass
+class InertiaZ(Candidate):
+    """Iz differs: the yaw rate answers the yaw moment by Iz_nominal / Iz."""
+
+    def design(self, basis: Basis, theta: object) -> Design:
+        return yaw_design(basis)
+
+    def parameters(self, basis, theta, beta, se, theta_se):
+        iz0 = basis.params.body.inertia_kgm2[2]
+        return {"iz": float(iz0 / (1 + beta[0]))}, {"iz": float(iz0 * se[0] / (1 + beta[0]) ** 2)}
+
+    def implausible(self, basis, theta, beta, se):
+        return _yaw_scale_implausible(beta[0])
+
+    def sim_spec(self, params):
+        return [f"inertia:scale=1,iz={params['iz']:.6g}"]
+
+
+def _yaw_scale_implausible(beta: float) -> str:
+    """The yaw response's scale: positive, within a factor 2, and at least 3 % off."""
+    if not -0.5 < beta < 1.0:
+        return "a yaw response off by more than a factor 2"
+    return "within 3 % of the nominal yaw response" if abs(beta) < 0.03 else ""
+
+
 # ---------------------------------------------------------------------- sensor effects
 @dataclass
 class GyroBiasDrift(Candidate):
@@ -712,5 +816,16 @@ def library() -> list[Candidate]:
             "a slow yaw turn through all headings maps a heading-dependent error",
             "compass",
         ),
+    ]
+    yaw_hint = (
+        "in the yaw rate a different K = K_M / K_T, a yaw gyro scale and a different Iz are "
+        "one column; the heading (a gyro scale also tilts the gyro-integrated yaw against the "
+        "compass) or a yaw command would separate them"
+    )
+    # Yaw torque first: alone it is the likelier reading; the z blocks follow their x/y one.
+    c += [
+        YawTorque("yaw_torque", "", ("k",), "r", "throttle", yaw_hint, "moment"),
+        GyroScaleZ("gyro_scale", "z", ("z",), "r", "throttle", yaw_hint, "moment"),
+        InertiaZ("inertia", "z", ("iz",), "r", "throttle", yaw_hint, "moment"),
     ]
     return c

@@ -5,6 +5,16 @@ regressor: weight (inverse noise scale), removal of the per-segment nuisance pol
 (the free start values of the level form), scaling by the channel's noise level and an AR(2)
 prewhitening filter, both estimated once from the nominal residual. After that a residual is
 about N(0, 1) white on every channel, so chi-square differences are log-likelihood ratios.
+
+Instrumental variables (two-stage least squares) for regressors that the sensor noise drives
+through the controller: removing a segment's nuisance fitted on the whole segment makes every
+sample's residual depend on the segment's later noise, which such a regressor has seen (the
+Nickell bias of fixed effects with feedback), and so do instruments lagged by any amount. The
+cure is the forward orthogonal deviation (backward recursive residuals): the same nuisance
+removed with orthonormal rows that each use only the sample and later ones. Its chi-square
+equals the projection's (its rows span the same space), and its adjoint maps an instrument
+built from data before each sample into the Stack's space, where it stays uncorrelated with
+the processed noise.
 """
 
 from __future__ import annotations
@@ -40,6 +50,73 @@ def project(ch: Channel, v: np.ndarray) -> np.ndarray:
     stv = np.bincount(seg, w2 * tau * v, nseg)
     slope = np.where(s2 > 0, stv / np.where(s2 > 0, s2, 1.0), 0.0)
     return v - (sv / s0)[seg] - slope[seg] * tau
+
+
+def forward_deviation_adjoint(ch: Channel, z: np.ndarray) -> np.ndarray:
+    """A raw column whose processed form is the forward orthogonal deviations' adjoint of ``z``.
+
+    Per segment, in weighted coordinates (``w v``, nuisance ``w t^j``), row k of the forward
+    deviation F is the sample's residual from the nuisance fitted on the samples after it,
+    scaled to unit variance; F F' = I and F' F is :func:`project`'s projection. The returned
+    column c has ``w c = F' z`` (z_k on row k; the last ``order + 1`` samples of a segment
+    carry no row), so ``project`` leaves it unchanged and its dot product with a processed
+    vector v is ``z . F (w v)``: a sum over rows of z_k times a combination of samples k and
+    later. An instrument z_k built from data before sample k is thus uncorrelated with the
+    processed white noise.
+
+    Parameters
+    ----------
+    ch : Channel
+        The channel (its segments, times, weights and nuisance order).
+    z : numpy.ndarray
+        The instrument at the channel's samples [any unit].
+
+    Returns
+    -------
+    numpy.ndarray
+        The raw column [unit of z / unit of w].
+    """
+    out = np.zeros(ch.n)
+    if ch.order < 0:
+        out[:] = z
+        return out
+    p = ch.order + 1
+    order = np.argsort(ch.seg, kind="stable")
+    starts = np.flatnonzero(np.diff(np.concatenate([[-1], ch.seg[order]])))
+    for a, b in zip(starts, [*starts[1:], len(order)], strict=True):
+        idx = order[a:b]
+        if len(idx) <= p:
+            continue
+        w = ch.w[idx]
+        tau = ch.t_s[idx] - ch.t_s[idx].mean()
+        nuis = np.stack([w * tau**j for j in range(p)], axis=1)
+        outer = nuis[:, :, None] * nuis[:, None, :]
+        # later[k] = sum over samples after k of n n'.
+        later = np.cumsum(outer[::-1], axis=0)[::-1]
+        later = np.concatenate([later[1:], np.zeros((1, p, p))])
+        rows = len(idx) - p
+        inv = np.linalg.inv(later[:rows])
+        gain = np.einsum("kij,kj->ki", inv, nuis[:rows])
+        norm = np.sqrt(1.0 + np.einsum("ki,ki->k", nuis[:rows], gain))
+        zk = z[idx][:rows] / norm
+        # Column i of F' z: z_i / norm_i on its own row, minus what rows k < i took from i.
+        taken = np.concatenate([np.zeros((1, p)), np.cumsum(zk[:, None] * gain, axis=0)])
+        taken = np.concatenate([taken[:rows], np.repeat(taken[rows:], p, axis=0)])
+        col = -np.einsum("ij,ij->i", nuis, taken)
+        col[:rows] += zk
+        out[idx] = col / w
+    return out
+
+
+def two_stage(X: np.ndarray, Z: np.ndarray) -> np.ndarray:
+    """The first stage of two-stage least squares: each column of X projected on Z's span.
+
+    A regression on the returned columns gives the instrumental-variable coefficients of X,
+    and under no effect its chi-square and t statistics are those of the instruments, whose
+    noise is the processed noise of the channel and uncorrelated with them.
+    """
+    pi, *_ = np.linalg.lstsq(Z, X, rcond=None)
+    return Z @ pi
 
 
 @dataclass
@@ -119,6 +196,17 @@ class Stack:
             if name in self.preps:
                 out[self.offsets[name]] = self.preps[name].apply(np.asarray(v, dtype=float))
         return out
+
+    def instrument_vector(self, columns: Mapping[str, np.ndarray]) -> np.ndarray:
+        """Stack per-channel instruments (values at each sample built from earlier data)
+        through :func:`forward_deviation_adjoint` and the fixed steps."""
+        return self.vector(
+            {
+                name: forward_deviation_adjoint(self.preps[name].channel, np.asarray(z, float))
+                for name, z in columns.items()
+                if name in self.preps
+            }
+        )
 
 
 @dataclass

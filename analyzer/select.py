@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from analyzer.effects import Candidate, Design
-from analyzer.fit import CV_BLOCKS, LinearFit, Stack, solve
+from analyzer.fit import CV_BLOCKS, LinearFit, Stack, solve, two_stage
 from analyzer.model import Basis
 
 IC_MIN = 25.0
@@ -72,6 +72,9 @@ class Scored:
 def _stack_term(stack: Stack, design: Design) -> tuple[np.ndarray, np.ndarray]:
     X = np.column_stack([stack.vector(c) for c in design.linear]) if design.linear else None
     X = X if X is not None else np.zeros((stack.n, 0))
+    if design.instruments and X.shape[1]:
+        Z = np.column_stack([stack.instrument_vector(c) for c in design.instruments])
+        X = two_stage(X, Z)
     off = stack.vector(design.offset) if design.offset else np.zeros(stack.n)
     return X, off
 
@@ -208,7 +211,21 @@ def _cv(stack: Stack, X0: np.ndarray, off0: np.ndarray, term: Term) -> np.ndarra
     return gains
 
 
+#: Candidates that explain the yaw rate with one and the same column: at most one of them.
+YAW_COLUMN = {("yaw_torque", ""), ("gyro_scale", "z"), ("inertia", "z")}
+
+
 def _excluded(cand: Candidate, accepted: Sequence[Term]) -> bool:
+    if (cand.effect, cand.variant) in YAW_COLUMN and any(
+        (t.cand.effect, t.cand.variant) in YAW_COLUMN for t in accepted
+    ):
+        return True
+    if cand.effect == "yaw_torque" and any(
+        t.cand.effect in ("gyro_scale", "inertia") for t in accepted
+    ):
+        # With a gyro scale or inertia error found on x and y, the yaw rate's scale is read
+        # as that effect's z axis.
+        return True
     for t in accepted:
         if t.cand.effect == cand.effect and (
             t.cand.variant == cand.variant or cand.effect in ("battery_sag", "mass", "latency")
