@@ -15,7 +15,11 @@ what it leaves is caught by the residual tests.
 Effects that this telemetry cannot see are not offered, and the report says so:
 ``compass_bias`` (a constant heading offset needs a reference heading), ``drag`` and
 ``blade_flapping`` (both act through the horizontal velocity, which no recorded channel
-measures).
+measures), ``rangefinder_bias`` (see :data:`NOT_OBSERVABLE`).
+
+The yaw axis (``yaw_torque`` and the z blocks of ``gyro_scale`` and ``inertia``) has no
+command to answer, so its regressor is driven by the noise it is compared with; it enters by
+instrumental variables (:func:`yaw_design`).
 """
 
 from __future__ import annotations
@@ -32,15 +36,16 @@ Columns = dict[str, np.ndarray]
 #: Effects whose signature no recorded channel carries (see the module docstring).
 NOT_OBSERVABLE: dict[str, str] = {
     "compass_bias": "a constant heading offset: the recording has no reference heading",
-    "yaw_torque": (
-        "with no yaw command the yaw rate is driven by sensor noise through the controller, "
-        "so a yaw-response scale fitted by least squares is biased (the same holds for the "
-        "z axis of gyro_scale and inertia); it needs yaw manoeuvres or instruments"
-    ),
     "rangefinder_bias": (
-        "the range scale shows only against height changes, which in closed loop are mostly "
-        "driven by the range noise itself (biased least squares); a constant offset needs a "
-        "known height"
+        "the scale s shows only as the height channel's response against the modelled "
+        "vertical acceleration, and the per-segment start height and rate absorb most of a "
+        "height step: per flight s is known to about +-0.025 by least squares (whose t "
+        "statistic spreads 1.6 times too wide on no-effect flights) and +-0.04 with "
+        "instruments (biased by residual structure that even the setpoint alone picks up), "
+        "too little for the few per cent a range finder errs by; the offset b is a constant "
+        "that the free start heights absorb, and the floor does not pin it: at rest, at "
+        "lift-off and at touchdown the count is clipped at 1023 (0.066 m read for 0.058 m), "
+        "so only a reference height flown on purpose would show it"
     ),
     "drag": "acts on the horizontal velocity, which the telemetry does not measure",
     "blade_flapping": "a moment against the horizontal velocity, which is not measured",

@@ -46,6 +46,9 @@ def test_no_effect_gives_an_empty_verdict(tmp_path, commands):
         ("battery_sag:rate_per_s=0.0008", "battery_sag", None, None),
         ("motor_gain:motor=3,scale=0.94", "motor_gain", "scale", 0.94),
         ("mass:delta_kg=0.08", "mass", "delta_kg", 0.08),
+        # Yaw is excited only by sensor noise through the controller (no yaw command):
+        # found by instrumental variables, so least squares' closed-loop bias cannot fake it.
+        ("yaw_torque:k=0.04", "yaw_torque", "k", 0.04),
     ],
 )
 def test_a_clear_effect_is_named_and_fitted(tmp_path, commands, effect, expected, name, true_value):
