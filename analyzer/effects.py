@@ -15,7 +15,11 @@ what it leaves is caught by the residual tests.
 Effects that this telemetry cannot see are not offered, and the report says so:
 ``compass_bias`` (a constant heading offset needs a reference heading), ``drag`` and
 ``blade_flapping`` (both act through the horizontal velocity, which no recorded channel
-measures).
+measures), ``rangefinder_bias`` (see :data:`NOT_OBSERVABLE`).
+
+The yaw axis (``yaw_torque`` and the z blocks of ``gyro_scale`` and ``inertia``) has no
+command to answer, so its regressor is driven by the noise it is compared with; it enters by
+instrumental variables (:func:`yaw_design`).
 """
 
 from __future__ import annotations
@@ -32,19 +36,25 @@ Columns = dict[str, np.ndarray]
 #: Effects whose signature no recorded channel carries (see the module docstring).
 NOT_OBSERVABLE: dict[str, str] = {
     "compass_bias": "a constant heading offset: the recording has no reference heading",
-    "yaw_torque": (
-        "with no yaw command the yaw rate is driven by sensor noise through the controller, "
-        "so a yaw-response scale fitted by least squares is biased (the same holds for the "
-        "z axis of gyro_scale and inertia); it needs yaw manoeuvres or instruments"
-    ),
     "rangefinder_bias": (
-        "the range scale shows only against height changes, which in closed loop are mostly "
-        "driven by the range noise itself (biased least squares); a constant offset needs a "
-        "known height"
+        "the scale s shows only as the height channel's response against the modelled "
+        "vertical acceleration, and the per-segment start height and rate absorb most of a "
+        "height step: per flight s is known to about +-0.025 by least squares (whose t "
+        "statistic spreads 1.6 times too wide on no-effect flights) and +-0.04 with "
+        "instruments (biased by residual structure that even the setpoint alone picks up), "
+        "too little for the few per cent a range finder errs by; the offset b is a constant "
+        "that the free start heights absorb, and the floor does not pin it: at rest, at "
+        "lift-off and at touchdown the count is clipped at 1023 (0.066 m read for 0.058 m), "
+        "so only a reference height flown on purpose would show it"
     ),
     "drag": "acts on the horizontal velocity, which the telemetry does not measure",
     "blade_flapping": "a moment against the horizontal velocity, which is not measured",
 }
+
+
+#: Lag [control ticks] of an instrument: the AR(2) whitening spreads each processed sample
+#: over two earlier ones, and a written width carries the noise of its own tick's sensors.
+IV_LAG_TICKS = 3
 
 
 @dataclass
@@ -53,11 +63,14 @@ class Design:
 
     ``linear``: one raw column set per free coefficient; ``offset``: a fixed part (the
     difference between the nominal prediction and the prediction with the parameter),
-    subtracted with coefficient 1.
+    subtracted with coefficient 1; ``instruments``: when given, values at each sample built
+    only from data at least :data:`IV_LAG_TICKS` ticks earlier, and the linear columns enter
+    through two-stage least squares on them (:func:`analyzer.fit.two_stage`).
     """
 
     linear: list[Columns]
     offset: Columns | None = None
+    instruments: list[Columns] = field(default_factory=list)
 
 
 @dataclass
@@ -400,6 +413,102 @@ class ComOffset(Candidate):
         return "under 2 mm" if np.hypot(beta[0], beta[1]) < 0.002 else ""
 
 
+# ------------------------------------------------------------- the yaw axis (instruments)
+def yaw_design(basis: Basis) -> Design:
+    """The yaw rate's response to the modelled thrust yaw moment, with its instruments.
+
+    With no yaw command the yaw moment is mostly the controller's answer to the gyro and
+    compass noise, so the column (the moment over Iz, integrated in level form) is driven by
+    the noise of the residual it is compared with, and least squares is biased. Two-stage
+    least squares on instruments from :data:`IV_LAG_TICKS` ticks earlier removes that: the
+    column then, and the yaw moment that the widths written then are heading to (the
+    rotors' 0.162 s lag carries both into the present), plus a constant.
+    """
+    if ("yaw",) not in basis.cache:
+        body, rotor, motor = basis.params.body, basis.params.rotor, basis.params.motor
+        k_t = rotor.thrust_coeff_N_per_radps2
+        arm = rotor.yaw_arm_m / body.inertia_kgm2[2]
+        yaw_acc = basis.accelerations(basis.nominal.thrust_N)["r"]
+        level = basis.integrate_once(yaw_acc)
+        pwm = basis.flight.pwm_us
+        thrust_target = np.stack(
+            [
+                k_t * np.where(pwm[:, i] > 0, motor.omega_ss_radps(pwm[:, i], i), 0.0) ** 2
+                for i in range(4)
+            ],
+            axis=1,
+        )
+        target = arm * (thrust_target @ np.array([1.0, -1.0, 1.0, -1.0]))
+        rows = basis.channels["r"].rows
+        lagged = np.maximum(rows - IV_LAG_TICKS, 0)
+        instruments: list[Columns] = [
+            {"r": level[lagged]},
+            # The widths written on the tick before: the last ones acting at that time.
+            {"r": target[np.maximum(lagged - 1, 0)]},
+            {"r": np.ones(len(rows))},
+        ]
+        basis.cache[("yaw",)] = Design([{"r": level[rows]}], None, instruments)
+    return basis.cache[("yaw",)]  # type: ignore[return-value]
+
+
+@dataclass
+class YawTorque(Candidate):
+    """The rotors' reaction torque per newton of thrust, K = K_M / K_T, differs from 0.026 m:
+    the yaw rate answers the motors' yaw moment by K / K_nominal."""
+
+    def design(self, basis: Basis, theta: object) -> Design:
+        return yaw_design(basis)
+
+    def parameters(self, basis, theta, beta, se, theta_se):
+        k0 = basis.params.rotor.yaw_arm_m
+        return {"k": float(k0 * (1 + beta[0]))}, {"k": float(k0 * se[0])}
+
+    def implausible(self, basis, theta, beta, se):
+        return _yaw_scale_implausible(beta[0])
+
+
+@dataclass
+class GyroScaleZ(Candidate):
+    """The yaw gyro's scale factor differs: the measured yaw rate is scale x rate."""
+
+    def design(self, basis: Basis, theta: object) -> Design:
+        return yaw_design(basis)
+
+    def parameters(self, basis, theta, beta, se, theta_se):
+        return {"z": float(1 + beta[0])}, {"z": float(se[0])}
+
+    def implausible(self, basis, theta, beta, se):
+        return _yaw_scale_implausible(beta[0])
+
+    def sim_spec(self, params):
+        return [f"gyro_scale:x=1,y=1,z={params['z']:.6g}"]
+
+
+@dataclass
+class InertiaZ(Candidate):
+    """Iz differs: the yaw rate answers the yaw moment by Iz_nominal / Iz."""
+
+    def design(self, basis: Basis, theta: object) -> Design:
+        return yaw_design(basis)
+
+    def parameters(self, basis, theta, beta, se, theta_se):
+        iz0 = basis.params.body.inertia_kgm2[2]
+        return {"iz": float(iz0 / (1 + beta[0]))}, {"iz": float(iz0 * se[0] / (1 + beta[0]) ** 2)}
+
+    def implausible(self, basis, theta, beta, se):
+        return _yaw_scale_implausible(beta[0])
+
+    def sim_spec(self, params):
+        return [f"inertia:scale=1,iz={params['iz']:.6g}"]
+
+
+def _yaw_scale_implausible(beta: float) -> str:
+    """The yaw response's scale: positive, within a factor 2, and at least 3 % off."""
+    if not -0.5 < beta < 1.0:
+        return "a yaw response off by more than a factor 2"
+    return "within 3 % of the nominal yaw response" if abs(beta) < 0.03 else ""
+
+
 # ---------------------------------------------------------------------- sensor effects
 @dataclass
 class GyroBiasDrift(Candidate):
@@ -712,5 +821,16 @@ def library() -> list[Candidate]:
             "a slow yaw turn through all headings maps a heading-dependent error",
             "compass",
         ),
+    ]
+    yaw_hint = (
+        "in the yaw rate a different K = K_M / K_T, a yaw gyro scale and a different Iz are "
+        "one column; the heading (a gyro scale also tilts the gyro-integrated yaw against the "
+        "compass) or a yaw command would separate them"
+    )
+    # Yaw torque first: alone it is the likelier reading; the z blocks follow their x/y one.
+    c += [
+        YawTorque("yaw_torque", "", ("k",), "r", "throttle", yaw_hint, "moment"),
+        GyroScaleZ("gyro_scale", "z", ("z",), "r", "throttle", yaw_hint, "moment"),
+        InertiaZ("inertia", "z", ("iz",), "r", "throttle", yaw_hint, "moment"),
     ]
     return c
