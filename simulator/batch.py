@@ -147,7 +147,7 @@ def _fly(
 
 
 def boot(
-    kind: str, params: VehicleParams, model: np.ndarray, seed: int
+    kind: str, params: VehicleParams, model: np.ndarray, seed: int, heading_deg: float = 0.0
 ) -> tuple[np.ndarray, fw.FirmwareState, fw.BootTimeline]:
     """Power-on to the first tick: the calibrated firmware and the plant at that tick.
 
@@ -161,6 +161,8 @@ def boot(
         Its model vector (with effects).
     seed : int
         Noise seed (the boot's readings use their own stream derived from it).
+    heading_deg : float
+        Yaw [deg] the vehicle is set down at (0: north).
 
     Returns
     -------
@@ -172,7 +174,7 @@ def boot(
         The firmware's boot.
     """
     timeline = fw.boot_timeline(kind, params)
-    x = rest_state(params, model)
+    x = rest_state(params, model, heading_deg)
     _settle(x, model)
     state = fw.new_firmware_state(kind, params)
     n = timeline.calibration_readings
@@ -265,6 +267,8 @@ class SimResult:
         ``float64[n, STATE_SIZE]``: the plant's state at each tick (``truth=True``).
     started : str
         ISO 8601 time the simulation ran (UTC).
+    heading_deg : float
+        Yaw the vehicle was set down at [deg] (0: north).
     """
 
     firmware: str
@@ -279,6 +283,7 @@ class SimResult:
     servo_us: np.ndarray
     state: np.ndarray | None
     started: str
+    heading_deg: float = 0.0
     _cache: dict = field(default_factory=dict, repr=False)
 
     @property
@@ -329,6 +334,8 @@ class SimResult:
             "duration_s": self.duration_s,
             "boot_s": self.boot_s,
             "started": self.started,
+            # Only when set, so a north start writes the same file as before the option.
+            **({"heading_deg": self.heading_deg} if self.heading_deg else {}),
         }
 
     def write_recording(self, path: str | os.PathLike[str]) -> int:
@@ -479,9 +486,10 @@ def _run_one(
     truth: bool,
     noise_cache: dict[int, np.ndarray],
     progress: Callable[[int], object] | None = None,
+    heading_deg: float = 0.0,
 ) -> SimResult:
     model = build_model(effects, params)
-    x, state, timeline = boot(firmware, params, model, seed)
+    x, state, timeline = boot(firmware, params, model, seed, heading_deg)
     period_s = params.firmware.period_s
     t0 = timeline.first_tick_s
     n_ticks = _ticks(duration_s, t0, period_s)
@@ -535,6 +543,7 @@ def _run_one(
         servo_us=servo,
         state=states if truth else None,
         started=_dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+        heading_deg=heading_deg,
     )
 
 
@@ -555,6 +564,7 @@ def simulate(
     truth: bool = False,
     profile: str | None = "full",
     progress: Callable[[int], object] | None = None,
+    heading_deg: float = 0.0,
 ) -> SimResult:
     """Fly a command script from power-on for ``duration_s`` seconds.
 
@@ -580,15 +590,30 @@ def simulate(
     progress : callable, optional
         Called with the number of ticks flown after each piece of the flight (e.g. a tqdm
         bar's ``update``); :func:`tick_count` gives the total.
+    heading_deg : float
+        Yaw psi [deg] the vehicle is set down at; 0 (north, the default) is MODEL.md's zero
+        state. The v2 firmware's LQR turns it to its estimated north at take-off.
 
     Returns
     -------
     SimResult
     """
     duration_s = _check_duration(duration_s)
+    heading = float(heading_deg)
+    if not math.isfinite(heading):
+        raise SimulationError(f"heading must be a finite number of degrees, got {heading_deg}")
     cmds = _prepare(commands, firmware, profile)
     return _run_one(
-        cmds, duration_s, firmware, parse_effects(effects), int(seed), params, truth, {}, progress
+        cmds,
+        duration_s,
+        firmware,
+        parse_effects(effects),
+        int(seed),
+        params,
+        truth,
+        {},
+        progress,
+        heading,
     )
 
 

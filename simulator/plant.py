@@ -261,8 +261,10 @@ def nominal_model(params: VehicleParams = NOMINAL) -> np.ndarray:
     return m
 
 
-def rest_state(params: VehicleParams = NOMINAL, model: np.ndarray | None = None) -> np.ndarray:
-    """The vehicle at rest on its four feet, level, heading north, motors stopped.
+def rest_state(
+    params: VehicleParams = NOMINAL, model: np.ndarray | None = None, heading_deg: float = 0.0
+) -> np.ndarray:
+    """The vehicle at rest on its four feet, level, facing ``heading_deg``, motors stopped.
 
     The feet are compressed by exactly ``m g0 / (4 K_spring)``, so the state is an
     equilibrium of :func:`derivative` (up to rounding), and the height is
@@ -274,6 +276,8 @@ def rest_state(params: VehicleParams = NOMINAL, model: np.ndarray | None = None)
         The vehicle.
     model : numpy.ndarray, optional
         A model vector (with effects); when given, its mass and feet define the rest.
+    heading_deg : float
+        Yaw psi [deg] the vehicle is set down at (0: facing north, MODEL.md's zero state).
 
     Returns
     -------
@@ -283,7 +287,10 @@ def rest_state(params: VehicleParams = NOMINAL, model: np.ndarray | None = None)
     if model is None:
         model = nominal_model(params)
     x = np.zeros(STATE_SIZE)
-    x[X_QUAT] = 1.0
+    # A rotation by psi about the down axis; at 0 exactly the identity quaternion.
+    half_rad = 0.5 * math.radians(float(heading_deg))
+    x[X_QUAT] = math.cos(half_rad)
+    x[X_QUAT + 3] = math.sin(half_rad)
     feet_z = model[M_FEET_POS + 2 : M_FEET_POS + 12 : 3]
     weight_N = model[M_MASS] * model[M_GRAVITY]
     compression_m = weight_N / (MOTOR_COUNT * model[M_K_SPRING])
