@@ -416,6 +416,10 @@ def _findings(
         fit_before = {c: nominal_rms[c] for c in channels}
         fit_after = {c: after_rms[c] for c in channels}
         where = _where(flight, before.get(cand.channel))
+        if cand.channel not in before and cand.channel in basis.channels:
+            # A channel of one window (the take-off's compass channels): name the window.
+            t = basis.channels[cand.channel].t_s
+            where = f"in {t.min():.0f}-{t.max():.0f} s"
         tests = {
             "chi2_gain": scored.chi2_gain,
             "ic_gain": scored.ic_gain,

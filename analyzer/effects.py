@@ -12,10 +12,11 @@ time and as a ramp in charge drawn; ground effect is Cheeseman-Bennett's shape w
 strength, so a different strength or a somewhat different shape still projects on it, and
 what it leaves is caught by the residual tests.
 
-Effects that this telemetry cannot see are not offered, and the report says so:
-``compass_bias`` (a constant heading offset needs a reference heading), ``drag`` and
+Effects that this telemetry cannot see are not offered, and the report says so: ``drag`` and
 ``blade_flapping`` (both act through the horizontal velocity, which no recorded channel
-measures).
+measures). ``compass_bias`` is offered on one assumption, stated in its finding: that the
+vehicle was set down facing north, as a simulator's zero state is (MODEL.md does not say);
+otherwise a constant heading offset needs a reference heading.
 """
 
 from __future__ import annotations
@@ -31,7 +32,6 @@ Columns = dict[str, np.ndarray]
 
 #: Effects whose signature no recorded channel carries (see the module docstring).
 NOT_OBSERVABLE: dict[str, str] = {
-    "compass_bias": "a constant heading offset: the recording has no reference heading",
     "yaw_torque": (
         "with no yaw command the yaw rate is driven by sensor noise through the controller, "
         "so a yaw-response scale fitted by least squares is biased (the same holds for the "
@@ -555,32 +555,131 @@ def _compass_reading_deg(
     return np.degrees(np.arctan2(by, w1))
 
 
+#: Heading span [deg] below which a heading-dependent error is not looked for.
+SOFT_IRON_MIN_SPAN_DEG = 30.0
+#: Heading spans [deg] from which both first-harmonic coefficients (a, b), and all four, are
+#: fitted: over a shorter arc a harmonic is nearly a combination of the others and the
+#: free offset.
+SOFT_IRON_BOTH_FIRST_SPAN_DEG = 150.0
+SOFT_IRON_FULL_SPAN_DEG = 300.0
+
+
+def heading_span_deg(basis: Basis) -> float:
+    """Heading range [deg] the compass channels cover (2-98 % of the yaw estimate).
+
+    The v2 LQR holds the estimated yaw at 0, so a flight spans a wide range only in the
+    take-off turn of a vehicle set down facing away from north (or in a long drift).
+    """
+    span = 0.0
+    for name in ("heading", "heading_turn"):
+        ch = basis.channels.get(name)
+        if ch is None or ch.n < 50:
+            continue
+        psi = np.degrees(np.unwrap(basis.psi_prior[ch.rows]))
+        span = max(span, float(np.percentile(psi, 98) - np.percentile(psi, 2)))
+    return span
+
+
 @dataclass
 class CompassSoftIron(Candidate):
-    """Heading error a sin psi + b cos psi + c sin 2psi + d cos 2psi [deg]."""
+    """Heading error a sin psi + b cos psi + c sin 2psi + d cos 2psi [deg], seen as the compass
+    disagreeing with the gyro's yaw where the heading changes (the take-off turn)."""
+
+    def _mixing(self, basis: Basis) -> np.ndarray:
+        """``(k, 4)``: the fitted columns as combinations of the four harmonics.
+
+        Over a full turn all four; over a half turn or more the first harmonic; over a
+        shorter arc (one take-off turn) the one first-harmonic shape the arc resolves, the
+        leading principal direction of the centred sin and cos along it: the other is
+        nearly a constant there, which the free offset takes.
+        """
+        key = ("soft_iron_mixing",)
+        if key not in basis.cache:
+            span = heading_span_deg(basis)
+            if span >= SOFT_IRON_FULL_SPAN_DEG:
+                mix = np.eye(4)
+            elif span >= SOFT_IRON_BOTH_FIRST_SPAN_DEG or "heading_turn" not in basis.channels:
+                mix = np.eye(4)[:2]
+            else:
+                psi = basis.at_rows("heading_turn", basis.psi_prior)
+                f = np.column_stack([np.sin(psi), np.cos(psi)])
+                _, _, vt = np.linalg.svd(f - f.mean(axis=0), full_matrices=False)
+                mix = np.zeros((1, 4))
+                mix[0, :2] = vt[0] * np.sign(vt[0][np.argmax(np.abs(vt[0]))])
+            basis.cache[key] = mix
+        return basis.cache[key]  # type: ignore[return-value]
 
     def design(self, basis: Basis, theta: object) -> Design:
         psi = basis.psi_prior
-        funcs = (np.sin(psi), np.cos(psi), np.sin(2 * psi), np.cos(2 * psi))
+        harmonics = np.column_stack([np.sin(psi), np.cos(psi), np.sin(2 * psi), np.cos(2 * psi)])
+        names = [n for n in ("heading", "heading_turn") if n in basis.channels]
         # The reading counts the other way round (reading = -(psi + error)).
-        return Design([{"heading": -basis.at_rows("heading", np.degrees(f))} for f in funcs])
+        return Design(
+            [
+                {n: -basis.at_rows(n, np.degrees(harmonics @ m)) for n in names}
+                for m in self._mixing(basis)
+            ]
+        )
 
     def parameters(self, basis, theta, beta, se, theta_se):
+        mix = self._mixing(basis)
+        coef = np.degrees(beta @ mix)
+        # A coefficient the flight does not resolve (outside the fitted combinations) is
+        # reported as 0 with an unknown error.
+        fitted = np.abs(mix).sum(axis=0) > 0
+        unc = np.where(fitted, np.degrees(np.sqrt((se[:, None] ** 2 * mix**2).sum(axis=0))), np.nan)
         names = ("a", "b", "c", "d")
         return (
-            {n: float(np.degrees(b)) for n, b in zip(names, beta, strict=True)},
-            {n: float(np.degrees(s)) for n, s in zip(names, se, strict=True)},
+            {n: float(v) for n, v in zip(names, coef, strict=True)},
+            {n: float(v) for n, v in zip(names, unc, strict=True)},
         )
 
     def implausible(self, basis, theta, beta, se):
-        psi = np.degrees(basis.psi_prior[basis.channels["heading"].rows])
-        spread = np.percentile(psi, 95) - np.percentile(psi, 5)
-        if spread < 60.0:
-            return f"the heading spans only {spread:.0f} deg; a heading-dependent error needs turns"
+        span = heading_span_deg(basis)
+        if span < SOFT_IRON_MIN_SPAN_DEG:
+            return (
+                f"the heading spans only {span:.0f} deg; a heading-dependent error needs a yaw "
+                "turn (a start facing away from north gives one at take-off)"
+            )
         amplitude = np.degrees(np.max(np.abs(beta)))
         if amplitude > 30.0:
             return f"a {amplitude:.0f} deg amplitude is not a compass error"
         return "under 2 deg" if amplitude < 2.0 else ""
+
+
+#: Offsets [deg] of the heading at rest from north worth reporting: below, the whole-degree
+#: reading (0.45 deg off whether truncated, as modelled, or rounded) and the gyro's walk on
+#: the ground (no-effect flights scatter by about 0.4 deg); above, a vehicle set down facing
+#: away from north is the likelier reading.
+COMPASS_BIAS_RANGE_DEG = (2.0, 30.0)
+
+
+@dataclass
+class CompassBias(Candidate):
+    """A constant (hard-iron) heading offset of ``deg`` [deg], read from the heading at rest
+    before take-off on the assumption that the vehicle was set down facing north (a
+    simulator's zero state; a real vehicle needs a reference heading), and matched by a
+    soft-iron error at north (its b + d) as well."""
+
+    def design(self, basis: Basis, theta: object) -> Design:
+        ch = basis.channels.get("heading_rest")
+        if ch is None:
+            return Design([{}])
+        # reading = -(psi + offset); the gyro's yaw since power-on is already added back.
+        return Design([{"heading_rest": -np.ones(ch.n)}])
+
+    def parameters(self, basis, theta, beta, se, theta_se):
+        return {"deg": float(beta[0])}, {"deg": float(se[0])}
+
+    def implausible(self, basis, theta, beta, se):
+        low, high = COMPASS_BIAS_RANGE_DEG
+        size = abs(float(beta[0]))
+        if size > high:
+            return (
+                f"the vehicle rested {size:.0f} deg from north: more likely set down facing "
+                "that way than a compass offset (that needs a reference heading)"
+            )
+        return f"under {low} deg" if size < low else ""
 
 
 def library() -> list[Candidate]:
@@ -710,6 +809,17 @@ def library() -> list[Candidate]:
             "heading",
             "heading",
             "a slow yaw turn through all headings maps a heading-dependent error",
+            "compass",
+        ),
+        CompassBias(
+            "compass_bias",
+            "",
+            ("deg",),
+            "heading_rest",
+            "heading",
+            "a yaw turn (a take-off from a start facing away from north) separates a constant "
+            "offset from a soft-iron error, which changes with heading; a known start heading "
+            "separates it from a vehicle set down facing away from north",
             "compass",
         ),
     ]

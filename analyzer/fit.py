@@ -72,7 +72,7 @@ def prepare_channel(ch: Channel) -> ChannelPrep:
     s = _robust_sigma(e, ch.sigma_floor)
     u = e / s
     ar = np.zeros(2)
-    if len(u) > 200:
+    if len(u) > 200 and ch.whiten:
         u = np.clip(u, -5, 5)
         r = np.array([np.dot(u[: len(u) - k], u[k:]) / len(u) for k in range(3)])
         toeplitz = np.array([[r[0], r[1]], [r[1], r[0]]])
@@ -106,8 +106,20 @@ class Stack:
         self.y = self.vector({name: self.preps[name].channel.y for name in self.names})
         t = np.concatenate([self.preps[n].channel.t_s for n in self.names])
         self.t_s = t
-        edges = np.quantile(t, np.linspace(0, 1, CV_BLOCKS + 1))
+        own = np.concatenate(
+            [
+                np.full(self.preps[n].channel.n, self.preps[n].channel.own_cv_blocks)
+                for n in self.names
+            ]
+        )
+        edges = np.quantile(t[~own], np.linspace(0, 1, CV_BLOCKS + 1))
         self.block = np.clip(np.searchsorted(edges, t, side="right") - 1, 0, CV_BLOCKS - 1)
+        for name in self.names:
+            ch = self.preps[name].channel
+            if ch.own_cv_blocks:
+                # Contiguous pieces of the channel's own span (a replication within it).
+                piece = np.arange(ch.n) * CV_BLOCKS // ch.n
+                self.block[self.offsets[name]] = piece
         self.channel_index = np.concatenate(
             [np.full(self.preps[n].channel.n, i) for i, n in enumerate(self.names)]
         )

@@ -27,9 +27,17 @@ from simulator.params import NOMINAL, VehicleParams
 
 GRID_S = 0.001  # the replay grid [s]: the simulator's own plant step and latency resolution
 #: Longest segment [s] with one free start value (gyro) or start value and rate (height).
-SEGMENT_S = {"z": 2.0, "p": 2.0, "q": 2.0, "r": 2.0, "heading": 4.0}
+SEGMENT_S = {"z": 2.0, "p": 2.0, "q": 2.0, "r": 2.0, "heading": 4.0, "heading_turn": 60.0}
 #: Shortest segment [s] kept.
 MIN_SEGMENT_S = 0.3
+#: The take-off window [s] around the first airborne sample: the rest before it and the
+#: first seconds of flight, in which the v2 LQR (a gain on the absolute yaw estimate) turns
+#: a vehicle set down away from its estimated north; the gyro's random walk in flight
+#: (about 0.06 deg per tick) keeps the flight part short.
+TAKE_OFF_WINDOW_S = (-10.0, 4.0)
+#: Mean loss [deg] of the firmware's whole-degree heading, ``int(magReading / 10)`` of
+#: tenths that the compass noise spreads evenly (MODEL.md, A.4).
+HEADING_TRUNCATION_DEG = 0.45
 
 
 @dataclass
@@ -51,6 +59,12 @@ class Channel:
     order: int
     #: Smallest noise scale [unit] to assume (the quantisation step over sqrt 12).
     sigma_floor: float = 0.0
+    #: Cross-validate on blocks of this channel's own span, not the flight's time blocks
+    #: (a channel confined to one short window would otherwise sit in a single block).
+    own_cv_blocks: bool = False
+    #: Estimate an AR(2) prewhitening filter from the nominal residual (a short window's
+    #: residual is mostly the structure sought, which the filter would whiten away).
+    whiten: bool = True
 
     @property
     def n(self) -> int:
@@ -339,6 +353,7 @@ class Basis:
         heading = np.degrees(np.unwrap(np.radians(col["heading"])))
         y = np.degrees(np.unwrap(np.radians(heading + psi_gyro)))
         channels["heading"] = self._make("heading", "deg", rows, y[rows], np.ones(len(rows)), 1)
+        channels.update(self._take_off_channels(y, unsaturated))
 
         # At rest on the floor (motors stopped): sensors against their calibrated rest values.
         rest = np.flatnonzero(flight.at_rest)
@@ -374,6 +389,47 @@ class Basis:
                     sens.accel_count_mps2 / np.sqrt(12.0),
                 )
         return channels
+
+    def _take_off_channels(self, y_deg: np.ndarray, unsaturated: np.ndarray) -> dict[str, Channel]:
+        """The compass against the gyro's yaw around the take-off, in one piece.
+
+        ``heading_turn``: over the take-off window with one free offset, so the heading change
+        of the take-off turn is compared with the gyro's; ``heading_rest``: the rows before
+        the first airborne one with no free offset, the heading of a vehicle set down facing
+        north (MODEL.md's zero state) against the firmware's truncation.
+        """
+        flight = self.flight
+        t = flight.t_s
+        air = np.flatnonzero(flight.airborne)
+        t_air = t[air[0]]
+        lo, hi = TAKE_OFF_WINDOW_S
+        window = (t >= t_air + lo) & (t <= t_air + hi) & unsaturated
+        rows = np.flatnonzero(window)
+        out: dict[str, Channel] = {}
+        if len(rows) < 50:
+            return out
+        turn = self._make("heading_turn", "deg", rows, y_deg[rows], np.ones(len(rows)), 0)
+        turn.own_cv_blocks = True
+        turn.whiten = False
+        out["heading_turn"] = turn
+        rest = rows[t[rows] < t_air]
+        if len(rest) >= 50:
+            # Wrapped around its circular mean, so a start near south does not split.
+            v = np.radians(y_deg[rest])
+            mean = np.arctan2(np.mean(np.sin(v)), np.mean(np.cos(v)))
+            level = np.degrees(mean + np.angle(np.exp(1j * (v - mean))))
+            out["heading_rest"] = Channel(
+                "heading_rest",
+                "deg",
+                rest,
+                t[rest],
+                level + HEADING_TRUNCATION_DEG,
+                np.ones(len(rest)),
+                np.full(len(rest), -1, dtype=np.int64),
+                -1,
+                own_cv_blocks=True,
+            )
+        return out
 
     def _make(
         self, name: str, unit: str, rows: np.ndarray, y: np.ndarray, w: np.ndarray, order: int

@@ -55,6 +55,14 @@ EFFECTS: dict[str, tuple[str, float, list[str]]] = {
     "compass_bias": ("deg", 0.0, ["deg=3", "deg=5", "deg=10"]),
 }
 SCRIPTS = ("mixed", "hover_low_high", "roll_doublets", "height_steps", "pitch_doublets")
+#: Effects also flown from starts facing away from north (the v2 LQR turns the vehicle to its
+#: estimated north at take-off, the one heading change a flight without yaw commands has),
+#: and the starts [deg], cycled over their flights.
+TURN_EFFECTS = ("compass_soft_iron", "compass_bias")
+START_HEADINGS_DEG = (90.0, -135.0, 150.0)
+#: Extra no-effect flights from starts away from north [deg] (after the north ones).
+NOMINAL_START_HEADINGS_DEG = (60.0, 135.0, -90.0, -150.0)
+AWAY = " (set down facing away from north)"
 COMBOS = [
     ["battery_sag:rate_per_s=0.0003", "ground_effect:k=1"],
     ["motor_gain:motor=4,scale=0.96", "mass:delta_kg=0.05"],
@@ -97,6 +105,32 @@ def plan(
                         "level": level,
                     }
                 )
+    turn = 0
+    for effect in TURN_EFFECTS:
+        for level, tail in enumerate(EFFECTS[effect][2]):
+            for rep in range(reps):
+                jobs.append(
+                    {
+                        "script": SCRIPTS[(level + 2 * rep + turn) % len(SCRIPTS)],
+                        "seed": 700 + turn,
+                        "effects": [f"{effect}:{tail}"],
+                        "kind": effect,
+                        "level": level,
+                        "heading_deg": START_HEADINGS_DEG[turn % len(START_HEADINGS_DEG)],
+                    }
+                )
+                turn += 1
+    if n_nominal > 0:
+        for k, heading in enumerate(NOMINAL_START_HEADINGS_DEG):
+            jobs.append(
+                {
+                    "script": SCRIPTS[k % len(SCRIPTS)],
+                    "seed": 650 + k,
+                    "effects": [],
+                    "kind": "none",
+                    "heading_deg": heading,
+                }
+            )
     if not quick and (only is None or "combo" in only):
         for k, combo in enumerate(COMBOS):
             jobs.append(
@@ -120,12 +154,14 @@ def run_job(job: dict[str, object], out_dir: str) -> dict[str, object]:
     scen = scenarios()[str(job["script"])]
     from simulator.batch import simulate
 
-    name = f"{job['kind']}_{job.get('level', 0)}_{job['script']}_{job['seed']}.csv"
+    heading = float(job.get("heading_deg", 0.0))  # type: ignore[arg-type]
+    start = f"_h{heading:g}" if heading else ""
+    name = f"{job['kind']}_{job.get('level', 0)}_{job['script']}_{job['seed']}{start}.csv"
     path = Path(out_dir) / name
     cmds = commands_for(scen.schedule, scen.duration_s)
-    simulate(cmds, scen.duration_s, seed=int(job["seed"]), effects=job["effects"]).write_recording(
-        path
-    )
+    simulate(
+        cmds, scen.duration_s, seed=int(job["seed"]), effects=job["effects"], heading_deg=heading
+    ).write_recording(path)
     from quadgs.errors import QuadgsError
 
     out = dict(job)
@@ -190,13 +226,19 @@ def _param_error(row: dict[str, object]) -> float | None:
 def table(rows: list[dict[str, object]]) -> str:
     """The README table (markdown)."""
     lines = []
-    nominal = [r for r in rows if r["kind"] == "none"]
-    fp = sum(1 for r in nominal if r["verdict"]) / max(len(nominal), 1)
-    unexpl = sum(1 for r in nominal if r["unexplained"]) / max(len(nominal), 1)
-    lines.append(
-        f"No-effect flights: {len(nominal)}; false-positive rate {100 * fp:.0f} % "
-        f"(unexplained-structure rate {100 * unexpl:.0f} %)."
-    )
+    for label, away in (
+        ("No-effect flights", False),
+        ("No-effect flights facing away from north", True),
+    ):
+        nominal = [r for r in rows if r["kind"] == "none" and bool(_start(r)) == away]
+        if away and not nominal:
+            continue
+        fp = sum(1 for r in nominal if r["verdict"]) / max(len(nominal), 1)
+        unexpl = sum(1 for r in nominal if r["unexplained"]) / max(len(nominal), 1)
+        lines.append(
+            f"{label}: {len(nominal)}; false-positive rate {100 * fp:.0f} % "
+            f"(unexplained-structure rate {100 * unexpl:.0f} %)."
+        )
     lines.append("")
     lines.append(
         "| effect | magnitude | flights | detected | extra wrong effect | parameter error "
@@ -204,28 +246,40 @@ def table(rows: list[dict[str, object]]) -> str:
     )
     lines.append("|---|---|---|---|---|---|---|")
     smallest: dict[str, str] = {}
-    for effect, (_, _, levels) in EFFECTS.items():
-        for level, tail in enumerate(levels):
-            group = [r for r in rows if r["kind"] == effect and r.get("level") == level]
-            if not group:
-                continue
-            det = [effect in r["verdict"] for r in group]  # type: ignore[operator]
-            extra = [any(v != effect for v in r["verdict"]) for r in group]  # type: ignore[union-attr]
-            errs = [e for e in (_param_error(r) for r in group) if e is not None]
-            ratios = []
-            for r in group:
-                for f in r["findings"]:  # type: ignore[union-attr]
-                    if f["effect"] == effect and f["fit_before"]:
-                        ratios.append(f["fit_after"] / f["fit_before"])
-            rate = sum(det) / len(det)
-            if rate >= 0.5 and effect not in smallest:
-                smallest[effect] = tail or "on"
-            err = f"{100 * sorted(errs)[len(errs) // 2]:.0f} %" if errs else "-"
-            ratio = f"{sorted(ratios)[len(ratios) // 2]:.3f}" if ratios else "-"
-            lines.append(
-                f"| {effect} | {tail or 'on'} | {len(group)} | {100 * rate:.0f} % | "
-                f"{100 * sum(extra) / len(extra):.0f} % | {err} | {ratio} |"
-            )
+    groups = [
+        (effect, level, tail, away)
+        for effect, (_, _, levels) in EFFECTS.items()
+        for level, tail in enumerate(levels)
+        for away in (False, True)
+    ]
+    for effect, level, tail, away in groups:
+        group = [
+            r
+            for r in rows
+            if r["kind"] == effect and r.get("level") == level and bool(_start(r)) == away
+        ]
+        if not group:
+            continue
+        det = [effect in r["verdict"] for r in group]  # type: ignore[operator]
+        extra = [any(v != effect for v in r["verdict"]) for r in group]  # type: ignore[union-attr]
+        errs = [e for e in (_param_error(r) for r in group) if e is not None]
+        ratios = []
+        for r in group:
+            for f in r["findings"]:  # type: ignore[union-attr]
+                if f["effect"] == effect and f["fit_before"]:
+                    ratios.append(f["fit_after"] / f["fit_before"])
+        rate = sum(det) / len(det)
+        key = effect + (AWAY if away else "")
+        if rate >= 0.5 and key not in smallest:
+            smallest[key] = tail or "on"
+        starts = ", ".join(f"{h:g}" for h in sorted({_start(r) for r in group}))
+        where = f" (starts {starts} deg)" if away else ""
+        err = f"{100 * sorted(errs)[len(errs) // 2]:.0f} %" if errs else "-"
+        ratio = f"{sorted(ratios)[len(ratios) // 2]:.3f}" if ratios else "-"
+        lines.append(
+            f"| {effect}{where} | {tail or 'on'} | {len(group)} | {100 * rate:.0f} % | "
+            f"{100 * sum(extra) / len(extra):.0f} % | {err} | {ratio} |"
+        )
     combos = [r for r in rows if r["kind"] == "combo"]
     if combos:
         lines.append("")
@@ -235,7 +289,7 @@ def table(rows: list[dict[str, object]]) -> str:
             lines.append(f"| {' + '.join(r['effects'])} | {', '.join(r['verdict']) or '[]'} |")  # type: ignore[arg-type]
     lines.append("")
     lines.append("Smallest magnitude detected at least half the time:")
-    for effect in EFFECTS:
+    for effect in [*EFFECTS, *(e + AWAY for e in TURN_EFFECTS)]:
         lines.append(f"- {effect}: {smallest.get(effect, 'not detected at these magnitudes')}")
     refused = [r for r in rows if r.get("error")]
     if refused:
@@ -284,6 +338,11 @@ def main(argv: list[str] | None = None) -> int:
             results_path.write_text(json.dumps(rows, indent=1, default=_jsonable))
     print(table(rows))
     return 0
+
+
+def _start(row: dict[str, object]) -> float:
+    """The start heading [deg] a row's flight was set down at (0: north)."""
+    return float(row.get("heading_deg") or 0.0)  # type: ignore[arg-type]
 
 
 def _jsonable(x: object) -> object:

@@ -4,9 +4,13 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from analyzer.core import analyze
+from analyzer.effects import library
+from analyzer.flight import load_flight
+from analyzer.model import Basis
 from analyzer.scenarios import commands_for
 from quadgs.cli import main
 from simulator.batch import simulate
@@ -100,3 +104,28 @@ def test_truth_columns_and_metadata_are_never_read(tmp_path, commands):
     second = analyze(path, closed_loop=False).to_json()
     assert second["verdict"] == first["verdict"] == ["mass"]
     assert second["findings"][0]["parameters"] == first["findings"][0]["parameters"]
+
+
+def test_compass_bias_is_read_from_a_start_facing_north(tmp_path, commands):
+    path = _flight(tmp_path, commands, ["compass_bias:deg=8"], seed=5)
+    result = analyze(path, closed_loop=False)
+    assert result.verdict == ["compass_bias"]
+    finding = result.findings[0]
+    assert finding.parameters["deg"] == pytest.approx(8.0, rel=0.2)
+    assert "facing north" in finding.explanation
+    # From north the heading hardly changes: a heading-dependent error is not looked for.
+    basis = Basis(load_flight(path))
+    soft_iron = next(c for c in library() if c.effect == "compass_soft_iron")
+    assert "needs a yaw turn" in soft_iron.implausible(basis, None, np.zeros(1), np.ones(1))
+
+
+def test_soft_iron_is_seen_in_the_take_off_turn_from_a_start_facing_away(tmp_path, commands):
+    path = tmp_path / "flight.csv"
+    simulate(
+        commands, DURATION_S, seed=4, effects=["compass_soft_iron:a=10,c=0"], heading_deg=-120.0
+    ).write_recording(path)
+    result = analyze(path, closed_loop=False)
+    # The rest heading, 120 deg from north, is a start facing away, not a compass offset.
+    assert result.verdict == ["compass_soft_iron"]
+    finding = result.findings[0]
+    assert finding.fit_after["heading_turn"] < finding.fit_before["heading_turn"]
