@@ -560,12 +560,33 @@ SOFT_IRON_MIN_SPAN_DEG = 30.0
 #: Heading spans [deg] from which both first-harmonic coefficients (a, b), and all four, are
 #: fitted: over a shorter arc a harmonic is nearly a combination of the others and the
 #: free offset.
-SOFT_IRON_BOTH_FIRST_SPAN_DEG = 150.0
+SOFT_IRON_BOTH_FIRST_SPAN_DEG = 75.0
 SOFT_IRON_FULL_SPAN_DEG = 300.0
 
 
+def heading_rad(basis: Basis, name: str) -> np.ndarray:
+    """The heading psi [rad] at a compass channel's samples.
+
+    In flight the EKF's prior; over the take-off window the gyro's yaw, placed on the
+    prior's mean over the window's airborne part: before take-off the estimate may still
+    be converging from its start value (the v2 EKF starts at 0 and takes about half a
+    second to reach a start facing away from north), while the vehicle has not moved.
+    """
+    ch = basis.channels[name]
+    if name != "heading_turn":
+        return basis.psi_prior[ch.rows]
+    key = ("turn_heading",)
+    if key not in basis.cache:
+        gyro = np.radians(basis.psi_gyro_deg[ch.rows])
+        air = basis.flight.airborne[ch.rows]
+        diff = basis.psi_prior[ch.rows][air] - gyro[air]
+        anchor = np.arctan2(np.mean(np.sin(diff)), np.mean(np.cos(diff))) if air.any() else 0.0
+        basis.cache[key] = gyro + anchor
+    return basis.cache[key]  # type: ignore[return-value]
+
+
 def heading_span_deg(basis: Basis) -> float:
-    """Heading range [deg] the compass channels cover (2-98 % of the yaw estimate).
+    """Heading range [deg] the compass channels cover (2-98 %).
 
     The v2 LQR holds the estimated yaw at 0, so a flight spans a wide range only in the
     take-off turn of a vehicle set down facing away from north (or in a long drift).
@@ -575,7 +596,7 @@ def heading_span_deg(basis: Basis) -> float:
         ch = basis.channels.get(name)
         if ch is None or ch.n < 50:
             continue
-        psi = np.degrees(np.unwrap(basis.psi_prior[ch.rows]))
+        psi = np.degrees(np.unwrap(heading_rad(basis, name)))
         span = max(span, float(np.percentile(psi, 98) - np.percentile(psi, 2)))
     return span
 
@@ -601,7 +622,7 @@ class CompassSoftIron(Candidate):
             elif span >= SOFT_IRON_BOTH_FIRST_SPAN_DEG or "heading_turn" not in basis.channels:
                 mix = np.eye(4)[:2]
             else:
-                psi = basis.at_rows("heading_turn", basis.psi_prior)
+                psi = heading_rad(basis, "heading_turn")
                 f = np.column_stack([np.sin(psi), np.cos(psi)])
                 _, _, vt = np.linalg.svd(f - f.mean(axis=0), full_matrices=False)
                 mix = np.zeros((1, 4))
@@ -610,16 +631,19 @@ class CompassSoftIron(Candidate):
         return basis.cache[key]  # type: ignore[return-value]
 
     def design(self, basis: Basis, theta: object) -> Design:
-        psi = basis.psi_prior
-        harmonics = np.column_stack([np.sin(psi), np.cos(psi), np.sin(2 * psi), np.cos(2 * psi)])
-        names = [n for n in ("heading", "heading_turn") if n in basis.channels]
-        # The reading counts the other way round (reading = -(psi + error)).
-        return Design(
-            [
-                {n: -basis.at_rows(n, np.degrees(harmonics @ m)) for n in names}
-                for m in self._mixing(basis)
-            ]
-        )
+        mix = self._mixing(basis)
+        cols: list[Columns] = [{} for _ in mix]
+        for name in ("heading", "heading_turn"):
+            if name not in basis.channels:
+                continue
+            psi = heading_rad(basis, name)
+            harmonics = np.column_stack(
+                [np.sin(psi), np.cos(psi), np.sin(2 * psi), np.cos(2 * psi)]
+            )
+            for c, m in zip(cols, mix, strict=True):
+                # The reading counts the other way round (reading = -(psi + error)).
+                c[name] = -np.degrees(harmonics @ m)
+        return Design(cols)
 
     def parameters(self, basis, theta, beta, se, theta_se):
         mix = self._mixing(basis)
@@ -806,7 +830,7 @@ def library() -> list[Candidate]:
             "compass_soft_iron",
             "",
             ("a", "b", "c", "d"),
-            "heading",
+            "heading_turn",
             "heading",
             "a slow yaw turn through all headings maps a heading-dependent error",
             "compass",

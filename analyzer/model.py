@@ -399,7 +399,17 @@ class Basis:
         north (MODEL.md's zero state) against the firmware's truncation.
         """
         flight = self.flight
+        col = flight.col
         t = flight.t_s
+        # The gyro's yaw by the trapezoid rule: the held-rate sum lags the turn by half a
+        # tick, T r / 2, a degree at the take-off turn's 100 deg/s, and in this window
+        # that lag would follow the heading. The rate at a sample is the gyro's, whose
+        # noise is independent of the compass's.
+        psi_rate = (col["q"] * np.sin(col["phi"]) + col["r"] * np.cos(col["phi"])) / np.cos(
+            col["theta"]
+        )
+        half_tick = 0.5 * self.params.firmware.period_s
+        y_deg = y_deg + np.degrees(half_tick * (psi_rate - psi_rate[0]))
         air = np.flatnonzero(flight.airborne)
         t_air = t[air[0]]
         lo, hi = TAKE_OFF_WINDOW_S
