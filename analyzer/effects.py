@@ -559,7 +559,8 @@ def _compass_reading_deg(
 SOFT_IRON_MIN_SPAN_DEG = 30.0
 #: Heading spans [deg] from which both first-harmonic coefficients (a, b), and all four, are
 #: fitted: over a shorter arc a harmonic is nearly a combination of the others and the
-#: free offset.
+#: free offset (the second harmonic needs most of a full turn, which a flight without yaw
+#: commands does not make).
 SOFT_IRON_BOTH_FIRST_SPAN_DEG = 75.0
 SOFT_IRON_FULL_SPAN_DEG = 300.0
 
@@ -604,15 +605,18 @@ def heading_span_deg(basis: Basis) -> float:
 @dataclass
 class CompassSoftIron(Candidate):
     """Heading error a sin psi + b cos psi + c sin 2psi + d cos 2psi [deg], seen as the compass
-    disagreeing with the gyro's yaw where the heading changes (the take-off turn)."""
+    disagreeing with the gyro's yaw where the heading changes (the take-off turn; a
+    coefficient given without an error is not resolved by the turn and set to 0)."""
 
     def _mixing(self, basis: Basis) -> np.ndarray:
         """``(k, 4)``: the fitted columns as combinations of the four harmonics.
 
-        Over a full turn all four; over a half turn or more the first harmonic; over a
-        shorter arc (one take-off turn) the one first-harmonic shape the arc resolves, the
-        leading principal direction of the centred sin and cos along it: the other is
-        nearly a constant there, which the free offset takes.
+        Over a full turn all four; over a take-off turn of 75 deg or more the first
+        harmonic (over 90 deg from east or west, a and b are still nearly one combination:
+        the turn pins a - b or a + b, and the split carries a large standard error); over a
+        shorter arc the one first-harmonic shape it resolves, the leading principal
+        direction of the centred sin and cos along it: the other hardly varies there beyond
+        what the free offset takes.
         """
         key = ("soft_iron_mixing",)
         if key not in basis.cache:
@@ -680,10 +684,10 @@ COMPASS_BIAS_RANGE_DEG = (2.0, 30.0)
 
 @dataclass
 class CompassBias(Candidate):
-    """A constant (hard-iron) heading offset of ``deg`` [deg], read from the heading at rest
-    before take-off on the assumption that the vehicle was set down facing north (a
-    simulator's zero state; a real vehicle needs a reference heading), and matched by a
-    soft-iron error at north (its b + d) as well."""
+    """A constant (hard-iron) heading offset [deg], read from the heading at rest before
+    take-off on the assumption that the vehicle was set down facing north (a simulator's
+    zero state; a real vehicle needs a reference heading), and matched by a soft-iron error
+    at north (its b + d) as well."""
 
     def design(self, basis: Basis, theta: object) -> Design:
         ch = basis.channels.get("heading_rest")
