@@ -31,13 +31,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from analyzer.model import Basis
+from analyzer.model import Basis, rest_range_reading_m
 
 Columns = dict[str, np.ndarray]
 
 #: Effects whose signature no recorded channel carries (see the module docstring).
 NOT_OBSERVABLE: dict[str, str] = {
     "rangefinder_bias": (
+        "only its offset is, at rest, when it lifts the reading above the clipped floor value; "
         "the scale s shows only as the height channel's response against the modelled "
         "vertical acceleration, and the per-segment start height and rate absorb most of a "
         "height step: per flight s is known to about +-0.025 by least squares (whose t "
@@ -820,6 +821,43 @@ class CompassBias(Candidate):
         return f"under {low} deg" if size < low else ""
 
 
+@dataclass
+class RangefinderOffset(Candidate):
+    """The range finder reads ``b`` [m] high, seen at rest on the floor.
+
+    At rest the nominal count is clipped at the ADC's top (0.066 m read for the 0.058 m rest
+    distance), so a reading above the clipped value is the rest distance plus an offset (or
+    a scale above 1.14: one equation, reported as the offset at s = 1). The first 8 mm of an
+    offset, and any offset that reads low, stay under the clip; in flight an offset is
+    absorbed by the free start heights.
+    """
+
+    def design(self, basis: Basis, theta: object) -> Design:
+        ch = basis.channels.get("rest_z")
+        return Design([{"rest_z": np.ones(ch.n)} if ch is not None else {}])
+
+    def _hidden_m(self, basis: Basis) -> float:
+        # The part of an offset under the clip: clipped reading minus the true rest distance.
+        return rest_range_reading_m(basis.params) - basis.params.rest_height_m
+
+    def parameters(self, basis, theta, beta, se, theta_se):
+        b = float(beta[0]) + self._hidden_m(basis)
+        return {"s": 1.0, "b": b}, {"s": float("nan"), "b": float(se[0])}
+
+    def implausible(self, basis, theta, beta, se):
+        if beta[0] < 0:
+            return "below the clipped floor reading, which a range finder cannot read"
+        return (
+            f"under {1000 * RANGE_OFFSET_MIN_M:.0f} mm above the floor reading"
+            if beta[0] < RANGE_OFFSET_MIN_M
+            else ""
+        )
+
+
+#: Smallest range-finder offset [m] worth reporting (five times the printed resolution).
+RANGE_OFFSET_MIN_M = 0.005
+
+
 def library() -> list[Candidate]:
     """Every candidate, in the order that breaks exact ties (the likelier reading first)."""
     thrust_hint = (
@@ -948,6 +986,16 @@ def library() -> list[Candidate]:
             "heading",
             "a slow yaw turn through all headings maps a heading-dependent error",
             "compass",
+        ),
+        RangefinderOffset(
+            "rangefinder_bias",
+            "offset",
+            ("b",),
+            "rest_z",
+            "height",
+            "a hover at a height measured by other means would show the range finder's scale "
+            "and an offset that reads low; the floor shows only an offset that reads high",
+            "range",
         ),
         CompassBias(
             "compass_bias",

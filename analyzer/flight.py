@@ -36,6 +36,9 @@ AIRBORNE_ABOVE_M = NOMINAL.ground.feet_below_com_m + 0.02
 RANGE_HOLD_FROM_M = NOMINAL.sensors.range_max_m - 0.02
 #: Below this height [m] a hover counts as low (ground effect reaches about 2 rotor radii).
 LOW_HOVER_BELOW_M = 0.30
+#: A stopped vehicle reading below this [m] is on the floor. Well above the rest reading
+#: (0.066 m), so that a range finder reading high (an offset) still shows a rest.
+REST_BELOW_M = 0.2
 #: Longest gap [s] between rows inside one contiguous stretch.
 MAX_GAP_S = 0.03
 
@@ -235,7 +238,7 @@ def load_flight(source: object, params: VehicleParams = NOMINAL) -> Flight:
             "needs at least 10 s of flight (armed, motors on, off the floor)"
         )
     stopped_since = _time_since_true_start(~motors_on, t_s)
-    at_rest = (~motors_on) & (stopped_since >= 1.0) & (z < AIRBORNE_ABOVE_M)
+    at_rest = (~motors_on) & (stopped_since >= 1.0) & (z < REST_BELOW_M)
     flight = Flight(
         name=name,
         t_s=t_s,

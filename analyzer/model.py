@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import butter, filtfilt, lfilter
 
-from analyzer.flight import RANGE_HOLD_FROM_M, Flight
+from analyzer.flight import RANGE_HOLD_FROM_M, REST_BELOW_M, Flight
 from simulator.params import NOMINAL, VehicleParams
 
 GRID_S = 0.001  # the replay grid [s]: the simulator's own plant step and latency resolution
@@ -38,6 +38,23 @@ TAKE_OFF_WINDOW_S = (-10.0, 4.0)
 #: Mean loss [deg] of the firmware's whole-degree heading, ``int(magReading / 10)`` of
 #: tenths that the compass noise spreads evenly (MODEL.md, A.4).
 HEADING_TRUNCATION_DEG = 0.45
+
+
+#: The telemetry prints the height in millimetres (PROTOCOL.md's three decimals).
+RANGE_PRINT_STEP_M = 0.001
+
+
+def rest_range_reading_m(params: VehicleParams) -> float:
+    """The height [m] the firmware reads at rest on the floor (MODEL.md: 0.066 m).
+
+    The range finder's count at the rest distance, clipped at the ADC's top, through the
+    firmware's conversion (A.4).
+    """
+    sens = params.sensors
+    distance_cm = 100.0 * params.rest_height_m
+    count = sens.range_numerator / (distance_cm + sens.range_offset_cm) - sens.range_count_offset
+    count = min(round(count), params.sensors.adc_max_count)
+    return (sens.range_numerator / (count + sens.range_count_offset) - sens.range_offset_cm) / 100.0
 
 
 @dataclass
@@ -421,6 +438,28 @@ class Basis:
                     -1,
                     sens.accel_count_mps2 / np.sqrt(12.0),
                 )
+        # The range at rest: clipped at the ADC's top, so the nominal reading is one value; a
+        # range finder reading high lifts it off the clip. Before the motors first start the
+        # vehicle stands still too (the 1 s wait above is for the spin-down's vibration).
+        motors_on = flight.pwm_us.max(axis=1) > 0
+        first_on = int(np.argmax(motors_on)) if motors_on.any() else flight.n
+        standing = flight.at_rest.copy()
+        standing[:first_on] = True
+        rows = np.flatnonzero(standing & (col["z"] < REST_BELOW_M))
+        if len(rows) >= 50:
+            rest_z = Channel(
+                "rest_z",
+                "m",
+                rows,
+                flight.t_s[rows],
+                col["z"][rows] - round(rest_range_reading_m(params), 3),
+                np.ones(len(rows)),
+                np.full(len(rows), -1, dtype=np.int64),
+                -1,
+                RANGE_PRINT_STEP_M / np.sqrt(12.0),
+            )
+            rest_z.own_cv_blocks = True
+            channels["rest_z"] = rest_z
         return channels
 
     def _take_off_channels(self, y_deg: np.ndarray, unsaturated: np.ndarray) -> dict[str, Channel]:

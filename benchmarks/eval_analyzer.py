@@ -20,7 +20,8 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-#: effect id -> (parameter compared, neutral value, three magnitudes as spec tails).
+#: effect id -> (parameter compared, neutral value, magnitudes as spec tails: three each,
+#: five for rangefinder_bias, whose scale and offset are seen so differently).
 EFFECTS: dict[str, tuple[str, float, list[str]]] = {
     "battery_sag": (
         "rate_per_s",
@@ -49,7 +50,8 @@ EFFECTS: dict[str, tuple[str, float, list[str]]] = {
     "accel_specific_force": ("", 0.0, [""]),
     "compass_soft_iron": ("a", 0.0, ["a=2,c=0", "a=5,c=0", "a=10,c=0"]),
     "yaw_torque": ("k", 0.026, ["k=0.028", "k=0.032", "k=0.04"]),
-    "rangefinder_bias": ("s", 1.0, ["s=1.03", "s=1.06", "s=1.1"]),
+    # The scale alone, then the offset alone (seen at rest, when it reads high).
+    "rangefinder_bias": ("b", 0.0, ["s=1.06", "s=1.1", "s=1,b=0.01", "s=1,b=0.02", "s=1,b=0.04"]),
     "drag": ("c", 0.0, ["c=0.1", "c=0.2", "c=0.4"]),
     "blade_flapping": ("k_f", 0.0, ["k_f=5e-6", "k_f=1e-5", "k_f=2e-5"]),
     "compass_bias": ("deg", 0.0, ["deg=3", "deg=5", "deg=10"]),

@@ -53,6 +53,8 @@ def test_no_effect_gives_an_empty_verdict(tmp_path, commands):
         # Yaw is excited only by sensor noise through the controller (no yaw command):
         # found by instrumental variables, so least squares' closed-loop bias cannot fake it.
         ("yaw_torque:k=0.04", "yaw_torque", "k", 0.04),
+        # A range finder reading 3 cm high: at rest it lifts the reading off the clip.
+        ("rangefinder_bias:s=1,b=0.03", "rangefinder_bias", "b", 0.03),
     ],
 )
 def test_a_clear_effect_is_named_and_fitted(tmp_path, commands, effect, expected, name, true_value):
