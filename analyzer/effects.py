@@ -13,9 +13,10 @@ strength, so a different strength or a somewhat different shape still projects o
 what it leaves is caught by the residual tests.
 
 Effects that this telemetry cannot see are not offered, and the report says so:
-``compass_bias`` (a constant heading offset needs a reference heading), ``drag`` and
-``blade_flapping`` (both act through the horizontal velocity, which no recorded channel
-measures).
+``compass_bias`` (a constant heading offset needs a reference heading) and
+``blade_flapping`` (it acts through the horizontal velocity, which no recorded channel
+measures). Drag is seen through the accelerometer it comes with: a specific-force reading
+of the drag force, which is the tilt low-passed with the time constant m / c.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.signal import lfilter
 
 from analyzer.model import Basis
 
@@ -42,7 +44,6 @@ NOT_OBSERVABLE: dict[str, str] = {
         "driven by the range noise itself (biased least squares); a constant offset needs a "
         "known height"
     ),
-    "drag": "acts on the horizontal velocity, which the telemetry does not measure",
     "blade_flapping": "a moment against the horizontal velocity, which is not measured",
 }
 
@@ -338,12 +339,40 @@ def _rate_column(basis: Basis, axis: str, thrust_only: bool = False) -> np.ndarr
     return basis.cache[key]
 
 
+def _tilt_highpass(basis: Basis) -> Columns:
+    """The gyro-integrated tilt above the reference's level time constant, as the x and y
+    accelerometer channels see a fractional error of it [m/s^2 per unit fraction]."""
+    if ("tilt_hp",) not in basis.cache:
+        g = basis.params.body.gravity_mps2
+        phr, thr = basis.tilt_reference()
+        cos_tilt = np.cos(phr) * np.cos(thr)
+        out = {}
+        for name, angle, factor in (("ax", thr, g * np.cos(thr)), ("ay", phr, -g * cos_tilt)):
+            # The reference's low-pass part follows the EKF, which the accelerometer holds
+            # right at low frequency; above it the integral carries the gyro's scale.
+            hp = angle - basis.level_lowpass(angle)
+            out[name] = basis.at_rows(name, factor * hp)
+        basis.cache[("tilt_hp",)] = out
+    return basis.cache[("tilt_hp",)]  # type: ignore[return-value]
+
+
 @dataclass
 class GyroScale(Candidate):
-    """Measured rate = scale x rate, per axis."""
+    """Measured rate = scale x rate, per axis.
+
+    In the rate channels the same column as an inertia error; the accelerometers separate
+    them: the gyro-integrated tilt is scale times the tilt that the (gravity-reading) x and
+    y accelerometers see, while with an inertia error the two agree.
+    """
 
     def design(self, basis: Basis, theta: object) -> Design:
-        return Design([{a: _rate_column(basis, a)} for a in ("p", "q")])
+        tilt = _tilt_highpass(basis)
+        return Design(
+            [
+                {"p": _rate_column(basis, "p"), "ay": tilt["ay"]},
+                {"q": _rate_column(basis, "q"), "ax": tilt["ax"]},
+            ]
+        )
 
     def parameters(self, basis, theta, beta, se, theta_se):
         names = ("x", "y")
@@ -405,21 +434,31 @@ class ComOffset(Candidate):
 class GyroBiasDrift(Candidate):
     """Gyro bias ramping at (x, y, z) [deg/s per s] since power-on.
 
-    In flight the level form's free start values absorb a bias, so the evidence is the
-    attitude estimator's: its gyro-integrated prediction drifts from the accelerometer's
-    tilt, and in steady state its innovation (the accelerometer residual against the prior
-    attitude) has mean ``-T b / K`` on roll and ``+T b / |K|`` on pitch, K its steady gain.
-    At rest on the floor the gyro reads the bias directly.
+    In flight the level form's free start values absorb a bias, so the evidence is the x
+    and y accelerometers': the gyro-integrated tilt drifts by the ramp's integral, held back
+    by the tilt reference's pull towards the EKF prior, which itself lags by ``T b / (K g)``
+    (K its steady gain). At rest on the floor the gyro reads the bias directly.
     """
 
+    def _tilt_error(self, basis: Basis) -> np.ndarray:
+        """The tilt reference's error per row [rad] per unit ramp [rad/s^2]."""
+        if ("drift_tilt",) not in basis.cache:
+            T = basis.params.firmware.period_s
+            g = basis.params.body.gravity_mps2
+            t = basis.flight.t_s
+            gyro = np.cumsum(t) * T
+            prior = T * t / (steady_ekf_gain(basis) * g)
+            basis.cache[("drift_tilt",)] = gyro - basis.level_lowpass(gyro - prior)
+        return basis.cache[("drift_tilt",)]  # type: ignore[return-value]
+
     def design(self, basis: Basis, theta: object) -> Design:
-        T = basis.params.firmware.period_s
-        gain = steady_ekf_gain(basis)
+        g = basis.params.body.gravity_mps2
+        err = self._tilt_error(basis)
         cols = []
-        for axis, acc, sign in (("p", "ay", -1.0), ("q", "ax", 1.0), ("r", None, 0.0)):
+        for axis, acc, sign in (("p", "ay", -g), ("q", "ax", g), ("r", None, 0.0)):
             c: Columns = {axis: basis.flight.t_s[basis.channels[axis].rows]}
             if acc is not None and acc in basis.channels:
-                c[acc] = sign * T / gain * basis.channels[acc].t_s
+                c[acc] = sign * basis.at_rows(acc, err)
             rest = f"rest_{axis}"
             if rest in basis.channels:
                 c[rest] = basis.channels[rest].t_s
@@ -478,33 +517,69 @@ class AccelBias(Candidate):
         return "under 0.04 m/s^2" if np.max(np.abs(beta)) < 0.04 else ""
 
 
+def _specific_force_offset(basis: Basis, tau_s: float) -> Columns:
+    """Specific-force reading minus the nominal one [m/s^2] with drag time constant tau_s.
+
+    With drag c the body-x velocity obeys ``u' = -g sin(theta) - u / tau`` (tau = m / c) and
+    the accelerometer reads the drag force over mass, ``u / tau``: the gravity reading of eq
+    4.13 low-passed with tau. Without drag (tau infinite) x and y read no tilt at all. On z
+    the reading is thrust over mass instead of gravity's component.
+    """
+    key = ("specific_force", tau_s)
+    if key not in basis.cache:
+        grav = basis.accel_gravity
+        out = {}
+        for name in ("ax", "ay"):
+            if np.isinf(tau_s):
+                reading = np.zeros_like(grav[name])
+            else:
+                a = float(np.exp(-basis.params.firmware.period_s / tau_s))
+                reading, _ = lfilter([1.0 - a], [1.0, -a], grav[name], zi=[a * grav[name][0]])
+            out[name] = basis.at_rows(name, reading - grav[name])
+        thrust = basis.nominal.thrust_N.sum(axis=1)[basis.tick] / basis.params.body.mass_kg
+        out["az"] = basis.at_rows("az", thrust - grav["az"])
+        basis.cache[key] = out
+    return basis.cache[key]  # type: ignore[return-value]
+
+
 @dataclass
 class AccelSpecificForce(Candidate):
     """The accelerometer reads specific force (eq 4.11): thrust over mass on z, about zero
-    on x and y, instead of gravity in body axes (eq 4.13)."""
+    on x and y, instead of gravity in body axes (eq 4.13).
+
+    The x and y channels compare the reading with the gyro-integrated tilt, which the
+    accelerometer does not fool (the EKF's attitude it does)."""
 
     def design(self, basis: Basis, theta: object) -> Design:
-        g = basis.params.body.gravity_mps2
-        php, thp = basis.phi_prior, basis.theta_prior
-        thrust = basis.nominal.thrust_N.sum(axis=1)[basis.tick] / basis.params.body.mass_kg
-        # On x and y the difference is g times the prior tilt, whose estimation error is also
-        # in those channels' nominal residual with the opposite sign: that can only pull the
-        # fitted fraction below zero, never towards the physical 1 that the sign rule wants.
-        full = {
-            "ax": g * np.sin(thp),
-            "ay": -g * np.cos(thp) * np.sin(php),
-            "az": thrust - g * np.cos(thp) * np.cos(php),
-        }
-        return Design([{k: basis.at_rows(k, v) for k, v in full.items()}])
+        return Design([], _specific_force_offset(basis, float("inf")))
 
     def parameters(self, basis, theta, beta, se, theta_se):
-        return {"_fraction": float(beta[0])}, {"_fraction": float(se[0])}
-
-    def implausible(self, basis, theta, beta, se):
-        return "" if 0.6 <= beta[0] <= 1.4 else "the fitted fraction is not near 1"
+        return {}, {}
 
     def sim_spec(self, params):
         return ["accel_specific_force"]
+
+
+@dataclass
+class Drag(Candidate):
+    """Translational drag ``F = -c (u, v)`` [N s/m], seen by the specific-force accelerometer
+    it comes with (MODEL.md): x and y read the tilt low-passed with tau = m / c, profiled."""
+
+    def design(self, basis: Basis, theta: object) -> Design:
+        return Design([], _specific_force_offset(basis, float(theta)))  # type: ignore[arg-type]
+
+    def parameters(self, basis, theta, beta, se, theta_se):
+        m = basis.params.body.mass_kg
+        tau = float(theta)  # type: ignore[arg-type]
+        unc = m * theta_se / tau**2 if np.isfinite(theta_se) else float("nan")
+        return {"c": m / tau, "_tau_s": tau}, {"c": float(unc), "_tau_s": float(theta_se)}
+
+    def implausible(self, basis, theta, beta, se):
+        c = basis.params.body.mass_kg / float(theta)  # type: ignore[arg-type]
+        return "c under 0.05 N s/m reads like no drag" if c < 0.05 else ""
+
+    def sim_spec(self, params):
+        return [f"drag:c={params['c']:.6g}"]
 
 
 @dataclass
@@ -688,11 +763,22 @@ def library() -> list[Candidate]:
         AccelSpecificForce(
             "accel_specific_force",
             "",
-            ("fraction",),
-            "az",
+            (),
+            "ax",
             "throttle",
             "height steps make the thrust, and a specific-force reading, change",
             "accel",
+        ),
+        Drag(
+            "drag",
+            "",
+            (),
+            "ax",
+            "tilt",
+            "roll and pitch doublets of a few seconds show how fast the accelerometer's tilt "
+            "reading follows the gyros' (m / c); hovers cannot tell drag from none",
+            "accel",
+            grid_values=[1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.5, 8.0, 10.0, 13.0, 16.0],
         ),
         MagInclination(
             "mag_inclination",

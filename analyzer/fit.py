@@ -23,8 +23,56 @@ CV_BLOCKS = 5
 HAC_LAG = 12
 
 
+#: Initial variance of a random-walk level, relative to the white noise (about diffuse).
+LEVEL_PRIOR = 100.0
+#: Samples after which a level filter's gain is taken as steady.
+LEVEL_TRANSIENT = 1500
+
+
+def _level_gains(ratio: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Kalman gains and innovation scales of a local-level model for the first n samples."""
+    gain, scale = np.empty(n), np.empty(n)
+    P = LEVEL_PRIOR
+    for k in range(n):
+        S = P + 1.0
+        gain[k], scale[k] = P / S, 1.0 / np.sqrt(S)
+        P = P * (1.0 - gain[k]) + ratio
+    return gain, scale
+
+
+def level_innovations(ch: Channel, v: np.ndarray) -> np.ndarray:
+    """Standardised innovations of ``v`` under a random-walk level per segment.
+
+    The level at k is estimated from samples before k only, so a regressor that depends on
+    earlier noise through the closed loop stays uncorrelated with the sample's own noise.
+    """
+    out = np.zeros(len(v))
+    n_max = min(int(np.bincount(ch.seg).max()) if len(v) else 0, LEVEL_TRANSIENT)
+    gain, scale = _level_gains(ch.level_ratio, n_max)
+    for s in np.unique(ch.seg):
+        idx = np.flatnonzero(ch.seg == s)
+        x = v[idx]
+        m = min(len(x), n_max)
+        level = 0.0
+        nu = np.empty(len(x))
+        for k in range(m):
+            nu[k] = (x[k] - level) * scale[k]
+            level += gain[k] * (x[k] - level)
+        if len(x) > m:
+            # Steady state: level_k = a level_{k-1} + K x_k, the innovation x_k - level_{k-1}.
+            K = gain[-1]
+            a = 1.0 - K
+            lev, _ = lfilter([K], [1.0, -a], x[m:], zi=[a * level])
+            prev = np.concatenate([[level], lev[:-1]])
+            nu[m:] = (x[m:] - prev) * scale[-1]
+        out[idx] = nu
+    return out
+
+
 def project(ch: Channel, v: np.ndarray) -> np.ndarray:
     """Remove the weighted per-segment nuisance polynomial from ``v`` (channel samples)."""
+    if ch.level_ratio > 0:
+        return level_innovations(ch, v)
     if ch.order < 0:
         return v.copy()
     seg = ch.seg

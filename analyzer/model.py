@@ -9,9 +9,18 @@ white sensor noise stays white (a differenced gyro would make it a non-invertibl
 
 Every regressor at sample k uses inputs up to the tick before k only: the PWM written at
 tick k acts from t_k on, and the range, gyro and compass samples at k are compared with
-integrals up to t_k. The accelerometer and compass channels use the EKF's prior attitude
+integrals up to t_k. The z accelerometer and compass channels use the EKF's prior attitude
 (the estimate before it saw the sample), so sensor noise never leaks into its own
 regressor through the estimator.
+
+The x and y accelerometers are compared with the tilt integrated from the gyros
+(:meth:`Basis.tilt_reference`), not with the EKF's attitude: the EKF is built from those
+accelerometers, so an accelerometer that does not read gravity (specific force, drag)
+fools it, and its error would be shared by the residual and the candidate's column. The
+gyro integral is exact over short spans and drifts as a random walk; that drift is the
+channel's level, removed by a causal local-level Kalman filter (:attr:`Channel.level_ratio`):
+a two-sided nuisance (a per-segment mean) would mix the accelerometer noise that the closed
+loop feeds back into later tilt into earlier regressors and bias every tilt fit.
 """
 
 from __future__ import annotations
@@ -27,7 +36,11 @@ from simulator.params import NOMINAL, VehicleParams
 
 GRID_S = 0.001  # the replay grid [s]: the simulator's own plant step and latency resolution
 #: Longest segment [s] with one free start value (gyro) or start value and rate (height).
-SEGMENT_S = {"z": 2.0, "p": 2.0, "q": 2.0, "r": 2.0, "heading": 4.0}
+SEGMENT_S = {"z": 2.0, "p": 2.0, "q": 2.0, "r": 2.0, "heading": 4.0, "ax": 1e9, "ay": 1e9}
+#: Time constant [s] of the causal low-pass that pulls the gyro-integrated tilt towards the
+#: EKF's prior (keeps a drifting gyro's integral near the true level; slow enough that the
+#: EKF's accelerometer noise hardly reaches the x and y accelerometer channels).
+TILT_LEVEL_S = 2.0
 #: Shortest segment [s] kept.
 MIN_SEGMENT_S = 0.3
 
@@ -51,6 +64,10 @@ class Channel:
     order: int
     #: Smallest noise scale [unit] to assume (the quantisation step over sqrt 12).
     sigma_floor: float = 0.0
+    #: When positive, the nuisance is a random-walk level per segment instead of the
+    #: polynomial, removed by a causal Kalman filter: the ratio of the level's step variance
+    #: to the white noise variance.
+    level_ratio: float = 0.0
 
     @property
     def n(self) -> int:
@@ -142,6 +159,36 @@ class Basis:
                 out.append(gyro + filtfilt(b, a, acc - gyro))
             self.cache["attitude"] = (out[0], out[1])
         return self.cache["attitude"]  # type: ignore[return-value]
+
+    def tilt_reference(self) -> tuple[np.ndarray, np.ndarray]:
+        """Roll and pitch [rad] per row from the gyros, held near the level by the EKF prior.
+
+        The Euler rates from the gyros, integrated (the sample at k covers the step to k),
+        plus a causal first-order low-pass (:data:`TILT_LEVEL_S`) of the EKF prior's
+        difference from that integral: it only uses samples before k's accelerometer, and it
+        keeps a drifting gyro's integral within a few degrees of the true tilt.
+        """
+        if "tilt" not in self.cache:
+            col = self.flight.col
+            T = self.params.firmware.period_s
+            phi, theta = col["phi"], col["theta"]
+            p, q, r = col["p"], col["q"], col["r"]
+            rates = (
+                p + np.tan(theta) * (q * np.sin(phi) + r * np.cos(phi)),
+                q * np.cos(phi) - r * np.sin(phi),
+            )
+            out = []
+            for rate, prior in zip(rates, (self.phi_prior, self.theta_prior), strict=True):
+                gyro = np.cumsum(rate) * T
+                out.append(gyro + self.level_lowpass(prior - gyro))
+            self.cache["tilt"] = (out[0], out[1])
+        return self.cache["tilt"]  # type: ignore[return-value]
+
+    def level_lowpass(self, x: np.ndarray) -> np.ndarray:
+        """The causal low-pass of :meth:`tilt_reference` (time constant TILT_LEVEL_S), per row."""
+        a = float(np.exp(-self.params.firmware.period_s / TILT_LEVEL_S))
+        out, _ = lfilter([1.0 - a], [1.0, -a], x, zi=[a * x[0]])
+        return out
 
     # ----------------------------------------------------------------- the actuator chain
     def replay(
@@ -313,7 +360,9 @@ class Basis:
                 name, "rad/s", rows, (col[name] - pred)[rows], np.ones(len(rows)), 0
             )
 
-        # Accelerometer (eq 4.13): gravity in body axes minus the IMU lever-arm terms.
+        # Accelerometer (eq 4.13): gravity in body axes minus the IMU lever-arm terms; x and
+        # y against the gyro-integrated tilt, z against the EKF prior (its tilt enters z at
+        # second order only).
         rx, ry, rz = sens.imu_position_m
         del rx, ry
         p, q, r = col["p"], col["q"], col["r"]
@@ -324,14 +373,32 @@ class Basis:
         lever_z = -rz * (p**2 + q**2)
         z_offset = g - sens.accel_z_firmware_offset_count * sens.accel_count_mps2
         php, thp = self.phi_prior, self.theta_prior
-        self.accel_nominal = {
-            "ax": -g * np.sin(thp) - lever_x,
-            "ay": g * np.cos(thp) * np.sin(php) - lever_y,
-            "az": g * np.cos(thp) * np.cos(php) - z_offset - lever_z,
+        phr, thr = self.tilt_reference()
+        #: The nominal readings' gravity part (eq 4.13) per row [m/s^2].
+        self.accel_gravity = {
+            "ax": -g * np.sin(thr),
+            "ay": g * np.cos(thr) * np.sin(phr),
+            "az": g * np.cos(thp) * np.cos(php),
         }
-        for name in ("ax", "ay", "az"):
+        self.accel_nominal = {
+            "ax": self.accel_gravity["ax"] - lever_x,
+            "ay": self.accel_gravity["ay"] - lever_y,
+            "az": self.accel_gravity["az"] - z_offset - lever_z,
+        }
+        T = params.firmware.period_s
+        gyro_psd = sens.gyro_psd_on_deg2ps2_per_hz
+        accel_psd = sens.accel_psd_on_m2ps4_per_hz
+        for name, gyro_axis in (("ax", 1), ("ay", 0)):
+            # The level is g times the gyro integral's error: a random walk whose step is g
+            # times the gyro noise over one tick, against the accelerometer's white noise.
+            step = g * np.radians(np.sqrt(gyro_psd[gyro_axis] / T)) * T
+            ratio = step**2 / (accel_psd[0 if name == "ax" else 1] / T)
             res = col[name] - self.accel_nominal[name]
-            channels[name] = self._make(name, "m/s^2", rows, res[rows], np.ones(len(rows)), -1)
+            ch = self._make(name, "m/s^2", rows, res[rows], np.ones(len(rows)), 0)
+            ch.level_ratio = float(ratio)
+            channels[name] = ch
+        res = col["az"] - self.accel_nominal["az"]
+        channels["az"] = self._make("az", "m/s^2", rows, res[rows], np.ones(len(rows)), -1)
 
         # Compass: the heading against the gyro's integrated yaw (Euler rate), free offset
         # and drift per segment (the gyro's calibration residual).

@@ -214,9 +214,27 @@ def _excluded(cand: Candidate, accepted: Sequence[Term]) -> bool:
             t.cand.variant == cand.variant or cand.effect in ("battery_sag", "mass", "latency")
         ):
             return True
-        if {t.cand.effect, cand.effect} == {"gyro_scale", "inertia"}:
+        if {t.cand.effect, cand.effect} in (
+            {"gyro_scale", "inertia"},
+            {"drag", "accel_specific_force"},
+        ):
             return True
     return False
+
+
+#: Effect pairs that share their strongest columns: within TIE_CHI2 the one the library lists
+#: first (the likelier reading) leads, and the other is reported as indistinguishable.
+TIE_BY_ORDER = (("gyro_scale", "inertia"),)
+
+
+def _prefer_listed_first(scored: list[Scored]) -> None:
+    """Move the first-listed effect of a TIE_BY_ORDER pair ahead of the other on a tie."""
+    for first, second in TIE_BY_ORDER:
+        pos = {s.term.cand.effect: i for i, s in reversed(list(enumerate(scored)))}
+        if first in pos and second in pos and pos[second] < pos[first]:
+            a, b = scored[pos[first]], scored[pos[second]]
+            if a.chi2_gain >= b.chi2_gain - TIE_CHI2:
+                scored.insert(pos[second], scored.pop(pos[first]))
 
 
 @dataclass
@@ -264,6 +282,7 @@ def forward_select(
             if progress:
                 progress(1)
         scored.sort(key=lambda s: -s.ic_gain)
+        _prefer_listed_first(scored)
         rounds.append(scored)
         winner = None
         floor = SECONDARY_FRACTION * scores[0].chi2_gain if scores else 0.0
