@@ -46,6 +46,8 @@ def test_no_effect_gives_an_empty_verdict(tmp_path, commands):
         ("battery_sag:rate_per_s=0.0008", "battery_sag", None, None),
         ("motor_gain:motor=3,scale=0.94", "motor_gain", "scale", 0.94),
         ("mass:delta_kg=0.08", "mass", "delta_kg", 0.08),
+        # drag with its specific-force accelerometer: the x/y reading lags the gyros' tilt
+        ("drag:c=0.4", "drag", "c", 0.4),
     ],
 )
 def test_a_clear_effect_is_named_and_fitted(tmp_path, commands, effect, expected, name, true_value):
