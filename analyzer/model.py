@@ -41,6 +41,12 @@ SEGMENT_S = {"z": 2.0, "p": 2.0, "q": 2.0, "r": 2.0, "heading": 4.0, "ax": 1e9, 
 #: EKF's prior (keeps a drifting gyro's integral near the true level; slow enough that the
 #: EKF's accelerometer noise hardly reaches the x and y accelerometer channels).
 TILT_LEVEL_S = 2.0
+#: A tilt [deg] beyond any controlled flight here (doublets and the controller's own
+#: excursions stay under about 20 deg): the vehicle is tumbling or has a foot on the floor.
+LOST_CONTROL_DEG = 30.0
+#: Time [s] before the first such tilt from which the stretch is left out (the divergence
+#: that leads to it).
+LOST_CONTROL_LEAD_S = 1.0
 #: Shortest segment [s] kept.
 MIN_SEGMENT_S = 0.3
 
@@ -333,7 +339,7 @@ class Basis:
         sens = params.sensors
         acc = self.nominal_accelerations()
         channels: dict[str, Channel] = {}
-        air = flight.airborne
+        air = flight.airborne & ~self._lost_control()
 
         # Height: range reads d along body z; h = d cos(phi) cos(theta).
         z = col["z"]
@@ -441,6 +447,22 @@ class Basis:
                     sens.accel_count_mps2 / np.sqrt(12.0),
                 )
         return channels
+
+    def _lost_control(self) -> np.ndarray:
+        """Rows from shortly before a tilt beyond LOST_CONTROL_DEG to the end of that airborne
+        stretch: a tumble or a crash is ground contact, which the model leaves out."""
+        flight = self.flight
+        tilt = np.degrees(np.maximum(np.abs(flight.col["phi"]), np.abs(flight.col["theta"])))
+        lost = np.zeros(flight.n, bool)
+        air = flight.airborne
+        start = np.flatnonzero(air & ~np.concatenate([[False], air[:-1]]))
+        for a in start:
+            b = a + int(np.argmin(air[a:])) if not air[a:].all() else flight.n
+            over = np.flatnonzero(tilt[a:b] > LOST_CONTROL_DEG)
+            if len(over):
+                first = flight.t_s[a + over[0]] - LOST_CONTROL_LEAD_S
+                lost[a:b] = flight.t_s[a:b] >= first
+        return lost
 
     def _make(
         self, name: str, unit: str, rows: np.ndarray, y: np.ndarray, w: np.ndarray, order: int

@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from analyzer.core import analyze
+from analyzer.fit import level_innovations
+from analyzer.model import Channel
 from analyzer.scenarios import commands_for
 from quadgs.cli import main
 from simulator.batch import simulate
@@ -102,3 +105,20 @@ def test_truth_columns_and_metadata_are_never_read(tmp_path, commands):
     second = analyze(path, closed_loop=False).to_json()
     assert second["verdict"] == first["verdict"] == ["mass"]
     assert second["findings"][0]["parameters"] == first["findings"][0]["parameters"]
+
+
+def test_the_level_filter_whitens_a_random_walk_under_white_noise():
+    # The x/y accelerometer channels' nuisance: a random-walk level (the gyro integral's
+    # drift) under white noise. Its innovations must come out white with unit variance, or
+    # the stack's chi-square gains would not be log-likelihood ratios.
+    rng = np.random.default_rng(3)
+    n, ratio, sigma = 6000, 3e-5, 2.2
+    level = np.cumsum(rng.normal(0.0, sigma * np.sqrt(ratio), n)) + 1.5
+    y = level + rng.normal(0.0, sigma, n)
+    seg = np.zeros(n, dtype=np.int64)
+    ch = Channel("ax", "m/s^2", np.arange(n), np.arange(n) * 0.02, y, np.ones(n), seg, 0)
+    ch.level_ratio = ratio
+    nu = level_innovations(ch, y)[500:] / sigma
+    assert np.std(nu) == pytest.approx(1.0, abs=0.05)
+    lag1 = np.dot(nu[1:], nu[:-1]) / np.dot(nu, nu)
+    assert abs(lag1) < 0.05
