@@ -538,8 +538,27 @@ def _specific_force_offset(basis: Basis, tau_s: float) -> Columns:
             out[name] = basis.at_rows(name, reading - grav[name])
         thrust = basis.nominal.thrust_N.sum(axis=1)[basis.tick] / basis.params.body.mass_kg
         out["az"] = basis.at_rows("az", thrust - grav["az"])
+        if np.isinf(tau_s):
+            out["z"] = _fooled_tilt_height(basis)
         basis.cache[key] = out
     return basis.cache[key]  # type: ignore[return-value]
+
+
+def _fooled_tilt_height(basis: Basis) -> np.ndarray:
+    """Height column [m] of the thrust's vertical part with the gyros' tilt instead of the
+    EKF's: an accelerometer that reads no tilt holds the EKF near level while the craft
+    leans, so the nominal model puts too much of the thrust upward."""
+    col = basis.flight.col
+    T = basis.params.firmware.period_s
+    phi, theta = col["phi"], col["theta"]
+    p, q, r = col["p"], col["q"], col["r"]
+    phi_g = phi[0] + np.cumsum(p + np.tan(theta) * (q * np.sin(phi) + r * np.cos(phi))) * T
+    theta_g = theta[0] + np.cumsum(q * np.cos(phi) - r * np.sin(phi)) * T
+    rog = basis.row_of_grid
+    cos_gyro = np.cos(phi_g[rog]) * np.cos(theta_g[rog])
+    lift = basis.nominal.thrust_N.sum(axis=1) / basis.params.body.mass_kg
+    f = lift * (cos_gyro - basis.cos_tilt_grid)
+    return basis.dynamic_columns({"z": f})["z"]
 
 
 @dataclass

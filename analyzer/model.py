@@ -339,7 +339,8 @@ class Basis:
         sens = params.sensors
         acc = self.nominal_accelerations()
         channels: dict[str, Channel] = {}
-        air = flight.airborne & ~self._lost_control()
+        lost = self._lost_control()
+        air = flight.airborne & ~lost
 
         # Height: range reads d along body z; h = d cos(phi) cos(theta).
         z = col["z"]
@@ -414,7 +415,9 @@ class Basis:
         channels["heading"] = self._make("heading", "deg", rows, y[rows], np.ones(len(rows)), 1)
 
         # At rest on the floor (motors stopped): sensors against their calibrated rest values.
-        rest = np.flatnonzero(flight.at_rest)
+        # After a crash the craft need not lie level: its rest readings are no calibration.
+        crashed = np.cumsum(lost) > 0
+        rest = np.flatnonzero(flight.at_rest & ~crashed)
         if len(rest) >= 50:
             rest_value = {
                 "ax": 0.0,
