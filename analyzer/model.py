@@ -38,15 +38,19 @@ GRID_S = 0.001  # the replay grid [s]: the simulator's own plant step and latenc
 #: Longest segment [s] with one free start value (gyro) or start value and rate (height).
 SEGMENT_S = {"z": 2.0, "p": 2.0, "q": 2.0, "r": 2.0, "heading": 4.0, "ax": 1e9, "ay": 1e9}
 #: Time constant [s] of the causal low-pass that pulls the gyro-integrated tilt towards the
-#: EKF's prior (keeps a drifting gyro's integral near the true level; slow enough that the
-#: EKF's accelerometer noise hardly reaches the x and y accelerometer channels).
-TILT_LEVEL_S = 2.0
+#: EKF's prior: it keeps a drifting gyro's integral near the true level, it is slow enough
+#: that the EKF's accelerometer noise hardly reaches the x and y accelerometer channels, and
+#: a gyro drift's lag behind it (this time constant times the bias) is what those channels
+#: see of the drift.
+TILT_LEVEL_S = 6.0
 #: A tilt [deg] beyond any controlled flight here (doublets and the controller's own
 #: excursions stay under about 20 deg): the vehicle is tumbling or has a foot on the floor.
 LOST_CONTROL_DEG = 30.0
 #: Time [s] before the first such tilt from which the stretch is left out (the divergence
 #: that leads to it).
 LOST_CONTROL_LEAD_S = 1.0
+#: Time [s] after the motors stop before the craft counts as at rest.
+SETTLE_AFTER_STOP_S = 2.0
 #: Shortest segment [s] kept.
 MIN_SEGMENT_S = 0.3
 
@@ -417,7 +421,11 @@ class Basis:
         # At rest on the floor (motors stopped): sensors against their calibrated rest values.
         # After a crash the craft need not lie level: its rest readings are no calibration.
         crashed = np.cumsum(lost) > 0
-        rest = np.flatnonzero(flight.at_rest & ~crashed)
+        # For a while after the motors stop the craft still moves (the rotors spin down and
+        # their reaction torque yaws it): not yet rest.
+        powered_t = np.where(flight.pwm_us.max(axis=1) > 0, flight.t_s, -np.inf)
+        settled = flight.t_s - np.maximum.accumulate(powered_t) > SETTLE_AFTER_STOP_S
+        rest = np.flatnonzero(flight.at_rest & ~crashed & settled)
         if len(rest) >= 50:
             rest_value = {
                 "ax": 0.0,
