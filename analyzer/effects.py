@@ -523,7 +523,9 @@ def _specific_force_offset(basis: Basis, tau_s: float) -> Columns:
     With drag c the body-x velocity obeys ``u' = -g sin(theta) - u / tau`` (tau = m / c) and
     the accelerometer reads the drag force over mass, ``u / tau``: the gravity reading of eq
     4.13 low-passed with tau. Without drag (tau infinite) x and y read no tilt at all. On z
-    the reading is thrust over mass instead of gravity's component.
+    the reading is thrust over mass instead of gravity's component. Either way the EKF,
+    corrected by that reading, misjudges the tilt, and the height channel sees the thrust's
+    vertical part at the gyros' tilt instead.
     """
     key = ("specific_force", tau_s)
     if key not in basis.cache:
@@ -538,16 +540,17 @@ def _specific_force_offset(basis: Basis, tau_s: float) -> Columns:
             out[name] = basis.at_rows(name, reading - grav[name])
         thrust = basis.nominal.thrust_N.sum(axis=1)[basis.tick] / basis.params.body.mass_kg
         out["az"] = basis.at_rows("az", thrust - grav["az"])
-        if np.isinf(tau_s):
-            out["z"] = _fooled_tilt_height(basis)
+        out["z"] = _fooled_tilt_height(basis)
         basis.cache[key] = out
     return basis.cache[key]  # type: ignore[return-value]
 
 
 def _fooled_tilt_height(basis: Basis) -> np.ndarray:
     """Height column [m] of the thrust's vertical part with the gyros' tilt instead of the
-    EKF's: an accelerometer that reads no tilt holds the EKF near level while the craft
-    leans, so the nominal model puts too much of the thrust upward."""
+    EKF's: an accelerometer that reads no (or lagging) tilt holds the EKF near level while
+    the craft leans, so the nominal model puts too much of the thrust upward."""
+    if ("fooled_tilt",) in basis.cache:
+        return basis.cache[("fooled_tilt",)]  # type: ignore[return-value]
     col = basis.flight.col
     T = basis.params.firmware.period_s
     phi, theta = col["phi"], col["theta"]
@@ -558,7 +561,8 @@ def _fooled_tilt_height(basis: Basis) -> np.ndarray:
     cos_gyro = np.cos(phi_g[rog]) * np.cos(theta_g[rog])
     lift = basis.nominal.thrust_N.sum(axis=1) / basis.params.body.mass_kg
     f = lift * (cos_gyro - basis.cos_tilt_grid)
-    return basis.dynamic_columns({"z": f})["z"]
+    basis.cache[("fooled_tilt",)] = basis.dynamic_columns({"z": f})["z"]
+    return basis.cache[("fooled_tilt",)]  # type: ignore[return-value]
 
 
 @dataclass

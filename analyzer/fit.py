@@ -2,7 +2,8 @@
 
 Each channel's samples go through the same linear steps, for the data and for every
 regressor: weight (inverse noise scale), removal of the per-segment nuisance polynomial
-(the free start values of the level form), scaling by the channel's noise level and an AR(2)
+(the free start values of the level form; a causal random-walk level on the x and y
+accelerometers), scaling by the channel's noise level and an AR(2)
 prewhitening filter, both estimated once from the nominal residual. After that a residual is
 about N(0, 1) white on every channel, so chi-square differences are log-likelihood ratios.
 """
@@ -70,7 +71,8 @@ def level_innovations(ch: Channel, v: np.ndarray) -> np.ndarray:
 
 
 def project(ch: Channel, v: np.ndarray) -> np.ndarray:
-    """Remove the weighted per-segment nuisance polynomial from ``v`` (channel samples)."""
+    """Remove the per-segment nuisance from ``v`` (channel samples): the weighted polynomial,
+    or for a channel with a random-walk level its standardised innovations (unweighted)."""
     if ch.level_ratio > 0:
         return level_innovations(ch, v)
     if ch.order < 0:
