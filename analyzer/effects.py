@@ -523,9 +523,10 @@ def _specific_force_offset(basis: Basis, tau_s: float) -> Columns:
     With drag c the body-x velocity obeys ``u' = -g sin(theta) - u / tau`` (tau = m / c) and
     the accelerometer reads the drag force over mass, ``u / tau``: the gravity reading of eq
     4.13 low-passed with tau. Without drag (tau infinite) x and y read no tilt at all. On z
-    the reading is thrust over mass instead of gravity's component. Either way the EKF,
-    corrected by that reading, misjudges the tilt, and the height channel sees the thrust's
-    vertical part at the gyros' tilt instead.
+    the reading is thrust over mass instead of gravity's component. (The EKF, corrected by
+    that reading, then misjudges the tilt and so the thrust's vertical part in the height
+    channel; that column is not offered: it is second order in a tilt that only the drifting
+    gyro integral knows, and the precise height channel punishes the drift's error.)
     """
     key = ("specific_force", tau_s)
     if key not in basis.cache:
@@ -540,29 +541,8 @@ def _specific_force_offset(basis: Basis, tau_s: float) -> Columns:
             out[name] = basis.at_rows(name, reading - grav[name])
         thrust = basis.nominal.thrust_N.sum(axis=1)[basis.tick] / basis.params.body.mass_kg
         out["az"] = basis.at_rows("az", thrust - grav["az"])
-        out["z"] = _fooled_tilt_height(basis)
         basis.cache[key] = out
     return basis.cache[key]  # type: ignore[return-value]
-
-
-def _fooled_tilt_height(basis: Basis) -> np.ndarray:
-    """Height column [m] of the thrust's vertical part with the gyros' tilt instead of the
-    EKF's: an accelerometer that reads no (or lagging) tilt holds the EKF near level while
-    the craft leans, so the nominal model puts too much of the thrust upward."""
-    if ("fooled_tilt",) in basis.cache:
-        return basis.cache[("fooled_tilt",)]  # type: ignore[return-value]
-    col = basis.flight.col
-    T = basis.params.firmware.period_s
-    phi, theta = col["phi"], col["theta"]
-    p, q, r = col["p"], col["q"], col["r"]
-    phi_g = phi[0] + np.cumsum(p + np.tan(theta) * (q * np.sin(phi) + r * np.cos(phi))) * T
-    theta_g = theta[0] + np.cumsum(q * np.cos(phi) - r * np.sin(phi)) * T
-    rog = basis.row_of_grid
-    cos_gyro = np.cos(phi_g[rog]) * np.cos(theta_g[rog])
-    lift = basis.nominal.thrust_N.sum(axis=1) / basis.params.body.mass_kg
-    f = lift * (cos_gyro - basis.cos_tilt_grid)
-    basis.cache[("fooled_tilt",)] = basis.dynamic_columns({"z": f})["z"]
-    return basis.cache[("fooled_tilt",)]  # type: ignore[return-value]
 
 
 @dataclass
