@@ -9,8 +9,9 @@ import pytest
 
 from analyzer.core import analyze
 from analyzer.effects import library
+from analyzer.fit import level_innovations
 from analyzer.flight import load_flight
-from analyzer.model import Basis
+from analyzer.model import Basis, Channel
 from analyzer.scenarios import commands_for
 from quadgs.cli import main
 from simulator.batch import simulate
@@ -55,6 +56,8 @@ def test_no_effect_gives_an_empty_verdict(tmp_path, commands):
         ("yaw_torque:k=0.04", "yaw_torque", "k", 0.04),
         # A range finder reading 3 cm high: at rest it lifts the reading off the clip.
         ("rangefinder_bias:s=1,b=0.03", "rangefinder_bias", "b", 0.03),
+        # drag with its specific-force accelerometer: the x/y reading lags the gyros' tilt
+        ("drag:c=0.4", "drag", "c", 0.4),
     ],
 )
 def test_a_clear_effect_is_named_and_fitted(tmp_path, commands, effect, expected, name, true_value):
@@ -134,3 +137,20 @@ def test_soft_iron_is_seen_in_the_take_off_turn_from_a_start_facing_away(tmp_pat
     assert result.verdict == ["compass_soft_iron"]
     finding = result.findings[0]
     assert finding.fit_after["heading_turn"] < finding.fit_before["heading_turn"]
+
+
+def test_the_level_filter_whitens_a_random_walk_under_white_noise():
+    # The x/y accelerometer channels' nuisance: a random-walk level (the gyro integral's
+    # drift) under white noise. Its innovations must come out white with unit variance, or
+    # the stack's chi-square gains would not be log-likelihood ratios.
+    rng = np.random.default_rng(3)
+    n, ratio, sigma = 6000, 3e-5, 2.2
+    level = np.cumsum(rng.normal(0.0, sigma * np.sqrt(ratio), n)) + 1.5
+    y = level + rng.normal(0.0, sigma, n)
+    seg = np.zeros(n, dtype=np.int64)
+    ch = Channel("ax", "m/s^2", np.arange(n), np.arange(n) * 0.02, y, np.ones(n), seg, 0)
+    ch.level_ratio = ratio
+    nu = level_innovations(ch, y)[500:] / sigma
+    assert np.std(nu) == pytest.approx(1.0, abs=0.05)
+    lag1 = np.dot(nu[1:], nu[:-1]) / np.dot(nu, nu)
+    assert abs(lag1) < 0.05
