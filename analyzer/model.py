@@ -539,7 +539,8 @@ class Basis:
         standing = flight.at_rest & ~crashed & settled
         standing[:first_on] = True
         rows = np.flatnonzero(standing & (col["z"] < REST_BELOW_M))
-        if len(rows) >= 50:
+        # A constant against the print's millimetre step: half a second of rows is plenty.
+        if len(rows) >= 25:
             rest_z = Channel(
                 "rest_z",
                 "m",
