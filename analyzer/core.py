@@ -27,7 +27,7 @@ from analyzer.locate import (
     window_values,
 )
 from analyzer.model import Basis
-from analyzer.select import Selection, Term, combined, final_fit, forward_select
+from analyzer.select import Selection, Term, combined, final_fit, forward_select, nuisance_mask
 from simulator.params import NOMINAL, VehicleParams
 
 FORMAT = "quadrec-analysis/1"
@@ -395,7 +395,7 @@ def _findings(
 ) -> list[Finding]:
     flight = basis.flight
     X_all, off_all = combined(selection.terms, stack.n)
-    after_rms = heldout_rms(stack, X_all, off_all)
+    after_rms = heldout_rms(stack, X_all, off_all, nuisance_mask(selection.terms))
     nominal_rms = heldout_rms(stack, np.zeros((stack.n, 0)))
     findings = []
     k = 0

@@ -13,9 +13,9 @@ strength, so a different strength or a somewhat different shape still projects o
 what it leaves is caught by the residual tests.
 
 Effects that this telemetry cannot see are not offered, and the report says so:
-``compass_bias`` (a constant heading offset needs a reference heading), ``drag`` and
-``blade_flapping`` (both act through the horizontal velocity, which no recorded channel
-measures).
+``compass_bias`` (a constant heading offset needs a reference heading) and ``drag`` (it acts
+on the horizontal velocity, which no recorded channel measures). ``blade_flapping`` acts
+through that velocity too, but as a moment: the gyros carry the velocity's fast changes.
 """
 
 from __future__ import annotations
@@ -24,7 +24,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.interpolate import BSpline
 
+from analyzer.flight import runs
 from analyzer.model import Basis
 
 Columns = dict[str, np.ndarray]
@@ -43,7 +45,6 @@ NOT_OBSERVABLE: dict[str, str] = {
         "known height"
     ),
     "drag": "acts on the horizontal velocity, which the telemetry does not measure",
-    "blade_flapping": "a moment against the horizontal velocity, which is not measured",
 }
 
 
@@ -58,6 +59,9 @@ class Design:
 
     linear: list[Columns]
     offset: Columns | None = None
+    #: How many leading ``linear`` columns are the effect's coefficients (the robust Wald
+    #: test covers only these); the rest are nuisance fitted alongside. None: all.
+    tested: int | None = None
 
 
 @dataclass
@@ -400,6 +404,90 @@ class ComOffset(Candidate):
         return "under 2 mm" if np.hypot(beta[0], beta[1]) < 0.002 else ""
 
 
+#: Knot spacing [s] of the smooth velocity correction fitted alongside blade_flapping: fine
+#: enough for the gyro-integrated velocity's drift (periods of tens of seconds), coarse
+#: enough to leave a doublet's speed changes (periods of a few seconds) to k_f.
+FLAP_KNOT_S = 4.0
+
+
+@dataclass
+class BladeFlapping(Candidate):
+    """Each rotor disc tilts away from the air it meets: a roll and pitch moment
+    ``k_f sum(omega_i) (-v, u)`` against the horizontal body velocity (u, v).
+
+    No channel measures that velocity, but with the gravity-reading accelerometer (eq 4.13)
+    it is g times the tilt integrated, turned with the heading. That reconstruction drifts
+    slowly (the tilt estimate's low-frequency error, which in closed loop is also what
+    drives the vehicle's own slow drift): in the moment the drift is a smooth function of
+    time times sum(omega), so cubic B-splines in time (knots every :data:`FLAP_KNOT_S`)
+    times sum(omega) are fitted alongside on each axis as untested nuisance. k_f then rests
+    on the fast speed changes (doublets, gusts of tilt), and a constant or slowly varying
+    moment (a centre-of-mass offset, a motor gain, a gyro drift), which the nuisance
+    absorbs, cannot pass for it.
+    """
+
+    def design(self, basis: Basis, theta: object) -> Design:
+        key = ("flap",)
+        if key not in basis.cache:
+            ix, iy, _ = basis.params.body.inertia_kgm2
+            sum_omega = basis.nominal.omega_radps.sum(axis=1)
+            u, v = _horizontal_velocity(basis)
+            rog = basis.row_of_grid
+            cols: list[Columns] = [
+                basis.dynamic_columns({"p": -sum_omega * v[rog] / ix, "q": sum_omega * u[rog] / iy})
+            ]
+            t_air = basis.flight.t_s[basis.flight.airborne]
+            for spline in _cubic_splines(basis.grid_t_s, t_air[0], t_air[-1], FLAP_KNOT_S):
+                cols.append(basis.dynamic_columns({"p": -sum_omega * spline / ix}))
+                cols.append(basis.dynamic_columns({"q": sum_omega * spline / iy}))
+            basis.cache[key] = cols
+        return Design(list(basis.cache[key]), tested=1)  # type: ignore[arg-type]
+
+    def parameters(self, basis, theta, beta, se, theta_se):
+        return {"k_f": float(beta[0])}, {"k_f": float(se[0])}
+
+    def implausible(self, basis, theta, beta, se):
+        if beta[0] <= 0:
+            return "the moment pushes along the velocity; a rotor disc tilts away from it"
+        return "k_f under 1e-6 N m per (rad/s)(m/s)" if beta[0] < 1e-6 else ""
+
+
+def _horizontal_velocity(basis: Basis) -> tuple[np.ndarray, np.ndarray]:
+    """Horizontal body velocity (u, v) [m/s] per row, from the tilt alone.
+
+    ``d(u + i v)/dt = g (n_x + i n_y) - i r (u + i v)`` with ``n`` the gravity direction in
+    body axes from :meth:`Basis.smoothed_attitude` (the gyros over short spans, so the
+    accelerometer noise stays out); row k's value integrates rows before k only. Zero at
+    take-off (the vehicle leaves the floor at rest) and off the air.
+    """
+    col = basis.flight.col
+    g = basis.params.body.gravity_mps2
+    T = basis.params.firmware.period_s
+    phi, theta = basis.smoothed_attitude()
+    accel = g * (-np.sin(theta) + 1j * np.cos(theta) * np.sin(phi))
+    vel = np.zeros(basis.flight.n, dtype=complex)
+    for start, stop in runs(basis.flight.airborne):
+        # In a frame turned by the yaw angle so far the velocity is a plain sum:
+        # w_k e^{i yaw_k} = sum over j < k of T a_j e^{i yaw_(j+1)}.
+        yaw = np.concatenate([[0.0], np.cumsum(col["r"][start : stop - 1]) * T])
+        turned = T * accel[start : stop - 1] * np.exp(1j * yaw[1:])
+        vel[start + 1 : stop] = np.cumsum(turned) * np.exp(-1j * yaw[1:])
+    return vel.real, vel.imag
+
+
+def _cubic_splines(t_s: np.ndarray, t0_s: float, t1_s: float, spacing_s: float) -> np.ndarray:
+    """Cubic B-splines with uniform knots at most ``spacing_s`` apart spanning [t0, t1],
+    evaluated at ``t_s`` (zero outside): ``(count, len(t_s))``."""
+    pieces = max(1, int(np.ceil((t1_s - t0_s) / spacing_s)))
+    h = (t1_s - t0_s) / pieces
+    knots = t0_s + h * np.arange(-3, pieces + 4)
+    inside = (t_s >= t0_s) & (t_s <= t1_s)
+    out = np.zeros((pieces + 3, len(t_s)))
+    dm = BSpline.design_matrix(t_s[inside], knots, 3).toarray()
+    out[:, inside] = dm.T
+    return out
+
+
 # ---------------------------------------------------------------------- sensor effects
 @dataclass
 class GyroBiasDrift(Candidate):
@@ -665,6 +753,17 @@ def library() -> list[Candidate]:
             "q",
             "throttle",
             "a height step changes the total thrust and so a centre-of-mass offset's moment",
+            "moment",
+        ),
+        BladeFlapping(
+            "blade_flapping",
+            "",
+            ("k_f",),
+            "p",
+            "tilt",
+            "roll or pitch doublets change the speed quickly: they separate a moment against "
+            "the velocity from a constant moment (centre of mass, a motor gain, a gyro drift) "
+            "and from a moment scale (gyro scale, inertia)",
             "moment",
         ),
         GyroBiasDrift(

@@ -13,6 +13,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.ndimage import convolve1d
 from scipy.signal import lfilter
 
 from analyzer.model import Channel
@@ -155,11 +156,13 @@ def solve(
 
 def _hac(xs: np.ndarray, e: np.ndarray, inv: np.ndarray) -> np.ndarray:
     u = xs * e[:, None]
-    s = u.T @ u
-    for lag in range(1, HAC_LAG + 1):
-        weight = 1.0 - lag / (HAC_LAG + 1.0)
-        g = u[lag:].T @ u[:-lag]
-        s += weight * (g + g.T)
+    # The Bartlett-weighted sum of the lagged products u[t + l] u[t]' over |l| <= HAC_LAG,
+    # as one product with u smoothed by the weights (zero beyond the ends): one pass over
+    # the columns' outer products instead of one per lag (it matters with many columns).
+    lags = np.arange(-HAC_LAG, HAC_LAG + 1)
+    weights = 1.0 - np.abs(lags) / (HAC_LAG + 1.0)
+    s = convolve1d(u, weights, axis=0, mode="constant").T @ u
+    s = 0.5 * (s + s.T)
     return inv @ s @ inv
 
 
@@ -178,15 +181,39 @@ def cv_gain(y: np.ndarray, X0: np.ndarray, X1: np.ndarray, block: np.ndarray) ->
     return gains
 
 
-def heldout_rms(stack: Stack, X: np.ndarray, offset: np.ndarray | None = None) -> dict[str, float]:
-    """RMS held-out residual per channel (each block predicted from a fit on the others),
-    in the channel's own units (the whitening undone only in scale)."""
+def heldout_predict(
+    y: np.ndarray, X: np.ndarray, train: np.ndarray, nuisance: np.ndarray | None = None
+) -> np.ndarray:
+    """Residual of ``y`` on the rows outside ``train`` from a fit on ``train``.
+
+    Columns flagged in ``nuisance`` (free per-flight nuisance such as a smooth drift, which
+    a block's own data must set) are fitted on the training rows along with the rest but
+    not extrapolated: they are refitted on the held-out rows to what the others leave.
+    """
+    test = ~train
+    fit = solve(y, X, train, hac=False)
+    if nuisance is None or not nuisance.any():
+        return y[test] - (X[test] @ fit.beta if X.shape[1] else 0.0)
+    keep = ~nuisance
+    e = y[test] - X[test][:, keep] @ fit.beta[keep]
+    N = X[test][:, nuisance]
+    return e - N @ np.linalg.lstsq(N, e, rcond=None)[0]
+
+
+def heldout_rms(
+    stack: Stack,
+    X: np.ndarray,
+    offset: np.ndarray | None = None,
+    nuisance: np.ndarray | None = None,
+) -> dict[str, float]:
+    """RMS held-out residual per channel (each block predicted from a fit on the others,
+    nuisance columns refitted on the block: :func:`heldout_predict`), in the channel's own
+    units (the whitening undone only in scale)."""
     y = stack.y - (offset if offset is not None else 0.0)
     resid = np.zeros(stack.n)
     for b in range(CV_BLOCKS):
         test = stack.block == b
-        fit = solve(y, X, ~test, hac=False)
-        resid[test] = y[test] - (X[test] @ fit.beta if X.shape[1] else 0.0)
+        resid[test] = heldout_predict(y, X, ~test, nuisance)
     out = {}
     for name in stack.names:
         sl = stack.offsets[name]

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from analyzer.effects import Candidate, Design
-from analyzer.fit import CV_BLOCKS, LinearFit, Stack, solve
+from analyzer.fit import CV_BLOCKS, LinearFit, Stack, heldout_predict, solve
 from analyzer.model import Basis
 
 IC_MIN = 25.0
@@ -164,8 +164,9 @@ def test_candidate(stack: Stack, basis: Basis, scored: Scored, accepted: Sequenc
         return scored
     # Robust Wald statistic; a fixed offset is tested as a free coefficient on itself.
     if term.X.shape[1]:
-        cov = scored.fit.cov_hac[X0.shape[1] :, X0.shape[1] :]
-        beta = scored.beta
+        m = term.design.tested or term.X.shape[1]
+        cov = scored.fit.cov_hac[X0.shape[1] : X0.shape[1] + m, X0.shape[1] : X0.shape[1] + m]
+        beta = scored.beta[:m]
         scored.wald = float(beta @ np.linalg.pinv(cov) @ beta)
     else:
         fit = solve(stack.y - off0, np.column_stack([X0, term.offset]))
@@ -177,7 +178,7 @@ def test_candidate(stack: Stack, basis: Basis, scored: Scored, accepted: Sequenc
     if scored.wald < WALD_MIN:
         scored.reason = f"robust Wald statistic {scored.wald:.1f} < {WALD_MIN:.0f}"
         return scored
-    scored.cv_gains = _cv(stack, X0, off0, term)
+    scored.cv_gains = _cv(stack, X0, off0, term, nuisance_mask(accepted))
     total = float(scored.cv_gains.sum())
     informative = np.abs(scored.cv_gains) > 1.0
     wins = int(np.sum(scored.cv_gains[informative] > 0))
@@ -192,17 +193,34 @@ def test_candidate(stack: Stack, basis: Basis, scored: Scored, accepted: Sequenc
     return scored
 
 
-def _cv(stack: Stack, X0: np.ndarray, off0: np.ndarray, term: Term) -> np.ndarray:
+def nuisance_mask(terms: Sequence[Term]) -> np.ndarray:
+    """Which columns of :func:`combined` are nuisance (past each design's ``tested``)."""
+    parts = []
+    for t in terms:
+        m = t.X.shape[1]
+        tested = m if t.design.tested is None else t.design.tested
+        parts.append(np.arange(m) >= tested)
+    return np.concatenate(parts) if parts else np.zeros(0, bool)
+
+
+def _cv(
+    stack: Stack, X0: np.ndarray, off0: np.ndarray, term: Term, nuis0: np.ndarray
+) -> np.ndarray:
     y0 = stack.y - off0
     y1 = y0 - term.offset
+    nuis_t = nuisance_mask([term])
+    # Both models get every nuisance column (the candidate's too), refitted on the held-out
+    # block: the gain is the tested coefficients' alone.
+    Xb = np.column_stack([X0, term.X[:, nuis_t]])
+    nb = np.concatenate([nuis0, np.ones(int(nuis_t.sum()), bool)])
     X1 = np.column_stack([X0, term.X])
+    n1 = np.concatenate([nuis0, nuis_t])
     gains = np.zeros(CV_BLOCKS)
     for b in range(CV_BLOCKS):
         test = stack.block == b
         rss = []
-        for y, X in ((y0, X0), (y1, X1)):
-            fit = solve(y, X, ~test)
-            e = y[test] - (X[test] @ fit.beta if X.shape[1] else 0.0)
+        for y, X, nuis in ((y0, Xb, nb), (y1, X1, n1)):
+            e = heldout_predict(y, X, ~test, nuis)
             rss.append(float(e @ e))
         gains[b] = rss[0] - rss[1]
     return gains
@@ -257,10 +275,11 @@ def forward_select(
     ties: list[list[str]] = []
     rounds: list[list[Scored]] = []
     for _ in range(MAX_EFFECTS):
+        fixed = _nuisance_fixed(stack, accepted)
         scored = []
         for cand in candidates:
             if not _excluded(cand, accepted):
-                scored.append(fit_candidate(stack, basis, cand, accepted))
+                scored.append(fit_candidate(stack, basis, cand, fixed))
             if progress:
                 progress(1)
         scored.sort(key=lambda s: -s.ic_gain)
@@ -268,7 +287,7 @@ def forward_select(
         winner = None
         floor = SECONDARY_FRACTION * scores[0].chi2_gain if scores else 0.0
         for s in scored[:6]:
-            test_candidate(stack, basis, s, accepted)
+            test_candidate(stack, basis, s, fixed)
             if s.accepted and s.ic_gain < floor:
                 s.reason = f"gain {s.ic_gain:.0f} under 1 % of the first effect's"
             if s.accepted:
@@ -290,6 +309,33 @@ def forward_select(
     if len(accepted) > 1:
         accepted, scores = _joint_refit(stack, basis, accepted, scores)
     return Selection(accepted, scores, ties, rounds)
+
+
+def _nuisance_fixed(stack: Stack, terms: list[Term]) -> list[Term]:
+    """The accepted terms with their nuisance columns held at the joint fit (as an offset).
+
+    A later round fits every candidate on top of the accepted terms, many times over its
+    profile grid; dozens of nuisance columns would multiply that cost, and with them free
+    a later candidate could only gain what they do not already absorb. The joint refit
+    frees them again.
+    """
+    if all(t.design.tested is None for t in terms):
+        return terms
+    X, off = combined(terms, stack.n)
+    beta = solve(stack.y - off, X, hac=False).beta
+    out = []
+    k = 0
+    for t in terms:
+        m = t.X.shape[1]
+        b = beta[k : k + m]
+        k += m
+        n = t.design.tested
+        if n is None:
+            out.append(t)
+            continue
+        offset = t.offset + t.X[:, n:] @ b[n:]
+        out.append(Term(t.cand, t.theta, t.design, t.X[:, :n], offset, t.theta_se, t.profile))
+    return out
 
 
 def _joint_refit(
