@@ -493,20 +493,25 @@ def _cubic_splines(t_s: np.ndarray, t0_s: float, t1_s: float, spacing_s: float) 
 class GyroBiasDrift(Candidate):
     """Gyro bias ramping at (x, y, z) [deg/s per s] since power-on.
 
-    In flight the level form's free start values absorb a bias, so the evidence is the
+    In flight the level form's free start values absorb a bias, and its ramp is a slope per
+    segment there, the same as a constant moment's (and far smaller than what a drifting,
+    tilted flight leaves in those channels), so on roll and pitch the evidence is the
     attitude estimator's: its gyro-integrated prediction drifts from the accelerometer's
     tilt, and in steady state its innovation (the accelerometer residual against the prior
     attitude) has mean ``-T b / K`` on roll and ``+T b / |K|`` on pitch, K its steady gain.
-    At rest on the floor the gyro reads the bias directly.
+    At rest on the floor after landing the roll and pitch gyros read the bias gathered since
+    the boot calibration directly. Yaw is not estimated (reported as 0): it has no
+    accelerometer view, its rate channel in flight is driven by noise through the
+    controller (see yaw_torque) and a landed vehicle often still turns on the floor.
     """
 
     def design(self, basis: Basis, theta: object) -> Design:
         T = basis.params.firmware.period_s
         gain = steady_ekf_gain(basis)
         cols = []
-        for axis, acc, sign in (("p", "ay", -1.0), ("q", "ax", 1.0), ("r", None, 0.0)):
-            c: Columns = {axis: basis.flight.t_s[basis.channels[axis].rows]}
-            if acc is not None and acc in basis.channels:
+        for axis, acc, sign in (("p", "ay", -1.0), ("q", "ax", 1.0)):
+            c: Columns = {}
+            if acc in basis.channels:
                 c[acc] = sign * T / gain * basis.channels[acc].t_s
             rest = f"rest_{axis}"
             if rest in basis.channels:
@@ -515,11 +520,11 @@ class GyroBiasDrift(Candidate):
         return Design(cols)
 
     def parameters(self, basis, theta, beta, se, theta_se):
-        names = ("x", "y", "z")
-        return (
-            {n: float(np.degrees(b)) for n, b in zip(names, beta, strict=True)},
-            {n: float(np.degrees(s)) for n, s in zip(names, se, strict=True)},
-        )
+        names = ("x", "y")
+        out = {n: float(np.degrees(b)) for n, b in zip(names, beta, strict=True)}
+        unc = {n: float(np.degrees(s)) for n, s in zip(names, se, strict=True)}
+        out["z"], unc["z"] = 0.0, float("nan")
+        return out, unc
 
     def implausible(self, basis, theta, beta, se):
         return "under 0.01 deg/s per s" if np.degrees(np.max(np.abs(beta))) < 0.01 else ""
@@ -770,7 +775,7 @@ def library() -> list[Candidate]:
             "gyro_bias_drift",
             "",
             ("x", "y", "z"),
-            "p",
+            "rest_p",
             "time",
             "rest on the floor before and after the flight pins a gyro drift",
             "gyro",

@@ -349,7 +349,10 @@ class Basis:
                 "az": sens.accel_z_firmware_offset_count * sens.accel_count_mps2,
             }
             for name in ("p", "q", "r"):
-                seg = np.zeros(len(rest), dtype=np.int64)
+                # Roll and pitch keep their level: the boot calibration zeroed them, so a
+                # level after landing is bias gathered in flight. Yaw gets a free offset:
+                # a landed vehicle often still turns on the floor.
+                order = 0 if name == "r" else -1
                 channels[f"rest_{name}"] = Channel(
                     f"rest_{name}",
                     "rad/s",
@@ -357,8 +360,8 @@ class Basis:
                     flight.t_s[rest],
                     col[name][rest],
                     np.ones(len(rest)),
-                    seg,
-                    0,
+                    np.full(len(rest), 0 if order == 0 else -1, dtype=np.int64),
+                    order,
                     sens.gyro_count_radps / np.sqrt(12.0),
                 )
             for name in ("ax", "ay", "az"):

@@ -46,6 +46,10 @@ def test_no_effect_gives_an_empty_verdict(tmp_path, commands):
         ("battery_sag:rate_per_s=0.0008", "battery_sag", None, None),
         ("motor_gain:motor=3,scale=0.94", "motor_gain", "scale", 0.94),
         ("mass:delta_kg=0.08", "mass", "delta_kg", 0.08),
+        # the roll step at 20 s gains the vehicle about 2 m/s, against which the discs tilt
+        ("blade_flapping:k_f=2e-5", "blade_flapping", "k_f", 2e-5),
+        # after landing the roll and pitch gyros read the bias gathered in flight
+        ("gyro_bias_drift:x=0.2,y=0.2,z=0", "gyro_bias_drift", "x", 0.2),
     ],
 )
 def test_a_clear_effect_is_named_and_fitted(tmp_path, commands, effect, expected, name, true_value):
