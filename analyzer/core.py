@@ -27,7 +27,7 @@ from analyzer.locate import (
     window_values,
 )
 from analyzer.model import Basis
-from analyzer.select import Selection, Term, combined, final_fit, forward_select
+from analyzer.select import Selection, Term, combined, final_fit, forward_select, nuisance_mask
 from simulator.params import NOMINAL, VehicleParams
 
 FORMAT = "quadrec-analysis/1"
@@ -401,7 +401,7 @@ def _findings(
 ) -> list[Finding]:
     flight = basis.flight
     X_all, off_all = combined(selection.terms, stack.n)
-    after_rms = heldout_rms(stack, X_all, off_all)
+    after_rms = heldout_rms(stack, X_all, off_all, nuisance_mask(selection.terms))
     nominal_rms = heldout_rms(stack, np.zeros((stack.n, 0)))
     findings = []
     k = 0
@@ -421,10 +421,15 @@ def _findings(
         channels = sorted(channels, key=lambda c: list(stack.names).index(c))
         fit_before = {c: nominal_rms[c] for c in channels}
         fit_after = {c: after_rms[c] for c in channels}
-        where = _where(flight, before.get(cand.channel))
-        if cand.channel not in before and cand.channel in basis.channels:
+        lead = cand.channel
+        if lead not in fit_before and channels:
+            # The candidate's usual channel is missing from this flight (no rest after the
+            # landing, say): lead with the channel its fit improves most.
+            lead = min(channels, key=lambda c: fit_after[c] / max(fit_before[c], 1e-300))
+        where = _where(flight, before.get(lead))
+        if lead not in before and lead in basis.channels:
             # A channel of one window (the take-off's compass channels): name the window.
-            t = basis.channels[cand.channel].t_s
+            t = basis.channels[lead].t_s
             where = f"in {t.min():.0f}-{t.max():.0f} s"
         tests = {
             "chi2_gain": scored.chi2_gain,
@@ -432,7 +437,6 @@ def _findings(
             "robust_wald": scored.wald,
             "cv_gain": float(np.sum(scored.cv_gains)),
         }
-        lead = cand.channel
         text = (
             f"{cand.label}: {_first_sentence(cand.__doc__ or '')} "
             f"Fitted {_fmt_params(params, unc)}. It shows in {', '.join(channels)}, {where}; "

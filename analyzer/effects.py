@@ -12,14 +12,15 @@ time and as a ramp in charge drawn; ground effect is Cheeseman-Bennett's shape w
 strength, so a different strength or a somewhat different shape still projects on it, and
 what it leaves is caught by the residual tests.
 
-Effects that this telemetry cannot see are not offered, and the report says so:
-``blade_flapping`` when it is not offered (see :data:`NOT_OBSERVABLE`) and the scale of
-``rangefinder_bias``. Drag is seen through the accelerometer it comes with: a specific-force
-reading of the drag force, which is the tilt low-passed with the time constant m / c.
+Effects that this telemetry cannot see are not offered, and the report says so: the scale of
+``rangefinder_bias`` (see :data:`NOT_OBSERVABLE`); its offset shows at rest only when it reads
+high (the nominal rest count is clipped). Drag is seen through the accelerometer it comes
+with: a specific-force reading of the drag force, which is the tilt low-passed with the time
+constant m / c. ``blade_flapping`` acts through the horizontal velocity, which no channel
+measures, but as a moment: the gyros carry the tilt-integrated velocity's fast changes.
 ``compass_bias`` is offered on one assumption, stated in its finding: that the vehicle was set
 down facing north, as a simulator's zero state is (MODEL.md does not say); otherwise a
-constant heading offset needs a reference heading. A range finder's offset shows at rest only
-when it reads high (the nominal rest count is clipped).
+constant heading offset needs a reference heading.
 
 The yaw axis (``yaw_torque`` and the z blocks of ``gyro_scale`` and ``inertia``) has no
 command to answer, so its regressor is driven by the noise it is compared with; it enters by
@@ -32,8 +33,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.interpolate import BSpline
 from scipy.signal import lfilter
 
+from analyzer.flight import runs
 from analyzer.model import Basis, rest_range_reading_m
 
 Columns = dict[str, np.ndarray]
@@ -50,7 +53,6 @@ NOT_OBSERVABLE: dict[str, str] = {
         "too little for the few per cent a range finder errs by; an offset that reads low "
         "stays under the clip at rest and is absorbed by the free start heights in flight"
     ),
-    "blade_flapping": "a moment against the horizontal velocity, which is not measured",
 }
 
 
@@ -73,6 +75,9 @@ class Design:
     linear: list[Columns]
     offset: Columns | None = None
     instruments: list[Columns] = field(default_factory=list)
+    #: How many leading ``linear`` columns are the effect's coefficients (the robust Wald
+    #: test covers only these); the rest are nuisance fitted alongside. None: all.
+    tested: int | None = None
 
 
 @dataclass
@@ -539,15 +544,103 @@ def _yaw_scale_implausible(beta: float) -> str:
     return "within 3 % of the nominal yaw response" if abs(beta) < 0.03 else ""
 
 
+#: Knot spacing [s] of the smooth velocity correction fitted alongside blade_flapping: fine
+#: enough for the gyro-integrated velocity's drift (periods of tens of seconds), coarse
+#: enough to leave a doublet's speed changes (periods of a few seconds) to k_f.
+FLAP_KNOT_S = 4.0
+
+
+@dataclass
+class BladeFlapping(Candidate):
+    """Each rotor disc tilts away from the air it meets: a roll and pitch moment
+    ``k_f sum(omega_i) (-v, u)`` against the horizontal body velocity (u, v).
+
+    No channel measures that velocity, but with the gravity-reading accelerometer (eq 4.13)
+    it is g times the tilt integrated, turned with the heading. That reconstruction drifts
+    slowly (the tilt estimate's low-frequency error, which in closed loop is also what
+    drives the vehicle's own slow drift): in the moment the drift is a smooth function of
+    time times sum(omega), so cubic B-splines in time (knots every :data:`FLAP_KNOT_S`)
+    times sum(omega) are fitted alongside on each axis as untested nuisance. k_f then rests
+    on the fast speed changes (doublets, gusts of tilt), and a constant or slowly varying
+    moment (a centre-of-mass offset, a motor gain, a gyro drift), which the nuisance
+    absorbs, cannot pass for it.
+    """
+
+    def design(self, basis: Basis, theta: object) -> Design:
+        key = ("flap",)
+        if key not in basis.cache:
+            ix, iy, _ = basis.params.body.inertia_kgm2
+            sum_omega = basis.nominal.omega_radps.sum(axis=1)
+            u, v = _horizontal_velocity(basis)
+            rog = basis.row_of_grid
+            cols: list[Columns] = [
+                basis.dynamic_columns({"p": -sum_omega * v[rog] / ix, "q": sum_omega * u[rog] / iy})
+            ]
+            t_air = basis.flight.t_s[basis.flight.airborne]
+            for spline in _cubic_splines(basis.grid_t_s, t_air[0], t_air[-1], FLAP_KNOT_S):
+                cols.append(basis.dynamic_columns({"p": -sum_omega * spline / ix}))
+                cols.append(basis.dynamic_columns({"q": sum_omega * spline / iy}))
+            basis.cache[key] = cols
+        return Design(list(basis.cache[key]), tested=1)  # type: ignore[arg-type]
+
+    def parameters(self, basis, theta, beta, se, theta_se):
+        return {"k_f": float(beta[0])}, {"k_f": float(se[0])}
+
+    def implausible(self, basis, theta, beta, se):
+        if beta[0] <= 0:
+            return "the moment pushes along the velocity; a rotor disc tilts away from it"
+        return "k_f under 1e-6 N m per (rad/s)(m/s)" if beta[0] < 1e-6 else ""
+
+
+def _horizontal_velocity(basis: Basis) -> tuple[np.ndarray, np.ndarray]:
+    """Horizontal body velocity (u, v) [m/s] per row, from the tilt alone.
+
+    ``d(u + i v)/dt = g (n_x + i n_y) - i r (u + i v)`` with ``n`` the gravity direction in
+    body axes from :meth:`Basis.smoothed_attitude` (the gyros over short spans, so the
+    accelerometer noise stays out); row k's value integrates rows before k only. Zero at
+    take-off (the vehicle leaves the floor at rest) and off the air.
+    """
+    col = basis.flight.col
+    g = basis.params.body.gravity_mps2
+    T = basis.params.firmware.period_s
+    phi, theta = basis.smoothed_attitude()
+    accel = g * (-np.sin(theta) + 1j * np.cos(theta) * np.sin(phi))
+    vel = np.zeros(basis.flight.n, dtype=complex)
+    for start, stop in runs(basis.flight.airborne):
+        # In a frame turned by the yaw angle so far the velocity is a plain sum:
+        # w_k e^{i yaw_k} = sum over j < k of T a_j e^{i yaw_(j+1)}.
+        yaw = np.concatenate([[0.0], np.cumsum(col["r"][start : stop - 1]) * T])
+        turned = T * accel[start : stop - 1] * np.exp(1j * yaw[1:])
+        vel[start + 1 : stop] = np.cumsum(turned) * np.exp(-1j * yaw[1:])
+    return vel.real, vel.imag
+
+
+def _cubic_splines(t_s: np.ndarray, t0_s: float, t1_s: float, spacing_s: float) -> np.ndarray:
+    """Cubic B-splines with uniform knots at most ``spacing_s`` apart spanning [t0, t1],
+    evaluated at ``t_s`` (zero outside): ``(count, len(t_s))``."""
+    pieces = max(1, int(np.ceil((t1_s - t0_s) / spacing_s)))
+    h = (t1_s - t0_s) / pieces
+    knots = t0_s + h * np.arange(-3, pieces + 4)
+    inside = (t_s >= t0_s) & (t_s <= t1_s)
+    out = np.zeros((pieces + 3, len(t_s)))
+    dm = BSpline.design_matrix(t_s[inside], knots, 3).toarray()
+    out[:, inside] = dm.T
+    return out
+
+
 # ---------------------------------------------------------------------- sensor effects
 @dataclass
 class GyroBiasDrift(Candidate):
-    """Gyro bias ramping at (x, y, z) [deg/s per s] since power-on.
+    """Gyro bias ramping at (x, y) [deg/s per s] since power-on.
 
-    In flight the level form's free start values absorb a bias, so the evidence is the x
-    and y accelerometers': the gyro-integrated tilt drifts by the ramp's integral, held back
-    by the tilt reference's pull towards the EKF prior, which itself lags by ``T b / (K g)``
-    (K its steady gain). At rest on the floor the gyro reads the bias directly.
+    In flight the level form's free start values absorb a bias, and its ramp is a slope per
+    segment there, the same as a constant moment's, so the in-flight evidence is the x and y
+    accelerometers': the gyro-integrated tilt drifts by the ramp's integral, held back by
+    the tilt reference's pull towards the EKF prior, which itself lags by ``T b / (K g)`` (K
+    its steady gain). At rest on the floor after landing the roll and pitch gyros read the
+    bias gathered since the boot calibration directly. Yaw is not estimated (reported as 0):
+    it has no accelerometer view, its rate channel in flight is driven by noise through the
+    controller (see yaw_torque) and a landed vehicle often still turns on the floor.
     """
 
     def _tilt_error(self, basis: Basis) -> np.ndarray:
@@ -565,9 +658,9 @@ class GyroBiasDrift(Candidate):
         g = basis.params.body.gravity_mps2
         err = self._tilt_error(basis)
         cols = []
-        for axis, acc, sign in (("p", "ay", -g), ("q", "ax", g), ("r", None, 0.0)):
-            c: Columns = {axis: basis.flight.t_s[basis.channels[axis].rows]}
-            if acc is not None and acc in basis.channels:
+        for axis, acc, sign in (("p", "ay", -g), ("q", "ax", g)):
+            c: Columns = {}
+            if acc in basis.channels:
                 c[acc] = sign * basis.at_rows(acc, err)
             rest = f"rest_{axis}"
             if rest in basis.channels:
@@ -576,11 +669,11 @@ class GyroBiasDrift(Candidate):
         return Design(cols)
 
     def parameters(self, basis, theta, beta, se, theta_se):
-        names = ("x", "y", "z")
-        return (
-            {n: float(np.degrees(b)) for n, b in zip(names, beta, strict=True)},
-            {n: float(np.degrees(s)) for n, s in zip(names, se, strict=True)},
-        )
+        names = ("x", "y")
+        out = {n: float(np.degrees(b)) for n, b in zip(names, beta, strict=True)}
+        unc = {n: float(np.degrees(s)) for n, s in zip(names, se, strict=True)}
+        out["z"], unc["z"] = 0.0, float("nan")
+        return out, unc
 
     def implausible(self, basis, theta, beta, se):
         return "under 0.01 deg/s per s" if np.degrees(np.max(np.abs(beta))) < 0.01 else ""
@@ -1019,11 +1112,22 @@ def library() -> list[Candidate]:
             "a height step changes the total thrust and so a centre-of-mass offset's moment",
             "moment",
         ),
+        BladeFlapping(
+            "blade_flapping",
+            "",
+            ("k_f",),
+            "p",
+            "tilt",
+            "roll or pitch doublets change the speed quickly: they separate a moment against "
+            "the velocity from a constant moment (centre of mass, a motor gain, a gyro drift) "
+            "and from a moment scale (gyro scale, inertia)",
+            "moment",
+        ),
         GyroBiasDrift(
             "gyro_bias_drift",
             "",
             ("x", "y", "z"),
-            "p",
+            "rest_p",
             "time",
             "rest on the floor before and after the flight pins a gyro drift",
             "gyro",

@@ -58,6 +58,10 @@ def test_no_effect_gives_an_empty_verdict(tmp_path, commands):
         ("rangefinder_bias:s=1,b=0.03", "rangefinder_bias", "b", 0.03),
         # drag with its specific-force accelerometer: the x/y reading lags the gyros' tilt
         ("drag:c=0.4", "drag", "c", 0.4),
+        # the roll step at 20 s gains the vehicle about 2 m/s, against which the discs tilt
+        ("blade_flapping:k_f=2e-5", "blade_flapping", "k_f", 2e-5),
+        # after landing the roll and pitch gyros read the bias gathered in flight
+        ("gyro_bias_drift:x=0.2,y=0.2,z=0", "gyro_bias_drift", "x", 0.2),
     ],
 )
 def test_a_clear_effect_is_named_and_fitted(tmp_path, commands, effect, expected, name, true_value):
