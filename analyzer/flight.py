@@ -171,7 +171,9 @@ def load_flight(source: object, params: VehicleParams = NOMINAL) -> Flight:
                 "only); the analysis needs the full profile (attitude, rates, accelerations, "
                 "heading, the four PWMs): select profile 1 (PROTOCOL.md) and record again"
             )
-        raise AnalysisError(f"{where} (header): missing columns {', '.join(missing)}")
+        unlabelled = any("format: quadrec/1" in w for w in recording.warnings)
+        what = "not a quadrec recording (no '# format: quadrec/1' line) and " if unlabelled else ""
+        raise AnalysisError(f"{where} (header): {what}missing columns {', '.join(missing)}")
     col = {c: np.asarray(recording.data[c], dtype=float) for c in REQUIRED_COLUMNS}
     # Rows of basic lines in a full recording (before the profile switched) carry only
     # t_ms, z and w; they are left out. A full row with a hole is an error.
