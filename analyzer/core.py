@@ -303,7 +303,7 @@ def analyze(
         from analyzer.report import write_report
 
         result.report_files = write_report(
-            Path(report_dir), flight, basis, result, before, after, variables, sims
+            Path(report_dir), flight, basis, result, before, after, variables, sims, after_raw
         )
     step("report")
     return result

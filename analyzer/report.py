@@ -10,10 +10,10 @@ import numpy as np
 
 from analyzer.flight import REGIMES, Flight, runs
 from analyzer.locate import VARIABLE_UNITS, WINDOW_MEANING, WINDOW_UNITS, Windows, binned
-from analyzer.model import Basis
+from analyzer.model import Basis, Channel
 
 if TYPE_CHECKING:
-    from analyzer.core import AnalysisResult
+    from analyzer.core import AnalysisResult, Finding
     from analyzer.replay import ClosedLoop
 
 PHASE_COLOURS = ("#dddddd", "#ffe0b2", "#c8e6c9", "#bbdefb", "#f8bbd0", "#d1c4e9")
@@ -43,8 +43,15 @@ def write_report(
     after: dict[str, Windows],
     variables: dict[str, np.ndarray],
     sims: ClosedLoop | None,
+    fitted: dict[str, np.ndarray] | None = None,
 ) -> list[str]:
-    """Write the plots into ``out_dir``; returns the file names written."""
+    """Write the plots into ``out_dir``; returns the file names written.
+
+    ``fitted`` is the accepted model's contribution per channel (channel units, at the
+    channel's samples): a finding on a channel without 1 s windows (the rest readings, the
+    take-off's compass channels, the x/y accelerometers) is drawn as that channel's
+    residual against time with the fit over it.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -77,6 +84,9 @@ def write_report(
 
     for k, finding in enumerate(result.findings):
         name, var = finding.channel, finding.variable
+        if name not in before and name in basis.channels:
+            files.append(_channel_plot(out_dir, k, finding, basis.channels[name], fitted or {}))
+            continue
         if name not in before or var not in variables:
             continue
         fig, ax = plt.subplots(figsize=(6.5, 4.2))
@@ -115,3 +125,34 @@ def write_report(
         plt.close(fig)
         files.append(path.name)
     return files
+
+
+def _channel_plot(
+    out_dir: Path, k: int, finding: Finding, channel: Channel, fitted: dict[str, np.ndarray]
+) -> str:
+    """One channel's residual (recording minus nominal) against time, with the fit."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    ax.plot(channel.t_s, channel.y, ".", ms=2, color="C3", label="recording minus nominal")
+    fit = fitted.get(channel.name)
+    if fit is not None:
+        order = np.argsort(channel.t_s)
+        ax.plot(
+            channel.t_s[order],
+            np.broadcast_to(fit, channel.y.shape)[order],
+            "C0",
+            lw=1.2,
+            label="the finding's fit",
+        )
+    ax.axhline(0, color="k", lw=0.5)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(f"{channel.name} residual [{channel.unit}]")
+    effect = f"{finding.effect} {finding.variant}".strip()
+    ax.set_title(f"{effect}: {channel.name}")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    path = out_dir / f"finding{k + 1}_{finding.effect}_{channel.name}_vs_time.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path.name

@@ -158,3 +158,13 @@ def test_the_level_filter_whitens_a_random_walk_under_white_noise():
     assert np.std(nu) == pytest.approx(1.0, abs=0.05)
     lag1 = np.dot(nu[1:], nu[:-1]) / np.dot(nu, nu)
     assert abs(lag1) < 0.05
+
+
+def test_a_finding_on_a_rest_channel_gets_its_plot(tmp_path, commands):
+    # The rest readings have no 1 s windows: the report draws the channel against time.
+    rec = _flight(tmp_path, commands, ["rangefinder_bias:s=1,b=0.03"], seed=3)
+    report = tmp_path / "report"
+    result = analyze(rec, report_dir=report, closed_loop=False)
+    assert result.verdict == ["rangefinder_bias"]
+    plots = [f for f in result.report_files if f.startswith("finding1_rangefinder_bias")]
+    assert plots and (report / plots[0]).stat().st_size > 10_000
