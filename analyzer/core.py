@@ -95,7 +95,8 @@ class AnalysisResult:
     candidates : list of dict
         The first round of forward selection: every candidate's gain and verdict.
     read_warnings : list of str
-        What was unusual about the file (no format line, a cut last line, missing ticks).
+        What was unusual about the file (no format line, a cut last line, missing ticks) or
+        about its analysis (a candidate that could not be evaluated).
     """
 
     recording: str
@@ -290,7 +291,13 @@ def analyze(
         duration_s=flight.duration_s,
         airborne_s=flight.airborne_s,
         notes=[f"{k} is not tested: {v}" for k, v in NOT_OBSERVABLE.items()],
-        read_warnings=list(flight.warnings),
+        read_warnings=[
+            *flight.warnings,
+            *(
+                f"candidate {k} could not be evaluated on this recording ({v})"
+                for k, v in selection.failed.items()
+            ),
+        ],
     )
     sims = None
     if closed_loop:

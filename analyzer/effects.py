@@ -621,7 +621,8 @@ def _cubic_splines(t_s: np.ndarray, t0_s: float, t1_s: float, spacing_s: float) 
     pieces = max(1, int(np.ceil((t1_s - t0_s) / spacing_s)))
     h = (t1_s - t0_s) / pieces
     knots = t0_s + h * np.arange(-3, pieces + 4)
-    inside = (t_s >= t0_s) & (t_s <= t1_s)
+    # Against the knots themselves: t0 + h * pieces can round to just below t1.
+    inside = (t_s >= knots[3]) & (t_s <= knots[-4])
     out = np.zeros((pieces + 3, len(t_s)))
     dm = BSpline.design_matrix(t_s[inside], knots, 3).toarray()
     out[:, inside] = dm.T

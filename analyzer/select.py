@@ -280,6 +280,8 @@ class Selection:
     scores: list[Scored]
     ties: list[list[str]]
     rounds: list[list[Scored]]
+    #: Candidates that could not be evaluated on this flight, with the reason.
+    failed: dict[str, str] = field(default_factory=dict)
 
 
 def forward_select(
@@ -309,12 +311,18 @@ def forward_select(
     scores: list[Scored] = []
     ties: list[list[str]] = []
     rounds: list[list[Scored]] = []
+    failed: dict[str, str] = {}
     for _ in range(MAX_EFFECTS):
         fixed = _nuisance_fixed(stack, accepted)
         scored = []
         for cand in candidates:
-            if not _excluded(cand, accepted):
-                scored.append(fit_candidate(stack, basis, cand, fixed))
+            if cand.label not in failed and not _excluded(cand, accepted):
+                try:
+                    scored.append(fit_candidate(stack, basis, cand, fixed))
+                except (ValueError, ArithmeticError, IndexError, np.linalg.LinAlgError) as error:
+                    # A recording unlike any seen (an odd flight shape) must cost one
+                    # candidate, said in the result, not the whole analysis.
+                    failed[cand.label] = f"{type(error).__name__}: {error}"[:200]
             if progress:
                 progress(1)
         scored.sort(key=lambda s: -s.ic_gain)
@@ -344,7 +352,7 @@ def forward_select(
         ties.append(tie)
     if len(accepted) > 1:
         accepted, scores = _joint_refit(stack, basis, accepted, scores)
-    return Selection(accepted, scores, ties, rounds)
+    return Selection(accepted, scores, ties, rounds, failed)
 
 
 def _nuisance_fixed(stack: Stack, terms: list[Term]) -> list[Term]:

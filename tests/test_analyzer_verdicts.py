@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from analyzer.core import analyze
-from analyzer.effects import library
+from analyzer.effects import Mass, library
 from analyzer.fit import level_innovations
 from analyzer.flight import load_flight
 from analyzer.model import Basis, Channel
@@ -168,3 +168,19 @@ def test_a_finding_on_a_rest_channel_gets_its_plot(tmp_path, commands):
     assert result.verdict == ["rangefinder_bias"]
     plots = [f for f in result.report_files if f.startswith("finding1_rangefinder_bias")]
     assert plots and (report / plots[0]).stat().st_size > 10_000
+
+
+class _Broken(Mass):
+    """A candidate whose regressors fail on this flight."""
+
+    def design(self, basis, theta):
+        raise ValueError("no regressor for this flight")
+
+
+def test_a_candidate_that_fails_costs_only_itself(tmp_path, commands):
+    rec = _flight(tmp_path, commands, ["mass:delta_kg=0.08"], seed=2)
+    broken = _Broken("mass", "broken", ("delta_kg",), "z", "time", "", "thrust")
+    result = analyze(rec, closed_loop=False, candidates=[broken, *library()])
+    assert result.verdict == ["mass"]
+    assert any("mass (broken) could not be evaluated" in w for w in result.read_warnings)
+    assert "no regressor for this flight" in " ".join(result.to_json()["warnings"])
