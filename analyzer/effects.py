@@ -661,11 +661,13 @@ class GyroBiasDrift(Candidate):
         cols = []
         for axis, acc, sign in (("p", "ay", -g), ("q", "ax", g)):
             c: Columns = {}
-            if acc in basis.channels:
-                c[acc] = sign * basis.at_rows(acc, err)
             rest = f"rest_{axis}"
             if rest in basis.channels:
+                # The landed gyro reads the bias itself; the in-flight view is a
+                # linearisation that a large drift (tens of degrees of tilt error) breaks.
                 c[rest] = basis.channels[rest].t_s
+            elif acc in basis.channels:
+                c[acc] = sign * basis.at_rows(acc, err)
             cols.append(c)
         return Design(cols)
 

@@ -521,6 +521,9 @@ class Basis:
                     np.full(len(rest), 0 if order == 0 else -1, dtype=np.int64),
                     order,
                     sens.gyro_count_radps / np.sqrt(12.0),
+                    # The rest after landing sits in the last time block: cross-validated
+                    # on pieces of its own span, or no held-out block could test it.
+                    own_cv_blocks=True,
                 )
             for name in ("ax", "ay", "az"):
                 channels[f"rest_{name}"] = Channel(
