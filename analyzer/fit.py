@@ -316,21 +316,6 @@ def _hac(xs: np.ndarray, e: np.ndarray, inv: np.ndarray) -> np.ndarray:
     return inv @ s @ inv
 
 
-def cv_gain(y: np.ndarray, X0: np.ndarray, X1: np.ndarray, block: np.ndarray) -> np.ndarray:
-    """Held-out chi-square gain of model X1 over X0 per time block (fit on the others)."""
-    gains = np.zeros(CV_BLOCKS)
-    for b in range(CV_BLOCKS):
-        test = block == b
-        train = ~test
-        rss = []
-        for X in (X0, X1):
-            fit = solve(y, X, train, hac=False)
-            e = y[test] - (X[test] @ fit.beta if X.shape[1] else 0.0)
-            rss.append(float(e @ e))
-        gains[b] = rss[0] - rss[1]
-    return gains
-
-
 def heldout_predict(
     y: np.ndarray, X: np.ndarray, train: np.ndarray, nuisance: np.ndarray | None = None
 ) -> np.ndarray:

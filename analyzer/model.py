@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import butter, filtfilt, lfilter
 
-from analyzer.flight import RANGE_HOLD_FROM_M, REST_BELOW_M, Flight
+from analyzer.flight import RANGE_HOLD_FROM_M, REST_BELOW_M, Flight, runs
 from simulator.params import NOMINAL, VehicleParams
 
 GRID_S = 0.001  # the replay grid [s]: the simulator's own plant step and latency resolution
@@ -85,7 +85,7 @@ def rest_range_reading_m(params: VehicleParams) -> float:
     sens = params.sensors
     distance_cm = 100.0 * params.rest_height_m
     count = sens.range_numerator / (distance_cm + sens.range_offset_cm) - sens.range_count_offset
-    count = min(round(count), params.sensors.adc_max_count)
+    count = min(round(count), sens.adc_max_count)
     return (sens.range_numerator / (count + sens.range_count_offset) - sens.range_offset_cm) / 100.0
 
 
@@ -175,11 +175,12 @@ class Basis:
         self._targets: np.ndarray | None = None
         self.nominal = self.replay()
         self.cache: dict[tuple, object] = {}
-        psi_rate = (col["q"] * np.sin(col["phi"]) + col["r"] * np.cos(col["phi"])) / np.cos(
-            col["theta"]
-        )
+        #: Yaw's Euler rate [rad/s] from the gyros, per row.
+        self.psi_rate_radps = (
+            col["q"] * np.sin(col["phi"]) + col["r"] * np.cos(col["phi"])
+        ) / np.cos(col["theta"])
         #: Yaw [deg] integrated from the gyros (Euler rate), per row.
-        self.psi_gyro_deg = np.degrees(self.integrate_once(psi_rate[self.row_of_grid]))
+        self.psi_gyro_deg = np.degrees(self.integrate_once(self.psi_rate_radps[self.row_of_grid]))
         self.channels = self._channels()
         #: The nominal prediction's level-form columns (height and gyro channels).
         self.nominal_columns = self.dynamic_columns(self.nominal_accelerations())
@@ -497,7 +498,8 @@ class Basis:
         crashed = np.cumsum(lost) > 0
         # For a while after the motors stop the craft still moves (the rotors spin down and
         # their reaction torque yaws it): not yet rest.
-        powered_t = np.where(flight.pwm_us.max(axis=1) > 0, flight.t_s, -np.inf)
+        motors_on = flight.pwm_us.max(axis=1) > 0
+        powered_t = np.where(motors_on, flight.t_s, -np.inf)
         settled = flight.t_s - np.maximum.accumulate(powered_t) > SETTLE_AFTER_STOP_S
         rest = np.flatnonzero(flight.at_rest & ~crashed & settled)
         if len(rest) >= 50:
@@ -540,14 +542,13 @@ class Basis:
         # The range at rest: clipped at the ADC's top, so the nominal reading is one value; a
         # range finder reading high lifts it off the clip. Before the motors first start the
         # vehicle stands still too (the 1 s wait above is for the spin-down's vibration).
-        motors_on = flight.pwm_us.max(axis=1) > 0
         first_on = int(np.argmax(motors_on)) if motors_on.any() else flight.n
         standing = flight.at_rest & ~crashed & settled
         standing[:first_on] = True
         rows = np.flatnonzero(standing & (col["z"] < REST_BELOW_M))
         # A constant against the print's millimetre step: half a second of rows is plenty.
         if len(rows) >= 25:
-            rest_z = Channel(
+            channels["rest_z"] = Channel(
                 "rest_z",
                 "m",
                 rows,
@@ -557,9 +558,8 @@ class Basis:
                 np.full(len(rows), -1, dtype=np.int64),
                 -1,
                 RANGE_PRINT_STEP_M / np.sqrt(12.0),
+                own_cv_blocks=True,
             )
-            rest_z.own_cv_blocks = True
-            channels["rest_z"] = rest_z
         return channels
 
     def _take_off_channels(self, y_deg: np.ndarray, unsaturated: np.ndarray) -> dict[str, Channel]:
@@ -571,15 +571,12 @@ class Basis:
         north (MODEL.md's zero state) against the firmware's truncation.
         """
         flight = self.flight
-        col = flight.col
         t = flight.t_s
         # The gyro's yaw by the trapezoid rule: the held-rate sum lags the turn by half a
         # tick, T r / 2, a degree at the take-off turn's 100 deg/s, and in this window
         # that lag would follow the heading. The rate at a sample is the gyro's, whose
         # noise is independent of the compass's.
-        psi_rate = (col["q"] * np.sin(col["phi"]) + col["r"] * np.cos(col["phi"])) / np.cos(
-            col["theta"]
-        )
+        psi_rate = self.psi_rate_radps
         half_tick = 0.5 * self.params.firmware.period_s
         y_deg = y_deg + np.degrees(half_tick * (psi_rate - psi_rate[0]))
         air = np.flatnonzero(flight.airborne)
@@ -619,10 +616,7 @@ class Basis:
         flight = self.flight
         tilt = np.degrees(np.maximum(np.abs(flight.col["phi"]), np.abs(flight.col["theta"])))
         lost = np.zeros(flight.n, bool)
-        air = flight.airborne
-        start = np.flatnonzero(air & ~np.concatenate([[False], air[:-1]]))
-        for a in start:
-            b = a + int(np.argmin(air[a:])) if not air[a:].all() else flight.n
+        for a, b in runs(flight.airborne):
             over = np.flatnonzero(tilt[a:b] > LOST_CONTROL_DEG)
             if len(over):
                 first = flight.t_s[a + over[0]] - LOST_CONTROL_LEAD_S
