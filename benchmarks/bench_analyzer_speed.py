@@ -21,10 +21,10 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--replay", action="store_true", help="include the closed-loop replay")
     args = parser.parse_args(argv)
-    from analyzer.core import analyze
-    from analyzer.scenarios import commands_for, scenarios
-    from protocol.recording import read_recording
-    from simulator.batch import simulate
+    from quadgs.analyzer.core import analyze
+    from quadgs.analyzer.scenarios import commands_for, scenarios
+    from quadgs.protocol.recording import read_recording
+    from quadgs.simulator.batch import simulate
 
     scen = scenarios()["long_hover"]
     with tempfile.TemporaryDirectory() as tmp:

@@ -24,10 +24,10 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from protocol.uplink import Var, encode
-from simulator.avr import AvrBoard, AvrVehicle
-from simulator.params import NOMINAL
-from simulator.vehicle import SimulatedVehicle
+from quadgs.protocol.uplink import Var, encode
+from quadgs.simulator.avr import AvrBoard, AvrVehicle
+from quadgs.simulator.params import NOMINAL
+from quadgs.simulator.vehicle import SimulatedVehicle
 
 TICK_S = NOMINAL.firmware.period_s
 STICK_DOWN, CENTRE = 254, 127

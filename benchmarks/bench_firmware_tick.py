@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
-from simulator import firmware as fw
+from quadgs.simulator import firmware as fw
 
 CORE = Path(__file__).resolve().parent.parent / "firmware" / "core"
 

@@ -61,10 +61,10 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--repeat", type=int, default=2, help="runs per case")
     args = parser.parse_args(argv)
-    from analyzer.core import analyze
-    from analyzer.scenarios import commands_for
-    from groundstation.analyze_panel import AnalysisRunner
-    from simulator.batch import simulate
+    from quadgs.analyzer.core import analyze
+    from quadgs.analyzer.scenarios import commands_for
+    from quadgs.groundstation.analyze_panel import AnalysisRunner
+    from quadgs.simulator.batch import simulate
 
     def schedule(t: float) -> tuple[float, float, float]:
         if t < 2.0 or t >= 58.0:

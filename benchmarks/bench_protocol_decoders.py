@@ -21,14 +21,14 @@ import time
 import numpy as np
 from tqdm import tqdm
 
-from protocol.downlink import (
+from quadgs.protocol.downlink import (
     FULL_FIELDS,
     TelemetryDecoder,
     format_basic,
     format_fields_header,
     format_full,
 )
-from protocol.uplink import Packet, UplinkDecoder
+from quadgs.protocol.uplink import Packet, UplinkDecoder
 
 LINK_BYTES_PER_S = 115200 / 10
 CHUNK = 64  # what a serial read or a zenoh sample typically hands over

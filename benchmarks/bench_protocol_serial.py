@@ -62,7 +62,7 @@ def measure_raw(slave: int, samples: int) -> np.ndarray:
 
 
 def measure_link(path: str, samples: int) -> np.ndarray:
-    from protocol.links import LinkState, SerialLink
+    from quadgs.protocol.links import LinkState, SerialLink
 
     link = SerialLink(path, baud=9600)
     got = bytearray()

@@ -38,7 +38,7 @@ def free_port() -> int:
 def echo_zenoh(endpoint: str) -> None:
     import zenoh
 
-    from protocol.links.zenoh_keys import alive_key, downlink_key, uplink_key, zenoh_config
+    from quadgs.protocol.links.zenoh_keys import alive_key, downlink_key, uplink_key, zenoh_config
 
     with zenoh.open(zenoh_config(listen=endpoint)) as session:
         publisher = session.declare_publisher(downlink_key(VEHICLE))
@@ -72,7 +72,7 @@ def start_echo(kind: str, where: str) -> subprocess.Popen:
 
 
 def measure_zenoh(samples: int) -> np.ndarray:
-    from protocol.links import LinkState, ZenohLink
+    from quadgs.protocol.links import LinkState, ZenohLink
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     echo = start_echo("zenoh", endpoint)

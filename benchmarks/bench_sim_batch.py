@@ -25,10 +25,10 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
-from simulator import plant
-from simulator.batch import Variant, simulate, simulate_many
-from simulator.commands import Command
-from simulator.params import NOMINAL
+from quadgs.simulator import plant
+from quadgs.simulator.batch import Variant, simulate, simulate_many
+from quadgs.simulator.commands import Command
+from quadgs.simulator.params import NOMINAL
 
 FLIGHT_S = 120.0
 

@@ -22,10 +22,10 @@ from pathlib import Path
 
 import numpy as np
 
-from protocol.uplink import encode
-from simulator.cli_vehicle import VEHICLE_SWITCH_INTERVAL_S
-from simulator.service import VehicleService
-from simulator.vehicle import SimulatedVehicle
+from quadgs.cli.vehicle import VEHICLE_SWITCH_INTERVAL_S
+from quadgs.protocol.uplink import encode
+from quadgs.simulator.service import VehicleService
+from quadgs.simulator.vehicle import SimulatedVehicle
 
 
 def _port() -> int:
@@ -37,8 +37,8 @@ def _port() -> int:
 # The station: another process, as in real use, counting downlink samples.
 _STATION = """
 import sys, time, zenoh
-from protocol.links.zenoh_keys import zenoh_config
-from protocol.uplink import encode
+from quadgs.protocol.links.zenoh_keys import zenoh_config
+from quadgs.protocol.uplink import encode
 count = [0]
 with zenoh.open(zenoh_config(connect=sys.argv[1])) as s:
     d = s.declare_subscriber("quad/sim/downlink", lambda x: count.__setitem__(0, count[0] + 1))

@@ -150,11 +150,11 @@ def plan(
 
 def run_job(job: dict[str, object], out_dir: str) -> dict[str, object]:
     """Simulate, write, analyze one flight; returns the verdict and the main finding."""
-    from analyzer.core import analyze
-    from analyzer.scenarios import commands_for, scenarios
+    from quadgs.analyzer.core import analyze
+    from quadgs.analyzer.scenarios import commands_for, scenarios
 
     scen = scenarios()[str(job["script"])]
-    from simulator.batch import simulate
+    from quadgs.simulator.batch import simulate
 
     heading = float(job.get("heading_deg", 0.0))  # type: ignore[arg-type]
     start = f"_h{heading:g}" if heading else ""

@@ -26,7 +26,7 @@ import pytest
 import zenoh
 from hypothesis import HealthCheck, settings
 
-from protocol.links.zenoh_keys import zenoh_config
+from quadgs.protocol.links.zenoh_keys import zenoh_config
 
 settings.register_profile("default", deadline=None)
 settings.register_profile(

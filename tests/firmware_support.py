@@ -16,12 +16,12 @@ from typing import NamedTuple
 
 import numpy as np
 
-from protocol.downlink import FULL_FIELDS
-from simulator import firmware as fw
-from simulator.effects import build_model
-from simulator.params import NOMINAL
-from simulator.plant import SERVO_HISTORY, STATE_SIZE, X_POS, plant_tick, rest_state
-from simulator.sensors import ADC_SIZE, NOISE_SIZE, sample, sample_at_rest, standard_noise
+from quadgs.protocol.downlink import FULL_FIELDS
+from quadgs.simulator import firmware as fw
+from quadgs.simulator.effects import build_model
+from quadgs.simulator.params import NOMINAL
+from quadgs.simulator.plant import SERVO_HISTORY, STATE_SIZE, X_POS, plant_tick, rest_state
+from quadgs.simulator.sensors import ADC_SIZE, NOISE_SIZE, sample, sample_at_rest, standard_noise
 
 CORE_DIR = Path(__file__).resolve().parent.parent / "firmware" / "core"
 CFLAGS = ("-std=c99", "-O2", "-shared", "-fPIC", "-ffp-contract=off", "-Wall", "-Wextra")

@@ -18,8 +18,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from protocol.downlink import FullTelemetry, TelemetryDecoder
-from protocol.links.zenoh_keys import downlink_key, truth_key, zenoh_config
+from quadgs.protocol.downlink import FullTelemetry, TelemetryDecoder
+from quadgs.protocol.links.zenoh_keys import downlink_key, truth_key, zenoh_config
 
 CHROMIUM = "/usr/bin/chromium"
 CHROMIUM_ARGS = [

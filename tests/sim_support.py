@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from protocol.uplink import Var
-from simulator import plant
-from simulator.commands import Command
-from simulator.effects import build_model
+from quadgs.protocol.uplink import Var
+from quadgs.simulator import plant
+from quadgs.simulator.commands import Command
+from quadgs.simulator.effects import build_model
 
 STICK_DOWN = 254  # VAR 3 VALUE for h_ref = 0 (D = +10)
 STICK_MID = 127  # h_ref = 0.5 m

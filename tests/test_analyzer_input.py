@@ -6,10 +6,10 @@ import json
 
 import pytest
 
-from analyzer.scenarios import commands_for
-from protocol.uplink import Var
+from quadgs.analyzer.scenarios import commands_for
 from quadgs.cli import main
-from simulator.batch import simulate
+from quadgs.protocol.uplink import Var
+from quadgs.simulator.batch import simulate
 
 
 def _schedule(t: float) -> tuple[float, float, float]:

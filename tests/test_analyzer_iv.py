@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from analyzer.fit import forward_deviation_adjoint, project
-from analyzer.model import Channel
+from quadgs.analyzer.fit import forward_deviation_adjoint, project
+from quadgs.analyzer.model import Channel
 
 
 def _channel(order: int, seed: int = 0) -> Channel:

@@ -7,14 +7,14 @@ import json
 import numpy as np
 import pytest
 
-from analyzer.core import analyze
-from analyzer.effects import Mass, library
-from analyzer.fit import level_innovations
-from analyzer.flight import load_flight
-from analyzer.model import Basis, Channel
-from analyzer.scenarios import commands_for
+from quadgs.analyzer.core import analyze
+from quadgs.analyzer.effects import Mass, library
+from quadgs.analyzer.fit import level_innovations
+from quadgs.analyzer.flight import load_flight
+from quadgs.analyzer.model import Basis, Channel
+from quadgs.analyzer.scenarios import commands_for
 from quadgs.cli import main
-from simulator.batch import simulate
+from quadgs.simulator.batch import simulate
 
 DURATION_S = 45.0
 

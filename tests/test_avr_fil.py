@@ -34,9 +34,9 @@ import time
 import numpy as np
 import pytest
 
-from protocol.downlink import FieldsHeader, FullTelemetry, LineSplitter, TelemetryParser
-from protocol.uplink import Var, encode
-from simulator.params import NOMINAL, VehicleParams
+from quadgs.protocol.downlink import FieldsHeader, FullTelemetry, LineSplitter, TelemetryParser
+from quadgs.protocol.uplink import Var, encode
+from quadgs.simulator.params import NOMINAL, VehicleParams
 from tests.avr_support import NEEDS_AVR_EMULATOR
 
 pytestmark = NEEDS_AVR_EMULATOR
@@ -134,8 +134,8 @@ def fly(vehicle) -> Flight:
 
 @pytest.fixture(scope="module")
 def flights() -> tuple[Flight, Flight]:
-    from simulator.avr import AvrVehicle
-    from simulator.vehicle import SimulatedVehicle
+    from quadgs.simulator.avr import AvrVehicle
+    from quadgs.simulator.vehicle import SimulatedVehicle
 
     params = quiet_params()
     with AvrVehicle(params=params, seed=3, record_pulses=True) as avr:
@@ -261,7 +261,7 @@ def test_compass_read_is_split_across_ticks(flights: tuple[Flight, Flight]) -> N
 
 
 def test_kill_stops_the_pulses_within_a_frame() -> None:
-    from simulator.avr import AvrVehicle
+    from quadgs.simulator.avr import AvrVehicle
 
     with AvrVehicle(params=quiet_params(), seed=1) as avr:
         for _ in range(round(0.7 / TICK_S)):
@@ -292,9 +292,9 @@ def test_vehicle_service_serves_the_emulated_sketch_on_zenoh() -> None:
     """``quadgs vehicle --firmware avr``: the sketch's own lines arrive over zenoh."""
     import zenoh
 
-    from protocol.links.zenoh_keys import downlink_key, uplink_key, zenoh_config
-    from simulator.avr import AvrVehicle
-    from simulator.service import VehicleService
+    from quadgs.protocol.links.zenoh_keys import downlink_key, uplink_key, zenoh_config
+    from quadgs.simulator.avr import AvrVehicle
+    from quadgs.simulator.service import VehicleService
 
     endpoint = f"tcp/127.0.0.1:{_free_port()}"
     lines: queue.Queue[bytes] = queue.Queue()
@@ -343,7 +343,7 @@ def _full_lines(vehicle, ticks: int, splitter: LineSplitter, parser: TelemetryPa
 
 
 def test_heartbeat_failsafe_lands_and_latches_on_the_board() -> None:
-    from simulator.avr import AvrVehicle
+    from quadgs.simulator.avr import AvrVehicle
 
     splitter, parser = LineSplitter(), TelemetryParser()
     silent_from = round(2.5 / TICK_S)
@@ -373,7 +373,7 @@ def test_heartbeat_failsafe_lands_and_latches_on_the_board() -> None:
 
 
 def test_the_loop_keeps_time_without_a_compass() -> None:
-    from simulator.avr import AvrVehicle
+    from quadgs.simulator.avr import AvrVehicle
 
     splitter, parser = LineSplitter(), TelemetryParser()
     with AvrVehicle(params=quiet_params(), seed=2) as avr:

@@ -22,10 +22,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from protocol.downlink import FULL_FIELDS, format_fields_header, format_full
-from protocol.uplink import Var, encode
-from simulator import firmware as fw
-from simulator.params import NOMINAL
+from quadgs.protocol.downlink import FULL_FIELDS, format_fields_header, format_full
+from quadgs.protocol.uplink import Var, encode
+from quadgs.simulator import firmware as fw
+from quadgs.simulator.params import NOMINAL
 from tests.avr_support import NEEDS_AVR_EMULATOR
 
 pytestmark = NEEDS_AVR_EMULATOR
@@ -89,7 +89,7 @@ def _lines(data: bytes) -> list[bytes]:
 
 def fly_board(adc: np.ndarray, mag: np.ndarray) -> list[bytes]:
     """The board's lines from its first control tick on (the boot's status line dropped)."""
-    from simulator.avr import AvrBoard
+    from quadgs.simulator.avr import AvrBoard
 
     with AvrBoard() as board:
         board.set_inputs(adc[0], int(mag[0]))

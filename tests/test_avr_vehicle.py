@@ -5,10 +5,10 @@ from __future__ import annotations
 
 import pytest
 
-from protocol.downlink import BasicTelemetry, LineSplitter, StatusLine, TelemetryParser
-from protocol.uplink import Var, encode
 from quadgs.errors import QuadgsError
-from simulator.effects import EffectError
+from quadgs.protocol.downlink import BasicTelemetry, LineSplitter, StatusLine, TelemetryParser
+from quadgs.protocol.uplink import Var, encode
+from quadgs.simulator.effects import EffectError
 from tests.avr_support import NEEDS_AVR_EMULATOR
 
 pytestmark = NEEDS_AVR_EMULATOR
@@ -25,7 +25,7 @@ pytestmark = NEEDS_AVR_EMULATOR
     ],
 )
 def test_bad_arguments_raise_one_line_errors(kwargs, error, message) -> None:
-    from simulator.avr import AvrError, AvrVehicle
+    from quadgs.simulator.avr import AvrError, AvrVehicle
 
     expected = {"AvrError": AvrError, "EffectError": EffectError}[error]
     with pytest.raises(expected) as caught:
@@ -36,7 +36,7 @@ def test_bad_arguments_raise_one_line_errors(kwargs, error, message) -> None:
 
 
 def test_a_closed_vehicle_refuses_to_run() -> None:
-    from simulator.avr import AvrError, AvrVehicle
+    from quadgs.simulator.avr import AvrError, AvrVehicle
 
     vehicle = AvrVehicle()
     vehicle.step()
@@ -49,7 +49,7 @@ def test_a_closed_vehicle_refuses_to_run() -> None:
 
 
 def test_boot_prints_its_status_line_then_basic_telemetry() -> None:
-    from simulator.avr import AvrVehicle
+    from quadgs.simulator.avr import AvrVehicle
 
     splitter, parser = LineSplitter(), TelemetryParser()
     with AvrVehicle(seed=4) as vehicle:
@@ -75,7 +75,7 @@ def test_boot_prints_its_status_line_then_basic_telemetry() -> None:
 
 
 def test_uplink_beyond_the_uart_queue_is_dropped_and_counted() -> None:
-    from simulator.avr import AvrVehicle
+    from quadgs.simulator.avr import AvrVehicle
 
     with AvrVehicle() as vehicle:
         vehicle.receive(encode(Var.HEARTBEAT, 1) * 2000)  # 6000 bytes, 0.5 s of line time
@@ -93,7 +93,7 @@ def _arm_and_collect(vehicle, ms_after_arm: int) -> list[tuple[float, float]]:
 
 
 def test_the_mega_2560_build_runs_too() -> None:
-    from simulator.avr import AvrVehicle
+    from quadgs.simulator.avr import AvrVehicle
 
     with AvrVehicle(mcu="atmega2560", record_pulses=True) as vehicle:
         pulses = _arm_and_collect(vehicle, 200)
@@ -103,7 +103,7 @@ def test_the_mega_2560_build_runs_too() -> None:
 
 def test_latency_effect_delays_the_motors_not_the_pins() -> None:
     """The ``latency`` effect sits between the measured pins and the plant's motors."""
-    from simulator.avr import AvrVehicle
+    from quadgs.simulator.avr import AvrVehicle
 
     def first_pulse_and_spin_s(effects: list[str]) -> tuple[float, float]:
         with AvrVehicle(effects=effects, record_pulses=True) as vehicle:

@@ -13,10 +13,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from reproduce import thesis_values as tv
-from simulator import design as dz
-from simulator.cli_design import design_results
-from simulator.params import NOMINAL
+from quadgs.cli.design import design_results
+from quadgs.reproduce import thesis_values as tv
+from quadgs.simulator import design as dz
+from quadgs.simulator.params import NOMINAL
 
 ROOT = Path(__file__).resolve().parents[1]
 

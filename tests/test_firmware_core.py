@@ -32,7 +32,7 @@ from firmware_support import (
 )
 from numba import njit
 
-from protocol.downlink import (
+from quadgs.protocol.downlink import (
     FIELD_DECIMALS,
     FULL_FIELDS,
     format_arduino_float,
@@ -40,7 +40,7 @@ from protocol.downlink import (
     format_fields_header,
     format_full,
 )
-from protocol.uplink import (
+from quadgs.protocol.uplink import (
     Var,
     arm_packet,
     divider_packet,
@@ -52,8 +52,8 @@ from protocol.uplink import (
     profile_packet,
     roll_ref_to_value,
 )
-from simulator import firmware as fw
-from simulator.params import NOMINAL
+from quadgs.simulator import firmware as fw
+from quadgs.simulator.params import NOMINAL
 
 ULP_TOLERANCE = 4
 

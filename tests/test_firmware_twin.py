@@ -12,8 +12,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from numba import njit, typeof, types
 
-from protocol.downlink import FULL_FIELDS
-from protocol.uplink import (
+from quadgs.protocol.downlink import FULL_FIELDS
+from quadgs.protocol.uplink import (
     Packet,
     Setpoints,
     UplinkDecoder,
@@ -27,8 +27,8 @@ from protocol.uplink import (
     profile_packet,
     value_to_height_ref,
 )
-from simulator import firmware as fw
-from simulator.params import NOMINAL
+from quadgs.simulator import firmware as fw
+from quadgs.simulator.params import NOMINAL
 
 FWP = NOMINAL.firmware
 STICK_DOWN = 254  # VAR 3 VALUE of h_ref = 0

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import viser
 
-from analyzer.scenarios import commands_for
-from groundstation.analyze_panel import (
+from quadgs.analyzer.scenarios import commands_for
+from quadgs.groundstation.analyze_panel import (
     NO_RECORDING,
     AnalysisRunner,
     AnalyzePanel,
@@ -18,8 +18,8 @@ from groundstation.analyze_panel import (
     report_dir_for,
     verdict_markdown,
 )
-from groundstation.recorder import FlightRecorder
-from simulator.batch import simulate
+from quadgs.groundstation.recorder import FlightRecorder
+from quadgs.simulator.batch import simulate
 from tests.gs_support import free_port
 
 DURATION_S = 30.0

@@ -9,8 +9,8 @@ import time
 
 import pytest
 
-from analyzer.scenarios import commands_for
-from simulator.batch import simulate
+from quadgs.analyzer.scenarios import commands_for
+from quadgs.simulator.batch import simulate
 from tests.gs_support import (
     CHROMIUM,
     launch_chromium,

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from protocol.recording import read_recording
+from quadgs.protocol.recording import read_recording
 from tests.gs_support import (
     CHROMIUM,
     VehicleObserver,

@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from groundstation.control import (
+from quadgs.groundstation.control import (
     ARM_REPEATS,
     CENTRE_HOLD_S,
     FRAME_PERIOD_S,
@@ -17,7 +17,7 @@ from groundstation.control import (
     ControlArbiter,
     Sticks,
 )
-from protocol.uplink import (
+from quadgs.protocol.uplink import (
     MOTORS_ARM,
     MOTORS_KILL,
     PROFILE_FULL,

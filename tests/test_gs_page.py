@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from groundstation.app import (
+from quadgs.groundstation.app import (
     MAX_POINTS,
     _fill_gaps,
     _thin,
@@ -18,9 +18,9 @@ from groundstation.app import (
     recordings_html,
     status_html,
 )
-from groundstation.control import Sticks, kill_capability
-from groundstation.recorder import RecordingInfo
-from groundstation.station import StationStatus
+from quadgs.groundstation.control import Sticks, kill_capability
+from quadgs.groundstation.recorder import RecordingInfo
+from quadgs.groundstation.station import StationStatus
 
 
 @pytest.mark.parametrize(

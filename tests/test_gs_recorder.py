@@ -7,12 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from groundstation.recorder import AFTER_DISARM_S, FlightRecorder
-from groundstation.replay import Replay
-from groundstation.station import RING_COLUMNS
-from protocol.downlink import FULL_FIELDS
-from protocol.errors import RecordingError
-from protocol.recording import read_recording
+from quadgs.groundstation.recorder import AFTER_DISARM_S, FlightRecorder
+from quadgs.groundstation.replay import Replay
+from quadgs.groundstation.station import RING_COLUMNS
+from quadgs.protocol.downlink import FULL_FIELDS
+from quadgs.protocol.errors import RecordingError
+from quadgs.protocol.recording import read_recording
 
 META = {"source": "sim", "vehicle": "sim", "firmware": "v2"}
 

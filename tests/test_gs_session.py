@@ -8,10 +8,10 @@ import urllib.request
 
 import pytest
 
-from groundstation.cli import add_arguments
-from groundstation.session import open_session
-from protocol.downlink import format_basic
-from simulator.service import VehicleService
+from quadgs.cli.dashboard import add_arguments
+from quadgs.groundstation.session import open_session
+from quadgs.protocol.downlink import format_basic
+from quadgs.simulator.service import VehicleService
 from tests.gs_support import free_port
 
 

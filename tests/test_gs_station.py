@@ -13,14 +13,14 @@ import time
 import numpy as np
 import pytest
 
-from groundstation.control import CENTRE_HOLD_S, KILL_BURST
-from groundstation.recorder import FlightRecorder
-from groundstation.station import Ring, Station, StationConfig
-from protocol.budget import divider_for_baud
-from protocol.downlink import FULL_FIELDS, format_full
-from protocol.links import LinkState, open_link
-from protocol.recording import read_recording
-from protocol.uplink import MOTORS_KILL, PROFILE_FULL, UplinkDecoder, Var
+from quadgs.groundstation.control import CENTRE_HOLD_S, KILL_BURST
+from quadgs.groundstation.recorder import FlightRecorder
+from quadgs.groundstation.station import Ring, Station, StationConfig
+from quadgs.protocol.budget import divider_for_baud
+from quadgs.protocol.downlink import FULL_FIELDS, format_full
+from quadgs.protocol.links import LinkState, open_link
+from quadgs.protocol.recording import read_recording
+from quadgs.protocol.uplink import MOTORS_KILL, PROFILE_FULL, UplinkDecoder, Var
 
 
 def full_line(k: int, armed: bool, pwm_us: float = 1250.0, z_m: float = 0.3) -> bytes:

@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from simulator.params import NOMINAL, MotorParams, VehicleParams, fit_static_curves
+from quadgs.simulator.params import NOMINAL, MotorParams, VehicleParams, fit_static_curves
 
 # MODEL.md, "Static curves": a, b, c for M1, M2, M4 (M3 is derived from its trim).
 MODEL_CARD_CURVES = {

@@ -12,9 +12,9 @@ from pathlib import Path
 
 import pytest
 
-from protocol.downlink import format_basic, format_fields_header
-from protocol.links import LinkState, ZenohLink
-from protocol.uplink import Var, encode
+from quadgs.protocol.downlink import format_basic, format_fields_header
+from quadgs.protocol.links import LinkState, ZenohLink
+from quadgs.protocol.uplink import Var, encode
 
 ROOT = Path(__file__).resolve().parents[1]
 

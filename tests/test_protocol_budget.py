@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from protocol.budget import bytes_per_second, divider_for_baud, line_bytes, link_use
-from protocol.downlink import format_fields_header
-from protocol.errors import ProtocolError
+from quadgs.protocol.budget import bytes_per_second, divider_for_baud, line_bytes, link_use
+from quadgs.protocol.downlink import format_fields_header
+from quadgs.protocol.errors import ProtocolError
 
 
 def test_line_lengths_are_the_formatters_worst_case():

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from protocol.downlink import (
+from quadgs.protocol.downlink import (
     DEFAULT_MAX_LINE,
     FIELD_DECIMALS,
     FULL_FIELDS,
@@ -27,7 +27,7 @@ from protocol.downlink import (
     format_full,
     format_value,
 )
-from protocol.errors import ProtocolError
+from quadgs.protocol.errors import ProtocolError
 
 # realistic magnitudes per field: what a flight produces
 RANGES = {

@@ -10,11 +10,17 @@ import time
 import pytest
 import zenoh
 
-from protocol.downlink import BasicTelemetry, format_basic, format_full
-from protocol.errors import LinkError
-from protocol.links import LinkState, SerialLink, ZenohLink, open_link
-from protocol.links.zenoh_keys import alive_key, downlink_key, info_key, uplink_key, zenoh_config
-from protocol.uplink import Var, encode
+from quadgs.protocol.downlink import BasicTelemetry, format_basic, format_full
+from quadgs.protocol.errors import LinkError
+from quadgs.protocol.links import LinkState, SerialLink, ZenohLink, open_link
+from quadgs.protocol.links.zenoh_keys import (
+    alive_key,
+    downlink_key,
+    info_key,
+    uplink_key,
+    zenoh_config,
+)
+from quadgs.protocol.uplink import Var, encode
 
 
 class Collector:

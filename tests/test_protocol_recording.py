@@ -10,9 +10,9 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from protocol.downlink import FULL_FIELDS
-from protocol.errors import RecordingError
-from protocol.recording import RecordingWriter, read_recording
+from quadgs.protocol.downlink import FULL_FIELDS
+from quadgs.protocol.errors import RecordingError
+from quadgs.protocol.recording import RecordingWriter, read_recording
 
 
 def write(tmp_path, text: str, name: str = "flight.csv"):

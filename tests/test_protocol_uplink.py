@@ -9,8 +9,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from protocol.errors import ProtocolError
-from protocol.uplink import (
+from quadgs.protocol.errors import ProtocolError
+from quadgs.protocol.uplink import (
     START_BYTE,
     Packet,
     Setpoints,

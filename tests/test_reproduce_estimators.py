@@ -8,12 +8,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from protocol.recording import read_recording
-from protocol.uplink import Var, axis_to_value, height_ref_to_value
-from reproduce import estimators as est_mod
-from simulator.batch import simulate
-from simulator.design import rotation_body_to_ned
-from simulator.params import NOMINAL
+from quadgs.protocol.recording import read_recording
+from quadgs.protocol.uplink import Var, axis_to_value, height_ref_to_value
+from quadgs.reproduce import estimators as est_mod
+from quadgs.simulator.batch import simulate
+from quadgs.simulator.design import rotation_body_to_ned
+from quadgs.simulator.params import NOMINAL
 
 G0 = NOMINAL.body.gravity_mps2
 T = NOMINAL.firmware.period_s

@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from reproduce import scenario as sc
-from simulator import design as dz
-from simulator.params import NOMINAL
+from quadgs.reproduce import scenario as sc
+from quadgs.simulator import design as dz
+from quadgs.simulator.params import NOMINAL
 
 SHORT = sc.Scenario(
     duration_s=3.0,

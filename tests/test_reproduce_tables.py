@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from reproduce import results as rs
-from reproduce import scenario as sc
-from reproduce import thesis_values as tv
-from simulator.design import design
+from quadgs.reproduce import results as rs
+from quadgs.reproduce import scenario as sc
+from quadgs.reproduce import thesis_values as tv
+from quadgs.simulator.design import design
 
 ROOT = Path(__file__).resolve().parents[1]
 KEYS = (

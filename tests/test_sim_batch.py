@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from protocol.downlink import format_arduino_float, format_value
-from simulator.batch import SimulationError, round_basic, round_full, simulate
-from simulator.firmware import FirmwareError
+from quadgs.protocol.downlink import format_arduino_float, format_value
+from quadgs.simulator.batch import SimulationError, round_basic, round_full, simulate
+from quadgs.simulator.firmware import FirmwareError
 
 
 def _values(seed: int) -> np.ndarray:
@@ -19,8 +19,8 @@ def _values(seed: int) -> np.ndarray:
 
 
 def test_a_line_with_an_unprintable_field_is_not_logged(tmp_path):
-    from simulator.batch import _logged
-    from simulator.firmware import FLAG_BASIC, FLAG_FULL
+    from quadgs.simulator.batch import _logged
+    from quadgs.simulator.firmware import FLAG_BASIC, FLAG_FULL
 
     raw = np.tile(np.arange(21, dtype=float), (3, 1))
     raw[1, 4] = 1e12  # psi of a diverged estimator

@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from protocol.recording import read_recording
 from quadgs.cli import main
-from simulator.commands import (
+from quadgs.protocol.recording import read_recording
+from quadgs.simulator.commands import (
     Command,
     CommandError,
     as_commands,
@@ -143,7 +143,7 @@ def test_quadgs_simulate_missing_or_bad_script(tmp_path, capsys):
 
 
 def test_the_shipped_example_script_takes_off_and_lands(tmp_path):
-    example = Path(__file__).resolve().parents[1] / "simulator" / "examples" / "v2_hover.csv"
+    example = Path(__file__).resolve().parents[1] / "quadgs/simulator/examples/v2_hover.csv"
     out = tmp_path / "hover.csv"
     args = ["simulate", "--commands", str(example), "--duration", "30", "--out", str(out)]
     assert main([*args, "--truth"]) == 0

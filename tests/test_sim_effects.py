@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from quadgs.errors import QuadgsError
-from simulator import plant, sensors
-from simulator.effects import (
+from quadgs.simulator import plant, sensors
+from quadgs.simulator.effects import (
     EFFECT_IDS,
     Effect,
     EffectError,
@@ -17,7 +17,7 @@ from simulator.effects import (
     make_effect,
     parse_effect,
 )
-from simulator.params import NOMINAL
+from quadgs.simulator.params import NOMINAL
 from tests.test_sim_sensors import _state
 
 OMEGA0 = NOMINAL.hover_omega_radps
@@ -275,7 +275,7 @@ def test_rangefinder_bias_scales_and_offsets_the_distance():
 def test_accel_bias_appears_after_the_offset_calibration():
     # MODEL.md: a bias "after calibration"; were it in the boot's readings too, the offsets
     # would absorb it and no flight could ever show it.
-    from simulator.batch import simulate
+    from quadgs.simulator.batch import simulate
 
     nominal = simulate([], 3.0, seed=4)
     biased = simulate([], 3.0, seed=4, effects=["accel_bias:x=0.3,y=0,z=0"])

@@ -15,14 +15,14 @@ import math
 import numpy as np
 import pytest
 
-from protocol.downlink import BasicTelemetry, FullTelemetry, LineSplitter, TelemetryParser
-from protocol.recording import read_recording
-from protocol.uplink import Var
-from simulator import firmware as fw
-from simulator.batch import TRUTH_FIELDS, Variant, simulate, simulate_many
-from simulator.commands import Command
-from simulator.params import NOMINAL
-from simulator.vehicle import SimulatedVehicle
+from quadgs.protocol.downlink import BasicTelemetry, FullTelemetry, LineSplitter, TelemetryParser
+from quadgs.protocol.recording import read_recording
+from quadgs.protocol.uplink import Var
+from quadgs.simulator import firmware as fw
+from quadgs.simulator.batch import TRUTH_FIELDS, Variant, simulate, simulate_many
+from quadgs.simulator.commands import Command
+from quadgs.simulator.params import NOMINAL
+from quadgs.simulator.vehicle import SimulatedVehicle
 from tests.sim_support import STICK_DOWN, STICK_MID, PlantRig, heartbeats, v2_takeoff
 
 REST_H = NOMINAL.rest_height_m
@@ -269,7 +269,7 @@ def test_simulate_many_matches_simulate_and_orders_variants():
 
 
 def test_a_flight_flown_in_pieces_for_progress_is_the_same_flight(monkeypatch):
-    import simulator.batch as batch
+    import quadgs.simulator.batch as batch
 
     cmds = v2_takeoff(link_until_s=6.0)
     whole = simulate(cmds, 6.0, truth=True)

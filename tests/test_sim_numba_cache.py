@@ -6,14 +6,14 @@ import subprocess
 import sys
 from pathlib import Path
 
-import simulator
+import quadgs.simulator as simulator
 
 
 def _cache_dir_of(package_parent: Path) -> str:
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
     env["PYTHONPATH"] = str(package_parent)
     out = subprocess.run(
-        [sys.executable, "-c", "import simulator, os; print(os.environ['NUMBA_CACHE_DIR'])"],
+        [sys.executable, "-c", "import os, quadgs.simulator; print(os.environ['NUMBA_CACHE_DIR'])"],
         env=env,
         cwd=package_parent,
         capture_output=True,
@@ -25,7 +25,9 @@ def _cache_dir_of(package_parent: Path) -> str:
 
 
 def test_an_edit_to_a_called_kernel_starts_a_fresh_cache(tmp_path):
-    copy = tmp_path / "simulator"
+    (tmp_path / "quadgs").mkdir()
+    (tmp_path / "quadgs" / "__init__.py").write_text("")
+    copy = tmp_path / "quadgs" / "simulator"
     shutil.copytree(
         Path(simulator.__file__).parent, copy, ignore=shutil.ignore_patterns("__pycache__")
     )
@@ -41,7 +43,7 @@ def test_an_edit_to_a_called_kernel_starts_a_fresh_cache(tmp_path):
 def test_a_cache_dir_chosen_by_the_user_is_kept(tmp_path):
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "mine"))
     out = subprocess.run(
-        [sys.executable, "-c", "import simulator, numba; print(numba.config.CACHE_DIR)"],
+        [sys.executable, "-c", "import numba, quadgs.simulator; print(numba.config.CACHE_DIR)"],
         env=env,
         capture_output=True,
         text=True,

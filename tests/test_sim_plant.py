@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from simulator import plant
-from simulator.params import NOMINAL
+from quadgs.simulator import plant
+from quadgs.simulator.params import NOMINAL
 from tests.sim_support import PlantRig, hover_controller
 
 OMEGA0 = NOMINAL.hover_omega_radps

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from simulator import plant, sensors
-from simulator.effects import build_model
-from simulator.params import NOMINAL
+from quadgs.simulator import plant, sensors
+from quadgs.simulator.effects import build_model
+from quadgs.simulator.params import NOMINAL
 
 S = NOMINAL.sensors
 C_A = 3.3 / 1023 / 0.33 * 9.81

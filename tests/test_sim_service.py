@@ -16,11 +16,11 @@ import numpy as np
 import pytest
 import zenoh
 
-from protocol.downlink import FullTelemetry, LineSplitter, TelemetryParser
-from protocol.errors import LinkError
-from protocol.links.zenoh_keys import zenoh_config
-from protocol.uplink import encode
-from simulator.service import ServiceError, VehicleService
+from quadgs.protocol.downlink import FullTelemetry, LineSplitter, TelemetryParser
+from quadgs.protocol.errors import LinkError
+from quadgs.protocol.links.zenoh_keys import zenoh_config
+from quadgs.protocol.uplink import encode
+from quadgs.simulator.service import ServiceError, VehicleService
 
 ROOT = Path(__file__).resolve().parents[1]
 TRUTH_KEYS = {"t", "x", "y", "h", "u", "v", "w", "phi", "theta", "psi", "p", "q", "r"}

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from analyzer.scenarios import commands_for
-from simulator.batch import SimulationError, simulate
+from quadgs.analyzer.scenarios import commands_for
+from quadgs.simulator.batch import SimulationError, simulate
 
 DURATION_S = 8.0
 

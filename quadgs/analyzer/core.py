@@ -1,0 +1,538 @@
+"""``analyze()``: a recording against the nominal model, findings, verdict and report."""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from quadgs.analyzer.effects import NOT_OBSERVABLE, Candidate, library
+from quadgs.analyzer.fit import Stack, heldout_rms, project
+from quadgs.analyzer.flight import Flight, load_flight
+from quadgs.analyzer.locate import (
+    MATERIAL,
+    VARIABLE_UNITS,
+    WINDOW_MEANING,
+    WINDOW_UNITS,
+    Windows,
+    conditioning_variables,
+    cross_correlation,
+    dependence,
+    ljung_box,
+    mismatch_windows,
+    window_values,
+)
+from quadgs.analyzer.model import Basis
+from quadgs.analyzer.select import (
+    Selection,
+    Term,
+    combined,
+    final_fit,
+    forward_select,
+    nuisance_mask,
+)
+from quadgs.simulator.params import NOMINAL, VehicleParams
+
+FORMAT = "quadrec-analysis/1"
+#: Channels whose window residuals are located, explained and plotted.
+MAIN_CHANNELS = ("z", "p", "q", "r", "az", "heading")
+#: Catch-all: p-value (after a Bonferroni factor) below which residual structure that the
+#: accepted model leaves is reported as unexplained.
+UNEXPLAINED_P = 1e-7
+
+
+@dataclass
+class Finding:
+    """One effect judged present."""
+
+    effect: str
+    variant: str
+    parameters: dict[str, float]
+    uncertainty: dict[str, float]
+    explanation: str
+    fit_before: dict[str, float]
+    fit_after: dict[str, float]
+    channel: str
+    variable: str
+    where: str
+    tests: dict[str, float]
+    indistinguishable_from: list[str]
+    sim_effects: list[str]
+
+    def to_json(self) -> dict[str, object]:
+        """The finding as RECORDING.md's JSON object (plus a few extra keys)."""
+        return {
+            "effect": self.effect,
+            "variant": self.variant,
+            "parameters": {k: v for k, v in self.parameters.items() if not k.startswith("_")},
+            "derived": {k[1:]: v for k, v in self.parameters.items() if k.startswith("_")},
+            "uncertainty": {k: v for k, v in self.uncertainty.items() if not k.startswith("_")},
+            "explanation": self.explanation,
+            "fit_before": self.fit_before,
+            "fit_after": self.fit_after,
+            "channel": self.channel,
+            "where": self.where,
+            "tests": self.tests,
+            "indistinguishable_from": self.indistinguishable_from,
+        }
+
+
+@dataclass
+class AnalysisResult:
+    """What :func:`analyze` found.
+
+    Attributes
+    ----------
+    recording : str
+        The recording's file name.
+    mismatches : list of dict
+        Channel, time window [s], regime and size of each significant disagreement with the
+        nominal model.
+    findings : list of Finding
+        Effects judged present, most important first.
+    unexplained : list of dict
+        Residual structure the accepted model leaves (a nonparametric model still beats it).
+    diagnostics : dict
+        Per-channel residual tests (whiteness, cross-correlation with each motor's PWM,
+        dependence on conditioning variables) before the fit.
+    candidates : list of dict
+        The first round of forward selection: every candidate's gain and verdict.
+    read_warnings : list of str
+        What was unusual about the file (no format line, a cut last line, missing ticks) or
+        about its analysis (a candidate that could not be evaluated).
+    """
+
+    recording: str
+    mismatches: list[dict[str, object]]
+    findings: list[Finding]
+    unexplained: list[dict[str, object]]
+    diagnostics: dict[str, object]
+    candidates: list[dict[str, object]]
+    duration_s: float
+    airborne_s: float
+    notes: list[str] = field(default_factory=list)
+    read_warnings: list[str] = field(default_factory=list)
+    closed_loop: dict[str, object] = field(default_factory=dict)
+    report_files: list[str] = field(default_factory=list)
+
+    @property
+    def verdict(self) -> list[str]:
+        """Effect ids judged present, most important first, each once."""
+        out: list[str] = []
+        for f in self.findings:
+            if f.effect not in out:
+                out.append(f.effect)
+        return out
+
+    def to_json(self) -> dict[str, object]:
+        """RECORDING.md's ``quadrec-analysis/1`` object."""
+        return {
+            "format": FORMAT,
+            "recording": self.recording,
+            "duration_s": round(self.duration_s, 2),
+            "airborne_s": round(self.airborne_s, 2),
+            "mismatches": self.mismatches,
+            "findings": [f.to_json() for f in self.findings],
+            "verdict": self.verdict,
+            "unexplained": self.unexplained,
+            "diagnostics": self.diagnostics,
+            "candidates": self.candidates,
+            "closed_loop": self.closed_loop,
+            "notes": self.notes,
+            "warnings": self.read_warnings,
+            "report_files": self.report_files,
+        }
+
+    def write_json(
+        self, path: str | os.PathLike[str], extra: dict[str, object] | None = None
+    ) -> None:
+        """Write :meth:`to_json` to ``path``, with ``extra`` keys beside RECORDING.md's."""
+        data = self.to_json()
+        data.update(extra or {})
+        Path(path).write_text(json.dumps(_clean(data), indent=2) + "\n")
+
+    def summary(self) -> str:
+        """Plain-language summary: one paragraph per finding, then what remains."""
+        lines = [
+            f"{self.recording}: {self.airborne_s:.0f} s airborne of {self.duration_s:.0f} s.",
+            *(f"Note: {w}" for w in self.read_warnings),
+        ]
+        if self.mismatches:
+            parts = [
+                f"{m['channel']} {m['t_start']:.0f}-{m['t_end']:.0f} s ({m['regime']}, "
+                f"{m['size']:.3g} {m['unit']})"
+                for m in self.mismatches[:8]
+            ]
+            more = len(self.mismatches) - 8
+            lines.append(
+                "Where the recording and the nominal model differ: "
+                + "; ".join(parts)
+                + (f"; and {more} more windows." if more > 0 else ".")
+            )
+        else:
+            lines.append("No time window differs significantly from the nominal model.")
+        if not self.findings:
+            lines.append(
+                "Verdict: nothing significant is missing from the nominal model"
+                + (" (but see the unexplained structure below)." if self.unexplained else ".")
+            )
+        for f in self.findings:
+            lines.append("")
+            lines.append(f.explanation)
+        for u in self.unexplained:
+            lines.append("")
+            lines.append(str(u["description"]))
+        cl = self.closed_loop
+        if "nominal" in cl:
+            nominal = cl["nominal"]
+            text = (
+                "Closed-loop replay of the recorded setpoints in the simulator: the nominal "
+                f"model differs from the recording by {nominal['height_rms_difference_m']:.3f}"
+                f" m RMS in height and {nominal['mean_pwm_difference_us']:+.1f} us in mean PWM"
+            )
+            if "corrected" in cl:
+                text += (
+                    f"; with the findings by {cl['corrected']['height_rms_difference_m']:.3f} m "
+                    f"and {cl['corrected']['mean_pwm_difference_us']:+.1f} us"
+                )
+            lines.append("")
+            lines.append(text + ".")
+        if self.findings:
+            lines.append("")
+            lines.append("Verdict: " + ", ".join(self.verdict) + ".")
+        return "\n".join(lines)
+
+
+def _clean(obj: object) -> object:
+    if isinstance(obj, dict):
+        return {k: _clean(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, float | np.floating):
+        x = float(obj)
+        return round(x, 8) if np.isfinite(x) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    return obj
+
+
+def analyze(
+    recording_or_path: object,
+    report_dir: str | os.PathLike[str] | None = None,
+    progress: Callable[[str, int, int], object] | None = None,
+    params: VehicleParams = NOMINAL,
+    closed_loop: bool = True,
+    candidates: list[Candidate] | None = None,
+) -> AnalysisResult:
+    """Compare a recording with the nominal model and explain the differences.
+
+    Parameters
+    ----------
+    recording_or_path : str, path or protocol.recording.Recording
+        The recording (full telemetry profile).
+    report_dir : str or path, optional
+        Where to write the PNG plots.
+    progress : callable, optional
+        ``progress(stage, done, total)`` as the work advances (the CLI draws a tqdm bar).
+    params : VehicleParams
+        The nominal vehicle.
+    closed_loop : bool
+        Fly the recorded setpoints in the simulator, nominal and corrected (for the report
+        and ``closed_loop`` in the result).
+    candidates : list of Candidate, optional
+        The effect library (default: :func:`analyzer.effects.library`).
+
+    Returns
+    -------
+    AnalysisResult
+
+    Raises
+    ------
+    AnalysisError, protocol.errors.RecordingError
+        For a recording that cannot be analysed (the message names the file and line).
+    """
+    flight = load_flight(recording_or_path, params)
+    cands = library() if candidates is None else candidates
+    total = len(cands) * 3 + 4
+
+    done = 0
+
+    def step(stage: str, n: int = 1) -> None:
+        nonlocal done
+        done += n
+        if progress:
+            progress(stage, min(done, total), total)
+
+    basis = Basis(flight, params)
+    stack = Stack(basis.channels)
+    variables = conditioning_variables(basis)
+    step("nominal model")
+    before = _windows(basis, {})
+    diagnostics = _diagnostics(basis, stack, before, variables)
+    mismatches = []
+    for name in MAIN_CHANNELS:
+        if name in before:
+            mismatches += mismatch_windows(flight, before[name])
+    mismatches.sort(key=lambda m: (float(m["t_start"]), str(m["channel"])))
+    step("located")
+
+    selection = forward_select(stack, basis, cands, lambda n: step("candidates", n))
+    done = len(cands) * 3 + 2
+    fit = final_fit(stack, selection.terms)
+    after_raw = _fitted_raw(basis, selection.terms, fit.beta)
+    after = _windows(basis, after_raw)
+    findings = _findings(basis, stack, selection, fit.beta, before, after, variables)
+    unexplained = _unexplained(flight, after, variables)
+    step("explained")
+    result = AnalysisResult(
+        recording=flight.name,
+        mismatches=mismatches,
+        findings=findings,
+        unexplained=unexplained,
+        diagnostics=diagnostics,
+        candidates=_candidate_table(selection),
+        duration_s=flight.duration_s,
+        airborne_s=flight.airborne_s,
+        notes=[f"{k} is not tested: {v}" for k, v in NOT_OBSERVABLE.items()],
+        read_warnings=[
+            *flight.warnings,
+            *(
+                f"candidate {k} could not be evaluated on this recording ({v})"
+                for k, v in selection.failed.items()
+            ),
+        ],
+    )
+    sims = None
+    if closed_loop:
+        from quadgs.analyzer.replay import closed_loop_replay
+
+        sims = closed_loop_replay(flight, [s for f in findings for s in f.sim_effects])
+        result.closed_loop = sims.summary() if sims is not None else {}
+    step("closed-loop replay")
+    if report_dir is not None:
+        from quadgs.analyzer.report import write_report
+
+        result.report_files = write_report(
+            Path(report_dir), flight, basis, result, before, after, variables, sims, after_raw
+        )
+    step("report")
+    return result
+
+
+def _fitted_raw(basis: Basis, terms: list[Term], beta: np.ndarray) -> dict[str, np.ndarray]:
+    """The accepted model's contribution per channel in channel units (raw columns)."""
+    out: dict[str, np.ndarray] = {}
+    k = 0
+    for term in terms:
+        for col in term.design.linear:
+            for name, v in col.items():
+                out[name] = out.get(name, 0.0) + beta[k] * v
+            k += 1
+        if term.design.offset:
+            for name, v in term.design.offset.items():
+                out[name] = out.get(name, 0.0) + v
+    return out
+
+
+def _windows(basis: Basis, fitted: dict[str, np.ndarray]) -> dict[str, Windows]:
+    out = {}
+    for name in MAIN_CHANNELS:
+        ch = basis.channels.get(name)
+        if ch is None or ch.n < 50:
+            continue
+        resid = ch.y - fitted.get(name, 0.0)
+        out[name] = window_values(ch, resid)
+    return out
+
+
+def _diagnostics(
+    basis: Basis, stack: Stack, windows: dict[str, Windows], variables: dict[str, np.ndarray]
+) -> dict[str, object]:
+    out: dict[str, object] = {}
+    pwm = basis.flight.pwm_us
+    for name in MAIN_CHANNELS:
+        if name not in stack.preps or name not in windows:
+            continue
+        prep = stack.preps[name]
+        e = stack.y[stack.offsets[name]]
+        ch = prep.channel
+        xc = {}
+        for m in range(4):
+            u = project(ch, pwm[ch.rows, m])
+            c, lag, bound = cross_correlation(e, u)
+            xc[f"pwm{m + 1}"] = {"max": c, "lag": lag, "bound_99": bound}
+        dep = dependence(windows[name], variables)
+        leading = max(dep, key=lambda v: dep[v]["chi2"]) if dep else None
+        out[name] = {
+            "noise_rms": prep.sigma / float(np.median(ch.w)),
+            "whiteness_p": ljung_box(e),
+            "xcorr_pwm": xc,
+            "dependence": dep,
+            "leading_variable": leading,
+        }
+    return out
+
+
+def _where(flight: Flight, win: Windows | None) -> str:
+    if win is None or not len(win.value):
+        return "over the whole flight"
+    z = np.abs(win.value) / np.maximum(win.se, 1e-12)
+    top = np.argsort(-z)[: max(3, len(z) // 5)]
+    mask = np.zeros(flight.n, bool)
+    for k in top:
+        mask[win.rows[k]] = True
+    t = flight.t_s[mask]
+    return f"most visible in {flight.regime_name(mask)} ({t.min():.0f}-{t.max():.0f} s)"
+
+
+def _first_sentence(doc: str) -> str:
+    text = " ".join(doc.replace("``", "").split())
+    return text.split(". ")[0].rstrip(".") + "."
+
+
+def _fmt_params(params: dict[str, float], unc: dict[str, float]) -> str:
+    parts = []
+    for k, v in params.items():
+        if k.startswith("_") or k == "motor":
+            continue
+        s = unc.get(k, float("nan"))
+        parts.append(f"{k} = {v:.4g} +- {s:.2g}" if np.isfinite(s) else f"{k} = {v:.4g}")
+    return ", ".join(parts)
+
+
+def _findings(
+    basis: Basis,
+    stack: Stack,
+    selection: Selection,
+    beta: np.ndarray,
+    before: dict[str, Windows],
+    after: dict[str, Windows],
+    variables: dict[str, np.ndarray],
+) -> list[Finding]:
+    flight = basis.flight
+    X_all, off_all = combined(selection.terms, stack.n)
+    after_rms = heldout_rms(stack, X_all, off_all, nuisance_mask(selection.terms))
+    nominal_rms = heldout_rms(stack, np.zeros((stack.n, 0)))
+    findings = []
+    k = 0
+    cov = final_fit(stack, selection.terms).cov_hac
+    for term, scored, tie in zip(selection.terms, selection.scores, selection.ties, strict=True):
+        cand = term.cand
+        nb = term.X.shape[1]
+        b = beta[k : k + nb]
+        se = np.sqrt(np.maximum(np.diag(cov)[k : k + nb], 0.0))
+        k += nb
+        params, unc = cand.parameters(basis, term.theta, b, se, term.theta_se)
+        channels = set()
+        for col in term.design.linear:
+            channels |= {c for c in col if c in stack.preps}
+        if term.design.offset:
+            channels |= {c for c in term.design.offset if c in stack.preps}
+        channels = sorted(channels, key=lambda c: list(stack.names).index(c))
+        fit_before = {c: nominal_rms[c] for c in channels}
+        fit_after = {c: after_rms[c] for c in channels}
+        lead = cand.channel
+        if lead not in fit_before and channels:
+            # The candidate's usual channel is missing from this flight (no rest after the
+            # landing, say): lead with the channel its fit improves most.
+            lead = min(channels, key=lambda c: fit_after[c] / max(fit_before[c], 1e-300))
+        where = _where(flight, before.get(lead))
+        if lead not in before and lead in basis.channels:
+            # A channel of one window (the take-off's compass channels): name the window.
+            t = basis.channels[lead].t_s
+            where = f"in {t.min():.0f}-{t.max():.0f} s"
+        tests = {
+            "chi2_gain": scored.chi2_gain,
+            "ic_gain": scored.ic_gain,
+            "robust_wald": scored.wald,
+            "cv_gain": float(np.sum(scored.cv_gains)),
+        }
+        text = (
+            f"{cand.label}: {_first_sentence(cand.__doc__ or '')} "
+            f"Fitted {_fmt_params(params, unc)}. It shows in {', '.join(channels)}, {where}; "
+            f"on held-out time blocks the residual RMS of {lead} goes from "
+            f"{fit_before.get(lead, float('nan')):.4g} to {fit_after.get(lead, float('nan')):.4g}"
+            f" {basis.channels[lead].unit if lead in basis.channels else ''} "
+            f"(chi-square gain {scored.chi2_gain:.0f}, robust Wald {scored.wald:.0f}, "
+            f"held-out gain {float(np.sum(scored.cv_gains)):.0f})."
+        )
+        if "_thrust_loss_at_end" in params:
+            text += f" That is {100 * params['_thrust_loss_at_end']:.1f} % thrust lost by the end."
+        if "_change_time_s" in params:
+            text += f" The change happens at about {params['_change_time_s']:.0f} s."
+        if tie:
+            text += f" From this flight it cannot be told apart from {', '.join(tie)}: {cand.hint}."
+        findings.append(
+            Finding(
+                effect=cand.effect,
+                variant=cand.variant,
+                parameters=params,
+                uncertainty=unc,
+                explanation=text,
+                fit_before=fit_before,
+                fit_after=fit_after,
+                channel=lead,
+                variable=cand.variable,
+                where=where,
+                tests=tests,
+                indistinguishable_from=tie,
+                sim_effects=cand.sim_spec(params),
+            )
+        )
+    return findings
+
+
+def _unexplained(
+    flight: Flight, after: dict[str, Windows], variables: dict[str, np.ndarray]
+) -> list[dict[str, object]]:
+    out = []
+    n_tests = len(after) * len(variables)
+    for name, win in after.items():
+        dep = dependence(win, variables)
+        hits = [
+            (v, d)
+            for v, d in dep.items()
+            if d["p"] * n_tests < UNEXPLAINED_P and d["spread"] > MATERIAL[name]
+        ]
+        if not hits:
+            continue
+        var, d = max(hits, key=lambda h: h[1]["chi2"])
+        out.append(
+            {
+                "channel": name,
+                "variable": var,
+                "size": d["spread"],
+                "unit": WINDOW_UNITS[name],
+                "chi2": d["chi2"],
+                "description": (
+                    f"Unexplained: the {WINDOW_MEANING[name]} residual ({name}) still depends "
+                    f"on {var} [{VARIABLE_UNITS[var]}] after the accepted model (a binned "
+                    f"model of it gains chi-square {d['chi2']:.0f} on {d['dof']:.0f} degrees "
+                    f"of freedom; bins differ by up to {d['spread']:.3g} {WINDOW_UNITS[name]}). "
+                    "No candidate of the library explains it."
+                ),
+            }
+        )
+    return out
+
+
+def _candidate_table(selection: Selection) -> list[dict[str, object]]:
+    if not selection.rounds:
+        return []
+    rows = []
+    for s in selection.rounds[0]:
+        rows.append(
+            {
+                "candidate": s.term.cand.label,
+                "chi2_gain": s.chi2_gain,
+                "ic_gain": s.ic_gain,
+                "result": "accepted"
+                if s.accepted and s.reason == "" and s.wald
+                else s.reason or "not tested (a stronger candidate came first)",
+            }
+        )
+    return rows

@@ -1,0 +1,358 @@
+"""Weighted, prewhitened least squares over the stacked channels, with the tests of selection.
+
+Each channel's samples go through the same linear steps, for the data and for every
+regressor: weight (inverse noise scale), removal of the per-segment nuisance polynomial
+(the free start values of the level form; a causal random-walk level on the x and y
+accelerometers), scaling by the channel's noise level and an AR(2)
+prewhitening filter, both estimated once from the nominal residual. After that a residual is
+about N(0, 1) white on every channel, so chi-square differences are log-likelihood ratios.
+
+Instrumental variables (two-stage least squares) for regressors that the sensor noise drives
+through the controller: removing a segment's nuisance fitted on the whole segment makes every
+sample's residual depend on the segment's later noise, which such a regressor has seen (the
+Nickell bias of fixed effects with feedback), and so do instruments lagged by any amount. The
+cure is the forward orthogonal deviation (backward recursive residuals): the same nuisance
+removed with orthonormal rows that each use only the sample and later ones. Its chi-square
+equals the projection's (its rows span the same space), and its adjoint maps an instrument
+built from data before each sample into the Stack's space, where it stays uncorrelated with
+the processed noise.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.ndimage import convolve1d
+from scipy.signal import lfilter
+
+from quadgs.analyzer.model import Channel
+
+#: Time blocks of the blocked cross-validation.
+CV_BLOCKS = 5
+#: Newey-West lag (samples) of the robust covariance.
+HAC_LAG = 12
+
+
+#: Initial variance of a random-walk level, relative to the white noise (about diffuse).
+LEVEL_PRIOR = 100.0
+#: Samples after which a level filter's gain is taken as steady.
+LEVEL_TRANSIENT = 1500
+
+
+def _level_gains(ratio: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Kalman gains and innovation scales of a local-level model for the first n samples."""
+    gain, scale = np.empty(n), np.empty(n)
+    P = LEVEL_PRIOR
+    for k in range(n):
+        S = P + 1.0
+        gain[k], scale[k] = P / S, 1.0 / np.sqrt(S)
+        P = P * (1.0 - gain[k]) + ratio
+    return gain, scale
+
+
+def level_innovations(ch: Channel, v: np.ndarray) -> np.ndarray:
+    """Standardised innovations of ``v`` under a random-walk level per segment.
+
+    The level at k is estimated from samples before k only, so a regressor that depends on
+    earlier noise through the closed loop stays uncorrelated with the sample's own noise.
+    """
+    out = np.zeros(len(v))
+    n_max = min(int(np.bincount(ch.seg).max()) if len(v) else 0, LEVEL_TRANSIENT)
+    gain, scale = _level_gains(ch.level_ratio, n_max)
+    for s in np.unique(ch.seg):
+        idx = np.flatnonzero(ch.seg == s)
+        x = v[idx]
+        m = min(len(x), n_max)
+        level = 0.0
+        nu = np.empty(len(x))
+        for k in range(m):
+            nu[k] = (x[k] - level) * scale[k]
+            level += gain[k] * (x[k] - level)
+        if len(x) > m:
+            # Steady state: level_k = a level_{k-1} + K x_k, the innovation x_k - level_{k-1}.
+            K = gain[-1]
+            a = 1.0 - K
+            lev, _ = lfilter([K], [1.0, -a], x[m:], zi=[a * level])
+            prev = np.concatenate([[level], lev[:-1]])
+            nu[m:] = (x[m:] - prev) * scale[-1]
+        out[idx] = nu
+    return out
+
+
+def project(ch: Channel, v: np.ndarray) -> np.ndarray:
+    """Remove the per-segment nuisance from ``v`` (channel samples): the weighted polynomial,
+    or for a channel with a random-walk level its standardised innovations (unweighted)."""
+    if ch.level_ratio > 0:
+        return level_innovations(ch, v)
+    if ch.order < 0:
+        return v.copy()
+    seg = ch.seg
+    nseg = int(seg.max()) + 1 if len(seg) else 0
+    w2 = ch.w**2
+    s0 = np.bincount(seg, w2, nseg)
+    sv = np.bincount(seg, w2 * v, nseg)
+    if ch.order == 0:
+        return v - (sv / s0)[seg]
+    tm = np.bincount(seg, w2 * ch.t_s, nseg) / s0
+    tau = ch.t_s - tm[seg]
+    s2 = np.bincount(seg, w2 * tau**2, nseg)
+    stv = np.bincount(seg, w2 * tau * v, nseg)
+    slope = np.where(s2 > 0, stv / np.where(s2 > 0, s2, 1.0), 0.0)
+    return v - (sv / s0)[seg] - slope[seg] * tau
+
+
+def forward_deviation_adjoint(ch: Channel, z: np.ndarray) -> np.ndarray:
+    """A raw column whose processed form is the forward orthogonal deviations' adjoint of ``z``.
+
+    Per segment, in weighted coordinates (``w v``, nuisance ``w t^j``), row k of the forward
+    deviation F is the sample's residual from the nuisance fitted on the samples after it,
+    scaled to unit variance; F F' = I and F' F is :func:`project`'s projection. The returned
+    column c has ``w c = F' z`` (z_k on row k; the last ``order + 1`` samples of a segment
+    carry no row), so ``project`` leaves it unchanged and its dot product with a processed
+    vector v is ``z . F (w v)``: a sum over rows of z_k times a combination of samples k and
+    later. An instrument z_k built from data before sample k is thus uncorrelated with the
+    processed white noise.
+
+    Parameters
+    ----------
+    ch : Channel
+        The channel (its segments, times, weights and nuisance order).
+    z : numpy.ndarray
+        The instrument at the channel's samples [any unit].
+
+    Returns
+    -------
+    numpy.ndarray
+        The raw column [unit of z / unit of w].
+    """
+    out = np.zeros(ch.n)
+    if ch.order < 0:
+        out[:] = z
+        return out
+    p = ch.order + 1
+    order = np.argsort(ch.seg, kind="stable")
+    starts = np.flatnonzero(np.diff(np.concatenate([[-1], ch.seg[order]])))
+    for a, b in zip(starts, [*starts[1:], len(order)], strict=True):
+        idx = order[a:b]
+        if len(idx) <= p:
+            continue
+        w = ch.w[idx]
+        tau = ch.t_s[idx] - ch.t_s[idx].mean()
+        nuis = np.stack([w * tau**j for j in range(p)], axis=1)
+        outer = nuis[:, :, None] * nuis[:, None, :]
+        # later[k] = sum over samples after k of n n'.
+        later = np.cumsum(outer[::-1], axis=0)[::-1]
+        later = np.concatenate([later[1:], np.zeros((1, p, p))])
+        rows = len(idx) - p
+        inv = np.linalg.inv(later[:rows])
+        gain = np.einsum("kij,kj->ki", inv, nuis[:rows])
+        norm = np.sqrt(1.0 + np.einsum("ki,ki->k", nuis[:rows], gain))
+        zk = z[idx][:rows] / norm
+        # Column i of F' z: z_i / norm_i on its own row, minus what rows k < i took from i.
+        taken = np.concatenate([np.zeros((1, p)), np.cumsum(zk[:, None] * gain, axis=0)])
+        taken = np.concatenate([taken[:rows], np.repeat(taken[rows:], p, axis=0)])
+        col = -np.einsum("ij,ij->i", nuis, taken)
+        col[:rows] += zk
+        out[idx] = col / w
+    return out
+
+
+def two_stage(X: np.ndarray, Z: np.ndarray) -> np.ndarray:
+    """The first stage of two-stage least squares: each column of X projected on Z's span.
+
+    A regression on the returned columns gives the instrumental-variable coefficients of X,
+    and under no effect its chi-square and t statistics are those of the instruments, whose
+    noise is the processed noise of the channel and uncorrelated with them.
+    """
+    pi, *_ = np.linalg.lstsq(Z, X, rcond=None)
+    return Z @ pi
+
+
+@dataclass
+class ChannelPrep:
+    """The fixed linear steps of one channel: noise scale and whitening filter."""
+
+    channel: Channel
+    sigma: float
+    ar: np.ndarray
+
+    def apply(self, v: np.ndarray) -> np.ndarray:
+        """Weight, project, scale and whiten a vector of this channel's samples."""
+        x = project(self.channel, v) * self.channel.w / self.sigma
+        return lfilter(np.concatenate([[1.0], -self.ar]), [1.0], x)
+
+
+def _robust_sigma(x: np.ndarray, floor: float = 0.0) -> float:
+    if len(x) < 10:
+        return max(float(np.std(x)), floor) or 1.0
+    mad = float(1.4826 * np.median(np.abs(x - np.median(x))))
+    if mad <= floor:
+        # A quantised channel (most samples on one count): the MAD says nothing.
+        return max(float(np.std(x)), floor) or 1.0
+    return mad
+
+
+def prepare_channel(ch: Channel) -> ChannelPrep:
+    """Noise scale and AR(2) whitening from the channel's nominal residual."""
+    e = project(ch, ch.y) * ch.w
+    s = _robust_sigma(e, ch.sigma_floor)
+    u = e / s
+    ar = np.zeros(2)
+    if len(u) > 200 and ch.whiten:
+        u = np.clip(u, -5, 5)
+        r = np.array([np.dot(u[: len(u) - k], u[k:]) / len(u) for k in range(3)])
+        toeplitz = np.array([[r[0], r[1]], [r[1], r[0]]])
+        if r[0] > 0 and abs(np.linalg.det(toeplitz)) > 1e-9 * r[0] ** 2:
+            ar = np.linalg.solve(toeplitz, r[1:3])
+    prep = ChannelPrep(ch, 1.0, ar)
+    white = prep.apply(ch.y)
+    prep.sigma = _robust_sigma(white, ch.sigma_floor)
+    return prep
+
+
+class Stack:
+    """The channels stacked into one regression.
+
+    Parameters
+    ----------
+    channels : mapping of str to Channel
+        The channels to use.
+    """
+
+    def __init__(self, channels: Mapping[str, Channel]) -> None:
+        self.preps = {name: prepare_channel(ch) for name, ch in channels.items() if ch.n > 20}
+        self.names = list(self.preps)
+        self.offsets: dict[str, slice] = {}
+        start = 0
+        for name in self.names:
+            n = self.preps[name].channel.n
+            self.offsets[name] = slice(start, start + n)
+            start += n
+        self.n = start
+        self.y = self.vector({name: self.preps[name].channel.y for name in self.names})
+        t = np.concatenate([self.preps[n].channel.t_s for n in self.names])
+        self.t_s = t
+        own = np.concatenate(
+            [
+                np.full(self.preps[n].channel.n, self.preps[n].channel.own_cv_blocks)
+                for n in self.names
+            ]
+        )
+        edges = np.quantile(t[~own], np.linspace(0, 1, CV_BLOCKS + 1))
+        self.block = np.clip(np.searchsorted(edges, t, side="right") - 1, 0, CV_BLOCKS - 1)
+        for name in self.names:
+            ch = self.preps[name].channel
+            if ch.own_cv_blocks:
+                # Contiguous pieces of the channel's own span (a replication within it).
+                piece = np.arange(ch.n) * CV_BLOCKS // ch.n
+                self.block[self.offsets[name]] = piece
+        self.channel_index = np.concatenate(
+            [np.full(self.preps[n].channel.n, i) for i, n in enumerate(self.names)]
+        )
+
+    def vector(self, columns: Mapping[str, np.ndarray]) -> np.ndarray:
+        """Stack per-channel raw columns (missing channels are zero) after the fixed steps."""
+        out = np.zeros(self.n)
+        for name, v in columns.items():
+            if name in self.preps:
+                out[self.offsets[name]] = self.preps[name].apply(np.asarray(v, dtype=float))
+        return out
+
+    def instrument_vector(self, columns: Mapping[str, np.ndarray]) -> np.ndarray:
+        """Stack per-channel instruments (values at each sample built from earlier data)
+        through :func:`forward_deviation_adjoint` and the fixed steps."""
+        return self.vector(
+            {
+                name: forward_deviation_adjoint(self.preps[name].channel, np.asarray(z, float))
+                for name, z in columns.items()
+                if name in self.preps
+            }
+        )
+
+
+@dataclass
+class LinearFit:
+    """A least-squares fit of the stacked system."""
+
+    beta: np.ndarray
+    rss: float
+    resid: np.ndarray
+    cov: np.ndarray
+    cov_hac: np.ndarray
+
+
+def solve(
+    y: np.ndarray, X: np.ndarray, mask: np.ndarray | None = None, hac: bool = True
+) -> LinearFit:
+    """Least squares of ``y`` on the columns of ``X`` (rows in ``mask`` only); the robust
+    covariance only when ``hac`` (it costs more than the fit)."""
+    if X.shape[1] == 0:
+        return LinearFit(np.zeros(0), float(y @ y), y.copy(), np.zeros((0, 0)), np.zeros((0, 0)))
+    if mask is not None:
+        y, X = y[mask], X[mask]
+    xtx = X.T @ X
+    scale = np.sqrt(np.maximum(np.diag(xtx), 1e-300))
+    xs = X / scale
+    inv = np.linalg.pinv(xs.T @ xs)
+    beta = (inv @ (xs.T @ y)) / scale
+    resid = y - X @ beta
+    rss = float(resid @ resid)
+    cov = inv / np.outer(scale, scale)
+    cov_hac = _hac(xs, resid, inv) / np.outer(scale, scale) if hac else cov
+    return LinearFit(beta, rss, resid, cov, cov_hac)
+
+
+def _hac(xs: np.ndarray, e: np.ndarray, inv: np.ndarray) -> np.ndarray:
+    u = xs * e[:, None]
+    # The Bartlett-weighted sum of the lagged products u[t + l] u[t]' over |l| <= HAC_LAG,
+    # as one product with u smoothed by the weights (zero beyond the ends): one pass over
+    # the columns' outer products instead of one per lag (it matters with many columns).
+    lags = np.arange(-HAC_LAG, HAC_LAG + 1)
+    weights = 1.0 - np.abs(lags) / (HAC_LAG + 1.0)
+    s = convolve1d(u, weights, axis=0, mode="constant").T @ u
+    s = 0.5 * (s + s.T)
+    return inv @ s @ inv
+
+
+def heldout_predict(
+    y: np.ndarray, X: np.ndarray, train: np.ndarray, nuisance: np.ndarray | None = None
+) -> np.ndarray:
+    """Residual of ``y`` on the rows outside ``train`` from a fit on ``train``.
+
+    Columns flagged in ``nuisance`` (free per-flight nuisance such as a smooth drift, which
+    a block's own data must set) are fitted on the training rows along with the rest but
+    not extrapolated: they are refitted on the held-out rows to what the others leave.
+    """
+    test = ~train
+    fit = solve(y, X, train, hac=False)
+    if nuisance is None or not nuisance.any():
+        return y[test] - (X[test] @ fit.beta if X.shape[1] else 0.0)
+    keep = ~nuisance
+    e = y[test] - X[test][:, keep] @ fit.beta[keep]
+    N = X[test][:, nuisance]
+    return e - N @ np.linalg.lstsq(N, e, rcond=None)[0]
+
+
+def heldout_rms(
+    stack: Stack,
+    X: np.ndarray,
+    offset: np.ndarray | None = None,
+    nuisance: np.ndarray | None = None,
+) -> dict[str, float]:
+    """RMS held-out residual per channel (each block predicted from a fit on the others,
+    nuisance columns refitted on the block: :func:`heldout_predict`), in the channel's own
+    units (the whitening undone only in scale)."""
+    y = stack.y - (offset if offset is not None else 0.0)
+    resid = np.zeros(stack.n)
+    for b in range(CV_BLOCKS):
+        test = stack.block == b
+        resid[test] = heldout_predict(y, X, ~test, nuisance)
+    out = {}
+    for name in stack.names:
+        sl = stack.offsets[name]
+        prep = stack.preps[name]
+        w = np.median(prep.channel.w)
+        out[name] = float(np.sqrt(np.mean(resid[sl] ** 2)) * prep.sigma / w)
+    return out

@@ -1,0 +1,158 @@
+"""PNG plots of an analysis (matplotlib, Agg): residuals against time with the flight phases,
+against each finding's conditioning variable before and after, and the closed-loop replay."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from quadgs.analyzer.flight import REGIMES, Flight, runs
+from quadgs.analyzer.locate import VARIABLE_UNITS, WINDOW_MEANING, WINDOW_UNITS, Windows, binned
+from quadgs.analyzer.model import Basis, Channel
+
+if TYPE_CHECKING:
+    from quadgs.analyzer.core import AnalysisResult, Finding
+    from quadgs.analyzer.replay import ClosedLoop
+
+PHASE_COLOURS = ("#dddddd", "#ffe0b2", "#c8e6c9", "#bbdefb", "#f8bbd0", "#d1c4e9")
+
+
+def _phases(ax: object, flight: Flight) -> None:
+    for k, name in enumerate(REGIMES):
+        first = True
+        for a, b in runs(flight.regime == k):
+            ax.axvspan(  # type: ignore[attr-defined]
+                flight.t_s[a],
+                flight.t_s[b - 1],
+                color=PHASE_COLOURS[k],
+                alpha=0.5,
+                lw=0,
+                label=name if first else None,
+            )
+            first = False
+
+
+def write_report(
+    out_dir: Path,
+    flight: Flight,
+    basis: Basis,
+    result: AnalysisResult,
+    before: dict[str, Windows],
+    after: dict[str, Windows],
+    variables: dict[str, np.ndarray],
+    sims: ClosedLoop | None,
+    fitted: dict[str, np.ndarray] | None = None,
+) -> list[str]:
+    """Write the plots into ``out_dir``; returns the file names written.
+
+    ``fitted`` is the accepted model's contribution per channel (channel units, at the
+    channel's samples): a finding on a channel without 1 s windows (the rest readings, the
+    take-off's compass channels, the x/y accelerometers) is drawn as that channel's
+    residual against time with the fit over it.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    files: list[str] = []
+
+    names = [n for n in ("z", "p", "q", "r", "az", "heading") if n in before]
+    fig, axes = plt.subplots(len(names), 1, figsize=(11, 2.0 * len(names) + 1), sharex=True)
+    axes = np.atleast_1d(axes)
+    for ax, name in zip(axes, names, strict=True):
+        _phases(ax, flight)
+        for wins, label, colour in ((before, "nominal", "C3"), (after, "with findings", "C0")):
+            w = wins.get(name)
+            if w is None or not len(w.value):
+                continue
+            mid = 0.5 * (w.t_start + w.t_end)
+            ax.errorbar(mid, w.value, yerr=w.se, fmt=".", ms=3, lw=0.5, color=colour, label=label)
+        ax.axhline(0, color="k", lw=0.5)
+        ax.set_ylabel(f"{name}\n[{WINDOW_UNITS[name]}]")
+    axes[0].legend(loc="upper right", fontsize=7, ncol=4)
+    axes[0].set_title(f"{flight.name}: residual per 1 s window (recording minus model)")
+    axes[-1].set_xlabel("time [s]")
+    fig.tight_layout()
+    path = out_dir / "residual_vs_time.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    files.append(path.name)
+
+    for k, finding in enumerate(result.findings):
+        name, var = finding.channel, finding.variable
+        if name not in before and name in basis.channels:
+            files.append(_channel_plot(out_dir, k, finding, basis.channels[name], fitted or {}))
+            continue
+        if name not in before or var not in variables:
+            continue
+        fig, ax = plt.subplots(figsize=(6.5, 4.2))
+        for wins, label, colour in ((before, "nominal", "C3"), (after, "with findings", "C0")):
+            x, m, s = binned(wins[name], variables[var])
+            ax.errorbar(x, m, yerr=s, fmt="o-", color=colour, label=label, ms=4)
+        ax.axhline(0, color="k", lw=0.5)
+        ax.set_xlabel(f"{var} [{VARIABLE_UNITS[var]}]")
+        ax.set_ylabel(f"{WINDOW_MEANING[name]} residual [{WINDOW_UNITS[name]}]")
+        ax.set_title(f"{finding.effect} {finding.variant}".strip())
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        path = out_dir / f"finding{k + 1}_{finding.effect}_{name}_vs_{var.replace(' ', '_')}.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        files.append(path.name)
+
+    if sims is not None:
+        fig, axes = plt.subplots(2, 1, figsize=(11, 6), sharex=True)
+        for ax, key, unit in ((axes[0], "z", "m"), (axes[1], "pwm", "us")):
+            _phases(ax, flight)
+            ax.plot(sims.t_s, sims.recorded[key], "k", lw=0.8, label="recording")
+            ax.plot(sims.t_s, sims.nominal[key], "C3", lw=0.8, label="nominal simulation")
+            if sims.corrected is not None:
+                ax.plot(sims.t_s, sims.corrected[key], "C0", lw=0.8, label="corrected simulation")
+            ax.set_ylabel(f"{'height' if key == 'z' else 'mean PWM'} [{unit}]")
+            if key == "pwm" and flight.airborne.any():
+                lo, hi = np.percentile(sims.recorded[key][flight.airborne], [0.5, 99.5])
+                ax.set_ylim(lo - 0.3 * (hi - lo), hi + 0.3 * (hi - lo))
+        axes[0].legend(fontsize=7, loc="upper right")
+        axes[0].set_title("closed-loop replay of the recorded setpoints")
+        axes[1].set_xlabel("time [s]")
+        fig.tight_layout()
+        path = out_dir / "closed_loop.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        files.append(path.name)
+    return files
+
+
+def _channel_plot(
+    out_dir: Path, k: int, finding: Finding, channel: Channel, fitted: dict[str, np.ndarray]
+) -> str:
+    """One channel's residual (recording minus nominal) against time, with the fit."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    ax.plot(channel.t_s, channel.y, ".", ms=2, color="C3", label="recording minus nominal")
+    fit = fitted.get(channel.name)
+    if fit is not None:
+        order = np.argsort(channel.t_s)
+        ax.plot(
+            channel.t_s[order],
+            np.broadcast_to(fit, channel.y.shape)[order],
+            "C0",
+            lw=1.2,
+            label="the finding's fit",
+        )
+    ax.axhline(0, color="k", lw=0.5)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(f"{channel.name} residual [{channel.unit}]")
+    effect = f"{finding.effect} {finding.variant}".strip()
+    ax.set_title(f"{effect}: {channel.name}")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    path = out_dir / f"finding{k + 1}_{finding.effect}_{channel.name}_vs_time.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path.name

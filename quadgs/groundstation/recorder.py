@@ -1,0 +1,291 @@
+"""The flight recorder: telemetry rows into quadrec/1 files (``shared/spec/RECORDING.md``).
+
+A file is written while the vehicle flies, through :class:`protocol.recording.RecordingWriter`,
+flushed at least once a second, so a crash of the station loses at most the last second.
+
+Two ways a recording starts:
+
+- by hand (:meth:`FlightRecorder.start` / :meth:`FlightRecorder.stop`, the page's button);
+- automatically with ``--record DIR`` (``auto=True``): a full-profile flight runs from the
+  first line that shows the vehicle armed to :data:`AFTER_DISARM_S` after the first line that
+  shows it disarmed; a basic-profile link (which cannot say armed) is recorded whole.
+
+Columns: a full-profile file has the full-profile fields, then ``rx_s`` (the station's
+receive time [s]) and, for a simulated vehicle, the ``true_`` truth columns; a basic file
+has ``rx_s, z, w`` (and truth). When the profile changes mid-recording a new file begins.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import math
+import threading
+from dataclasses import dataclass
+from pathlib import Path
+
+from quadgs.protocol.downlink import FULL_FIELDS
+from quadgs.protocol.errors import RecordingError
+from quadgs.protocol.recording import RecordingWriter, read_recording
+
+#: Seconds recorded after telemetry first shows the vehicle disarmed (auto mode).
+AFTER_DISARM_S = 2.0
+_BASIC_COLUMNS = ("rx_s", "z", "w")
+_TICK_S = 0.02
+
+
+@dataclass(frozen=True)
+class RecordingInfo:
+    """One file in the recordings list.
+
+    Attributes
+    ----------
+    path : pathlib.Path
+        The file.
+    length_s : float
+        Duration [s] of its telemetry (NaN when it could not be read).
+    rows : int
+        Telemetry rows.
+    active : bool
+        Still being written.
+    problem : str or None
+        Why it could not be read, for the list.
+    """
+
+    path: Path
+    length_s: float
+    rows: int
+    active: bool
+    problem: str | None = None
+
+
+def _mtime(path: Path) -> float:
+    try:
+        return path.stat().st_mtime
+    except OSError:
+        return 0.0
+
+
+def _scan(path: Path) -> tuple[float, int] | None:
+    """Length [s] and rows of a recording from its first and last rows only.
+
+    The list is redrawn while flying: reading every file in full (0.3 s for ten minutes of
+    telemetry) would stall the page. ``None`` when the file is not a plain quadrec/1 table.
+    """
+    try:
+        lines = [line for line in path.read_bytes().split(b"\n") if line.strip()]
+    except OSError:
+        return None
+    body = [line for line in lines if not line.startswith(b"#")]
+    if not lines or lines[0].strip() != b"# format: quadrec/1" or not body:
+        return None
+    header = body[0].decode("utf-8", "replace").strip().split(",")
+    rows = body[1:]
+    for column, scale in (("t_ms", 1e-3), ("rx_s", 1.0)):
+        if column not in header:
+            continue
+        i = header.index(column)
+        try:
+            # Both rows whole and numeric, or the full reader decides.
+            ends = [[float(cell) for cell in row.split(b",")] for row in (rows[0], rows[-1])]
+        except (IndexError, ValueError):
+            return None
+        if any(len(cells) != len(header) for cells in ends):
+            return None
+        return (ends[1][i] - ends[0][i]) * scale, len(rows)
+    return None
+
+
+def _length_s(data: dict, rows: int) -> float:
+    for column, scale in (("t_ms", 1e-3), ("rx_s", 1.0)):
+        values = data.get(column)
+        if values is not None and len(values) > 1:
+            return float(values[-1] - values[0]) * scale
+    return rows * _TICK_S
+
+
+class FlightRecorder:
+    """Writes recordings into one directory and lists them.
+
+    Parameters
+    ----------
+    directory : str or Path
+        Where the files go: created at once with ``auto``, else by the first :meth:`start`.
+    meta : dict
+        Comment lines for every file (source, vehicle, firmware, baud); ``started`` and
+        ``profile`` are added per file.
+    auto : bool
+        Record every flight without being asked (``--record DIR``).
+    """
+
+    def __init__(self, directory: str | Path, meta: dict[str, object], auto: bool = False) -> None:
+        self.directory = Path(directory)
+        self.meta = dict(meta)
+        self.auto = auto
+        if auto:
+            self._make_directory()
+        self._lock = threading.Lock()
+        self._writer: RecordingWriter | None = None
+        self._kind: str | None = None
+        self._manual = False
+        self._flying = False
+        self._disarmed_at_s: float | None = None
+        self._first: dict[str, float] = {}
+        self._last: dict[str, float] = {}
+        self._lengths: dict[Path, tuple[float, int, float]] = {}
+
+    @property
+    def active_name(self) -> str | None:
+        """The file being written, or ``None``."""
+        writer = self._writer
+        return None if writer is None or writer.path is None else writer.path.name
+
+    def _make_directory(self) -> None:
+        try:
+            self.directory.mkdir(parents=True, exist_ok=True)
+        except OSError as error:
+            raise RecordingError(
+                f"cannot create the recordings directory {self.directory}: {error.strerror}"
+            ) from error
+
+    def start(self) -> None:
+        """Record from the next telemetry line until :meth:`stop`.
+
+        Raises
+        ------
+        RecordingError
+            The directory cannot be created.
+        """
+        self._make_directory()
+        with self._lock:
+            self._manual = True
+
+    def stop(self) -> Path | None:
+        """Stop recording; returns the file that was closed, if any."""
+        with self._lock:
+            self._manual = False
+            self._flying = False
+            return self._close()
+
+    @property
+    def recording(self) -> bool:
+        """Whether rows are being written or will be from the next line."""
+        return self._manual or self._writer is not None
+
+    def write(self, row: dict[str, float], armed: bool | None, now_s: float) -> None:
+        """One telemetry row (the station's ring row by column name).
+
+        Parameters
+        ----------
+        row : dict
+            Values by ring column; full-profile fields NaN on a basic line.
+        armed : bool or None
+            What the line says; ``None`` for a basic line.
+        now_s : float
+            The station's clock [s].
+        """
+        kind = "basic" if armed is None else "full"
+        with self._lock:
+            want = self._manual or (self.auto and self._auto_wants(kind, armed, now_s))
+            if not want:
+                self._close()
+                return
+            if self._writer is not None and self._kind != kind:
+                self._close()
+            if self._writer is None:
+                self._open(kind, row)
+            writer = self._writer
+            assert writer is not None
+            writer.write_row({c: row.get(c, math.nan) for c in writer.columns})
+            self._last = {"rx_s": row["rx_s"], "t_ms": row.get("t_ms", math.nan)}
+
+    def _auto_wants(self, kind: str, armed: bool | None, now_s: float) -> bool:
+        if kind == "basic":
+            return True
+        if armed:
+            self._flying = True
+            self._disarmed_at_s = None
+        elif self._flying:
+            if self._disarmed_at_s is None:
+                self._disarmed_at_s = now_s
+            elif now_s - self._disarmed_at_s > AFTER_DISARM_S:
+                self._flying = False
+                self._disarmed_at_s = None
+        return self._flying
+
+    def _open(self, kind: str, row: dict[str, float]) -> None:
+        started = dt.datetime.now(dt.UTC)
+        truth = sorted(c for c, v in row.items() if c.startswith("true_") and not math.isnan(v))
+        columns = (*FULL_FIELDS, "rx_s", *truth) if kind == "full" else (*_BASIC_COLUMNS, *truth)
+        stem = "flight-" + started.strftime("%Y%m%d-%H%M%S")
+        path = self.directory / f"{stem}.csv"
+        n = 1
+        while path.exists():
+            n += 1
+            path = self.directory / f"{stem}-{n}.csv"
+        meta = {**self.meta, "started": started.isoformat(timespec="seconds"), "profile": kind}
+        try:
+            self._writer = RecordingWriter(path, meta, columns)
+        except OSError as error:
+            raise RecordingError(f"cannot write the recording {path}: {error.strerror}") from error
+        self._kind = kind
+        self._first = {"rx_s": row["rx_s"], "t_ms": row.get("t_ms", math.nan)}
+
+    def _close(self) -> Path | None:
+        writer = self._writer
+        if writer is None:
+            return None
+        writer.close()
+        self._writer = None
+        self._kind = None
+        return writer.path
+
+    def flush_if_due(self) -> None:
+        """Flush the open file if a row has waited a second (call at least once a second)."""
+        with self._lock:
+            if self._writer is not None:
+                self._writer.flush_if_due()
+
+    def close(self) -> None:
+        """Close any open file."""
+        with self._lock:
+            self._manual = False
+            self._close()
+
+    def recordings(self) -> list[RecordingInfo]:
+        """Every ``*.csv`` in the directory, newest first, with its length."""
+        with self._lock:
+            active = None if self._writer is None else self._writer.path
+            live = (self._first, self._last, self._writer.rows if self._writer else 0)
+        out = []
+        if not self.directory.is_dir():
+            return []
+        for path in sorted(self.directory.glob("*.csv"), key=_mtime, reverse=True):
+            if path == active:
+                first, last, rows = live
+                if not math.isnan(first.get("t_ms", math.nan)):
+                    length = (last["t_ms"] - first["t_ms"]) * 1e-3
+                else:
+                    length = last.get("rx_s", 0.0) - first.get("rx_s", 0.0)
+                out.append(RecordingInfo(path, length, rows, True))
+                continue
+            out.append(self._info(path))
+        return out
+
+    def _info(self, path: Path) -> RecordingInfo:
+        try:
+            mtime = path.stat().st_mtime
+        except OSError as error:
+            return RecordingInfo(path, math.nan, 0, False, error.strerror)
+        cached = self._lengths.get(path)
+        if cached is not None and cached[2] == mtime:
+            return RecordingInfo(path, cached[0], cached[1], False)
+        scanned = _scan(path)
+        if scanned is None:  # not the simple shape: the reader says what is wrong, or reads it
+            try:
+                recording = read_recording(path, strict=False)
+            except (RecordingError, OSError) as error:
+                return RecordingInfo(path, math.nan, 0, False, str(error))
+            scanned = (_length_s(recording.data, len(recording)), len(recording))
+        length, rows = scanned
+        self._lengths[path] = (length, rows, mtime)
+        return RecordingInfo(path, length, rows, False)

@@ -1,0 +1,135 @@
+"""One dashboard session: the vehicle (built-in or remote), its link, the station, the page.
+
+:func:`open_session` is what ``quadgs`` runs; tests and benchmarks use it too, so they drive
+the same assembly a user gets.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections.abc import Iterator
+from contextlib import ExitStack, contextmanager
+from dataclasses import dataclass
+
+from quadgs.groundstation.app import Dashboard
+from quadgs.groundstation.recorder import FlightRecorder
+from quadgs.groundstation.station import Station, StationConfig
+from quadgs.protocol.links import LinkState, ZenohLink, open_link
+from quadgs.protocol.links.zenoh_keys import truth_key
+
+#: Where the page's Record button writes when ``--record`` was not given.
+DEFAULT_RECORD_DIR = "recordings"
+#: How long to wait for a remote vehicle's info reply [s].
+INFO_TIMEOUT_S = 2.0
+
+
+@dataclass
+class Session:
+    """What :func:`open_session` started."""
+
+    dashboard: Dashboard
+    station: Station
+    description: str
+    endpoint: str | None = None
+
+
+def feed_truth(link: ZenohLink, station: Station) -> None:
+    """Subscribe the station to a simulated vehicle's ground truth on the link's session."""
+
+    def on_sample(sample) -> None:
+        try:
+            truth = json.loads(sample.payload.to_bytes())
+        except ValueError:
+            return
+        if isinstance(truth, dict):
+            station.feed_truth(truth)
+
+    # Lives as long as the link's session: closing the link ends it.
+    link.session.declare_subscriber(truth_key(link.vehicle_id), on_sample)
+
+
+def _recorder(args: argparse.Namespace, source: str, firmware: str) -> FlightRecorder:
+    """``--record DIR`` records every flight; without it the page's button records into
+    :data:`DEFAULT_RECORD_DIR` (created only when asked)."""
+    meta: dict[str, object] = {"source": source, "vehicle": args.vehicle, "firmware": firmware}
+    if source == "serial":
+        meta["baud"] = args.baud
+    if args.record is None:
+        return FlightRecorder(DEFAULT_RECORD_DIR, meta, auto=False)
+    return FlightRecorder(args.record, meta, auto=True)
+
+
+@contextmanager
+def open_session(args: argparse.Namespace) -> Iterator[Session]:
+    """Start the vehicle (if built in), the link, the station and the page; close all after.
+
+    ``args`` carries the dashboard flags of :mod:`quadgs.cli.dashboard`.
+    """
+    with ExitStack() as stack:
+        firmware = args.firmware or "v2"
+        baud: int | None = None
+        endpoint: str | None = None
+        if args.serial is not None:
+            source = "serial"
+            baud = args.baud
+            link = open_link(f"serial://{args.serial}?baud={args.baud}")
+            description = f"flying the vehicle on {args.serial} at {args.baud} baud ({firmware})"
+        else:
+            if args.zenoh is not None:
+                source, endpoint = "zenoh", args.zenoh
+                description = f"flying vehicle {args.vehicle!r} on zenoh at {endpoint}"
+            else:
+                from quadgs.simulator.service import VehicleService
+
+                source, endpoint = "sim", args.sim_listen
+                service = VehicleService(
+                    vehicle_id=args.vehicle,
+                    listen=endpoint,
+                    firmware=firmware,
+                    effects=tuple(args.effect),
+                    seed=args.seed,
+                    speed=1.0,
+                )
+                description = (
+                    f"flying the built-in simulated vehicle {args.vehicle!r} ({firmware}), "
+                    f"on zenoh at {endpoint}"
+                )
+            link = open_link(f"zenoh://{endpoint}?vehicle={args.vehicle}")
+        truth = source == "sim"
+        if args.zenoh is not None:
+            # Ask the remote vehicle what it is before flying it (open() is idempotent).
+            link.open()
+            stack.callback(link.close)
+            # The session connects in the background: ask once the vehicle's token is seen.
+            up = link.wait_for_state(LinkState.UP, INFO_TIMEOUT_S)
+            info = link.info(timeout_s=INFO_TIMEOUT_S) if up else None
+            if info is not None:
+                if args.firmware is None and info.get("firmware") in ("v2", "thesis"):
+                    firmware = str(info["firmware"])
+                truth = "model" in info  # a simulated vehicle publishes its ground truth
+            if info is None and args.firmware is None:
+                description += " (it did not answer yet: firmware v2 assumed, --firmware sets it)"
+            else:
+                description += f", firmware {firmware}"
+        config = StationConfig(firmware=firmware, source=source, vehicle_id=args.vehicle, baud=baud)
+        recorder = _recorder(args, source, firmware)
+        station = Station(link, config, recorder=recorder)
+        dashboard = Dashboard(
+            station,
+            host=args.host,
+            port=args.port,
+            recorder=recorder,
+            truth=truth,
+            vehicle_label=f"{args.vehicle} · {firmware}",
+        )
+        stack.callback(dashboard.close)
+        if source == "sim":
+            # After the page: a busy web port is reported before the vehicle is started.
+            service.start()
+            stack.callback(service.stop)
+        station.start()
+        stack.callback(station.close)
+        if truth and isinstance(link, ZenohLink):
+            feed_truth(link, station)
+        yield Session(dashboard, station, description, endpoint)
