@@ -8,18 +8,11 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from quadgs.groundstation.app import (
-    MAX_POINTS,
-    _fill_gaps,
-    _thin,
-    euler_ned_to_viser_wxyz,
-    link_html,
-    readout_html,
-    recordings_html,
-    status_html,
-)
+from quadgs.groundstation.app import MAX_POINTS, _fill_gaps, _thin
 from quadgs.groundstation.control import Sticks, kill_capability
+from quadgs.groundstation.readouts import link_html, readout_html, recordings_html, status_html
 from quadgs.groundstation.recorder import RecordingInfo
+from quadgs.groundstation.scene import euler_ned_to_viser_wxyz
 from quadgs.groundstation.station import StationStatus
 
 

@@ -29,11 +29,12 @@ import viser
 from quadgs.errors import QuadgsError
 from quadgs.groundstation.analyze_panel import AnalysisRunner, AnalyzePanel
 from quadgs.groundstation.control import MAX_ANGLE_RAD, ControlArbiter, kill_capability
-from quadgs.groundstation.recorder import FlightRecorder, RecordingInfo
+from quadgs.groundstation.readouts import link_html, readout_html, recordings_html, status_html
+from quadgs.groundstation.recorder import FlightRecorder
 from quadgs.groundstation.replay import Replay
+from quadgs.groundstation.scene import VehicleScene
 from quadgs.groundstation.station import Station, StationStatus
 from quadgs.protocol.errors import RecordingError
-from quadgs.simulator.params import NOMINAL
 
 log = logging.getLogger(__name__)
 
@@ -110,33 +111,6 @@ _COLORS = {
 }
 
 
-def euler_ned_to_viser_wxyz(phi_rad: float, theta_rad: float, psi_rad: float) -> np.ndarray:
-    """Attitude for viser's Z-up scene from NED/FRD Euler angles (ZYX).
-
-    The scene's axes are north, west, up; the body's drawn axes forward, left, up. Both differ
-    from NED/FRD by a half turn about x, so the body-to-world quaternion is conjugated by it:
-    ``(w, x, y, z) -> (w, x, -y, -z)``.
-
-    Parameters
-    ----------
-    phi_rad, theta_rad, psi_rad : float
-        Roll, pitch, yaw [rad] (MODEL.md).
-
-    Returns
-    -------
-    numpy.ndarray
-        ``wxyz``, scalar first, unit norm.
-    """
-    cr, sr = math.cos(phi_rad / 2), math.sin(phi_rad / 2)
-    cp, sp = math.cos(theta_rad / 2), math.sin(theta_rad / 2)
-    cy, sy = math.cos(psi_rad / 2), math.sin(psi_rad / 2)
-    w = cr * cp * cy + sr * sp * sy
-    x = sr * cp * cy - cr * sp * sy
-    y = cr * sp * cy + sr * cp * sy
-    z = cr * cp * sy - sr * sp * cy
-    return np.array([w, x, -y, -z])
-
-
 def estimator_names() -> tuple[str, ...]:
     """The chapter-9 estimators ``reproduce`` offers for the replay overlay (none without it)."""
     try:
@@ -159,10 +133,6 @@ def _thin(n: int) -> slice:
     return slice((n - 1) % step, n, step)
 
 
-def _finite_or(value: float, default: float) -> float:
-    return value if math.isfinite(value) else default
-
-
 def _fill_gaps(values: np.ndarray) -> np.ndarray:
     """NaN -> the previous finite value (0 before any): uPlot's autoscale dislikes NaN."""
     out = np.asarray(values, dtype=float).copy()
@@ -174,129 +144,6 @@ def _fill_gaps(values: np.ndarray) -> np.ndarray:
     out = out[idx]
     out[~np.isfinite(out)] = 0.0
     return out
-
-
-def _badge(text: str, colour: str) -> str:
-    return (
-        f'<span style="display:inline-block;margin:2px 4px 2px 0;padding:3px 9px;'
-        f"border-radius:12px;background:{colour};color:#fff;"
-        f'font:600 13px system-ui,sans-serif">{html.escape(text)}</span>'
-    )
-
-
-def status_html(status: StationStatus, pilot: bool, holder_known: bool) -> str:
-    """The state-at-a-glance block: link, armed, failsafe, landing cut, firmware, control."""
-    green, red, grey, amber, blue = "#2a9d3f", "#d7263d", "#8a8f98", "#e08e0b", "#3066be"
-    link_colour = green if status.link_state == "UP" else red
-    badges = [_badge(f"link {status.link_state.lower()}", link_colour)]
-    if status.armed is None:
-        badges.append(_badge("armed ?", grey))
-    else:
-        badges.append(
-            _badge("ARMED" if status.armed else "disarmed", red if status.armed else grey)
-        )
-    if status.failsafe:
-        badges.append(_badge("FAILSAFE", amber))
-    if status.landing_cut:
-        badges.append(_badge("landing cut", amber))
-    if status.kill_latched:
-        badges.append(_badge("KILL latched", red))
-    badges.append(_badge(f"firmware {status.firmware}", blue))
-    if pilot:
-        badges.append(_badge("you fly", green))
-    else:
-        badges.append(_badge("watching" if holder_known else "nobody flies", grey))
-    age = status.last_line_age_s
-    age_text = "no telemetry yet" if age is None else f"last line {age * 1e3:.0f} ms ago"
-    if status.kill_pending:
-        kill_text = " · KILL re-sending until the motors stop"
-    elif status.kill_confirmed:
-        kill_text = " · motors stopped"
-    else:
-        kill_text = ""
-    return (
-        f'<div>{"".join(badges)}</div><div style="font:12px system-ui,sans-serif;color:#555">'
-        f"{html.escape(age_text)}{html.escape(kill_text)}</div>"
-    )
-
-
-def link_html(status: StationStatus) -> str:
-    """Link health: bytes per second, baud use, time since the last line, rejected lines."""
-    rows = [
-        ("received", f"{status.rx_Bps:.0f} B/s"),
-        ("sent", f"{status.tx_Bps:.0f} B/s"),
-        (
-            "baud use",
-            "no serial limit"
-            if status.baud_use is None
-            else f"{status.baud_use:.0%} of {status.baud} baud",
-        ),
-        (
-            "last good line",
-            "never" if status.last_line_age_s is None else f"{status.last_line_age_s:.2f} s ago",
-        ),
-        ("telemetry lines", f"{status.lines}"),
-        ("could not send", f"{status.unsent_bytes} B"),
-        ("profile", status.profile or "unknown"),
-    ]
-    rejected = {k: v for k, v in status.rejected.items() if v}
-    rows.append(
-        ("rejected", ", ".join(f"{k} {v}" for k, v in rejected.items()) if rejected else "none")
-    )
-    cells = "".join(
-        f'<tr><td style="color:#666;padding:1px 8px 1px 0">{html.escape(k)}</td>'
-        f"<td>{html.escape(v)}</td></tr>"
-        for k, v in rows
-    )
-    return f'<table style="font:13px system-ui,sans-serif">{cells}</table>'
-
-
-def readout_html(latest: dict[str, float], wall_offset_s: float | None) -> str:
-    """The newest row in numbers, above the plots.
-
-    ``data-rx`` carries the row's receive time as wall-clock seconds (live only), so a page
-    script can tell how old what it shows is.
-    """
-    z = latest.get("z", math.nan)
-    if not math.isfinite(z):
-        return '<div id="quadgs-readout" style="font:13px system-ui">no telemetry yet</div>'
-
-    def num(name: str, fmt: str, scale: float = 1.0) -> str:
-        value = latest.get(name, math.nan)
-        return "–" if not math.isfinite(value) else format(value * scale, fmt)
-
-    deg = 180 / math.pi
-    rx = latest.get("rx_s", math.nan)
-    rx_attr = (
-        f' data-rx="{rx + wall_offset_s:.4f}"'
-        if wall_offset_s is not None and math.isfinite(rx)
-        else ""
-    )
-    pwm = " ".join(num(f"pwm{i}", ".0f") for i in range(1, 5))
-    return (
-        f'<div id="quadgs-readout"{rx_attr} style="font:13px ui-monospace,monospace">'
-        f'height <b id="quadgs-z">{num("z", ".2f")}</b> m (ref {num("z_ref", ".2f")}) · '
-        f"climb {num('w', '+.2f', -1.0)} m/s · roll {num('phi', '+.1f', deg)}° · "
-        f"pitch {num('theta', '+.1f', deg)}°<br>PWM {pwm} us · armed {num('armed', '.0f')}</div>"
-    )
-
-
-def recordings_html(items: list[RecordingInfo]) -> str:
-    """The recordings list, newest first, with lengths (and why a file cannot be read)."""
-    if not items:
-        return '<div style="font:13px system-ui;color:#666">No recordings yet.</div>'
-
-    def length(i: RecordingInfo) -> str:
-        if i.problem is not None:
-            return html.escape(i.problem)
-        return "?" if math.isnan(i.length_s) else f"{i.length_s:.1f} s"
-
-    rows = "".join(
-        f"<tr><td>{html.escape(i.path.name)}{' (recording)' if i.active else ''}</td>"
-        f'<td style="text-align:right;padding-left:8px">{length(i)}</td></tr>'
-        for i in items[:20]
-    )
-    return f'<table style="font:13px system-ui,sans-serif">{rows}</table>'
 
 
 @dataclass
@@ -577,71 +424,8 @@ class _TabView:
             self.plots.append(self.overlay_plot)
         panel.dock_right()
         panel.set_width(520)
-        self._build_scene()
+        self.scene = VehicleScene(self.client.scene, dash.truth)
         self._apply_pilot(dash.arbiter.may_fly(self.id))
-
-    def _build_scene(self) -> None:
-        scene = self.client.scene
-        scene.configure_environment_map(hdri=None)
-        scene.configure_default_lights(cast_shadow=False)
-        scene.add_grid("/floor", width=4.0, height=4.0, cell_size=0.25, shadow_opacity=0.0)
-        self.body = self._add_vehicle("/vehicle", opacity=None, colour=(60, 64, 72))
-        self.ghost = (
-            self._add_vehicle("/truth", opacity=0.35, colour=(44, 160, 44))
-            if self.dash.truth
-            else None
-        )
-        # The height reference: an orange ring at h_ref around the vehicle.
-        angle = np.linspace(0.0, 2 * math.pi, 49)
-        ring = np.stack([0.42 * np.cos(angle), 0.42 * np.sin(angle), np.zeros_like(angle)], 1)
-        self.href = scene.add_line_segments(
-            "/href",
-            points=np.stack([ring[:-1], ring[1:]], 1),
-            colors=(255, 127, 14),
-            line_width=3.0,
-        )
-        self.pole = scene.add_line_segments(
-            "/pole",
-            points=np.zeros((1, 2, 3)),
-            colors=(120, 120, 120),
-            line_width=2.0,
-        )
-
-    def _add_vehicle(self, name: str, opacity: float | None, colour: tuple[int, int, int]):
-        scene = self.client.scene
-        arm_m = NOMINAL.body.arm_m
-        frame = scene.add_frame(name, show_axes=False)
-        for i, (dx, dy) in enumerate(((1, 0), (0, 1), (-1, 0), (0, -1))):
-            # M1 front (+x), M2 left (+y in the drawn frame), M3 back, M4 right.
-            front = i == 0
-            scene.add_box(
-                f"{name}/arm{i + 1}",
-                dimensions=(arm_m, 0.025, 0.02) if dx else (0.025, arm_m, 0.02),
-                position=(dx * arm_m / 2, dy * arm_m / 2, 0.0),
-                color=(215, 38, 61) if front else colour,
-                opacity=opacity,
-                cast_shadow=False,
-                receive_shadow=False,
-            )
-            scene.add_cylinder(
-                f"{name}/rotor{i + 1}",
-                radius=NOMINAL.rotor.radius_m,
-                height=0.006,
-                position=(dx * arm_m, dy * arm_m, 0.03),
-                color=(120, 170, 230) if opacity is None else colour,
-                opacity=0.55 if opacity is None else opacity,
-                cast_shadow=False,
-                receive_shadow=False,
-            )
-        scene.add_box(
-            f"{name}/hub",
-            dimensions=(0.12, 0.12, 0.05),
-            color=colour,
-            opacity=opacity,
-            cast_shadow=False,
-            receive_shadow=False,
-        )
-        return frame
 
     # -- pilot or watcher -----------------------------------------------------------------
 
@@ -824,34 +608,11 @@ class _TabView:
             latest = self.replay.at(now_s)
         for plot in self.plots:
             plot.push(x, columns)
-        self._pose(latest)
+        self.scene.show(latest)
         text = readout_html(latest, self.dash.wall_offset_s if self.replay is None else None)
         if text != self.last_readout:
             self.readout.content = text
             self.last_readout = text
-
-    def _pose(self, latest: dict[str, float]) -> None:
-        phi = _finite_or(latest.get("phi", math.nan), 0.0)
-        theta = _finite_or(latest.get("theta", math.nan), 0.0)
-        psi = _finite_or(latest.get("psi", math.nan), 0.0)
-        z = _finite_or(latest.get("z", math.nan), 0.0)
-        self.body.wxyz = euler_ned_to_viser_wxyz(phi, theta, psi)
-        self.body.position = (0.0, 0.0, z)
-        self.pole.points = np.array([[[0.0, 0.0, 0.0], [0.0, 0.0, z]]])
-        z_ref = latest.get("z_ref", math.nan)
-        self.href.visible = math.isfinite(z_ref)
-        if math.isfinite(z_ref):
-            self.href.position = (0.0, 0.0, z_ref)
-        if self.ghost is not None:
-            t_phi = latest.get("true_phi", math.nan)
-            self.ghost.visible = math.isfinite(t_phi)
-            if math.isfinite(t_phi):
-                self.ghost.wxyz = euler_ned_to_viser_wxyz(
-                    t_phi,
-                    _finite_or(latest.get("true_theta", math.nan), 0.0),
-                    _finite_or(latest.get("true_psi", math.nan), 0.0),
-                )
-                self.ghost.position = (0.0, 0.0, _finite_or(latest.get("true_h", math.nan), z))
 
     def refresh_text(
         self, status: StationStatus, log: str, listing: str, recordings: list[str]
