@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from quadgs.groundstation.app import MAX_POINTS, _fill_gaps, _thin
 from quadgs.groundstation.control import Sticks, kill_capability
+from quadgs.groundstation.plots import MAX_POINTS, fill_gaps, thin
 from quadgs.groundstation.readouts import link_html, readout_html, recordings_html, status_html
 from quadgs.groundstation.recorder import RecordingInfo
 from quadgs.groundstation.scene import euler_ned_to_viser_wxyz
@@ -98,13 +98,13 @@ def test_readout_carries_the_rows_wall_clock_receive_time():
 
 def test_thinning_bounds_the_points_and_keeps_the_newest():
     for n in (10, MAX_POINTS, MAX_POINTS + 1, 3001, 6000):
-        idx = np.arange(n)[_thin(n)]
+        idx = np.arange(n)[thin(n)]
         assert len(idx) <= MAX_POINTS and idx[-1] == n - 1
 
 
 def test_gaps_are_held_for_the_plot():
     np.testing.assert_array_equal(
-        _fill_gaps(np.array([np.nan, 1.0, np.nan, np.nan, 3.0])), [0.0, 1.0, 1.0, 1.0, 3.0]
+        fill_gaps(np.array([np.nan, 1.0, np.nan, np.nan, 3.0])), [0.0, 1.0, 1.0, 1.0, 3.0]
     )
 
 

@@ -29,6 +29,7 @@ import viser
 from quadgs.errors import QuadgsError
 from quadgs.groundstation.analyze_panel import AnalysisRunner, AnalyzePanel
 from quadgs.groundstation.control import MAX_ANGLE_RAD, ControlArbiter, kill_capability
+from quadgs.groundstation.plots import LIVE_PLOTS, OVERLAY_PLOT, Plot
 from quadgs.groundstation.readouts import link_html, readout_html, recordings_html, status_html
 from quadgs.groundstation.recorder import FlightRecorder
 from quadgs.groundstation.replay import Replay
@@ -42,8 +43,6 @@ log = logging.getLogger(__name__)
 PUSH_HZ = 25.0
 #: Status, link and log text is refreshed this often [Hz].
 TEXT_HZ = 5.0
-#: Most points per plotted series; longer windows are thinned.
-MAX_POINTS = 500
 TIME_WINDOWS_S = ("5", "10", "30", "60")
 #: A keyboard nudge holds its stick this long after the last key press (or auto-repeat).
 KEY_HOLD_S = 0.6
@@ -100,16 +99,6 @@ document.addEventListener('pointerup',()=>{if(held){held=false;document.document
 new KeyboardEvent('keydown',{key:'h',code:'KeyH',bubbles:true}));}},true);}">
 """
 
-_COLORS = {
-    "est": "#1f77b4",
-    "ref": "#ff7f0e",
-    "truth": "#2ca02c",
-    "pwm": ("#1f77b4", "#d62728", "#2ca02c", "#9467bd"),
-    "rx": "#1f77b4",
-    "tx": "#d62728",
-    "overlay": ("#9467bd", "#8c564b"),
-}
-
 
 def estimator_names() -> tuple[str, ...]:
     """The chapter-9 estimators ``reproduce`` offers for the replay overlay (none without it)."""
@@ -128,80 +117,12 @@ def overlay(name: str, replay: Replay) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(phi, dtype=float), np.asarray(theta, dtype=float)
 
 
-def _thin(n: int) -> slice:
-    step = max(1, math.ceil(n / MAX_POINTS))
-    return slice((n - 1) % step, n, step)
-
-
-def _fill_gaps(values: np.ndarray) -> np.ndarray:
-    """NaN -> the previous finite value (0 before any): uPlot's autoscale dislikes NaN."""
-    out = np.asarray(values, dtype=float).copy()
-    bad = ~np.isfinite(out)
-    if not bad.any():
-        return out
-    idx = np.where(~bad, np.arange(len(out)), 0)
-    np.maximum.accumulate(idx, out=idx)
-    out = out[idx]
-    out[~np.isfinite(out)] = 0.0
-    return out
-
-
 @dataclass
 class _KeyHold:
     """A keyboard nudge: the stick value and when it springs back [s]."""
 
     value_rad: float = 0.0
     until_s: float = 0.0
-
-
-class _Plot:
-    """One uPlot chart and how to fill it from a window of columns."""
-
-    def __init__(
-        self,
-        gui,
-        title: str,
-        series: list[tuple[str, str, Callable[[dict[str, np.ndarray]], np.ndarray]]],
-        y_label: str,
-        visible: bool = True,
-    ) -> None:
-        self.getters = [get for _, _, get in series]
-        empty = tuple(np.zeros(2) for _ in range(len(series) + 1))
-        self.handle = gui.add_uplot(
-            data=empty,
-            series=(
-                {"label": "t [s]"},
-                *({"label": label, "stroke": colour, "width": 1.5} for label, colour, _ in series),
-            ),
-            title=title,
-            scales={"x": {"time": False}},
-            axes=({"label": "t [s]"}, {"label": y_label, "size": 52}),
-            legend={"show": True, "live": False},
-            cursor={"show": False},
-            aspect=2.8,
-            visible=visible,
-        )
-
-    def push(self, x: np.ndarray, columns: dict[str, np.ndarray]) -> None:
-        if len(x) < 2 or not self.handle.visible:
-            return
-        sl = _thin(len(x))
-        raw = [get(columns)[sl] for get in self.getters]
-        if not any(np.isfinite(y).any() for y in raw):
-            return  # nothing to show (a basic-profile link has no attitude): no fake zeros
-        ys = tuple(_fill_gaps(y) for y in raw)
-        self.handle.data = (np.asarray(x[sl], dtype=float), *ys)
-
-
-def _col(name: str, scale: float = 1.0) -> Callable[[dict[str, np.ndarray]], np.ndarray]:
-    def get(columns: dict[str, np.ndarray]) -> np.ndarray:
-        values = columns.get(name)
-        if values is None:
-            length = len(next(iter(columns.values()))) if columns else 0
-            return np.full(length, np.nan)
-        return values * scale
-
-    return get
 
 
 class _TabView:
@@ -343,84 +264,8 @@ class _TabView:
             self.mode = gui.add_markdown(f"**Live** · last {self.window_s:g} s")
             self.readout = gui.add_html("")
             self.last_readout = ""
-            truth = dash.truth
-            self.plots = [
-                _Plot(
-                    gui,
-                    "Roll",
-                    [
-                        ("estimate", _COLORS["est"], _col("phi", 180 / math.pi)),
-                        ("setpoint", _COLORS["ref"], _col("phi_ref", 180 / math.pi)),
-                        *(
-                            [("truth", _COLORS["truth"], _col("true_phi", 180 / math.pi))]
-                            if truth
-                            else []
-                        ),
-                    ],
-                    "deg",
-                ),
-                _Plot(
-                    gui,
-                    "Pitch",
-                    [
-                        ("estimate", _COLORS["est"], _col("theta", 180 / math.pi)),
-                        ("setpoint", _COLORS["ref"], _col("theta_ref", 180 / math.pi)),
-                        *(
-                            [("truth", _COLORS["truth"], _col("true_theta", 180 / math.pi))]
-                            if truth
-                            else []
-                        ),
-                    ],
-                    "deg",
-                ),
-                _Plot(
-                    gui,
-                    "Height",
-                    [
-                        ("z", _COLORS["est"], _col("z")),
-                        ("reference", _COLORS["ref"], _col("z_ref")),
-                        *([("truth", _COLORS["truth"], _col("true_h"))] if truth else []),
-                    ],
-                    "m",
-                ),
-                _Plot(
-                    gui,
-                    "Climb rate (-w)",
-                    [
-                        ("estimate", _COLORS["est"], _col("w", -1.0)),
-                        *([("truth", _COLORS["truth"], _col("true_w", -1.0))] if truth else []),
-                    ],
-                    "m/s",
-                ),
-                _Plot(
-                    gui,
-                    "Motors",
-                    [(f"pwm{i}", c, _col(f"pwm{i}")) for i, c in enumerate(_COLORS["pwm"], 1)],
-                    "us",
-                ),
-                _Plot(
-                    gui,
-                    "Link",
-                    [
-                        ("received", _COLORS["rx"], _col("link_rx_Bps")),
-                        ("sent", _COLORS["tx"], _col("link_tx_Bps")),
-                    ],
-                    "B/s",
-                ),
-            ]
-            deg = 180 / math.pi
-            self.overlay_plot = _Plot(
-                gui,
-                "Estimator overlay (replay)",
-                [
-                    ("firmware roll", _COLORS["est"], _col("phi", deg)),
-                    ("overlay roll", _COLORS["overlay"][0], _col("overlay_phi", deg)),
-                    ("firmware pitch", _COLORS["ref"], _col("theta", deg)),
-                    ("overlay pitch", _COLORS["overlay"][1], _col("overlay_theta", deg)),
-                ],
-                "deg",
-                visible=False,
-            )
+            self.plots = [Plot(gui, spec, dash.truth) for spec in LIVE_PLOTS]
+            self.overlay_plot = Plot(gui, OVERLAY_PLOT, dash.truth)
             self.plots.append(self.overlay_plot)
         panel.dock_right()
         panel.set_width(520)
