@@ -2,7 +2,9 @@
 
 Every tab gets its own controls, plots and 3D view (``client.gui``, ``client.scene``): one tab
 is the pilot (:class:`~groundstation.control.ControlArbiter`), the others watch and may take
-over. One pusher thread redraws every tab at :data:`PUSH_HZ`.
+over. One pusher thread redraws every tab at :data:`PUSH_HZ`. The tab's parts live in their
+own modules: :mod:`.view` (one tab), :mod:`.controls`, :mod:`.tabs`, :mod:`.plots`,
+:mod:`.scene` and :mod:`.readouts`.
 
 KILL must survive viser's 50 ms control-panel throttle, which drops a click that another
 input follows within 50 ms. The big red KILL button is therefore HTML of our own whose
@@ -16,26 +18,22 @@ from __future__ import annotations
 
 import html
 import logging
-import math
 import threading
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import numpy as np
 import viser
 
 from quadgs.errors import QuadgsError
-from quadgs.groundstation.analyze_panel import AnalysisRunner, AnalyzePanel
-from quadgs.groundstation.control import MAX_ANGLE_RAD, ControlArbiter, kill_capability
-from quadgs.groundstation.plots import LIVE_PLOTS, OVERLAY_PLOT, Plot
-from quadgs.groundstation.readouts import link_html, readout_html, recordings_html, status_html
+from quadgs.groundstation.analyze_panel import AnalysisRunner
+from quadgs.groundstation.control import ControlArbiter
+from quadgs.groundstation.controls import KEY_COMMANDS, KeyCommand
+from quadgs.groundstation.readouts import recordings_html
 from quadgs.groundstation.recorder import FlightRecorder
-from quadgs.groundstation.replay import Replay
-from quadgs.groundstation.scene import VehicleScene
-from quadgs.groundstation.station import Station, StationStatus
-from quadgs.protocol.errors import RecordingError
+from quadgs.groundstation.station import Station
+from quadgs.groundstation.view import TabView
 
 log = logging.getLogger(__name__)
 
@@ -43,469 +41,6 @@ log = logging.getLogger(__name__)
 PUSH_HZ = 25.0
 #: Status, link and log text is refreshed this often [Hz].
 TEXT_HZ = 5.0
-TIME_WINDOWS_S = ("5", "10", "30", "60")
-#: A keyboard nudge holds its stick this long after the last key press (or auto-repeat).
-KEY_HOLD_S = 0.6
-KEY_ANGLE_RAD = MAX_ANGLE_RAD / 2
-KEY_HEIGHT_STEP_M = 0.05
-#: Slider input arriving this soon after a spring-back is the release's stale echo.
-SPRING_ECHO_S = 0.2
-KILL_HOTKEY = "K"
-CENTRE_HOTKEY = "H"
-
-HOW_TO_FLY = """\
-**How to fly (one minute)**
-
-1. The height stick must be at the bottom (0 m). Press **ARM**.
-2. Raise **Height** to 0.5 m: the vehicle climbs and holds it.
-3. Drag **Roll** / **Pitch** to tilt it; let go and they spring back to level.
-4. **KILL** (or key **K**) stops the motors at once, from any tab.
-5. To land: bring **Height** back down to 0 m.
-
-Keys: **8 / 2** pitch, **4 / 6** roll (held while pressed), **5** level,
-**9 / 3** height up / down, **0** height to the floor, **K** KILL.
-Only the tab that holds control flies; others watch and may take over.
-"""
-
-HOW_TO_FLY_THESIS = """\
-**How to fly the thesis firmware**
-
-1. Wait for its calibration after power-on (about 65 s; "no telemetry yet" until then).
-   It has no ARM: its motors run as soon as its program does.
-2. Keep **Height** at the bottom until you want to take off, then raise it to 0.5 m.
-3. Drag **Roll** / **Pitch** to tilt it; let go and they spring back to level.
-4. **KILL** (or key **K**) can only command the stick-down height (h_ref = 0) and holds it
-   there until **Release KILL**; to stop the motors, cut the vehicle's power.
-
-Keys: **8 / 2** pitch, **4 / 6** roll, **5** level, **9 / 3** height, **0** floor, **K** KILL.
-It sends only height and vertical speed (basic profile): the attitude plots stay empty.
-"""
-
-_KILL_HTML = """\
-<div style="margin:4px 0 2px 0">
-<button id="quadgs-kill" type="button"
- onpointerdown="window.__quadgsKill=Date.now();document.documentElement.dispatchEvent(
- new KeyboardEvent('keydown',{key:'k',code:'KeyK',bubbles:true}));"
- style="width:100%;height:68px;border:0;border-radius:10px;background:#d7263d;color:#fff;
- font:800 30px/1 system-ui,sans-serif;letter-spacing:4px;cursor:pointer;
- box-shadow:0 3px 0 #8c1322">KILL</button>
-<div style="font:12px system-ui,sans-serif;color:#666;margin-top:4px">{note}</div>
-</div>
-<img alt="" src="data:," style="display:none" onerror="
-if(!window.__quadgsSpring){window.__quadgsSpring=1;let held=false;
-document.addEventListener('pointerdown',e=>{const r=e.target.closest&&e.target.closest(
-'.mantine-Slider-root');held=!!(r&&r.querySelector('[role=slider][aria-valuemin=&quot;-10&quot;]'));},true);
-document.addEventListener('pointerup',()=>{if(held){held=false;document.documentElement.dispatchEvent(
-new KeyboardEvent('keydown',{key:'h',code:'KeyH',bubbles:true}));}},true);}">
-"""
-
-
-def estimator_names() -> tuple[str, ...]:
-    """The chapter-9 estimators ``reproduce`` offers for the replay overlay (none without it)."""
-    try:
-        from quadgs.reproduce.estimators import ESTIMATORS
-    except ImportError:
-        return ()
-    return tuple(ESTIMATORS)
-
-
-def overlay(name: str, replay: Replay) -> tuple[np.ndarray, np.ndarray]:
-    """Roll and pitch [rad] of estimator ``name`` run over the replayed recording."""
-    from quadgs.reproduce.estimators import run_estimator
-
-    phi, theta, _ = run_estimator(name, replay.recording)
-    return np.asarray(phi, dtype=float), np.asarray(theta, dtype=float)
-
-
-@dataclass
-class _KeyHold:
-    """A keyboard nudge: the stick value and when it springs back [s]."""
-
-    value_rad: float = 0.0
-    until_s: float = 0.0
-
-
-class _TabView:
-    """Everything one browser tab shows, and its input handlers."""
-
-    def __init__(self, dash: Dashboard, client: viser.ClientHandle) -> None:
-        self.dash = dash
-        self.client = client
-        self.id = client.client_id
-        self.replay: Replay | None = None
-        self.closed = False
-        self.window_s = 10.0
-        self.spring_echo_until_s = 0.0
-        self.last_status = ""
-        self.last_link = ""
-        self.last_log = ""
-        self.last_recordings = ""
-        self.last_ui_sticks = None
-        self.keys = {"roll": _KeyHold(), "pitch": _KeyHold()}
-        self._build()
-
-    # -- layout ----------------------------------------------------------------------------
-
-    def _build(self) -> None:
-        dash, gui = self.dash, self.client.gui
-        station = dash.station
-        gui.configure_theme(
-            show_share_button=False,
-            control_width="large",
-            brand_color=(48, 102, 190),
-            titlebar_content=None,
-        )
-        gui.set_panel_label(f"quadgs · {dash.vehicle_label}")
-        gui.main_panel.dock_left()
-        self.status = gui.add_html("")
-        thesis = station.config.firmware == "thesis"
-        note = kill_capability(station.config.firmware) + " Key: K."
-        self.kill_html = gui.add_html(_KILL_HTML.replace("{note}", html.escape(note)))
-        self.take = gui.add_button("Take control", color="yellow", visible=False)
-        self.take.on_click(self._on_take)
-        self.arm = gui.add_button(
-            "ARM (height stick down)" if not thesis else "ARM (not on thesis firmware)",
-            color="green",
-            disabled=thesis,
-        )
-        self.arm.on_click(self._on_arm)
-        if thesis:
-            self.release = gui.add_button("Release KILL (frees the height stick)")
-            self.release.on_click(self._on_release)
-        sticks = station.sticks
-        self.height = gui.add_slider(
-            "Height [m]",
-            min=0.0,
-            max=1.0,
-            step=0.01,
-            initial_value=sticks.height_ref_m,
-            marks=((0.0, "down"), (0.5, "0.5"), (1.0, "1 m")),
-        )
-        self.roll = gui.add_slider(
-            "Roll [deg]",
-            min=-10.0,
-            max=10.0,
-            step=0.5,
-            initial_value=math.degrees(sticks.roll_ref_rad),
-            marks=((-10.0, "left"), (0.0, "0"), (10.0, "right")),
-        )
-        self.pitch = gui.add_slider(
-            "Pitch [deg]",
-            min=-10.0,
-            max=10.0,
-            step=0.5,
-            initial_value=math.degrees(sticks.pitch_ref_rad),
-            marks=((-10.0, "nose down"), (0.0, "0"), (10.0, "up")),
-        )
-        self.height.on_update(self._on_height)
-        self.roll.on_update(self._on_roll)
-        self.pitch.on_update(self._on_pitch)
-        self.message = gui.add_markdown("")
-
-        tabs = gui.add_tab_group()
-        with tabs.add_tab("Help", viser.Icon.HELP):
-            gui.add_markdown(HOW_TO_FLY_THESIS if thesis else HOW_TO_FLY)
-        with tabs.add_tab("Link", viser.Icon.ANTENNA):
-            self.link = gui.add_html("")
-            if station.config.firmware == "v2":
-                self.profile = gui.add_dropdown(
-                    "Telemetry", ("full", "basic"), initial_value="full"
-                )
-                self.divider = gui.add_number(
-                    "Divider", initial_value=station.min_divider(True), min=1, max=50, step=1
-                )
-                apply = gui.add_button("Apply telemetry")
-                apply.on_click(self._on_telemetry)
-                gui.add_markdown(
-                    f"Smallest divider the link allows: full {station.min_divider(True)}, "
-                    f"basic {station.min_divider(False)}."
-                )
-        with tabs.add_tab("Record", viser.Icon.DEVICE_FLOPPY):
-            if dash.recorder is None:
-                self.record = None
-            else:
-                where = dash.recorder.directory.resolve()
-                every = "every flight is recorded" if dash.recorder.auto else "record by hand"
-                gui.add_markdown(f"Files go to `{where}` ({every}).")
-                self.record = gui.add_button("Start recording", color="red")
-                self.record.on_click(self._on_record)
-            self.recordings = gui.add_html("")
-            self.replay_pick = gui.add_dropdown("Recording", ("(none)",))
-            load = gui.add_button("Replay this recording")
-            load.on_click(self._on_load)
-            self.play = gui.add_button("Play / pause", disabled=True)
-            self.play.on_click(self._on_play)
-            self.cursor = gui.add_slider(
-                "Replay time [s]", min=0.0, max=1.0, step=0.02, initial_value=0.0, disabled=True
-            )
-            self.cursor.on_update(self._on_seek)
-            live = gui.add_button("Back to live")
-            live.on_click(self._on_live)
-            names = estimator_names()
-            self.overlay_pick = (
-                gui.add_dropdown("Overlay estimator", ("(none)", *names)) if names else None
-            )
-            if self.overlay_pick is not None:
-                self.overlay_pick.on_update(self._on_overlay)
-        with tabs.add_tab("Log", viser.Icon.LIST):
-            self.log = gui.add_html("")
-        with tabs.add_tab("Analyze", viser.Icon.CHART_DOTS):
-            self.analyze = AnalyzePanel(gui, dash.analysis, dash.recorder)
-
-        panel = gui.add_panel()
-        with panel.add_tab("Plots", viser.Icon.CHART_LINE):
-            self.window = gui.add_button_group("Window [s]", TIME_WINDOWS_S)
-            self.window.on_click(self._on_window)
-            gui.add_markdown(
-                "3D: dark body = the vehicle's own estimate at its height"
-                + (", green ghost = true attitude" if dash.truth else "")
-                + ", orange ring = height reference."
-            )
-            self.mode = gui.add_markdown(f"**Live** · last {self.window_s:g} s")
-            self.readout = gui.add_html("")
-            self.last_readout = ""
-            self.plots = [Plot(gui, spec, dash.truth) for spec in LIVE_PLOTS]
-            self.overlay_plot = Plot(gui, OVERLAY_PLOT, dash.truth)
-            self.plots.append(self.overlay_plot)
-        panel.dock_right()
-        panel.set_width(520)
-        self.scene = VehicleScene(self.client.scene, dash.truth)
-        self._apply_pilot(dash.arbiter.may_fly(self.id))
-
-    # -- pilot or watcher -----------------------------------------------------------------
-
-    def _apply_pilot(self, pilot: bool) -> None:
-        self.take.visible = not pilot
-        for handle in (self.height, self.roll, self.pitch):
-            handle.disabled = not pilot
-        if self.dash.station.config.firmware == "v2":
-            self.arm.disabled = not pilot
-
-    def notify(self, title: str, body: str, colour: str = "blue") -> None:
-        self.client.add_notification(title, body, auto_close_seconds=6.0, color=colour)
-
-    def say(self, text: str) -> None:
-        self.message.content = text
-
-    # -- input -----------------------------------------------------------------------------
-
-    def _pilot(self) -> bool:
-        return self.dash.arbiter.may_fly(self.id)
-
-    def _on_take(self, event: viser.GuiEvent) -> None:
-        self.dash.take_over(self)
-
-    def _on_arm(self, event: viser.GuiEvent) -> None:
-        if not self._pilot():
-            self.say("Only the tab that holds control can ARM: take control first.")
-            return
-        decision = self.dash.station.arm()
-        if decision.accepted:
-            self.say("")
-        else:
-            self.say(f"**ARM refused:** {decision.reason}.")
-            self.notify("ARM refused", decision.reason, "red")
-
-    def _on_release(self, event: viser.GuiEvent) -> None:
-        if self._pilot():
-            self.dash.station.release_kill()
-
-    def _stick_input(self, event: viser.GuiEvent) -> bool:
-        """Whether a slider event is the pilot's own input (not ours, not stale)."""
-        return event.client is not None and self._pilot()
-
-    def _on_height(self, event: viser.GuiEvent) -> None:
-        if self._stick_input(event):
-            self.dash.station.set_sticks(height_ref_m=float(self.height.value))
-
-    def _on_roll(self, event: viser.GuiEvent) -> None:
-        if self._stick_input(event) and time.monotonic() >= self.spring_echo_until_s:
-            self.dash.station.set_sticks(roll_ref_rad=math.radians(float(self.roll.value)))
-
-    def _on_pitch(self, event: viser.GuiEvent) -> None:
-        if self._stick_input(event) and time.monotonic() >= self.spring_echo_until_s:
-            self.dash.station.set_sticks(pitch_ref_rad=math.radians(float(self.pitch.value)))
-
-    def centre(self) -> None:
-        """Spring back: roll and pitch to level (pointer released, or key 5 / H)."""
-        self.spring_echo_until_s = time.monotonic() + SPRING_ECHO_S
-        for hold in self.keys.values():
-            hold.until_s = 0.0
-        self.dash.station.set_sticks(roll_ref_rad=0.0, pitch_ref_rad=0.0)
-
-    def key_nudge(self, axis: str, sign: float) -> None:
-        hold = self.keys[axis]
-        hold.value_rad = sign * KEY_ANGLE_RAD
-        hold.until_s = time.monotonic() + KEY_HOLD_S
-        if axis == "roll":
-            self.dash.station.set_sticks(roll_ref_rad=hold.value_rad)
-        else:
-            self.dash.station.set_sticks(pitch_ref_rad=hold.value_rad)
-
-    def expire_keys(self, now_s: float) -> None:
-        for axis, hold in self.keys.items():
-            if hold.until_s and now_s >= hold.until_s:
-                hold.until_s = 0.0
-                if axis == "roll":
-                    self.dash.station.set_sticks(roll_ref_rad=0.0)
-                else:
-                    self.dash.station.set_sticks(pitch_ref_rad=0.0)
-
-    def _on_telemetry(self, event: viser.GuiEvent) -> None:
-        if not self._pilot():
-            self.say("Only the tab that holds control can change the telemetry: take control.")
-            return
-        decision = self.dash.station.request_telemetry(
-            self.profile.value == "full", int(self.divider.value)
-        )
-        self.say(decision.reason if decision.accepted else f"**Refused:** {decision.reason}.")
-
-    def _on_record(self, event: viser.GuiEvent) -> None:
-        recorder = self.dash.recorder
-        if recorder is None or self.record is None:
-            return
-        if recorder.recording:
-            path = recorder.stop()
-            self.dash.station.log(f"recording stopped: {path.name if path else 'nothing written'}")
-            return
-        try:
-            recorder.start()
-        except RecordingError as error:
-            self.say(f"**Cannot record:** {error}")
-            return
-        self.dash.station.log("recording started")
-
-    def _on_window(self, event: viser.GuiEvent) -> None:
-        self.window_s = float(self.window.value)
-        if self.replay is None:
-            self.mode.content = f"**Live** · last {self.window_s:g} s"
-
-    def _on_load(self, event: viser.GuiEvent) -> None:
-        recorder = self.dash.recorder
-        name = self.replay_pick.value
-        if recorder is None or name == "(none)":
-            self.say("No recording chosen.")
-            return
-        try:
-            replay = Replay.open(str(recorder.directory / name))
-        except (RecordingError, OSError) as error:
-            self.say(f"**Cannot replay:** {error}")
-            return
-        self.replay = replay
-        self.cursor.max = max(replay.duration_s, 0.02)
-        self.cursor.value = 0.0
-        self.cursor.disabled = False
-        self.play.disabled = False
-        replay.play(time.monotonic())
-        self.mode.content = f"**Replay** of `{name}` ({replay.duration_s:.1f} s)"
-        self._apply_overlay()
-
-    def _on_overlay(self, event: viser.GuiEvent) -> None:
-        if event.client is not None:
-            self._apply_overlay()
-
-    def _apply_overlay(self) -> None:
-        """Run the chosen chapter-9 estimator over the replayed recording and plot it."""
-        name = "(none)" if self.overlay_pick is None else self.overlay_pick.value
-        if self.replay is None or name == "(none)":
-            self.overlay_plot.handle.visible = False
-            return
-        try:
-            phi, theta = overlay(name, self.replay)
-        except QuadgsError as error:
-            self.say(f"**No overlay:** {error}")
-            self.overlay_plot.handle.visible = False
-            return
-        self.replay.data["overlay_phi"] = phi
-        self.replay.data["overlay_theta"] = theta
-        self.overlay_plot.handle.visible = True
-        self.say(f"Overlay: the {name} estimator run over this recording.")
-
-    def _on_play(self, event: viser.GuiEvent) -> None:
-        if self.replay is None:
-            return
-        now = time.monotonic()
-        if self.replay.playing:
-            self.replay.pause(now)
-        else:
-            self.replay.play(now)
-
-    def _on_seek(self, event: viser.GuiEvent) -> None:
-        if self.replay is not None and event.client is not None:
-            self.replay.seek(float(self.cursor.value), time.monotonic())
-
-    def _on_live(self, event: viser.GuiEvent) -> None:
-        self.replay = None
-        self.overlay_plot.handle.visible = False
-        self.cursor.disabled = True
-        self.play.disabled = True
-        self.mode.content = f"**Live** · last {self.window_s:g} s"
-
-    # -- drawing ---------------------------------------------------------------------------
-
-    def push(self, now_s: float) -> None:
-        """Redraw plots and the 3D view from the live station or the replay."""
-        if self.replay is None:
-            x, columns = self.dash.live_window(self.window_s, now_s)
-            latest = {name: values[-1] for name, values in columns.items() if len(values)}
-        else:
-            x, columns = self.replay.window(self.window_s, now_s)
-            latest = self.replay.at(now_s)
-        for plot in self.plots:
-            plot.push(x, columns)
-        self.scene.show(latest)
-        text = readout_html(latest, self.dash.wall_offset_s if self.replay is None else None)
-        if text != self.last_readout:
-            self.readout.content = text
-            self.last_readout = text
-
-    def refresh_text(
-        self, status: StationStatus, log: str, listing: str, recordings: list[str]
-    ) -> None:
-        """Status badges, link table, log and recordings list; sent only when changed."""
-        holder = self.dash.arbiter.holder
-        text = status_html(status, holder == self.id, holder is not None)
-        if text != self.last_status:
-            self.status.content = text
-            self.last_status = text
-        link = link_html(status)
-        if link != self.last_link:
-            self.link.content = link
-            self.last_link = link
-        if log != self.last_log:
-            self.log.content = log
-            self.last_log = log
-        if listing != self.last_recordings:
-            self.last_recordings = listing
-            self.recordings.content = listing
-        options = ("(none)", *recordings)
-        if tuple(self.replay_pick.options) != options:
-            self.replay_pick.options = options
-        if self.record is not None:
-            label = "Stop recording" if self.dash.recorder.recording else "Start recording"
-            if self.record.label != label:
-                self.record.label = label
-        sticks = status.sticks
-        ui = (sticks.height_ref_m, sticks.roll_ref_rad, sticks.pitch_ref_rad)
-        if ui != self.last_ui_sticks:
-            self.last_ui_sticks = ui
-            self._show_sticks(*ui)
-        self.analyze.refresh(recordings)
-        if self.replay is not None and self.replay.playing:
-            self.cursor.value = round(self.replay.cursor_s(time.monotonic()), 2)
-
-    def _show_sticks(self, height_m: float, roll_rad: float, pitch_rad: float) -> None:
-        # A slider that shows what it sent agrees with the station and is left alone; any
-        # other difference is the station's own change (spring-back, kill, keys, another
-        # pilot) and is shown.
-        pairs = (
-            (self.height, height_m),
-            (self.roll, math.degrees(roll_rad)),
-            (self.pitch, math.degrees(pitch_rad)),
-        )
-        for handle, value in pairs:
-            if abs(float(handle.value) - value) > 1e-6:
-                handle.value = round(value, 3)
 
 
 class Dashboard:
@@ -545,7 +80,7 @@ class Dashboard:
         self.arbiter = ControlArbiter()
         #: Wall clock minus the station's monotonic clock [s], for ``data-rx``.
         self.wall_offset_s = time.time() - station.clock()
-        self._views: dict[int, _TabView] = {}
+        self._views: dict[int, TabView] = {}
         self._views_lock = threading.Lock()
         self._stop = threading.Event()
         self._link_log: deque[tuple[float, float, float]] = deque(maxlen=int(60 * TEXT_HZ) + 1)
@@ -577,47 +112,31 @@ class Dashboard:
         return f"http://{self.host}:{self.port}"
 
     def _commands(self) -> None:
-        gui = self.server.gui
-        kill = gui.add_command("KILL", description="stop the motors now", hotkey=KILL_HOTKEY)
+        """viser's hotkey commands, one per :data:`~quadgs.groundstation.controls.KEY_COMMANDS`."""
+        for spec in KEY_COMMANDS:
+            command = self.server.gui.add_command(
+                spec.label, description=spec.description, hotkey=spec.key
+            )
+            command.on_trigger(lambda event, k=spec: self._on_key(event, k))
 
-        @kill.on_trigger
-        def _kill(event) -> None:
+    def _on_key(self, event, key: KeyCommand) -> None:
+        if key.action == "kill":
             # Any tab may KILL, pilot or not.
             self.station.kill()
             self.station.log(f"KILL from tab {event.client_id}")
-
-        centre = gui.add_command("Level", description="roll and pitch to 0", hotkey=CENTRE_HOTKEY)
-        centre.on_trigger(lambda event: self._for_pilot(event, lambda v: v.centre()))
-        level5 = gui.add_command("Level (5)", description="roll and pitch to 0", hotkey="5")
-        level5.on_trigger(lambda event: self._for_pilot(event, lambda v: v.centre()))
-        nudges = (
-            ("8", "Pitch nose down", "pitch", -1.0),
-            ("2", "Pitch nose up", "pitch", 1.0),
-            ("4", "Roll left", "roll", -1.0),
-            ("6", "Roll right", "roll", 1.0),
-        )
-        for key, label, axis, sign in nudges:
-            command = gui.add_command(label, hotkey=key)
-            command.on_trigger(
-                lambda event, a=axis, s=sign: self._for_pilot(event, lambda v: v.key_nudge(a, s))
-            )
-        heights = (("9", "Height up", KEY_HEIGHT_STEP_M), ("3", "Height down", -KEY_HEIGHT_STEP_M))
-        for key, label, step in heights:
-            command = gui.add_command(label, hotkey=key)
-            command.on_trigger(
-                lambda event, d=step: self._for_pilot(event, lambda v: self._bump(d))
-            )
-        floor = gui.add_command("Height to the floor", hotkey="0")
-        floor.on_trigger(
-            lambda event: self._for_pilot(
-                event, lambda v: self.station.set_sticks(height_ref_m=0.0)
-            )
-        )
+        elif key.action == "level":
+            self._for_pilot(event, lambda v: v.centre())
+        elif key.action in ("roll", "pitch"):
+            self._for_pilot(event, lambda v: v.key_nudge(key.action, key.amount))
+        elif key.action == "height_step":
+            self._for_pilot(event, lambda v: self._bump(key.amount))
+        elif key.action == "floor":
+            self._for_pilot(event, lambda v: self.station.set_sticks(height_ref_m=0.0))
 
     def _bump(self, step_m: float) -> None:
         self.station.set_sticks(height_ref_m=self.station.sticks.height_ref_m + step_m)
 
-    def _for_pilot(self, event, action: Callable[[_TabView], None]) -> None:
+    def _for_pilot(self, event, action: Callable[[TabView], None]) -> None:
         with self._views_lock:
             view = self._views.get(event.client_id)
         if view is not None and self.arbiter.may_fly(view.id):
@@ -626,7 +145,7 @@ class Dashboard:
     def _on_connect(self, client: viser.ClientHandle) -> None:
         with self._views_lock:
             pilot = self.arbiter.join(client.client_id)
-        view = _TabView(self, client)
+        view = TabView(self, client)
         with self._views_lock:
             self._views[client.client_id] = view
         if pilot:
@@ -650,7 +169,7 @@ class Dashboard:
                 )
             )
 
-    def take_over(self, view: _TabView) -> None:
+    def take_over(self, view: TabView) -> None:
         """``view``'s tab becomes the pilot; the previous pilot's tab is told."""
         with self._views_lock:
             previous = self.arbiter.take_over(view.id)
@@ -702,7 +221,7 @@ class Dashboard:
                     log.exception("dashboard: drawing failed (logged once; drawing goes on)")
             self._push_times.append(now)
 
-    def _refresh_text(self, views: list[_TabView], now: float) -> None:
+    def _refresh_text(self, views: list[TabView], now: float) -> None:
         status = self.station.status()
         self._link_log.append((now, status.rx_Bps, status.tx_Bps))
         if self.recorder is not None:
