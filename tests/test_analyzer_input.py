@@ -16,11 +16,24 @@ def _schedule(t: float) -> tuple[float, float, float]:
     return (0.0, 0.0, 0.4) if 2.0 <= t < 20.0 else (0.0, 0.0, 0.0)
 
 
+#: The good flight's vehicle is this much heavier than the model, so that an analysis of a
+#: damaged copy has a finding to lose (an empty verdict would match an analyzer that saw
+#: nothing at all).
+EXTRA_MASS_KG = 0.08
+
+
 @pytest.fixture(scope="module")
 def good_lines(tmp_path_factory):
     path = tmp_path_factory.mktemp("rec") / "good.csv"
-    simulate(commands_for(_schedule, 22.0), 22.0, seed=1).write_recording(path)
+    effects = [f"mass:delta_kg={EXTRA_MASS_KG}"]
+    simulate(commands_for(_schedule, 22.0), 22.0, seed=1, effects=effects).write_recording(path)
     return path.read_text().splitlines(keepends=True)
+
+
+def _mass_found(result: dict) -> float:
+    """The fitted extra mass [kg] of an analysis that named only the mass."""
+    assert result["verdict"] == ["mass"], result["verdict"]
+    return result["findings"][0]["parameters"]["delta_kg"]
 
 
 def _run(tmp_path, text, capsys):
@@ -111,7 +124,7 @@ def test_lost_lines_are_filled_in_and_said(tmp_path, good_lines, capsys):
     result = json.loads(out_json.read_text())
     lost = len(good_lines) - h - 1 - len(kept)
     assert any(f"{lost} ticks missing" in w for w in result["warnings"])
-    assert result["verdict"] == []
+    assert _mass_found(result) == pytest.approx(EXTRA_MASS_KG, rel=0.2)
     assert f"{lost} ticks missing" in capsys.readouterr().out
 
 
@@ -129,11 +142,13 @@ def test_another_tools_csv_is_read(tmp_path, good_lines, capsys):
     path.write_bytes(("\r\n".join(rows) + "\r\n").encode())
     original = tmp_path / "original.csv"
     original.write_text("".join(good_lines))
-    verdicts = []
+    fitted_kg = []
     for p in (path, original):
         out_json = tmp_path / (p.stem + ".json")
         assert main(["analyze", str(p), "--json", str(out_json), "--no-replay"]) == 0
-        verdicts.append(json.loads(out_json.read_text())["verdict"])
+        fitted_kg.append(_mass_found(json.loads(out_json.read_text())))
     out = capsys.readouterr().out
     assert "no '# format: quadrec/1' line" in out
-    assert verdicts[0] == verdicts[1] == []
+    # The same numbers read from either file: the same fit, to rounding.
+    assert fitted_kg[0] == pytest.approx(fitted_kg[1], rel=1e-6)
+    assert fitted_kg[1] == pytest.approx(EXTRA_MASS_KG, rel=0.2)

@@ -25,6 +25,10 @@ def test_the_adjoint_lies_in_the_projections_range(order):
     col = forward_deviation_adjoint(ch, z)
     # The Stack's nuisance removal leaves it unchanged: no segment mean (or slope) to take.
     np.testing.assert_allclose(project(ch, col) * ch.w, col * ch.w, atol=1e-9)
+    # ... and it is z carried through orthonormal rows, not nothing: F F' = I keeps the norm
+    # of z on the rows that exist (the last order + 1 samples of a segment carry none).
+    on_rows = z.reshape(4, 60)[:, : 60 - (order + 1)]
+    assert float(np.sum((col * ch.w) ** 2)) == pytest.approx(float(np.sum(on_rows**2)), rel=1e-9)
 
 
 @pytest.mark.parametrize("order", [0, 1])
@@ -36,12 +40,15 @@ def test_an_instrument_meets_only_the_noise_of_its_own_and_later_samples(order):
     e = np.zeros(ch.n)
     e[j] = 1.0
     processed = project(ch, e) * ch.w
+    weights = np.zeros(ch.n)
     for k in range(ch.n):
         z = np.zeros(ch.n)
         z[k] = 1.0
-        weight = float(forward_deviation_adjoint(ch, z) * ch.w @ processed)
-        if k > j or k < 60:
-            assert weight == pytest.approx(0.0, abs=1e-12)
+        weights[k] = float(forward_deviation_adjoint(ch, z) * ch.w @ processed)
+    np.testing.assert_allclose(weights[:60], 0.0, atol=1e-12)
+    np.testing.assert_allclose(weights[j + 1 :], 0.0, atol=1e-12)
+    # The instruments of its own and earlier rows of the segment do meet it.
+    assert np.all(np.abs(weights[60 : j + 1]) > 1e-6), weights[60 : j + 1]
     # ... while the plain projection spreads it over the whole segment.
     assert np.count_nonzero(np.abs(processed) > 1e-12) == 60
 

@@ -127,40 +127,62 @@ def test_unknown_estimator_name_is_a_clear_error() -> None:
         est_mod.make_estimator("kalman")
 
 
+#: The fixture flight's manoeuvres: (axis 0 roll / 1 pitch / 2 yaw, start [s], end [s]).
+#: Full-stick roll and pitch steps (10 deg), and the yaw loop turning the vehicle from its
+#: 40 deg power-on heading to north after take-off.
+MANOEUVRES = ((0, 8.0, 12.0), (1, 14.0, 18.0), (2, 3.0, 6.0))
+#: In a manoeuvre an estimator's rms error stays under this fraction of the truth's own rms
+#: (what an estimator that always said 0 would score).
+FOLLOW_RATIO = 0.6
+
+
 @pytest.fixture(scope="module")
 def flight_recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A v2 flight with roll and pitch manoeuvres, recorded as the station would, with truth."""
+    """A v2 flight with roll, pitch and yaw manoeuvres, recorded as the station would."""
     cmds = [
         (1.5, Var.HEIGHT, height_ref_to_value(0.0)),
         (2.0, Var.MOTORS, 1),
         (3.0, Var.HEIGHT, height_ref_to_value(0.5)),
-        (8.0, Var.ROLL, axis_to_value(0.3)),
+        (8.0, Var.ROLL, axis_to_value(1.0)),
         (12.0, Var.ROLL, axis_to_value(0.0)),
-        (14.0, Var.PITCH, axis_to_value(-0.3)),
+        (14.0, Var.PITCH, axis_to_value(-1.0)),
         (18.0, Var.PITCH, axis_to_value(0.0)),
     ]
     cmds += [(float(t), Var.HEARTBEAT, 0) for t in np.arange(1.0, 22.0, 0.3)]
     path = tmp_path_factory.mktemp("rec") / "flight.csv"
-    simulate(sorted(cmds), 22.0, firmware="v2", truth=True).write_recording(path)
+    result = simulate(sorted(cmds), 22.0, firmware="v2", truth=True, heading_deg=40.0)
+    result.write_recording(path)
     return path
+
+
+def _truth(rec) -> np.ndarray:
+    return np.column_stack([rec.data[f"true_{a}"] for a in ("phi", "theta", "psi")])
+
+
+def _manoeuvre_ratios(rec, est: np.ndarray) -> np.ndarray:
+    """Per manoeuvre: the estimate's rms error over the truth's rms in that window [-]."""
+    truth, t_s = _truth(rec), rec.data["t_ms"] / 1000.0
+    ratios = []
+    for axis, start_s, end_s in MANOEUVRES:
+        inside = (t_s >= start_s) & (t_s < end_s)
+        error = est_mod.wrap_angle(est[inside, axis] - truth[inside, axis])
+        ratios.append(np.sqrt(np.mean(error**2)) / np.sqrt(np.mean(truth[inside, axis] ** 2)))
+    return np.array(ratios)
 
 
 @pytest.mark.parametrize("name", list(est_mod.ESTIMATORS))
 def test_estimators_follow_a_simulated_recording(flight_recording: Path, name: str) -> None:
     rec = read_recording(flight_recording)
-    truth = np.column_stack([rec.data[f"true_{a}"] for a in ("phi", "theta", "psi")])
+    truth = _truth(rec)
     est = np.column_stack(est_mod.run_estimator(name, rec))
     assert est.shape == truth.shape
     rms_deg = np.degrees(np.sqrt(np.mean(est_mod.wrap_angle(est - truth) ** 2, axis=0)))
     assert np.all(rms_deg < [5.0, 5.0, 4.0]), rms_deg
-    if name == "linear_kalman":
-        # Its model (eq 6.7, Q = 0.001 on the rates) predicts the rates from the PWM with
-        # lag-free motors and no floor; the simulated vehicle has the 0.162 s lag and sits
-        # on its feet for 3 s, so it follows the manoeuvres only weakly (correlation ~0.3).
-        return
-    # the roll and pitch manoeuvres (about 15 and 7 deg) are seen, not just noise around 0;
-    # the firmware's own EKF reaches 0.76 and 0.61 on this flight
-    for i in (0, 1):
+    # Each manoeuvre is followed, not just sat out near 0: the error is a fraction of the
+    # motion (0.14-0.53 measured; an estimate of 0 scores 1).
+    ratios = _manoeuvre_ratios(rec, est)
+    assert np.all(ratios < FOLLOW_RATIO), ratios
+    for i in (0, 1):  # the firmware's own EKF reaches 0.84 and 0.74 on this flight
         assert np.corrcoef(est[:, i], truth[:, i])[0, 1] > 0.5
 
 
@@ -173,14 +195,18 @@ def test_estimators_take_a_recording_at_a_telemetry_divider(flight_recording: Pa
         columns=full.columns,
         data={k: v[::2] for k, v in full.data.items()},
     )
-    truth = np.column_stack([half.data[f"true_{a}"] for a in ("phi", "theta", "psi")])
+    truth = _truth(half)
     for name in est_mod.ESTIMATORS:
         est = np.column_stack(est_mod.run_estimator(name, half))
         rms_deg = np.degrees(np.sqrt(np.mean(est_mod.wrap_angle(est - truth) ** 2, axis=0)))
         # The linear filter integrates the PWM through its model: held over 40 ms it sees
-        # half the command changes, and its pitch error doubles (about 8.6 deg rms).
+        # half the command changes, and its pitch error doubles (about 8 deg rms, as large
+        # as the pitch step itself), so only its roll and yaw manoeuvres are judged.
         limit = [10.0, 12.0, 4.0] if name == "linear_kalman" else [5.0, 5.0, 4.0]
         assert np.all(rms_deg < limit), (name, rms_deg)
+        ratios = _manoeuvre_ratios(half, est)
+        judged = [0, 2] if name == "linear_kalman" else [0, 1, 2]
+        assert np.all(ratios[judged] < FOLLOW_RATIO), (name, ratios)
 
 
 def test_run_estimator_names_the_recording_when_columns_are_missing(tmp_path: Path) -> None:
