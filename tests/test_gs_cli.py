@@ -5,7 +5,6 @@ from __future__ import annotations
 import socket
 import subprocess
 import sys
-import time
 
 from tests.gs_support import REPO, free_port
 
@@ -21,25 +20,24 @@ def quadgs(*args: str, timeout_s: float = 60.0) -> subprocess.CompletedProcess:
 
 
 def test_a_busy_port_is_one_line_and_exit_2_before_the_vehicle_starts():
-    zport = free_port()
-    with socket.socket() as busy:
+    # The simulated vehicle's endpoint is held too: had the vehicle been started before the
+    # page, its listen would have failed first and said so ("cannot listen on ...").
+    with socket.socket() as busy, socket.socket() as vehicle_endpoint:
         busy.bind(("127.0.0.2", 0))
         busy.listen()
         port = busy.getsockname()[1]
-        started = time.monotonic()
+        vehicle_endpoint.bind(("127.0.0.1", 0))
+        vehicle_endpoint.listen()
+        zport = vehicle_endpoint.getsockname()[1]
         result = quadgs(
             "--host", "127.0.0.2", "--port", str(port), "--sim-listen", f"tcp/127.0.0.1:{zport}"
         )
-        elapsed_s = time.monotonic() - started
     assert result.returncode == 2, result.stderr
     lines = [line for line in result.stderr.splitlines() if line.strip()]
-    assert lines[0].startswith("quadgs: warning: serving on 127.0.0.2, not 127.0.0.1")
-    assert len(lines) == 2 and lines[1].startswith(f"quadgs: port {port} on 127.0.0.2 is in use")
     assert "Traceback" not in result.stderr
-    # The simulated vehicle was never started: its endpoint is still free.
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", zport))
-    assert elapsed_s < 30
+    assert lines[0].startswith("quadgs: warning: serving on 127.0.0.2, not 127.0.0.1")
+    assert len(lines) == 2, lines
+    assert lines[1].startswith(f"quadgs: port {port} on 127.0.0.2 is in use"), lines
 
 
 def test_record_into_a_file_is_refused_by_name(tmp_path):

@@ -4,6 +4,7 @@ master and the station on a zenoh session."""
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -85,7 +86,11 @@ def test_bridge_carries_both_directions_byte_for_byte(pty_device, zenoh_endpoint
     finally:
         code, err = stop(bridge)
     assert code == 0, err
-    assert "up" in err and "down" in err
+    # The bridge told its operator each change of the serial link, in order: up, unplugged,
+    # plugged back in, and closed when it was stopped.
+    said = re.findall(rf"^quadgs bridge: {re.escape(str(pty_device.path))} (\w+)$", err, re.M)
+    changes = [state for state in said if state != "connecting"]
+    assert changes == ["up", "down", "up", "down"], err
 
 
 def test_bridge_on_a_port_in_use_says_so_in_one_line(pty_device, zenoh_sessions, zenoh_endpoint):
