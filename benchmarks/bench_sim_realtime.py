@@ -6,9 +6,10 @@ downlink and truth, sending the station's 20 Hz uplink), then reports how late e
 tick started after its monotonic deadline (p50, p99, max) and the vehicle process's CPU
 use. The target of issue 3: p99 < 5 ms.
 Also the real-time factor the vehicle could reach: one ``SimulatedVehicle.step`` from
-Python, timed alone.
+Python, timed alone, and whether the tick count follows the wall clock (``ticks`` against
+``seconds x 50 x speed``: no drift beyond a stall; ``--speed 4`` checks the faster clock).
 
-Run: ``.venv/bin/python benchmarks/bench_sim_realtime.py [--seconds 20] [--plot DIR]``.
+Run: ``.venv/bin/python benchmarks/bench_sim_realtime.py [--seconds 20] [--speed 1] [--plot DIR]``.
 """
 
 from __future__ import annotations
@@ -71,12 +72,13 @@ def _step_cost(steps: int = 3000) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=20.0)
+    parser.add_argument("--speed", type=float, default=1.0, help="the service's time factor")
     parser.add_argument("--plot", default=None, metavar="DIR", help="write a histogram PNG")
     args = parser.parse_args()
 
     endpoint = f"tcp/127.0.0.1:{_port()}"
     sys.setswitchinterval(VEHICLE_SWITCH_INTERVAL_S)
-    with VehicleService(listen=endpoint) as service:
+    with VehicleService(listen=endpoint, speed=args.speed) as service:
         station = subprocess.Popen(
             [sys.executable, "-c", _STATION, endpoint, str(args.seconds + 1.0)],
             stdout=subprocess.PIPE,
@@ -95,6 +97,11 @@ def main() -> None:
         f"{ticks} ticks in {wall:.1f} s ({ticks / wall:.2f} Hz); lateness p50 {p50:.3f} ms, "
         f"p99 {p99:.3f} ms, max {ms.max():.3f} ms (target p99 < 5 ms: "
         f"{'met' if p99 < 5 else 'MISSED'}); downlink samples at the client {received[0]}"
+    )
+    due = wall * args.speed / service.params.firmware.period_s
+    print(
+        f"ticks against the wall clock at speed {args.speed:g}: {ticks} of {due:.0f} due "
+        f"({ticks - due:+.0f}, {service.rebases} re-based after a stall)"
     )
     print(
         f"CPU of the vehicle process: {100 * cpu / wall:.1f} % of a core; "

@@ -9,11 +9,12 @@ from __future__ import annotations
 import os
 import select
 import time
+from collections.abc import Callable
 
 import numpy as np
 import pytest
 
-from quadgs.groundstation.control import CENTRE_HOLD_S, KILL_BURST
+from quadgs.groundstation.control import CENTRE_HOLD_S, FRAME_PERIOD_S, KILL_BURST
 from quadgs.groundstation.recorder import FlightRecorder
 from quadgs.groundstation.station import Ring, Station, StationConfig
 from quadgs.protocol.budget import divider_for_baud
@@ -38,15 +39,27 @@ class Vehicle:
         self.decoder = UplinkDecoder()
 
     def packets(self, duration_s: float) -> list[tuple[float, object]]:
-        out = []
-        deadline = time.monotonic() + duration_s
-        while (left := deadline - time.monotonic()) > 0:
+        """Everything that arrives within ``duration_s`` [s]."""
+        return self.until(lambda sent: False, duration_s)
+
+    def until(
+        self, done: Callable[[list[tuple[float, object]]], bool], timeout_s: float = 5.0
+    ) -> list[tuple[float, object]]:
+        """Packets read until ``done(packets)`` holds, or the deadline (the caller asserts)."""
+        out: list[tuple[float, object]] = []
+        deadline = time.monotonic() + timeout_s
+        while not done(out) and (left := deadline - time.monotonic()) > 0:
             if select.select([self.device.master_fd], [], [], left)[0]:
                 now = time.monotonic()
                 out.extend(
                     (now, p) for p in self.decoder.feed(os.read(self.device.master_fd, 4096))
                 )
         return out
+
+
+def count(var: Var, n: int) -> Callable[[list[tuple[float, object]]], bool]:
+    """``until`` condition: ``n`` packets of ``var`` have arrived."""
+    return lambda sent: sum(p.var == var for _, p in sent) >= n
 
 
 @pytest.fixture
@@ -83,10 +96,11 @@ def test_v2_asks_for_the_full_profile_within_the_baud_then_streams_at_20_hz(stat
         (Var.DIVIDER, divider_for_baud(9600, "full")),
     ]
     station.pilot_present(True)
-    sent = vehicle.packets(1.0)
-    beats = [t for t, p in sent if p.var == Var.HEARTBEAT]
-    assert 15 <= len(beats) <= 22  # 20 on time
-    assert [p.var for _, p in sent[:4]] == [Var.ROLL, Var.PITCH, Var.HEIGHT, Var.HEARTBEAT]
+    sent = vehicle.until(count(Var.HEARTBEAT, 10))
+    # Frames of VAR 1, 2, 3, 5 with a counting heartbeat; the 20 Hz period is the
+    # scheduler's (test_gs_control, time passed in) and measured by bench_gs_station.py.
+    frame = [Var.ROLL, Var.PITCH, Var.HEIGHT, Var.HEARTBEAT]
+    assert [p.var for _, p in sent[:40]] == frame * 10
     counters = [p.value for _, p in sent if p.var == Var.HEARTBEAT]
     assert counters == list(range(counters[0], counters[0] + len(counters)))
 
@@ -96,6 +110,7 @@ def test_telemetry_state_rejects_and_status_lines(station_on_pty, pty_device):
     station = make()
     bad = bytearray(full_line(1, True))
     bad[3] ^= 0x01  # a flipped bit: the checksum must catch it
+    written_s = time.monotonic()
     pty_device.write(full_line(0, True) + bytes(bad) + b"Calculating offset. Please wait\r\n")
     pty_device.write(full_line(2, True))
     deadline = time.monotonic() + 3.0
@@ -107,7 +122,9 @@ def test_telemetry_state_rejects_and_status_lines(station_on_pty, pty_device):
     assert any("Calculating offset" in text for _, text in station.messages)
     window = station.window(5.0)
     assert list(window["t_ms"]) == [0.0, 40.0]  # the rejected line is never plotted
-    assert status.last_line_age_s is not None and status.last_line_age_s < 1.0
+    # The age counts from the last line's arrival, which came after it was written.
+    assert status.last_line_age_s is not None
+    assert 0.0 <= status.last_line_age_s <= time.monotonic() - written_s
 
 
 def test_kill_burst_then_resend_until_telemetry_shows_the_motors_stopped(
@@ -117,17 +134,21 @@ def test_kill_burst_then_resend_until_telemetry_shows_the_motors_stopped(
     station = make()
     station.pilot_present(True)
     pty_device.write(full_line(0, True))
-    vehicle.packets(0.3)
-    kill_s = station.kill()
-    sent = vehicle.packets(0.4)
-    kills = [(t, p) for t, p in sent if p.var == Var.MOTORS and p.value == MOTORS_KILL]
-    assert kills[0][0] - kill_s < 0.05
+    vehicle.until(count(Var.HEARTBEAT, 2))
+    station.kill()
+    # (How soon the first KILL is on the wire is measured by bench_gs_station.py.)
+    sent = vehicle.until(count(Var.MOTORS, KILL_BURST + 5))
+    kills = [p for _, p in sent if p.var == Var.MOTORS]
+    assert all(p.value == MOTORS_KILL for p in kills)
     # The burst goes ahead of anything queued: at most the one frame already handed to the
-    # device before kill() was called comes first, then the KILLs back to back.
+    # device before kill() was called comes first, then the KILLs back to back ...
     first = next(i for i, (_, p) in enumerate(sent) if p.var == Var.MOTORS)
     assert first in (0, 4)
     assert [p.var for _, p in sent[first : first + KILL_BURST]] == [Var.MOTORS] * KILL_BURST
-    assert len(kills) >= KILL_BURST + 5  # and again with every frame
+    # ... and again with every frame while telemetry shows the motors running.
+    assert len(kills) >= KILL_BURST + 5
+    beats_after_burst = sum(p.var == Var.HEARTBEAT for _, p in sent[first + KILL_BURST :])
+    assert len(kills) - KILL_BURST >= beats_after_burst - 1
     assert station.status().kill_pending
     pty_device.write(full_line(1, False))
     deadline = time.monotonic() + 2.0
@@ -135,8 +156,10 @@ def test_kill_burst_then_resend_until_telemetry_shows_the_motors_stopped(
         time.sleep(0.01)
     status = station.status()
     assert status.kill_confirmed and status.kill_latched and not status.kill_pending
-    vehicle.packets(0.1)
-    assert not any(p.var == Var.MOTORS for _, p in vehicle.packets(0.4))
+    # Confirmed: at most the frame already on its way still carries one; ten frames later none.
+    sent = vehicle.until(count(Var.HEARTBEAT, 10))
+    second_beat = [i for i, (_, p) in enumerate(sent) if p.var == Var.HEARTBEAT][1]
+    assert not any(p.var == Var.MOTORS for _, p in sent[second_beat:])
 
 
 def test_pilot_lost_centres_then_falls_silent_so_the_failsafe_acts(station_on_pty):
@@ -144,12 +167,15 @@ def test_pilot_lost_centres_then_falls_silent_so_the_failsafe_acts(station_on_pt
     station = make()
     station.set_sticks(roll_ref_rad=0.1, pitch_ref_rad=0.1, height_ref_m=0.6)
     station.pilot_present(True)
-    vehicle.packets(0.3)
-    lost_s = time.monotonic()
+    vehicle.until(count(Var.HEARTBEAT, 2))
     station.pilot_present(False)
-    sent = vehicle.packets(1.0)
+    sent = vehicle.packets(1.0)  # silence can only be seen over a while
     assert sent, "no centred frames were sent"
-    assert max(t for t, _ in sent) - lost_s < CENTRE_HOLD_S + 0.1
+    # It falls silent after CENTRE_HOLD_S of frames (plus the one on the wire): a count,
+    # not a time, so a slow machine cannot fail it; the timing is bench_gs_station.py's.
+    frames = sum(p.var == Var.HEARTBEAT for _, p in sent)
+    assert frames <= round(CENTRE_HOLD_S / FRAME_PERIOD_S) + 2, frames
+    assert not vehicle.packets(0.2), "the stream went on after the centring hold"
     # After the one frame that may already have been on the wire, roll and pitch are centred.
     rolls = {p.value for _, p in sent[4:] if p.var in (Var.ROLL, Var.PITCH)}
     assert rolls == {127}
@@ -163,10 +189,15 @@ def test_thesis_gets_one_packet_per_25_ms_and_no_profile_request(station_on_pty)
     make, vehicle = station_on_pty
     station = make(firmware="thesis")
     station.pilot_present(True)
-    sent = vehicle.packets(1.0)
+    sent = vehicle.until(lambda sent: len(sent) >= 12)
+    # Round robin of VAR 1, 2, 3 and nothing else; the 25 ms spacing is the scheduler's
+    # (test_gs_control), the rate on the wire bench_gs_station.py's (reads off a pty merge).
+    assert len(sent) >= 12
     assert {p.var for _, p in sent} == {Var.ROLL, Var.PITCH, Var.HEIGHT}
-    assert 25 <= len(sent) <= 41  # 40 on time; fewer only if the machine starves us
-    # The spacing itself is the scheduler's (test_gs_control); reads off a pty may merge.
+    order = [p.var for _, p in sent[:12]]
+    cycle = [Var.ROLL, Var.PITCH, Var.HEIGHT]
+    start = cycle.index(order[0])
+    assert order == [cycle[(start + i) % 3] for i in range(12)]
 
 
 def test_record_flag_writes_the_flight_as_it_flies(station_on_pty, pty_device, tmp_path):

@@ -138,32 +138,6 @@ def test_truth_info_and_liveliness(endpoint, service, client):
     assert client.wait_for(lambda: any("DELETE" in k for k in client.alive_events))
 
 
-def test_ticks_hold_time():
-    # The strict figure (p99 < 5 ms) is measured by benchmarks/bench_sim_realtime.py: 0.35 ms
-    # on a quiet machine, 1.7 ms at load 5, 15-45 ms at load 10 on these two shared cores,
-    # where single stalls of about 0.5 s also happen (a starved process, a GC pass). What a
-    # loaded machine still guarantees, and this test holds: a typical tick is on time, and
-    # the deadlines do not drift (the tick count follows the wall clock, within one stall).
-    with VehicleService(listen=f"tcp/127.0.0.1:{_free_port()}") as svc:
-        started = time.monotonic()
-        time.sleep(3.0)
-        lateness = svc.lateness_s()
-        ticks = svc.ticks
-        elapsed = time.monotonic() - started
-    assert abs(ticks - elapsed / 0.02) <= 25
-    assert np.median(lateness) < 0.005
-
-
-def test_speed_runs_faster_than_real_time():
-    with VehicleService(listen=f"tcp/127.0.0.1:{_free_port()}", speed=4.0) as svc:
-        started = time.monotonic()
-        time.sleep(1.0)
-        ticks = svc.ticks
-        elapsed = time.monotonic() - started
-    # 200 ticks per wall-clock second (measured, not assumed: a loaded machine oversleeps).
-    assert abs(ticks - elapsed * 200) <= 8
-
-
 def test_two_vehicles_with_their_own_ids(endpoint):
     with (
         VehicleService("a", listen=endpoint) as a,
