@@ -13,6 +13,7 @@ import threading
 from pathlib import Path
 
 from quadgs.errors import QuadgsError
+from quadgs.protocol.firmwares import WIRE_FIRMWARES
 from quadgs.simulator.effects import add_effect_arguments
 
 DEFAULT_PORT = 8080
@@ -37,7 +38,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--firmware",
-        choices=("v2", "thesis"),
+        choices=WIRE_FIRMWARES,
         help="the vehicle's firmware (default v2; on zenoh the vehicle's info says)",
     )
     parser.add_argument("--vehicle", default="sim", metavar="ID", help="vehicle id (default sim)")

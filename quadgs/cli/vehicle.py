@@ -8,9 +8,10 @@ import signal
 import sys
 import threading
 
+from quadgs.protocol.firmwares import VEHICLE_FIRMWARES
 from quadgs.protocol.links.zenoh_keys import DEFAULT_ENDPOINT, DEFAULT_VEHICLE
 from quadgs.simulator.effects import add_effect_arguments
-from quadgs.simulator.service import FIRMWARE_CHOICES, VehicleService
+from quadgs.simulator.service import VehicleService
 
 #: The process's GIL switch interval [s] (Python's default is 5 ms): a tick whose thread
 #: wakes while a zenoh callback holds the GIL waits at most this long for it.
@@ -23,7 +24,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--listen", default=DEFAULT_ENDPOINT, metavar="ENDPOINT", help="zenoh endpoint"
     )
-    parser.add_argument("--firmware", choices=FIRMWARE_CHOICES, default="v2")
+    parser.add_argument("--firmware", choices=VEHICLE_FIRMWARES, default="v2")
     add_effect_arguments(parser)
     parser.add_argument(
         "--speed", type=float, default=1.0, help="simulated seconds per second (default 1)"

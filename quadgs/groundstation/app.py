@@ -34,6 +34,7 @@ from quadgs.groundstation.readouts import recordings_html
 from quadgs.groundstation.recorder import FlightRecorder
 from quadgs.groundstation.station import Station
 from quadgs.groundstation.view import TabView
+from quadgs.protocol.firmwares import capabilities
 
 log = logging.getLogger(__name__)
 
@@ -164,7 +165,7 @@ class Dashboard:
                 f"the pilot's tab {client.client_id} closed: roll and pitch centred, height held"
                 + (
                     "; the vehicle's failsafe lands it"
-                    if self.station.config.firmware == "v2"
+                    if capabilities(self.station.config.firmware).has_heartbeat
                     else ""
                 )
             )

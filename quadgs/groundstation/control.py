@@ -33,6 +33,7 @@ from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
+from quadgs.protocol.firmwares import WireFirmware, capabilities
 from quadgs.protocol.uplink import (
     D_MAX,
     DIVIDER_MAX,
@@ -48,7 +49,6 @@ from quadgs.protocol.uplink import (
 )
 from quadgs.simulator.params import NOMINAL
 
-FIRMWARES = ("v2", "thesis")
 #: v2: one frame of VAR 1, 2, 3, 5 every this many seconds (20 Hz, PROTOCOL.md).
 FRAME_PERIOD_S = 0.05
 #: thesis: at most one packet every this many seconds (PROTOCOL.md).
@@ -115,18 +115,13 @@ class Decision:
 
 def kill_capability(firmware: str) -> str:
     """What KILL can do with ``firmware``, in one sentence for the page."""
-    if firmware == "thesis":
+    if not capabilities(firmware).has_kill:
         return (
-            "The thesis firmware has no motors command: KILL can only command the stick-down "
-            "height (h_ref = 0). The controller then descends, but the motors keep running "
-            "until the vehicle's power is cut."
+            f"The {firmware} firmware has no motors command: KILL can only command the "
+            "stick-down height (h_ref = 0). The controller then descends, but the motors keep "
+            "running until the vehicle's power is cut."
         )
     return "KILL stops the motors at once (VAR 4 = 0) and is latched until ARM."
-
-
-def _check_firmware(firmware: str) -> None:
-    if firmware not in FIRMWARES:
-        raise ValueError(f"unknown firmware {firmware!r}: expected one of {', '.join(FIRMWARES)}")
 
 
 class CommandScheduler:
@@ -138,18 +133,18 @@ class CommandScheduler:
     Parameters
     ----------
     firmware : str
-        ``"v2"`` or ``"thesis"``.
+        A name of :data:`quadgs.protocol.firmwares.TABLE`; its capabilities decide the policy.
     arm_max_height_ref_m : float
         ARM is refused above this height reference [m] (PROTOCOL.md, v2).
     """
 
     def __init__(
         self,
-        firmware: str,
+        firmware: WireFirmware,
         arm_max_height_ref_m: float = NOMINAL.firmware.arm_max_height_ref_m,
     ) -> None:
-        _check_firmware(firmware)
         self.firmware = firmware
+        self.caps = capabilities(firmware)
         self.arm_max_height_ref_m = arm_max_height_ref_m
         self._sticks = Sticks()
         self._streaming = False
@@ -214,7 +209,7 @@ class CommandScheduler:
                 if value is not None
             },
         ).clamped()
-        if self._kill_latched and self.firmware == "thesis":
+        if self._kill_latched and not self.caps.has_kill:
             sticks = replace(sticks, height_ref_m=0.0)
         self._sticks = sticks
         return sticks
@@ -235,7 +230,7 @@ class CommandScheduler:
             The current time [s].
         """
         self.set_sticks(roll_ref_rad=0.0, pitch_ref_rad=0.0)
-        if self._streaming and self.firmware == "v2":
+        if self._streaming and self.caps.has_heartbeat:
             self._stop_stream_at_s = now_s + CENTRE_HOLD_S
 
     def request_arm(self, link_up: bool = True) -> Decision:
@@ -246,10 +241,10 @@ class CommandScheduler:
         link_up : bool
             Whether the link to the vehicle is up.
         """
-        if self.firmware == "thesis":
+        if not self.caps.has_arm:
             return Decision(
                 False,
-                "the thesis firmware has no ARM command: its motors run from power-on",
+                f"the {self.firmware} firmware has no ARM command: its motors run from power-on",
             )
         if not link_up:
             return Decision(False, "the link to the vehicle is down")
@@ -285,7 +280,7 @@ class CommandScheduler:
         self._arm_repeats = 0
         self._one_offs = deque(p for p in self._one_offs if p.var != int(Var.MOTORS))
         self._sticks = replace(self._sticks, height_ref_m=0.0)
-        if self.firmware == "thesis":
+        if not self.caps.has_kill:
             packet = Packet(int(Var.HEIGHT), height_ref_to_value(0.0))
             # The firmware reads one packet per tick: leave it time to drain the burst.
             if self._next_s is not None:
@@ -313,8 +308,8 @@ class CommandScheduler:
         min_divider : int
             The smallest divider the link's baud rate allows for this profile.
         """
-        if self.firmware != "v2":
-            return Decision(False, "only the v2 firmware has telemetry profiles")
+        if not self.caps.telemetry_settable:
+            return Decision(False, f"the {self.firmware} firmware has no telemetry profiles")
         if profile not in (PROFILE_BASIC, PROFILE_FULL):
             return Decision(False, f"unknown telemetry profile {profile}")
         if not 1 <= divider <= DIVIDER_MAX:
@@ -366,7 +361,7 @@ class CommandScheduler:
             self._stop_stream_at_s = None
         if not self._streaming:
             out: list[Packet] = []
-            if self._one_offs and self.firmware == "v2":
+            if self._one_offs and self.caps.packets_per_tick is None:
                 out.extend(self._one_offs)
                 self._one_offs.clear()
             if self._kill_resend and self._next_s is not None and now_s >= self._next_s:
@@ -377,7 +372,7 @@ class CommandScheduler:
             self._next_s = now_s
         if now_s < self._next_s:
             return []
-        if self.firmware == "thesis":
+        if self.caps.packets_per_tick == 1:
             self._one_offs.clear()  # nothing but VAR 1, 2, 3 exists there
             packet = self._sticks.packets()[self._round_robin]
             self._round_robin = (self._round_robin + 1) % 3

@@ -206,7 +206,13 @@ class PilotControls:
 
 
 def build_pilot_controls(
-    gui, sticks: Sticks, kill_note: str, can_arm: bool, has_release: bool, on: PilotHandlers
+    gui,
+    sticks: Sticks,
+    kill_note: str,
+    firmware: str,
+    can_arm: bool,
+    has_release: bool,
+    on: PilotHandlers,
 ) -> PilotControls:
     """Lay out the pilot block in ``gui`` showing ``sticks``.
 
@@ -217,7 +223,7 @@ def build_pilot_controls(
     take = gui.add_button("Take control", color="yellow", visible=False)
     take.on_click(on.take)
     arm = gui.add_button(
-        "ARM (height stick down)" if can_arm else "ARM (not on thesis firmware)",
+        "ARM (height stick down)" if can_arm else f"ARM (not on {firmware} firmware)",
         color="green",
         disabled=not can_arm,
     )

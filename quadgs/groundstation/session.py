@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from quadgs.groundstation.app import Dashboard
 from quadgs.groundstation.recorder import FlightRecorder
 from quadgs.groundstation.station import Station, StationConfig
+from quadgs.protocol.firmwares import WIRE_FIRMWARES
 from quadgs.protocol.links import LinkState, ZenohLink, open_link
 from quadgs.protocol.links.zenoh_keys import truth_key
 
@@ -105,7 +106,7 @@ def open_session(args: argparse.Namespace) -> Iterator[Session]:
             up = link.wait_for_state(LinkState.UP, INFO_TIMEOUT_S)
             info = link.info(timeout_s=INFO_TIMEOUT_S) if up else None
             if info is not None:
-                if args.firmware is None and info.get("firmware") in ("v2", "thesis"):
+                if args.firmware is None and info.get("firmware") in WIRE_FIRMWARES:
                     firmware = str(info["firmware"])
                 truth = "model" in info  # a simulated vehicle publishes its ground truth
             if info is None and args.firmware is None:

@@ -37,6 +37,7 @@ from quadgs.protocol.downlink import (
     StatusLine,
     TelemetryDecoder,
 )
+from quadgs.protocol.firmwares import WireFirmware, capabilities
 from quadgs.protocol.uplink import PROFILE_BASIC, PROFILE_FULL
 from quadgs.simulator.params import NOMINAL
 
@@ -142,7 +143,7 @@ class StationConfig:
         Ask a v2 vehicle for the full profile when the link comes up (the page shows it).
     """
 
-    firmware: str = "v2"
+    firmware: WireFirmware = "v2"
     source: str = "sim"
     vehicle_id: str = "sim"
     baud: int | None = None
@@ -376,7 +377,7 @@ class Station:
             )
             failsafe = (
                 bool(armed)
-                and self.config.firmware == "v2"
+                and capabilities(self.config.firmware).has_heartbeat
                 and (silent_s > NOMINAL.firmware.failsafe_timeout_s or sag)
             )
             baud = self.config.baud
@@ -427,7 +428,7 @@ class Station:
             self._seen_up = True
         if (
             name == "UP"
-            and self.config.firmware == "v2"
+            and capabilities(self.config.firmware).telemetry_settable
             and self.config.full_profile_on_connect
             and self._wanted_profile is None
         ):

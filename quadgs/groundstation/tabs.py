@@ -70,11 +70,12 @@ class LinkTab:
     divider: viser.GuiNumberHandle | None
 
 
-def build_link_tab(gui, station: Station, telemetry_settable: bool, on_apply: Handler) -> LinkTab:
+def build_link_tab(gui, station: Station, profiles: tuple[str, ...], on_apply: Handler) -> LinkTab:
+    """Link health; the profile and divider controls when ``profiles`` can be chosen from."""
     health = gui.add_html("")
-    if not telemetry_settable:
+    if not profiles:
         return LinkTab(health, None, None)
-    profile = gui.add_dropdown("Telemetry", ("full", "basic"), initial_value="full")
+    profile = gui.add_dropdown("Telemetry", profiles, initial_value=profiles[0])
     divider = DIVIDER.add_number(gui, station.min_divider(True))
     gui.add_button("Apply telemetry").on_click(on_apply)
     gui.add_markdown(
@@ -167,7 +168,8 @@ class TabsLayout:
     """What the tabs show for this vehicle and what their inputs do."""
 
     help_text: str
-    telemetry_settable: bool
+    #: Telemetry profiles the pilot may ask for (none: the firmware sends one kind only).
+    profiles: tuple[str, ...]
     truth: bool
     window_s: float
     on_telemetry: Handler
@@ -198,7 +200,7 @@ def build_tabs(
     with group.add_tab("Help", viser.Icon.HELP):
         gui.add_markdown(layout.help_text)
     with group.add_tab("Link", viser.Icon.ANTENNA):
-        link = build_link_tab(gui, station, layout.telemetry_settable, layout.on_telemetry)
+        link = build_link_tab(gui, station, layout.profiles, layout.on_telemetry)
     with group.add_tab("Record", viser.Icon.DEVICE_FLOPPY):
         record = build_record_tab(gui, recorder, layout.record)
     with group.add_tab("Log", viser.Icon.LIST):

@@ -38,6 +38,7 @@ from quadgs.groundstation.tabs import (
     live_mode_text,
 )
 from quadgs.protocol.errors import RecordingError
+from quadgs.protocol.firmwares import capabilities
 
 if TYPE_CHECKING:
     from quadgs.groundstation.app import Dashboard
@@ -83,7 +84,7 @@ class TabView:
     def _build(self) -> None:
         dash, gui = self.dash, self.client.gui
         firmware = dash.station.config.firmware
-        thesis = firmware == "thesis"
+        caps = capabilities(firmware)
         gui.configure_theme(
             show_share_button=False,
             control_width="large",
@@ -97,8 +98,9 @@ class TabView:
             gui,
             dash.station.sticks,
             kill_capability(firmware) + " Key: K.",
-            can_arm=not thesis,
-            has_release=thesis,
+            firmware=firmware,
+            can_arm=caps.has_arm,
+            has_release=not caps.has_kill,
             on=PilotHandlers(
                 self._on_take,
                 self._on_arm,
@@ -114,8 +116,8 @@ class TabView:
             dash.recorder,
             dash.analysis,
             TabsLayout(
-                help_text=HOW_TO_FLY_THESIS if thesis else HOW_TO_FLY,
-                telemetry_settable=firmware == "v2",
+                help_text=HOW_TO_FLY if caps.has_arm else HOW_TO_FLY_THESIS,
+                profiles=caps.profiles if caps.telemetry_settable else (),
                 truth=dash.truth,
                 window_s=self.window_s,
                 on_telemetry=self._on_telemetry,
@@ -139,7 +141,7 @@ class TabView:
         self.pilot.take.visible = not pilot
         for handle in self.pilot.sticks:
             handle.disabled = not pilot
-        if self.dash.station.config.firmware == "v2":
+        if capabilities(self.dash.station.config.firmware).has_arm:
             self.pilot.arm.disabled = not pilot
 
     def notify(self, title: str, body: str, colour: str = "blue") -> None:

@@ -17,6 +17,7 @@ from dataclasses import dataclass, replace
 from enum import IntEnum
 
 from quadgs.protocol.errors import ProtocolError
+from quadgs.protocol.firmwares import capabilities
 
 START_BYTE = 255
 MAX_VALUE = 254
@@ -30,8 +31,6 @@ PROFILE_BASIC = 0
 PROFILE_FULL = 1
 DIVIDER_MIN = 1
 DIVIDER_MAX = 50
-
-FIRMWARES = ("thesis", "v2")
 
 
 class Var(IntEnum):
@@ -285,20 +284,20 @@ def apply_setpoint(setpoints: Setpoints, packet: Packet, firmware: str) -> Setpo
     packet : Packet
         The packet received.
     firmware : str
-        ``"thesis"``: ``case 1`` has no ``break``, so a roll packet also sets the pitch
-        setpoint to ``-D`` deg. ``"v2"``: each VAR sets only its own setpoint.
+        A name of :data:`~quadgs.protocol.firmwares.TABLE`. ``thesis``: ``case 1`` has no
+        ``break``, so a roll packet also sets the pitch setpoint to ``-D`` deg. ``v2``: each
+        VAR sets only its own setpoint.
 
     Returns
     -------
     Setpoints
         After the packet.
     """
-    if firmware not in FIRMWARES:
-        raise ProtocolError(f"unknown firmware {firmware!r} (known: {', '.join(FIRMWARES)})")
+    roll_sets_pitch = capabilities(firmware).roll_sets_pitch
     d = value_to_d(packet.value)
     angle_rad = d * math.pi / 180.0
     if packet.var == Var.ROLL:
-        if firmware == "thesis":
+        if roll_sets_pitch:
             return replace(setpoints, roll_ref_rad=angle_rad, pitch_ref_rad=-angle_rad)
         return replace(setpoints, roll_ref_rad=angle_rad)
     if packet.var == Var.PITCH:

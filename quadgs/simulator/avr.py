@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from quadgs.errors import QuadgsError
+from quadgs.protocol.firmwares import TABLE
 from quadgs.simulator import firmware as fw
 from quadgs.simulator import plant, sensors
 from quadgs.simulator.effects import Effect, build_model, calibration_model, parse_effects
@@ -408,7 +409,7 @@ class AvrVehicle:
         # receive() may come from a link's thread while step() runs on the clock's.
         self._lock = threading.Lock()
         self.board: AvrBoard | None = None
-        if firmware not in ("avr", "v2"):
+        if firmware not in TABLE or TABLE[firmware].wire != "v2":
             raise AvrError(f"the emulated board runs the v2 sketch, not firmware {firmware!r}")
         self.firmware = "avr"
         self.effects = parse_effects(effects)
@@ -420,7 +421,7 @@ class AvrVehicle:
         self._model = build_model(self.effects, params)
         # The sketch's offset calibration reads the sensors as the twin's v2 boot does.
         self._boot_model = calibration_model(self._model)
-        self._boot_end_s = fw.boot_timeline("v2", params).first_tick_s
+        self._boot_end_s = fw.boot_timeline(TABLE["avr"].wire, params).first_tick_s
         #: The emulated Mega (pins, memory, counters), for inspection.
         self.board = AvrBoard(mcu, elf)
         self.elf = self.board.elf
@@ -546,7 +547,7 @@ class AvrVehicle:
     def info(self) -> dict[str, object]:
         """What the vehicle is, for the ``info`` queryable."""
         return {
-            "firmware": "v2",
+            "firmware": TABLE["avr"].wire,
             "runtime": f"compiled sketch in simavr ({self.mcu})",
             "elf": str(self.elf),
             "model": "quadgs nominal (MODEL.md)",

@@ -38,6 +38,7 @@ from numba import njit
 
 from quadgs.errors import QuadgsError
 from quadgs.protocol.downlink import FIELD_DECIMALS, FULL_FIELDS
+from quadgs.protocol.firmwares import capabilities
 from quadgs.protocol.recording import TRUTH_PREFIX, RecordingWriter
 from quadgs.protocol.uplink import PROFILE_BASIC, PROFILE_FULL, Var
 from quadgs.simulator import firmware as fw
@@ -470,7 +471,7 @@ def _prepare(commands: CommandsLike, firmware: str, profile: str | None) -> tupl
     if profile is not None:
         if profile not in PROFILES:
             raise SimulationError(f"unknown profile {profile!r}: expected full or basic")
-        if firmware == "v2":
+        if capabilities(firmware).telemetry_settable:
             value = PROFILE_FULL if profile == "full" else PROFILE_BASIC
             cmds = (Command(0.0, int(Var.PROFILE), value), *cmds)
     return cmds

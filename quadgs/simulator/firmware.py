@@ -59,11 +59,13 @@ from numba import njit
 
 from quadgs.errors import QuadgsError
 from quadgs.protocol import uplink
+from quadgs.protocol.firmwares import TWIN_FIRMWARES
 from quadgs.simulator.params import NOMINAL, VehicleParams
 
-FIRMWARES = ("thesis", "v2")
-KIND_THESIS = 0
-KIND_V2 = 1
+#: The firmwares this twin implements; a kind's number is its index here.
+FIRMWARES = TWIN_FIRMWARES
+KIND_THESIS = FIRMWARES.index("thesis")
+KIND_V2 = FIRMWARES.index("v2")
 
 FLAG_BASIC = 1
 FLAG_FULL = 2

@@ -31,7 +31,8 @@ import numpy as np
 import zenoh
 
 from quadgs.errors import QuadgsError
-from quadgs.protocol.errors import LinkError
+from quadgs.protocol.errors import LinkError, ProtocolError
+from quadgs.protocol.firmwares import Firmware, capabilities
 from quadgs.protocol.links.zenoh_keys import (
     alive_key,
     downlink_key,
@@ -44,7 +45,6 @@ from quadgs.simulator.effects import Effect, parse_effects
 from quadgs.simulator.params import NOMINAL, VehicleParams
 from quadgs.simulator.vehicle import SimulatedVehicle
 
-FIRMWARE_CHOICES = ("v2", "thesis", "avr")
 #: Lateness samples kept for :meth:`VehicleService.lateness_s` (a minute at 50 Hz).
 LATENESS_WINDOW = 3000
 #: Behind by more than this [s]: re-base the clock rather than catch up.
@@ -55,6 +55,14 @@ LEASE_MS = 1000
 
 class ServiceError(QuadgsError, ValueError):
     """A vehicle service that cannot be set up as asked."""
+
+
+def firmware_of(name: str) -> Firmware:
+    """The capabilities of the firmware a simulated vehicle is to run (``ServiceError`` if none)."""
+    try:
+        return capabilities(name)
+    except ProtocolError as error:
+        raise ServiceError(str(error)) from None
 
 
 def make_vehicle(
@@ -70,11 +78,7 @@ def make_vehicle(
     ServiceError
         For an unknown firmware, or ``avr`` when ``simulator.avr`` cannot be imported.
     """
-    if firmware not in FIRMWARE_CHOICES:
-        raise ServiceError(
-            f"unknown firmware {firmware!r}: expected one of {', '.join(FIRMWARE_CHOICES)}"
-        )
-    if firmware == "avr":
+    if firmware_of(firmware).simulator == "simavr":
         try:
             from quadgs.simulator.avr import AvrVehicle
         except ImportError as error:
@@ -129,10 +133,7 @@ class VehicleService:
     ) -> None:
         if not 0 < speed < math.inf:
             raise ServiceError(f"speed must be a positive number, got {speed}")
-        if firmware not in FIRMWARE_CHOICES:
-            raise ServiceError(
-                f"unknown firmware {firmware!r}: expected one of {', '.join(FIRMWARE_CHOICES)}"
-            )
+        firmware_of(firmware)
         self.vehicle_id = vehicle_id
         self.keys = {
             "uplink": uplink_key(vehicle_id),
