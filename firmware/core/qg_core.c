@@ -20,13 +20,13 @@
 #define QG_180 180.0f
 #define QG_100 100.0f
 
-static const char *const qg_field_names[QG_FULL_FIELD_COUNT] = {
-    "t_ms", "armed", "phi", "theta", "psi", "z", "w", "p", "q", "r", "ax",
-    "ay", "az", "heading", "pwm1", "pwm2", "pwm3", "pwm4", "phi_ref", "theta_ref", "z_ref"};
+static const char *const qg_field_names[QG_FULL_FIELD_COUNT] = QG_FIELD_NAMES_INIT;
 
 /* protocol.downlink.FIELD_DECIMALS */
-static const uint8_t qg_field_decimals[QG_FULL_FIELD_COUNT] = {
-    0, 0, 4, 4, 4, 3, 3, 3, 3, 3, 2, 2, 2, 0, 0, 0, 0, 0, 4, 4, 3};
+static const uint8_t qg_field_decimals[QG_FULL_FIELD_COUNT] = QG_FIELD_DECIMALS_INIT;
+
+/* qg_tick writes pwm1..pwm4 by one index: the generated field order must keep them adjacent. */
+typedef char qg_pwm_fields_adjacent[QG_F_PWM4 == QG_F_PWM1 + 3 ? 1 : -1];
 
 static const float qg_listing_gains[4][8] = {
     {-50.2411f, -0.0010f, 10.3008f, 29.2160f, -52.6785f, -0.0011f, 13.6871f, 28.8420f},
@@ -485,25 +485,25 @@ int qg_tick(qg_state *s, uint32_t t_ms, const int16_t adc[QG_ADC_CHANNELS], int1
         s->servo_us[i] = servo_us[i];
     }
 
-    telemetry[0] = (float)t_ms;
-    telemetry[1] = (float)s->stop_engine;
-    telemetry[2] = s->x[0];
-    telemetry[3] = s->x[1];
-    telemetry[4] = s->x[2];
-    telemetry[5] = s->sv[9];
-    telemetry[6] = w;
-    telemetry[7] = s->sv[3];
-    telemetry[8] = s->sv[4];
-    telemetry[9] = s->sv[5];
-    telemetry[10] = s->sv[0];
-    telemetry[11] = s->sv[1];
-    telemetry[12] = s->sv[2];
-    telemetry[13] = (float)s->heading_deg;
+    telemetry[QG_F_T_MS] = (float)t_ms;
+    telemetry[QG_F_ARMED] = (float)s->stop_engine;
+    telemetry[QG_F_PHI] = s->x[0];
+    telemetry[QG_F_THETA] = s->x[1];
+    telemetry[QG_F_PSI] = s->x[2];
+    telemetry[QG_F_Z] = s->sv[9];
+    telemetry[QG_F_W] = w;
+    telemetry[QG_F_P] = s->sv[3];
+    telemetry[QG_F_Q] = s->sv[4];
+    telemetry[QG_F_R] = s->sv[5];
+    telemetry[QG_F_AX] = s->sv[0];
+    telemetry[QG_F_AY] = s->sv[1];
+    telemetry[QG_F_AZ] = s->sv[2];
+    telemetry[QG_F_HEADING] = (float)s->heading_deg;
     for (i = 0; i < 4; i++)
-        telemetry[14 + i] = (float)servo_us[i];
-    telemetry[18] = s->d_fi;
-    telemetry[19] = s->d_teta;
-    telemetry[20] = pr->height_base_m + s->throttle;
+        telemetry[QG_F_PWM1 + i] = (float)servo_us[i];
+    telemetry[QG_F_PHI_REF] = s->d_fi;
+    telemetry[QG_F_THETA_REF] = s->d_teta;
+    telemetry[QG_F_Z_REF] = pr->height_base_m + s->throttle;
 
     s->ticks++;
     if (thesis)

@@ -80,6 +80,8 @@
 
 #include <stdint.h>
 
+#include "qg_fields.h" /* generated from quadgs.protocol.downlink.FULL_FIELDS */
+
 #ifdef __cplusplus
 extern "C" {
 #endif
@@ -94,7 +96,6 @@ extern "C" {
 
 #define QG_ADC_CHANNELS 7
 #define QG_OFFSET_CHANNELS 6
-#define QG_FULL_FIELD_COUNT 21
 
 /* qg_tick's return value: which downlink lines this tick sends. */
 #define QG_FLAG_BASIC 1  /* a basic line `height,W` */
