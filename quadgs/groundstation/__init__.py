@@ -5,6 +5,10 @@
 - :mod:`quadgs.groundstation.station`: a link, the telemetry parser, state and the recorder.
 - :mod:`quadgs.groundstation.recorder`, :mod:`quadgs.groundstation.replay`: quadrec/1 files
   in and out.
-- :mod:`quadgs.groundstation.app`: the page; :mod:`quadgs.groundstation.session` assembles
-  everything; :mod:`quadgs.cli.dashboard` is ``quadgs`` with no command.
+- :mod:`quadgs.groundstation.app`: the page's server; one browser tab is
+  :mod:`~quadgs.groundstation.view`, built from :mod:`~quadgs.groundstation.controls`,
+  :mod:`~quadgs.groundstation.tabs`, :mod:`~quadgs.groundstation.plots`,
+  :mod:`~quadgs.groundstation.scene` and :mod:`~quadgs.groundstation.readouts`.
+- :mod:`quadgs.groundstation.session` assembles everything; :mod:`quadgs.cli.dashboard` is
+  ``quadgs`` with no command.
 """
