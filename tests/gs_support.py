@@ -33,6 +33,10 @@ CHROMIUM_ARGS = [
     "--disable-sync",
 ]
 REPO = Path(__file__).resolve().parents[1]
+#: viser's control panel sends only the last input of each 50 ms (viser.md): two inputs a
+#: test means as two are kept this far apart. Nothing the server shows tells a test that an
+#: input arrived before the next one is made, so this is a pause, not a wait on a condition.
+INPUT_GAP_S = 0.3
 
 
 def free_port() -> int:
@@ -233,3 +237,20 @@ def press(page, name: str) -> None:
     """Click the button ``name`` by a DOM click event: the same handlers as a mouse click,
     without Playwright's actionability waits (about 1.5 s each at a few frames per second)."""
     page.get_by_role("button", name=name, exact=True).dispatch_event("click")
+
+
+def plot_data(page, title: str) -> list[list[float]] | None:
+    """The series the page's uPlot chart ``title`` draws now (x first), or None if none.
+
+    Read from viser's own test point (``window.__viserTestpoints.uplots``), the chart objects
+    the page draws with.
+    """
+    return page.evaluate(
+        """(title) => {
+            const charts = Object.values(window.__viserTestpoints?.uplots ?? {});
+            const hit = charts.find(c => c.chart.root.querySelector('.u-title')?.textContent
+                                         === title);
+            return hit ? hit.chart.data.map(s => Array.from(s)) : null;
+        }""",
+        title,
+    )

@@ -13,6 +13,7 @@ from quadgs.analyzer.scenarios import commands_for
 from quadgs.simulator.batch import simulate
 from tests.gs_support import (
     CHROMIUM,
+    INPUT_GAP_S,
     launch_chromium,
     open_dashboard_page,
     press,
@@ -26,7 +27,6 @@ pytestmark = [
 playwright_api = pytest.importorskip("playwright.sync_api")
 
 DURATION_S = 20.0
-IDLE_S = 1.5
 VERDICT = "Verdict: the nominal model lacks 1 effect: mass."
 
 #: Counts the live readout's updates and the longest gap between two of them [s].
@@ -78,15 +78,12 @@ def test_analyze_panel_runs_a_recording_and_shows_the_verdict(tmp_path):
             page.get_by_role("tab", name="Analyze").click()
             page.get_by_text("No analysis yet.").wait_for(timeout=5000)
             choose(page, "File to analyze", "payload.csv")
-            time.sleep(0.3)  # the click must not share viser's 50 ms input window
+            time.sleep(INPUT_GAP_S)  # the click must not share viser's 50 ms input window
             page.evaluate(UPDATES_SCRIPT)
-            time.sleep(IDLE_S)
-            idle_updates, _ = _counts(page)
-            page.evaluate("window.__updates = 0; window.__gap = 0; window.__last = Date.now()")
             started = time.monotonic()
             press(page, "Analyze")
             page.get_by_text("Analysing payload.csv").wait_for(timeout=10_000)
-            time.sleep(0.3)
+            time.sleep(INPUT_GAP_S)
             press(page, "Analyze")
             page.get_by_text("already analysing payload.csv").wait_for(timeout=5000)
             page.get_by_text(VERDICT).first.wait_for(timeout=60_000)
@@ -102,13 +99,12 @@ def test_analyze_panel_runs_a_recording_and_shows_the_verdict(tmp_path):
                 "() => document.querySelectorAll('.mantine-Notification-closeButton')"
                 ".forEach(b => b.click())"
             )
-            time.sleep(0.5)
+            page.wait_for_function(  # the toasts animate out
+                "() => !document.querySelector('.mantine-Notification-root')", timeout=5000
+            )
             page.screenshot(path=str(tmp_path / "analyze.png"), full_page=True)
-            shutil.copy(tmp_path / "analyze.png", "/tmp/h8_analyze.png")
-            idle_rate = idle_updates / IDLE_S
-            busy_rate = busy_updates / busy_s
             print(
-                f"\nreadout updates/s idle {idle_rate:.1f}, during the analysis {busy_rate:.1f}"
+                f"\nreadout updates/s during the analysis {busy_updates / busy_s:.1f}"
                 f" (longest gap {longest_gap_s:.2f} s); page: {done}"
             )
             # A frozen page (an analysis holding the dashboard's GIL) would stop the readout.

@@ -19,11 +19,13 @@ import pytest
 from quadgs.protocol.recording import read_recording
 from tests.gs_support import (
     CHROMIUM,
+    INPUT_GAP_S,
     VehicleObserver,
     kill_from_page,
     launch_chromium,
     motors_stopped,
     open_dashboard_page,
+    plot_data,
     press,
     set_height,
     slider,
@@ -37,6 +39,9 @@ pytestmark = [
 playwright_api = pytest.importorskip("playwright.sync_api")
 
 KILL_BUDGET_S = 0.200
+#: How long a page text may take to show [ms]: the page redraws its text at 5 Hz, but on
+#: this shared machine (load 20-36 on two cores) a frame can take seconds.
+PAGE_WAIT_MS = 15_000
 #: The README's picture; refreshed only on request (QUADGS_UPDATE_SCREENSHOT=1), so that a
 #: test run leaves the checkout as it found it.
 DOCS_SCREENSHOT = Path(__file__).resolve().parents[1] / "docs" / "screenshot.png"
@@ -79,9 +84,13 @@ def page(browser, dashboard, vehicle):
 
 def arm_on_the_floor(page, vehicle) -> None:
     set_height(page, 0.0)
-    time.sleep(0.3)  # the height must not share viser's 50 ms input window with the click
+    time.sleep(INPUT_GAP_S)  # the height must not share viser's 50 ms input window with ARM
+    pressed_s = time.time()
+    disarmed = vehicle.wait_line(lambda v: v["armed"] == 0, timeout_s=2.0, after_s=pressed_s)
+    assert disarmed is not None, "the vehicle was armed before ARM was pressed"
     press(page, "ARM (height stick down)")
-    assert vehicle.wait_line(lambda v: v["armed"] == 1, timeout_s=5.0), "ARM did not arm"
+    armed = vehicle.wait_line(lambda v: v["armed"] == 1, timeout_s=5.0, after_s=pressed_s)
+    assert armed is not None, "ARM did not arm"
 
 
 def test_page_loads_with_state_and_help(page, vehicle, tmp_path):
@@ -97,10 +106,11 @@ def test_page_loads_with_state_and_help(page, vehicle, tmp_path):
 
 def test_arm_is_refused_unless_the_stick_is_down_then_arms(page, vehicle):
     set_height(page, 0.3)
-    time.sleep(0.3)
+    time.sleep(INPUT_GAP_S)
     page.get_by_role("button", name="ARM (height stick down)").click()  # a real mouse click
-    page.get_by_text("ARM refused:").first.wait_for(timeout=5000)
-    assert vehicle.latest()["armed"] == 0
+    page.get_by_text("ARM refused:").first.wait_for(timeout=PAGE_WAIT_MS)
+    after = vehicle.wait_line(lambda v: True, timeout_s=2.0, after_s=time.time())
+    assert after is not None and after.values["armed"] == 0, "a refused ARM armed the vehicle"
     arm_on_the_floor(page, vehicle)
 
 
@@ -109,14 +119,17 @@ def test_raising_height_climbs_in_truth_and_on_the_page(page, vehicle, tmp_path)
     set_height(page, 0.5)
     truth = vehicle.wait_truth(lambda t: t["h"] > 0.35, timeout_s=10.0, after_s=start)
     assert truth is not None, "the vehicle did not climb above 0.35 m in its truth"
-    line = vehicle.wait_line(lambda v: v["z"] > 0.35 and v["z_ref"] > 0.45, timeout_s=5.0)
-    assert line is not None
-    # The page's readout (the same pipeline as the plots) shows the climb too.
+    line = vehicle.wait_line(
+        lambda v: v["z"] > 0.35 and v["z_ref"] > 0.45, timeout_s=5.0, after_s=start
+    )
+    assert line is not None, "the vehicle's telemetry did not show the climb"
+    # The page's readout and its height plot show the climb too.
     page.wait_for_function(
         "() => parseFloat(document.getElementById('quadgs-z')?.textContent) > 0.3",
-        timeout=5000,
+        timeout=PAGE_WAIT_MS,
     )
-    time.sleep(1.5)
+    height = plot_data(page, "Height")
+    assert height is not None and max(height[1]) > 0.3, "the height plot did not show the climb"
     dismiss_notifications(page)
     page.screenshot(path=str(tmp_path / "flying.png"))
     if os.environ.get("QUADGS_UPDATE_SCREENSHOT") == "1":
@@ -145,18 +158,21 @@ def test_roll_stick_springs_back_on_release_and_keys_nudge(page, vehicle):
 
 
 def test_kill_stops_the_motors_within_200_ms_of_the_click(page, vehicle):
-    assert vehicle.wait_line(lambda v: v["pwm1"] > 0, timeout_s=2.0), "motors not running"
+    running = vehicle.wait_line(lambda v: v["pwm1"] > 0, timeout_s=2.0, after_s=time.time())
+    assert running is not None, "motors not running"
     clicked_s = kill_from_page(page)
     line = vehicle.wait_line(motors_stopped, timeout_s=2.0, after_s=clicked_s)
     assert line is not None, "KILL did not stop the motors"
     assert line.wall_s - clicked_s < KILL_BUDGET_S, f"{(line.wall_s - clicked_s) * 1e3:.0f} ms"
-    page.get_by_text("KILL latched").wait_for(timeout=3000)
+    page.get_by_text("KILL latched").wait_for(timeout=PAGE_WAIT_MS)
 
 
 def test_kill_survives_another_input_within_50_ms(page, vehicle):
     arm_on_the_floor(page, vehicle)
+    raised_s = time.time()
     set_height(page, 0.4)
-    assert vehicle.wait_line(lambda v: v["pwm1"] > 1100, timeout_s=5.0), "motors not running"
+    running = vehicle.wait_line(lambda v: v["pwm1"] > 1100, timeout_s=5.0, after_s=raised_s)
+    assert running is not None, "motors not running"
     thumb = slider(page, "Roll [deg]")
     thumb.focus()
     # The click, then at once another input: the race that loses a control-panel click.
@@ -187,14 +203,15 @@ def test_take_over_and_the_pilot_leaving_centres_and_lets_the_failsafe_land(
         watcher.get_by_text("watching").wait_for(timeout=10_000)
         assert slider(watcher, "Height [m]").get_attribute("aria-disabled") == "true"
         press(watcher, "Take control")
-        watcher.get_by_text("you fly").wait_for(timeout=5000)
-        page.get_by_text("watching").wait_for(timeout=5000)
+        watcher.get_by_text("you fly").wait_for(timeout=PAGE_WAIT_MS)
+        page.get_by_text("watching").wait_for(timeout=PAGE_WAIT_MS)
         # The new pilot rolls right with the keyboard (the roll slider's arrow keys).
         thumb = slider(watcher, "Roll [deg]")
         thumb.focus()
+        pressed_s = time.time()
         for _ in range(4):  # 0.5 deg a step
             thumb.press("ArrowRight")
-        rolled = vehicle.wait_line(lambda v: v["phi_ref"] > 0.02, timeout_s=3.0)
+        rolled = vehicle.wait_line(lambda v: v["phi_ref"] > 0.02, 3.0, after_s=pressed_s)
         assert rolled is not None, "the new pilot's roll did not reach the vehicle"
         left_s = time.time()
         watcher.close()
@@ -207,8 +224,8 @@ def test_take_over_and_the_pilot_leaving_centres_and_lets_the_failsafe_land(
     finally:
         if not watcher.is_closed():
             watcher.close()
-    kill_from_page(page)
-    assert vehicle.wait_line(motors_stopped, timeout_s=2.0)
+    clicked_s = kill_from_page(page)
+    assert vehicle.wait_line(motors_stopped, timeout_s=2.0, after_s=clicked_s), "KILL failed"
 
 
 def test_every_flight_was_recorded_and_replays_into_the_plots(page, vehicle, record_dir):
@@ -223,22 +240,45 @@ def test_every_flight_was_recorded_and_replays_into_the_plots(page, vehicle, rec
     assert take_offs >= 3
     page.get_by_role("tab", name="Record").click()
     listed = page.get_by_text(files[0].name)
-    listed.first.wait_for(timeout=5000)
+    listed.first.wait_for(timeout=PAGE_WAIT_MS)
     choose(page, "Recording", files[0].name)
     press(page, "Replay this recording")
-    page.get_by_text(f"Replay of {files[0].name}").wait_for(timeout=5000)
+    page.get_by_text(f"Replay of {files[0].name}").wait_for(timeout=PAGE_WAIT_MS)
     page.wait_for_function(
         "() => !document.getElementById('quadgs-readout')?.dataset.rx"
         " && document.getElementById('quadgs-z')",
-        timeout=5000,
+        timeout=PAGE_WAIT_MS,
     )
+    # The height plot now draws the file: its points are the recording's (t, z) rows.
+    recording = read_recording(files[0], strict=False)
+    t_s = recording.data["t_ms"] / 1000.0
+    t_s, z_m = t_s - t_s[0], recording.data["z"]
+    page.wait_for_function(
+        "() => Object.values(window.__viserTestpoints?.uplots ?? {}).some(c =>"
+        " c.chart.root.querySelector('.u-title')?.textContent === 'Height'"
+        " && c.chart.data[0].length > 10 && c.chart.data[0][0] >= 0)",
+        timeout=PAGE_WAIT_MS,
+    )
+    x, z_plotted = plot_data(page, "Height")[:2]
+    # (rows are 20 ms apart; the page may carry float32)
+    rows = np.searchsorted(t_s, np.asarray(x) - 1e-3)
+    np.testing.assert_allclose(t_s[rows], x, atol=1e-3)
+    np.testing.assert_allclose(z_m[rows], z_plotted, atol=1e-4)
     # A chapter-9 estimator run over the recording, drawn beside the firmware's own.
     choose(page, "Overlay estimator", "ekf")
     page.get_by_text("Overlay: the ekf estimator run over this recording.").wait_for(timeout=10_000)
-    page.get_by_text("Estimator overlay (replay)").wait_for(timeout=5000)
+    page.get_by_text("Estimator overlay (replay)").wait_for(timeout=PAGE_WAIT_MS)
     press(page, "Play / pause")
+    time.sleep(INPUT_GAP_S)  # two clicks: viser's 50 ms input window would keep only one
     press(page, "Back to live")
-    page.get_by_text("Live · last 10 s").wait_for(timeout=5000)
+    page.get_by_text("Live · last 10 s").wait_for(timeout=10_000)
+    # ... and the plots draw live telemetry again: times before now, not the file's.
+    page.wait_for_function(
+        "() => Object.values(window.__viserTestpoints?.uplots ?? {}).some(c =>"
+        " c.chart.root.querySelector('.u-title')?.textContent === 'Height'"
+        " && c.chart.data[0].length > 10 && c.chart.data[0].at(-1) <= 0)",
+        timeout=10_000,
+    )
 
 
 def choose(page, label: str, option: str) -> None:
@@ -254,4 +294,6 @@ def dismiss_notifications(page) -> None:
         "() => document.querySelectorAll('.mantine-Notification-closeButton')"
         ".forEach(b => b.click())"
     )
-    time.sleep(0.5)  # the toasts animate out
+    page.wait_for_function(  # the toasts animate out
+        "() => !document.querySelector('.mantine-Notification-root')", timeout=PAGE_WAIT_MS
+    )
