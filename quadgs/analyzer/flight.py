@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from quadgs.analyzer.errors import AnalysisError
+from quadgs.analyzer.limits import RowChecks, check_rows
 from quadgs.protocol.downlink import FULL_FIELDS
 from quadgs.simulator.params import NOMINAL, VehicleParams
 
@@ -109,22 +110,6 @@ class Flight:
         return REGIMES[int(np.bincount(labels, minlength=len(REGIMES)).argmax())]
 
 
-def _data_lines(path: Path) -> tuple[int, np.ndarray]:
-    """The header's line number and each data row's line number (1-based)."""
-    header = 0
-    rows: list[int] = []
-    with open(path, encoding="utf-8-sig", errors="replace", newline="") as handle:
-        for number, raw in enumerate(handle, start=1):
-            line = raw.strip()
-            if not line or line.startswith("#"):
-                continue
-            if header == 0:
-                header = number
-            else:
-                rows.append(number)
-    return header, np.asarray(rows, dtype=np.int64)
-
-
 def load_flight(source: object, params: VehicleParams = NOMINAL) -> Flight:
     """Read and check a recording for analysis.
 
@@ -142,8 +127,10 @@ def load_flight(source: object, params: VehicleParams = NOMINAL) -> Flight:
     Raises
     ------
     AnalysisError
-        Naming the file and line: the basic profile, missing columns, a value that is not a
-        finite number, time running backwards, or no airborne data.
+        Naming the file and line: the basic profile, missing columns, a value the vehicle
+        cannot have written or time running backwards (:mod:`analyzer.limits`, checked as the
+        file is read), a flight longer than :data:`analyzer.limits.MAX_FLIGHT_S`, or no
+        airborne data.
     protocol.errors.RecordingError
         For a file :func:`protocol.recording.read_recording` cannot read.
     """
@@ -152,16 +139,18 @@ def load_flight(source: object, params: VehicleParams = NOMINAL) -> Flight:
     if isinstance(source, Recording):
         recording = source
     elif isinstance(source, str | os.PathLike):
-        recording = read_recording(source, strict=False)
+        recording = read_recording(source, strict=False, check=RowChecks(str(source)))
     else:
         raise AnalysisError(f"cannot analyze a {type(source).__name__}: give a recording's path")
-    path = Path(recording.path)
-    name = path.name
-    header_line, row_lines = _data_lines(path) if path.is_file() else (0, np.zeros(0, np.int64))
-    where = f"{recording.path} line {header_line}" if header_line else recording.path
+    name = Path(recording.path).name
     n = len(recording)
-    if len(row_lines) < n:
-        row_lines = np.arange(n, dtype=np.int64) + header_line + 1
+    if recording.lines is not None and len(recording.lines) == n:
+        row_lines = np.asarray(recording.lines, dtype=np.int64)
+        header_line = int(row_lines[0]) - 1 if n else 0
+    else:
+        row_lines = np.arange(n, dtype=np.int64) + 1
+        header_line = 0
+    where = f"{recording.path} line {header_line}" if header_line else recording.path
     missing = recording.missing_columns(REQUIRED_COLUMNS)
     if missing:
         present = set(recording.analysis_columns())
@@ -184,21 +173,12 @@ def load_flight(source: object, params: VehicleParams = NOMINAL) -> Flight:
         col = {c: v[keep] for c, v in col.items()}
         row_lines = row_lines[:n][keep]
         n = int(keep.sum())
-    for c in REQUIRED_COLUMNS:
-        bad = np.flatnonzero(~np.isfinite(col[c]))
-        if len(bad):
-            raise AnalysisError(
-                f"{recording.path} line {row_lines[bad[0]]}: column {c!r} is not a finite number"
-            )
+    row_lines = row_lines[:n]
+    # Already checked block by block if read here; a Recording given read is checked now.
+    check_rows(recording.path, col, row_lines)
     if n < 2:
         raise AnalysisError(f"{recording.path}: only {n} rows; the analysis needs at least 10 s")
     t_ms = col["t_ms"].astype(np.int64)
-    back = np.flatnonzero(np.diff(t_ms) <= 0)
-    if len(back):
-        raise AnalysisError(
-            f"{recording.path} line {row_lines[back[0] + 1]}: t_ms does not increase "
-            f"({t_ms[back[0]]} then {t_ms[back[0] + 1]})"
-        )
     span_s = (t_ms[-1] - t_ms[0]) / 1000.0
     if span_s < 10.0:
         raise AnalysisError(
@@ -251,7 +231,7 @@ def load_flight(source: object, params: VehicleParams = NOMINAL) -> Flight:
         at_rest=at_rest,
         range_update=_range_updates(z, t_ms),
         regime=_regimes(col, t_s, airborne),
-        lines=row_lines[:n],
+        lines=row_lines,
         warnings=tuple(warnings),
     )
     return flight

@@ -3,12 +3,20 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+from pathlib import Path
+
+from quadgs.errors import QuadgsError
+
+
+class OutputPathError(QuadgsError, ValueError):
+    """An output path that cannot be written: said before any work is done."""
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The analyzer's flags."""
-    parser.add_argument("recording", help="the recording (quadrec/1 CSV, full profile)")
+    parser.add_argument("recording", help="the recording (quadrec/1 CSV or .csv.gz, full profile)")
     parser.add_argument("--json", metavar="OUT.json", help="write the analysis as JSON here")
     parser.add_argument("--report", metavar="DIR", help="write PNG plots into this directory")
     parser.add_argument(
@@ -18,8 +26,50 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def _writable_parent(flag: str, path: Path) -> None:
+    parent = path.parent
+    if not parent.exists():
+        raise OutputPathError(f"{flag} {path}: the directory {parent} does not exist")
+    if not parent.is_dir():
+        raise OutputPathError(f"{flag} {path}: {parent} is a file, not a directory")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise OutputPathError(f"{flag} {path}: no permission to write in {parent}")
+
+
+def check_outputs(json_path: str | None, report_dir: str | None) -> None:
+    """Refuse output paths that cannot be written, before the analysis runs.
+
+    Raises
+    ------
+    OutputPathError
+        One line naming the flag and the path: ``--json`` naming a directory or a file that
+        cannot be replaced, in a missing directory; ``--report`` naming a file, or a new
+        directory whose parent is missing or not writable.
+    """
+    if json_path is not None:
+        path = Path(json_path)
+        if path.is_dir():
+            raise OutputPathError(f"--json {path}: is a directory; give a file name (OUT.json)")
+        if path.exists() and not os.access(path, os.W_OK):
+            raise OutputPathError(f"--json {path}: the file exists and cannot be written")
+        _writable_parent("--json", path)
+    if report_dir is not None:
+        path = Path(report_dir)
+        if path.exists() and not path.is_dir():
+            raise OutputPathError(f"--report {path}: is a file; --report names a directory")
+        if path.is_dir():
+            if not os.access(path, os.W_OK | os.X_OK):
+                raise OutputPathError(f"--report {path}: no permission to write in it")
+        else:
+            _writable_parent("--report", path)
+    same = json_path is not None and report_dir is not None
+    if same and Path(json_path).resolve() == Path(report_dir).resolve():
+        raise OutputPathError(f"--json and --report both name {json_path}")
+
+
 def run(args: argparse.Namespace) -> int:
     """Analyze, print the plain-language summary, write JSON and plots."""
+    check_outputs(args.json, args.report)
     from tqdm import tqdm
 
     from quadgs.analyzer.core import analyze
@@ -42,6 +92,9 @@ def run(args: argparse.Namespace) -> int:
     finally:
         bar.close()
     if args.json:
-        result.write_json(args.json)
+        try:
+            result.write_json(args.json)
+        except OSError as error:  # changed since the check (removed, filled up)
+            raise OutputPathError(f"--json {args.json}: cannot write ({error.strerror})") from None
     print(result.summary())
     return 0

@@ -1,4 +1,4 @@
-"""The quadrec/1 recording: one CSV file per flight (RECORDING.md).
+"""The quadrec/1 recording: one CSV file per flight (RECORDING.md), plain or gzip-compressed.
 
 Layout: ``# key: value`` comment lines (``# format: quadrec/1`` required), a header row of
 column names, then one row of numbers per firmware tick.
@@ -9,17 +9,24 @@ header names, extra columns in any order, comment lines anywhere. A last line cu
 a crash mid-write is dropped and noted in :attr:`Recording.warnings`. A missing or empty
 cell, a non-number, or a row with too many cells anywhere else raises
 :class:`RecordingError` naming the file, the line (1-based) and the column.
+
+The reader makes one pass in blocks of :data:`BLOCK_ROWS` rows and never holds the file's
+text: its memory is the numbers read (8 bytes a cell) and it can hand each block to a check
+as it goes, so a bad line deep in a large file is refused as soon as it is reached.
+A file whose name ends in ``.gz`` is written gzip-compressed; reading goes by the content.
 """
 
 from __future__ import annotations
 
+import gzip
 import io
 import os
 import time
-from collections.abc import Mapping, Sequence
+import zlib
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TextIO
+from typing import BinaryIO, TextIO
 
 import numpy as np
 
@@ -32,6 +39,11 @@ BASIC_COLUMNS: tuple[str, ...] = ("z", "w")
 TIME_COLUMNS: tuple[str, ...] = ("t_ms", "rx_s")
 TRUTH_PREFIX = "true_"
 FLUSH_INTERVAL_S = 1.0
+#: Rows read between two calls of a reader's ``check`` (about 0.1 s of parsing).
+BLOCK_ROWS = 4096
+#: Longest line [bytes] the reader takes: a full-profile row is about 130 bytes.
+MAX_LINE_BYTES = 1_000_000
+GZIP_MAGIC = b"\x1f\x8b"
 
 
 def _format_cell(value: object) -> str:
@@ -43,13 +55,24 @@ def _format_cell(value: object) -> str:
     return str(int(value)) if value.is_integer() and abs(value) < 1e15 else repr(value)
 
 
+def _open_for_writing(path: Path) -> TextIO:
+    if path.name.endswith(".gz"):
+        # A flush of a GzipFile ends a deflate block (Z_SYNC_FLUSH): what is flushed can be
+        # read back even if the station dies before the stream's end is written.
+        return io.TextIOWrapper(
+            gzip.GzipFile(path, "wb", compresslevel=6), encoding="utf-8", newline=""
+        )
+    return open(path, "w", encoding="utf-8", newline="")
+
+
 class RecordingWriter:
     """Writes a quadrec/1 file row by row, flushing at least once a second.
 
     Parameters
     ----------
     file : str, path or text file
-        Where to write. A path is created (or truncated); an open file is written as it is.
+        Where to write. A path is created (or truncated), gzip-compressed if its name ends
+        in ``.gz``; an open file is written as it is.
     meta : mapping of str to object
         Comment lines, e.g. ``{"source": "zenoh", "firmware": "v2"}``; ``format`` is written
         first by the writer itself.
@@ -72,7 +95,7 @@ class RecordingWriter:
         self._check_columns()
         if isinstance(file, str | os.PathLike):
             self.path: Path | None = Path(file)
-            self._file: TextIO = open(self.path, "w", encoding="utf-8", newline="")  # noqa: SIM115
+            self._file: TextIO = _open_for_writing(self.path)
             self._owns_file = True
         else:
             self.path = None
@@ -171,6 +194,9 @@ class Recording:
         One float64 array per column, one entry per row.
     warnings : list of str
         What was tolerated (a dropped last line, a missing format line with strict=False).
+    lines : numpy.ndarray or None
+        The 1-based line number in the file of each row (``None`` for a recording that was
+        not read from a file).
     """
 
     path: str
@@ -178,6 +204,7 @@ class Recording:
     columns: tuple[str, ...]
     data: dict[str, np.ndarray]
     warnings: list[str] = field(default_factory=list)
+    lines: np.ndarray | None = None
 
     def __len__(self) -> int:
         return 0 if not self.columns else len(self.data[self.columns[0]])
@@ -206,24 +233,50 @@ def _strip_cell(cell: str) -> str:
     return cell
 
 
-def _decode(raw: bytes, name: str) -> str:
+def _open_text(path: str | os.PathLike[str], name: str) -> BinaryIO:
+    """The file's bytes, decompressed when it is gzip (by its magic bytes, not its name)."""
     try:
-        return raw.decode("utf-8-sig")
-    except UnicodeDecodeError as error:
-        line = raw[: error.start].count(b"\n") + 1
-        raise RecordingError(f"{name} line {line}: not UTF-8 text") from None
+        handle: BinaryIO = open(path, "rb")  # noqa: SIM115
+    except FileNotFoundError:
+        raise RecordingError(f"{name}: no such file") from None
+    except IsADirectoryError:
+        raise RecordingError(f"{name}: is a directory, not a recording") from None
+    except OSError as error:
+        raise RecordingError(f"{name}: cannot read ({error.strerror})") from None
+    try:
+        magic = handle.peek(2)[:2] if hasattr(handle, "peek") else b""
+    except OSError as error:
+        handle.close()
+        raise RecordingError(f"{name}: cannot read ({error.strerror})") from None
+    if magic == GZIP_MAGIC:
+        return gzip.GzipFile(fileobj=handle, mode="rb")  # type: ignore[return-value]
+    return handle
 
 
-def read_recording(path: str | os.PathLike[str], strict: bool = True) -> Recording:
-    """Read a quadrec/1 recording.
+RowCheck = Callable[[tuple[str, ...], np.ndarray, np.ndarray], None]
+
+
+def read_recording(
+    path: str | os.PathLike[str],
+    strict: bool = True,
+    *,
+    check: RowCheck | None = None,
+) -> Recording:
+    """Read a quadrec/1 recording (plain or gzip-compressed) in one pass, in bounded steps.
 
     Parameters
     ----------
     path : str or path
-        The CSV file.
+        The CSV file, or the same compressed with gzip (``.csv.gz``).
     strict : bool
         If True, a file without ``# format: quadrec/1`` is refused; if False it is read and
         a warning is recorded (for CSV files made by tools that do not write comments).
+    check : callable, optional
+        ``check(columns, block, lines)``, called once with no rows right after the header
+        and then with every :data:`BLOCK_ROWS` rows as they are read (``block`` of shape
+        ``(rows, len(columns))``, ``lines`` their 1-based line numbers). It raises to stop
+        the read, so that a bad file is refused at its first bad line, not after the whole
+        file (the analyzer's time order and range checks).
 
     Returns
     -------
@@ -233,82 +286,141 @@ def read_recording(path: str | os.PathLike[str], strict: bool = True) -> Recordi
     ------
     RecordingError
         Naming the file and line: another format, no header, a bad header, an empty cell,
-        a non-number, a row with more cells than the header, or (anywhere but the last line)
-        fewer.
+        a non-number, a line longer than :data:`MAX_LINE_BYTES`, a row with more cells than
+        the header, or (anywhere but the last line) fewer.
     """
     name = str(path)
-    try:
-        raw = Path(path).read_bytes()
-    except FileNotFoundError:
-        raise RecordingError(f"{name}: no such file") from None
-    except IsADirectoryError:
-        raise RecordingError(f"{name}: is a directory, not a recording") from None
-    except OSError as error:
-        raise RecordingError(f"{name}: cannot read ({error.strerror})") from None
-    return _parse(_decode(raw, name), name, strict)
+    with _open_text(path, name) as handle:
+        try:
+            return _Reader(name, strict, check).read(handle)
+        except (OSError, zlib.error) as error:
+            raise RecordingError(f"{name}: cannot read ({error})") from None
 
 
-def _parse(text: str, name: str, strict: bool) -> Recording:
-    lines = text.split("\n")
-    ends_with_newline = text.endswith("\n")
-    if ends_with_newline:
-        lines.pop()
-    meta: dict[str, str] = {}
-    warnings: list[str] = []
-    columns: tuple[str, ...] | None = None
-    rows: list[list[float]] = []
-    last_content = max((i for i, s in enumerate(lines) if s.strip()), default=-1)
-    for index, raw_line in enumerate(lines):
-        number = index + 1
-        line = raw_line.rstrip("\r").strip()
+class _Reader:
+    """The state of one pass over a file: meta, header, the rows read so far."""
+
+    def __init__(self, name: str, strict: bool, check: RowCheck | None) -> None:
+        self.name = name
+        self.strict = strict
+        self.check = check
+        self.meta: dict[str, str] = {}
+        self.warnings: list[str] = []
+        self.columns: tuple[str, ...] | None = None
+        self.blocks: list[np.ndarray] = []
+        self.block_lines: list[np.ndarray] = []
+        self.block = np.empty((0, 0))
+        self.lines = np.empty(0, np.int64)
+        self.filled = 0
+        # A row with too few cells is an error unless it turns out to be the last line.
+        self.short: tuple[int, int] | None = None
+
+    def read(self, handle: BinaryIO) -> Recording:
+        number = 0
+        while True:
+            try:
+                raw = handle.readline(MAX_LINE_BYTES + 1)
+            except EOFError:
+                # A compressed file of a station that died: what was flushed is whole.
+                self.warnings.append(
+                    f"{self.name} line {number + 1}: the compressed stream ends here (cut "
+                    "short by a crash?): read up to this line"
+                )
+                break
+            if not raw:
+                break
+            number += 1
+            if len(raw) > MAX_LINE_BYTES and not raw.endswith(b"\n"):
+                raise RecordingError(
+                    f"{self.name} line {number}: longer than {MAX_LINE_BYTES // 1_000_000} MB "
+                    "(not a recording?)"
+                )
+            self._line(raw, number, ends=raw.endswith(b"\n"))
+        if self.columns is None:
+            raise RecordingError(f"{self.name}: no header row (the file has no column names)")
+        if self.short is not None:
+            line, cells = self.short
+            self.warnings.append(
+                f"{self.name} line {line}: last line has {cells} of {len(self.columns)} "
+                "cells (cut short by a crash?): dropped"
+            )
+        self._flush_block()
+        width = len(self.columns)
+        table = np.concatenate(self.blocks) if self.blocks else np.empty((0, width))
+        self.blocks.clear()
+        lines = np.concatenate(self.block_lines) if self.block_lines else np.empty(0, np.int64)
+        data = {col: np.ascontiguousarray(table[:, i]) for i, col in enumerate(self.columns)}
+        return Recording(self.name, self.meta, self.columns, data, self.warnings, lines)
+
+    def _line(self, raw: bytes, number: int, ends: bool) -> None:
+        try:
+            text = raw.decode("utf-8-sig" if number == 1 else "utf-8")
+        except UnicodeDecodeError:
+            raise RecordingError(f"{self.name} line {number}: not UTF-8 text") from None
+        line = text.strip()
         if not line:
-            continue
+            return
+        if self.short is not None:
+            at, cells = self.short
+            raise RecordingError(
+                f"{self.name} line {at}: {cells} cells, the header has {len(self.columns or ())}"
+            )
         if line.startswith("#"):
             key, colon, value = line[1:].partition(":")
-            if colon and columns is None:
-                meta[key.strip()] = value.strip()
-            elif columns is not None:
-                warnings.append(f"{name} line {number}: comment after the header ignored")
-            continue
-        if columns is None:
-            columns = _header(line, name, number, meta, strict, warnings)
-            continue
+            if colon and self.columns is None:
+                self.meta[key.strip()] = value.strip()
+            elif self.columns is not None:
+                self.warnings.append(f"{self.name} line {number}: comment after the header ignored")
+            return
+        if self.columns is None:
+            self._start(_header(line, self.name, number, self.meta, self.strict, self.warnings))
+            return
+        columns = self.columns
         cells = line.split(",")
         if '"' in line:
             cells = [_strip_cell(c) for c in cells]
-        is_last = index == last_content
-        cut_short = is_last and not ends_with_newline
         if len(cells) > len(columns):
             raise RecordingError(
-                f"{name} line {number}: {len(cells)} cells, the header has {len(columns)}"
+                f"{self.name} line {number}: {len(cells)} cells, the header has {len(columns)}"
             )
         if len(cells) < len(columns):
-            if cut_short or is_last:
-                warnings.append(
-                    f"{name} line {number}: last line has {len(cells)} of {len(columns)} "
-                    "cells (cut short by a crash?): dropped"
-                )
-                continue
-            raise RecordingError(
-                f"{name} line {number}: {len(cells)} cells, the header has {len(columns)}"
-            )
+            self.short = (number, len(cells))
+            return
         try:
-            rows.append(_row(cells, columns, name, number))
+            row = _row(cells, columns, self.name, number)
         except RecordingError:
-            if cut_short:
-                warnings.append(f"{name} line {number}: last line cut short: dropped")
-                continue
+            if not ends:  # only the last line can lack its line end
+                self.warnings.append(f"{self.name} line {number}: last line cut short: dropped")
+                return
             raise
-        if cut_short:
-            warnings.append(
-                f"{name} line {number}: last line has no line end: kept, its last cell "
+        if not ends:
+            self.warnings.append(
+                f"{self.name} line {number}: last line has no line end: kept, its last cell "
                 "may be cut short"
             )
-    if columns is None:
-        raise RecordingError(f"{name}: no header row (the file has no column names)")
-    table = np.array(rows, dtype=np.float64).reshape(len(rows), len(columns))
-    data = {col: table[:, i].copy() for i, col in enumerate(columns)}
-    return Recording(name, meta, columns, data, warnings)
+        self.block[self.filled] = row
+        self.lines[self.filled] = number
+        self.filled += 1
+        if self.filled == BLOCK_ROWS:
+            self._flush_block()
+
+    def _start(self, columns: tuple[str, ...]) -> None:
+        self.columns = columns
+        self.block = np.empty((BLOCK_ROWS, len(columns)))
+        self.lines = np.empty(BLOCK_ROWS, np.int64)
+        if self.check is not None:
+            self.check(columns, self.block[:0], self.lines[:0])
+
+    def _flush_block(self) -> None:
+        if self.filled == 0 or self.columns is None:
+            return
+        block = self.block[: self.filled].copy()
+        lines = self.lines[: self.filled].copy()
+        self.filled = 0
+        if self.check is not None:
+            self.check(self.columns, block, lines)
+        self.blocks.append(block)
+        self.block_lines.append(lines)
 
 
 def _header(
