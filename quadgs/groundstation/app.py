@@ -32,6 +32,7 @@ from quadgs.groundstation.control import MAX_ANGLE_RAD, ControlArbiter, kill_cap
 from quadgs.groundstation.recorder import FlightRecorder, RecordingInfo
 from quadgs.groundstation.replay import Replay
 from quadgs.groundstation.station import Station, StationStatus
+from quadgs.groundstation.web_guard import protect
 from quadgs.protocol.errors import RecordingError
 from quadgs.simulator.params import NOMINAL
 
@@ -954,6 +955,7 @@ class Dashboard:
             )
         self.port = port
         self.host = host
+        self.guard = protect(self.server, host, port)
         self.server.gui.configure_theme(show_share_button=False)
         self.server.scene.set_up_direction("+z")
         # Behind and to the right of the vehicle, looking at its hover height.
@@ -967,8 +969,8 @@ class Dashboard:
 
     @property
     def url(self) -> str:
-        """The page's address."""
-        return f"http://{self.host}:{self.port}"
+        """The page's address (with the token the page needs beyond loopback)."""
+        return self.guard.url
 
     def _commands(self) -> None:
         gui = self.server.gui
