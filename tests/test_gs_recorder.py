@@ -7,7 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from quadgs.groundstation.recorder import AFTER_DISARM_S, FlightRecorder
+from quadgs.groundstation.recorder import (
+    AFTER_DISARM_S,
+    BASIC_MIN_S,
+    BEFORE_ARM_S,
+    FlightRecorder,
+)
 from quadgs.groundstation.replay import Replay
 from quadgs.groundstation.station import RING_COLUMNS
 from quadgs.protocol.downlink import FULL_FIELDS
@@ -21,6 +26,8 @@ def full_row(k: int, armed: bool, truth: bool = True) -> dict[str, float]:
     row = dict.fromkeys(RING_COLUMNS, math.nan)
     row.update({name: 0.0 for name in FULL_FIELDS})
     row.update(rx_s=100.0 + 0.02 * k, t_ms=20.0 * k, armed=float(armed), z=0.001 * k)
+    if armed:  # armed v2 runs its motors (at least the servo base)
+        row.update(pwm1=1254.0, pwm2=1250.0, pwm3=1265.0, pwm4=1322.0)
     if truth:
         row.update(true_phi=0.01, true_theta=-0.01, true_psi=0.0, true_h=0.5, true_w=0.0)
     return row
@@ -49,12 +56,16 @@ def test_auto_mode_records_one_file_per_flight_with_truth_columns(tmp_path):
     assert first.meta["firmware"] == "v2" and first.meta["profile"] == "full"
     assert first.columns[: len(FULL_FIELDS)] == FULL_FIELDS
     assert "true_h" in first.columns and "rx_s" in first.columns
-    # From the first armed line to AFTER_DISARM_S after the first disarmed line.
-    assert first.data["armed"][0] == 1.0
-    assert len(first) == 200 + round(AFTER_DISARM_S / 0.02) + 1
+    # BEFORE_ARM_S before the first armed line to AFTER_DISARM_S after the motors stopped.
+    before = int(np.argmax(first.data["armed"] == 1.0))
+    assert abs(before - BEFORE_ARM_S / 0.02) <= 1 and first.data["armed"][0] == 0.0
+    after = round(AFTER_DISARM_S / 0.02) + 1
+    assert len(first) == before + 200 + after
     listing = rec.recordings()  # newest first
     assert [i.path for i in listing] == files[::-1]
-    assert [i.rows for i in listing] == [201, len(first)]
+    second = read_recording(files[1])
+    assert abs(int(np.argmax(second.data["armed"] == 1.0)) - BEFORE_ARM_S / 0.02) <= 1
+    assert [i.rows for i in listing] == [len(second), len(first)]
     assert all(not i.active for i in listing)
     assert listing[1].length_s == pytest.approx((len(first) - 1) * 0.02)
 
@@ -152,3 +163,77 @@ def test_a_crashed_recordings_cut_last_line_still_lists_its_length(tmp_path):
     (info,) = FlightRecorder(tmp_path, META).recordings()
     assert info.rows == 100 and info.length_s == pytest.approx(99 * 0.02)
     assert info.problem is None
+
+
+def _feed(rec, plan, start=0):
+    """Rows by plan: ("basic", n) lines, or (armed, motors_on, n) full lines."""
+    k = start
+    for step in plan:
+        for _ in range(step[-1]):
+            if step[0] == "basic":
+                row = basic_row(k)
+                row["rx_s"] = 100.0 + 0.02 * k
+                rec.write(row, armed=None, now_s=row["rx_s"])
+            else:
+                armed, motors_on = step[0], step[1]
+                row = full_row(k, armed)
+                if not motors_on:
+                    row.update(pwm1=0.0, pwm2=0.0, pwm3=0.0, pwm4=0.0)
+                rec.write(row, armed=armed, now_s=row["rx_s"])
+            k += 1
+    return k
+
+
+def test_links_coming_up_make_no_short_files_and_each_flight_one_file(tmp_path):
+    # A v2 vehicle sends a few basic lines when the link comes up, then the full profile;
+    # the link goes down and up between flights. Four flights, and one landing cut
+    # (armed, motors stopped) that must end its flight like a disarm.
+    rec = FlightRecorder(tmp_path, META, auto=True)
+    k = 0
+    for flight in range(4):
+        k = _feed(rec, [("basic", 3), (False, False, 30)], k)  # link up, on the floor
+        if flight == 2:
+            k = _feed(rec, [(True, True, 150), (True, False, 300)], k)  # landing cut
+        else:
+            k = _feed(rec, [(True, True, 150), (False, False, 300)], k)
+        k += 1000  # the link is down for a while
+    rec.close()
+    files = sorted(tmp_path.glob("*.csv"))
+    assert len(files) == 4, [f.name for f in files]
+    for f in files:
+        flight = read_recording(f)
+        assert flight.meta["profile"] == "full"
+        motors = flight.data["pwm1"] > 0
+        assert motors.sum() == 150
+        # The little before (on the floor) and the little after (motors stopped).
+        assert 0 < int(np.argmax(motors)) <= BEFORE_ARM_S / 0.02 + 1
+        assert len(flight) - (int(np.argmax(motors)) + 150) == round(AFTER_DISARM_S / 0.02) + 1
+
+
+def test_a_basic_link_is_recorded_whole_once_it_lasts(tmp_path):
+    rec = FlightRecorder(tmp_path, META, auto=True)
+    n = int(BASIC_MIN_S / 0.02) + 200
+    _feed(rec, [("basic", n)])
+    rec.close()
+    (only,) = tmp_path.glob("*.csv")
+    assert len(read_recording(only)) == n
+
+
+def test_compressed_recordings_are_written_listed_and_read_after_a_crash(tmp_path):
+    rec = FlightRecorder(tmp_path, META, auto=True, compress=True)
+    _feed(rec, [(False, False, 100), (True, True, 250)])
+    assert rec.active_name.endswith(".csv.gz")
+    rec.flush_if_due()
+    rec._writer.flush()  # what a second of the writer's clock does
+    (path,) = tmp_path.glob("*.csv.gz")
+    # The station is still writing (no gzip trailer yet), as after a crash.
+    crashed = read_recording(path)
+    before = int(np.argmax(crashed.data["pwm1"] > 0))
+    assert abs(before - BEFORE_ARM_S / 0.02) <= 1 and len(crashed) == before + 250
+    assert any("compressed stream ends" in w for w in crashed.warnings)
+    _feed(rec, [(False, False, 200)], start=350)
+    rec.close()
+    whole = read_recording(path)
+    assert whole.warnings == [] and len(whole) == before + 250 + round(AFTER_DISARM_S / 0.02) + 1
+    (info,) = FlightRecorder(tmp_path, META).recordings()
+    assert info.path == path and info.rows == len(whole) and info.problem is None

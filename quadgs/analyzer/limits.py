@@ -21,10 +21,10 @@ import numpy as np
 from quadgs.analyzer.errors import AnalysisError
 from quadgs.protocol.downlink import FULL_FIELDS
 
-#: Longest recording [s] analysed (first to last row). Far beyond a battery of the thesis
-#: vehicle; the analysis holds a few hundred bytes per row and channel, so this bounds its
-#: memory (benchmarks/bench_analyzer_memory.py).
-MAX_FLIGHT_S = 1200.0
+#: Longest recording [s] analysed (first to last row). The analysis holds about 3.5 MB per
+#: second of flight (measured: 1.3 GB at 300 s, 3.2 GB at 600 s), so this keeps it under
+#: 1 GB (benchmarks/bench_analyzer_memory.py); the thesis's flights last one to three minutes.
+MAX_FLIGHT_S = 200.0
 #: Servo widths [us] the firmware can write: 0 while stopped, else a pulse the Arduino Servo
 #: library passes on (it clamps ``writeMicroseconds`` to 544..2400 us).
 PWM_RANGE_US = (0.0, 2400.0)

@@ -50,6 +50,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--record", metavar="DIR", help="record every flight into DIR")
     parser.add_argument(
+        "--record-gzip",
+        action="store_true",
+        help="write recordings gzip-compressed (.csv.gz; quadgs analyze reads them as they are)",
+    )
+    parser.add_argument(
         "--sim-listen",
         default=DEFAULT_SIM_LISTEN,
         metavar="ENDPOINT",

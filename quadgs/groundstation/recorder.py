@@ -6,9 +6,16 @@ flushed at least once a second, so a crash of the station loses at most the last
 Two ways a recording starts:
 
 - by hand (:meth:`FlightRecorder.start` / :meth:`FlightRecorder.stop`, the page's button);
-- automatically with ``--record DIR`` (``auto=True``): a full-profile flight runs from the
-  first line that shows the vehicle armed to :data:`AFTER_DISARM_S` after the first line that
-  shows it disarmed; a basic-profile link (which cannot say armed) is recorded whole.
+- automatically with ``--record DIR`` (``auto=True``): a file per flight. A full-profile
+  flight runs from the first line that shows the vehicle armed with a motor running to
+  :data:`AFTER_DISARM_S` after the motors stopped (disarmed, killed or the landing cut),
+  with the :data:`BEFORE_ARM_S` before it. A basic-profile link (which cannot say armed) is
+  recorded whole once it has lasted :data:`BASIC_MIN_S`: the basic lines a v2 vehicle sends
+  when the link comes up, before it switches to the full profile, make no file.
+
+An automatic file never has fewer rows than :data:`MIN_AUTO_ROWS`: one that would is
+removed when it closes. Files are ``.csv``; ``compress=True`` writes ``.csv.gz`` (gzip,
+flushed as often, so what was flushed reads back after a crash).
 
 Columns: a full-profile file has the full-profile fields, then ``rx_s`` (the station's
 receive time [s]) and, for a simulated vehicle, the ``true_`` truth columns; a basic file
@@ -18,8 +25,11 @@ has ``rx_s, z, w`` (and truth). When the profile changes mid-recording a new fil
 from __future__ import annotations
 
 import datetime as dt
+import gzip
 import math
 import threading
+import zlib
+from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -27,8 +37,15 @@ from quadgs.protocol.downlink import FULL_FIELDS
 from quadgs.protocol.errors import RecordingError
 from quadgs.protocol.recording import RecordingWriter, read_recording
 
-#: Seconds recorded after telemetry first shows the vehicle disarmed (auto mode).
+#: Seconds recorded after telemetry first shows the motors stopped (auto mode).
 AFTER_DISARM_S = 2.0
+#: Seconds of telemetry before the arming kept at the start of an automatic file.
+BEFORE_ARM_S = 1.0
+#: A basic-profile link is recorded once its lines have lasted this long [s] (auto mode).
+BASIC_MIN_S = 5.0
+#: Fewer rows than this make no automatic file (a link that came up and went down).
+MIN_AUTO_ROWS = 50
+_PWM = ("pwm1", "pwm2", "pwm3", "pwm4")
 _BASIC_COLUMNS = ("rx_s", "z", "w")
 _TICK_S = 0.02
 
@@ -72,8 +89,11 @@ def _scan(path: Path) -> tuple[float, int] | None:
     telemetry) would stall the page. ``None`` when the file is not a plain quadrec/1 table.
     """
     try:
-        lines = [line for line in path.read_bytes().split(b"\n") if line.strip()]
-    except OSError:
+        raw = path.read_bytes()
+        if raw[:2] == b"\x1f\x8b":
+            raw = gzip.decompress(raw)
+        lines = [line for line in raw.split(b"\n") if line.strip()]
+    except (OSError, EOFError, zlib.error):
         return None
     body = [line for line in lines if not line.startswith(b"#")]
     if not lines or lines[0].strip() != b"# format: quadrec/1" or not body:
@@ -115,12 +135,21 @@ class FlightRecorder:
         ``profile`` are added per file.
     auto : bool
         Record every flight without being asked (``--record DIR``).
+    compress : bool
+        Write ``.csv.gz`` files instead of ``.csv``.
     """
 
-    def __init__(self, directory: str | Path, meta: dict[str, object], auto: bool = False) -> None:
+    def __init__(
+        self,
+        directory: str | Path,
+        meta: dict[str, object],
+        auto: bool = False,
+        compress: bool = False,
+    ) -> None:
         self.directory = Path(directory)
         self.meta = dict(meta)
         self.auto = auto
+        self.suffix = ".csv.gz" if compress else ".csv"
         if auto:
             self._make_directory()
         self._lock = threading.Lock()
@@ -129,6 +158,10 @@ class FlightRecorder:
         self._manual = False
         self._flying = False
         self._disarmed_at_s: float | None = None
+        # Rows kept before a file opens: the pre-arm second, or a basic link's first lines.
+        self._pending: deque[dict[str, float]] = deque()
+        self._pending_kind: str | None = None
+        self._auto_file = False
         self._first: dict[str, float] = {}
         self._last: dict[str, float] = {}
         self._lengths: dict[Path, tuple[float, int, float]] = {}
@@ -185,23 +218,47 @@ class FlightRecorder:
         """
         kind = "basic" if armed is None else "full"
         with self._lock:
-            want = self._manual or (self.auto and self._auto_wants(kind, armed, now_s))
+            if self._pending_kind != kind:
+                self._pending.clear()
+                self._pending_kind = kind
+            want = self._manual or (self.auto and self._auto_wants(kind, armed, row, now_s))
             if not want:
                 self._close()
+                self._keep_pending(kind, row)
                 return
             if self._writer is not None and self._kind != kind:
                 self._close()
             if self._writer is None:
-                self._open(kind, row)
-            writer = self._writer
-            assert writer is not None
-            writer.write_row({c: row.get(c, math.nan) for c in writer.columns})
-            self._last = {"rx_s": row["rx_s"], "t_ms": row.get("t_ms", math.nan)}
+                before = list(self._pending) if not self._manual else []
+                self._open(kind, before[0] if before else row)
+                for earlier in before:
+                    self._write(earlier)
+            self._pending.clear()
+            self._write(row)
 
-    def _auto_wants(self, kind: str, armed: bool | None, now_s: float) -> bool:
+    def _write(self, row: dict[str, float]) -> None:
+        writer = self._writer
+        assert writer is not None
+        writer.write_row({c: row.get(c, math.nan) for c in writer.columns})
+        self._last = {"rx_s": row["rx_s"], "t_ms": row.get("t_ms", math.nan)}
+
+    def _keep_pending(self, kind: str, row: dict[str, float]) -> None:
+        self._pending.append(row)
+        # A basic link keeps a little more than it needs, so its start is always seen.
+        keep_s = BASIC_MIN_S + 1.0 if kind == "basic" else BEFORE_ARM_S
+        while self._pending and row["rx_s"] - self._pending[0]["rx_s"] > keep_s:
+            self._pending.popleft()
+
+    def _auto_wants(
+        self, kind: str, armed: bool | None, row: dict[str, float], now_s: float
+    ) -> bool:
         if kind == "basic":
-            return True
-        if armed:
+            # Recorded whole, once it has lasted: the lines before a profile switch do not.
+            return self._writer is not None or (
+                bool(self._pending) and now_s - self._pending[0]["rx_s"] >= BASIC_MIN_S
+            )
+        motors_on = any(row.get(p, 0.0) > 0.0 for p in _PWM)
+        if armed and motors_on:
             self._flying = True
             self._disarmed_at_s = None
         elif self._flying:
@@ -217,17 +274,18 @@ class FlightRecorder:
         truth = sorted(c for c, v in row.items() if c.startswith("true_") and not math.isnan(v))
         columns = (*FULL_FIELDS, "rx_s", *truth) if kind == "full" else (*_BASIC_COLUMNS, *truth)
         stem = "flight-" + started.strftime("%Y%m%d-%H%M%S")
-        path = self.directory / f"{stem}.csv"
+        path = self.directory / f"{stem}{self.suffix}"
         n = 1
         while path.exists():
             n += 1
-            path = self.directory / f"{stem}-{n}.csv"
+            path = self.directory / f"{stem}-{n}{self.suffix}"
         meta = {**self.meta, "started": started.isoformat(timespec="seconds"), "profile": kind}
         try:
             self._writer = RecordingWriter(path, meta, columns)
         except OSError as error:
             raise RecordingError(f"cannot write the recording {path}: {error.strerror}") from error
         self._kind = kind
+        self._auto_file = not self._manual
         self._first = {"rx_s": row["rx_s"], "t_ms": row.get("t_ms", math.nan)}
 
     def _close(self) -> Path | None:
@@ -237,6 +295,10 @@ class FlightRecorder:
         writer.close()
         self._writer = None
         self._kind = None
+        if self._auto_file and writer.rows < MIN_AUTO_ROWS and writer.path is not None:
+            # A link that came up and went down at once: not a flight anyone can use.
+            writer.path.unlink(missing_ok=True)
+            return None
         return writer.path
 
     def flush_if_due(self) -> None:
@@ -252,14 +314,15 @@ class FlightRecorder:
             self._close()
 
     def recordings(self) -> list[RecordingInfo]:
-        """Every ``*.csv`` in the directory, newest first, with its length."""
+        """Every ``*.csv`` and ``*.csv.gz`` in the directory, newest first, with its length."""
         with self._lock:
             active = None if self._writer is None else self._writer.path
             live = (self._first, self._last, self._writer.rows if self._writer else 0)
         out = []
         if not self.directory.is_dir():
             return []
-        for path in sorted(self.directory.glob("*.csv"), key=_mtime, reverse=True):
+        files = [*self.directory.glob("*.csv"), *self.directory.glob("*.csv.gz")]
+        for path in sorted(files, key=_mtime, reverse=True):
             if path == active:
                 first, last, rows = live
                 if not math.isnan(first.get("t_ms", math.nan)):

@@ -55,9 +55,10 @@ def _recorder(args: argparse.Namespace, source: str, firmware: str) -> FlightRec
     meta: dict[str, object] = {"source": source, "vehicle": args.vehicle, "firmware": firmware}
     if source == "serial":
         meta["baud"] = args.baud
+    compress = args.record_gzip
     if args.record is None:
-        return FlightRecorder(DEFAULT_RECORD_DIR, meta, auto=False)
-    return FlightRecorder(args.record, meta, auto=True)
+        return FlightRecorder(DEFAULT_RECORD_DIR, meta, auto=False, compress=compress)
+    return FlightRecorder(args.record, meta, auto=True, compress=compress)
 
 
 @contextmanager
