@@ -72,6 +72,13 @@ def run(args: argparse.Namespace) -> int:
     check_outputs(args.json, args.report)
     from tqdm import tqdm
 
+    from quadgs.analyzer.limits import RowChecks
+    from quadgs.protocol.recording import read_recording
+
+    # Read and checked before the analysis is even imported (seconds of scipy and numba):
+    # a bad file is answered at once.
+    recording = read_recording(args.recording, strict=False, check=RowChecks(args.recording))
+
     from quadgs.analyzer.core import analyze
 
     bar = tqdm(total=1, desc="analyze", unit="step", disable=not sys.stderr.isatty(), leave=False)
@@ -84,7 +91,7 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         result = analyze(
-            args.recording,
+            recording,
             report_dir=args.report,
             progress=progress,
             closed_loop=not args.no_replay,
