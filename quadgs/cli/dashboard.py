@@ -7,6 +7,7 @@ With neither ``--serial`` nor ``--zenoh`` it starts the built-in simulated vehic
 from __future__ import annotations
 
 import argparse
+import logging
 import signal
 import sys
 import threading
@@ -46,7 +47,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--host",
         default=DEFAULT_HOST,
         help="address to serve the page on (default 127.0.0.1; anything else is reachable "
-        "from other machines, without authentication)",
+        "from other machines, and the page then needs the token of the URL printed)",
     )
     parser.add_argument("--record", metavar="DIR", help="record every flight into DIR")
     parser.add_argument(
@@ -63,6 +64,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_effect_arguments(parser)
 
 
+def _terminal_log() -> None:
+    """The station's own events (link up and down, refused pages) as one line each."""
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("quadgs: %(message)s"))
+    logger = logging.getLogger("quadgs")
+    logger.addHandler(handler)
+    logger.setLevel(logging.INFO)
+    logger.propagate = False
+
+
 def run(args: argparse.Namespace) -> int:
     """Start the dashboard and serve until interrupted."""
     from quadgs.groundstation.session import open_session
@@ -70,7 +81,8 @@ def run(args: argparse.Namespace) -> int:
     if args.host != DEFAULT_HOST:
         print(
             f"quadgs: warning: serving on {args.host}, not 127.0.0.1: anyone who can reach "
-            "this address can fly the vehicle (the page has no login)",
+            "this address and has the URL printed below (its token) can fly the vehicle; "
+            "the page is plain HTTP, so the token is readable on the network",
             file=sys.stderr,
         )
     if not 0 < args.port < 65536:
@@ -80,6 +92,7 @@ def run(args: argparse.Namespace) -> int:
     if args.record is not None and Path(args.record).is_file():
         raise DashboardArgumentError(f"--record {args.record} is a file, not a directory")
 
+    _terminal_log()
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     with open_session(args) as session:

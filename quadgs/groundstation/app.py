@@ -31,6 +31,7 @@ from quadgs.groundstation.analyze_panel import AnalysisRunner, AnalyzePanel
 from quadgs.groundstation.control import MAX_ANGLE_RAD, ControlArbiter, kill_capability
 from quadgs.groundstation.recorder import FlightRecorder, RecordingInfo
 from quadgs.groundstation.replay import Replay
+from quadgs.groundstation.state_text import armed_text, control_text
 from quadgs.groundstation.station import Station, StationStatus
 from quadgs.groundstation.web_guard import protect
 from quadgs.protocol.errors import RecordingError
@@ -185,17 +186,22 @@ def _badge(text: str, colour: str) -> str:
     )
 
 
-def status_html(status: StationStatus, pilot: bool, holder_known: bool) -> str:
-    """The state-at-a-glance block: link, armed, failsafe, landing cut, firmware, control."""
+def status_html(
+    status: StationStatus,
+    pilot: bool,
+    holder_known: bool,
+    me: int | None = None,
+    holder: int | None = None,
+) -> str:
+    """The state-at-a-glance block: link, armed, failsafe, landing cut, firmware, control.
+
+    With ``me`` (this tab's id) it says which tab flies (``holder``).
+    """
     green, red, grey, amber, blue = "#2a9d3f", "#d7263d", "#8a8f98", "#e08e0b", "#3066be"
     link_colour = green if status.link_state == "UP" else red
     badges = [_badge(f"link {status.link_state.lower()}", link_colour)]
-    if status.armed is None:
-        badges.append(_badge("armed ?", grey))
-    else:
-        badges.append(
-            _badge("ARMED" if status.armed else "disarmed", red if status.armed else grey)
-        )
+    armed, kind = armed_text(status)
+    badges.append(_badge(armed, red if kind == "armed" else grey))
     if status.failsafe:
         badges.append(_badge("FAILSAFE", amber))
     if status.landing_cut:
@@ -203,7 +209,9 @@ def status_html(status: StationStatus, pilot: bool, holder_known: bool) -> str:
     if status.kill_latched:
         badges.append(_badge("KILL latched", red))
     badges.append(_badge(f"firmware {status.firmware}", blue))
-    if pilot:
+    if me is not None:
+        badges.append(_badge(control_text(me, holder), green if pilot else grey))
+    elif pilot:
         badges.append(_badge("you fly", green))
     else:
         badges.append(_badge("watching" if holder_known else "nobody flies", grey))
@@ -859,7 +867,7 @@ class _TabView:
     ) -> None:
         """Status badges, link table, log and recordings list; sent only when changed."""
         holder = self.dash.arbiter.holder
-        text = status_html(status, holder == self.id, holder is not None)
+        text = status_html(status, holder == self.id, holder is not None, self.id, holder)
         if text != self.last_status:
             self.status.content = text
             self.last_status = text

@@ -174,6 +174,8 @@ class StationStatus:
     unsent_bytes: int = 0
     rejected: dict[str, int] = field(default_factory=dict)
     recording: str | None = None
+    #: Time [s] since the link went down (``None`` while it is up or before it first was).
+    link_down_s: float | None = None
 
 
 class Station:
@@ -222,6 +224,8 @@ class Station:
         self._wanted_profile: tuple[bool, int] | None = None
         self._profile_requested_s = -math.inf
         self._seen_up = False
+        self._link_name: str | None = None
+        self._link_down_at_s: float | None = None
 
     # -- life cycle ------------------------------------------------------------------------
 
@@ -401,6 +405,7 @@ class Station:
                 lines=self.ring.total,
                 rejected=dict(self._decoder.rejected),
                 recording=None if self.recorder is None else self.recorder.active_name,
+                link_down_s=None if self._link_down_at_s is None else now - self._link_down_at_s,
             )
 
     # -- internals -------------------------------------------------------------------------
@@ -422,7 +427,20 @@ class Station:
 
     def _on_link_state(self, state) -> None:
         name = getattr(state, "name", str(state))
+        with self._lock:
+            if name == self._link_name:
+                return  # said once per change, however often the link repeats it
+            self._link_name = name
+            was = {True: "ARMED", False: "disarmed", None: "nothing yet"}[self._armed]
+            if name == "UP":
+                self._link_down_at_s = None
+            elif self._seen_up and self._link_down_at_s is None:
+                self._link_down_at_s = self.clock()
         self.log(f"link {name.lower()}")
+        if name == "UP":
+            log.info("link up: %s", self.config.vehicle_id)
+        elif self._seen_up:
+            log.warning("link %s: %s, last seen %s", name.lower(), self.config.vehicle_id, was)
         if name == "UP":
             self._seen_up = True
         if (

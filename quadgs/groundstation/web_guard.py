@@ -258,9 +258,7 @@ def protect(server, host: str, port: int, token: str | None = None) -> Guard:
         verdict = judge(policy, request.path, request.headers)
         if not verdict.ok:
             peer = connection.remote_address[0] if connection.remote_address else "?"
-            log.warning(
-                "quadgs web: refused %s from %s: %s", request.path[:40], peer, verdict.reason
-            )
+            log.warning("web: refused %s from %s: %s", request.path[:40], peer, verdict.reason)
             return connection.respond(verdict.status, f"{verdict.reason}\n")
         response = inner(connection, request) if inner is not None else None
         if inspect.isawaitable(response):
