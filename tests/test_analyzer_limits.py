@@ -71,20 +71,29 @@ def test_impossible_values_are_refused_with_their_line(
     assert not (tmp_path / "o.json").exists()
 
 
+#: Rows an "endless" pipe writes at most: a reader that read it whole would still end,
+#: and the test would fail on the feeder having finished rather than hang.
+ENDLESS_MAX_ROWS = 200_000
+
+
 def _endless_pipe(path, head, rows, bad_at=None):
-    """A FIFO that yields ``head``, then the rows again and again with time running on."""
+    """A FIFO that yields ``head``, then the rows again and again with time running on.
+
+    Returns the feeder's state: ``finished`` is set if it wrote all it would before the
+    reader stopped reading (``ENDLESS_MAX_ROWS``), ``stop`` ends it.
+    """
     os.mkfifo(path)
     header = head[-1].strip().split(",")
     t_col = header.index("t_ms")
     period_ms = len(rows) * 20
-    stop = threading.Event()
+    state = {"stop": threading.Event(), "finished": False}
 
     def feed() -> None:
         try:
             with open(path, "w") as fifo:
                 fifo.write("".join(head))
                 lap = 0
-                while not stop.is_set():
+                while not state["stop"].is_set() and lap * len(rows) < ENDLESS_MAX_ROWS:
                     chunk = []
                     for i, line in enumerate(rows):
                         cells = line.rstrip("\n").split(",")
@@ -94,23 +103,30 @@ def _endless_pipe(path, head, rows, bad_at=None):
                         chunk.append(",".join(cells) + "\n")
                     fifo.write("".join(chunk))
                     lap += 1
+            state["finished"] = not state["stop"].is_set()
         except BrokenPipeError:
             pass  # the reader stopped reading: what the test waits for
 
     thread = threading.Thread(target=feed, daemon=True)
     thread.start()
-    return stop, thread
+    state["thread"] = thread
+    return state
+
+
+def _analyze_pipe(capsys, path, state):
+    try:
+        code, _, err = _analyze(capsys, path)
+    finally:
+        state["stop"].set()
+    state["thread"].join(timeout=30)
+    assert not state["finished"], "the whole pipe was read before the answer"
+    return code, err
 
 
 def test_an_endless_file_is_refused_at_its_first_bad_line(tmp_path, flight, capsys):
     _, head, rows = flight
     path = tmp_path / "endless.csv"
-    stop, thread = _endless_pipe(path, head, rows, bad_at=3000)
-    try:
-        code, _, err = _analyze(capsys, path)
-    finally:
-        stop.set()
-    thread.join(timeout=10)
+    code, err = _analyze_pipe(capsys, path, _endless_pipe(path, head, rows, bad_at=3000))
     assert code == 2 and len(err.splitlines()) == 1, err
     assert f"line {len(head) + 3001}: column 'theta' is not a finite number" in err
 
@@ -118,12 +134,7 @@ def test_an_endless_file_is_refused_at_its_first_bad_line(tmp_path, flight, caps
 def test_a_flight_beyond_the_limit_is_refused_at_the_limit(tmp_path, flight, capsys):
     _, head, rows = flight
     path = tmp_path / "endless.csv"
-    stop, thread = _endless_pipe(path, head, rows)
-    try:
-        code, _, err = _analyze(capsys, path)
-    finally:
-        stop.set()
-    thread.join(timeout=10)
+    code, err = _analyze_pipe(capsys, path, _endless_pipe(path, head, rows))
     assert code == 2 and len(err.splitlines()) == 1, err
     assert f"longer than the analyzer's limit of {MAX_FLIGHT_S:.0f} s" in err
     line = int(err.split(" line ")[1].split(":")[0])
