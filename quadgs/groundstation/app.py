@@ -33,7 +33,7 @@ from quadgs.groundstation.recorder import FlightRecorder, RecordingInfo
 from quadgs.groundstation.replay import Replay
 from quadgs.groundstation.state_text import armed_text, control_text
 from quadgs.groundstation.station import Station, StationStatus
-from quadgs.groundstation.web_guard import protect
+from quadgs.groundstation.web_guard import GuardError, protect
 from quadgs.protocol.errors import RecordingError
 from quadgs.simulator.params import NOMINAL
 
@@ -963,7 +963,11 @@ class Dashboard:
             )
         self.port = port
         self.host = host
-        self.guard = protect(self.server, host, port)
+        try:
+            self.guard = protect(self.server, host, port)
+        except GuardError:
+            self.server.stop()
+            raise
         self.server.gui.configure_theme(show_share_button=False)
         self.server.scene.set_up_direction("+z")
         # Behind and to the right of the vehicle, looking at its hover height.

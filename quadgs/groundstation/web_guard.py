@@ -42,6 +42,8 @@ from dataclasses import dataclass
 from http.cookies import SimpleCookie
 from urllib.parse import parse_qs, urlsplit
 
+from quadgs.errors import QuadgsError
+
 log = logging.getLogger(__name__)
 
 #: The query parameter and (with the port appended) the cookie that carry the token.
@@ -50,7 +52,7 @@ COOKIE_PREFIX = "quadgs_token_"
 _LOOPBACK_NAMES = ("localhost", "127.0.0.1", "[::1]")
 
 
-class GuardError(RuntimeError):
+class GuardError(QuadgsError, RuntimeError):
     """The page could not be guarded (viser's server is not where it is looked for)."""
 
 
