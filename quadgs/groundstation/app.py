@@ -34,6 +34,7 @@ from quadgs.groundstation.readouts import recordings_html
 from quadgs.groundstation.recorder import FlightRecorder
 from quadgs.groundstation.station import Station
 from quadgs.groundstation.view import TabView
+from quadgs.groundstation.web_guard import GuardError, protect
 from quadgs.protocol.firmwares import capabilities
 
 log = logging.getLogger(__name__)
@@ -96,6 +97,11 @@ class Dashboard:
             )
         self.port = port
         self.host = host
+        try:
+            self.guard = protect(self.server, host, port)
+        except GuardError:
+            self.server.stop()
+            raise
         self.server.gui.configure_theme(show_share_button=False)
         self.server.scene.set_up_direction("+z")
         # Behind and to the right of the vehicle, looking at its hover height.
@@ -109,8 +115,8 @@ class Dashboard:
 
     @property
     def url(self) -> str:
-        """The page's address."""
-        return f"http://{self.host}:{self.port}"
+        """The page's address (with the token the page needs beyond loopback)."""
+        return self.guard.url
 
     def _commands(self) -> None:
         """viser's hotkey commands, one per :data:`~quadgs.groundstation.controls.KEY_COMMANDS`."""

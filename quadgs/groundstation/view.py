@@ -337,7 +337,9 @@ class TabView:
         """Status badges, link table, log and recordings list; sent only when changed."""
         holder = self.dash.arbiter.holder
         self._send(
-            "status", self.status, status_html(status, holder == self.id, holder is not None)
+            "status",
+            self.status,
+            status_html(status, holder == self.id, holder is not None, self.id, holder),
         )
         self._send("link", self.tabs.link.health, link_html(status))
         self._send("log", self.tabs.log, log)
