@@ -16,6 +16,8 @@ from quadgs.groundstation.control import (
     CommandScheduler,
     ControlArbiter,
     Sticks,
+    describe_controller,
+    gcs_id,
 )
 from quadgs.protocol.uplink import (
     MOTORS_ARM,
@@ -255,3 +257,16 @@ def test_arbiter_one_pilot_explicit_take_over_and_loss():
 def test_unknown_firmware_is_refused_by_name():
     with pytest.raises(ValueError, match="unknown firmware 'v3'"):
         CommandScheduler("v3")
+
+
+def test_arbiter_first_to_command_takes_control_tabs_and_ground_stations_alike():
+    a = ControlArbiter()
+    gcs = gcs_id(255)
+    assert a.claim(gcs) and a.holder == gcs  # nobody held: the ground station's ARM wins
+    assert not a.claim(7) and not a.join(8)  # a tab's stick or a new tab does not
+    assert a.claim(gcs)  # claiming again is harmless
+    assert describe_controller(a.holder) == "MAVLink ground station 255"
+    assert a.take_over(7) == gcs and describe_controller(a.holder) == "tab 7"
+    assert not a.claim(gcs_id(254))  # a second ground station must ask too
+    assert a.leave(7) and describe_controller(a.holder) == "nobody"
+    assert a.claim(gcs_id(254)) and not a.leave(gcs)

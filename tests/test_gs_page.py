@@ -75,15 +75,15 @@ def test_state_at_a_glance_names_every_flag():
     text = status_html(
         status(armed=True, failsafe=True, landing_cut=True, kill_latched=True, kill_pending=True),
         pilot=False,
-        holder_known=True,
+        holder="MAVLink ground station 255",
     )
     for word in ("link up", "ARMED", "FAILSAFE", "landing cut", "KILL latched", "firmware v2"):
         assert word in text
-    assert "watching" in text and "re-sending" in text
-    quiet = status_html(status(link_state="DOWN", armed=None), pilot=True, holder_known=True)
+    assert "watching: MAVLink ground station 255 flies" in text and "re-sending" in text
+    quiet = status_html(status(link_state="DOWN", armed=None), pilot=True, holder="tab 1")
     assert "link down" in quiet and "armed ?" in quiet and "you fly" in quiet
     assert "FAILSAFE" not in quiet
-    assert "nobody flies" in status_html(status(), pilot=False, holder_known=False)
+    assert "nobody flies" in status_html(status(), pilot=False, holder=None)
 
 
 def test_link_health_shows_rates_use_age_and_rejects_by_reason():

@@ -28,7 +28,12 @@ import viser
 
 from quadgs.errors import QuadgsError
 from quadgs.groundstation.analyze_panel import AnalysisRunner, AnalyzePanel
-from quadgs.groundstation.control import MAX_ANGLE_RAD, ControlArbiter, kill_capability
+from quadgs.groundstation.control import (
+    MAX_ANGLE_RAD,
+    ControlArbiter,
+    describe_controller,
+    kill_capability,
+)
 from quadgs.groundstation.recorder import FlightRecorder, RecordingInfo
 from quadgs.groundstation.replay import Replay
 from quadgs.groundstation.station import Station, StationStatus
@@ -184,7 +189,7 @@ def _badge(text: str, colour: str) -> str:
     )
 
 
-def status_html(status: StationStatus, pilot: bool, holder_known: bool) -> str:
+def status_html(status: StationStatus, pilot: bool, holder: str | None) -> str:
     """The state-at-a-glance block: link, armed, failsafe, landing cut, firmware, control."""
     green, red, grey, amber, blue = "#2a9d3f", "#d7263d", "#8a8f98", "#e08e0b", "#3066be"
     link_colour = green if status.link_state == "UP" else red
@@ -205,7 +210,7 @@ def status_html(status: StationStatus, pilot: bool, holder_known: bool) -> str:
     if pilot:
         badges.append(_badge("you fly", green))
     else:
-        badges.append(_badge("watching" if holder_known else "nobody flies", grey))
+        badges.append(_badge(f"watching: {holder} flies" if holder else "nobody flies", grey))
     age = status.last_line_age_s
     age_text = "no telemetry yet" if age is None else f"last line {age * 1e3:.0f} ms ago"
     if status.kill_pending:
@@ -373,6 +378,7 @@ class _TabView:
         self.last_log = ""
         self.last_recordings = ""
         self.last_ui_sticks = None
+        self.last_pilot = dash.arbiter.may_fly(self.id)
         self.keys = {"roll": _KeyHold(), "pitch": _KeyHold()}
         self._build()
 
@@ -858,7 +864,12 @@ class _TabView:
     ) -> None:
         """Status badges, link table, log and recordings list; sent only when changed."""
         holder = self.dash.arbiter.holder
-        text = status_html(status, holder == self.id, holder is not None)
+        pilot = holder == self.id
+        if pilot != self.last_pilot:  # control can move without this tab asking (MAVLink)
+            self.last_pilot = pilot
+            self._apply_pilot(pilot)
+        label = None if holder is None else describe_controller(holder)
+        text = status_html(status, pilot, label)
         if text != self.last_status:
             self.status.content = text
             self.last_status = text
@@ -919,6 +930,8 @@ class Dashboard:
         The vehicle is simulated: draw its ground truth.
     vehicle_label : str
         Shown in the panel title.
+    arbiter : ControlArbiter or None
+        Who holds control, shared with a MAVLink endpoint; a new one when ``None``.
     """
 
     def __init__(
@@ -929,6 +942,7 @@ class Dashboard:
         recorder: FlightRecorder | None = None,
         truth: bool = False,
         vehicle_label: str = "sim",
+        arbiter: ControlArbiter | None = None,
     ) -> None:
         self.station = station
         self.recorder = recorder
@@ -936,7 +950,7 @@ class Dashboard:
         self.analysis = AnalysisRunner()
         self.truth = truth
         self.vehicle_label = vehicle_label
-        self.arbiter = ControlArbiter()
+        self.arbiter = ControlArbiter() if arbiter is None else arbiter
         #: Wall clock minus the station's monotonic clock [s], for ``data-rx``.
         self.wall_offset_s = time.time() - station.clock()
         self._views: dict[int, _TabView] = {}

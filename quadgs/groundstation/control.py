@@ -3,7 +3,7 @@
 Pure state machines: no threads, no I/O, time passed in. :class:`CommandScheduler` turns the
 pilot's sticks and buttons into uplink packets by the firmware's sending policy, decides ARM,
 and keeps re-sending KILL until telemetry shows the motors stopped. :class:`ControlArbiter`
-decides which browser tab is the pilot.
+decides who is the pilot: a browser tab or a MAVLink ground station.
 
 Sending policy (PROTOCOL.md):
 
@@ -29,6 +29,7 @@ Sending policy (PROTOCOL.md):
 from __future__ import annotations
 
 import math
+import threading
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
@@ -413,40 +414,72 @@ class CommandScheduler:
 
 
 class ControlArbiter:
-    """Which browser tab is the pilot: one holds control, the others watch.
+    """Who is the pilot: one browser tab or one MAVLink ground station; the others watch.
 
-    The first tab to join while nobody holds control becomes the pilot; any other tab takes
-    over only by asking (:meth:`take_over`). When the pilot leaves nobody holds control until
-    a tab asks or a new tab joins.
+    A controller is named by an id: a tab by viser's client id (an ``int``), a ground station
+    by :func:`gcs_id` (``"mavlink:255"``). Whoever first joins (a tab opening) or first
+    commands (:meth:`claim`: a tab's stick, a ground station's ARM or MANUAL_CONTROL) while
+    nobody holds control becomes the pilot; anyone else takes over only by asking
+    (:meth:`take_over`). When the pilot leaves (a tab closed, a ground station's heartbeats
+    stopped) nobody holds control until someone joins, claims or asks. KILL is nobody's to
+    grant: every controller may send it, and the arbiter is not asked.
+
+    Pure bookkeeping; the lock only makes check-and-set one step, because tabs (viser's
+    threads) and ground stations (the MAVLink thread) ask at the same time.
     """
 
     def __init__(self) -> None:
-        self._holder: str | None = None
+        self._holder: int | str | None = None
+        self._lock = threading.Lock()
 
     @property
-    def holder(self) -> str | None:
-        """The pilot tab's id, or ``None``."""
+    def holder(self) -> int | str | None:
+        """The pilot's id, or ``None``."""
         return self._holder
 
-    def join(self, client_id: str) -> bool:
+    def join(self, client_id: int | str) -> bool:
         """A tab opened; returns whether it became the pilot."""
-        if self._holder is None:
-            self._holder = client_id
-            return True
-        return False
+        return self.claim(client_id)
 
-    def take_over(self, client_id: str) -> str | None:
+    def claim(self, client_id: int | str) -> bool:
+        """``client_id`` commands: it becomes the pilot if nobody is; returns whether it is."""
+        with self._lock:
+            if self._holder is None:
+                self._holder = client_id
+            return self._holder == client_id
+
+    def take_over(self, client_id: int | str) -> int | str | None:
         """``client_id`` becomes the pilot; returns the previous pilot (or ``None``)."""
-        previous, self._holder = self._holder, client_id
+        with self._lock:
+            previous, self._holder = self._holder, client_id
         return previous if previous != client_id else None
 
-    def leave(self, client_id: str) -> bool:
-        """A tab closed; returns whether it was the pilot (so the pilot is now lost)."""
-        if self._holder == client_id:
-            self._holder = None
-            return True
-        return False
+    def leave(self, client_id: int | str) -> bool:
+        """``client_id`` went away; returns whether it was the pilot (the pilot is now lost)."""
+        with self._lock:
+            if self._holder == client_id:
+                self._holder = None
+                return True
+            return False
 
-    def may_fly(self, client_id: str) -> bool:
+    def may_fly(self, client_id: int | str) -> bool:
         """Whether input from ``client_id`` may move the sticks or arm."""
         return self._holder == client_id
+
+
+#: The prefix of a MAVLink ground station's controller id.
+GCS_PREFIX = "mavlink:"
+
+
+def gcs_id(system_id: int) -> str:
+    """The controller id of the MAVLink ground station with MAVLink system id ``system_id``."""
+    return f"{GCS_PREFIX}{system_id}"
+
+
+def describe_controller(holder: int | str | None) -> str:
+    """Who holds control, in words for the page: ``"tab 3"``, ``"MAVLink ground station 255"``."""
+    if holder is None:
+        return "nobody"
+    if isinstance(holder, str) and holder.startswith(GCS_PREFIX):
+        return f"MAVLink ground station {holder[len(GCS_PREFIX) :]}"
+    return f"tab {holder}"
