@@ -12,6 +12,7 @@ import sys
 import threading
 from pathlib import Path
 
+from quadgs.cli.mavlink import add_mavlink_key_argument
 from quadgs.errors import QuadgsError
 from quadgs.simulator.effects import add_effect_arguments
 
@@ -55,6 +56,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="ENDPOINT",
         help="where the built-in simulated vehicle listens (default tcp/127.0.0.1:7447)",
     )
+    parser.add_argument(
+        "--mavlink",
+        metavar="ENDPOINT",
+        help="also show the vehicle to MAVLink ground stations on ENDPOINT "
+        "(e.g. udpout:127.0.0.1:14550, where QGroundControl listens)",
+    )
+    add_mavlink_key_argument(parser)
     add_effect_arguments(parser)
 
 
@@ -74,6 +82,13 @@ def run(args: argparse.Namespace) -> int:
         raise DashboardArgumentError(f"--serial {args.serial}: no such device")
     if args.record is not None and Path(args.record).is_file():
         raise DashboardArgumentError(f"--record {args.record} is a file, not a directory")
+
+    if args.mavlink is not None:
+        from quadgs.mavlink.endpoint import read_key
+        from quadgs.mavlink.signing import check_endpoint
+
+        args.mavlink_key = read_key(args.mavlink_key_file)
+        check_endpoint(args.mavlink, args.mavlink_key)
 
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())

@@ -13,6 +13,7 @@ from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
 
 from quadgs.groundstation.app import Dashboard
+from quadgs.groundstation.control import ControlArbiter
 from quadgs.groundstation.recorder import FlightRecorder
 from quadgs.groundstation.station import Station, StationConfig
 from quadgs.protocol.links import LinkState, ZenohLink, open_link
@@ -115,6 +116,7 @@ def open_session(args: argparse.Namespace) -> Iterator[Session]:
         config = StationConfig(firmware=firmware, source=source, vehicle_id=args.vehicle, baud=baud)
         recorder = _recorder(args, source, firmware)
         station = Station(link, config, recorder=recorder)
+        arbiter = ControlArbiter()
         dashboard = Dashboard(
             station,
             host=args.host,
@@ -122,6 +124,7 @@ def open_session(args: argparse.Namespace) -> Iterator[Session]:
             recorder=recorder,
             truth=truth,
             vehicle_label=f"{args.vehicle} · {firmware}",
+            arbiter=arbiter,
         )
         stack.callback(dashboard.close)
         if source == "sim":
@@ -132,4 +135,13 @@ def open_session(args: argparse.Namespace) -> Iterator[Session]:
         stack.callback(station.close)
         if truth and isinstance(link, ZenohLink):
             feed_truth(link, station)
+        if getattr(args, "mavlink", None) is not None:
+            from quadgs.mavlink.endpoint import MavlinkEndpoint
+
+            mavlink = MavlinkEndpoint(
+                station, arbiter, args.mavlink, getattr(args, "mavlink_key", None)
+            )
+            mavlink.start()
+            stack.callback(mavlink.close)
+            description += f"; MAVLink system 1 on {args.mavlink}"
         yield Session(dashboard, station, description, endpoint)

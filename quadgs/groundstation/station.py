@@ -218,6 +218,7 @@ class Station:
         self._last_line_s: float | None = None
         self._last_sent_s: float | None = None
         self._line_listeners: list[Callable[[str, float, dict[str, float]], None]] = []
+        self._status_listeners: list[Callable[[str], None]] = []
         self._thread: threading.Thread | None = None
         self._wanted_profile: tuple[bool, int] | None = None
         self._profile_requested_s = -math.inf
@@ -352,6 +353,10 @@ class Station:
         """Call ``callback(kind, rx_s, values)`` on the link's thread for every data line."""
         self._line_listeners.append(callback)
 
+    def add_status_listener(self, callback: Callable[[str], None]) -> None:
+        """Call ``callback(text)`` on the link's thread for every status line of the vehicle."""
+        self._status_listeners.append(callback)
+
     # -- reads -----------------------------------------------------------------------------
 
     def window(self, seconds: float) -> dict[str, np.ndarray]:
@@ -471,6 +476,8 @@ class Station:
                 self._on_basic(now, item)
             elif isinstance(item, StatusLine):
                 self.log(f"vehicle: {item.text}")
+                for listener in self._status_listeners:
+                    listener(item.text)
             elif isinstance(item, FieldsHeader):
                 self._profile = "full"
             elif isinstance(item, Rejected):

@@ -1,0 +1,223 @@
+"""The MAVLink endpoint against real clients: pymavlink as a ground station, and MAVProxy.
+
+One simulated v2 vehicle (zenoh on loopback) serves the module; each test flies it through
+its own station and endpoint. What the vehicle did is read from its own telemetry (the
+station's ring of downlink lines), not from what the endpoint says about it.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from quadgs.groundstation.control import ControlArbiter, gcs_id
+from quadgs.groundstation.station import Station, StationConfig
+from quadgs.mavlink.endpoint import MavlinkEndpoint
+from quadgs.mavlink.incoming import GCS_TIMEOUT_S
+from quadgs.mavlink.signing import signing_key
+from quadgs.protocol.links import open_link
+from quadgs.simulator.service import VehicleService
+from tests.conftest import free_tcp_port
+from tests.mavlink_support import Gcs, free_udp_port, wait_for
+
+VEHICLE = "mav"
+BOOT_S = 20.0  # v2 calibrates about 8 s before its first line
+
+
+@pytest.fixture(scope="module")
+def vehicle():
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    service = VehicleService(vehicle_id=VEHICLE, listen=endpoint, firmware="v2")
+    service.start()
+    try:
+        yield endpoint
+    finally:
+        service.stop()
+
+
+@pytest.fixture
+def station(vehicle):
+    link = open_link(f"zenoh://{vehicle}?vehicle={VEHICLE}")
+    station = Station(link, StationConfig(firmware="v2", source="zenoh", vehicle_id=VEHICLE))
+    station.start()
+    try:
+        assert wait_for(lambda: station.status().profile == "full", BOOT_S)
+        yield station
+    finally:
+        station.close()
+
+
+def latest(station: Station, column: str) -> float:
+    values = station.window(1.0)[column]
+    return float(values[-1]) if len(values) else math.nan
+
+
+def fly(gcs: Gcs, seconds: float, **sticks: int) -> None:
+    """MANUAL_CONTROL at 20 Hz for ``seconds``."""
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        gcs.manual(**sticks)
+        time.sleep(0.05)
+
+
+def test_pymavlink_arms_climbs_rolls_and_kills(station):
+    port = free_udp_port()
+    gcs = Gcs(f"udpin:127.0.0.1:{port}")
+    arbiter = ControlArbiter()
+    try:
+        with MavlinkEndpoint(station, arbiter, f"udpout:127.0.0.1:{port}"):
+            assert wait_for(lambda: "ATTITUDE" in gcs.last and "SYS_STATUS" in gcs.last, 5.0)
+            assert gcs.armed() is False
+            gcs.arm()
+            assert wait_for(lambda: gcs.acks, 3.0)
+            assert gcs.acks[-1].result == 0  # MAV_RESULT_ACCEPTED
+            assert arbiter.holder == gcs_id(255)  # the first to command took control
+            assert wait_for(lambda: latest(station, "armed") == 1.0, 3.0)
+            assert wait_for(lambda: gcs.armed(), 3.0)  # its HEARTBEAT says so too
+
+            fly(gcs, 1.5, z=1000)  # full climb rate
+            assert latest(station, "z_ref") > 0.4
+            assert wait_for(lambda: latest(station, "z") > 0.15, 3.0)
+            assert -gcs.last["LOCAL_POSITION_NED"].z > 0.1
+
+            fly(gcs, 0.5, y=1000, z=500)  # full right roll, height held
+            assert latest(station, "phi_ref") == pytest.approx(math.radians(10), abs=0.01)
+            z_ref = latest(station, "z_ref")
+            fly(gcs, 0.5, y=1000, z=500)
+            assert latest(station, "z_ref") == pytest.approx(z_ref, abs=0.02)
+            assert wait_for(lambda: latest(station, "phi") > math.radians(3), 2.0)
+
+            n = len(gcs.acks)
+            gcs.arm(arm=False, force=True)  # forced disarm = KILL
+            assert wait_for(lambda: len(gcs.acks) > n, 3.0) and gcs.acks[-1].result == 0
+            pwm = ("pwm1", "pwm2", "pwm3", "pwm4")
+            assert wait_for(
+                lambda: (
+                    latest(station, "armed") == 0.0 and all(latest(station, p) == 0 for p in pwm)
+                ),
+                2.0,
+            )
+            assert wait_for(lambda: gcs.armed() is False, 3.0)
+    finally:
+        gcs.close()
+
+
+def test_a_second_ground_station_a_flood_and_lost_heartbeats(station):
+    port = free_udp_port()
+    url = f"udpout:127.0.0.1:{port}"
+    pilot, rival = Gcs(url, 255), Gcs(url, 254)  # one endpoint, two ground stations
+    arbiter = ControlArbiter()
+    try:
+        with MavlinkEndpoint(station, arbiter, f"udpin:127.0.0.1:{port}") as endpoint:
+            # udpin: the endpoint answers whoever spoke (their heartbeats)
+            for gcs in (pilot, rival):
+                assert wait_for(lambda g=gcs: "HEARTBEAT" in g.last, 5.0)
+            pilot.manual(z=500)  # the first to command takes control
+            assert wait_for(lambda: arbiter.holder == gcs_id(255), 2.0)
+
+            rival.arm()
+            assert wait_for(lambda: rival.acks, 3.0)
+            assert rival.acks[-1].result == 2  # MAV_RESULT_DENIED
+            assert wait_for(lambda: any("holds control" in t for t in rival.texts), 2.0), (
+                rival.texts
+            )
+            for _ in range(200):  # a flood of pilot input from the one not in control
+                rival.manual(y=1000, z=1000)
+            # garbage, a truncated frame, an unknown message, out-of-range sticks
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+                for junk in (b"\xfd\x09\x00\x00\x00\xff" * 50, bytes(range(256)) * 4):
+                    for _ in range(50):
+                        sock.sendto(junk, ("127.0.0.1", port))
+            assert wait_for(lambda: endpoint.ignored["bad MAVLink data"] > 0, 5.0)
+            for _ in range(100):  # paced: a burst beyond the socket's buffer is the kernel's
+                pilot.send(lambda mav: mav.param_request_list_send(1, 1))
+                pilot.manual(x=4000, z=500)
+                time.sleep(0.002)
+            assert wait_for(
+                lambda: endpoint.ignored["MANUAL_CONTROL axis out of range"] >= 95, 5.0
+            ), endpoint.ignored
+            assert station.sticks.roll_ref_rad == 0.0 and station.sticks.height_ref_m == 0.0
+            assert arbiter.holder == gcs_id(255)
+            logged = [text for _, text in station.messages if "MAVLink:" in text]
+            assert len(logged) == len(set(logged))  # each reason once, not per message
+            assert any("out of range" in text for text in logged)
+            # the link still works: a valid command after the flood is answered
+            n = len(pilot.acks)
+            pilot.arm()
+            assert wait_for(lambda: len(pilot.acks) > n, 3.0) and pilot.acks[-1].result == 0
+            assert wait_for(lambda: latest(station, "armed") == 1.0, 3.0)
+
+            pilot.beating = False  # the pilot's ground station goes quiet: like a closed tab
+            assert wait_for(lambda: arbiter.holder is None, GCS_TIMEOUT_S + 2.0)
+            assert wait_for(lambda: not station.status().streaming, 2.0)
+            assert any("stopped sending heartbeats" in text for _, text in station.messages)
+            rival.arm(arm=False, force=True)  # KILL from anyone
+            assert wait_for(lambda: latest(station, "armed") == 0.0, 3.0)
+    finally:
+        pilot.close()
+        rival.close()
+
+
+def test_with_a_key_only_signed_commands_act(station):
+    key = signing_key("correct horse battery staple")
+    port = free_udp_port()
+    url = f"udpin:127.0.0.1:{port}"
+    unsigned, signed = Gcs(url, 250), None
+    try:
+        with MavlinkEndpoint(station, ControlArbiter(), f"udpout:127.0.0.1:{port}", key) as ep:
+            assert wait_for(lambda: "HEARTBEAT" in unsigned.last, 5.0)
+            # what the vehicle sends is signed (incompat flag MAVLINK_IFLAG_SIGNED)
+            assert unsigned.last["HEARTBEAT"].get_msgbuf()[2] & 0x01
+            unsigned.arm()
+            assert wait_for(lambda: ep.ignored["unsigned or wrongly signed message refused"], 3)
+            assert not unsigned.acks and latest(station, "armed") == 0.0
+            unsigned.close()
+            signed = Gcs(url, 251, key)
+            signed.arm()
+            assert wait_for(lambda: signed.acks, 5.0) and signed.acks[-1].result == 0
+            assert wait_for(lambda: latest(station, "armed") == 1.0, 3.0)
+            signed.arm(arm=False, force=True)
+            assert wait_for(lambda: latest(station, "armed") == 0.0, 3.0)
+    finally:
+        unsigned.close()
+        if signed is not None:
+            signed.close()
+
+
+MAVPROXY = shutil.which("mavproxy.py", path=str(Path(sys.executable).parent))
+
+
+@pytest.mark.skipif(MAVPROXY is None, reason="MAVProxy is not installed (pip install mavproxy)")
+def test_mavproxy_detects_the_vehicle_and_arms_it(station, tmp_path):
+    port = free_udp_port()
+    with MavlinkEndpoint(station, ControlArbiter(), f"udpout:127.0.0.1:{port}"):
+        proc = subprocess.Popen(
+            [
+                sys.executable,
+                MAVPROXY,
+                f"--master=udpin:127.0.0.1:{port}",
+                "--non-interactive",
+                "--no-state",
+                "--cmd=repeat add 1 arm throttle",
+            ],
+            cwd=tmp_path,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        try:
+            assert wait_for(lambda: latest(station, "armed") == 1.0, 30.0)
+        finally:
+            proc.terminate()
+            output, _ = proc.communicate(timeout=20)
+        assert "Detected vehicle 1:1" in output
+        assert "COMPONENT_ARM_DISARM: ACCEPTED" in output
+        station.kill()
+        assert wait_for(lambda: latest(station, "armed") == 0.0, 3.0)
