@@ -18,6 +18,7 @@ from pathlib import Path
 import pytest
 
 from quadgs.groundstation.control import ControlArbiter, gcs_id
+from quadgs.groundstation.session import open_session
 from quadgs.groundstation.station import Station, StationConfig
 from quadgs.mavlink.endpoint import MavlinkEndpoint
 from quadgs.mavlink.incoming import GCS_TIMEOUT_S
@@ -221,3 +222,43 @@ def test_mavproxy_detects_the_vehicle_and_arms_it(station, tmp_path):
         assert "COMPONENT_ARM_DISARM: ACCEPTED" in output
         station.kill()
         assert wait_for(lambda: latest(station, "armed") == 0.0, 3.0)
+
+
+def test_the_dashboard_and_a_ground_station_share_one_pilot(vehicle):
+    from tests.test_gs_session import dashboard_args
+
+    port = free_udp_port()
+    args = dashboard_args("--zenoh", vehicle, "--vehicle", VEHICLE)
+    args.mavlink = f"udpout:127.0.0.1:{port}"
+    gcs = Gcs(f"udpin:127.0.0.1:{port}", 253)
+    try:
+        with open_session(args) as session:
+            assert "MAVLink system 1 on udpout:127.0.0.1" in session.description
+            station = session.station
+            assert wait_for(lambda: station.status().profile == "full", BOOT_S)
+            gcs.arm()
+            assert wait_for(lambda: gcs.acks, 5.0) and gcs.acks[-1].result == 0
+            assert session.dashboard.arbiter.holder == gcs_id(253)  # the page's own arbiter
+            assert wait_for(lambda: latest(station, "armed") == 1.0, 3.0)
+            gcs.arm(arm=False, force=True)
+            assert wait_for(lambda: latest(station, "armed") == 0.0, 3.0)
+    finally:
+        gcs.close()
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["mavlink", "--zenoh", "tcp/127.0.0.1:9", "--out", "udpin:0.0.0.0:14550"],
+        ["--mavlink", "udpout:192.168.4.2:14550"],
+        ["--mavlink", "bogus:1"],
+        ["mavlink", "--zenoh", "tcp/127.0.0.1:9", "--mavlink-key-file", "/nonexistent/key"],
+    ],
+)
+def test_the_command_line_refuses_in_one_line(argv, capsys, monkeypatch):
+    from quadgs.cli import main
+
+    monkeypatch.delenv("QUADGS_MAVLINK_KEY", raising=False)
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "MAVLink" in err
