@@ -78,6 +78,8 @@ class Finding:
             "where": self.where,
             "tests": self.tests,
             "indistinguishable_from": self.indistinguishable_from,
+            # the simulator's effect specs of the fit: how `quadgs export` flies it again
+            "sim_effects": self.sim_effects,
         }
 
 

@@ -39,6 +39,7 @@ SUBCOMMANDS: dict[str, Form] = {
     "mavlink": Form(
         "quadgs.cli.mavlink", "show a vehicle on zenoh to MAVLink ground stations (no page)"
     ),
+    "export": Form("quadgs.cli.export", "write a recording as MCAP (Foxglove, PlotJuggler)"),
     "design": Form("quadgs.cli.design", "trim, linearization and LQR beside the thesis"),
     "reproduce": Form(
         "quadgs.cli.reproduce", "the thesis's tables and figures from the project's model"

@@ -51,6 +51,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--record", metavar="DIR", help="record every flight into DIR")
     parser.add_argument(
+        "--format",
+        choices=("csv", "mcap"),
+        default="csv",
+        help="recording format (default csv, which the page replays and analyzes; mcap "
+        "opens in Foxglove and PlotJuggler)",
+    )
+    parser.add_argument(
         "--sim-listen",
         default=DEFAULT_SIM_LISTEN,
         metavar="ENDPOINT",

@@ -29,6 +29,8 @@ from quadgs.protocol.recording import RecordingWriter, read_recording
 
 #: Seconds recorded after telemetry first shows the vehicle disarmed (auto mode).
 AFTER_DISARM_S = 2.0
+#: The file formats a recorder writes.
+FILE_FORMATS = ("csv", "mcap")
 _BASIC_COLUMNS = ("rx_s", "z", "w")
 _TICK_S = 0.02
 
@@ -115,12 +117,26 @@ class FlightRecorder:
         ``profile`` are added per file.
     auto : bool
         Record every flight without being asked (``--record DIR``).
+    file_format : str
+        ``"csv"`` (quadrec/1, what the page replays and analyzes) or ``"mcap"`` (for Foxglove
+        and PlotJuggler, :mod:`groundstation.mcap_writer`); the recordings list shows CSV only.
     """
 
-    def __init__(self, directory: str | Path, meta: dict[str, object], auto: bool = False) -> None:
+    def __init__(
+        self,
+        directory: str | Path,
+        meta: dict[str, object],
+        auto: bool = False,
+        file_format: str = "csv",
+    ) -> None:
+        if file_format not in FILE_FORMATS:
+            raise RecordingError(
+                f"unknown recording format {file_format!r}: expected {' or '.join(FILE_FORMATS)}"
+            )
         self.directory = Path(directory)
         self.meta = dict(meta)
         self.auto = auto
+        self.file_format = file_format
         if auto:
             self._make_directory()
         self._lock = threading.Lock()
@@ -217,14 +233,20 @@ class FlightRecorder:
         truth = sorted(c for c, v in row.items() if c.startswith("true_") and not math.isnan(v))
         columns = (*FULL_FIELDS, "rx_s", *truth) if kind == "full" else (*_BASIC_COLUMNS, *truth)
         stem = "flight-" + started.strftime("%Y%m%d-%H%M%S")
-        path = self.directory / f"{stem}.csv"
+        suffix = f".{self.file_format}"
+        path = self.directory / f"{stem}{suffix}"
         n = 1
         while path.exists():
             n += 1
-            path = self.directory / f"{stem}-{n}.csv"
+            path = self.directory / f"{stem}-{n}{suffix}"
         meta = {**self.meta, "started": started.isoformat(timespec="seconds"), "profile": kind}
         try:
-            self._writer = RecordingWriter(path, meta, columns)
+            if self.file_format == "mcap":
+                from quadgs.groundstation.mcap_writer import McapRecordingWriter
+
+                self._writer = McapRecordingWriter(path, meta, columns, live=True)
+            else:
+                self._writer = RecordingWriter(path, meta, columns)
         except OSError as error:
             raise RecordingError(f"cannot write the recording {path}: {error.strerror}") from error
         self._kind = kind

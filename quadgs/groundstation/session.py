@@ -56,9 +56,10 @@ def _recorder(args: argparse.Namespace, source: str, firmware: str) -> FlightRec
     meta: dict[str, object] = {"source": source, "vehicle": args.vehicle, "firmware": firmware}
     if source == "serial":
         meta["baud"] = args.baud
+    file_format = getattr(args, "format", "csv")
     if args.record is None:
-        return FlightRecorder(DEFAULT_RECORD_DIR, meta, auto=False)
-    return FlightRecorder(args.record, meta, auto=True)
+        return FlightRecorder(DEFAULT_RECORD_DIR, meta, auto=False, file_format=file_format)
+    return FlightRecorder(args.record, meta, auto=True, file_format=file_format)
 
 
 @contextmanager
