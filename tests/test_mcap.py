@@ -11,7 +11,7 @@ import pytest
 from mcap.reader import make_reader
 
 from quadgs.cli import main
-from quadgs.groundstation.mcap_writer import LOG_TOPIC, MODEL_TOPICS, POSE_TOPIC, TELEMETRY_TOPIC
+from quadgs.groundstation.mcap_writer import MODEL_TOPICS, POSE_TOPIC, TELEMETRY_TOPIC
 from quadgs.groundstation.recorder import FlightRecorder
 from quadgs.protocol.recording import read_recording
 from quadgs.simulator.batch import simulate
@@ -56,7 +56,7 @@ def test_export_writes_every_row_on_its_own_time(recording, tmp_path):
     assert main(["export", str(recording), "--mcap", str(out)]) == 0
     rec = read_recording(recording)
     channels, meta = read_mcap(out)
-    assert set(channels) == {TELEMETRY_TOPIC, POSE_TOPIC}  # no status lines in a CSV
+    assert set(channels) == {TELEMETRY_TOPIC, POSE_TOPIC}
     assert meta["quadrec"]["format"] == "quadrec/1"
     name, times, rows = channels[TELEMETRY_TOPIC]
     assert name == "quadgs.Telemetry" and len(rows) == len(rec)
@@ -135,4 +135,3 @@ def test_live_recording_in_mcap_holds_each_flight(tmp_path):
     assert [r["t_ms"] for r in rows] == list(t_ms[10:])
     start_ns = started_ns(meta_out["quadrec"]["started"])
     assert times[0] == start_ns and np.all(np.diff(times) == 20_000_000)
-    assert LOG_TOPIC not in channels or not channels[LOG_TOPIC][2]

@@ -20,6 +20,7 @@ DEFAULT_PORT = 8080
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_BAUD = 115200
 DEFAULT_SIM_LISTEN = "tcp/127.0.0.1:7447"
+FOXGLOVE_PORT = 8765  # Foxglove's usual WebSocket port
 
 
 class DashboardArgumentError(QuadgsError, ValueError):
@@ -70,6 +71,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "(e.g. udpout:127.0.0.1:14550, where QGroundControl listens)",
     )
     add_mavlink_key_argument(parser)
+    parser.add_argument(
+        "--foxglove",
+        nargs="?",
+        type=int,
+        const=FOXGLOVE_PORT,
+        metavar="PORT",
+        help=f"also serve a live view for Foxglove on ws://127.0.0.1:PORT "
+        f"(default {FOXGLOVE_PORT}; off without the flag)",
+    )
     add_effect_arguments(parser)
 
 
@@ -85,6 +95,8 @@ def run(args: argparse.Namespace) -> int:
         )
     if not 0 < args.port < 65536:
         raise DashboardArgumentError(f"--port {args.port} is not a TCP port (1..65535)")
+    if args.foxglove is not None and not 0 < args.foxglove < 65536:
+        raise DashboardArgumentError(f"--foxglove {args.foxglove} is not a TCP port (1..65535)")
     if args.serial is not None and not Path(args.serial).exists():
         raise DashboardArgumentError(f"--serial {args.serial}: no such device")
     if args.record is not None and Path(args.record).is_file():

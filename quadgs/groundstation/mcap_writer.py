@@ -7,7 +7,7 @@ names and fields, so Foxglove's 3D and Log panels understand them:
 |---|---|---|
 | ``/telemetry`` | ``quadgs.Telemetry`` | every column of the row, by name (NaN as null) |
 | ``/vehicle/pose`` | ``foxglove.FrameTransform`` | ``world`` -> ``vehicle``: height, attitude |
-| ``/log`` | ``foxglove.Log`` | status lines |
+| ``/log`` | ``foxglove.Log`` | status lines (the live view only: a CSV has none) |
 | ``/model/nominal``, ``/model/fitted`` | ``quadgs.ModelTrace`` | the analysis's simulations |
 
 Frames: ``world`` is north, west, up and ``vehicle`` forward, left, up (the dashboard's scene,
@@ -107,6 +107,43 @@ def _started_ns(meta: Mapping[str, object]) -> int | None:
     return int(when.timestamp() * 1e9)
 
 
+def telemetry_message(columns: Sequence[str], values: Mapping[str, float]) -> dict:
+    """The ``/telemetry`` message of a row: every column, NaN as null."""
+    return {c: _json(float(values.get(c, math.nan))) for c in columns}
+
+
+def pose_message(values: Mapping[str, float], t_ns: int) -> dict | None:
+    """The ``/vehicle/pose`` FrameTransform of a row, ``None`` without attitude and height."""
+    angles = [float(values.get(n, math.nan)) for n in ("phi", "theta", "psi", "z")]
+    if not all(math.isfinite(a) for a in angles):
+        return None
+    w, x, y, z = euler_ned_to_viser_wxyz(*angles[:3])
+    return {
+        "timestamp": _stamp(t_ns),
+        "parent_frame_id": "world",
+        "child_frame_id": "vehicle",
+        "translation": {"x": 0.0, "y": 0.0, "z": angles[3]},
+        "rotation": {"x": float(x), "y": float(y), "z": float(z), "w": float(w)},
+    }
+
+
+def log_message(text: str, t_ns: int, level: int = LOG_INFO) -> dict:
+    """The ``/log`` message (foxglove.Log) of a status line."""
+    return {
+        "timestamp": _stamp(t_ns),
+        "level": level,
+        "message": text,
+        "name": "vehicle",
+        "file": "",
+        "line": 0,
+    }
+
+
+def telemetry_schema(columns: Sequence[str]) -> dict:
+    """The JSON Schema of ``/telemetry`` for these columns."""
+    return _numbers_schema("quadgs.Telemetry", columns)
+
+
 def row_time_s(values: Mapping[str, float]) -> float:
     """A row's time [s]: ``t_ms`` when the vehicle sent it, else the station's ``rx_s``."""
     t_ms = values.get("t_ms", math.nan)
@@ -151,10 +188,9 @@ class McapRecordingWriter:
         self._channels: dict[str, int] = {}
         self._sequence: dict[str, int] = {}
         self._pose = all(c in self.columns for c in ("phi", "theta", "psi", "z"))
-        self._add_channel(TELEMETRY_TOPIC, _numbers_schema("quadgs.Telemetry", self.columns))
+        self._add_channel(TELEMETRY_TOPIC, telemetry_schema(self.columns))
         if self._pose:
             self._add_channel(POSE_TOPIC, FRAME_TRANSFORM_SCHEMA)
-        self._add_channel(LOG_TOPIC, LOG_SCHEMA)
         self._last_flush_s = time.monotonic()
 
     def _add_channel(self, topic: str, schema: dict) -> None:
@@ -190,42 +226,13 @@ class McapRecordingWriter:
         if math.isnan(t_s):
             return  # a row with no time cannot be placed on any channel
         t_ns = self.time_ns(t_s)
-        row = {c: _json(float(values.get(c, math.nan))) for c in self.columns}
-        self._put(TELEMETRY_TOPIC, t_ns, row)
-        if self._pose:
-            angles = [float(values.get(n, math.nan)) for n in ("phi", "theta", "psi", "z")]
-            if all(math.isfinite(a) for a in angles):
-                w, x, y, z = euler_ned_to_viser_wxyz(*angles[:3])
-                self._put(
-                    POSE_TOPIC,
-                    t_ns,
-                    {
-                        "timestamp": _stamp(t_ns),
-                        "parent_frame_id": "world",
-                        "child_frame_id": "vehicle",
-                        "translation": {"x": 0.0, "y": 0.0, "z": angles[3]},
-                        "rotation": {"x": float(x), "y": float(y), "z": float(z), "w": float(w)},
-                    },
-                )
+        self._put(TELEMETRY_TOPIC, t_ns, telemetry_message(self.columns, values))
+        pose = pose_message(values, t_ns) if self._pose else None
+        if pose is not None:
+            self._put(POSE_TOPIC, t_ns, pose)
         self.rows += 1
         if self.live:
             self.flush_if_due()
-
-    def write_log(self, t_s: float, text: str, level: int = LOG_INFO) -> None:
-        """A status line at recording time ``t_s`` [s]."""
-        t_ns = self.time_ns(t_s)
-        self._put(
-            LOG_TOPIC,
-            t_ns,
-            {
-                "timestamp": _stamp(t_ns),
-                "level": level,
-                "message": text,
-                "name": "vehicle",
-                "file": "",
-                "line": 0,
-            },
-        )
 
     def write_model(self, name: str, t_s: np.ndarray, channels: Mapping[str, np.ndarray]) -> None:
         """A model's simulation of the recording (``name`` ``"nominal"`` or ``"fitted"``).

@@ -145,4 +145,11 @@ def open_session(args: argparse.Namespace) -> Iterator[Session]:
             mavlink.start()
             stack.callback(mavlink.close)
             description += f"; MAVLink system 1 on {args.mavlink}"
+        if getattr(args, "foxglove", None) is not None:
+            from quadgs.groundstation.foxglove_live import FoxgloveLive
+
+            live = FoxgloveLive(station, args.foxglove)
+            live.start()
+            stack.callback(live.close)
+            description += f"; Foxglove live view on {live.url}"
         yield Session(dashboard, station, description, endpoint)
