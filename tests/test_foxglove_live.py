@@ -14,6 +14,8 @@ import time
 import pytest
 import websockets
 
+pytest.importorskip("foxglove", reason="the live view needs foxglove-sdk (quadgs[foxglove])")
+
 from quadgs.groundstation.foxglove_live import FoxgloveLive
 from quadgs.groundstation.station import Station, StationConfig
 from quadgs.protocol.downlink import FULL_FIELDS, format_fields_header, format_full

@@ -7,6 +7,7 @@ With neither ``--serial`` nor ``--zenoh`` it starts the built-in simulated vehic
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import signal
 import sys
 import threading
@@ -97,6 +98,10 @@ def run(args: argparse.Namespace) -> int:
         raise DashboardArgumentError(f"--port {args.port} is not a TCP port (1..65535)")
     if args.foxglove is not None and not 0 < args.foxglove < 65536:
         raise DashboardArgumentError(f"--foxglove {args.foxglove} is not a TCP port (1..65535)")
+    if args.foxglove is not None and importlib.util.find_spec("foxglove") is None:
+        raise DashboardArgumentError(
+            "--foxglove needs foxglove-sdk: pip install 'quadgs[foxglove]'"
+        )
     if args.serial is not None and not Path(args.serial).exists():
         raise DashboardArgumentError(f"--serial {args.serial}: no such device")
     if args.record is not None and Path(args.record).is_file():

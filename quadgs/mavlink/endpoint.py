@@ -21,7 +21,12 @@ from collections import Counter, deque
 from collections.abc import Callable, Mapping
 from pathlib import Path
 
-from quadgs.groundstation.control import ControlArbiter, describe_controller, gcs_id
+from quadgs.groundstation.control import (
+    ControlArbiter,
+    describe_controller,
+    gcs_id,
+    kill_capability,
+)
 from quadgs.groundstation.station import Station
 from quadgs.mavlink import incoming, outgoing
 from quadgs.mavlink.signing import (
@@ -379,7 +384,8 @@ class MavlinkEndpoint:
             self.station.log(
                 f"KILL (forced disarm) from MAVLink ground station {request.system_id}"
             )
-            self._ack(request, command, True)
+            # the thesis firmware cannot stop its motors: say what KILL did instead
+            self._ack(request, command, True, "" if self._v2() else kill_capability("thesis"))
             return
         status = self.station.status()
         height = self.station.window(1.0).get("z")
