@@ -14,7 +14,7 @@ import sys
 import threading
 import time
 
-from quadgs.groundstation.app import status_html
+from quadgs.groundstation.readouts import status_html
 from quadgs.groundstation.state_text import armed_text, control_text
 from quadgs.groundstation.station import Station, StationConfig
 from quadgs.protocol.links import LinkState, open_link
@@ -49,7 +49,7 @@ def test_unplugged_link_shows_the_last_seen_state_and_logs_once(pty_device, capl
         text, kind = armed_text(station.status())
         assert text.startswith("link down") and text.endswith("s: last seen ARMED"), text
         assert kind == "unknown"
-        html = status_html(station.status(), pilot=False, holder_known=True, me=3, holder=1)
+        html = status_html(station.status(), pilot=False, holder=1, me=3)
         assert "last seen ARMED" in html and ">ARMED<" not in html
         assert "tab 1 flies; you are tab 3" in html
     finally:

@@ -7,12 +7,14 @@ With neither ``--serial`` nor ``--zenoh`` it starts the built-in simulated vehic
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import logging
 import signal
 import sys
 import threading
 from pathlib import Path
 
+from quadgs.cli.mavlink import add_mavlink_key_argument
 from quadgs.errors import QuadgsError
 from quadgs.protocol.firmwares import WIRE_FIRMWARES
 from quadgs.simulator.effects import add_effect_arguments
@@ -21,6 +23,7 @@ DEFAULT_PORT = 8080
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_BAUD = 115200
 DEFAULT_SIM_LISTEN = "tcp/127.0.0.1:7447"
+FOXGLOVE_PORT = 8765  # Foxglove's usual WebSocket port
 
 
 class DashboardArgumentError(QuadgsError, ValueError):
@@ -57,10 +60,33 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="write recordings gzip-compressed (.csv.gz; quadgs analyze reads them as they are)",
     )
     parser.add_argument(
+        "--format",
+        choices=("csv", "mcap"),
+        default="csv",
+        help="recording format (default csv, which the page replays and analyzes; mcap "
+        "opens in Foxglove and PlotJuggler)",
+    )
+    parser.add_argument(
         "--sim-listen",
         default=DEFAULT_SIM_LISTEN,
         metavar="ENDPOINT",
         help="where the built-in simulated vehicle listens (default tcp/127.0.0.1:7447)",
+    )
+    parser.add_argument(
+        "--mavlink",
+        metavar="ENDPOINT",
+        help="also show the vehicle to MAVLink ground stations on ENDPOINT "
+        "(e.g. udpout:127.0.0.1:14550, where QGroundControl listens)",
+    )
+    add_mavlink_key_argument(parser)
+    parser.add_argument(
+        "--foxglove",
+        nargs="?",
+        type=int,
+        const=FOXGLOVE_PORT,
+        metavar="PORT",
+        help=f"also serve a live view for Foxglove on ws://127.0.0.1:PORT "
+        f"(default {FOXGLOVE_PORT}; off without the flag)",
     )
     add_effect_arguments(parser)
 
@@ -88,12 +114,25 @@ def run(args: argparse.Namespace) -> int:
         )
     if not 0 < args.port < 65536:
         raise DashboardArgumentError(f"--port {args.port} is not a TCP port (1..65535)")
+    if args.foxglove is not None and not 0 < args.foxglove < 65536:
+        raise DashboardArgumentError(f"--foxglove {args.foxglove} is not a TCP port (1..65535)")
+    if args.foxglove is not None and importlib.util.find_spec("foxglove") is None:
+        raise DashboardArgumentError(
+            "--foxglove needs foxglove-sdk: pip install 'quadgs[foxglove]'"
+        )
     if args.serial is not None and not Path(args.serial).exists():
         raise DashboardArgumentError(f"--serial {args.serial}: no such device")
     if args.record is not None and Path(args.record).is_file():
         raise DashboardArgumentError(f"--record {args.record} is a file, not a directory")
 
+    if args.mavlink is not None:
+        from quadgs.mavlink.endpoint import read_key
+        from quadgs.mavlink.signing import check_endpoint
+
+        args.mavlink_key = read_key(args.mavlink_key_file)
+        check_endpoint(args.mavlink, args.mavlink_key)
     _terminal_log()
+
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     with open_session(args) as session:

@@ -62,6 +62,8 @@ class Dashboard:
         The vehicle is simulated: draw its ground truth.
     vehicle_label : str
         Shown in the panel title.
+    arbiter : ControlArbiter or None
+        Who holds control, shared with a MAVLink endpoint; a new one when ``None``.
     """
 
     def __init__(
@@ -72,6 +74,7 @@ class Dashboard:
         recorder: FlightRecorder | None = None,
         truth: bool = False,
         vehicle_label: str = "sim",
+        arbiter: ControlArbiter | None = None,
     ) -> None:
         self.station = station
         self.recorder = recorder
@@ -79,7 +82,7 @@ class Dashboard:
         self.analysis = AnalysisRunner()
         self.truth = truth
         self.vehicle_label = vehicle_label
-        self.arbiter = ControlArbiter()
+        self.arbiter = ControlArbiter() if arbiter is None else arbiter
         #: Wall clock minus the station's monotonic clock [s], for ``data-rx``.
         self.wall_offset_s = time.time() - station.clock()
         self._views: dict[int, TabView] = {}

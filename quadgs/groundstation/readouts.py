@@ -9,6 +9,7 @@ from __future__ import annotations
 import html
 import math
 
+from quadgs.groundstation.control import describe_controller
 from quadgs.groundstation.recorder import RecordingInfo
 from quadgs.groundstation.state_text import armed_text, control_text
 from quadgs.groundstation.station import StationStatus
@@ -23,15 +24,12 @@ def _badge(text: str, colour: str) -> str:
 
 
 def status_html(
-    status: StationStatus,
-    pilot: bool,
-    holder_known: bool,
-    me: int | None = None,
-    holder: int | None = None,
+    status: StationStatus, pilot: bool, holder: int | str | None, me: int | None = None
 ) -> str:
     """The state-at-a-glance block: link, armed, failsafe, landing cut, firmware, control.
 
-    With ``me`` (this tab's id) it says which tab flies (``holder``).
+    ``holder`` is the arbiter's holder (a tab id, a MAVLink ground station, or None); with
+    ``me`` (this tab's id) the block says which tab or ground station flies, to this tab.
     """
     green, red, grey, amber, blue = "#2a9d3f", "#d7263d", "#8a8f98", "#e08e0b", "#3066be"
     link_colour = green if status.link_state == "UP" else red
@@ -49,8 +47,10 @@ def status_html(
         badges.append(_badge(control_text(me, holder), green if pilot else grey))
     elif pilot:
         badges.append(_badge("you fly", green))
+    elif holder is not None:
+        badges.append(_badge(f"watching: {describe_controller(holder)} flies", grey))
     else:
-        badges.append(_badge("watching" if holder_known else "nobody flies", grey))
+        badges.append(_badge("nobody flies", grey))
     age = status.last_line_age_s
     age_text = "no telemetry yet" if age is None else f"last line {age * 1e3:.0f} ms ago"
     if status.kill_pending:

@@ -46,6 +46,8 @@ BASIC_MIN_S = 5.0
 #: Fewer rows than this make no automatic file (a link that came up and went down).
 MIN_AUTO_ROWS = 50
 _PWM = ("pwm1", "pwm2", "pwm3", "pwm4")
+#: The file formats a recorder writes.
+FILE_FORMATS = ("csv", "mcap")
 _BASIC_COLUMNS = ("rx_s", "z", "w")
 _TICK_S = 0.02
 
@@ -137,6 +139,9 @@ class FlightRecorder:
         Record every flight without being asked (``--record DIR``).
     compress : bool
         Write ``.csv.gz`` files instead of ``.csv``.
+    file_format : str
+        ``"csv"`` (quadrec/1, what the page replays and analyzes) or ``"mcap"`` (for Foxglove
+        and PlotJuggler, :mod:`groundstation.mcap_writer`); the recordings list shows CSV only.
     """
 
     def __init__(
@@ -145,11 +150,18 @@ class FlightRecorder:
         meta: dict[str, object],
         auto: bool = False,
         compress: bool = False,
+        file_format: str = "csv",
     ) -> None:
+        if file_format not in FILE_FORMATS:
+            raise RecordingError(
+                f"unknown recording format {file_format!r}: expected {' or '.join(FILE_FORMATS)}"
+            )
         self.directory = Path(directory)
         self.meta = dict(meta)
         self.auto = auto
-        self.suffix = ".csv.gz" if compress else ".csv"
+        self.file_format = file_format
+        # MCAP compresses its own chunks; gzip applies to the CSV only.
+        self.suffix = ".mcap" if file_format == "mcap" else (".csv.gz" if compress else ".csv")
         if auto:
             self._make_directory()
         self._lock = threading.Lock()
@@ -281,7 +293,12 @@ class FlightRecorder:
             path = self.directory / f"{stem}-{n}{self.suffix}"
         meta = {**self.meta, "started": started.isoformat(timespec="seconds"), "profile": kind}
         try:
-            self._writer = RecordingWriter(path, meta, columns)
+            if self.file_format == "mcap":
+                from quadgs.groundstation.mcap_writer import McapRecordingWriter
+
+                self._writer = McapRecordingWriter(path, meta, columns, live=True)
+            else:
+                self._writer = RecordingWriter(path, meta, columns)
         except OSError as error:
             raise RecordingError(f"cannot write the recording {path}: {error.strerror}") from error
         self._kind = kind

@@ -13,6 +13,7 @@ from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
 
 from quadgs.groundstation.app import Dashboard
+from quadgs.groundstation.control import ControlArbiter
 from quadgs.groundstation.recorder import FlightRecorder
 from quadgs.groundstation.station import Station, StationConfig
 from quadgs.protocol.firmwares import WIRE_FIRMWARES
@@ -57,9 +58,12 @@ def _recorder(args: argparse.Namespace, source: str, firmware: str) -> FlightRec
     if source == "serial":
         meta["baud"] = args.baud
     compress = args.record_gzip
+    file_format = getattr(args, "format", "csv")
     if args.record is None:
-        return FlightRecorder(DEFAULT_RECORD_DIR, meta, auto=False, compress=compress)
-    return FlightRecorder(args.record, meta, auto=True, compress=compress)
+        return FlightRecorder(
+            DEFAULT_RECORD_DIR, meta, auto=False, compress=compress, file_format=file_format
+        )
+    return FlightRecorder(args.record, meta, auto=True, compress=compress, file_format=file_format)
 
 
 @contextmanager
@@ -117,6 +121,7 @@ def open_session(args: argparse.Namespace) -> Iterator[Session]:
         config = StationConfig(firmware=firmware, source=source, vehicle_id=args.vehicle, baud=baud)
         recorder = _recorder(args, source, firmware)
         station = Station(link, config, recorder=recorder)
+        arbiter = ControlArbiter()
         dashboard = Dashboard(
             station,
             host=args.host,
@@ -124,6 +129,7 @@ def open_session(args: argparse.Namespace) -> Iterator[Session]:
             recorder=recorder,
             truth=truth,
             vehicle_label=f"{args.vehicle} · {firmware}",
+            arbiter=arbiter,
         )
         stack.callback(dashboard.close)
         if source == "sim":
@@ -134,4 +140,20 @@ def open_session(args: argparse.Namespace) -> Iterator[Session]:
         stack.callback(station.close)
         if truth and isinstance(link, ZenohLink):
             feed_truth(link, station)
+        if getattr(args, "mavlink", None) is not None:
+            from quadgs.mavlink.endpoint import MavlinkEndpoint
+
+            mavlink = MavlinkEndpoint(
+                station, arbiter, args.mavlink, getattr(args, "mavlink_key", None)
+            )
+            mavlink.start()
+            stack.callback(mavlink.close)
+            description += f"; MAVLink system 1 on {args.mavlink}"
+        if getattr(args, "foxglove", None) is not None:
+            from quadgs.groundstation.foxglove_live import FoxgloveLive
+
+            live = FoxgloveLive(station, args.foxglove)
+            live.start()
+            stack.callback(live.close)
+            description += f"; Foxglove live view on {live.url}"
         yield Session(dashboard, station, description, endpoint)

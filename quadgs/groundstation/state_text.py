@@ -8,6 +8,7 @@ ARMED"), instead of showing ARMED as if it were now. Pure functions of a
 
 from __future__ import annotations
 
+from quadgs.groundstation.control import describe_controller
 from quadgs.groundstation.station import StationStatus
 
 #: Telemetry older than this [s] is not the vehicle's present state (lines come at 50 Hz).
@@ -38,4 +39,4 @@ def control_text(me: str | int, holder: str | int | None) -> str:
         return f"nobody flies (you are tab {me})"
     if holder == me:
         return f"you fly (tab {me})"
-    return f"tab {holder} flies; you are tab {me}, watching"
+    return f"{describe_controller(holder)} flies; you are tab {me}, watching"

@@ -76,6 +76,7 @@ class TabView:
         self.spring_echo_until_s = 0.0
         self._sent: dict[str, str] = {}
         self.last_ui_sticks = None
+        self.last_pilot = dash.arbiter.may_fly(self.id)
         self.keys = {"roll": _KeyHold(), "pitch": _KeyHold()}
         self._build()
 
@@ -336,11 +337,11 @@ class TabView:
     ) -> None:
         """Status badges, link table, log and recordings list; sent only when changed."""
         holder = self.dash.arbiter.holder
-        self._send(
-            "status",
-            self.status,
-            status_html(status, holder == self.id, holder is not None, self.id, holder),
-        )
+        pilot = holder == self.id
+        if pilot != self.last_pilot:  # control can move without this tab asking (MAVLink)
+            self.last_pilot = pilot
+            self._apply_pilot(pilot)
+        self._send("status", self.status, status_html(status, pilot, holder, me=self.id))
         self._send("link", self.tabs.link.health, link_html(status))
         self._send("log", self.tabs.log, log)
         record = self.tabs.record

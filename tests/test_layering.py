@@ -1,0 +1,126 @@
+"""The packages import only downwards, and no module takes part in an import circle.
+
+Every import in ``quadgs/`` is read from the source (module level and inside functions alike:
+a deferred import is still a dependency). A package that is not in LAYERS fails the test, so
+a new package has to say where it sits.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1] / "quadgs"
+
+# Lower numbers are lower layers; a package may import its own layer's modules only within
+# itself, and any lower layer.
+LAYERS: dict[str, int] = {
+    "quadgs.errors": 0,
+    "quadgs.protocol": 1,
+    "quadgs.simulator": 2,
+    "quadgs.reproduce": 3,
+    "quadgs.analyzer": 3,
+    "quadgs.groundstation": 4,
+    "quadgs.cli": 5,
+    "quadgs.__main__": 6,
+}
+
+
+def _module_name(path: Path) -> str:
+    parts = path.relative_to(ROOT.parent).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _imports(path: Path) -> set[str]:
+    tree = ast.parse(path.read_text(), filename=str(path))
+    found: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            found.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            found.add(node.module)
+            found.update(f"{node.module}.{alias.name}" for alias in node.names)
+    return {name for name in found if name == "quadgs" or name.startswith("quadgs.")}
+
+
+def _graph() -> dict[str, set[str]]:
+    modules = {_module_name(p): p for p in ROOT.rglob("*.py")}
+    return {
+        name: {imp for imp in _imports(path) if imp in modules and imp != name}
+        for name, path in modules.items()
+    }
+
+
+def _package(module: str) -> str:
+    best = max(
+        (p for p in LAYERS if module == p or module.startswith(p + ".")), key=len, default=""
+    )
+    return best
+
+
+def test_every_package_has_a_layer():
+    unknown = sorted({m for m in _graph() if m != "quadgs" and not _package(m)})
+    assert not unknown, f"add these to LAYERS in {Path(__file__).name}: {unknown}"
+
+
+def test_no_package_imports_upwards_or_sideways():
+    bad = []
+    for module, deps in _graph().items():
+        here = _package(module)
+        if not here:
+            continue
+        for dep in deps:
+            there = _package(dep)
+            if there and there != here and LAYERS[there] >= LAYERS[here]:
+                bad.append(f"{module} imports {dep}")
+    assert not bad, "\n".join(sorted(bad))
+
+
+def _find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
+    state: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(node: str) -> list[str] | None:
+        state[node] = 1
+        stack.append(node)
+        for dep in sorted(graph.get(node, ())):
+            if state.get(dep) == 1:
+                return [*stack[stack.index(dep) :], dep]
+            if dep not in state and (cycle := visit(dep)):
+                return cycle
+        stack.pop()
+        state[node] = 2
+        return None
+
+    for node in sorted(graph):
+        if node not in state and (cycle := visit(node)):
+            return cycle
+    return None
+
+
+def test_no_import_circle():
+    # A package's __init__ importing its own modules is how a package exposes them, not a circle.
+    graph = {
+        m: {
+            d
+            for d in deps
+            if not (ROOT / Path(*m.split(".")[1:]) / "__init__.py").exists()
+            or not d.startswith(m + ".")
+        }
+        for m, deps in _graph().items()
+    }
+    cycle = _find_cycle(graph)
+    assert cycle is None, " -> ".join(cycle)
+
+
+@pytest.mark.parametrize(
+    ("graph", "expected"),
+    [
+        ({"a": {"b"}, "b": {"a"}}, ["a", "b", "a"]),
+        ({"a": {"b"}, "b": {"c"}, "c": set()}, None),
+    ],
+)
+def test_the_circle_finder_finds_circles(graph, expected):
+    assert _find_cycle(graph) == expected
