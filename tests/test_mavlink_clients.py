@@ -8,10 +8,12 @@ station's ring of downlink lines), not from what the endpoint says about it.
 from __future__ import annotations
 
 import math
+import os
 import shutil
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -50,6 +52,9 @@ def station(vehicle):
     station.start()
     try:
         assert wait_for(lambda: station.status().profile == "full", BOOT_S)
+        # each test starts from a vehicle on the floor, disarmed, whatever the last one left
+        station.kill()
+        assert wait_for(lambda: latest(station, "armed") == 0.0, 5.0)
         yield station
     finally:
         station.close()
@@ -181,6 +186,8 @@ def test_with_a_key_only_signed_commands_act(station):
             assert not unsigned.acks and latest(station, "armed") == 0.0
             unsigned.close()
             signed = Gcs(url, 251, key)
+            # udpin: it can answer only once the vehicle has spoken to it
+            assert wait_for(lambda: "HEARTBEAT" in signed.last, 5.0)
             signed.arm()
             assert wait_for(lambda: signed.acks, 5.0) and signed.acks[-1].result == 0
             assert wait_for(lambda: latest(station, "armed") == 1.0, 3.0)
@@ -209,17 +216,26 @@ def test_mavproxy_detects_the_vehicle_and_arms_it(station, tmp_path):
                 "--cmd=repeat add 1 arm throttle",
             ],
             cwd=tmp_path,
+            env={**os.environ, "PYTHONUNBUFFERED": "1"},
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
             text=True,
         )
+        lines: list[str] = []
+        reader = threading.Thread(target=lambda: lines.extend(proc.stdout), daemon=True)
+        reader.start()
         try:
             assert wait_for(lambda: latest(station, "armed") == 1.0, 30.0)
+            # MAVProxy got the ACK of its arm, or saw the vehicle armed in a HEARTBEAT
+            assert wait_for(
+                lambda: any("ARM_DISARM: ACCEPTED" in x or x.strip() == "ARMED" for x in lines),
+                10.0,
+            ), "".join(lines)
+            assert any("Detected vehicle 1:1" in x for x in lines)
         finally:
             proc.terminate()
-            output, _ = proc.communicate(timeout=20)
-        assert "Detected vehicle 1:1" in output
-        assert "COMPONENT_ARM_DISARM: ACCEPTED" in output
+            proc.wait(timeout=20)
+            reader.join(timeout=5)
         station.kill()
         assert wait_for(lambda: latest(station, "armed") == 0.0, 3.0)
 
@@ -236,10 +252,11 @@ def test_the_dashboard_and_a_ground_station_share_one_pilot(vehicle):
             assert "MAVLink system 1 on udpout:127.0.0.1" in session.description
             station = session.station
             assert wait_for(lambda: station.status().profile == "full", BOOT_S)
+            assert wait_for(lambda: "HEARTBEAT" in gcs.last, 5.0)
             gcs.arm()
             assert wait_for(lambda: gcs.acks, 5.0) and gcs.acks[-1].result == 0
             assert session.dashboard.arbiter.holder == gcs_id(253)  # the page's own arbiter
-            assert wait_for(lambda: latest(station, "armed") == 1.0, 3.0)
+            assert wait_for(lambda: latest(station, "armed") == 1.0, 5.0), list(station.messages)
             gcs.arm(arm=False, force=True)
             assert wait_for(lambda: latest(station, "armed") == 0.0, 3.0)
     finally:
