@@ -14,17 +14,22 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1] / "quadgs"
 
-# Lower numbers are lower layers; a package may import its own layer's modules only within
-# itself, and any lower layer.
+# Lower numbers are lower layers; a package may import its own modules and any lower layer.
+# The longest matching name gives a module's layer, so a module can sit above its package.
 LAYERS: dict[str, int] = {
     "quadgs.errors": 0,
     "quadgs.protocol": 1,
     "quadgs.simulator": 2,
-    "quadgs.reproduce": 3,
-    "quadgs.analyzer": 3,
-    "quadgs.groundstation": 4,
-    "quadgs.cli": 5,
-    "quadgs.__main__": 6,
+    "quadgs.importers": 3,
+    "quadgs.reproduce": 4,
+    "quadgs.analyzer": 4,
+    "quadgs.runner": 5,
+    "quadgs.groundstation": 6,
+    "quadgs.mavlink": 7,
+    # The dashboard's assembly: vehicle, link, station, page and the MAVLink endpoint beside it.
+    "quadgs.groundstation.session": 8,
+    "quadgs.cli": 9,
+    "quadgs.__main__": 10,
 }
 
 

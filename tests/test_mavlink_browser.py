@@ -41,7 +41,7 @@ def test_the_page_names_the_ground_station_that_took_control():
                 assert wait_for(lambda: "HEARTBEAT" in gcs.last, 10.0)
                 # the explicit take-over: CHANGE_OPERATOR_CONTROL, control_request 0
                 gcs.send(lambda mav: mav.change_operator_control_send(1, 0, 0, b""))
-                page.get_by_text("watching: MAVLink ground station 255 flies").wait_for(
+                page.get_by_text("MAVLink ground station 255 flies; you are tab").wait_for(
                     timeout=10_000
                 )
                 assert slider(page, "Height [m]").get_attribute("aria-disabled") == "true"

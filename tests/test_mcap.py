@@ -121,17 +121,20 @@ def test_an_analysis_of_another_recording_is_refused_in_one_line(recording, tmp_
 def test_live_recording_in_mcap_holds_each_flight(tmp_path):
     meta = {"source": "sim", "vehicle": "sim", "firmware": "v2"}
     recorder = FlightRecorder(tmp_path, meta, auto=True, file_format="mcap")
-    columns = ("t_ms", "armed", "phi", "theta", "psi", "z", "rx_s")
+    columns = ("t_ms", "armed", "phi", "theta", "psi", "z", "pwm1", "pwm2", "pwm3", "pwm4", "rx_s")
     t_ms = np.arange(100) * 20.0
     for i, t in enumerate(t_ms):
         armed = 10 <= i < 60
-        row = dict.fromkeys(columns, 0.0) | {"t_ms": t, "armed": float(armed), "rx_s": t / 1e3}
+        pwm = 1200.0 if armed else 0.0
+        row = dict.fromkeys(columns, pwm) | {"t_ms": t, "armed": float(armed), "rx_s": t / 1e3}
+        row |= {"phi": 0.0, "theta": 0.0, "psi": 0.0, "z": 0.06}
         recorder.write(row, armed=armed, now_s=t / 1e3)
     recorder.close()
     (path,) = tmp_path.glob("*.mcap")
     channels, meta_out = read_mcap(path)
     _, times, rows = channels[TELEMETRY_TOPIC]
-    # armed from row 10; 2 s after the disarm at row 60 (row 160) is past the end: 10..99
-    assert [r["t_ms"] for r in rows] == list(t_ms[10:])
+    # armed with motors running from row 10, kept from 1 s before it (every earlier row); 2 s
+    # after the motors stop at row 60 (row 160) is past the end: rows 0..99
+    assert [r["t_ms"] for r in rows] == list(t_ms)
     start_ns = started_ns(meta_out["quadrec"]["started"])
     assert times[0] == start_ns and np.all(np.diff(times) == 20_000_000)
