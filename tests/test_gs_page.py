@@ -9,11 +9,22 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from quadgs.groundstation.control import Sticks, kill_capability
-from quadgs.groundstation.plots import MAX_POINTS, fill_gaps, thin
+from quadgs.groundstation.plots import (
+    LINK_RX_COLUMN,
+    LINK_TX_COLUMN,
+    LIVE_PLOTS,
+    MAX_POINTS,
+    OVERLAY_PHI_COLUMN,
+    OVERLAY_PLOT,
+    OVERLAY_THETA_COLUMN,
+    fill_gaps,
+    thin,
+)
 from quadgs.groundstation.readouts import link_html, readout_html, recordings_html, status_html
 from quadgs.groundstation.recorder import RecordingInfo
 from quadgs.groundstation.scene import euler_ned_to_viser_wxyz
-from quadgs.groundstation.station import StationStatus
+from quadgs.groundstation.station import RING_COLUMNS, TRUTH_COLUMNS, StationStatus
+from quadgs.protocol.downlink import FULL_FIELDS
 
 
 @pytest.mark.parametrize(
@@ -126,3 +137,15 @@ def test_recordings_list_shows_lengths_the_active_file_and_problems():
     assert "flight-2.csv (recording)" in text and "12.3 s" in text and "60.0 s" in text
     assert "bad.csv line 3: not a number" in text
     assert "No recordings yet" in recordings_html([])
+
+
+def test_every_plotted_column_is_one_the_page_has():
+    """A series naming a column nobody provides would draw nothing, silently."""
+    provided = {*RING_COLUMNS, LINK_RX_COLUMN, LINK_TX_COLUMN}
+    replayed = {*FULL_FIELDS, *TRUTH_COLUMNS, OVERLAY_PHI_COLUMN, OVERLAY_THETA_COLUMN}
+    for spec in LIVE_PLOTS:
+        missing = {s.column for s in spec.series} - provided
+        assert not missing, (spec.title, missing)
+        # A series that needs the simulator's truth is drawn only when there is truth.
+        assert all(s.truth_only == (s.column in TRUTH_COLUMNS) for s in spec.series)
+    assert {s.column for s in OVERLAY_PLOT.series} <= replayed

@@ -30,6 +30,7 @@ from quadgs.errors import QuadgsError
 from quadgs.groundstation.analyze_panel import AnalysisRunner
 from quadgs.groundstation.control import ControlArbiter
 from quadgs.groundstation.controls import KEY_COMMANDS, KeyCommand
+from quadgs.groundstation.plots import LINK_RX_COLUMN, LINK_TX_COLUMN
 from quadgs.groundstation.readouts import recordings_html
 from quadgs.groundstation.recorder import FlightRecorder
 from quadgs.groundstation.station import Station
@@ -189,8 +190,8 @@ class Dashboard:
         x = columns["rx_s"] - now_s
         if self._link_log and len(x):
             link = np.array(self._link_log)
-            columns["link_rx_Bps"] = np.interp(columns["rx_s"], link[:, 0], link[:, 1])
-            columns["link_tx_Bps"] = np.interp(columns["rx_s"], link[:, 0], link[:, 2])
+            columns[LINK_RX_COLUMN] = np.interp(columns["rx_s"], link[:, 0], link[:, 1])
+            columns[LINK_TX_COLUMN] = np.interp(columns["rx_s"], link[:, 0], link[:, 2])
         return x, columns
 
     def _push_loop(self) -> None:

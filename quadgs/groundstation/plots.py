@@ -15,6 +15,12 @@ import numpy as np
 
 #: Most points per plotted series; longer windows are thinned.
 MAX_POINTS = 500
+#: Columns the page adds to the station's window: link rates [B/s] (live) and the replay's
+#: estimator overlay [rad].
+LINK_RX_COLUMN = "link_rx_Bps"
+LINK_TX_COLUMN = "link_tx_Bps"
+OVERLAY_PHI_COLUMN = "overlay_phi"
+OVERLAY_THETA_COLUMN = "overlay_theta"
 _DEG_PER_RAD = 180 / math.pi
 
 COLOURS = {
@@ -97,8 +103,8 @@ LIVE_PLOTS: tuple[PlotSpec, ...] = (
         "Link",
         "B/s",
         (
-            SeriesSpec("received", COLOURS["rx"], "link_rx_Bps"),
-            SeriesSpec("sent", COLOURS["tx"], "link_tx_Bps"),
+            SeriesSpec("received", COLOURS["rx"], LINK_RX_COLUMN),
+            SeriesSpec("sent", COLOURS["tx"], LINK_TX_COLUMN),
         ),
     ),
 )
@@ -108,9 +114,9 @@ OVERLAY_PLOT = PlotSpec(
     "deg",
     (
         SeriesSpec("firmware roll", COLOURS["est"], "phi", _DEG_PER_RAD),
-        SeriesSpec("overlay roll", COLOURS["overlay"][0], "overlay_phi", _DEG_PER_RAD),
+        SeriesSpec("overlay roll", COLOURS["overlay"][0], OVERLAY_PHI_COLUMN, _DEG_PER_RAD),
         SeriesSpec("firmware pitch", COLOURS["ref"], "theta", _DEG_PER_RAD),
-        SeriesSpec("overlay pitch", COLOURS["overlay"][1], "overlay_theta", _DEG_PER_RAD),
+        SeriesSpec("overlay pitch", COLOURS["overlay"][1], OVERLAY_THETA_COLUMN, _DEG_PER_RAD),
     ),
     visible=False,
 )

@@ -25,6 +25,7 @@ from quadgs.groundstation.controls import (
     PilotHandlers,
     build_pilot_controls,
 )
+from quadgs.groundstation.plots import OVERLAY_PHI_COLUMN, OVERLAY_THETA_COLUMN
 from quadgs.groundstation.readouts import link_html, readout_html, status_html
 from quadgs.groundstation.replay import Replay
 from quadgs.groundstation.scene import VehicleScene
@@ -283,8 +284,8 @@ class TabView:
             self.say(f"**No overlay:** {error}")
             shown.visible = False
             return
-        self.replay.data["overlay_phi"] = phi
-        self.replay.data["overlay_theta"] = theta
+        self.replay.data[OVERLAY_PHI_COLUMN] = phi
+        self.replay.data[OVERLAY_THETA_COLUMN] = theta
         shown.visible = True
         self.say(f"Overlay: the {name} estimator run over this recording.")
 
