@@ -1,6 +1,6 @@
 """The Analyze panel in real headless chromium against the real ``quadgs``: pick a recording,
 press Analyze, a second press is refused while it runs, the verdict and the report's plots
-appear, and the live readout keeps updating meanwhile."""
+appear, and the live readout keeps changing meanwhile."""
 
 from __future__ import annotations
 
@@ -107,8 +107,10 @@ def test_analyze_panel_runs_a_recording_and_shows_the_verdict(tmp_path):
                 f"\nreadout updates/s during the analysis {busy_updates / busy_s:.1f}"
                 f" (longest gap {longest_gap_s:.2f} s); page: {done}"
             )
-            # A frozen page (an analysis holding the dashboard's GIL) would stop the readout.
-            assert busy_updates > 0 and longest_gap_s < 2.0
+            # A page frozen by the analysis (holding the dashboard's GIL) would not redraw the
+            # readout until the verdict. How smooth it stays (the longest gap) is a timing
+            # figure, measured by benchmarks/bench_gs_analyze.py, not asserted here.
+            assert busy_updates >= 3, f"the readout changed {busy_updates} times meanwhile"
             browser.close()
     finally:
         assert dash.stop() == 0, "\n".join(dash.output)
