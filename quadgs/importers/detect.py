@@ -1,0 +1,150 @@
+"""Choose a log's reader by its content, looking through gzip, and import it.
+
+The first bytes decide: ULog's magic, DataFlash's binary message header, DataFlash text's
+``FMT,`` lines, a bracket-prefixed table's ``[..] [..] [..] [..] [..]`` prefix, or a
+quadrec/1 recording (which is not imported: the analyzer reads it as it is).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import gzip
+import os
+import re
+import shutil
+import tempfile
+import zlib
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import BinaryIO
+
+from quadgs.importers.errors import LogImportError
+from quadgs.importers.table import FlightTable
+
+#: ULog's file magic ("ULog" then 0x01 0x12 0x35).
+ULOG_MAGIC = b"ULog\x01\x12\x35"
+#: A DataFlash binary message starts with these two bytes, then the type (128 = FMT).
+DATAFLASH_HEAD = b"\xa3\x95\x80"
+GZIP_MAGIC = b"\x1f\x8b"
+#: Bytes looked at to decide.
+SNIFF_BYTES = 8192
+
+_BRACKET = re.compile(rb"^\[[^\]]*\] \[[^\]]*\] \[[^\]]*\] \[[^\]]*\] \[[^\]]*\] ")
+
+#: The formats :func:`sniff` tells apart; "quadrec" is the project's own recording.
+KINDS = ("px4-ulog", "ardupilot-bin", "ardupilot-text", "bracket-table", "quadrec")
+
+Progress = Callable[[int, int], None]
+
+
+def is_gzip(path: str | os.PathLike) -> bool:
+    """Whether the file starts with gzip's magic bytes."""
+    with open(path, "rb") as handle:
+        return handle.read(2) == GZIP_MAGIC
+
+
+@contextlib.contextmanager
+def open_binary(path: str | os.PathLike) -> Iterator[BinaryIO]:
+    """The file's bytes, decompressed on the fly when it is gzip."""
+    if is_gzip(path):
+        with gzip.open(path, "rb") as handle:
+            yield handle  # type: ignore[misc]
+    else:
+        with open(path, "rb") as handle:
+            yield handle
+
+
+@contextlib.contextmanager
+def seekable_path(path: str | os.PathLike) -> Iterator[str]:
+    """A plain file path for readers that seek or map the file: the file itself, or for a
+    gzip file a temporary copy decompressed in chunks (never held in memory)."""
+    if not is_gzip(path):
+        yield str(path)
+        return
+    with tempfile.TemporaryDirectory(prefix="quadgs-import-") as tmp:
+        plain = Path(tmp) / Path(path).name.removesuffix(".gz")
+        try:
+            with gzip.open(path, "rb") as src, open(plain, "wb") as dst:
+                shutil.copyfileobj(src, dst, 1 << 20)
+        except (EOFError, OSError, zlib.error) as exc:
+            raise LogImportError(f"{path}: the gzip stream is damaged or cut ({exc})") from None
+        yield str(plain)
+
+
+def sniff(path: str | os.PathLike) -> str:
+    """The log's format, one of :data:`KINDS`.
+
+    Raises
+    ------
+    LogImportError
+        Naming the file, for a file that cannot be read or is in no format quadgs reads.
+    """
+    try:
+        with open_binary(path) as handle:
+            head = handle.read(SNIFF_BYTES)
+    except FileNotFoundError:
+        raise LogImportError(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise LogImportError(f"{path}: is a directory, not a log") from None
+    except (EOFError, OSError, zlib.error) as exc:
+        raise LogImportError(f"{path}: cannot be read ({exc})") from None
+    if not head:
+        raise LogImportError(f"{path}: the file is empty")
+    if head.startswith(ULOG_MAGIC[:4]):
+        return "px4-ulog"
+    if head.startswith(DATAFLASH_HEAD):
+        return "ardupilot-bin"
+    text = head.decode("utf-8", errors="replace").lstrip("\ufeff")
+    lines = [line.strip() for line in text.splitlines()[:-1] or text.splitlines()]
+    if any(line.startswith("FMT,") for line in lines[:80]):
+        return "ardupilot-text"
+    if any(_BRACKET.match(line.encode()) for line in lines[:5] if line):
+        return "bracket-table"
+    if text.startswith("# format: quadrec/") or any(
+        line.split(",")[:1] == ["t_ms"] or line.startswith("rx_s,") for line in lines[:40]
+    ):
+        return "quadrec"
+    shown = head[:16].hex(" ") if "\ufffd" in text[:64] else repr(text[:40])
+    raise LogImportError(
+        f"{path}: not a log format quadgs reads (starts {shown}); it reads PX4 ULog, ArduPilot "
+        "DataFlash (.bin, text .log), bracket-prefixed tables and quadrec/1 recordings"
+    )
+
+
+def import_log(path: str | os.PathLike, progress: Progress | None = None) -> FlightTable:
+    """Import a hardware log of another flight stack as a flight table.
+
+    Parameters
+    ----------
+    path : str or path
+        The log, plain or gzip-compressed.
+    progress : callable, optional
+        ``progress(done, total)`` in bytes or messages, for a progress bar.
+
+    Returns
+    -------
+    FlightTable
+
+    Raises
+    ------
+    LogImportError
+        One line naming the file and what is wrong.
+    """
+    kind = sniff(path)
+    if kind == "px4-ulog":
+        from quadgs.importers.ulog import read_ulog
+
+        return read_ulog(path, progress)
+    if kind == "ardupilot-bin":
+        from quadgs.importers.dataflash_bin import read_dataflash_bin
+
+        return read_dataflash_bin(path, progress)
+    if kind == "ardupilot-text":
+        from quadgs.importers.dataflash_text import read_dataflash_text
+
+        return read_dataflash_text(path, progress)
+    if kind == "bracket-table":
+        from quadgs.importers.research import read_bracket_log
+
+        return read_bracket_log(path, progress)
+    raise LogImportError(f"{path}: a quadrec recording, not a foreign log: analyze it directly")

@@ -1,0 +1,449 @@
+"""PX4 ULog into the flight table (read with pyulog).
+
+Only the topics the table uses are parsed (pyulog's filter list), so memory follows those
+topics, not the file. Field names differ between PX4 versions: each channel lists the
+alternatives it accepts, oldest first (``actuator_outputs`` or ``actuator_motors``,
+``vehicle_attitude.rollspeed`` or ``vehicle_angular_velocity.xyz[0]``). A topic logged in
+several instances (``multi_id``) is taken from the instance that carries the signal.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+from collections.abc import Mapping
+from typing import BinaryIO
+
+import numpy as np
+
+from quadgs.importers.detect import Progress, open_binary
+from quadgs.importers.errors import LogImportError
+from quadgs.importers.rotations import quat_to_euler_rad
+from quadgs.importers.table import Event, FlightTable, Series, VehicleFacts
+
+#: Topics read; everything else in the file is skipped while parsing.
+TOPICS = (
+    "actuator_outputs",
+    "actuator_motors",
+    "actuator_controls_0",
+    "vehicle_thrust_setpoint",
+    "vehicle_torque_setpoint",
+    "esc_status",
+    "battery_status",
+    "vehicle_attitude",
+    "vehicle_angular_velocity",
+    "vehicle_attitude_setpoint",
+    "vehicle_rates_setpoint",
+    "sensor_combined",
+    "vehicle_air_data",
+    "distance_sensor",
+    "vehicle_local_position",
+    "vehicle_local_position_setpoint",
+    "trajectory_setpoint",
+    "vehicle_land_detected",
+    "vehicle_status",
+)
+#: PX4's vehicle_status.nav_state values (msg/vehicle_status.msg).
+NAV_STATES: Mapping[int, str] = {
+    0: "MANUAL",
+    1: "ALTCTL",
+    2: "POSCTL",
+    3: "AUTO_MISSION",
+    4: "AUTO_LOITER",
+    5: "AUTO_RTL",
+    10: "ACRO",
+    12: "DESCEND",
+    13: "TERMINATION",
+    14: "OFFBOARD",
+    15: "STAB",
+    17: "AUTO_TAKEOFF",
+    18: "AUTO_LAND",
+    19: "AUTO_FOLLOW_TARGET",
+    20: "AUTO_PRECLAND",
+    21: "ORBIT",
+}
+#: vehicle_status.arming_state of an armed vehicle (the same from v1.9 to v1.15).
+ARMING_STATE_ARMED = 2
+#: MAV_TYPE of multirotors: motor count and frame in words.
+MAV_TYPES: Mapping[int, tuple[int, str]] = {
+    2: (4, "quadrotor"),
+    13: (6, "hexarotor"),
+    14: (8, "octorotor"),
+    15: (3, "tricopter"),
+}
+#: distance_sensor.orientation of a sensor looking down (ROTATION_DOWNWARD_FACING).
+ORIENTATION_DOWN = 25
+#: Full scale of a UAVCAN ESC's raw command (actuator_outputs on the UAVCAN instance).
+UAVCAN_FULL_SCALE = 8191.0
+
+
+class _CutDetector(io.RawIOBase):
+    """A read-only file that remembers whether a read ended inside a message.
+
+    pyulog stops quietly at a message cut off by the end of the file; a short read of a
+    payload (or of a header's first bytes) is that cut.
+    """
+
+    def __init__(self, inner: BinaryIO) -> None:
+        self._inner = inner
+        self.cut_at: int | None = None
+        self.position = 0
+
+    def readable(self) -> bool:
+        return True
+
+    def seekable(self) -> bool:
+        return True
+
+    def read(self, size: int = -1) -> bytes:
+        data = self._inner.read(size)
+        if size > 0 and len(data) < size and (len(data) > 0 or size != 3):
+            self.cut_at = self.position + len(data)
+        elif size > 0 and len(data) == size:
+            self.cut_at = None
+        self.position += len(data)
+        return data
+
+    def seek(self, offset: int, whence: int = 0) -> int:
+        self.position = self._inner.seek(offset, whence)
+        return self.position
+
+    def tell(self) -> int:
+        return self.position
+
+
+def _parse(path: str | os.PathLike) -> tuple[object, list[str]]:
+    from pyulog import ULog
+    from pyulog.core import ULogException
+
+    chatter = io.StringIO()
+    with open_binary(path) as raw:
+        handle = _CutDetector(raw)
+        try:
+            with contextlib.redirect_stdout(chatter):
+                log = ULog(handle, message_name_filter_list=list(TOPICS))
+        except ULogException as exc:
+            raise LogImportError(f"{path}: not a readable ULog ({exc})") from None
+        except (EOFError, OSError, ValueError, IndexError, KeyError) as exc:
+            # Cut inside the definitions, or a gzip stream that ends early.
+            raise LogImportError(f"{path}: the ULog is cut or damaged ({exc})") from None
+    if handle.cut_at is not None:
+        raise LogImportError(
+            f"{path}: the ULog is cut: the file ends inside a message at byte {handle.cut_at}"
+        )
+    if not log.data_list:
+        raise LogImportError(
+            f"{path}: the ULog has no data messages (cut or damaged in its definitions)"
+        )
+    notes = [line.strip() for line in chatter.getvalue().splitlines() if line.strip()]
+    if log.file_corruption:
+        notes.append("pyulog found corrupt data in the file and skipped it")
+    return log, notes
+
+
+def _instances(log: object, topic: str) -> list[Mapping[str, np.ndarray]]:
+    return [d.data for d in log.data_list if d.name == topic]  # type: ignore[attr-defined]
+
+
+def _first(log: object, topic: str) -> Mapping[str, np.ndarray] | None:
+    """The instance of ``topic`` with the most samples."""
+    found = _instances(log, topic)
+    return max(found, key=lambda d: len(d["timestamp"])) if found else None
+
+
+def _pick(data: Mapping[str, np.ndarray], *alternatives: str) -> tuple[str, np.ndarray] | None:
+    for name in alternatives:
+        if name in data:
+            return name, np.asarray(data[name], dtype=float)
+    return None
+
+
+class _Builder:
+    """Channels gathered from the topics, on one time base."""
+
+    def __init__(self, origin_us: int) -> None:
+        self.origin_us = origin_us
+        self.series: dict[str, Series] = {}
+
+    def t(self, data: Mapping[str, np.ndarray]) -> np.ndarray:
+        return (data["timestamp"].astype(np.int64) - self.origin_us) * 1e-6
+
+    def add(
+        self,
+        channel: str,
+        data: Mapping[str, np.ndarray] | None,
+        topic: str,
+        fields: tuple[tuple[str, ...], ...],
+        scale: float = 1.0,
+    ) -> bool:
+        """Fill ``channel`` from ``topic`` if it has every field (each a tuple of the
+        alternative names of one component)."""
+        if data is None or channel in self.series:
+            return False
+        picked = [_pick(data, *alts) for alts in fields]
+        if any(p is None for p in picked):
+            return False
+        names = [p[0] for p in picked]  # type: ignore[index]
+        cols = np.stack([p[1] for p in picked], axis=1) * scale  # type: ignore[index]
+        values = cols[:, 0] if len(fields) == 1 else cols
+        factor = "" if scale == 1.0 else f" * {scale:g}"
+        self.series[channel] = Series(self.t(data), values, f"{topic}.{','.join(names)}{factor}")
+        return True
+
+
+def _vec(*names: str) -> tuple[tuple[str, ...], ...]:
+    return tuple((n,) for n in names)
+
+
+def _active_outputs(log: object, count: int) -> tuple[int, Mapping[str, np.ndarray]] | None:
+    """The actuator_outputs instance whose first ``count`` outputs change during the log."""
+    best = None
+    for k, data in enumerate(_instances(log, "actuator_outputs")):
+        cols = [f"output[{i}]" for i in range(count)]
+        if not all(c in data for c in cols):
+            continue
+        spread = min(float(np.ptp(data[c])) for c in cols)
+        if spread > 0 and (best is None or spread > best[0]):
+            best = (spread, k, data)
+    return (best[1], best[2]) if best else None
+
+
+def read_ulog(path: str | os.PathLike, progress: Progress | None = None) -> FlightTable:
+    """Import a PX4 ULog (plain or gzip).
+
+    Parameters
+    ----------
+    path : str or path
+        The log.
+    progress : callable, optional
+        Unused: pyulog parses in one call (a shared log takes well under a second).
+
+    Returns
+    -------
+    FlightTable
+        ``kind = "px4-ulog"``; t = 0 at the earliest timestamp in the file.
+
+    Raises
+    ------
+    LogImportError
+        For a file pyulog cannot read, one cut inside a message, or one with no data.
+    """
+    log, warnings = _parse(path)
+    params: dict[str, float] = dict(log.initial_parameters)  # type: ignore[attr-defined]
+    starts = [int(d.data["timestamp"][0]) for d in log.data_list]  # type: ignore[attr-defined]
+    origin_us = min([int(log.start_timestamp), *starts])  # type: ignore[attr-defined]
+    b = _Builder(origin_us)
+    facts_from: list[str] = []
+
+    # Vehicle: motor count from the frame parameters, or else the ESCs.
+    motor_count, frame = None, None
+    mav_type = int(params.get("MAV_TYPE", -1))
+    if mav_type in MAV_TYPES:
+        motor_count, frame = MAV_TYPES[mav_type]
+        facts_from.append(f"{motor_count} motors, {frame}: MAV_TYPE {mav_type}")
+    rotor_count = int(params.get("CA_ROTOR_COUNT", 0))
+    if rotor_count:
+        motor_count = rotor_count
+        facts_from.append(f"{rotor_count} motors: CA_ROTOR_COUNT")
+    esc = _first(log, "esc_status")
+    if motor_count is None and esc is not None:
+        motor_count = int(np.max(esc["esc_count"]))
+        facts_from.append(f"{motor_count} motors: esc_status.esc_count")
+
+    # Motor commands: actuator_motors is already 0..1; actuator_outputs needs its scale.
+    motors = _first(log, "actuator_motors")
+    if motors is not None and motor_count:
+        b.add(
+            "motor_cmd",
+            motors,
+            "actuator_motors",
+            _vec(*[f"control[{i}]" for i in range(motor_count)]),
+        )
+    elif motor_count:
+        found = _active_outputs(log, motor_count)
+        if found is not None:
+            k, data = found
+            raw = np.stack([data[f"output[{i}]"] for i in range(motor_count)], axis=1)
+            raw = raw.astype(float)
+            if np.max(raw) > 2200.0:
+                cmd, how = raw / UAVCAN_FULL_SCALE, f"/ {UAVCAN_FULL_SCALE:g} (UAVCAN raw)"
+            else:
+                lo = float(params.get("PWM_MIN", params.get("PWM_MAIN_MIN", 1000.0)))
+                hi = float(params.get("PWM_MAX", params.get("PWM_MAIN_MAX", 2000.0)))
+                cmd = np.clip((raw - lo) / (hi - lo), 0.0, 1.0)
+                how = f"PWM {lo:g}..{hi:g} us to 0..1"
+            b.series["motor_cmd"] = Series(
+                b.t(data), cmd, f"actuator_outputs[{k}].output[0..{motor_count - 1}] {how}"
+            )
+    if esc is not None:
+        n_esc = int(np.max(esc["esc_count"]))
+        for channel, field in (
+            ("motor_rpm", "esc_rpm"),
+            ("motor_voltage_v", "esc_voltage"),
+            ("motor_current_a", "esc_current"),
+        ):
+            b.add(channel, esc, "esc_status", _vec(*[f"esc[{i}].{field}" for i in range(n_esc)]))
+
+    ac = _first(log, "actuator_controls_0")
+    b.add("collective_cmd", ac, "actuator_controls_0", _vec("control[3]"))
+    b.add("moment_cmd", ac, "actuator_controls_0", _vec("control[0]", "control[1]", "control[2]"))
+    b.add(
+        "collective_cmd",
+        _first(log, "vehicle_thrust_setpoint"),
+        "vehicle_thrust_setpoint",
+        _vec("xyz[2]"),
+        scale=-1.0,
+    )
+    b.add(
+        "moment_cmd",
+        _first(log, "vehicle_torque_setpoint"),
+        "vehicle_torque_setpoint",
+        _vec("xyz[0]", "xyz[1]", "xyz[2]"),
+    )
+
+    bat = _first(log, "battery_status")
+    b.add("battery_v", bat, "battery_status", (("voltage_v", "voltage_filtered_v"),))
+    b.add("battery_a", bat, "battery_status", (("current_a", "current_filtered_a"),))
+
+    att = _first(log, "vehicle_attitude")
+    if b.add("attitude_q", att, "vehicle_attitude", _vec("q[0]", "q[1]", "q[2]", "q[3]")):
+        q = b.series["attitude_q"]
+        b.series["attitude_rad"] = Series(
+            q.t_s, quat_to_euler_rad(q.values), "vehicle_attitude.q as ZYX Euler angles"
+        )
+    b.add("rates_radps", att, "vehicle_attitude", _vec("rollspeed", "pitchspeed", "yawspeed"))
+    b.add(
+        "rates_radps",
+        _first(log, "vehicle_angular_velocity"),
+        "vehicle_angular_velocity",
+        _vec("xyz[0]", "xyz[1]", "xyz[2]"),
+    )
+    sc = _first(log, "sensor_combined")
+    b.add("rates_radps", sc, "sensor_combined", _vec("gyro_rad[0]", "gyro_rad[1]", "gyro_rad[2]"))
+    b.add(
+        "accel_mps2",
+        sc,
+        "sensor_combined",
+        _vec("accelerometer_m_s2[0]", "accelerometer_m_s2[1]", "accelerometer_m_s2[2]"),
+    )
+
+    asp = _first(log, "vehicle_attitude_setpoint")
+    if (
+        not b.add(
+            "attitude_sp_rad",
+            asp,
+            "vehicle_attitude_setpoint",
+            _vec("roll_body", "pitch_body", "yaw_body"),
+        )
+        and asp is not None
+    ) and all(f"q_d[{i}]" in asp for i in range(4)):
+        qd = np.stack([asp[f"q_d[{i}]"] for i in range(4)], axis=1).astype(float)
+        b.series["attitude_sp_rad"] = Series(
+            b.t(asp), quat_to_euler_rad(qd), "vehicle_attitude_setpoint.q_d as ZYX Euler"
+        )
+    b.add(
+        "rates_sp_radps",
+        _first(log, "vehicle_rates_setpoint"),
+        "vehicle_rates_setpoint",
+        _vec("roll", "pitch", "yaw"),
+    )
+
+    b.add(
+        "height_baro_m", _first(log, "vehicle_air_data"), "vehicle_air_data", _vec("baro_alt_meter")
+    )
+    b.add("height_baro_m", sc, "sensor_combined", _vec("baro_alt_meter"))
+    for data in _instances(log, "distance_sensor"):
+        if "orientation" in data and np.all(data["orientation"] == ORIENTATION_DOWN):
+            b.add("height_range_m", data, "distance_sensor", _vec("current_distance"))
+
+    lp = _first(log, "vehicle_local_position")
+    b.add("position_ned_m", lp, "vehicle_local_position", _vec("x", "y", "z"))
+    b.add("velocity_ned_mps", lp, "vehicle_local_position", _vec("vx", "vy", "vz"))
+    for topic in ("vehicle_local_position_setpoint", "trajectory_setpoint"):
+        sp = _first(log, topic)
+        b.add("position_sp_ned_m", sp, topic, _vec("x", "y", "z"))
+        b.add("position_sp_ned_m", sp, topic, _vec("position[0]", "position[1]", "position[2]"))
+        b.add("velocity_sp_ned_mps", sp, topic, _vec("vx", "vy", "vz"))
+        b.add("velocity_sp_ned_mps", sp, topic, _vec("velocity[0]", "velocity[1]", "velocity[2]"))
+
+    b.add("landed", _first(log, "vehicle_land_detected"), "vehicle_land_detected", _vec("landed"))
+    events: list[Event] = []
+    mode_names: tuple[str, ...] = ()
+    status = _first(log, "vehicle_status")
+    if status is not None:
+        t = b.t(status)
+        if "arming_state" in status:
+            armed = status["arming_state"] == ARMING_STATE_ARMED
+            b.series["armed"] = Series(t, armed, "vehicle_status.arming_state == 2")
+        if "nav_state" in status:
+            codes = status["nav_state"].astype(int)
+            present = sorted(set(codes.tolist()))
+            mode_names = tuple(NAV_STATES.get(c, f"nav_state {c}") for c in present)
+            index = np.searchsorted(present, codes)
+            b.series["mode"] = Series(t, index, "vehicle_status.nav_state")
+            change = np.flatnonzero(np.diff(codes, prepend=-1) != 0)
+            events += [Event(float(t[i]), f"mode {mode_names[index[i]]}") for i in change]
+        if "armed" in b.series:
+            a = b.series["armed"].values.astype(int)
+            for i in np.flatnonzero(np.diff(a, prepend=a[0]) != 0):
+                events.append(Event(float(t[i]), "armed" if a[i] else "disarmed"))
+
+    warnings += _current_check(b.series)
+    info = log.msg_info_dict  # type: ignore[attr-defined]
+    origin = f"ULog timestamp {origin_us} us"
+    if "ver_hw" in info:
+        facts_from.append(f"hardware {info['ver_hw']}")
+    vehicle = VehicleFacts(
+        motor_count=motor_count,
+        frame=frame,
+        facts_from=tuple(facts_from),
+        parameters=params,
+        **_geometry(params, motor_count),
+    )
+    return FlightTable(
+        path=str(path),
+        kind="px4-ulog",
+        series=b.series,
+        vehicle=vehicle,
+        time_origin=origin,
+        mode_names=mode_names,
+        events=tuple(sorted(events, key=lambda e: e.t_s)),
+        warnings=tuple(warnings),
+    )
+
+
+def _geometry(params: Mapping[str, float], motor_count: int | None) -> dict[str, np.ndarray]:
+    """Motor positions and spin from the control-allocation parameters (PX4 1.13 on)."""
+    if not motor_count or f"CA_ROTOR{motor_count - 1}_PX" not in params:
+        return {}
+    pos = np.array(
+        [
+            [
+                params[f"CA_ROTOR{i}_PX"],
+                params[f"CA_ROTOR{i}_PY"],
+                params.get(f"CA_ROTOR{i}_PZ", 0.0),
+            ]
+            for i in range(motor_count)
+        ],
+        dtype=float,
+    )
+    # PX4's moment coefficient KM is positive for a rotor turning counter-clockwise.
+    spin = np.array([-np.sign(params.get(f"CA_ROTOR{i}_KM", 0.05)) for i in range(motor_count)])
+    return {"motor_position_m": pos, "motor_spin": spin}
+
+
+def _current_check(series: Mapping[str, Series]) -> list[str]:
+    """Say so when the battery current and the ESCs' sum disagree (one is mis-scaled)."""
+    if "battery_a" not in series or "motor_current_a" not in series:
+        return []
+    esc = series["motor_current_a"]
+    bat = series["battery_a"]
+    esc_sum = float(np.nanmean(np.nansum(esc.values, axis=1)))
+    bat_mean = float(np.nanmean(np.interp(esc.t_s, bat.t_s, bat.values)))
+    if esc_sum <= 1.0 or 0.67 < bat_mean / esc_sum < 1.5:
+        return []
+    return [
+        f"battery current ({bat.source}, mean {bat_mean:.1f} A) and the ESC currents' sum "
+        f"(mean {esc_sum:.1f} A) differ {bat_mean / esc_sum:.2f}x: one of them is mis-scaled"
+    ]
