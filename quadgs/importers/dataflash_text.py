@@ -20,8 +20,8 @@ from __future__ import annotations
 import contextlib
 import io
 import os
+from array import array
 from collections import Counter
-from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -62,18 +62,40 @@ GPS_3D_FIX = 3
 EXTRAPOLATE_SPAN_S = 10.0
 
 
-@dataclass
 class _Type:
-    name: str
-    columns: tuple[str, ...]
-    formats: str
-    rows: list[list[object]] = field(default_factory=list)
-    lines: list[int] = field(default_factory=list)
+    """One message type's rows while the file is read: numbers in compact arrays."""
+
+    def __init__(self, name: str, columns: tuple[str, ...], formats: str) -> None:
+        self.name = name
+        self.columns = columns
+        self.formats = formats
+        self.numbers = [array("d") for _ in columns]
+        self.texts: dict[int, list[str]] = {
+            k: [] for k, code in enumerate(formats) if code in TEXT_FORMATS or code == "M"
+        }
+        self.positions = array("q")  # each row's index among all data rows of the file
+
+    def add(self, cells: list[str], position: int) -> None:
+        for k, cell in enumerate(cells):
+            try:
+                number = float(cell)
+            except ValueError:
+                number = float("nan")
+            self.numbers[k].append(number)
+            if k in self.texts:
+                self.texts[k].append(cell)
+        self.positions.append(position)
+
+    def __len__(self) -> int:
+        return len(self.positions)
+
+    def column(self, name: str) -> np.ndarray:
+        return np.frombuffer(self.numbers[self.columns.index(name)], dtype=float)
 
 
 def _parse_fmt(path: object, number: int, cells: list[str]) -> _Type:
     where = f"{path} line {number}"
-    if len(cells) < 5:
+    if len(cells) < 4:
         raise LogImportError(f"{where}: broken FMT (needs type, length, name, format, columns)")
     try:
         length = int(cells[1])
@@ -99,25 +121,16 @@ def _parse_fmt(path: object, number: int, cells: list[str]) -> _Type:
     return _Type(name, columns, fmt)
 
 
-def _value(cell: str, code: str) -> object:
-    if code in TEXT_FORMATS:
-        return cell
-    try:
-        return float(cell)
-    except ValueError:
-        return cell if code == "M" else float("nan")
-
-
 def _read(
     path: str | os.PathLike, progress: Progress | None
-) -> tuple[dict[str, _Type], dict[str, float], list[tuple[str, int]], list[str]]:
+) -> tuple[dict[str, _Type], dict[str, float], list[str]]:
     types: dict[str, _Type] = {}
     params: dict[str, float] = {}
-    order: list[tuple[str, int]] = []  # (type, row index) of every data line, in file order
     unknown: Counter[str] = Counter()
     wrong: Counter[str] = Counter()
     first_wrong: dict[str, int] = {}
     number = 0
+    rows = 0
     with open_binary(path) as raw:
         text = io.TextIOWrapper(raw, encoding="utf-8", errors="replace", newline="")
         try:
@@ -138,15 +151,15 @@ def _read(
                         unknown[head] += 1
                     continue
                 values = cells[1:]
-                if len(values) > len(t.columns) and t.formats[-1:] in TEXT_FORMATS:
-                    values = [*values[: len(t.columns) - 1], ",".join(values[len(t.columns) - 1 :])]
-                if len(values) != len(t.columns):
+                n = len(t.columns)
+                if len(values) > n and t.formats[-1:] in TEXT_FORMATS:
+                    values = [*values[: n - 1], ",".join(values[n - 1 :])]
+                if len(values) != n:
                     wrong[head] += 1
                     first_wrong.setdefault(head, number)
                     continue
-                order.append((head, len(t.rows)))
-                t.rows.append([_value(c, f) for c, f in zip(values, t.formats, strict=True)])
-                t.lines.append(number)
+                t.add(values, rows)
+                rows += 1
                 if progress is not None and number % 20000 == 0:
                     progress(number, 0)
         except (EOFError, OSError) as exc:
@@ -155,87 +168,75 @@ def _read(
             ) from None
     if not types:
         raise LogImportError(f"{path}: no FMT lines: not a DataFlash text log")
-    warnings = [
-        f"{n} {name} lines of a type with no FMT were left out" for name, n in unknown.items()
-    ]
+    warnings = [f"{n} {name} lines of a type with no FMT left out" for name, n in unknown.items()]
     warnings += [
         f"{n} {name} lines with the wrong number of fields left out (first at line "
         f"{first_wrong[name]})"
         for name, n in wrong.items()
     ]
-    return types, params, order, warnings
+    return types, params, warnings
 
 
-def _anchors(
-    types: dict[str, _Type], order: list[tuple[str, int]]
-) -> tuple[np.ndarray, np.ndarray, str]:
-    """Positions (index into ``order``) and times [s] of rows whose time is known."""
-    position = {key: i for i, key in enumerate(order)}
-    pos: list[int] = []
-    t: list[float] = []
-    for t_type in types.values():
+def _anchors(types: dict[str, _Type]) -> tuple[np.ndarray, np.ndarray, str]:
+    """Positions (index among all data rows) and times [s] of rows whose time is known."""
+    pos: list[np.ndarray] = []
+    t: list[np.ndarray] = []
+    for ty in types.values():
         for column, scale in (("TimeUS", 1e-6), ("TimeMS", 1e-3)):
-            if column in t_type.columns and not (t_type.name == "GPS" and column == "TimeMS"):
-                k = t_type.columns.index(column)
-                for i, row in enumerate(t_type.rows):
-                    pos.append(position[(t_type.name, i)])
-                    t.append(float(row[k]) * scale)  # type: ignore[arg-type]
+            if column in ty.columns and not (ty.name == "GPS" and column == "TimeMS") and len(ty):
+                pos.append(np.frombuffer(ty.positions, dtype=np.int64))
+                t.append(ty.column(column) * scale)
                 break
-    if len(pos) >= 2:
-        return np.asarray(pos), np.asarray(t), "the rows' own boot clock"
+    if pos:
+        return np.concatenate(pos), np.concatenate(t), "the rows' own boot clock"
+    p_out = np.zeros(0, np.int64)
+    t_out = np.zeros(0)
+    clock = ""
     gps = types.get("GPS")
-    if gps is not None and gps.rows:
-        column = next((c for c in ("Time", "TimeMS", "GMS") if c in gps.columns), None)
-        if column is not None:
-            k = gps.columns.index(column)
-            status = gps.columns.index("Status") if "Status" in gps.columns else None
-            for i, row in enumerate(gps.rows):
-                fix = status is None or float(row[status]) >= GPS_3D_FIX  # type: ignore[arg-type]
-                if fix and float(row[k]) > 0:  # type: ignore[arg-type]
-                    pos.append(position[("GPS", i)])
-                    t.append(float(row[k]) * 1e-3)  # type: ignore[arg-type]
-    clock = "GPS time of week" if pos else ""
+    column = next((c for c in ("Time", "TimeMS", "GMS") if gps and c in gps.columns), None)
+    if gps is not None and column is not None and len(gps):
+        ok = gps.column(column) > 0
+        if "Status" in gps.columns:
+            ok &= gps.column("Status") >= GPS_3D_FIX
+        p_out = np.frombuffer(gps.positions, dtype=np.int64)[ok]
+        t_out = gps.column(column)[ok] * 1e-3
+        clock = "GPS time of week" if ok.any() else ""
     pm = types.get("PM")
-    if pm is not None and "NLoop" in pm.columns and pm.rows:
-        k = pm.columns.index("NLoop")
-        pm_pos = [position[("PM", i)] for i in range(len(pm.rows))]
-        pm_dt = [float(row[k]) / MAIN_LOOP_HZ for row in pm.rows]  # type: ignore[arg-type]
-        pos, t = _chain_pm(np.asarray(pos, int), np.asarray(t, float), pm_pos, pm_dt)
+    if pm is not None and "NLoop" in pm.columns and len(pm):
+        pm_pos = np.frombuffer(pm.positions, dtype=np.int64)
+        pm_dt = pm.column("NLoop") / MAIN_LOOP_HZ
+        p_out, t_out = _chain_pm(p_out, t_out, pm_pos, pm_dt)
         clock = f"{clock} and " if clock else ""
         clock += f"PM every NLoop loops at {MAIN_LOOP_HZ:g} Hz"
-        return pos, t, clock
-    return np.asarray(pos, int), np.asarray(t, float), clock
+    return p_out, t_out, clock
 
 
 def _chain_pm(
-    pos: np.ndarray, t: np.ndarray, pm_pos: list[int], pm_dt: list[float]
+    pos: np.ndarray, t: np.ndarray, pm_pos: np.ndarray, pm_dt: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Extend GPS anchors with PM messages outside them (PM k came pm_dt[k] after PM k-1)."""
-    pos, t = list(pos), list(t)
-    if not pos:
-        pm_t = np.cumsum(pm_dt)
-        return np.asarray(pm_pos), pm_t
-    lo, hi = min(pos), max(pos)
-    anchors = sorted(zip(pos, t, strict=True))
-    a_pos = np.array([p for p, _ in anchors])
-    a_t = np.array([v for _, v in anchors])
-    inside = [i for i, p in enumerate(pm_pos) if lo <= p <= hi]
-    if not inside:
-        return a_pos, a_t
-    times = {i: float(np.interp(pm_pos[i], a_pos, a_t)) for i in inside}
+    """Extend GPS anchors with the PM messages outside them (PM k came pm_dt[k] after
+    PM k-1); with no GPS anchor, the PM chain alone from 0."""
+    if len(pos) == 0:
+        return pm_pos, np.cumsum(pm_dt)
+    order = np.argsort(pos)
+    pos, t = pos[order], t[order]
+    inside = np.flatnonzero((pm_pos >= pos[0]) & (pm_pos <= pos[-1]))
+    if len(inside) == 0:
+        return pos, t
+    times = np.full(len(pm_pos), np.nan)
+    times[inside] = np.interp(pm_pos[inside], pos, t)
     for i in range(inside[0] - 1, -1, -1):
         times[i] = times[i + 1] - pm_dt[i + 1]
     for i in range(inside[-1] + 1, len(pm_pos)):
         times[i] = times[i - 1] + pm_dt[i]
-    extra = [(pm_pos[i], times[i]) for i in times if pm_pos[i] < lo or pm_pos[i] > hi]
-    merged = sorted([*anchors, *extra])
-    return np.array([p for p, _ in merged]), np.array([v for _, v in merged])
+    outside = (pm_pos < pos[0]) | (pm_pos > pos[-1])
+    return np.concatenate([pos, pm_pos[outside]]), np.concatenate([t, times[outside]])
 
 
 def _row_times(
-    types: dict[str, _Type], order: list[tuple[str, int]], path: object
+    types: dict[str, _Type], path: object
 ) -> tuple[dict[str, np.ndarray], str, list[str]]:
-    pos, t, clock = _anchors(types, order)
+    pos, t, clock = _anchors(types)
     if len(pos) < 2:
         raise LogImportError(
             f"{path}: no clock: no time field in the rows, fewer than two GPS fixes and no PM "
@@ -248,35 +249,43 @@ def _row_times(
     if not keep.all():
         warnings.append(f"{int((~keep).sum())} time anchors that ran backwards were left out")
     pos, t = pos[keep], t[keep]
-    # The tick: how many rows of the most frequent type came before each line.
-    counts = Counter(name for name, _ in order)
-    tick_type = counts.most_common(1)[0][0]
-    is_tick = np.array([name == tick_type for name, _ in order])
-    tick = np.cumsum(is_tick).astype(float)
-    x = tick[pos]
+    # The tick: how many rows of the most frequent type came before a row.
+    tick_type = max(types.values(), key=len)
+    tick_pos = np.frombuffer(tick_type.positions, dtype=np.int64)
+
+    def tick(p: np.ndarray) -> np.ndarray:
+        return np.searchsorted(tick_pos, p, side="right").astype(float)
+
+    x = tick(pos)
     # Several anchors on one tick (a PM and a GPS between two ticks): keep the first.
     first = np.concatenate([[True], np.diff(x) > 0])
     x, t = x[first], t[first]
-    times = np.interp(tick, x, t)
+    if len(x) < 2:
+        raise LogImportError(f"{path}: no clock: the time anchors fall on one {tick_type.name} row")
     rate = _tick_rate(x, t)
-    before, after = tick < x[0], tick > x[-1]
-    times[before] = t[0] + (tick[before] - x[0]) / rate[0]
-    times[after] = t[-1] + (tick[after] - x[-1]) / rate[1]
-    if before.any() or after.any():
+    out: dict[str, np.ndarray] = {}
+    n_before = n_after = 0
+    for name, ty in types.items():
+        k = tick(np.frombuffer(ty.positions, dtype=np.int64))
+        times = np.interp(k, x, t)
+        before, after = k < x[0], k > x[-1]
+        times[before] = t[0] + (k[before] - x[0]) / rate[0]
+        times[after] = t[-1] + (k[after] - x[-1]) / rate[1]
+        n_before += int(before.sum())
+        n_after += int(after.sum())
+        out[name] = times
+    if n_before or n_after:
         warnings.append(
-            f"times of {int(before.sum())} rows before the first and {int(after.sum())} after "
-            f"the last clock anchor extrapolated at the {tick_type} rate "
-            f"({rate[0]:.2f} and {rate[1]:.2f} Hz)"
+            f"times of {n_before} rows before the first and {n_after} after the last clock "
+            f"anchor extrapolated at the {tick_type.name} rate ({rate[0]:.2f} and "
+            f"{rate[1]:.2f} Hz)"
         )
     if "boot clock" not in clock:
         warnings.append(
-            f"no time in the rows: rebuilt from the {clock}, interpolated over the {tick_type} "
-            "count"
+            f"no time in the rows: rebuilt from the {clock}, interpolated over the "
+            f"{tick_type.name} count"
         )
-    by_type: dict[str, list[float]] = {name: [] for name in types}
-    for (name, _), value in zip(order, times, strict=True):
-        by_type[name].append(float(value))
-    return {k: np.asarray(v) for k, v in by_type.items()}, clock, warnings
+    return out, clock, warnings
 
 
 def _tick_rate(x: np.ndarray, t: np.ndarray) -> tuple[float, float]:
@@ -286,11 +295,12 @@ def _tick_rate(x: np.ndarray, t: np.ndarray) -> tuple[float, float]:
         dt = abs(t[i1] - t[i0])
         return abs(x[i1] - x[i0]) / dt if dt > 0 else float("nan")
 
+    last = len(t) - 1
     near_start = int(np.searchsorted(t, t[0] + EXTRAPOLATE_SPAN_S))
     near_end = int(np.searchsorted(t, t[-1] - EXTRAPOLATE_SPAN_S)) - 1
-    start = rate(0, min(max(near_start, 1), len(t) - 1))
-    end = rate(max(near_end, 0) if near_end < len(t) - 1 else len(t) - 2, len(t) - 1)
-    fallback = rate(0, len(t) - 1)
+    start = rate(0, min(max(near_start, 1), last))
+    end = rate(min(max(near_end, 0), last - 1), last)
+    fallback = rate(0, last)
     return (start if start > 0 else fallback, end if end > 0 else fallback)
 
 
@@ -302,29 +312,29 @@ def read_messages_text(path: str | os.PathLike, progress: Progress | None = None
     LogImportError
         For a broken FMT (line named), a file with no FMT, or no clock to rebuild.
     """
-    types, params, order, warnings = _read(path, progress)
-    if not order:
+    types, params, warnings = _read(path, progress)
+    if not any(len(t) for t in types.values()):
         raise LogImportError(f"{path}: FMT definitions but no data lines")
-    times, clock, time_warnings = _row_times(types, order, path)
+    times, clock, time_warnings = _row_times(types, path)
     out = {}
-    for name, t in types.items():
-        if not t.rows:
+    for name, ty in types.items():
+        if not len(ty):
             continue
-        columns = {}
-        for k, column in enumerate(t.columns):
-            cells = [row[k] for row in t.rows]
-            if t.formats[k] in TEXT_FORMATS or any(isinstance(c, str) for c in cells):
-                columns[column] = np.array(cells, dtype=object)
+        columns: dict[str, np.ndarray] = {}
+        for k, column in enumerate(ty.columns):
+            numbers = np.frombuffer(ty.numbers[k], dtype=float)
+            if k in ty.texts and (ty.formats[k] in TEXT_FORMATS or np.isnan(numbers).any()):
+                columns[column] = np.array(ty.texts[k], dtype=object)
             else:
-                columns[column] = np.array(cells, dtype=float)
-        out[name] = MessageType(name, t.columns, t.formats, times[name], columns)
+                columns[column] = numbers
+        out[name] = MessageType(name, ty.columns, ty.formats, times[name], columns)
     return Messages(
         path=str(path),
         kind="ardupilot-text",
         types=out,
-        formats={name: t.columns for name, t in types.items()},
+        formats={name: ty.columns for name, ty in types.items()},
         parameters=params,
-        clock=f"rebuilt from the {clock}" if "boot" not in clock else clock,
+        clock=clock if "boot" in clock else f"rebuilt from the {clock}",
         warnings=tuple(warnings + time_warnings),
     )
 
