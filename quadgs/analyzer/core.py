@@ -233,7 +233,9 @@ def analyze(
     Parameters
     ----------
     recording_or_path : str, path or protocol.recording.Recording
-        The recording (full telemetry profile).
+        The recording (full telemetry profile), or a log of another flight stack (PX4 ULog,
+        ArduPilot DataFlash, bracket-prefixed tables; chosen by content), which
+        :func:`analyzer.foreign.analyze_foreign` imports and locates.
     report_dir : str or path, optional
         Where to write the PNG plots.
     progress : callable, optional
@@ -252,9 +254,16 @@ def analyze(
 
     Raises
     ------
-    AnalysisError, protocol.errors.RecordingError
-        For a recording that cannot be analysed (the message names the file and line).
+    AnalysisError, protocol.errors.RecordingError, importers.errors.LogImportError
+        For a recording or log that cannot be analysed (the message names the file and line).
     """
+    if isinstance(recording_or_path, str | os.PathLike):
+        from quadgs.importers.detect import foreign_kind
+
+        if foreign_kind(recording_or_path) is not None:
+            from quadgs.analyzer.foreign import analyze_foreign
+
+            return analyze_foreign(recording_or_path, report_dir, progress)
     flight = load_flight(recording_or_path, params)
     cands = library() if candidates is None else candidates
     total = len(cands) * 3 + 4

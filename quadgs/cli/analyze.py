@@ -1,4 +1,9 @@
-"""``quadgs analyze REC.csv --json OUT.json [--report DIR]`` (RECORDING.md)."""
+"""``quadgs analyze REC.csv --json OUT.json [--report DIR]`` (RECORDING.md).
+
+``REC.csv`` may also be a hardware log of another flight stack (PX4 ULog, ArduPilot
+DataFlash binary or text, bracket-prefixed tables; plain or gzip), chosen by its content:
+docs/flight-table.md.
+"""
 
 from __future__ import annotations
 
@@ -8,7 +13,11 @@ import sys
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The analyzer's flags."""
-    parser.add_argument("recording", help="the recording (quadrec/1 CSV, full profile)")
+    parser.add_argument(
+        "recording",
+        help="the recording (quadrec/1 CSV, full profile) or a PX4, ArduPilot or research-stack "
+        "log (docs/flight-table.md)",
+    )
     parser.add_argument("--json", metavar="OUT.json", help="write the analysis as JSON here")
     parser.add_argument("--report", metavar="DIR", help="write PNG plots into this directory")
     parser.add_argument(

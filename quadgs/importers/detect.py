@@ -111,6 +111,30 @@ def sniff(path: str | os.PathLike) -> str:
     )
 
 
+def foreign_kind(path: str | os.PathLike) -> str | None:
+    """The format of a log of another flight stack, or None for anything the project's own
+    recording reader should judge (a quadrec/1 file, or text in no known log format, whose
+    CSV errors that reader names precisely).
+
+    Raises
+    ------
+    LogImportError
+        For a binary file in no known format, an empty or unreadable file.
+    """
+    try:
+        kind = sniff(path)
+    except LogImportError:
+        with open_binary(path) as handle:
+            head = handle.read(SNIFF_BYTES)
+        try:
+            head.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            if exc.start < len(head) - 4:  # not just a character cut by the sniff's end
+                raise
+        return None
+    return None if kind == "quadrec" else kind
+
+
 def import_log(path: str | os.PathLike, progress: Progress | None = None) -> FlightTable:
     """Import a hardware log of another flight stack as a flight table.
 

@@ -1,0 +1,212 @@
+"""Take-off, hover and landing of an imported flight (a :class:`FlightTable`).
+
+The height comes from the best source the log has that covers the whole flight (motion
+capture, the position estimate, the range finder, the barometer, in that order: a range
+finder saturates high up); the flight stack's own landed flag is
+not trusted alone, since the old ArduPilot logs record only the take-off event. Airborne is
+the height above the ground level (the low percentile of the log's heights) beyond a margin
+that suits the source's noise; a hover is a stretch of at least :data:`MIN_HOVER_S` airborne
+with little vertical and horizontal speed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from quadgs.importers.table import FlightTable
+
+#: Height sources in order of preference: channel, sign, margin [m] above ground to count as
+#: airborne (a barometer drifts by decimetres, motion capture by millimetres).
+HEIGHT_SOURCES: tuple[tuple[str, float, float], ...] = (
+    ("height_mocap_m", 1.0, 0.15),
+    ("position_ned_m", -1.0, 0.3),
+    ("height_range_m", 1.0, 0.25),
+    ("height_baro_m", 1.0, 1.0),
+)
+#: A height source must cover this share of the log's span (a GPS that gets its fix after
+#: the take-off does not).
+MIN_COVER = 0.95
+#: Shortest hover [s] worth naming.
+MIN_HOVER_S = 3.0
+#: Vertical speed [m/s] below which the vehicle is holding height.
+HOVER_VZ_MPS = 0.25
+#: Horizontal speed [m/s] below which the vehicle is holding position.
+HOVER_VXY_MPS = 0.5
+#: Airborne stretches shorter than this [s] are a hop or noise.
+MIN_AIRBORNE_S = 1.0
+#: The span [s] at each end of the log whose median is that end's height.
+END_S = 2.0
+#: The heights are smoothed over this span [s] before differentiating.
+SMOOTH_S = 1.0
+
+
+@dataclass(frozen=True)
+class Phases:
+    """Where the flight is in the air.
+
+    Attributes
+    ----------
+    height_source : str
+        The channel used (``"height_mocap_m"``, ...), or ``""`` when the log has no height.
+    t_s : numpy.ndarray
+        Times [s] of the height samples.
+    height_m : numpy.ndarray
+        Height above the ground level [m].
+    airborne : numpy.ndarray
+        bool per sample.
+    takeoff_s : float or None
+        When the first airborne stretch starts; None if the log starts in the air.
+    landing_s : float or None
+        When the last airborne stretch ends; None if the log ends in the air.
+    levels : tuple of (float, float)
+        Windows [s] holding height (level flight or hover), at least :data:`MIN_HOVER_S`.
+    hovers : tuple of (float, float)
+        Windows [s] holding height and position.
+    ground_m : tuple of float
+        The ground level [m] of the source at the start and at the end (a barometer drifts:
+        the level in between is interpolated).
+    """
+
+    height_source: str
+    t_s: np.ndarray
+    height_m: np.ndarray
+    airborne: np.ndarray
+    takeoff_s: float | None
+    landing_s: float | None
+    levels: tuple[tuple[float, float], ...]
+    hovers: tuple[tuple[float, float], ...]
+    ground_m: tuple[float, float]
+
+    @property
+    def airborne_s(self) -> float:
+        """Time [s] in the air."""
+        if len(self.t_s) < 2:
+            return 0.0
+        step = np.diff(self.t_s, append=self.t_s[-1])
+        return float(np.sum(step[self.airborne]))
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    m = np.concatenate([[False], np.asarray(mask, bool), [False]])
+    edges = np.flatnonzero(np.diff(m.astype(np.int8)))
+    return list(zip(edges[::2].tolist(), edges[1::2].tolist(), strict=True))
+
+
+def _rate(t_s: np.ndarray, x: np.ndarray, span_s: float) -> np.ndarray:
+    """Rate of change [unit/s]: the mean over the next half span minus the mean over the last
+    half span, divided by the time between their centres (safe on repeated times)."""
+    c = np.concatenate([[0.0], np.cumsum(x)])
+    ct = np.concatenate([[0.0], np.cumsum(t_s)])
+    lo = np.searchsorted(t_s, t_s - span_s / 2, side="left")
+    mid = np.arange(len(t_s)) + 1
+    hi = np.searchsorted(t_s, t_s + span_s / 2, side="right")
+    n_before = np.maximum(mid - lo, 1)
+    n_after = np.maximum(hi - mid + 1, 1)
+    x_before = (c[mid] - c[lo]) / n_before
+    x_after = (c[hi] - c[mid - 1]) / n_after
+    t_before = (ct[mid] - ct[lo]) / n_before
+    t_after = (ct[hi] - ct[mid - 1]) / n_after
+    dt = t_after - t_before
+    return np.where(dt > 1e-9, (x_after - x_before) / np.maximum(dt, 1e-9), 0.0)
+
+
+def _smooth(t_s: np.ndarray, x: np.ndarray, span_s: float) -> np.ndarray:
+    """Centred moving mean over ``span_s`` [s] on an uneven time base."""
+    c = np.concatenate([[0.0], np.cumsum(x)])
+    lo = np.searchsorted(t_s, t_s - span_s / 2, side="left")
+    hi = np.searchsorted(t_s, t_s + span_s / 2, side="right")
+    return (c[hi] - c[lo]) / np.maximum(hi - lo, 1)
+
+
+def _height_source(table: FlightTable) -> tuple[str, float, float] | None:
+    """The first of :data:`HEIGHT_SOURCES` the log has over the whole flight."""
+    lo, hi = table.span_s
+    for name, sign, margin in HEIGHT_SOURCES:
+        if name not in table:
+            continue
+        series = table[name]
+        values = series.values[:, 2] if series.values.ndim == 2 else series.values
+        ok = np.isfinite(values)
+        if ok.sum() >= 10 and np.ptp(series.t_s[ok]) >= MIN_COVER * (hi - lo):
+            return name, sign, margin
+    return None
+
+
+def locate_phases(table: FlightTable) -> Phases:
+    """Find take-off, hovers and landing in an imported flight.
+
+    Parameters
+    ----------
+    table : FlightTable
+        The imported log.
+
+    Returns
+    -------
+    Phases
+        With ``height_source == ""`` and nothing airborne when the log has no height.
+    """
+    source = _height_source(table)
+    if source is None:
+        empty = np.zeros(0)
+        return Phases("", empty, empty, np.zeros(0, bool), None, None, (), (), (0.0, 0.0))
+    name, sign, margin = source
+    series = table[name]
+    values = series.values[:, 2] if series.values.ndim == 2 else series.values
+    ok = np.isfinite(values)
+    t = series.t_s[ok]
+    h = sign * values[ok].astype(float)
+    ground = _ground(t, h, margin)
+    height = h - ground
+    airborne = _smooth(t, height, SMOOTH_S) > margin
+    for a, b in _runs(airborne):
+        if t[b - 1] - t[a] < MIN_AIRBORNE_S:
+            airborne[a:b] = False
+    runs = _runs(airborne)
+    takeoff = landing = None
+    if runs:
+        takeoff = None if runs[0][0] == 0 else float(t[runs[0][0]])
+        landing = None if runs[-1][1] == len(t) else float(t[runs[-1][1] - 1])
+    vz = _rate(t, height, SMOOTH_S)
+    still = airborne & (np.abs(vz) < HOVER_VZ_MPS)
+    if "position_ned_m" in table:
+        p = table["position_ned_m"]
+        good = np.all(np.isfinite(p.values[:, :2]), axis=1)
+        if good.sum() >= 10:
+            vx = _rate(p.t_s[good], p.values[good, 0].astype(float), SMOOTH_S)
+            vy = _rate(p.t_s[good], p.values[good, 1].astype(float), SMOOTH_S)
+            still &= np.interp(t, p.t_s[good], np.hypot(vx, vy)) < HOVER_VXY_MPS
+    level = airborne & (np.abs(vz) < HOVER_VZ_MPS)
+    return Phases(
+        height_source=name,
+        t_s=t,
+        height_m=height,
+        airborne=airborne,
+        takeoff_s=takeoff,
+        landing_s=landing,
+        levels=_windows(t, level),
+        hovers=_windows(t, still),
+        ground_m=(float(ground[0]), float(ground[-1])),
+    )
+
+
+def _windows(t: np.ndarray, mask: np.ndarray) -> tuple[tuple[float, float], ...]:
+    return tuple(
+        (float(t[a]), float(t[b - 1])) for a, b in _runs(mask) if t[b - 1] - t[a] >= MIN_HOVER_S
+    )
+
+
+def _ground(t: np.ndarray, h: np.ndarray, margin: float) -> np.ndarray:
+    """Ground level [m] per sample: the level of each end of the log that is on the ground
+    (near the lowest heights), interpolated in time between them."""
+    low, high = np.percentile(h, [2, 98])
+    on_ground_below = low + max(margin, 0.2 * (high - low))
+    ends = []
+    for sel in (t <= t[0] + END_S, t >= t[-1] - END_S):
+        level = float(np.median(h[sel]))
+        ends.append(level if level < on_ground_below else None)
+    start, end = ends
+    if start is not None and end is not None:
+        return start + (end - start) * (t - t[0]) / max(t[-1] - t[0], 1e-9)
+    return np.full(len(t), start if start is not None else end if end is not None else low)
