@@ -36,6 +36,9 @@ SUBCOMMANDS: dict[str, Form] = {
     "analyze": Form(
         "quadgs.cli.analyze", "find what physics a recording shows that the model lacks"
     ),
+    "import": Form(
+        "quadgs.cli.import_log", "a PX4, ArduPilot or research-stack log as a flight table"
+    ),
     "design": Form("quadgs.cli.design", "trim, linearization and LQR beside the thesis"),
     "reproduce": Form(
         "quadgs.cli.reproduce", "the thesis's tables and figures from the project's model"
@@ -102,4 +105,3 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 1
-
