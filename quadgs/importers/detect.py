@@ -123,14 +123,16 @@ def foreign_kind(path: str | os.PathLike) -> str | None:
     """
     try:
         kind = sniff(path)
-    except LogImportError:
+    except LogImportError as unknown:
+        if not Path(path).is_file() or Path(path).stat().st_size == 0:
+            raise
         with open_binary(path) as handle:
             head = handle.read(SNIFF_BYTES)
         try:
             head.decode("utf-8")
         except UnicodeDecodeError as exc:
             if exc.start < len(head) - 4:  # not just a character cut by the sniff's end
-                raise
+                raise unknown from None
         return None
     return None if kind == "quadrec" else kind
 
