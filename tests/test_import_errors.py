@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from reallogs_support import REALLOGS
 
-from quadgs.analyzer.phases import locate_phases
+from quadgs.importers.phases import locate_phases
 from quadgs.cli import main
 from quadgs.importers.bracket import read_bracket_tables
 from quadgs.importers.dataflash_encode import MessageFormat, encode_fmt, encode_message

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from quadgs.analyzer.core import AnalysisResult
-from quadgs.analyzer.phases import Phases, locate_phases
+from quadgs.importers.phases import Phases, locate_phases
 from quadgs.importers.table import CHANNEL_SPECS, FlightTable
 
 #: Channels whose mean at each hover the summary reports: name, label, format.

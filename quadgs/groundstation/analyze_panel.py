@@ -318,6 +318,9 @@ def verdict_markdown(snap: Snapshot) -> str:
         f"Analysed **{name}** in {snap.elapsed_s:.1f} s: {airborne_s:.0f} s airborne of "
         f"{duration_s:.0f} s."
     )
+    imported = (data.get("diagnostics") or {}).get("import")
+    if imported:
+        return f"{import_markdown(imported)}\n\n{head}"
     if verdict:
         n = len(verdict)
         what = (
@@ -332,6 +335,34 @@ def verdict_markdown(snap: Snapshot) -> str:
     else:
         what = "**Verdict: nothing significant is missing from the nominal model.**"
     return f"{what}\n\n{head}"
+
+
+def import_markdown(imported: dict[str, object]) -> str:
+    """A log of another flight stack: no model yet; where it flies, what it has and lacks."""
+    phases = imported.get("phases") or {}
+    vehicle = imported.get("vehicle") or {}
+
+    def at(key: str, none: str) -> str:
+        value = phases.get(key)  # type: ignore[union-attr]
+        return none if value is None else f"at {float(value):.1f} s"
+
+    facts = [
+        f"{vehicle.get('motor_count')} motors" if vehicle.get("motor_count") else "",
+        str(vehicle.get("frame") or ""),
+        f"{vehicle.get('mass_kg')} kg" if vehicle.get("mass_kg") is not None else "",
+    ]
+    lines = [
+        "**Verdict: no model for this vehicle yet** (imported "
+        f"{imported.get('kind')} log; {', '.join(f for f in facts if f) or 'vehicle not stated'}).",
+        f"Take-off {at('takeoff_s', 'before the log starts')}, landing "
+        f"{at('landing_s', 'after the log ends')} (height from "
+        f"{phases.get('height_source') or 'nowhere: the log has none'}).",  # type: ignore[union-attr]
+    ]
+    for hover in phases.get("hovers", []):  # type: ignore[union-attr]
+        means = ", ".join(f"{k} {_num(v)}" for k, v in hover["means"].items())
+        lines.append(f"{hover['kind']} {hover['t_start']:.1f}-{hover['t_end']:.1f} s: {means}")
+    lines.append("Lacks: " + (", ".join(imported.get("lacks", [])) or "nothing"))  # type: ignore[arg-type]
+    return "\n\n".join(lines)
 
 
 def finding_markdown(index: int, finding: dict[str, object]) -> str:

@@ -23,6 +23,7 @@ import threading
 from dataclasses import dataclass
 from pathlib import Path
 
+from quadgs.errors import QuadgsError
 from quadgs.protocol.downlink import FULL_FIELDS
 from quadgs.protocol.errors import RecordingError
 from quadgs.protocol.recording import RecordingWriter, read_recording
@@ -252,14 +253,21 @@ class FlightRecorder:
             self._close()
 
     def recordings(self) -> list[RecordingInfo]:
-        """Every ``*.csv`` in the directory, newest first, with its length."""
+        """Every ``*.csv`` in the directory and every log of another flight stack put there
+        (PX4, ArduPilot, research tables; told by content), newest first, with its length."""
         with self._lock:
             active = None if self._writer is None else self._writer.path
             live = (self._first, self._last, self._writer.rows if self._writer else 0)
         out = []
         if not self.directory.is_dir():
             return []
-        for path in sorted(self.directory.glob("*.csv"), key=_mtime, reverse=True):
+        files = [p for p in self.directory.iterdir() if p.is_file() and not p.name.startswith(".")]
+        for path in sorted(files, key=_mtime, reverse=True):
+            if path.suffix != ".csv":
+                info = self._foreign_info(path)
+                if info is not None:
+                    out.append(info)
+                continue
             if path == active:
                 first, last, rows = live
                 if not math.isnan(first.get("t_ms", math.nan)):
@@ -270,6 +278,38 @@ class FlightRecorder:
                 continue
             out.append(self._info(path))
         return out
+
+    def _foreign_info(self, path: Path) -> RecordingInfo | None:
+        """A log of another flight stack, imported once per change to learn its length;
+        None for a file that is no log at all."""
+        from quadgs.importers.detect import foreign_kind, import_log
+
+        try:
+            mtime = path.stat().st_mtime
+        except OSError:
+            return None
+        cached = self._lengths.get(path)
+        if cached is not None and cached[2] == mtime:
+            return (
+                None
+                if math.isnan(cached[0]) and cached[1] < 0
+                else (RecordingInfo(path, cached[0], cached[1], False))
+            )
+        try:
+            kind = foreign_kind(path)
+        except QuadgsError:
+            kind = None
+        if kind is None:
+            self._lengths[path] = (math.nan, -1, mtime)
+            return None
+        try:
+            table = import_log(path)
+        except QuadgsError as error:
+            return RecordingInfo(path, math.nan, 0, False, str(error))
+        length = table.span_s[1]
+        rows = max(len(s) for s in table.series.values()) if table.series else 0
+        self._lengths[path] = (length, rows, mtime)
+        return RecordingInfo(path, length, rows, False)
 
     def _info(self, path: Path) -> RecordingInfo:
         try:

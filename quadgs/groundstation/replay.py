@@ -3,6 +3,11 @@
 :class:`Replay` turns a :class:`protocol.recording.Recording` into the same column windows the
 live station gives the page (:meth:`groundstation.station.Station.window`), so one drawing
 pipeline serves both. Time is the recording's own: ``t_ms`` when present, else ``rx_s``.
+
+A log of another flight stack (PX4, ArduPilot, research tables; chosen by content) is
+imported (:mod:`quadgs.importers`) and shown through the same columns by
+:func:`table_recording`: attitude, height above the floor, vertical speed, and the first four
+motor commands drawn as ``1000 + 1000 * command`` on the page's microsecond scale.
 """
 
 from __future__ import annotations
@@ -14,6 +19,90 @@ import numpy as np
 
 from quadgs.protocol.errors import RecordingError
 from quadgs.protocol.recording import Recording, read_recording
+
+#: Imported logs are drawn on a uniform grid no finer than this [s] (display only; the
+#: analysis reads the log's own samples).
+DISPLAY_STEP_S = 0.02
+#: The page's motor plot is in microseconds: a 0..1 command is drawn as 1000 + 1000 * it.
+PWM_OF_COMMAND_US = (1000.0, 1000.0)
+
+
+def _on_grid(t_grid: np.ndarray, t_s: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """``values`` at ``t_grid`` (linear between samples, NaN outside the samples)."""
+    values = np.asarray(values, dtype=float)
+    good = np.isfinite(values)
+    if good.sum() < 2:
+        return np.full(len(t_grid), np.nan)
+    out = np.interp(t_grid, t_s[good], values[good])
+    out[(t_grid < t_s[good][0]) | (t_grid > t_s[good][-1])] = np.nan
+    return out
+
+
+def table_recording(table: object) -> Recording:
+    """An imported flight table as the page's columns on a uniform time grid.
+
+    Parameters
+    ----------
+    table : importers.table.FlightTable
+        The imported log.
+
+    Returns
+    -------
+    Recording
+        Columns ``t_ms``, and where the log has them ``phi, theta, psi, phi_ref, theta_ref,
+        z, z_ref, w, p, q, r, ax, ay, az, pwm1..pwm4``; ``meta`` says what was drawn how.
+    """
+    from quadgs.importers.phases import locate_phases
+
+    # From t = 0, so that the cursor shows the times the analysis reports.
+    hi = table.span_s[1]  # type: ignore[attr-defined]
+    step = DISPLAY_STEP_S
+    t = np.arange(0.0, hi + step / 2, step)
+    data: dict[str, np.ndarray] = {"t_ms": t * 1e3}
+    series = table.series  # type: ignore[attr-defined]
+
+    def put(names: tuple[str, ...], channel: str, scale: float = 1.0) -> None:
+        if channel in series:
+            s = series[channel]
+            values = s.values.reshape(len(s), -1)
+            for k, name in enumerate(names):
+                if k < values.shape[1]:
+                    data[name] = _on_grid(t, s.t_s, values[:, k] * scale)
+
+    put(("phi", "theta", "psi"), "attitude_rad")
+    put(("phi_ref", "theta_ref"), "attitude_sp_rad")
+    put(("p", "q", "r"), "rates_radps")
+    put(("ax", "ay", "az"), "accel_mps2")
+    phases = locate_phases(table)  # type: ignore[arg-type]
+    meta = {"source": str(table.path), "kind": str(table.kind)}  # type: ignore[attr-defined]
+    if phases.height_source:
+        data["z"] = _on_grid(t, phases.t_s, phases.height_m)
+        meta["z"] = f"height above the floor from {phases.height_source}"
+        if "position_sp_ned_m" in series and "position_ned_m" in series:
+            # The setpoint is in the estimate's frame, whose floor need not be the height
+            # source's: draw it as the height plus the estimate's error from it.
+            sp, pos = series["position_sp_ned_m"], series["position_ned_m"]
+            error = _on_grid(t, pos.t_s, pos.values[:, 2]) - _on_grid(t, sp.t_s, sp.values[:, 2])
+            data["z_ref"] = data["z"] + error
+    if "velocity_ned_mps" in series:
+        v = series["velocity_ned_mps"]
+        data["w"] = _on_grid(t, v.t_s, v.values[:, 2])  # NED down, as the page's w
+    offset, scale = PWM_OF_COMMAND_US
+    if "motor_cmd" in series:
+        m = series["motor_cmd"]
+        for k in range(min(4, m.values.shape[1])):
+            data[f"pwm{k + 1}"] = _on_grid(t, m.t_s, offset + scale * m.values[:, k])
+        meta["pwm"] = (
+            f"motors 1-{min(4, m.values.shape[1])} of {m.values.shape[1]}, drawn as "
+            f"{offset:g} + {scale:g} * command"
+        )
+    return Recording(
+        path=str(table.path),  # type: ignore[attr-defined]
+        meta=meta,
+        columns=tuple(data),
+        data=data,
+        warnings=list(table.warnings),  # type: ignore[attr-defined]
+    )
 
 
 class Replay:
@@ -47,7 +136,23 @@ class Replay:
 
     @classmethod
     def open(cls, path: str) -> Replay:
-        """Read ``path`` (quadrec/1) and replay it; errors name the file and line."""
+        """Read ``path`` and replay it: a quadrec/1 recording, or a log of another flight
+        stack (imported); errors name the file and what is wrong.
+
+        Raises
+        ------
+        protocol.errors.RecordingError
+            Naming the file and what is wrong, for either kind.
+        """
+        from quadgs.importers.detect import foreign_kind, import_log
+        from quadgs.importers.errors import LogImportError
+
+        try:
+            if foreign_kind(path) is not None:
+                return cls(table_recording(import_log(path)))
+        except LogImportError as error:
+            # The page reports a RecordingError for any file it cannot replay.
+            raise RecordingError(str(error)) from None
         return cls(read_recording(path, strict=False))
 
     @property
