@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 from reallogs_support import REALLOGS
 
-from quadgs.importers.phases import locate_phases
 from quadgs.cli import main
 from quadgs.importers.bracket import read_bracket_tables
 from quadgs.importers.dataflash_encode import MessageFormat, encode_fmt, encode_message
 from quadgs.importers.detect import import_log
+from quadgs.importers.phases import locate_phases
 from quadgs.importers.table import FlightTable, Series, VehicleFacts
 
 CTUN = MessageFormat(65, "CTUN", "Qfff", ("TimeUS", "ThI", "ThO", "BAlt"))

@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 from reallogs_support import needs_reallogs, reallog
 
-from quadgs.importers.phases import locate_phases
 from quadgs.cli import main
 from quadgs.importers.bracket import read_bracket_tables
 from quadgs.importers.detect import import_log, sniff
 from quadgs.importers.export import write_table_csv
+from quadgs.importers.phases import locate_phases
 
 pytestmark = needs_reallogs
 
