@@ -155,21 +155,22 @@ def test_flight_phases_located(px4, acsl):
     assert ph.takeoff_s is None  # it starts in the air
     assert 40.0 < ph.landing_s < 43.0
     assert any(a < 12 and b > 24 for a, b in ph.levels)
-    stadium = locate_phases(import_log(reallog(ACSL_STADIUM)))
-    hover = next(w for w in stadium.hovers if w[1] - w[0] > 5)
-    u1 = import_log(reallog(ACSL_STADIUM))["thrust_cmd_n"].between(*hover)
+    stadium = import_log(reallog(ACSL_STADIUM))
+    hover = next(w for w in locate_phases(stadium).hovers if w[1] - w[0] > 5)
+    u1 = stadium["thrust_cmd_n"].between(*hover)
     assert u1.mean() == pytest.approx(26.30, abs=0.1)
 
 
 def test_analyze_and_import_cli(tmp_path, capsys):
     out = tmp_path / "a.json"
-    assert main(["analyze", str(reallog(ACSL)), "--json", str(out)]) == 0
+    assert main(["analyze", str(reallog(PX4)), "--json", str(out)]) == 0
     text = capsys.readouterr().out
     assert "no model for this vehicle yet" in text and "Lacks:" in text
     data = json.loads(out.read_text())
     assert data["format"] == "quadrec-analysis/1" and data["findings"] == []
     phases = data["diagnostics"]["import"]["phases"]
-    assert 10.0 < phases["takeoff_s"] < 11.0
+    assert phases["takeoff_s"] is None and 40.0 < phases["landing_s"] < 43.0
+    assert data["diagnostics"]["import"]["channels"]["motor_rpm"]["samples"] == 127
     assert any("lacks" in w for w in data["warnings"])
     csv_path = tmp_path / "t.csv"
     assert main(["import", str(reallog(PX4)), "--out", str(csv_path)]) == 0
