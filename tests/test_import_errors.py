@@ -227,3 +227,21 @@ def test_phases_of_a_known_flight():
     assert ph.landing_s == pytest.approx(32.78, abs=0.1)
     assert [round(a) for a, _ in ph.hovers] == [8, 22]
     assert ph.airborne_s == pytest.approx(27.2, abs=0.4)
+
+
+def test_phases_follow_a_drifting_barometer():
+    # On the floor at 0 m, then 10 m up, and back on the floor that now reads -1.5 m: a
+    # barometer's drift over the flight must not make the start look airborne.
+    t = np.arange(0.0, 120.0, 0.1)
+    baro = np.interp(t, [0, 10, 20, 100, 110, 120], [0, 0, 10, 8.5, -1.5, -1.5])
+    table = FlightTable(
+        path="made-up",
+        kind="ardupilot-text",
+        series={"height_baro_m": Series(t, baro, "test")},
+        vehicle=VehicleFacts(),
+        time_origin="0",
+    )
+    ph = locate_phases(table)
+    assert ph.ground_m == pytest.approx((0.0, -1.5), abs=0.05)
+    assert ph.takeoff_s == pytest.approx(11.0, abs=0.3)  # 1 m above the floor
+    assert ph.landing_s == pytest.approx(109.0, abs=0.3)

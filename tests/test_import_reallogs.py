@@ -146,7 +146,12 @@ def test_acsl_hover_facts(acsl):
     assert "battery_v" in acsl.lacks and "motor_rpm" in acsl.lacks
 
 
-def test_flight_phases_located(px4, acsl):
+def test_flight_phases_located(px4, acsl, apm):
+    ph = locate_phases(apm)
+    assert ph.height_source == "height_baro_m"  # the GPS fix comes after the take-off
+    take_off_event = next(e.t_s for e in apm.events if e.text == "EV 16 take-off")
+    assert take_off_event < ph.takeoff_s < take_off_event + 6.0
+    assert 160.0 < ph.landing_s < 166.0
     ph = locate_phases(acsl)
     assert ph.height_source == "height_mocap_m"
     assert 10.0 < ph.takeoff_s < 11.0 and 28.0 < ph.landing_s < 29.5
