@@ -68,6 +68,15 @@ def test_dataflash_binary_round_trip(tmp_path):
     np.testing.assert_array_equal(import_log(packed)["motor_cmd"].values, table["motor_cmd"].values)
 
 
+def test_dataflash_binary_cut(tmp_path):
+    path = tmp_path / "cut.bin"
+    data = _bin_log()
+    path.write_bytes(data[:-7])
+    table = import_log(path)
+    assert len(table["collective_cmd"]) == 200 and len(table["attitude_rad"]) == 199
+    assert any("not a whole message" in w for w in table.warnings)
+
+
 def test_dataflash_binary_broken_fmt(tmp_path, capsys):
     path = tmp_path / "broken.bin"
     path.write_bytes(encode_fmt(CTUN, length=30) + _bin_log()[CTUN.length + 3 + 86 :])

@@ -131,11 +131,16 @@ def read_messages_bin(path: str | os.PathLike, progress: Progress | None = None)
             count += 1
             if progress is not None and count % 20000 == 0:
                 progress(reader.offset, total)
+        tail = reader.data_len - reader.offset
         formats = {f.name: tuple(f.columns) for f in reader.formats.values()}
         by_name = {f.name: f for f in reader.formats.values()}
         reader.filehandle.close()
     notes = [line for line in chatter.getvalue().splitlines() if line.strip()]
     warnings = []
+    if tail > 0:
+        # A log cut mid-message, or the padding of block-based logging: kept as a warning,
+        # since everything before it is whole.
+        warnings.append(f"the last {tail} bytes are not a whole message (the file is cut)")
     if notes:
         warnings.append(f"DFReader skipped damaged bytes: {notes[0]} ({len(notes)} notes)")
     types = {}
