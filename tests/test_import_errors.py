@@ -120,6 +120,9 @@ def test_dataflash_text_clock_from_gps_and_pm(tmp_path):
     np.testing.assert_allclose(t, 0.1 * np.arange(1, 301), atol=1e-6)
     assert table["collective_cmd"].values[7] == pytest.approx(0.007)
     assert table.mode_names == ("STABILIZE",)
+    packed = tmp_path / "old.log.gz"
+    packed.write_bytes(gzip.compress(path.read_bytes()))
+    np.testing.assert_array_equal(import_log(packed)["collective_cmd"].t_s, t)
 
 
 @pytest.mark.parametrize(
