@@ -11,10 +11,12 @@ from __future__ import annotations
 
 import contextlib
 import io
+import math
 import os
 import struct
 import sys
 import tempfile
+from array import array
 from collections.abc import Iterator
 
 import numpy as np
@@ -42,6 +44,8 @@ USED_TYPES = (
     "ERR",
 )
 _HEADER = 3
+#: Format characters of text fields.
+TEXT_FORMATS = frozenset("nNZ")
 
 
 @contextlib.contextmanager
@@ -83,6 +87,54 @@ def _check_formats(path: object, reader: object) -> None:
             )
 
 
+class _Rows:
+    """One message type's rows while the log is read: numbers in compact arrays."""
+
+    def __init__(self, name: str, columns: tuple[str, ...], formats: str) -> None:
+        self.name = name
+        self.columns = columns
+        self.formats = formats
+        self.numbers = [array("d") for _ in columns]
+        self.texts: dict[int, list[str]] = {
+            k: [] for k, code in enumerate(formats) if code in TEXT_FORMATS
+        }
+        self.times = array("d")
+        if "TimeUS" in columns:
+            self._clock: tuple[str, float] | None = ("TimeUS", 1e-6)
+        elif "TimeMS" in columns and name != "GPS":  # GPS.TimeMS is the GPS time of week
+            self._clock = ("TimeMS", 1e-3)
+        else:
+            self._clock = None
+
+    def add(self, msg: object) -> None:
+        for k, column in enumerate(self.columns):
+            value = getattr(msg, column)
+            if k in self.texts:
+                text = value.decode("utf-8", "replace") if isinstance(value, bytes) else value
+                self.texts[k].append(str(text))
+                self.numbers[k].append(math.nan)
+            else:
+                try:
+                    self.numbers[k].append(float(value))
+                except (TypeError, ValueError):  # an array field ('a'): not used
+                    self.numbers[k].append(math.nan)
+        if self._clock is not None:
+            column, scale = self._clock
+            self.times.append(getattr(msg, column) * scale)
+        else:
+            self.times.append(float(msg._timestamp))  # type: ignore[attr-defined]
+
+    def message_type(self) -> MessageType:
+        values: dict[str, np.ndarray] = {}
+        for k, column in enumerate(self.columns):
+            if k in self.texts:
+                values[column] = np.array(self.texts[k], dtype=object)
+            else:
+                values[column] = np.frombuffer(self.numbers[k], dtype=float)
+        times = np.frombuffer(self.times, dtype=float)
+        return MessageType(self.name, self.columns, self.formats, times, values)
+
+
 def read_messages_bin(path: str | os.PathLike, progress: Progress | None = None) -> Messages:
     """Read a DataFlash binary log's messages (plain or gzip).
 
@@ -102,8 +154,7 @@ def read_messages_bin(path: str | os.PathLike, progress: Progress | None = None)
                 f"{path}: broken DataFlash definitions ({_one_line(exc)})"
             ) from None
         _check_formats(path, reader)
-        rows: dict[str, list[list[object]]] = {}
-        times: dict[str, list[float]] = {}
+        rows: dict[str, _Rows] = {}
         params: dict[str, float] = {}
         total = max(reader.data_len, 1)
         count = 0
@@ -120,20 +171,16 @@ def read_messages_bin(path: str | os.PathLike, progress: Progress | None = None)
             if name == "PARM":
                 params.setdefault(str(msg.Name), float(msg.Value))
                 continue
-            fields = msg.get_fieldnames()
-            rows.setdefault(name, []).append([getattr(msg, f) for f in fields])
-            if "TimeUS" in fields:
-                times.setdefault(name, []).append(msg.TimeUS * 1e-6)
-            elif "TimeMS" in fields and name != "GPS":
-                times.setdefault(name, []).append(msg.TimeMS * 1e-3)
-            else:
-                times.setdefault(name, []).append(float(msg._timestamp))
+            table = rows.get(name)
+            if table is None:
+                fmt = reader.formats[reader.name_to_id[name]]
+                table = rows[name] = _Rows(name, tuple(fmt.columns), fmt.format)
+            table.add(msg)
             count += 1
             if progress is not None and count % 20000 == 0:
                 progress(reader.offset, total)
         tail = reader.data_len - reader.offset
         formats = {f.name: tuple(f.columns) for f in reader.formats.values()}
-        by_name = {f.name: f for f in reader.formats.values()}
         reader.filehandle.close()
     notes = [line for line in chatter.getvalue().splitlines() if line.strip()]
     warnings = []
@@ -143,18 +190,7 @@ def read_messages_bin(path: str | os.PathLike, progress: Progress | None = None)
         warnings.append(f"the last {tail} bytes are not a whole message (the file is cut)")
     if notes:
         warnings.append(f"DFReader skipped damaged bytes: {notes[0]} ({len(notes)} notes)")
-    types = {}
-    for name, table in rows.items():
-        fmt = by_name[name]
-        columns = tuple(fmt.columns)
-        values = {}
-        for k, column in enumerate(columns):
-            cells = [row[k] for row in table]
-            if any(isinstance(c, str | bytes) for c in cells):
-                values[column] = np.array(cells, dtype=object)
-            else:
-                values[column] = np.array(cells, dtype=float)
-        types[name] = MessageType(name, columns, fmt.format, np.asarray(times[name]), values)
+    types = {name: table.message_type() for name, table in rows.items()}
     if not types:
         raise LogImportError(f"{path}: no data messages the flight table uses")
     clock = (
