@@ -213,10 +213,15 @@ def _plot(directory: Path, table: FlightTable, ph: Phases) -> str:
             ax.axvspan(a, b, color="tab:green", alpha=0.12)
         for a, b in ph.hovers:
             ax.axvspan(a, b, color="tab:green", alpha=0.25)
-    for name, label in (("collective_cmd", "collective"), ("motor_cmd", "motors")):
-        if name in table:
-            s = table[name]
-            axes[1].plot(s.t_s, s.values, lw=0.7, label=label if s.values.ndim == 1 else None)
+    if "collective_cmd" in table:
+        s = table["collective_cmd"]
+        axes[1].plot(s.t_s, s.values, lw=1.2, color="k", label="collective")
+    if "motor_cmd" in table:
+        s = table["motor_cmd"]
+        for k in range(s.values.shape[1]):
+            axes[1].plot(s.t_s, s.values[:, k], lw=0.6, label=f"motor {k + 1}")
+    if axes[1].lines:
+        axes[1].legend(loc="lower left", fontsize=7, ncol=5)
     axes[1].set_ylabel("command [0-1]")
     axes[1].set_xlabel("time [s]")
     axes[0].set_title(f"{Path(table.path).name}: height holds (light) and hovers (dark)")
