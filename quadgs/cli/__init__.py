@@ -40,6 +40,9 @@ SUBCOMMANDS: dict[str, Form] = {
         "quadgs.cli.mavlink", "show a vehicle on zenoh to MAVLink ground stations (no page)"
     ),
     "export": Form("quadgs.cli.export", "write a recording as MCAP (Foxglove, PlotJuggler)"),
+    "import": Form(
+        "quadgs.cli.import_log", "a PX4, ArduPilot or research-stack log as a flight table"
+    ),
     "design": Form("quadgs.cli.design", "trim, linearization and LQR beside the thesis"),
     "reproduce": Form(
         "quadgs.cli.reproduce", "the thesis's tables and figures from the project's model"
