@@ -82,11 +82,16 @@ def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from quadgs.analyzer.limits import RowChecks
+    from quadgs.importers.detect import foreign_kind
     from quadgs.protocol.recording import read_recording
 
-    # Read and checked before the analysis is even imported (seconds of scipy and numba):
-    # a bad file is answered at once.
-    recording = read_recording(args.recording, strict=False, check=RowChecks(args.recording))
+    # A log of another flight stack is told by its content and imported by the analysis; a
+    # recording of ours is read and checked before the analysis is even imported (seconds of
+    # scipy and numba), so a bad file is answered at once. A pipe is read once, as ours.
+    if Path(args.recording).is_file() and foreign_kind(args.recording) is not None:
+        recording: object = args.recording
+    else:
+        recording = read_recording(args.recording, strict=False, check=RowChecks(args.recording))
 
     from quadgs.analyzer.core import analyze
 
