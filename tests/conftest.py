@@ -2,9 +2,13 @@
 
 - ``HYPOTHESIS_PROFILE=thorough`` runs property tests with 20x the examples (on demand;
   the default profile keeps the suite fast).
+- ``XDG_CONFIG_HOME`` points into each test's own directory (autouse), so the zenoh
+  credentials a test makes on first use never touch the real ``~/.config`` and no test sees
+  another's; subprocesses inherit it.
 - ``zenoh_endpoint``: a free ``tcp/127.0.0.1:PORT`` endpoint string.
-- ``zenoh_sessions``: a factory ``open(listen=None, connect=None, mode="peer")`` of real
-  zenoh sessions on loopback (multicast scouting off), every one closed at teardown.
+- ``zenoh_sessions``: a factory ``open(listen=None, connect=None, mode="peer", role=None)`` of
+  real zenoh sessions on loopback (multicast scouting off; ``role`` authenticates), every one
+  closed at teardown.
 - ``zenoh_peer``: ``(session, endpoint)``, a peer listening on a free loopback endpoint.
 - ``zenoh_pair``: a listening and a connected peer, already connected to each other.
 - ``pty_device``: a fake serial device: a pseudo-terminal whose slave is reached through a
@@ -35,6 +39,14 @@ settings.register_profile(
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
 
 
+@pytest.fixture(autouse=True)
+def private_config_home(tmp_path, monkeypatch) -> Path:
+    """``XDG_CONFIG_HOME`` of this test alone: where its zenoh credentials are made."""
+    home = tmp_path / "config-home"
+    monkeypatch.setenv("XDG_CONFIG_HOME", str(home))
+    return home
+
+
 def free_tcp_port() -> int:
     """A TCP port on 127.0.0.1 that nothing listens on right now."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
@@ -53,8 +65,13 @@ def zenoh_sessions() -> Iterator:
     """Open real zenoh sessions; all are closed at teardown (an open one hangs the exit)."""
     opened: list = []
 
-    def open_session(listen: str | None = None, connect: str | None = None, mode: str = "peer"):
-        session = zenoh.open(zenoh_config(listen=listen, connect=connect, mode=mode))
+    def open_session(
+        listen: str | None = None,
+        connect: str | None = None,
+        mode: str = "peer",
+        role: str | None = None,
+    ):
+        session = zenoh.open(zenoh_config(listen=listen, connect=connect, mode=mode, role=role))
         opened.append(session)
         return session
 

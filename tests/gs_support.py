@@ -118,7 +118,7 @@ class VehicleObserver:
     def __init__(self, endpoint: str, vehicle_id: str = "sim") -> None:
         import zenoh
 
-        self._session = zenoh.open(zenoh_config(connect=[endpoint]))
+        self._session = zenoh.open(zenoh_config(connect=[endpoint], role="station"))
         self._decoder = TelemetryDecoder()
         self._lock = threading.Lock()
         self.lines: list[Line] = []

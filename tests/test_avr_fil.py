@@ -300,7 +300,7 @@ def test_vehicle_service_serves_the_emulated_sketch_on_zenoh() -> None:
     lines: queue.Queue[bytes] = queue.Queue()
     splitter = LineSplitter()
     with VehicleService(listen=endpoint, firmware="avr", speed=2.0) as service:
-        session = zenoh.open(zenoh_config(connect=endpoint))
+        session = zenoh.open(zenoh_config(connect=endpoint, role="station"))
         try:
             subscriber = session.declare_subscriber(
                 downlink_key("sim"),

@@ -192,7 +192,8 @@ def test_zenoh_config_never_listens_everywhere():
 
 
 class FakeVehicle:
-    """The vehicle's side of PROTOCOL.md's keys on a real zenoh session."""
+    """The vehicle's side of PROTOCOL.md's keys on a real zenoh session (a ``vehicle`` role
+    session: an authenticated station does not talk to anything else)."""
 
     def __init__(self, session: zenoh.Session, vehicle_id: str) -> None:
         self.session = session
@@ -210,7 +211,7 @@ class FakeVehicle:
 
 
 def test_zenoh_link_state_follows_the_liveliness_token(zenoh_sessions, zenoh_endpoint):
-    vehicle_session = zenoh_sessions(listen=zenoh_endpoint)
+    vehicle_session = zenoh_sessions(listen=zenoh_endpoint, role="vehicle")
     link = ZenohLink(zenoh_endpoint, "t1")
     c = attach(link)
     link.open()
@@ -239,7 +240,7 @@ def test_zenoh_link_state_follows_the_liveliness_token(zenoh_sessions, zenoh_end
 def test_zenoh_link_sees_a_vehicle_session_close_and_another_start(zenoh_sessions, zenoh_endpoint):
     link = ZenohLink(zenoh_endpoint, "t2")
     with link:
-        first = zenoh.open(zenoh_config(listen=zenoh_endpoint))
+        first = zenoh.open(zenoh_config(listen=zenoh_endpoint, role="vehicle"))
         try:
             FakeVehicle(first, "t2")
             assert link.wait_for_state(LinkState.UP, 3.0)
@@ -249,13 +250,13 @@ def test_zenoh_link_sees_a_vehicle_session_close_and_another_start(zenoh_session
         assert link.info(timeout_s=0.2) is None
         link.send(b"\xff\x01\x02")  # nobody subscribes: counted, not raised
         assert link.stats().unsent_bytes == 3
-        FakeVehicle(zenoh_sessions(listen=zenoh_endpoint), "t2")
+        FakeVehicle(zenoh_sessions(listen=zenoh_endpoint, role="vehicle"), "t2")
         assert link.wait_for_state(LinkState.UP, 3.0)  # the peer reconnected by itself
         assert link.stats().downs == 1
 
 
 def test_zenoh_link_ignores_other_vehicles(zenoh_sessions, zenoh_endpoint):
-    FakeVehicle(zenoh_sessions(listen=zenoh_endpoint), "other")
+    FakeVehicle(zenoh_sessions(listen=zenoh_endpoint, role="vehicle"), "other")
     with ZenohLink(zenoh_endpoint, "mine") as link:
         assert not link.wait_for_state(LinkState.UP, 0.5)
         assert link.state is LinkState.CONNECTING

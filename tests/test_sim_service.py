@@ -34,10 +34,11 @@ def _free_port() -> int:
 
 
 class Client:
-    """An independent station-side zenoh session collecting a vehicle's keys."""
+    """An independent station-side zenoh session (authenticated as a station) collecting a
+    vehicle's keys."""
 
     def __init__(self, endpoint: str, vehicle: str = "sim") -> None:
-        self.session = zenoh.open(zenoh_config(connect=endpoint))
+        self.session = zenoh.open(zenoh_config(connect=endpoint, role="station"))
         self.vehicle = vehicle
         self.downlink = bytearray()
         self.truth: list[dict] = []

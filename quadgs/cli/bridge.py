@@ -4,7 +4,9 @@ Downlink bytes read from the serial device go out on ``quad/<id>/downlink`` as t
 bytes put on ``quad/<id>/uplink`` are written to the device unchanged. While the device is
 open the bridge holds the liveliness token ``quad/<id>/alive``, so a station sees the
 vehicle come and go with the cable; ``quad/<id>/info`` answers with what the bridge knows
-(the firmware is not known to it). The bridge runs until SIGINT or SIGTERM.
+(the firmware is not known to it). The bridge runs until SIGINT or SIGTERM. It is a
+``vehicle`` role session: only authenticated stations reach the device
+(:mod:`quadgs.protocol.links.zenoh_trust`).
 """
 
 from __future__ import annotations
@@ -116,7 +118,11 @@ def run(args: argparse.Namespace) -> int:
     link = SerialLink(args.serial, args.baud)
     alive_key(args.vehicle)  # a bad vehicle id is refused before anything opens
     config = zenoh_config(
-        listen=args.listen, connect=args.connect, config_file=args.zenoh_config, lease_ms=LEASE_MS
+        listen=args.listen,
+        connect=args.connect,
+        config_file=args.zenoh_config,
+        lease_ms=LEASE_MS,
+        role="vehicle",
     )
     session = open_session(config, args.listen)
     stop = threading.Event()

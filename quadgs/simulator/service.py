@@ -11,8 +11,10 @@ tick does not delay the next), and
 - holds the liveliness token ``quad/<id>/alive`` while it runs;
 - answers ``quad/<id>/info`` with the vehicle id, firmware, model and parameters.
 
-The session listens only on the endpoint given (127.0.0.1 by default), with multicast
-scouting off, and a 1 s lease so that a frozen vehicle's token disappears within a second.
+The session listens only on the endpoint given (127.0.0.1 by default), authenticates every
+session that connects and gives stations only their keys (a ``vehicle`` role session,
+:mod:`quadgs.protocol.links.zenoh_trust`), with multicast scouting off, and a 1 s lease so
+that a frozen vehicle's token disappears within a second.
 A service that falls more than a second behind (a stopped process, a starved machine)
 re-bases its clock instead of running a burst of catch-up ticks.
 """
@@ -168,7 +170,7 @@ class VehicleService:
         self.vehicle = make_vehicle(self.firmware, self.effects, self.seed, self.params)
         if isinstance(self.vehicle, SimulatedVehicle):
             _warm_up(self.params)
-        config = zenoh_config(listen=self.listen, config_file=self.config_file)
+        config = zenoh_config(listen=self.listen, config_file=self.config_file, role="vehicle")
         config.insert_json5("transport/link/tx/lease", str(LEASE_MS))
         try:
             self._session = zenoh.open(config)

@@ -2,11 +2,15 @@
 
 ``zenoh_config`` never lets a session listen on every interface (zenoh's default): it
 listens only where asked, turns multicast and gossip scouting off, and connects only to the
-endpoints given, retrying in the background so a station may start before its vehicle.
+endpoints given, retrying in the background so a station may start before its vehicle. Given
+a ``role`` it authenticates as that role and, when it listens, admits only quadgs's roles to
+their keys (:mod:`quadgs.protocol.links.zenoh_trust`); a role's session refuses plain ``tcp/``
+to another host (``tls/`` instead, :mod:`quadgs.protocol.links.zenoh_tls`).
 """
 
 from __future__ import annotations
 
+import ipaddress
 import json
 import re
 from collections.abc import Sequence
@@ -14,6 +18,8 @@ from collections.abc import Sequence
 import zenoh
 
 from quadgs.protocol.errors import LinkError
+from quadgs.protocol.links.zenoh_tls import tls_settings
+from quadgs.protocol.links.zenoh_trust import Trust, access_control, load_trust, usrpwd
 
 KEY_PREFIX = "quad"
 DEFAULT_VEHICLE = "sim"
@@ -74,12 +80,42 @@ def _endpoints(value: str | Sequence[str] | None, what: str) -> list[str]:
     return items
 
 
+def _local_host(host: str) -> bool:
+    host = host.strip("[]")
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False  # a host name: assume it is another machine
+
+
+def _check_stays_local(endpoints: Sequence[str]) -> None:
+    """A plain ``tcp/``/``udp/`` endpoint must be loopback: elsewhere it is ``tls/``."""
+    for endpoint in endpoints:
+        protocol, _, address = endpoint.partition("/")
+        if protocol not in ("tcp", "udp"):
+            continue
+        host = address.rsplit(":", 1)[0]
+        if not _local_host(host):
+            raise LinkError(
+                f"zenoh endpoint {endpoint} leaves this host unencrypted: "
+                f"use tls/{address} (quadgs's certificates are made on first use)"
+            )
+
+
+def _uses_tls(endpoints: Sequence[str]) -> bool:
+    return any(endpoint.startswith(("tls/", "quic/")) for endpoint in endpoints)
+
+
 def zenoh_config(
     listen: str | Sequence[str] | None = None,
     connect: str | Sequence[str] | None = None,
     mode: str = "peer",
     config_file: str | None = None,
     lease_ms: int | None = None,
+    role: str | None = None,
+    trust: Trust | None = None,
 ) -> zenoh.Config:
     """A zenoh configuration that listens and connects only where told.
 
@@ -96,6 +132,12 @@ def zenoh_config(
     lease_ms : int, optional
         Lease [ms] of this session's links: how long a frozen process takes to be declared
         gone by the others (zenoh's default is 10 000). Vehicles and bridges set 1000.
+    role : str, optional
+        ``"station"``, ``"vehicle"`` or ``"router"``: authenticate as this role (and, when
+        listening, deny other sessions everything but their role's keys). Every quadgs
+        component passes one; None is a bare session (tests, other tools).
+    trust : Trust, optional
+        The credentials; default :func:`~quadgs.protocol.links.zenoh_trust.load_trust`.
 
     Returns
     -------
@@ -126,4 +168,28 @@ def zenoh_config(
         config.insert_json5("connect/exit_on_failure", json.dumps({mode: False}))
         config.insert_json5("connect/retry", json.dumps(_RETRY_PERIOD_MS))
         config.insert_json5("scouting/delay", "0")
+    if role is not None:
+        _apply_role(config, role, trust, listen_eps, connect_eps, mode)
     return config
+
+
+def _apply_role(
+    config: zenoh.Config,
+    role: str,
+    trust: Trust | None,
+    listen_eps: list[str],
+    connect_eps: list[str],
+    mode: str,
+) -> None:
+    if not listen_eps:  # a configuration file may listen by itself
+        configured = json.loads(config.get_json("listen/endpoints"))
+        listen_eps = configured.get(mode, []) if isinstance(configured, dict) else configured
+    _check_stays_local([*listen_eps, *connect_eps])
+    trust = load_trust() if trust is None else trust
+    listening = bool(listen_eps) or mode == "router"
+    config.insert_json5("transport/auth/usrpwd", json.dumps(usrpwd(trust, role, listening)))
+    if listening:
+        config.insert_json5("access_control", json.dumps(access_control(role)))
+    if _uses_tls([*listen_eps, *connect_eps]):
+        for key, value in tls_settings(trust.users_file.parent, listening).items():
+            config.insert_json5(f"transport/link/tls/{key}", json.dumps(value))

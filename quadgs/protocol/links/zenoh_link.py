@@ -5,9 +5,12 @@ Uplink bytes are published on ``quad/<id>/uplink``, downlink bytes arrive on
 link's state: CONNECTING until the token is first seen, UP while it exists, DOWN once it
 is gone (a killed vehicle: milliseconds; a frozen one: its lease, 1 s to 10 s).
 
-The session is a peer that connects to the vehicle's endpoint and retries in the
-background, so ``open()`` returns at once even if the vehicle is not running yet (a zenoh
-client would block in ``open()`` until it answers).
+The session authenticates as a ``station`` (:mod:`~quadgs.protocol.links.zenoh_trust`): the
+vehicle or router it connects to lets it publish uplinks and read telemetry, and lets nobody
+else publish on the downlink key, so what arrives there is the vehicle's. The session is a
+peer that connects to the vehicle's endpoint and retries in the background, so ``open()``
+returns at once even if the vehicle is not running yet (a zenoh client would block in
+``open()`` until it answers).
 """
 
 from __future__ import annotations
@@ -55,7 +58,9 @@ class ZenohLink(Link):
         super().__init__(baud=None)
         self.endpoint = endpoint
         self.vehicle_id = vehicle_id
-        self._config = zenoh_config(connect=endpoint, mode="peer", config_file=config_file)
+        self._config = zenoh_config(
+            connect=endpoint, mode="peer", config_file=config_file, role="station"
+        )
         self._uplink_key = uplink_key(vehicle_id)
         self._session: zenoh.Session | None = None
         self._publisher: zenoh.Publisher | None = None
