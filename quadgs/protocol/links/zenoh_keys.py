@@ -193,3 +193,41 @@ def _apply_role(
     if _uses_tls([*listen_eps, *connect_eps]):
         for key, value in tls_settings(trust.users_file.parent, listening).items():
             config.insert_json5(f"transport/link/tls/{key}", json.dumps(value))
+
+
+def client_config_text(
+    role: str, connect: str | Sequence[str] = DEFAULT_ENDPOINT, trust: Trust | None = None
+) -> str:
+    """A zenoh JSON5 client configuration with ``role``'s credentials, for any zenoh client.
+
+    ``zenoh.Config.from_file`` (or ``zenohd -c``, or the C and Rust bindings) opens it as it is;
+    the session it opens may do what ``role`` may do on a quadgs vehicle or router.
+
+    Parameters
+    ----------
+    role : str
+        ``"station"`` or ``"vehicle"``.
+    connect : str or sequence of str
+        The endpoints to connect to (a vehicle's or a router's).
+    trust : Trust, optional
+        The credentials; default :func:`~quadgs.protocol.links.zenoh_trust.load_trust`.
+    """
+    if role not in ("station", "vehicle"):
+        raise LinkError(f"zenoh-config role {role!r} is not station or vehicle")
+    endpoints = _endpoints(connect, "connect")
+    _check_stays_local(endpoints)
+    trust = load_trust() if trust is None else trust
+    transport: dict[str, object] = {"auth": {"usrpwd": usrpwd(trust, role, listening=False)}}
+    if _uses_tls(endpoints):
+        transport["link"] = {"tls": tls_settings(trust.users_file.parent, listening=False)}
+    config = {
+        "mode": "client",
+        "connect": {"endpoints": endpoints},
+        "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
+        "transport": transport,
+    }
+    header = (
+        f"// zenoh client configuration for a quadgs {role} (made by quadgs zenoh-config from\n"
+        f"// {trust.users_file}). It holds a password: keep it private (chmod 600).\n"
+    )
+    return header + json.dumps(config, indent=2) + "\n"
