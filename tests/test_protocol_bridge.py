@@ -142,3 +142,28 @@ def test_bridge_refuses_a_vehicle_id_that_cannot_be_a_key(capsys):
 
     assert main(["bridge", "--serial", "/dev/null", "--vehicle", "a/b"]) == 2
     assert "vehicle id 'a/b' must be letters" in capsys.readouterr().err
+
+
+def test_only_an_authenticated_station_reaches_the_device(pty_device, zenoh_endpoint):
+    import json
+
+    import zenoh
+
+    bridge = start_bridge("--serial", str(pty_device.path), "--listen", zenoh_endpoint)
+    try:
+        with ZenohLink(zenoh_endpoint, "sim") as station:
+            assert station.wait_for_state(LinkState.UP, 10.0)
+            bare = zenoh.Config()  # knows the endpoint and the keys, not the credentials
+            bare.insert_json5("connect/endpoints", json.dumps([zenoh_endpoint]))
+            bare.insert_json5("listen/endpoints", "[]")
+            bare.insert_json5("scouting/multicast/enabled", "false")
+            with zenoh.open(bare) as intruder:
+                publisher = intruder.declare_publisher("quad/sim/uplink")
+                for _ in range(10):
+                    publisher.put(encode(Var.MOTORS, 1))
+                assert pty_device.read_exactly(3, timeout_s=1.0) == b""
+            station.send(encode(Var.MOTORS, 0))  # the same bridge, the same moment: carried
+            assert pty_device.read_exactly(3, timeout_s=3.0) == encode(Var.MOTORS, 0)
+    finally:
+        code, err = stop(bridge)
+    assert code == 0, err

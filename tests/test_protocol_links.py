@@ -20,7 +20,9 @@ from quadgs.protocol.links.zenoh_keys import (
     uplink_key,
     zenoh_config,
 )
+from quadgs.protocol.links.zenoh_trust import load_trust
 from quadgs.protocol.uplink import Var, encode
+from tests.conftest import free_tcp_port
 
 
 class Collector:
@@ -274,3 +276,57 @@ def test_conftest_zenoh_fixtures_carry_a_sample(zenoh_pair, zenoh_peer):
     assert got.wait_for_bytes(5) == b"hello"
     session, endpoint = zenoh_peer
     assert endpoint.startswith("tcp/127.0.0.1:") and session.info.zid() is not None
+
+
+def test_a_role_authenticates_and_a_listener_admits_roles_by_rule(tmp_path):
+    station = zenoh_config(connect="tcp/127.0.0.1:7447", role="station")
+    auth = json.loads(station.get_json("transport/auth/usrpwd"))
+    assert auth["user"] == "quadgs-station" and auth["password"]
+    assert auth["dictionary_file"] is None  # a connecting station checks nobody
+    assert json.loads(station.get_json("access_control/enabled")) in (None, False)
+    vehicle = zenoh_config(listen="tcp/127.0.0.1:7447", role="vehicle")
+    users = json.loads(vehicle.get_json("transport/auth/usrpwd/dictionary_file"))
+    assert users.endswith("quadgs/zenoh-users")
+    acl = json.loads(vehicle.get_json("access_control"))
+    assert acl["enabled"] is True and acl["default_permission"] == "deny"
+    assert {s["id"] for s in acl["subjects"]} == {"station", "router"}  # no vehicle: no rules
+    with pytest.raises(LinkError, match="role 'pilot'"):
+        zenoh_config(connect="tcp/127.0.0.1:7447", role="pilot")
+
+
+@pytest.mark.parametrize(
+    "endpoint", ["tcp/192.168.1.20:7447", "udp/10.0.0.1:7447", "tcp/[2001:db8::1]:7447"]
+)
+def test_a_role_refuses_plain_tcp_to_another_host(endpoint):
+    with pytest.raises(LinkError, match="leaves this host unencrypted: use tls/"):
+        zenoh_config(connect=endpoint, role="station")
+    zenoh_config(connect=endpoint)  # a bare session is the caller's business
+
+
+def test_tls_carries_the_link_and_a_foreign_authority_gets_nothing(
+    zenoh_sessions, private_config_home, tmp_path
+):
+    endpoint = f"tls/127.0.0.1:{free_tcp_port()}"
+    vehicle = FakeVehicle(zenoh_sessions(listen=endpoint, role="vehicle"), "t3")
+    assert (private_config_home / "quadgs" / "tls" / "node.pem").exists()
+    with ZenohLink(endpoint, "t3") as link:
+        assert link.wait_for_state(LinkState.UP, 5.0)
+        link.send(encode(Var.MOTORS, 0))
+        assert vehicle.uplink.wait_for_bytes(3) == encode(Var.MOTORS, 0)
+    # The right password but another installation's authority: the handshake fails.
+    foreign = tmp_path / "foreign"
+    foreign.mkdir(mode=0o700)
+    (foreign / "zenoh-users").write_bytes((private_config_home / "quadgs/zenoh-users").read_bytes())
+    (foreign / "zenoh-users").chmod(0o600)
+    intruder = zenoh.open(zenoh_config(connect=endpoint, role="station", trust=load_trust(foreign)))
+    try:
+        seen = []
+        intruder.liveliness().declare_subscriber(
+            alive_key("t3"), lambda s: seen.append(s), history=True
+        )
+        deadline = time.monotonic() + 1.0  # the real link saw the token in milliseconds
+        while not seen and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert seen == []
+    finally:
+        intruder.close()

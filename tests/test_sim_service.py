@@ -221,3 +221,17 @@ def test_quadgs_vehicle_prints_where_it_listens_and_stops_on_ctrl_c():
     finally:
         if proc.poll() is None:
             proc.kill()
+
+
+def test_a_station_cannot_forge_the_truth_another_station_plots(endpoint, service, client):
+    assert client.wait_for(lambda: len(client.truth) > 3)
+    # Authenticated as a station, and a client (the vehicle routes for clients, not peers).
+    forger = zenoh.open(zenoh_config(connect=endpoint, mode="client", role="station"))
+    try:
+        forged = forger.declare_publisher("quad/sim/truth")
+        for _ in range(20):
+            forged.put(json.dumps({"h": 42.0}))
+        assert client.wait_for(lambda: len(client.truth) > 60)  # a second of real truth
+    finally:
+        forger.close()
+    assert all(record["h"] != 42.0 for record in client.truth)
