@@ -40,7 +40,7 @@ import sys, time, zenoh
 from quadgs.protocol.links.zenoh_keys import zenoh_config
 from quadgs.protocol.uplink import encode
 count = [0]
-with zenoh.open(zenoh_config(connect=sys.argv[1])) as s:
+with zenoh.open(zenoh_config(connect=sys.argv[1], role="station")) as s:
     d = s.declare_subscriber("quad/sim/downlink", lambda x: count.__setitem__(0, count[0] + 1))
     t = s.declare_subscriber("quad/sim/truth", lambda x: None)
     up = s.declare_publisher("quad/sim/uplink")
