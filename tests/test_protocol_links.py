@@ -289,7 +289,7 @@ def test_a_role_authenticates_and_a_listener_admits_roles_by_rule(tmp_path):
     assert users.endswith("quadgs/zenoh-users")
     acl = json.loads(vehicle.get_json("access_control"))
     assert acl["enabled"] is True and acl["default_permission"] == "deny"
-    assert {s["id"] for s in acl["subjects"]} == {"station", "router"}  # no vehicle: no rules
+    assert {s["id"] for s in acl["subjects"]} == {"station", "router", "router-tls"}  # no vehicle
     with pytest.raises(LinkError, match="role 'pilot'"):
         zenoh_config(connect="tcp/127.0.0.1:7447", role="pilot")
 

@@ -40,6 +40,7 @@ SUBCOMMANDS: dict[str, Form] = {
     "reproduce": Form(
         "quadgs.cli.reproduce", "the thesis's tables and figures from the project's model"
     ),
+    "router": Form("quadgs.cli.router", "a zenoh router that joins a fleet's hosts"),
     "zenoh-config": Form(
         "quadgs.cli.zenoh_config", "print a zenoh client configuration with a role's credentials"
     ),

@@ -21,7 +21,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Flags of ``quadgs vehicle``."""
     parser.add_argument("--vehicle", default=DEFAULT_VEHICLE, metavar="ID", help="vehicle id")
     parser.add_argument(
-        "--listen", default=DEFAULT_ENDPOINT, metavar="ENDPOINT", help="zenoh endpoint"
+        "--listen",
+        metavar="ENDPOINT",
+        help=f"zenoh endpoint to listen on (default {DEFAULT_ENDPOINT}, none with --connect)",
+    )
+    parser.add_argument(
+        "--connect", action="append", metavar="ROUTER", help="a fleet's router (repeatable)"
     )
     parser.add_argument("--firmware", choices=FIRMWARE_CHOICES, default="v2")
     add_effect_arguments(parser)
@@ -33,9 +38,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Serve until Ctrl-C (or SIGTERM); returns the exit code."""
+    listen = args.listen if args.listen or args.connect else DEFAULT_ENDPOINT
     service = VehicleService(
         vehicle_id=args.vehicle,
-        listen=args.listen,
+        listen=listen,
+        connect=args.connect,
         firmware=args.firmware,
         effects=args.effect,
         seed=args.seed,
@@ -50,8 +57,9 @@ def run(args: argparse.Namespace) -> int:
     # collector's way so that a full collection does not stall a tick.
     gc.freeze()
     try:
+        where = f"listening on {listen}" if listen else f"connecting to {', '.join(args.connect)}"
         print(
-            f"vehicle {args.vehicle!r} ({args.firmware}) listening on {args.listen}; "
+            f"vehicle {args.vehicle!r} ({args.firmware}) {where}; "
             f"keys quad/{args.vehicle}/*; Ctrl-C to stop",
             file=sys.stderr,
             flush=True,

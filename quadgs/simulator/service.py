@@ -27,7 +27,7 @@ import json
 import math
 import threading
 import time
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 
 import numpy as np
 import zenoh
@@ -116,18 +116,21 @@ class VehicleService:
         The vehicle.
     config_file : str, optional
         A zenoh configuration file (routers, other hosts); ``listen`` adds to it.
+    connect : str or sequence of str, optional
+        Routers to connect to (a fleet); ``listen`` may then be None.
     """
 
     def __init__(
         self,
         vehicle_id: str = "sim",
-        listen: str = "tcp/127.0.0.1:7447",
+        listen: str | None = "tcp/127.0.0.1:7447",
         firmware: str = "v2",
         effects: Iterable[str | Effect] = (),
         seed: int = 0,
         speed: float = 1.0,
         params: VehicleParams = NOMINAL,
         config_file: str | None = None,
+        connect: str | Sequence[str] | None = None,
     ) -> None:
         if not 0 < speed < math.inf:
             raise ServiceError(f"speed must be a positive number, got {speed}")
@@ -150,6 +153,7 @@ class VehicleService:
         self.speed = float(speed)
         self.params = params
         self.config_file = config_file
+        self.connect = connect
         self.vehicle = None
         self._lock = threading.Lock()
         self._stop = threading.Event()
@@ -170,7 +174,9 @@ class VehicleService:
         self.vehicle = make_vehicle(self.firmware, self.effects, self.seed, self.params)
         if isinstance(self.vehicle, SimulatedVehicle):
             _warm_up(self.params)
-        config = zenoh_config(listen=self.listen, config_file=self.config_file, role="vehicle")
+        config = zenoh_config(
+            listen=self.listen, connect=self.connect, config_file=self.config_file, role="vehicle"
+        )
         config.insert_json5("transport/link/tx/lease", str(LEASE_MS))
         try:
             self._session = zenoh.open(config)

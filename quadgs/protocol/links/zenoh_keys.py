@@ -191,7 +191,7 @@ def _apply_role(
     if listening:
         config.insert_json5("access_control", json.dumps(access_control(role)))
     if _uses_tls([*listen_eps, *connect_eps]):
-        for key, value in tls_settings(trust.users_file.parent, listening).items():
+        for key, value in tls_settings(trust.users_file.parent, role).items():
             config.insert_json5(f"transport/link/tls/{key}", json.dumps(value))
 
 
@@ -219,7 +219,7 @@ def client_config_text(
     trust = load_trust() if trust is None else trust
     transport: dict[str, object] = {"auth": {"usrpwd": usrpwd(trust, role, listening=False)}}
     if _uses_tls(endpoints):
-        transport["link"] = {"tls": tls_settings(trust.users_file.parent, listening=False)}
+        transport["link"] = {"tls": tls_settings(trust.users_file.parent, role)}
     config = {
         "mode": "client",
         "connect": {"endpoints": endpoints},

@@ -33,6 +33,7 @@ from pathlib import Path
 from types import MappingProxyType
 
 from quadgs.protocol.errors import LinkError
+from quadgs.protocol.links.zenoh_tls import ROUTER_CN
 
 ROLES = ("station", "vehicle", "router")
 #: The zenoh user name of each role.
@@ -200,12 +201,16 @@ def access_control(local_role: str) -> dict[str, object]:
         policies.append(
             {"id": f"{remote}s", "rules": [str(r["id"]) for r in granted], "subjects": [remote]}
         )
+    subjects = [{"id": remote, "usernames": [USERS[remote]]} for remote in REMOTE_ROLES[local_role]]
+    if "router" in REMOTE_ROLES[local_role]:
+        # The router this one connected to: zenoh's usrpwd names only those that connect in.
+        subjects.append({"id": "router-tls", "cert_common_names": [ROUTER_CN]})
+        router_rules = [str(r["id"]) for r in _STATION_RULES + _VEHICLE_RULES]
+        policies.append({"id": "routers-tls", "rules": router_rules, "subjects": ["router-tls"]})
     return {
         "enabled": True,
         "default_permission": "deny",
         "rules": list(rules.values()),
-        "subjects": [
-            {"id": remote, "usernames": [USERS[remote]]} for remote in REMOTE_ROLES[local_role]
-        ],
+        "subjects": subjects,
         "policies": policies,
     }
