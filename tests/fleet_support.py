@@ -6,7 +6,8 @@ every 0.1 s a JSON line with each one's armed and failsafe state and height.
 ``python fleet_support.py stations ROUTER N``: N station sessions, each with its own
 :class:`~quadgs.groundstation.fleet.Fleet`; every 0.1 s a JSON line with every station's rows.
 A line ``fly ID ...`` on stdin makes the first station arm those vehicles and hold them at
-0.5 m (a height packet every 0.1 s, as a dashboard's sticks do).
+0.5 m (a height packet every 0.1 s, as a dashboard's sticks do); ``killall K`` makes station K
+press KILL ALL (the first station stops holding then).
 
 Both run until stdin closes.
 """
@@ -71,6 +72,10 @@ def run_stations(router: str, count: int) -> None:
                     publisher.put(encode(Var.HEIGHT, 254) + encode(Var.MOTORS, 1) + HOLD)
                 with lock:
                     flying.extend(publishers)
+            elif words and words[0] == "killall":
+                with lock:
+                    flying.clear()
+                fleets[int(words[1])].kill_all()
         done.set()
 
     threading.Thread(target=read_commands, daemon=True).start()

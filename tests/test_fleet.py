@@ -179,10 +179,23 @@ def test_five_vehicles_three_stations_two_routers(hosts):
             3.0,
         )
         assert stale_s is not None and stale_s < 1.0
+
+        # KILL ALL from a station that never flew them: it releases the latched failsafe ...
+        def all_vehicles(key: str, value: bool) -> bool:
+            return all(v[key] is value for v in fleet.latest["vehicles"].values())
+
+        stations.send("killall 2")
+        assert wait_until(lambda: all_vehicles("failsafe", False), 5.0) is not None
+        stations.send("fly " + " ".join(VEHICLES[:-1]))
+        assert wait_until(lambda: all_vehicles("armed", True), 5.0) is not None
+        stations.send("killall 1")  # ... and stops them in flight, through both routers
+        kill_s = wait_until(lambda: all_vehicles("armed", False), 5.0)
+        assert kill_s is not None, fleet.latest
         print(
             f"\nfleet: all seen at 45+ Hz after {seen_s:.1f} s; failsafe {failsafe_s:.2f} s "
             f"after the router died; stations recovered {recovered_s:.2f} s after its restart; "
-            f"killed vehicle stale in {stale_s:.3f} s"
+            f"killed vehicle stale in {stale_s:.3f} s; KILL ALL from another station "
+            f"disarmed all in {kill_s:.2f} s"
         )
     finally:
         for process in processes:

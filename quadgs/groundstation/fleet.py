@@ -5,7 +5,8 @@ and ``quad/*/downlink`` on a zenoh session, asks each new vehicle's ``info`` onc
 firmware, and reads the ``armed`` field of full-profile lines. :meth:`Fleet.rows` is a table
 for the page: id, firmware, armed, whether the token is held, link age (time since the last
 downlink bytes) and the downlink rate over the last second. A vehicle whose token went away
-stays listed, marked gone, so a station sees what it lost.
+stays listed, marked gone, so a station sees what it lost. :meth:`Fleet.kill_all` sends KILL
+to every vehicle listed, whoever holds its control (KILL from any station always works).
 """
 
 from __future__ import annotations
@@ -20,7 +21,9 @@ from dataclasses import dataclass, field
 import zenoh
 
 from quadgs.protocol.downlink import FullTelemetry, TelemetryDecoder
-from quadgs.protocol.links.zenoh_keys import KEY_PREFIX, info_key
+from quadgs.protocol.firmwares import TABLE, capabilities
+from quadgs.protocol.links.zenoh_keys import KEY_PREFIX, info_key, uplink_key
+from quadgs.protocol.uplink import Var, encode
 
 #: Downlink sample times kept per vehicle for the rate [s of history].
 RATE_WINDOW_S = 1.0
@@ -150,3 +153,18 @@ class Fleet:
                     )
                 )
             return out
+
+    def kill_all(self) -> list[str]:
+        """Send KILL to every vehicle listed; returns their ids.
+
+        The stick-down height goes to all; ``VAR 4 = 0`` to those whose firmware has it, or
+        whose firmware is not known yet (the thesis firmware has no motors command).
+        """
+        with self._lock:
+            targets = {vid: seen.firmware for vid, seen in self._seen.items()}
+        for vehicle_id, firmware in sorted(targets.items()):
+            packets = encode(Var.HEIGHT, 254)
+            if firmware not in TABLE or capabilities(firmware).has_kill:
+                packets += encode(Var.MOTORS, 0)
+            self._session.put(uplink_key(vehicle_id), packets)
+        return sorted(targets)
