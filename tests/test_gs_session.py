@@ -45,6 +45,9 @@ def test_a_remote_vehicle_says_its_firmware_and_its_truth_reaches_the_station(ze
             # flows from power-on and lands beside the rows once they come.
             assert wait_for(lambda: station.status().link_state == "UP", 10.0)
             assert wait_for(lambda: station.latest_truth()["true_h"] > 0.0, 5.0)
+            fleet = session.dashboard.fleet  # the Fleet tab's source: what the session reaches
+            assert wait_for(lambda: [(r.vehicle_id, r.firmware) for r in fleet.rows()]
+                            == [("far", "thesis")], 5.0)  # fmt: skip
             assert "firmware thesis" in session.description
     finally:
         service.stop()

@@ -30,6 +30,8 @@ from quadgs.errors import QuadgsError
 from quadgs.groundstation.analyze_panel import AnalysisRunner
 from quadgs.groundstation.control import ControlArbiter
 from quadgs.groundstation.controls import KEY_COMMANDS, KeyCommand
+from quadgs.groundstation.fleet import Fleet
+from quadgs.groundstation.fleet_panel import fleet_html
 from quadgs.groundstation.readouts import recordings_html
 from quadgs.groundstation.recorder import FlightRecorder
 from quadgs.groundstation.station import Station
@@ -79,6 +81,8 @@ class Dashboard:
         self.truth = truth
         self.vehicle_label = vehicle_label
         self.arbiter = ControlArbiter()
+        #: The vehicles the station's zenoh session sees (:meth:`attach_fleet`), or None.
+        self.fleet: Fleet | None = None
         #: Wall clock minus the station's monotonic clock [s], for ``data-rx``.
         self.wall_offset_s = time.time() - station.clock()
         self._views: dict[int, TabView] = {}
@@ -106,6 +110,10 @@ class Dashboard:
         self.server.on_client_disconnect(self._on_disconnect)
         self._pusher = threading.Thread(target=self._push_loop, name="quadgs-push", daemon=True)
         self._pusher.start()
+
+    def attach_fleet(self, fleet: Fleet) -> None:
+        """Show ``fleet`` in a Fleet tab of the tabs that connect from now on."""
+        self.fleet = fleet
 
     @property
     def url(self) -> str:
@@ -236,9 +244,14 @@ class Dashboard:
         infos = [] if self.recorder is None else self.recorder.recordings()
         listing = recordings_html(infos)
         names = [i.path.name for i in infos if i.problem is None]
+        fleet = (
+            ""
+            if self.fleet is None
+            else fleet_html(self.fleet.rows(), self.station.config.vehicle_id)
+        )
         for view in views:
             if not view.closed:
-                view.refresh_text(status, log, listing, names)
+                view.refresh_text(status, log, listing, names, fleet)
 
     def close(self) -> None:
         """Stop the pusher and the web server (the station is the caller's to close)."""

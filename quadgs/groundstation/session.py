@@ -13,6 +13,7 @@ from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
 
 from quadgs.groundstation.app import Dashboard
+from quadgs.groundstation.fleet import Fleet
 from quadgs.groundstation.recorder import FlightRecorder
 from quadgs.groundstation.station import Station, StationConfig
 from quadgs.protocol.firmwares import WIRE_FIRMWARES
@@ -131,6 +132,12 @@ def open_session(args: argparse.Namespace) -> Iterator[Session]:
             stack.callback(service.stop)
         station.start()
         stack.callback(station.close)
+        if isinstance(link, ZenohLink):
+            # Every vehicle this session reaches (through routers: a fleet), beside the one
+            # flown; closed before the link (the stack unwinds last in, first out).
+            fleet = Fleet(link.session)
+            stack.callback(fleet.close)
+            dashboard.attach_fleet(fleet)
         if truth and isinstance(link, ZenohLink):
             feed_truth(link, station)
         yield Session(dashboard, station, description, endpoint)

@@ -1,4 +1,4 @@
-"""The dashboard's tabs: Help, Link, Record, Log and Analyze on the left, Plots on the right.
+"""The dashboard's tabs: Help, Link, Record, Log, Analyze (and Fleet) on the left, Plots right.
 
 Each ``build_*`` function lays one tab out in the current ``client.gui`` container, wires its
 buttons to the handlers it is given and returns the handles the page updates later. The
@@ -15,6 +15,7 @@ import viser
 
 from quadgs.groundstation.analyze_panel import AnalysisRunner, AnalyzePanel
 from quadgs.groundstation.controls import DIVIDER, REPLAY_TIME, TIME_WINDOWS_S
+from quadgs.groundstation.fleet_panel import FleetTab, build_fleet_tab
 from quadgs.groundstation.plots import LIVE_PLOTS, OVERLAY_PLOT, Plot
 from quadgs.groundstation.recorder import FlightRecorder
 from quadgs.groundstation.station import Station
@@ -175,6 +176,8 @@ class TabsLayout:
     on_telemetry: Handler
     on_window: Handler
     record: RecordHandlers
+    #: KILL ALL's handler; None: no Fleet tab (the station sees no fleet: serial links).
+    on_kill_all: Handler | None = None
 
 
 @dataclass
@@ -186,6 +189,7 @@ class Tabs:
     log: viser.GuiHtmlHandle
     analyze: AnalyzePanel
     plots: PlotsTab
+    fleet: FleetTab | None
 
 
 def build_tabs(
@@ -207,9 +211,13 @@ def build_tabs(
         log = gui.add_html("")
     with group.add_tab("Analyze", viser.Icon.CHART_DOTS):
         analyze = AnalyzePanel(gui, analysis, recorder)
+    fleet = None
+    if layout.on_kill_all is not None:
+        with group.add_tab("Fleet", viser.Icon.DRONE):
+            fleet = build_fleet_tab(gui, layout.on_kill_all)
     panel = gui.add_panel()
     with panel.add_tab("Plots", viser.Icon.CHART_LINE):
         plots = build_plots_tab(gui, layout.truth, layout.window_s, layout.on_window)
     panel.dock_right()
     panel.set_width(PLOTS_PANEL_PX)
-    return Tabs(link, record, log, analyze, plots)
+    return Tabs(link, record, log, analyze, plots, fleet)

@@ -122,6 +122,7 @@ class TabView:
                 window_s=self.window_s,
                 on_telemetry=self._on_telemetry,
                 on_window=self._on_window,
+                on_kill_all=self._on_kill_all if dash.fleet is not None else None,
                 record=RecordHandlers(
                     self._on_record,
                     self._on_load,
@@ -331,10 +332,23 @@ class TabView:
         wall_offset_s = self.dash.wall_offset_s if self.replay is None else None
         self._send("readout", self.tabs.plots.readout, readout_html(latest, wall_offset_s))
 
+    def _on_kill_all(self, _event) -> None:
+        # Any tab, pilot or not: stopping every vehicle never waits for control.
+        self.dash.station.kill()
+        stopped = self.dash.fleet.kill_all()
+        self.dash.station.log(f"tab {self.id}: KILL ALL sent to {', '.join(stopped) or 'none'}")
+
     def refresh_text(
-        self, status: StationStatus, log: str, listing: str, recordings: list[str]
+        self,
+        status: StationStatus,
+        log: str,
+        listing: str,
+        recordings: list[str],
+        fleet: str = "",
     ) -> None:
-        """Status badges, link table, log and recordings list; sent only when changed."""
+        """Status badges, link table, log, recordings and fleet lists; sent when changed."""
+        if self.tabs.fleet is not None:
+            self._send("fleet", self.tabs.fleet.listing, fleet)
         holder = self.dash.arbiter.holder
         self._send(
             "status", self.status, status_html(status, holder == self.id, holder is not None)
