@@ -36,7 +36,7 @@ pytestmark = pytest.mark.skipif(
 
 
 def ip(*args: str) -> None:
-    subprocess.run(["ip", *args], check=True, capture_output=True, timeout=10)
+    subprocess.run(["ip", *args], check=True, capture_output=True, text=True, timeout=10)
 
 
 @pytest.fixture
@@ -45,7 +45,10 @@ def hosts():
     tag = f"{os.getpid() % 100000}"
     air, ground = f"qga{tag}", f"qgg{tag}"
     subnet = f"10.{os.getpid() % 200 + 20}.{os.getpid() // 200 % 250}"
-    ip("netns", "add", air)
+    try:
+        ip("netns", "add", air)
+    except subprocess.CalledProcessError as error:
+        pytest.skip(f"ip netns add failed (no network namespaces here): {error.stderr.strip()}")
     try:
         ip("netns", "add", ground)
         ip("link", "add", f"qga{tag}", "type", "veth", "peer", "name", f"qgg{tag}")

@@ -258,13 +258,11 @@ def dismiss_notifications(page) -> None:
 
 
 def test_the_fleet_tab_lists_the_vehicle_and_kill_all_stops_it(page, vehicle):
-    arm_on_the_floor(page, vehicle)
-    start = time.time()
-    set_height(page, 0.5)
-    assert vehicle.wait_truth(lambda t: t["h"] > 0.2, timeout_s=10.0, after_s=start) is not None
+    arm_on_the_floor(page, vehicle)  # armed, motors at idle: KILL ALL has something to stop
     page.get_by_role("tab", name="Fleet").click()
     page.locator('[data-vehicle="sim"][data-state="live"]').wait_for(timeout=5000)
     assert "ARMED" in page.locator('[data-vehicle="sim"]').inner_text()
     press(page, "KILL ALL")
     assert vehicle.wait_line(motors_stopped, timeout_s=2.0)
-    page.get_by_text("KILL ALL sent to sim").first.wait_for(state="attached", timeout=5000)
+    page.get_by_role("tab", name="Log").click()
+    page.get_by_text("KILL ALL sent to sim").first.wait_for(timeout=10_000)

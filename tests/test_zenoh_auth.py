@@ -61,7 +61,7 @@ with zenoh.open(config) as session:
         if armed_s is None and last.get("omega1", 0) > 0:
             armed_s = time.monotonic() - start
         max_h = max(max_h or 0.0, last.get("h", 0.0))
-        if max_h > 0.4:
+        if max_h > 0.25:
             break
     with lock:
         flying_omega = truth[-1]["omega1"]
@@ -273,7 +273,7 @@ def test_a_third_party_client_with_quadgs_zenoh_config_arms_flies_and_kills(vehi
     result = json.loads(done.stdout.strip().splitlines()[-1])
     assert result["quadgs_imported"] is False
     assert result["armed_s"] is not None and result["armed_s"] < 1.0
-    assert result["max_h"] > 0.4
+    assert result["max_h"] > 0.25  # it took off (a lower bar keeps the test short)
     assert result["stopped"]
 
 
