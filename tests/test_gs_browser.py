@@ -177,6 +177,22 @@ def test_kill_survives_another_input_within_50_ms(page, vehicle):
     assert line.wall_s - clicked_s < KILL_BUDGET_S, f"{(line.wall_s - clicked_s) * 1e3:.0f} ms"
 
 
+def test_the_fleet_tab_lists_the_vehicle_and_kill_all_stops_it(page, vehicle):
+    arm_on_the_floor(page, vehicle)  # ARM releases the KILL the tests above left latched
+    time.sleep(0.3)  # not in ARM's 50 ms input window
+    start = time.time()
+    set_height(page, 0.5)  # in flight: on the floor with the stick down it would stop by itself
+    assert vehicle.wait_truth(lambda t: t["h"] > 0.2, timeout_s=15.0, after_s=start) is not None
+    page.get_by_role("tab", name="Fleet").click()
+    page.locator('[data-vehicle="sim"][data-state="live"]').wait_for(timeout=5000)
+    assert "ARMED" in page.locator('[data-vehicle="sim"]').inner_text()
+    pressed = time.time()
+    press(page, "KILL ALL")
+    assert vehicle.wait_line(motors_stopped, timeout_s=2.0, after_s=pressed)
+    page.get_by_role("tab", name="Log").click()
+    page.get_by_text("KILL ALL sent to sim").first.wait_for(timeout=10_000)
+
+
 def test_take_over_and_the_pilot_leaving_centres_and_lets_the_failsafe_land(
     browser, dashboard, page, vehicle
 ):
@@ -255,19 +271,3 @@ def dismiss_notifications(page) -> None:
         ".forEach(b => b.click())"
     )
     time.sleep(0.5)  # the toasts animate out
-
-
-def test_the_fleet_tab_lists_the_vehicle_and_kill_all_stops_it(page, vehicle):
-    arm_on_the_floor(page, vehicle)
-    time.sleep(0.3)  # not in ARM's 50 ms input window
-    start = time.time()
-    set_height(page, 0.5)  # in flight: on the floor with the stick down it would stop by itself
-    assert vehicle.wait_truth(lambda t: t["h"] > 0.2, timeout_s=15.0, after_s=start) is not None
-    page.get_by_role("tab", name="Fleet").click()
-    page.locator('[data-vehicle="sim"][data-state="live"]').wait_for(timeout=5000)
-    assert "ARMED" in page.locator('[data-vehicle="sim"]').inner_text()
-    pressed = time.time()
-    press(page, "KILL ALL")
-    assert vehicle.wait_line(motors_stopped, timeout_s=2.0, after_s=pressed)
-    page.get_by_role("tab", name="Log").click()
-    page.get_by_text("KILL ALL sent to sim").first.wait_for(timeout=10_000)
