@@ -149,7 +149,7 @@ def test_policy_table():
 @pytest.mark.skipif(shutil.which(CHROMIUM) is None, reason="needs Debian's chromium")
 def test_a_foreign_page_in_chromium_cannot_open_the_websocket(served):
     playwright_api = pytest.importorskip("playwright.sync_api")
-    _, port, _ = served
+    server, port, _ = served
     script = f"""<!doctype html><title>waiting</title><script>
     const ws = new WebSocket("ws://127.0.0.1:{port}/", ["viser-v{viser.__version__}"]);
     ws.onopen = () => {{ document.title = "opened"; }};
@@ -182,6 +182,20 @@ def test_a_foreign_page_in_chromium_cannot_open_the_websocket(served):
                 own = browser.new_page()
                 own.goto(f"http://127.0.0.1:{port}/")
                 own.get_by_role("button", name="guarded").wait_for(timeout=30_000)
+                own.close()
+                # Beyond loopback: the printed URL's token, then the cookie, carry the page
+                # and its websocket (the button is drawn only once the websocket is up).
+                protect(server, "0.0.0.0", port, token="browser-token")
+                try:
+                    bare = browser.new_page()
+                    reply = bare.goto(f"http://127.0.0.1:{port}/")
+                    assert reply is not None and reply.status == 401
+                    bare.close()
+                    tokened = browser.new_page()
+                    tokened.goto(f"http://127.0.0.1:{port}/?token=browser-token")
+                    tokened.get_by_role("button", name="guarded").wait_for(timeout=30_000)
+                finally:
+                    protect(server, "127.0.0.1", port)
             finally:
                 browser.close()
     finally:
