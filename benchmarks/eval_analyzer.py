@@ -1,13 +1,32 @@
 """Evaluation of the recording analyzer on simulated flights with injected effects.
 
-Generates the evaluation set (every effect id of MODEL.md at three magnitudes on several
-command scripts and seeds, two-effect combinations, and no-effect flights), analyzes each
-recording without reading its metadata or ``true_`` columns, and prints the README table:
-per effect and magnitude the detection rate, the rate of extra wrong effects, the parameter
-error and the held-out improvement; the false-positive rate on the no-effect flights; the
-smallest magnitude detected at least half the time.
+Four sets, chosen with ``--sets``:
 
-    .venv/bin/python benchmarks/eval_analyzer.py --out /tmp/eval [--workers 2] [--quick]
+``single``
+    every effect id of MODEL.md at three magnitudes on several command scripts and seeds;
+``none``
+    no-effect flights (the false-positive rate), some set down facing away from north;
+``combo``
+    five two-effect combinations;
+``multi``
+    ``--multi N`` flights (default 40), each carrying 3 to 7 effects drawn at random (ids,
+    magnitudes across the realistic ranges of :data:`MULTI_DRAWS`, motor index, heading at
+    set-down), flown by a random command script of :func:`quadgs.simulator.scripts.random_script`
+    (90-200 s: hovers, height steps, roll and pitch doublets, landings and take-offs), the
+    seeds rotating with the flight's index.
+
+Each recording is analyzed without reading its metadata or ``true_`` columns. The tables: per
+effect and magnitude the detection rate, the rate of extra wrong effects, the parameter error
+and the held-out improvement; the false-positive rate on the no-effect flights; the smallest
+magnitude detected at least half the time; for the multi set, per effect id the recall, the
+median parameter error and the wrong names, and per flight whether the verdict is fully right.
+An effect the flight cannot reveal (:func:`hidden_reason`) counts as named only when the
+verdict names the tie it sits in; such draws are scored, never dropped.
+
+    .venv/bin/python benchmarks/eval_analyzer.py --out /tmp/eval [--sets multi --multi 6]
+
+The flights run on a process pool over all cores; :func:`run_job` is a plain top-level
+function of a picklable job (a dict), so another executor (Dask's) can run it as well.
 """
 
 from __future__ import annotations
@@ -15,9 +34,10 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 #: effect id -> (parameter compared, neutral value, magnitudes as spec tails: three each,
@@ -72,6 +92,176 @@ COMBOS = [
     ["gyro_scale:x=1.08,y=1.08,z=1.08", "battery_sag:rate_per_s=0.0003"],
     ["mass:delta_kg=0.05", "ground_effect:k=1"],
 ]
+
+
+def _mag(rng, lo: float, hi: float, signed: bool = False) -> float:
+    """A magnitude in [lo, hi], with a random sign if ``signed`` (4 significant digits)."""
+    x = float(rng.uniform(lo, hi)) * (float(rng.choice((-1.0, 1.0))) if signed else 1.0)
+    return float(f"{x:.4g}")
+
+
+def _scale(rng, lo: float, hi: float) -> float:
+    """A scale factor 1 +- [lo, hi]."""
+    return float(f"{1.0 + _mag(rng, lo, hi, signed=True):.4g}")
+
+
+#: effect id -> draw(rng) -> parameters: the realistic ranges of the effect docs (MODEL.md's
+#: table and quadgs.simulator.effects), the motor index and sign drawn too.
+MULTI_DRAWS = {
+    "battery_sag": lambda r: {"rate_per_s": _mag(r, 1e-4, 6e-4)},
+    "ground_effect": lambda r: {"k": _mag(r, 0.5, 2.0)},
+    "motor_gain": lambda r: {"motor": int(r.integers(1, 5)), "scale": _mag(r, 0.90, 0.98)},
+    "mass": lambda r: {"delta_kg": _mag(r, 0.02, 0.1, signed=True)},
+    "latency": lambda r: {"s": _mag(r, 0.005, 0.025)},
+    "gyro_scale": lambda r: dict.fromkeys(("x", "y", "z"), _scale(r, 0.03, 0.12)),
+    "mag_inclination": lambda r: {"deg": _mag(r, 20.0, 65.0)},
+    "motor_lag": lambda r: {"tau": _mag(r, 0.19, 0.3), "motor": int(r.choice((0, 0, 1, 2, 3, 4)))},
+    "com_offset": lambda r: {"x": _mag(r, 0.003, 0.02, True), "y": _mag(r, 0.0, 0.02, True)},
+    "inertia": lambda r: {"scale": _scale(r, 0.05, 0.2)},
+    "gyro_bias_drift": lambda r: {
+        "x": _mag(r, 0.05, 0.4, True),
+        "y": _mag(r, 0.05, 0.4, True),
+        "z": _mag(r, 0.0, 0.9, True),
+    },
+    "accel_bias": lambda r: {
+        "x": _mag(r, 0.0, 0.2, True),
+        "y": _mag(r, 0.0, 0.2, True),
+        "z": _mag(r, 0.1, 0.5, True),
+    },
+    "accel_specific_force": lambda r: {},
+    "compass_soft_iron": lambda r: {
+        "a": _mag(r, 2.0, 10.0, True),
+        "b": _mag(r, 0.0, 3.0, True),
+        "c": _mag(r, 0.0, 3.0, True),
+        "d": _mag(r, 0.0, 2.0, True),
+    },
+    "yaw_torque": lambda r: {"k": float(r.choice((_mag(r, 0.028, 0.04), _mag(r, 0.016, 0.023))))},
+    "rangefinder_bias": lambda r: (
+        {"s": _scale(r, 0.04, 0.1), "b": 0.0}
+        if r.random() < 0.5
+        else {"s": 1.0, "b": _mag(r, 0.01, 0.04)}
+    ),
+    "drag": lambda r: {"c": _mag(r, 0.1, 0.4)},
+    "blade_flapping": lambda r: {"k_f": _mag(r, 5e-6, 2e-5)},
+    "compass_bias": lambda r: {"deg": _mag(r, 3.0, 10.0, True)},
+}
+#: Pairs never drawn together: drag carries the specific-force accelerometer with it.
+EXCLUSIVE = ({"drag", "accel_specific_force"},)
+#: Share of multi flights set down facing north (the rest: a heading drawn uniformly).
+NORTH_SHARE = 0.4
+#: effect id -> the parameters whose error is scored, and their neutral values.
+COMPARED: dict[str, dict[str, float]] = {
+    "battery_sag": {"rate_per_s": 0.0},
+    "ground_effect": {"k": 0.0},
+    "motor_gain": {"scale": 1.0},
+    "mass": {"delta_kg": 0.0},
+    "latency": {"s": 0.0},
+    "gyro_scale": {"x": 1.0, "y": 1.0, "z": 1.0},
+    "mag_inclination": {"deg": 0.0},
+    "motor_lag": {"tau": 0.162},
+    "com_offset": {"x": 0.0, "y": 0.0},
+    "inertia": {"ix": 0.0081, "iy": 0.0081, "iz": 0.0162},
+    "gyro_bias_drift": {"x": 0.0, "y": 0.0, "z": 0.0},
+    "accel_bias": {"x": 0.0, "y": 0.0, "z": 0.0},
+    "compass_soft_iron": {"a": 0.0, "b": 0.0, "c": 0.0, "d": 0.0},
+    "yaw_torque": {"k": 0.026},
+    "rangefinder_bias": {"s": 1.0, "b": 0.0},
+    "drag": {"c": 0.0},
+    "blade_flapping": {"k_f": 0.0},
+    "compass_bias": {"deg": 0.0},
+}
+
+
+def draw_effects(rng) -> list[str]:
+    """3 to 7 distinct effects with drawn parameters, as simulator specs."""
+    from quadgs.simulator.effects import EFFECT_IDS, make_effect
+
+    ids = [e for e in EFFECT_IDS if e in MULTI_DRAWS]
+    count = int(rng.integers(3, 8))
+    chosen: list[str] = []
+    for e in rng.permutation(ids):
+        if len(chosen) == count:
+            break
+        if any(e in pair and pair & set(chosen) for pair in EXCLUSIVE):
+            continue
+        chosen.append(str(e))
+    return [make_effect(e, **MULTI_DRAWS[e](rng)).spec() for e in chosen]
+
+
+def multi_plan(n: int) -> list[dict[str, object]]:
+    """The multi-effect set: ``n`` flights, seeds rotating with the index."""
+    import numpy as np
+
+    jobs: list[dict[str, object]] = []
+    for k in range(n):
+        rng = np.random.default_rng(9000 + k)
+        heading = 0.0 if rng.random() < NORTH_SHARE else float(round(rng.uniform(-180, 180)))
+        jobs.append(
+            {
+                "kind": "multi",
+                "script": f"random{k}",
+                "script_seed": 19000 + k,
+                "draw_seed": 29000 + k,
+                "seed": 300 + k,
+                "effects": [],
+                "heading_deg": heading,
+                "index": k,
+            }
+        )
+    return jobs
+
+
+#: A multi flight is flown only if the vehicle stays upright (tilt below this [deg]) and is
+#: off the floor in the middle of every flight segment: some draws (a long latency with a
+#: slow motor and a weak yaw torque, say) leave the LQR no margin and the vehicle flips,
+#: which no pilot would record. Such draws are redrawn and counted (``redraws``).
+MAX_TILT_DEG = 40.0
+MAX_REDRAWS = 30
+
+
+def flyable_effects(job: dict[str, object], script, heading_deg: float) -> tuple[list[str], int]:
+    """The job's effects: the first draw of its seed that the vehicle can fly, and the
+    number of draws rejected before it."""
+    import numpy as np
+
+    from quadgs.simulator.batch import simulate
+
+    mids = [0.5 * (s.start_s + s.end_s) for s in script.segments if s.kind != "ground"]
+    for attempt in range(MAX_REDRAWS):
+        effects = draw_effects(np.random.default_rng([int(job["draw_seed"]), attempt]))  # type: ignore[call-overload]
+        sim = simulate(
+            script.commands(),
+            script.duration_s,
+            seed=int(job["seed"]),  # type: ignore[call-overload]
+            effects=effects,
+            heading_deg=heading_deg,
+            truth=True,
+        )
+        tilt = np.degrees(np.maximum(np.abs(sim.truth["phi"]), np.abs(sim.truth["theta"])))
+        height = np.interp(mids, sim.t_s, sim.truth["h"])
+        if tilt.max() < MAX_TILT_DEG and np.all(height > 0.15):
+            return effects, attempt
+    raise RuntimeError(f"no flyable draw in {MAX_REDRAWS} for flight {job['index']}")
+
+
+def hidden_reason(effect_id: str, params: dict[str, float], heading_deg: float) -> str:
+    """Why a flight cannot reveal this effect ('' when it can), as the effect docs state.
+
+    The v2 flight has no yaw command: its one heading change is the take-off turn to the
+    estimated north. From a north start a soft-iron error shows only as its constant part
+    (b + d), the same as a compass bias; away from north, a constant compass offset is one
+    more unknown beside the heading the vehicle was set down at. The range finder's scale,
+    and an offset that reads low, are not observable in this telemetry
+    (``quadgs.analyzer.effects.NOT_OBSERVABLE``).
+    """
+    north = abs(heading_deg) < 1.0
+    if effect_id == "compass_soft_iron" and north:
+        return "soft iron from a north start without yaw (tied with compass_bias)"
+    if effect_id == "compass_bias" and not north:
+        return "a constant compass offset from a start away from north"
+    if effect_id == "rangefinder_bias" and params.get("b", 0.0) <= 0.0:
+        return "a range-finder scale, or an offset that reads low"
+    return ""
 
 
 def plan(
@@ -152,22 +342,39 @@ def run_job(job: dict[str, object], out_dir: str) -> dict[str, object]:
     """Simulate, write, analyze one flight; returns the verdict and the main finding."""
     from quadgs.analyzer.core import analyze
     from quadgs.analyzer.scenarios import commands_for, scenarios
-
-    scen = scenarios()[str(job["script"])]
     from quadgs.simulator.batch import simulate
 
+    if "script_seed" in job:
+        import numpy as np
+
+        from quadgs.simulator.scripts import random_script
+
+        script = random_script(np.random.default_rng(int(job["script_seed"])))  # type: ignore[arg-type]
+        cmds, duration_s = script.commands(), script.duration_s
+        if "draw_seed" in job:
+            job = dict(job)
+            job["effects"], job["redraws"] = flyable_effects(
+                job,
+                script,
+                float(job["heading_deg"]),  # type: ignore[arg-type]
+            )
+    else:
+        scen = scenarios()[str(job["script"])]
+        cmds, duration_s = commands_for(scen.schedule, scen.duration_s), scen.duration_s
     heading = float(job.get("heading_deg", 0.0))  # type: ignore[arg-type]
     start = f"_h{heading:g}" if heading else ""
     name = f"{job['kind']}_{job.get('level', 0)}_{job['script']}_{job['seed']}{start}.csv"
     path = Path(out_dir) / name
-    cmds = commands_for(scen.schedule, scen.duration_s)
+    t0 = time.perf_counter()
     simulate(
-        cmds, scen.duration_s, seed=int(job["seed"]), effects=job["effects"], heading_deg=heading
+        cmds, duration_s, seed=int(job["seed"]), effects=job["effects"], heading_deg=heading
     ).write_recording(path)
     from quadgs.errors import QuadgsError
 
     out = dict(job)
     out["file"] = name
+    out["duration_s"] = duration_s
+    out["simulate_s"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     try:
         result = analyze(path, closed_loop=False)
@@ -186,6 +393,7 @@ def run_job(job: dict[str, object], out_dir: str) -> dict[str, object]:
             "parameters": f.parameters,
             "fit_before": f.fit_before.get(f.channel),
             "fit_after": f.fit_after.get(f.channel),
+            "indistinguishable_from": list(f.indistinguishable_from),
         }
         for f in result.findings
     ]
@@ -308,10 +516,161 @@ def table(rows: list[dict[str, object]]) -> str:
     return "\n".join(lines)
 
 
+def _spec_values(spec: str) -> tuple[str, dict[str, float]]:
+    """The id and every parameter (defaults filled in) of a simulator spec."""
+    from quadgs.simulator.effects import parse_effect
+
+    effect = parse_effect(spec)
+    values = effect.parameters
+    if effect.id == "inertia":
+        for axis, nominal in zip(("ix", "iy", "iz"), (0.0081, 0.0081, 0.0162), strict=True):
+            values[axis] = values[axis] or nominal * values["scale"]
+    return effect.id, values
+
+
+def multi_error(effect_id: str, true: dict[str, float], found: dict[str, float]) -> float | None:
+    """Relative parameter error: |found - true| / |true - neutral| over the scored
+    parameters the finding reports and the draw moved off neutral."""
+    import numpy as np
+
+    neutral = COMPARED.get(effect_id, {})
+    if effect_id == "battery_sag" and "rate_per_s" not in found and "per_charge" in found:
+        # Charge drawn in hover-seconds: per hover-second, the same scale as per second.
+        found = {"rate_per_s": found["per_charge"]}
+    names = [k for k in neutral if k in found and abs(true[k] - neutral[k]) > 1e-12]
+    if not names:
+        return None
+    t = np.array([true[k] for k in names])
+    n = np.array([neutral[k] for k in names])
+    f = np.array([found[k] for k in names])
+    return float(np.linalg.norm(f - t) / np.linalg.norm(t - n))
+
+
+def score_multi(row: dict[str, object]) -> dict[str, object]:
+    """One multi flight scored: per effect present whether it is named (an unrevealable one
+    by its tie), its parameter error, and the wrong names of the verdict."""
+    present = dict(_spec_values(str(spec)) for spec in row["effects"])  # type: ignore[union-attr]
+    heading = _start(row)
+    hidden = {
+        e: hidden_reason(e, p, heading) for e, p in present.items() if hidden_reason(e, p, heading)
+    }
+    findings = row["findings"]  # type: ignore[assignment]
+    verdict = list(row["verdict"])  # type: ignore[call-overload]
+    tied = {t for f in findings for t in f.get("indistinguishable_from") or []}  # type: ignore[union-attr]
+    named = {e: e in verdict or (e in hidden and e in tied) for e in present}
+    wrong = [
+        v
+        for v in verdict
+        if v not in present
+        and not any(
+            f["effect"] == v and set(f.get("indistinguishable_from") or []) & set(hidden)
+            for f in findings  # type: ignore[union-attr]
+        )
+    ]
+    errors: dict[str, float] = {}
+    for f in findings:  # type: ignore[union-attr]
+        e = f["effect"]
+        if e in present and e not in errors:
+            err = multi_error(e, present[e], f["parameters"])
+            if err is not None:
+                errors[e] = err
+    return {
+        "present": sorted(present),
+        "hidden": hidden,
+        "named": named,
+        "wrong": wrong,
+        "errors": errors,
+        "full": all(named.values()) and not wrong,
+    }
+
+
+def multi_table(rows: list[dict[str, object]]) -> str:
+    """The multi-effect set's tables (markdown): per effect id, then per flight."""
+    import numpy as np
+
+    multi = [r for r in rows if r["kind"] == "multi"]
+    if not multi:
+        return ""
+    scores = [score_multi(r) for r in multi]
+    lines = [
+        "| effect (multi set) | present | named | recall | of them unrevealable | "
+        "median parameter error | named wrongly |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    ids = sorted(
+        {e for s in scores for e in s["present"]} | {w for s in scores for w in s["wrong"]}
+    )
+    total = named_total = 0
+    errs_all: list[float] = []
+    for e in ids:
+        n_present = sum(e in s["present"] for s in scores)
+        n_named = sum(bool(s["named"].get(e)) for s in scores)
+        n_hidden = sum(e in s["hidden"] for s in scores)
+        errs = [s["errors"][e] for s in scores if e in s["errors"] and s["named"].get(e)]
+        errs_all += errs
+        n_wrong = sum(e in s["wrong"] for s in scores)
+        total += n_present
+        named_total += n_named
+        recall = f"{100 * n_named / n_present:.0f} %" if n_present else "-"
+        err = f"{100 * float(np.median(errs)):.0f} %" if errs else "-"
+        lines.append(
+            f"| {e} | {n_present} | {n_named} | {recall} | {n_hidden} | {err} | {n_wrong} |"
+        )
+    full = sum(bool(s["full"]) for s in scores)
+    wrong_total = sum(len(s["wrong"]) for s in scores)
+    med = f"{100 * float(np.median(errs_all)):.0f} %" if errs_all else "-"
+    lines += [
+        "",
+        f"Multi-effect set: {len(multi)} flights, {total} effects present; named "
+        f"{named_total} ({100 * named_total / max(total, 1):.0f} %); flights fully right "
+        f"{full} ({100 * full / len(multi):.0f} %); wrong names {wrong_total}; median "
+        f"parameter error of the named {med}; draws the vehicle could not fly, redrawn: "
+        f"{sum(int(r.get('redraws') or 0) for r in multi)}.",
+        "",
+        "| flight | length [s] | start [deg] | effects | verdict | fully right | missed | wrong |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r, s in zip(multi, scores, strict=True):
+        missed = [
+            e + (" (unrevealable)" if e in s["hidden"] else "")
+            for e, ok in s["named"].items()
+            if not ok
+        ]
+        lines.append(
+            f"| {r['index']} | {float(r.get('duration_s') or 0):.0f} | {_start(r):g} | "
+            f"{' + '.join(str(x) for x in r['effects'])} | {', '.join(r['verdict']) or '[]'} | "
+            f"{'yes' if s['full'] else 'no'} | {', '.join(missed) or '-'} | "
+            f"{', '.join(s['wrong']) or '-'} |"
+        )
+    per_s = [
+        (float(r["elapsed_s"]) + float(r.get("simulate_s") or 0)) / float(r["duration_s"]) * 200
+        for r in multi
+        if r.get("duration_s")
+    ]
+    if per_s:
+        lines += [
+            "",
+            f"Time per 200 s of flight (simulate + analyze, scaled by length): median "
+            f"{float(np.median(per_s)):.0f} s, max {max(per_s):.0f} s.",
+        ]
+    return "\n".join(lines)
+
+
+SETS = ("single", "none", "combo", "multi")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--out", default="/tmp/quadgs_eval", help="directory for recordings")
-    parser.add_argument("--workers", type=int, default=2, help="processes (at most 2 here)")
+    parser.add_argument(
+        "--workers", type=int, default=os.cpu_count() or 1, help="processes (default: all cores)"
+    )
+    parser.add_argument(
+        "--sets",
+        default=",".join(SETS),
+        help=f"comma-separated sets to fly, of {', '.join(SETS)} (default all)",
+    )
+    parser.add_argument("--multi", type=int, default=40, help="flights of the multi set")
     parser.add_argument("--quick", action="store_true", help="10 no-effect flights, no combos")
     parser.add_argument("--reps", type=int, default=1, help="flights per effect and magnitude")
     parser.add_argument("--table-only", action="store_true", help="reprint from results.json")
@@ -320,6 +679,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--nominal", type=int, help="number of no-effect flights (default 30)")
     args = parser.parse_args(argv)
+    sets = set(args.sets.split(","))
+    if not sets <= set(SETS):
+        parser.error(f"--sets: unknown sets {sorted(sets - set(SETS))}; choose from {SETS}")
+    if args.multi < 0 or args.workers < 1:
+        parser.error("--multi must be >= 0 and --workers >= 1")
     only = set(args.only.split(",")) if args.only else None
     if only is not None and not only <= {*EFFECTS, "combo"}:
         parser.error(f"--only: unknown ids {sorted(only - {*EFFECTS, 'combo'})}")
@@ -327,19 +691,42 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     results_path = out / "results.json"
     if args.table_only:
-        print(table(json.loads(results_path.read_text())))
+        rows = json.loads(results_path.read_text())
+        print(_tables(rows))
         return 0
     from tqdm import tqdm
 
-    jobs = plan(args.quick, args.reps, only, args.nominal)
+    jobs = [
+        j
+        for j in plan(args.quick, args.reps, only, args.nominal)
+        if {"none": "none", "combo": "combo"}.get(str(j["kind"]), "single") in sets
+    ]
+    if "multi" in sets:
+        jobs += multi_plan(args.multi)
+    # The long flights first, so that the pool does not end on one of them alone.
+    jobs.sort(key=lambda j: j["kind"] != "multi")
     rows: list[dict[str, object]] = []
-    with ProcessPoolExecutor(max_workers=max(1, min(args.workers, 2))) as pool:
+    with ProcessPoolExecutor(max_workers=args.workers) as pool:
         futures = [pool.submit(run_job, job, str(out)) for job in jobs]
-        for fut in tqdm(futures, desc="evaluation", unit="flight", file=sys.stderr):
+        for fut in tqdm(
+            as_completed(futures),
+            total=len(futures),
+            desc="evaluation",
+            unit="flight",
+            file=sys.stderr,
+        ):
             rows.append(fut.result())
             results_path.write_text(json.dumps(rows, indent=1, default=_jsonable))
-    print(table(rows))
+    print(_tables(rows))
     return 0
+
+
+def _tables(rows: list[dict[str, object]]) -> str:
+    others = [r for r in rows if r["kind"] != "multi"]
+    parts = [table(others)] if others else []
+    if any(r["kind"] == "multi" for r in rows):
+        parts.append(multi_table(rows))
+    return "\n\n".join(parts)
 
 
 def _start(row: dict[str, object]) -> float:
