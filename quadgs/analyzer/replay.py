@@ -2,10 +2,12 @@
 
 The recording's setpoints (``phi_ref``, ``theta_ref``, ``z_ref``) and arming are turned back
 into the station's 20 Hz packet stream; the simulator flies it once with the nominal model
-and once with the fitted effects. The height trace and the mean PWM (the thrust the loop
-needed) are compared with the recording: the before/after picture of the findings. An
-open-loop airframe cannot be scored on a free replay sample by sample (it drifts), so the
-summary uses the hover statistics the loop holds: mean PWM and height tracking.
+(the nominal twin) and once with the findings as effects (the calibrated twin, the effects
+``quadgs simulate --calibration`` would inject: :mod:`quadgs.simulator.calibration`). Height,
+roll, pitch and the mean PWM (the thrust the loop needed) are compared with the recording:
+the before/after picture of the findings. An open-loop airframe cannot be scored on a free
+replay sample by sample (it drifts), but the loop holds the closed-loop replay to the
+setpoints, so the RMS difference of each trace over the airborne ticks is a fair figure.
 """
 
 from __future__ import annotations
@@ -26,9 +28,21 @@ from quadgs.protocol.uplink import (
 SEND_PERIOD_S = 0.05
 
 
+#: The compared traces: name -> (what, unit, the RMS key of the summary).
+TRACES = {
+    "z": ("height", "m", "height_rms_difference_m"),
+    "phi": ("roll", "deg", "roll_rms_difference_deg"),
+    "theta": ("pitch", "deg", "pitch_rms_difference_deg"),
+}
+
+
 @dataclass
 class ClosedLoop:
-    """Recording against the nominal and the corrected simulation."""
+    """Recording against the nominal and the calibrated (``corrected``) twin.
+
+    Traces by name: ``z`` [m], ``phi`` and ``theta`` [deg], ``pwm`` (mean of the four) [us],
+    each at the recording's ticks.
+    """
 
     t_s: np.ndarray
     recorded: dict[str, np.ndarray]
@@ -36,23 +50,32 @@ class ClosedLoop:
     corrected: dict[str, np.ndarray] | None
     effects: list[str]
 
+    def airborne(self, sim: dict[str, np.ndarray]) -> np.ndarray:
+        """Ticks where both the recording and ``sim`` are off the floor."""
+        return (self.recorded["z"] > 0.1) & (sim["z"] > 0.1)
+
+    def rms(self, sim: dict[str, np.ndarray], name: str) -> float:
+        """RMS difference of trace ``name`` between ``sim`` and the recording, airborne."""
+        ok = self.airborne(sim)
+        return float(np.sqrt(np.mean((sim[name][ok] - self.recorded[name][ok]) ** 2)))
+
     def summary(self) -> dict[str, object]:
-        """Mean PWM and height RMS differences against the recording, airborne ticks."""
+        """Mean PWM difference and the RMS differences of height, roll and pitch against the
+        recording, over the airborne ticks, per twin."""
         out: dict[str, object] = {"effects": self.effects}
         for name, sim in (("nominal", self.nominal), ("corrected", self.corrected)):
             if sim is None:
                 continue
-            ok = (self.recorded["z"] > 0.1) & (sim["z"] > 0.1)
+            ok = self.airborne(sim)
             if ok.sum() < 50:
                 continue
-            out[name] = {
+            entry = {
                 "mean_pwm_difference_us": float(
                     np.mean(sim["pwm"][ok]) - np.mean(self.recorded["pwm"][ok])
-                ),
-                "height_rms_difference_m": float(
-                    np.sqrt(np.mean((sim["z"][ok] - self.recorded["z"][ok]) ** 2))
-                ),
+                )
             }
+            entry.update({key: self.rms(sim, trace) for trace, (_, _, key) in TRACES.items()})
+            out[name] = entry
         return out
 
 
@@ -91,7 +114,23 @@ def _traces(result: object, t_ms: np.ndarray) -> dict[str, np.ndarray]:
     sim_t = sim_t[ok]
     idx = np.clip(np.searchsorted(sim_t, t_ms), 0, len(sim_t) - 1)
     pwm = np.mean([tel[f"pwm{i}"][ok] for i in range(1, 5)], axis=0)
-    return {"z": tel["z"][ok][idx], "pwm": pwm[idx]}
+    out = {"z": tel["z"][ok][idx], "pwm": pwm[idx]}
+    for name in ("phi", "theta"):
+        out[name] = np.degrees(tel[name][ok][idx])
+    return out
+
+
+def calibrated_specs(specs: list[str]) -> list[str]:
+    """The findings' simulator specs as ``--calibration`` injects them: the parameters a
+    finding did not fit at their neutral value, not at the effect's default magnitude."""
+    from quadgs.simulator.calibration import finding_effect
+
+    out = []
+    for spec in specs:
+        effect_id, _, tail = spec.partition(":")
+        given = dict(pair.split("=", 1) for pair in tail.split(",") if pair)
+        out.append(finding_effect({"effect": effect_id, "parameters": given}).spec())
+    return out
 
 
 #: Noise seed of the replays. Not 0: a recording made by this project's simulator with its
@@ -102,7 +141,8 @@ REPLAY_SEED = 7919
 def closed_loop_replay(
     flight: Flight, effects: list[str], seed: int = REPLAY_SEED
 ) -> ClosedLoop | None:
-    """Fly the recorded setpoints nominally and with ``effects`` (simulator specs).
+    """Fly the recorded setpoints nominally and with ``effects`` (the findings' simulator
+    specs, completed by :func:`calibrated_specs`).
 
     Returns None when the recording's setpoints cannot be flown (the simulator refuses the
     effects or the commands).
@@ -113,12 +153,18 @@ def closed_loop_replay(
     cmds = commands_from_flight(flight)
     duration = float(flight.t_s[-1]) + 0.05
     try:
+        effects = calibrated_specs(effects)
         nominal = simulate(cmds, duration, seed=seed)
         corrected = simulate(cmds, duration, seed=seed, effects=effects) if effects else None
     except QuadgsError:
         return None
     col = flight.col
-    recorded = {"z": col["z"], "pwm": flight.pwm_us.mean(axis=1)}
+    recorded = {
+        "z": col["z"],
+        "phi": np.degrees(col["phi"]),
+        "theta": np.degrees(col["theta"]),
+        "pwm": flight.pwm_us.mean(axis=1),
+    }
     return ClosedLoop(
         flight.t_s,
         recorded,

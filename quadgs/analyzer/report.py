@@ -105,26 +105,50 @@ def write_report(
         files.append(path.name)
 
     if sims is not None:
-        fig, axes = plt.subplots(2, 1, figsize=(11, 6), sharex=True)
-        for ax, key, unit in ((axes[0], "z", "m"), (axes[1], "pwm", "us")):
-            _phases(ax, flight)
-            ax.plot(sims.t_s, sims.recorded[key], "k", lw=0.8, label="recording")
-            ax.plot(sims.t_s, sims.nominal[key], "C3", lw=0.8, label="nominal simulation")
-            if sims.corrected is not None:
-                ax.plot(sims.t_s, sims.corrected[key], "C0", lw=0.8, label="corrected simulation")
-            ax.set_ylabel(f"{'height' if key == 'z' else 'mean PWM'} [{unit}]")
-            if key == "pwm" and flight.airborne.any():
-                lo, hi = np.percentile(sims.recorded[key][flight.airborne], [0.5, 99.5])
-                ax.set_ylim(lo - 0.3 * (hi - lo), hi + 0.3 * (hi - lo))
-        axes[0].legend(fontsize=7, loc="upper right")
-        axes[0].set_title("closed-loop replay of the recorded setpoints")
-        axes[1].set_xlabel("time [s]")
-        fig.tight_layout()
-        path = out_dir / "closed_loop.png"
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        files.append(path.name)
+        # The headline figure: first in the list.
+        files.insert(0, _closed_loop_plot(out_dir, flight, sims))
     return files
+
+
+def _closed_loop_plot(out_dir: Path, flight: Flight, sims: ClosedLoop) -> str:
+    """The recorded setpoints flown by the nominal and the calibrated twin, against the
+    recording: height, roll, pitch and mean PWM, each twin's RMS difference in its label."""
+    import matplotlib.pyplot as plt
+
+    from quadgs.analyzer.replay import TRACES
+
+    panels = [*TRACES, "pwm"]
+    fig, axes = plt.subplots(len(panels), 1, figsize=(11, 2.2 * len(panels) + 0.6), sharex=True)
+    twins = (("nominal twin", sims.nominal, "C3"), ("calibrated twin", sims.corrected, "C0"))
+    for ax, key in zip(axes, panels, strict=True):
+        _phases(ax, flight)
+        ax.plot(sims.t_s, sims.recorded[key], "k", lw=0.9, label="recording")
+        for label, sim, colour in twins:
+            if sim is None:
+                continue
+            if key in TRACES:
+                label += f" (RMS {sims.rms(sim, key):.3g} {TRACES[key][1]})"
+            ax.plot(sims.t_s, sim[key], colour, lw=0.8, label=label)
+        what, unit = TRACES[key][:2] if key in TRACES else ("mean PWM", "us")
+        ax.set_ylabel(f"{what} [{unit}]")
+        if key == "pwm" and flight.airborne.any():
+            lo, hi = np.percentile(sims.recorded[key][flight.airborne], [0.5, 99.5])
+            ax.set_ylim(lo - 0.3 * (hi - lo), hi + 0.3 * (hi - lo))
+        handles, labels = ax.get_legend_handles_labels()
+        keep = [k for k, lab in enumerate(labels) if lab not in REGIMES]
+        ax.legend(
+            [handles[k] for k in keep], [labels[k] for k in keep], fontsize=7, loc="upper right"
+        )
+    effects = ", ".join(sims.effects) or "no findings: the calibrated twin is the nominal one"
+    axes[0].set_title(
+        f"{flight.name}: closed-loop replay of the recorded setpoints\n{effects}", fontsize=9
+    )
+    axes[-1].set_xlabel("time [s]")
+    fig.tight_layout()
+    path = out_dir / "closed_loop.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path.name
 
 
 def _channel_plot(

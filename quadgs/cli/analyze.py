@@ -23,6 +23,8 @@ def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from quadgs.analyzer.core import analyze
+    from quadgs.protocol.recording import read_recording
+    from quadgs.simulator.calibration import provenance
 
     bar = tqdm(total=1, desc="analyze", unit="step", disable=not sys.stderr.isatty(), leave=False)
 
@@ -32,9 +34,10 @@ def run(args: argparse.Namespace) -> int:
         bar.n = done
         bar.refresh()
 
+    recording = read_recording(args.recording, strict=False)
     try:
         result = analyze(
-            args.recording,
+            recording,
             report_dir=args.report,
             progress=progress,
             closed_loop=not args.no_replay,
@@ -42,6 +45,7 @@ def run(args: argparse.Namespace) -> int:
     finally:
         bar.close()
     if args.json:
-        result.write_json(args.json)
+        # What the analysis was made against, for --calibration (quadgs.simulator.calibration).
+        result.write_json(args.json, extra=provenance(recording.meta))
     print(result.summary())
     return 0

@@ -13,6 +13,7 @@ import threading
 from pathlib import Path
 
 from quadgs.errors import QuadgsError
+from quadgs.simulator.calibration import add_calibration_argument
 from quadgs.simulator.effects import add_effect_arguments
 
 DEFAULT_PORT = 8080
@@ -56,6 +57,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="where the built-in simulated vehicle listens (default tcp/127.0.0.1:7447)",
     )
     add_effect_arguments(parser)
+    add_calibration_argument(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -72,6 +74,11 @@ def run(args: argparse.Namespace) -> int:
         raise DashboardArgumentError(f"--port {args.port} is not a TCP port (1..65535)")
     if args.serial is not None and not Path(args.serial).exists():
         raise DashboardArgumentError(f"--serial {args.serial}: no such device")
+    if args.calibration is not None and (args.serial is not None or args.zenoh is not None):
+        raise DashboardArgumentError(
+            "--calibration calibrates the built-in simulated vehicle; it does not go with "
+            "--serial or --zenoh"
+        )
     if args.record is not None and Path(args.record).is_file():
         raise DashboardArgumentError(f"--record {args.record} is a file, not a directory")
 

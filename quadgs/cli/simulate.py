@@ -12,7 +12,8 @@ import sys
 import time
 
 from quadgs.simulator.batch import PROFILES, simulate, tick_count
-from quadgs.simulator.effects import add_effect_arguments, parse_effects
+from quadgs.simulator.calibration import add_calibration_argument, twin_effects
+from quadgs.simulator.effects import add_effect_arguments
 from quadgs.simulator.firmware import FIRMWARES
 
 #: Show a progress bar when the flight has more ticks than this (about 2 s of work).
@@ -33,6 +34,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, metavar="REC.csv", help="recording to write")
     parser.add_argument("--firmware", choices=FIRMWARES, default="v2")
     add_effect_arguments(parser)
+    add_calibration_argument(parser)
     parser.add_argument("--truth", action="store_true", help="add the true_ columns")
     parser.add_argument(
         "--profile", choices=PROFILES, default="full", help="v2 telemetry profile (default full)"
@@ -41,7 +43,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Fly and write the recording; returns the exit code."""
-    effects = parse_effects(args.effect)
+    effects = twin_effects(args, args.firmware)
     total = tick_count(args.duration, args.firmware) if args.duration > 0 else 0
     started = time.perf_counter()
     bar = None

@@ -9,6 +9,7 @@ import sys
 import threading
 
 from quadgs.protocol.links.zenoh_keys import DEFAULT_ENDPOINT, DEFAULT_VEHICLE
+from quadgs.simulator.calibration import add_calibration_argument, twin_effects
 from quadgs.simulator.effects import add_effect_arguments
 from quadgs.simulator.service import FIRMWARE_CHOICES, VehicleService
 
@@ -25,6 +26,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--firmware", choices=FIRMWARE_CHOICES, default="v2")
     add_effect_arguments(parser)
+    add_calibration_argument(parser)
     parser.add_argument(
         "--speed", type=float, default=1.0, help="simulated seconds per second (default 1)"
     )
@@ -37,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
         vehicle_id=args.vehicle,
         listen=args.listen,
         firmware=args.firmware,
-        effects=args.effect,
+        effects=twin_effects(args, args.firmware),
         seed=args.seed,
         speed=args.speed,
         config_file=args.zenoh_config,

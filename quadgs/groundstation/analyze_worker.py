@@ -42,19 +42,22 @@ def main(argv: list[str]) -> int:
         return 2
     recording, out_json, report_dir = argv
     from quadgs.analyzer.core import analyze
+    from quadgs.protocol.recording import read_recording
+    from quadgs.simulator.calibration import provenance
 
     def progress(stage: str, done: int, total: int) -> None:
         _say({"progress": [stage, done, total]})
 
     try:
-        result = analyze(recording, report_dir=report_dir, progress=progress)
+        rec = read_recording(recording, strict=False)
+        result = analyze(rec, report_dir=report_dir, progress=progress)
     except QuadgsError as error:
         _say({"error": " ".join(str(error).split())})
         return 2
     except OSError as error:
         _say({"error": f"{recording}: {error.strerror or error}"})
         return 2
-    result.write_json(out_json, extra={"summary": result.summary()})
+    result.write_json(out_json, extra={"summary": result.summary(), **provenance(rec.meta)})
     _say({"done": out_json})
     return 0
 

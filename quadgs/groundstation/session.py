@@ -80,6 +80,7 @@ def open_session(args: argparse.Namespace) -> Iterator[Session]:
                 source, endpoint = "zenoh", args.zenoh
                 description = f"flying vehicle {args.vehicle!r} on zenoh at {endpoint}"
             else:
+                from quadgs.simulator.calibration import twin_effects
                 from quadgs.simulator.service import VehicleService
 
                 source, endpoint = "sim", args.sim_listen
@@ -87,7 +88,7 @@ def open_session(args: argparse.Namespace) -> Iterator[Session]:
                     vehicle_id=args.vehicle,
                     listen=endpoint,
                     firmware=firmware,
-                    effects=tuple(args.effect),
+                    effects=twin_effects(args, firmware),
                     seed=args.seed,
                     speed=1.0,
                 )
@@ -95,6 +96,8 @@ def open_session(args: argparse.Namespace) -> Iterator[Session]:
                     f"flying the built-in simulated vehicle {args.vehicle!r} ({firmware}), "
                     f"on zenoh at {endpoint}"
                 )
+                if getattr(args, "calibration", None):
+                    description += f", calibrated by {args.calibration}"
             link = open_link(f"zenoh://{endpoint}?vehicle={args.vehicle}")
         truth = source == "sim"
         if args.zenoh is not None:
