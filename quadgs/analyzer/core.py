@@ -314,10 +314,21 @@ def analyze(
         result.closed_loop = sims.summary() if sims is not None else {}
     step("closed-loop replay")
     if report_dir is not None:
+        from quadgs.analyzer.evidence import finding_evidence
         from quadgs.analyzer.report import write_report
 
+        evidence = finding_evidence(stack, selection.terms, [f.channel for f in findings])
         result.report_files = write_report(
-            Path(report_dir), flight, basis, result, before, after, variables, sims, after_raw
+            Path(report_dir),
+            flight,
+            basis,
+            result,
+            before,
+            after,
+            variables,
+            sims,
+            after_raw,
+            evidence=evidence,
         )
     step("report")
     return result

@@ -3,6 +3,7 @@ against each finding's conditioning variable before and after, and the closed-lo
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -14,6 +15,7 @@ from quadgs.analyzer.model import Basis, Channel
 
 if TYPE_CHECKING:
     from quadgs.analyzer.core import AnalysisResult, Finding
+    from quadgs.analyzer.evidence import Evidence
     from quadgs.analyzer.replay import ClosedLoop
 
 PHASE_COLOURS = ("#dddddd", "#ffe0b2", "#c8e6c9", "#bbdefb", "#f8bbd0", "#d1c4e9")
@@ -44,8 +46,14 @@ def write_report(
     variables: dict[str, np.ndarray],
     sims: ClosedLoop | None,
     fitted: dict[str, np.ndarray] | None = None,
+    evidence: Sequence[Evidence | None] = (),
 ) -> list[str]:
     """Write the plots into ``out_dir``; returns the file names written.
+
+    The closed-loop replay (``closed_loop.png``, the headline) comes first; each finding
+    ``k`` with held-out ``evidence[k - 1]`` gets ``evidence{k}_{effect}_{channel}.png``: the
+    residual it removes on held-out time, before and after, against time and against the
+    finding's conditioning variable.
 
     ``fitted`` is the accepted model's contribution per channel (channel units, at the
     channel's samples): a finding on a channel without 1 s windows (the rest readings, the
@@ -82,6 +90,10 @@ def write_report(
     plt.close(fig)
     files.append(path.name)
 
+    for k, (finding, ev) in enumerate(zip(result.findings, evidence, strict=False)):
+        if ev is not None:
+            files.append(_evidence_plot(out_dir, k, finding, ev, variables, basis))
+
     for k, finding in enumerate(result.findings):
         name, var = finding.channel, finding.variable
         if name not in before and name in basis.channels:
@@ -108,6 +120,66 @@ def write_report(
         # The headline figure: first in the list.
         files.insert(0, _closed_loop_plot(out_dir, flight, sims))
     return files
+
+
+def _evidence_plot(
+    out_dir: Path,
+    k: int,
+    finding: Finding,
+    ev: Evidence,
+    variables: dict[str, np.ndarray],
+    basis: Basis,
+) -> str:
+    """A finding's held-out residual before and after it, against time and its variable."""
+    import matplotlib.pyplot as plt
+
+    unit = basis.channels[ev.channel].unit
+    rms_before, rms_after = ev.rms()
+    var = finding.variable
+    by_var = ev.windows_before is not None and var in variables
+    fig, axes = plt.subplots(1, 2 if by_var else 1, figsize=(12 if by_var else 7, 4.2))
+    axes = np.atleast_1d(axes)
+    ax = axes[0]
+    _phases(ax, basis.flight)
+    pairs = (("before: without this finding", "C3"), ("after: with it", "C0"))
+    if ev.windows_before is not None and ev.windows_after is not None:
+        for wins, (label, colour) in zip((ev.windows_before, ev.windows_after), pairs, strict=True):
+            mid = 0.5 * (wins.t_start + wins.t_end)
+            ax.errorbar(
+                mid, wins.value, yerr=wins.se, fmt=".", ms=3, lw=0.5, color=colour, label=label
+            )
+        ax.set_ylabel(
+            f"{WINDOW_MEANING[ev.channel]} residual, 1 s windows [{WINDOW_UNITS[ev.channel]}]"
+        )
+        rms_unit = WINDOW_UNITS[ev.channel]
+    else:
+        for v, (label, colour) in zip((ev.before, ev.after), pairs, strict=True):
+            ax.plot(ev.t_s, v, ".", ms=2, color=colour, label=label)
+        ax.set_ylabel(f"{ev.channel} residual [{unit}]")
+        rms_unit = unit
+    ax.axhline(0, color="k", lw=0.5)
+    ax.set_xlabel("time [s]")
+    handles, labels = ax.get_legend_handles_labels()
+    keep = [j for j, lab in enumerate(labels) if lab not in REGIMES]
+    ax.legend([handles[j] for j in keep], [labels[j] for j in keep], fontsize=7)
+    if by_var:
+        for wins, (label, colour) in zip((ev.windows_before, ev.windows_after), pairs, strict=True):
+            x, m, s = binned(wins, variables[var])  # type: ignore[arg-type]
+            axes[1].errorbar(x, m, yerr=s, fmt="o-", color=colour, label=label, ms=4)
+        axes[1].axhline(0, color="k", lw=0.5)
+        axes[1].set_xlabel(f"{var} [{VARIABLE_UNITS[var]}]")
+        axes[1].set_title(f"against {var}, binned", fontsize=9)
+    effect = f"{finding.effect} {finding.variant}".strip()
+    fig.suptitle(
+        f"finding {k + 1}, {effect}: the {ev.channel} residual it removes on held-out time "
+        f"(RMS {rms_before:.3g} -> {rms_after:.3g} {rms_unit})",
+        fontsize=10,
+    )
+    fig.tight_layout()
+    path = out_dir / f"evidence{k + 1}_{finding.effect}_{ev.channel}.png"
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path.name
 
 
 def _closed_loop_plot(out_dir: Path, flight: Flight, sims: ClosedLoop) -> str:
