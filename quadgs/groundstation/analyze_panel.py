@@ -403,6 +403,32 @@ def load_image(path: str | os.PathLike[str]) -> np.ndarray:
         return np.asarray(rgb)
 
 
+def arrange_figures(
+    files: list[str], n_findings: int
+) -> tuple[list[str], list[list[str]], list[str]]:
+    """The report's figures in reading order: the closed-loop replay (the headline), each
+    finding's held-out evidence (``evidence{k}_...``, shown under finding k), the rest.
+
+    Returns
+    -------
+    headline : list of str
+    evidence : list of list of str
+        One list per finding.
+    others : list of str
+    """
+    headline = [f for f in files if Path(f).name == "closed_loop.png"]
+    evidence: list[list[str]] = [[] for _ in range(n_findings)]
+    others = []
+    for f in files:
+        name = Path(f).name
+        k = name.removeprefix("evidence").split("_", 1)[0]
+        if name.startswith("evidence") and k.isdigit() and 1 <= int(k) <= n_findings:
+            evidence[int(k) - 1].append(f)
+        elif f not in headline:
+            others.append(f)
+    return headline, evidence, others
+
+
 def status_markdown(snap: Snapshot) -> str:
     """One line for the stage text under the progress bar."""
     name = Path(snap.recording).name
@@ -526,21 +552,31 @@ class AnalyzePanel:
             self.report_panel.float(x=12, y=12, width=660)
             self.report_panel.visible = False
         add = self._result_handles.append
+        findings = data.get("findings", [])
+        headline, evidence, others = arrange_figures(data.get("report_files", []), len(findings))
         with self._report_tab:
             add(self.gui.add_markdown(verdict_markdown(snap)))
-            for k, finding in enumerate(data.get("findings", []), start=1):
+            for path in headline:
+                self._add_image(path)
+            for k, finding in enumerate(findings, start=1):
                 add(self.gui.add_markdown(finding_markdown(k, finding)))
+                for path in evidence[k - 1]:
+                    self._add_image(path)
             add(self.gui.add_markdown(mismatches_markdown(data.get("mismatches", []))))
             add(self.gui.add_markdown(unexplained_markdown(data.get("unexplained", []))))
-            for path in data.get("report_files", []):
-                try:
-                    image = load_image(path)
-                except OSError as error:
-                    add(self.gui.add_markdown(f"{Path(path).name}: {error}"))
-                    continue
-                label = Path(path).stem.replace("_", " ")
-                add(self.gui.add_image(image, label=label, format="png"))
+            for path in others:
+                self._add_image(path)
             add(self.gui.add_markdown(f"Files: `{snap.report_dir}`"))
         if self._watched:
             self.report_panel.visible = True
         self._watched = False
+
+    def _add_image(self, path: str) -> None:
+        """One report figure in the report panel (a line saying why, if it cannot be read)."""
+        try:
+            image = load_image(path)
+        except OSError as error:
+            self._result_handles.append(self.gui.add_markdown(f"{Path(path).name}: {error}"))
+            return
+        label = Path(path).stem.replace("_", " ")
+        self._result_handles.append(self.gui.add_image(image, label=label, format="png"))
