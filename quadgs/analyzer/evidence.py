@@ -79,10 +79,14 @@ def heldout_contributions(stack: Stack, terms: Sequence[Term]) -> list[dict[str,
     owners = [(k, col) for k, t in enumerate(terms) for col in t.design.linear]
     out: list[dict[str, np.ndarray]] = []
     for t in terms:
-        fixed = {c: np.asarray(v, float) for c, v in (t.design.offset or {}).items()}
+        fixed = {c: np.array(v, float) for c, v in (t.design.offset or {}).items()}
         out.append({c: fixed.get(c, np.zeros(stack.preps[c].channel.n)) for c in stack.names})
     if not X.shape[1]:
         return out
+    columns = [
+        {c: _free_of_levels(stack, c, v) for c, v in col.items() if c in stack.preps}
+        for _, col in owners
+    ]
     for b in range(CV_BLOCKS):
         test = stack.block == b
         beta = solve(y, X, ~test, hac=False).beta.copy()
@@ -90,13 +94,23 @@ def heldout_contributions(stack: Stack, terms: Sequence[Term]) -> list[dict[str,
             # As fit.heldout_predict: the nuisance set by the block's own data.
             e = y[test] - X[test][:, ~nuisance] @ beta[~nuisance]
             beta[nuisance] = np.linalg.lstsq(X[test][:, nuisance], e, rcond=None)[0]
-        for j, (k, col) in enumerate(owners):
-            for name, v in col.items():
-                if name not in stack.preps:
-                    continue
+        for j, (k, _) in enumerate(owners):
+            for name, column in columns[j].items():
                 rows = test[stack.offsets[name]]
-                out[k][name][rows] += beta[j] * np.broadcast_to(v, rows.shape)[rows]
+                out[k][name][rows] += beta[j] * column[rows]
     return out
+
+
+def _free_of_levels(stack: Stack, name: str, v: object) -> np.ndarray:
+    """A raw column without its part in the channel's free per-segment levels.
+
+    A column may carry a large component that the free levels absorb (the fit never sees
+    it); with a block's coefficient a per cent off, that component would jump at the block's
+    edges within a segment. Channels whose level is a random walk keep the raw column.
+    """
+    ch = stack.preps[name].channel
+    full = np.array(np.broadcast_to(np.asarray(v, float), (ch.n,)))
+    return project(ch, full) if ch.level_ratio == 0 else full
 
 
 def finding_evidence(
