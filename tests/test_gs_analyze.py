@@ -4,6 +4,8 @@ panel's widgets (on a real viser server) filled with the verdict, findings and p
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import viser
@@ -102,6 +104,17 @@ def test_the_panel_analyses_a_payload_flight_in_the_background(flights, runner, 
     assert any(f"delta_kg = {finding['parameters']['delta_kg']:.4g}" in t for t in texts)
     images = [h for h in panel._result_handles if isinstance(h, viser.GuiImageHandle)]
     assert len(images) == len(data["report_files"])
+    # The headline replay first; the finding's held-out evidence right under the finding.
+    names = [Path(p).name for p in data["report_files"]]
+    assert names[0] == "closed_loop.png" and "evidence1_mass_z.png" in names
+    kinds = [h.label for h in images]
+    handles = panel._result_handles
+    at = next(k for k, h in enumerate(handles) if "delta_kg = " in getattr(h, "content", ""))
+    assert isinstance(handles[at + 1], viser.GuiImageHandle)
+    assert handles[at + 1].label == "evidence1 mass z"
+    assert kinds[0] == "closed loop"
+    # The analysis says what it was made against (for --calibration).
+    assert data["firmware"] == "v2" and data["vehicle"] == "sim" and data["model_id"]
     # A typed path wins over the list.
     panel.path.value = str(flights / "missing.csv")
     assert "no such file" in panel.request()
