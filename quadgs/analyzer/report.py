@@ -3,6 +3,7 @@ against each finding's conditioning variable before and after, and the closed-lo
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -14,6 +15,7 @@ from quadgs.analyzer.model import Basis, Channel
 
 if TYPE_CHECKING:
     from quadgs.analyzer.core import AnalysisResult, Finding
+    from quadgs.analyzer.evidence import Evidence
     from quadgs.analyzer.replay import ClosedLoop
 
 PHASE_COLOURS = ("#dddddd", "#ffe0b2", "#c8e6c9", "#bbdefb", "#f8bbd0", "#d1c4e9")
@@ -44,8 +46,14 @@ def write_report(
     variables: dict[str, np.ndarray],
     sims: ClosedLoop | None,
     fitted: dict[str, np.ndarray] | None = None,
+    evidence: Sequence[Evidence | None] = (),
 ) -> list[str]:
     """Write the plots into ``out_dir``; returns the file names written.
+
+    The closed-loop replay (``closed_loop.png``, the headline) comes first; each finding
+    ``k`` with held-out ``evidence[k - 1]`` gets ``evidence{k}_{effect}_{channel}.png``: the
+    residual it removes on held-out time, before and after, against time and against the
+    finding's conditioning variable.
 
     ``fitted`` is the accepted model's contribution per channel (channel units, at the
     channel's samples): a finding on a channel without 1 s windows (the rest readings, the
@@ -82,6 +90,10 @@ def write_report(
     plt.close(fig)
     files.append(path.name)
 
+    for k, (finding, ev) in enumerate(zip(result.findings, evidence, strict=False)):
+        if ev is not None:
+            files.append(_evidence_plot(out_dir, k, finding, ev, variables, basis))
+
     for k, finding in enumerate(result.findings):
         name, var = finding.channel, finding.variable
         if name not in before and name in basis.channels:
@@ -105,26 +117,110 @@ def write_report(
         files.append(path.name)
 
     if sims is not None:
-        fig, axes = plt.subplots(2, 1, figsize=(11, 6), sharex=True)
-        for ax, key, unit in ((axes[0], "z", "m"), (axes[1], "pwm", "us")):
-            _phases(ax, flight)
-            ax.plot(sims.t_s, sims.recorded[key], "k", lw=0.8, label="recording")
-            ax.plot(sims.t_s, sims.nominal[key], "C3", lw=0.8, label="nominal simulation")
-            if sims.corrected is not None:
-                ax.plot(sims.t_s, sims.corrected[key], "C0", lw=0.8, label="corrected simulation")
-            ax.set_ylabel(f"{'height' if key == 'z' else 'mean PWM'} [{unit}]")
-            if key == "pwm" and flight.airborne.any():
-                lo, hi = np.percentile(sims.recorded[key][flight.airborne], [0.5, 99.5])
-                ax.set_ylim(lo - 0.3 * (hi - lo), hi + 0.3 * (hi - lo))
-        axes[0].legend(fontsize=7, loc="upper right")
-        axes[0].set_title("closed-loop replay of the recorded setpoints")
-        axes[1].set_xlabel("time [s]")
-        fig.tight_layout()
-        path = out_dir / "closed_loop.png"
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        files.append(path.name)
+        # The headline figure: first in the list.
+        files.insert(0, _closed_loop_plot(out_dir, flight, sims))
     return files
+
+
+def _evidence_plot(
+    out_dir: Path,
+    k: int,
+    finding: Finding,
+    ev: Evidence,
+    variables: dict[str, np.ndarray],
+    basis: Basis,
+) -> str:
+    """A finding's held-out residual before and after it, against time and its variable."""
+    import matplotlib.pyplot as plt
+
+    unit = basis.channels[ev.channel].unit
+    rms_before, rms_after = ev.rms()
+    var = finding.variable
+    by_var = ev.windows_before is not None and var in variables
+    fig, axes = plt.subplots(1, 2 if by_var else 1, figsize=(12 if by_var else 7, 4.2))
+    axes = np.atleast_1d(axes)
+    ax = axes[0]
+    _phases(ax, basis.flight)
+    pairs = (("before: without this finding", "C3"), ("after: with it", "C0"))
+    if ev.windows_before is not None and ev.windows_after is not None:
+        for wins, (label, colour) in zip((ev.windows_before, ev.windows_after), pairs, strict=True):
+            mid = 0.5 * (wins.t_start + wins.t_end)
+            ax.errorbar(
+                mid, wins.value, yerr=wins.se, fmt=".", ms=3, lw=0.5, color=colour, label=label
+            )
+        ax.set_ylabel(
+            f"{WINDOW_MEANING[ev.channel]} residual, 1 s windows [{WINDOW_UNITS[ev.channel]}]"
+        )
+        rms_unit = WINDOW_UNITS[ev.channel]
+    else:
+        for v, (label, colour) in zip((ev.before, ev.after), pairs, strict=True):
+            ax.plot(ev.t_s, v, ".", ms=2, color=colour, label=label)
+        ax.set_ylabel(f"{ev.channel} residual [{unit}]")
+        rms_unit = unit
+    ax.axhline(0, color="k", lw=0.5)
+    ax.set_xlabel("time [s]")
+    handles, labels = ax.get_legend_handles_labels()
+    keep = [j for j, lab in enumerate(labels) if lab not in REGIMES]
+    ax.legend([handles[j] for j in keep], [labels[j] for j in keep], fontsize=7)
+    if by_var:
+        for wins, (label, colour) in zip((ev.windows_before, ev.windows_after), pairs, strict=True):
+            x, m, s = binned(wins, variables[var])  # type: ignore[arg-type]
+            axes[1].errorbar(x, m, yerr=s, fmt="o-", color=colour, label=label, ms=4)
+        axes[1].axhline(0, color="k", lw=0.5)
+        axes[1].set_xlabel(f"{var} [{VARIABLE_UNITS[var]}]")
+        axes[1].set_title(f"against {var}, binned", fontsize=9)
+    effect = f"{finding.effect} {finding.variant}".strip()
+    fig.suptitle(
+        f"finding {k + 1}, {effect}: the {ev.channel} residual it removes on held-out time "
+        f"(RMS {rms_before:.3g} -> {rms_after:.3g} {rms_unit})",
+        fontsize=10,
+    )
+    fig.tight_layout()
+    path = out_dir / f"evidence{k + 1}_{finding.effect}_{ev.channel}.png"
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path.name
+
+
+def _closed_loop_plot(out_dir: Path, flight: Flight, sims: ClosedLoop) -> str:
+    """The recorded setpoints flown by the nominal and the calibrated twin, against the
+    recording: height, roll, pitch and mean PWM, each twin's RMS difference in its label."""
+    import matplotlib.pyplot as plt
+
+    from quadgs.analyzer.replay import TRACES
+
+    panels = [*TRACES, "pwm"]
+    fig, axes = plt.subplots(len(panels), 1, figsize=(11, 2.2 * len(panels) + 0.6), sharex=True)
+    twins = (("nominal twin", sims.nominal, "C3"), ("calibrated twin", sims.corrected, "C0"))
+    for ax, key in zip(axes, panels, strict=True):
+        _phases(ax, flight)
+        ax.plot(sims.t_s, sims.recorded[key], "k", lw=0.9, label="recording")
+        for label, sim, colour in twins:
+            if sim is None:
+                continue
+            if key in TRACES:
+                label += f" (RMS {sims.rms(sim, key):.3g} {TRACES[key][1]})"
+            ax.plot(sims.t_s, sim[key], colour, lw=0.8, label=label)
+        what, unit = TRACES[key][:2] if key in TRACES else ("mean PWM", "us")
+        ax.set_ylabel(f"{what} [{unit}]")
+        if key == "pwm" and flight.airborne.any():
+            lo, hi = np.percentile(sims.recorded[key][flight.airborne], [0.5, 99.5])
+            ax.set_ylim(lo - 0.3 * (hi - lo), hi + 0.3 * (hi - lo))
+        handles, labels = ax.get_legend_handles_labels()
+        keep = [k for k, lab in enumerate(labels) if lab not in REGIMES]
+        ax.legend(
+            [handles[k] for k in keep], [labels[k] for k in keep], fontsize=7, loc="upper right"
+        )
+    effects = ", ".join(sims.effects) or "no findings: the calibrated twin is the nominal one"
+    axes[0].set_title(
+        f"{flight.name}: closed-loop replay of the recorded setpoints\n{effects}", fontsize=9
+    )
+    axes[-1].set_xlabel("time [s]")
+    fig.tight_layout()
+    path = out_dir / "closed_loop.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path.name
 
 
 def _channel_plot(

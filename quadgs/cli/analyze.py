@@ -94,6 +94,7 @@ def run(args: argparse.Namespace) -> int:
         recording = read_recording(args.recording, strict=False, check=RowChecks(args.recording))
 
     from quadgs.analyzer.core import analyze
+    from quadgs.simulator.calibration import provenance
 
     bar = tqdm(total=1, desc="analyze", unit="step", disable=not sys.stderr.isatty(), leave=False)
 
@@ -103,6 +104,7 @@ def run(args: argparse.Namespace) -> int:
         bar.n = done
         bar.refresh()
 
+    recording = read_recording(args.recording, strict=False)
     try:
         result = analyze(
             recording,
@@ -113,8 +115,11 @@ def run(args: argparse.Namespace) -> int:
     finally:
         bar.close()
     if args.json:
+        # What a recording of ours was made against, for --calibration (simulator.calibration);
+        # an imported log's analysis says its own vehicle.
+        extra = provenance(recording.meta) if hasattr(recording, "meta") else None
         try:
-            result.write_json(args.json)
+            result.write_json(args.json, extra=extra)
         except OSError as error:  # changed since the check (removed, filled up)
             raise OutputPathError(f"--json {args.json}: cannot write ({error.strerror})") from None
     print(result.summary())

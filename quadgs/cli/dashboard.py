@@ -17,6 +17,7 @@ from pathlib import Path
 from quadgs.cli.mavlink import add_mavlink_key_argument
 from quadgs.errors import QuadgsError
 from quadgs.protocol.firmwares import WIRE_FIRMWARES
+from quadgs.simulator.calibration import add_calibration_argument
 from quadgs.simulator.effects import add_effect_arguments
 
 DEFAULT_PORT = 8080
@@ -89,6 +90,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         f"(default {FOXGLOVE_PORT}; off without the flag)",
     )
     add_effect_arguments(parser)
+    add_calibration_argument(parser)
 
 
 def _terminal_log() -> None:
@@ -122,6 +124,11 @@ def run(args: argparse.Namespace) -> int:
         )
     if args.serial is not None and not Path(args.serial).exists():
         raise DashboardArgumentError(f"--serial {args.serial}: no such device")
+    if args.calibration is not None and (args.serial is not None or args.zenoh is not None):
+        raise DashboardArgumentError(
+            "--calibration calibrates the built-in simulated vehicle; it does not go with "
+            "--serial or --zenoh"
+        )
     if args.record is not None and Path(args.record).is_file():
         raise DashboardArgumentError(f"--record {args.record} is a file, not a directory")
 

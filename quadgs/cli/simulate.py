@@ -16,7 +16,8 @@ import sys
 import time
 
 from quadgs.simulator.batch import PROFILES, SimulationError, simulate, tick_count
-from quadgs.simulator.effects import add_effect_arguments, parse_effects
+from quadgs.simulator.calibration import add_calibration_argument, twin_effects
+from quadgs.simulator.effects import add_effect_arguments
 from quadgs.simulator.firmware import FIRMWARES
 
 #: Show a progress bar when the flight has more ticks than this (about 2 s of work).
@@ -54,6 +55,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--firmware", choices=FIRMWARES, default="v2")
     add_effect_arguments(parser)
+    add_calibration_argument(parser)
     parser.add_argument("--truth", action="store_true", help="add the true_ columns")
     parser.add_argument(
         "--profile", choices=PROFILES, default="full", help="v2 telemetry profile (default full)"
@@ -70,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
     for flag in ("record_dir", "cluster", "processes"):
         if getattr(args, flag) is not None:
             raise SimulationError(f"--{flag.replace('_', '-')} goes with --sweep only")
-    effects = parse_effects(args.effect)
+    effects = twin_effects(args, args.firmware)
     total = tick_count(args.duration, args.firmware) if args.duration > 0 else 0
     started = time.perf_counter()
     bar = None
@@ -114,6 +116,8 @@ def _run_sweep(args: argparse.Namespace) -> int:
     for flag in ("commands", "duration", "effect"):
         if getattr(args, flag):
             raise SimulationError(f"--{flag} comes from the sweep file with --sweep")
+    if getattr(args, "calibration", None) is not None:
+        raise SimulationError("--calibration does not go with --sweep (give effects in the file)")
     if args.processes is not None and args.processes < 1:
         raise SimulationError(f"--processes must be at least 1, got {args.processes}")
     out = Path(args.out)

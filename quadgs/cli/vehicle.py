@@ -10,6 +10,7 @@ import threading
 
 from quadgs.protocol.firmwares import VEHICLE_FIRMWARES
 from quadgs.protocol.links.zenoh_keys import DEFAULT_ENDPOINT, DEFAULT_VEHICLE
+from quadgs.simulator.calibration import add_calibration_argument, twin_effects
 from quadgs.simulator.effects import add_effect_arguments
 from quadgs.simulator.service import VehicleService
 
@@ -31,6 +32,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--firmware", choices=VEHICLE_FIRMWARES, default="v2")
     add_effect_arguments(parser)
+    add_calibration_argument(parser)
     parser.add_argument(
         "--speed", type=float, default=1.0, help="simulated seconds per second (default 1)"
     )
@@ -45,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
         listen=listen,
         connect=args.connect,
         firmware=args.firmware,
-        effects=args.effect,
+        effects=twin_effects(args, args.firmware),
         seed=args.seed,
         speed=args.speed,
         config_file=args.zenoh_config,
