@@ -8,10 +8,11 @@ import numpy as np
 import pytest
 
 from quadgs.analyzer.core import analyze
-from quadgs.analyzer.effects import Mass, library
+from quadgs.analyzer.effects import Mass
 from quadgs.analyzer.fit import level_innovations
 from quadgs.analyzer.flight import load_flight
 from quadgs.analyzer.model import Basis, Channel
+from quadgs.analyzer.registry import library
 from quadgs.analyzer.scenarios import commands_for
 from quadgs.cli import main
 from quadgs.simulator.batch import simulate

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from quadgs.analyzer.effects import NOT_OBSERVABLE, Candidate, library
+from quadgs.analyzer.effects import Candidate
 from quadgs.analyzer.fit import Stack, heldout_rms, project
 from quadgs.analyzer.flight import Flight, load_flight
 from quadgs.analyzer.locate import (
@@ -27,6 +27,7 @@ from quadgs.analyzer.locate import (
     window_values,
 )
 from quadgs.analyzer.model import Basis
+from quadgs.analyzer.registry import library, not_observable
 from quadgs.analyzer.select import (
     Selection,
     Term,
@@ -244,7 +245,7 @@ def analyze(
         Fly the recorded setpoints in the simulator, nominal and corrected (for the report
         and ``closed_loop`` in the result).
     candidates : list of Candidate, optional
-        The effect library (default: :func:`analyzer.effects.library`).
+        The effect library (default: :func:`analyzer.registry.library`).
 
     Returns
     -------
@@ -297,7 +298,7 @@ def analyze(
         candidates=_candidate_table(selection),
         duration_s=flight.duration_s,
         airborne_s=flight.airborne_s,
-        notes=[f"{k} is not tested: {v}" for k, v in NOT_OBSERVABLE.items()],
+        notes=[f"{k} is not tested: {v}" for k, v in not_observable().items()],
         read_warnings=[
             *flight.warnings,
             *(

@@ -13,14 +13,15 @@ strength, so a different strength or a somewhat different shape still projects o
 what it leaves is caught by the residual tests.
 
 Effects that this telemetry cannot see are not offered, and the report says so: the scale of
-``rangefinder_bias`` (see :data:`NOT_OBSERVABLE`); its offset shows at rest only when it reads
-high (the nominal rest count is clipped). Drag is seen through the accelerometer it comes
-with: a specific-force reading of the drag force, which is the tilt low-passed with the time
-constant m / c. ``blade_flapping`` acts through the horizontal velocity, which no channel
-measures, but as a moment: the gyros carry the tilt-integrated velocity's fast changes.
-``compass_bias`` is offered on one assumption, stated in its finding: that the vehicle was set
-down facing north, as a simulator's zero state is (MODEL.md does not say); otherwise a
-constant heading offset needs a reference heading.
+``rangefinder_bias`` (its entry in :mod:`quadgs.analyzer.registry` says why); its offset
+shows at rest only when it reads high (the nominal rest count is clipped). Drag is seen
+through the accelerometer it comes with: a specific-force reading of the drag force, which
+is the tilt low-passed with the time constant m / c. ``blade_flapping`` acts through the
+horizontal velocity, which no channel measures, but as a moment: the gyros carry the
+tilt-integrated velocity's fast changes. ``compass_bias`` is offered on one assumption,
+stated in its finding: that the vehicle was set down facing north, as a simulator's zero
+state is (MODEL.md does not say); otherwise a constant heading offset needs a reference
+heading.
 
 The yaw axis (``yaw_torque`` and the z blocks of ``gyro_scale`` and ``inertia``) has no
 command to answer, so its regressor is driven by the noise it is compared with; it enters by
@@ -40,21 +41,6 @@ from quadgs.analyzer.flight import runs
 from quadgs.analyzer.model import Basis, rest_range_reading_m
 
 Columns = dict[str, np.ndarray]
-
-#: Effects whose signature no recorded channel carries (see the module docstring).
-NOT_OBSERVABLE: dict[str, str] = {
-    "rangefinder_bias": (
-        "its scale s (its offset is tested at rest, where a reading high lifts the count off "
-        "its clip): s shows only as the height channel's response against the modelled "
-        "vertical acceleration, and the per-segment start height and rate absorb most of a "
-        "height step: per flight s is known to about +-0.025 by least squares (whose t "
-        "statistic spreads 1.6 times too wide on no-effect flights) and +-0.04 with "
-        "instruments (biased by residual structure that even the setpoint alone picks up), "
-        "too little for the few per cent a range finder errs by; an offset that reads low "
-        "stays under the clip at rest and is absorbed by the free start heights in flight"
-    ),
-}
-
 
 #: Lag [control ticks] of an instrument: the AR(2) whitening spreads each processed sample
 #: over two earlier ones, and a written width carries the noise of its own tick's sensors.
@@ -92,6 +78,11 @@ class Candidate:
     hint: str = ""
     family: str = ""
     grid_values: Sequence[object] = field(default_factory=lambda: [None])
+    #: Candidates naming the same ``shared_column`` explain one and the same regressor: at
+    #: most one of them is accepted, and they are offered after the others.
+    shared_column: str = ""
+    #: Effect ids that, once accepted, leave this candidate nothing of its own to explain.
+    excluded_by: tuple[str, ...] = ()
 
     @property
     def label(self) -> str:
@@ -105,6 +96,10 @@ class Candidate:
     def design(self, basis: Basis, theta: object) -> Design:
         """The regressors at ``theta``."""
         raise NotImplementedError
+
+    def extra_dof(self, theta: object) -> int:
+        """Parameters the fit chose besides its linear coefficients (for the criterion)."""
+        return 0
 
     def refine(self, theta: object, beta: np.ndarray) -> object | None:
         """A better linearisation point from a fit, or None when there is nothing to refine."""
@@ -277,6 +272,10 @@ class Mass(Candidate):
                 f = np.where(basis.grid_t_s >= float(theta), f, 0.0)  # type: ignore[arg-type]
             basis.cache[key] = basis.dynamic_columns({"z": f})
         return Design([basis.cache[key]])
+
+    def extra_dof(self, theta: object) -> int:
+        # A free change time is a parameter too (pitfall: steps overfit drifts).
+        return 0 if theta is None else 1
 
     def parameters(self, basis, theta, beta, se, theta_se):
         out = {"delta_kg": float(beta[0])}
@@ -1029,190 +1028,3 @@ class RangefinderOffset(Candidate):
 
 #: Smallest range-finder offset [m] worth reporting (five times the printed resolution).
 RANGE_OFFSET_MIN_M = 0.005
-
-
-def library() -> list[Candidate]:
-    """Every candidate, in the order that breaks exact ties (the likelier reading first)."""
-    thrust_hint = (
-        "a flight with long hovers at two heights and a height step separates ground effect, "
-        "a constant mass and a battery ramp"
-    )
-    moment_hint = (
-        "a roll or pitch doublet with the accelerometer's view of the tilt would separate a "
-        "gyro scale error from an inertia (or yaw-torque) difference; this flight cannot"
-    )
-    lag_hint = (
-        "sharp height steps or doublets separate a pure delay from a slower motor: a delay "
-        "shifts every frequency, a lag rounds the fast ones"
-    )
-    c: list[Candidate] = [
-        BatterySag("battery_sag", "time", ("rate_per_s",), "z", "time", thrust_hint, "thrust"),
-        BatterySag("battery_sag", "charge", ("per_charge",), "z", "energy", thrust_hint, "thrust"),
-        GroundEffect("ground_effect", "", ("k",), "z", "height", thrust_hint, "thrust"),
-        Mass("mass", "", ("delta_kg",), "z", "time", thrust_hint, "thrust"),
-    ]
-    for m in (1, 2, 3, 4):
-        axis = "q" if m in (1, 3) else "p"
-        c.append(
-            MotorGain(
-                "motor_gain",
-                f"motor {m}",
-                ("scale",),
-                axis,
-                "throttle",
-                "a yaw-free height step loads each motor differently and separates one motor's "
-                "gain from a centre-of-mass offset",
-                "thrust",
-                motor=m,
-            )
-        )
-    c += [
-        Latency(
-            "latency",
-            "",
-            (),
-            "p",
-            "throttle rate",
-            lag_hint,
-            "timing",
-            grid_values=[*range(2, 32, 2), *range(32, 84, 4)],
-        ),
-        MotorLag(
-            "motor_lag",
-            "all motors",
-            (),
-            "p",
-            "throttle rate",
-            lag_hint,
-            "timing",
-            grid_values=[0.06, 0.09, 0.12, 0.14, 0.185, 0.21, 0.24, 0.28, 0.33, 0.40],
-            motor=0,
-        ),
-    ]
-    for m in (1, 2, 3, 4):
-        c.append(
-            MotorLag(
-                "motor_lag",
-                f"motor {m}",
-                (),
-                "p",
-                "throttle rate",
-                lag_hint,
-                "timing",
-                grid_values=[0.08, 0.12, 0.19, 0.24, 0.32],
-                motor=m,
-            )
-        )
-    c += [
-        GyroScale("gyro_scale", "", ("x", "y", "z"), "p", "tilt", moment_hint, "moment"),
-        Inertia("inertia", "", ("ix", "iy", "iz"), "p", "tilt", moment_hint, "moment"),
-        ComOffset(
-            "com_offset",
-            "",
-            ("x", "y"),
-            "q",
-            "throttle",
-            "a height step changes the total thrust and so a centre-of-mass offset's moment",
-            "moment",
-        ),
-        BladeFlapping(
-            "blade_flapping",
-            "",
-            ("k_f",),
-            "p",
-            "tilt",
-            "roll or pitch doublets change the speed quickly: they separate a moment against "
-            "the velocity from a constant moment (centre of mass, a motor gain, a gyro drift) "
-            "and from a moment scale (gyro scale, inertia)",
-            "moment",
-        ),
-        GyroBiasDrift(
-            "gyro_bias_drift",
-            "",
-            ("x", "y", "z"),
-            "rest_p",
-            "time",
-            "rest on the floor before and after the flight pins a gyro drift",
-            "gyro",
-        ),
-        AccelBias(
-            "accel_bias",
-            "",
-            ("x", "y", "z"),
-            "az",
-            "time",
-            "a rest on the floor (motors off) after the flight shows the x and y bias",
-            "accel",
-        ),
-        AccelSpecificForce(
-            "accel_specific_force",
-            "",
-            (),
-            "ax",
-            "throttle",
-            "height steps make the thrust, and a specific-force reading, change",
-            "accel",
-        ),
-        Drag(
-            "drag",
-            "",
-            (),
-            "ax",
-            "tilt",
-            "roll and pitch doublets of a few seconds show how fast the accelerometer's tilt "
-            "reading follows the gyros' (m / c); hovers cannot tell drag from none",
-            "accel",
-            grid_values=[1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.5, 8.0, 10.0, 13.0, 16.0],
-        ),
-        MagInclination(
-            "mag_inclination",
-            "",
-            ("tan_incl",),
-            "heading",
-            "tilt",
-            "roll and pitch doublets tilt the compass and expose the dip",
-            "compass",
-        ),
-        CompassSoftIron(
-            "compass_soft_iron",
-            "",
-            ("a", "b", "c", "d"),
-            "heading_turn",
-            "heading",
-            "a slow yaw turn through all headings maps a heading-dependent error",
-            "compass",
-        ),
-        RangefinderOffset(
-            "rangefinder_bias",
-            "offset",
-            ("b",),
-            "rest_z",
-            "height",
-            "a hover at a height measured by other means would show the range finder's scale "
-            "and an offset that reads low; the floor shows only an offset that reads high",
-            "range",
-        ),
-        CompassBias(
-            "compass_bias",
-            "",
-            ("deg",),
-            "heading_rest",
-            "heading",
-            "a yaw turn (a take-off from a start facing away from north) separates a constant "
-            "offset from a soft-iron error, which changes with heading; a known start heading "
-            "separates it from a vehicle set down facing away from north",
-            "compass",
-        ),
-    ]
-    yaw_hint = (
-        "in the yaw rate a different K = K_M / K_T, a yaw gyro scale and a different Iz are "
-        "one column; the heading (a gyro scale also tilts the gyro-integrated yaw against the "
-        "compass) or a yaw command would separate them"
-    )
-    # Yaw torque first: alone it is the likelier reading; the z blocks follow their x/y one.
-    c += [
-        YawTorque("yaw_torque", "", ("k",), "r", "throttle", yaw_hint, "moment"),
-        GyroScaleZ("gyro_scale", "z", ("z",), "r", "throttle", yaw_hint, "moment"),
-        InertiaZ("inertia", "z", ("iz",), "r", "throttle", yaw_hint, "moment"),
-    ]
-    return c

@@ -24,6 +24,7 @@ import numpy as np
 from quadgs.analyzer.effects import Candidate, Design
 from quadgs.analyzer.fit import CV_BLOCKS, LinearFit, Stack, heldout_predict, solve, two_stage
 from quadgs.analyzer.model import Basis
+from quadgs.analyzer.registry import conflicts, preferences
 
 IC_MIN = 25.0
 CV_MIN = 10.0
@@ -146,10 +147,7 @@ def fit_candidate(stack: Stack, basis: Basis, cand: Candidate, accepted: Sequenc
             term.theta_se = se
             term.profile = [(float(g), r) for g, r in zip(grid, rss_curve, strict=True)]  # type: ignore[arg-type]
     fit = solve(stack.y - off0 - term.offset, np.column_stack([X0, term.X]))
-    k = max(1, term.X.shape[1])
-    if term.cand.effect == "mass" and term.theta is not None:
-        # A free change time is a parameter too (pitfall: steps overfit drifts).
-        k += 1
+    k = max(1, term.X.shape[1]) + term.cand.extra_dof(term.theta)
     chi2_gain = base.rss - fit.rss
     ic_gain = chi2_gain - k * np.log(stack.n) - (2 * np.log(n_grid) if n_grid > 1 else 0.0)
     nb = X0.shape[1]
@@ -229,42 +227,13 @@ def _cv(
     return gains
 
 
-#: Candidates that explain the yaw rate with one and the same column: at most one of them.
-YAW_COLUMN = {("yaw_torque", ""), ("gyro_scale", "z"), ("inertia", "z")}
-
-
 def _excluded(cand: Candidate, accepted: Sequence[Term]) -> bool:
-    if (cand.effect, cand.variant) in YAW_COLUMN and any(
-        (t.cand.effect, t.cand.variant) in YAW_COLUMN for t in accepted
-    ):
-        return True
-    if cand.effect == "yaw_torque" and any(
-        t.cand.effect in ("gyro_scale", "inertia") for t in accepted
-    ):
-        # With a gyro scale or inertia error found on x and y, the yaw rate's scale is read
-        # as that effect's z axis.
-        return True
-    for t in accepted:
-        if t.cand.effect == cand.effect and (
-            t.cand.variant == cand.variant or cand.effect in ("battery_sag", "mass", "latency")
-        ):
-            return True
-        if {t.cand.effect, cand.effect} in (
-            {"gyro_scale", "inertia"},
-            {"drag", "accel_specific_force"},
-        ):
-            return True
-    return False
-
-
-#: Effect pairs that share their strongest columns: within TIE_CHI2 the one the library lists
-#: first (the likelier reading) leads, and the other is reported as indistinguishable.
-TIE_BY_ORDER = (("gyro_scale", "inertia"),)
+    return any(conflicts(cand, t.cand) for t in accepted)
 
 
 def _prefer_listed_first(scored: list[Scored]) -> None:
-    """Move the first-listed effect of a TIE_BY_ORDER pair ahead of the other on a tie."""
-    for first, second in TIE_BY_ORDER:
+    """Move the leader of a registry preference pair ahead of the other on a tie."""
+    for first, second in preferences():
         pos = {s.term.cand.effect: i for i, s in reversed(list(enumerate(scored)))}
         if first in pos and second in pos and pos[second] < pos[first]:
             a, b = scored[pos[first]], scored[pos[second]]

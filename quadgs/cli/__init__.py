@@ -37,6 +37,7 @@ SUBCOMMANDS: dict[str, Form] = {
         "quadgs.cli.analyze", "find what physics a recording shows that the model lacks"
     ),
     "design": Form("quadgs.cli.design", "trim, linearization and LQR beside the thesis"),
+    "effects": Form("quadgs.cli.effects", "the injectable effects, their parameters and ranges"),
     "reproduce": Form(
         "quadgs.cli.reproduce", "the thesis's tables and figures from the project's model"
     ),
