@@ -27,7 +27,7 @@ from quadgs.analyzer.locate import (
     window_values,
 )
 from quadgs.analyzer.model import Basis
-from quadgs.analyzer.registry import library, not_observable
+from quadgs.analyzer.registry import BY_ID, library, not_observable, tie_between
 from quadgs.analyzer.select import (
     Selection,
     Term,
@@ -35,6 +35,7 @@ from quadgs.analyzer.select import (
     final_fit,
     forward_select,
     nuisance_mask,
+    try_on_residual,
 )
 from quadgs.simulator.params import NOMINAL, VehicleParams
 
@@ -44,6 +45,8 @@ MAIN_CHANNELS = ("z", "p", "q", "r", "az", "heading")
 #: Catch-all: p-value (after a Bonferroni factor) below which residual structure that the
 #: accepted model leaves is reported as unexplained.
 UNEXPLAINED_P = 1e-7
+#: Times the known effects are tried on flagged residual structure before it is reported.
+RESIDUAL_ROUNDS = 2
 
 
 @dataclass
@@ -63,6 +66,10 @@ class Finding:
     tests: dict[str, float]
     indistinguishable_from: list[str]
     sim_effects: list[str]
+    #: The experiments that would separate it from what it is tied with: ``separates``
+    #: (two effect ids), ``reason``, ``set_down_heading_deg`` and ``script`` (the CMDS.csv
+    #: written into the report directory, None without one).
+    experiments: list[dict[str, object]] = field(default_factory=list)
 
     def to_json(self) -> dict[str, object]:
         """The finding as RECORDING.md's JSON object (plus a few extra keys)."""
@@ -79,6 +86,7 @@ class Finding:
             "where": self.where,
             "tests": self.tests,
             "indistinguishable_from": self.indistinguishable_from,
+            "experiments": self.experiments,
         }
 
 
@@ -286,8 +294,26 @@ def analyze(
     fit = final_fit(stack, selection.terms)
     after_raw = _fitted_raw(basis, selection.terms, fit.beta)
     after = _windows(basis, after_raw)
-    findings = _findings(basis, stack, selection, fit.beta, before, after, variables)
     unexplained = _unexplained(flight, after, variables)
+    tried: dict[str, str] = {}
+    for _ in range(RESIDUAL_ROUNDS):
+        if not unexplained:
+            break
+        # The known effects first: structure is unexplained only if none of them explains it.
+        flagged = {str(u["channel"]) for u in unexplained}
+        added, tried = try_on_residual(stack, basis, cands, selection, flagged)
+        if added is None:
+            break
+        fit = final_fit(stack, selection.terms)
+        after_raw = _fitted_raw(basis, selection.terms, fit.beta)
+        after = _windows(basis, after_raw)
+        unexplained = _unexplained(flight, after, variables)
+    for u in unexplained:
+        if tried:
+            listed = "; ".join(f"{k}: {v}" for k, v in tried.items())
+            u["tried"] = tried
+            u["description"] = str(u["description"]) + f" Tried on it: {listed}."
+    findings = _findings(basis, stack, selection, fit.beta, before, after, variables)
     step("explained")
     result = AnalysisResult(
         recording=flight.name,
@@ -317,7 +343,8 @@ def analyze(
     if report_dir is not None:
         from quadgs.analyzer.report import write_report
 
-        result.report_files = write_report(
+        experiment_files = _write_experiments(Path(report_dir), findings)
+        result.report_files = experiment_files + write_report(
             Path(report_dir), flight, basis, result, before, after, variables, sims, after_raw
         )
     step("report")
@@ -465,8 +492,15 @@ def _findings(
             text += f" That is {100 * params['_thrust_loss_at_end']:.1f} % thrust lost by the end."
         if "_change_time_s" in params:
             text += f" The change happens at about {params['_change_time_s']:.0f} s."
+        tie = _with_unrevealed_ties(basis, cand.effect, tie)
+        experiments = _experiments(cand.effect, tie)
         if tie:
             text += f" From this flight it cannot be told apart from {', '.join(tie)}: {cand.hint}."
+        for exp in experiments:
+            text += (
+                f" The experiment that separates {' and '.join(exp['separates'])}: "  # type: ignore[arg-type]
+                f"{exp['reason']}."
+            )
         findings.append(
             Finding(
                 effect=cand.effect,
@@ -482,9 +516,62 @@ def _findings(
                 tests=tests,
                 indistinguishable_from=tie,
                 sim_effects=cand.sim_spec(params),
+                experiments=experiments,
             )
         )
     return findings
+
+
+def _effect_of(label: str) -> str:
+    return label.split(" (")[0]
+
+
+def _with_unrevealed_ties(basis: Basis, effect: str, tie: list[str]) -> list[str]:
+    """``tie`` plus the effects the registry says this flight cannot tell ``effect`` from."""
+    out = list(tie)
+    for t in BY_ID[effect].ties:
+        if t.unrevealed is not None and t.unrevealed(basis) and t.other not in out:
+            out.append(t.other)
+    return out
+
+
+def _experiments(effect: str, tie: list[str]) -> list[dict[str, object]]:
+    """The registry's separating experiment for each effect ``effect`` is tied with."""
+    out: list[dict[str, object]] = []
+    seen = set()
+    for label in tie:
+        other = _effect_of(label)
+        t = tie_between(effect, other)
+        if t is None or other in seen:
+            continue
+        seen.add(other)
+        exp = t.experiment()
+        out.append(
+            {
+                "separates": [effect, other],
+                "name": exp.name,
+                "reason": exp.reason,
+                "set_down_heading_deg": exp.set_down_heading_deg,
+                "script": None,
+            }
+        )
+    return out
+
+
+def _write_experiments(report_dir: Path, findings: list[Finding]) -> list[str]:
+    """Write each finding's separating experiments as CMDS.csv files; returns their names."""
+    report_dir.mkdir(parents=True, exist_ok=True)
+    names = []
+    for f in findings:
+        for exp in f.experiments:
+            a, b = exp["separates"]  # type: ignore[misc]
+            t = tie_between(str(a), str(b))
+            assert t is not None
+            name = f"experiment_{a}_vs_{b}.csv"
+            t.experiment().write(report_dir / name)
+            exp["script"] = name
+            names.append(name)
+    return names
 
 
 def _unexplained(

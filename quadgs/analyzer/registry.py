@@ -20,7 +20,9 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from functools import cache
 
+from quadgs.analyzer import experiments
 from quadgs.analyzer.effects import (
+    SOFT_IRON_MIN_SPAN_DEG,
     AccelBias,
     AccelSpecificForce,
     BatterySag,
@@ -43,12 +45,36 @@ from quadgs.analyzer.effects import (
     MotorLag,
     RangefinderOffset,
     YawTorque,
+    heading_span_deg,
 )
+from quadgs.analyzer.experiments import Experiment
+from quadgs.analyzer.model import Basis
 from quadgs.simulator.effects import REGISTRY, EffectDef
 
 #: The firmware whose telemetry the analyzer reads (the full profile; ``thesis`` sends only
 #: height and W).
 ANALYZED_FIRMWARE = ("v2",)
+
+
+@dataclass(frozen=True)
+class Tie:
+    """Another effect this one can be mistaken for, and the flight that separates them.
+
+    Attributes
+    ----------
+    other : str
+        The other effect's id.
+    experiment : callable
+        Builds the :class:`~quadgs.analyzer.experiments.Experiment` that separates them.
+    unrevealed : callable, optional
+        ``unrevealed(basis) -> bool``: True when this flight cannot show the difference at
+        all (the tie then holds whatever the fit gains); None: a tie only when the two
+        candidates' gains come within the tie margin.
+    """
+
+    other: str
+    experiment: Callable[[], Experiment]
+    unrevealed: Callable[[Basis], bool] | None = None
 
 
 @dataclass(frozen=True)
@@ -74,6 +100,9 @@ class EffectAnalysis:
         At most one of the effect's variants is accepted.
     not_observable : str
         The part of the effect no recorded channel carries (reported, not tested).
+    ties : tuple of Tie
+        Effects it can be mistaken for, with the experiment that separates them (declared
+        on one side of each pair; :func:`tie_between` looks both ways).
     """
 
     id: str
@@ -84,6 +113,12 @@ class EffectAnalysis:
     preferred_over: tuple[str, ...] = ()
     variants_exclusive: bool = False
     not_observable: str = ""
+    ties: tuple[Tie, ...] = ()
+
+
+def _no_turn(basis: Basis) -> bool:
+    """The flight's heading spans too little for a heading-dependent compass error."""
+    return heading_span_deg(basis) < SOFT_IRON_MIN_SPAN_DEG
 
 
 _THRUST_HINT = (
@@ -408,6 +443,7 @@ ANALYSES: tuple[EffectAnalysis, ...] = (
         _motor_gain,
         _THRUST,
         "one motor's thrust off: a moment that scales with that motor's thrust",
+        ties=(Tie("com_offset", experiments.height_steps),),
     ),
     EffectAnalysis(
         "latency",
@@ -415,6 +451,7 @@ ANALYSES: tuple[EffectAnalysis, ...] = (
         _THRUST,
         "a delayed response to every write: needs changing commands (steps, doublets) or "
         "the controller's own activity",
+        ties=(Tie("motor_lag", experiments.sharp_steps),),
     ),
     EffectAnalysis(
         "motor_lag",
@@ -437,6 +474,7 @@ ANALYSES: tuple[EffectAnalysis, ...] = (
         "pitch motion",
         excludes=("inertia",),
         preferred_over=("inertia",),
+        ties=(Tie("inertia", experiments.attitude_doublets),),
     ),
     EffectAnalysis(
         "inertia",
@@ -511,6 +549,7 @@ ANALYSES: tuple[EffectAnalysis, ...] = (
         _compass_bias,
         ("heading_rest",),
         "the heading at rest before take-off, assuming the vehicle was set down facing north",
+        ties=(Tie("compass_soft_iron", experiments.take_off_turn, _no_turn),),
     ),
 )
 
@@ -552,7 +591,7 @@ def check(
     for i in analyses.keys() - simulator.keys():
         problems.append(f"{i!r} has an analysis but no simulator entry")
     for a in analyses.values():
-        refs = (*a.excludes, *a.preferred_over)
+        refs = (*a.excludes, *a.preferred_over, *(t.other for t in a.ties))
         refs += tuple(x for c in a.candidates() for x in c.excluded_by)
         problems += [f"{a.id!r} refers to unknown effect {r!r}" for r in refs if r not in simulator]
         problems += [
@@ -595,6 +634,15 @@ def conflicts(cand: Candidate, accepted: Candidate) -> bool:
 def preferences() -> list[tuple[str, str]]:
     """(leader, other) pairs: within the tie margin the leader goes first."""
     return [(a.id, o) for a in ANALYSES for o in a.preferred_over]
+
+
+def tie_between(a: str, b: str) -> Tie | None:
+    """The declared tie between effects ``a`` and ``b`` (either side), or None."""
+    for x, y in ((a, b), (b, a)):
+        for tie in BY_ID[x].ties if x in BY_ID else ():
+            if tie.other == y:
+                return tie
+    return None
 
 
 def not_observable() -> dict[str, str]:

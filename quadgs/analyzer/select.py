@@ -24,16 +24,18 @@ import numpy as np
 from quadgs.analyzer.effects import Candidate, Design
 from quadgs.analyzer.fit import CV_BLOCKS, LinearFit, Stack, heldout_predict, solve, two_stage
 from quadgs.analyzer.model import Basis
-from quadgs.analyzer.registry import conflicts, preferences
+from quadgs.analyzer.registry import BY_ID, conflicts, preferences
 
 IC_MIN = 25.0
 CV_MIN = 10.0
 WALD_MIN = 25.0
 TIE_CHI2 = 10.0
-MAX_EFFECTS = 4
-#: A later effect must also gain this fraction of the first one's chi-square: a strong
-#: effect's small shape error (or a side effect the library models differently) must not
-#: be read as a second effect.
+MAX_EFFECTS = 8
+#: Rounds of the stepwise search (a round may also drop a term accepted earlier).
+MAX_ROUNDS = 12
+#: A later effect must also gain this fraction of the chi-square of the strongest accepted
+#: effect on its channels: a strong effect's small shape error (or a side effect the library
+#: models differently) must not be read as a second effect.
 SECONDARY_FRACTION = 0.01
 
 
@@ -253,13 +255,156 @@ class Selection:
     failed: dict[str, str] = field(default_factory=dict)
 
 
+#: Candidates tested per round, best information-criterion gain first.
+TESTED_PER_ROUND = 6
+
+
+def _tested_alone(stack: Stack, basis: Basis, cand: Candidate, others: Sequence[Term]) -> Scored:
+    """``cand`` refitted and tested as if it were added last to ``others``."""
+    fixed = _nuisance_fixed(stack, list(others))
+    return test_candidate(stack, basis, fit_candidate(stack, basis, cand, fixed), fixed)
+
+
+def _backward(
+    stack: Stack,
+    basis: Basis,
+    accepted: list[Term],
+    scores: list[Scored],
+    ties: list[list[str]],
+) -> list[str]:
+    """Drop accepted terms that no longer pass their tests given all the others.
+
+    A term accepted early can owe its gain to an effect found later (a mass change at one
+    moment standing in for a battery ramp or the ground effect): once the later effect is
+    in, the early one is tested again as if it were added last, the weakest first, and
+    leaves when it fails. Returns the labels removed.
+    """
+    removed: list[str] = []
+    while len(accepted) > 1:
+        retest = []
+        for i, term in enumerate(accepted[:-1]):
+            others = accepted[:i] + accepted[i + 1 :]
+            retest.append((i, _tested_alone(stack, basis, term.cand, others)))
+        # A term whose held-out total still stands stays (the block vote alone is for
+        # entering, where :func:`_better_of_kind` may already have waived it).
+        failing = [(s.ic_gain, i) for i, s in retest if not s.accepted and not _held_out_only(s)]
+        if not failing:
+            return removed
+        _, worst = min(failing)
+        removed.append(accepted[worst].cand.label)
+        del accepted[worst], scores[worst], ties[worst]
+    return removed
+
+
+def _floor(cand: Candidate, scores: Sequence[Scored]) -> float:
+    """The smallest gain a further candidate needs: :data:`SECONDARY_FRACTION` of the
+    strongest accepted effect that reads any of its channels (0 when none does).
+
+    A strong effect's small shape error shows in its own channels; a candidate on other
+    channels (the heading at rest beside a motor's thrust) cannot be that error.
+    """
+    mine = set(BY_ID[cand.effect].channels)
+    shared = [s.chi2_gain for s in scores if mine & set(BY_ID[s.term.cand.effect].channels)]
+    return SECONDARY_FRACTION * max(shared) if shared else 0.0
+
+
+def _held_out_only(s: Scored) -> bool:
+    """True if ``s`` failed only the held-out block vote, with a real held-out total gain."""
+    return s.reason.startswith("held-out gain") and float(s.cv_gains.sum()) >= CV_MIN
+
+
+def _better_of_kind(basis: Basis, winner: Scored, tested: Sequence[Scored]) -> Scored:
+    """The winner, or a candidate of its family that explains the same thing clearly better.
+
+    Two candidates of one family (a delay and a slower motor; a step in mass and a battery
+    ramp) compete for the same residual. When one passed every test and the other failed
+    only the held-out block vote while gaining clearly more in-sample and on held-out time
+    in total, the other is the better reading of the flight.
+    """
+    best = winner
+    for s in tested:
+        if (
+            s is not winner
+            and s.term.cand.family == winner.term.cand.family
+            and s.term.cand.effect != winner.term.cand.effect
+            and _held_out_only(s)
+            and s.chi2_gain > best.chi2_gain + TIE_CHI2
+            and float(s.cv_gains.sum()) > float(best.cv_gains.sum()) + TIE_CHI2
+            and not s.term.cand.implausible(basis, s.term.theta, s.beta, s.se)
+        ):
+            best = s
+    if best is not winner:
+        best.reason = ""
+    return best
+
+
+def _reprofiled(
+    stack: Stack, basis: Basis, s: Scored, accepted: list[Term], floor: float
+) -> tuple[Scored, list[Term]] | None:
+    """``s`` tested with the accepted terms' nonlinear parameters free to move.
+
+    A profiled parameter chosen before ``s`` was in the model (a mass change time, a delay)
+    may have bent to absorb part of what ``s`` explains. The accepted terms are re-profiled
+    in the presence of ``s``; the columns that changed join ``s`` as nuisance (free in both
+    models of the held-out test), so the tests judge ``s``'s own coefficients against the
+    original model. Returns the scored candidate and the re-profiled terms, or None.
+    """
+    if not s.term.X.shape[1]:
+        return None
+    moved: list[Term] = []
+    changed = False
+    for i, term in enumerate(accepted):
+        if len(list(term.cand.grid(basis))) < 2:
+            moved.append(term)
+            continue
+        others = accepted[:i] + accepted[i + 1 :] + [s.term]
+        new = fit_candidate(stack, basis, term.cand, _nuisance_fixed(stack, others)).term
+        changed |= new.theta != term.theta
+        moved.append(new)
+    if not changed:
+        return None
+    extra = []
+    for old, new in zip(accepted, moved, strict=True):
+        if new.theta != old.theta:
+            extra += [new.X] if new.X.shape[1] else []
+            if np.any(new.offset != old.offset):
+                extra.append((new.offset - old.offset)[:, None])
+    m = s.term.design.tested or s.term.X.shape[1]
+    own = s.term.X[:, :m]
+    X = np.column_stack([own, s.term.X[:, m:], *extra])
+    design = Design(s.term.design.linear, s.term.design.offset, s.term.design.instruments, m)
+    compound = Term(s.term.cand, s.term.theta, design, X, s.term.offset)
+    fixed = _nuisance_fixed(stack, accepted)
+    X0, off0 = combined(fixed, stack.n)
+    base = solve(stack.y - off0, X0, hac=False)
+    fit = solve(stack.y - off0 - compound.offset, np.column_stack([X0, X]))
+    chi2 = base.rss - fit.rss
+    k = X.shape[1] + sum(int(n.theta != o.theta) for n, o in zip(moved, accepted, strict=True))
+    ic = chi2 - k * np.log(stack.n)
+    nb = X0.shape[1]
+    se = np.sqrt(np.maximum(np.diag(fit.cov_hac)[nb:], 0.0))
+    trial = Scored(compound, float(chi2), float(ic), fit, fit.beta[nb:], se)
+    test_candidate(stack, basis, trial, fixed)
+    if trial.accepted and trial.ic_gain < floor:
+        trial.reason = "under the floor"
+    if not trial.accepted:
+        return None
+    return trial, moved
+
+
 def forward_select(
     stack: Stack,
     basis: Basis,
     candidates: Sequence[Candidate],
     progress: Callable[[int], object] | None = None,
 ) -> Selection:
-    """Forward selection with the four tests, then a joint refit.
+    """Stepwise selection with the four tests, judged jointly, then a joint refit.
+
+    Each round fits every remaining candidate on top of the accepted terms and accepts the
+    best one that passes every test (or, failing that, one that passes once the accepted
+    terms' profiled parameters may move: :func:`_reprofiled`); a clearly better candidate of
+    the winner's family replaces it (:func:`_better_of_kind`); then every accepted term is
+    tested again given the others and leaves if it fails (:func:`_backward`).
 
     Parameters
     ----------
@@ -281,11 +426,18 @@ def forward_select(
     ties: list[list[str]] = []
     rounds: list[list[Scored]] = []
     failed: dict[str, str] = {}
-    for _ in range(MAX_EFFECTS):
+    dropped: dict[str, int] = {}
+    for _ in range(MAX_ROUNDS):
+        if len(accepted) >= MAX_EFFECTS:
+            break
         fixed = _nuisance_fixed(stack, accepted)
         scored = []
         for cand in candidates:
-            if cand.label not in failed and not _excluded(cand, accepted):
+            if (
+                cand.label not in failed
+                and dropped.get(cand.label, 0) < 2
+                and not _excluded(cand, accepted)
+            ):
                 try:
                     scored.append(fit_candidate(stack, basis, cand, fixed))
                 except (ValueError, ArithmeticError, IndexError, np.linalg.LinAlgError) as error:
@@ -298,14 +450,24 @@ def forward_select(
         _prefer_listed_first(scored)
         rounds.append(scored)
         winner = None
-        floor = SECONDARY_FRACTION * scores[0].chi2_gain if scores else 0.0
-        for s in scored[:6]:
+        top = scored[:TESTED_PER_ROUND]
+        for s in top:
             test_candidate(stack, basis, s, fixed)
+            floor = _floor(s.term.cand, scores)
             if s.accepted and s.ic_gain < floor:
-                s.reason = f"gain {s.ic_gain:.0f} under 1 % of the first effect's"
+                s.reason = f"gain {s.ic_gain:.0f} under 1 % of a stronger effect's on its channels"
             if s.accepted:
                 winner = s
                 break
+        if winner is not None:
+            winner = _better_of_kind(basis, winner, top)
+        elif accepted:
+            for s in top:
+                found = _reprofiled(stack, basis, s, accepted, _floor(s.term.cand, scores))
+                if found is not None:
+                    winner, accepted = found[0], found[1]
+                    winner.term = build_term(stack, basis, winner.term.cand, winner.term.theta)
+                    break
         if winner is None:
             break
         tie = [
@@ -319,9 +481,52 @@ def forward_select(
         accepted.append(winner.term)
         scores.append(winner)
         ties.append(tie)
+        for label in _backward(stack, basis, accepted, scores, ties):
+            dropped[label] = dropped.get(label, 0) + 1
     if len(accepted) > 1:
         accepted, scores = _joint_refit(stack, basis, accepted, scores)
     return Selection(accepted, scores, ties, rounds, failed)
+
+
+def try_on_residual(
+    stack: Stack,
+    basis: Basis,
+    candidates: Sequence[Candidate],
+    selection: Selection,
+    channels: set[str],
+) -> tuple[Scored | None, dict[str, str]]:
+    """Test every candidate that reads one of ``channels`` on what the selection leaves.
+
+    The residual tests flag structure the accepted model leaves on some channels. Before it
+    is called unexplained, each candidate of the library that touches those channels (not
+    only the few best of a round) is fitted on top of the accepted terms and put through
+    the four tests, without the floor of :data:`SECONDARY_FRACTION` (the structure itself is
+    the evidence that something is left). The best one that passes joins the selection
+    (which is refitted jointly). Returns it (or None) and each tried candidate's reason.
+    """
+    accepted = selection.terms
+    fixed = _nuisance_fixed(stack, accepted)
+    tried: dict[str, str] = {}
+    passing: list[Scored] = []
+    for cand in candidates:
+        if cand.label in selection.failed or _excluded(cand, accepted):
+            continue
+        if not set(BY_ID[cand.effect].channels) & channels:
+            continue
+        scored = test_candidate(stack, basis, fit_candidate(stack, basis, cand, fixed), fixed)
+        tried[cand.label] = scored.reason or "passes"
+        if scored.accepted:
+            passing.append(scored)
+    if not passing:
+        return None, tried
+    best = max(passing, key=lambda s: s.ic_gain)
+    selection.terms.append(best.term)
+    selection.scores.append(best)
+    selection.ties.append([])
+    selection.terms[:], selection.scores[:] = _joint_refit(
+        stack, basis, selection.terms, selection.scores
+    )
+    return best, tried
 
 
 def _nuisance_fixed(stack: Stack, terms: list[Term]) -> list[Term]:

@@ -1,0 +1,176 @@
+"""Experiments that separate two explanations a flight could not tell apart.
+
+When the analyzer names an effect that is tied with another (the registry's
+:class:`~quadgs.analyzer.registry.Tie`), it writes the experiment that would separate them as a
+command script (the ``t,var,value`` CMDS.csv that ``quadgs simulate --commands`` and a
+ground station can fly) and says in one sentence why that flight separates them.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from quadgs.analyzer.scenarios import Schedule, commands_for
+from quadgs.simulator.commands import Command, write_commands
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """A flight to fly next: its setpoints, its length and what it shows.
+
+    Attributes
+    ----------
+    name : str
+        Short id, used in the file name.
+    schedule : callable
+        ``t -> (roll_ref_rad, pitch_ref_rad, height_ref_m)`` since power-on.
+    duration_s : float
+        Length of the script [s since power-on].
+    reason : str
+        One sentence: why this flight separates the two explanations.
+    set_down_heading_deg : float or None
+        The heading [deg from north] to set the vehicle down at before power-on, when the
+        experiment needs one (a command script cannot turn a v2 vehicle: it holds north).
+    """
+
+    name: str
+    schedule: Schedule
+    duration_s: float
+    reason: str
+    set_down_heading_deg: float | None = None
+
+    def commands(self) -> list[Command]:
+        """The script's packets (arm, then setpoints and heartbeats at 20 Hz)."""
+        return [Command(t, v, x) for t, v, x in commands_for(self.schedule, self.duration_s)]
+
+    def write(self, path: str | os.PathLike[str]) -> Path:
+        """Write the script as CMDS.csv to ``path``; returns the path."""
+        out = Path(path)
+        write_commands(out, self.commands())
+        notes = [f"# quadgs analyze experiment {self.name}: {self.reason}."]
+        if self.set_down_heading_deg is not None:
+            notes.append(
+                f"# Set the vehicle down facing {self.set_down_heading_deg:g} deg from north "
+                "before power-on."
+            )
+        out.write_text("\n".join(notes) + "\n" + out.read_text())
+        return out
+
+
+def _flight(take_off_s: float, land_s: float, body: Callable[[float], tuple]) -> Schedule:
+    def schedule(t: float) -> tuple[float, float, float]:
+        if t < take_off_s or t >= land_s:
+            return 0.0, 0.0, 0.0
+        return body(t - take_off_s)
+
+    return schedule
+
+
+def _square(t: float, amp: float, period_s: float) -> float:
+    """One doublet (+amp, -amp, rest, rest) every ``4 period_s``; nothing in the first 3 s."""
+    if t < 3.0:
+        return 0.0
+    phase = (t % (4 * period_s)) / period_s
+    return amp if phase < 1 else (-amp if phase < 2 else 0.0)
+
+
+#: Doublet amplitude [deg] and half-period [s] of the attitude experiment: large enough for
+#: the accelerometers to see the tilt well above their noise, slow enough for the tilt to
+#: settle within each half.
+DOUBLET_DEG = 8.0
+DOUBLET_HALF_S = 1.5
+
+
+def attitude_doublets() -> Experiment:
+    """Alternating roll and pitch doublets at 0.5 m (separates gyro scale from inertia)."""
+    amp = math.radians(DOUBLET_DEG)
+
+    def body(t: float) -> tuple[float, float, float]:
+        cycle = int(t // (8 * DOUBLET_HALF_S)) % 2
+        value = _square(t, amp, DOUBLET_HALF_S)
+        return (value, 0.0, 0.5) if cycle == 0 else (0.0, value, 0.5)
+
+    return Experiment(
+        "attitude_doublets",
+        _flight(2.0, 52.0, body),
+        55.0,
+        f"roll and pitch doublets of {DOUBLET_DEG:g} deg let the accelerometers measure the "
+        "tilt the gyros integrate: a gyro scale error makes the two disagree, an inertia "
+        "difference does not",
+    )
+
+
+#: Height steps [m] and the dwell at each [s] of the timing experiment.
+STEP_HEIGHTS_M = (0.3, 0.6, 0.35, 0.65, 0.4, 0.7)
+STEP_DWELL_S = 4.0
+
+
+def sharp_steps() -> Experiment:
+    """Sharp height steps and roll doublets (separates a delay from a slow motor)."""
+    amp = math.radians(6.0)
+
+    def body(t: float) -> tuple[float, float, float]:
+        k = int(t // STEP_DWELL_S) % len(STEP_HEIGHTS_M)
+        return _square(t, amp, 0.75), 0.0, STEP_HEIGHTS_M[k]
+
+    return Experiment(
+        "sharp_steps",
+        _flight(2.0, 50.0, body),
+        53.0,
+        "sharp height steps and 0.75 s roll doublets excite the motors over a wide band: a "
+        "pure delay shifts the phase of every frequency alike, a slower motor also damps "
+        "the fast ones",
+    )
+
+
+def height_steps() -> Experiment:
+    """Yaw-free height steps (separates one motor's gain from a centre-of-mass offset)."""
+
+    def body(t: float) -> tuple[float, float, float]:
+        k = int(t // 6.0) % 4
+        return 0.0, 0.0, (0.3, 0.7, 0.4, 0.8)[k]
+
+    return Experiment(
+        "height_steps",
+        _flight(2.0, 50.0, body),
+        53.0,
+        "height steps change the total thrust: a centre-of-mass offset's moment scales with "
+        "it, a weak motor's moment with that motor's own thrust and with the yaw it causes",
+    )
+
+
+def height_sweep() -> Experiment:
+    """Slow hovers from 0.2 m to 1 m (separates the range finder's scale from its offset)."""
+
+    def body(t: float) -> tuple[float, float, float]:
+        k = min(int(t // 8.0), 4)
+        return 0.0, 0.0, (0.2, 0.4, 0.6, 0.8, 1.0)[k]
+
+    return Experiment(
+        "height_sweep",
+        _flight(2.0, 44.0, body),
+        47.0,
+        "hovers at five heights: a scale error grows with the height, an offset does not "
+        "(it needs the heights measured by other means to be read)",
+    )
+
+
+#: Set-down heading [deg] of the compass experiment: a quarter turn at take-off spans enough
+#: heading for the first harmonic of a soft-iron error.
+TURN_START_DEG = 90.0
+
+
+def take_off_turn() -> Experiment:
+    """A hover after a set-down facing east (separates soft iron from a constant offset)."""
+    return Experiment(
+        "take_off_turn",
+        _flight(2.0, 40.0, lambda t: (0.0, 0.0, 0.5)),
+        43.0,
+        f"set down facing {TURN_START_DEG:g} deg, the vehicle turns to north at take-off: a "
+        "soft-iron error changes along the turn, a constant (hard-iron) offset does not",
+        set_down_heading_deg=TURN_START_DEG,
+    )

@@ -1,0 +1,68 @@
+"""Ties resolved by experiment: a flight that cannot tell two effects apart says so and writes
+the separating command script; a vehicle with either effect flying that script is named right."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from quadgs.analyzer.core import analyze
+from quadgs.analyzer.registry import tie_between
+from quadgs.analyzer.scenarios import commands_for
+from quadgs.simulator.batch import simulate
+from quadgs.simulator.commands import read_commands
+
+
+def _fly(tmp_path, commands, duration_s, effects, seed, heading_deg=0.0, name="flight.csv"):
+    path = tmp_path / name
+    simulate(
+        commands, duration_s, seed=seed, effects=effects, heading_deg=heading_deg
+    ).write_recording(path)
+    return path
+
+
+def _hover(t: float) -> tuple[float, float, float]:
+    return (0.0, 0.0, 0.0) if t < 2.0 or t >= 40.0 else (0.0, 0.0, 0.5)
+
+
+@pytest.mark.timeout(900)
+def test_a_north_start_ties_compass_bias_with_soft_iron_and_writes_the_turn(tmp_path):
+    path = _fly(tmp_path, commands_for(_hover, 43.0), 43.0, ["compass_bias:deg=6"], seed=21)
+    report = tmp_path / "report"
+    result = analyze(path, report_dir=report, closed_loop=False)
+    finding = next(f for f in result.findings if f.effect == "compass_bias")
+    assert "compass_soft_iron" in finding.indistinguishable_from
+    (exp,) = finding.experiments
+    assert exp["separates"] == ["compass_bias", "compass_soft_iron"]
+    assert exp["set_down_heading_deg"] == 90.0
+    script = report / str(exp["script"])
+    assert script.name in result.report_files
+    commands = read_commands(script)
+    assert commands[-1].t_s > 40.0
+    assert "set the vehicle down facing 90 deg" in script.read_text().lower()
+    result.write_json(tmp_path / "analysis.json")
+    saved = json.loads((tmp_path / "analysis.json").read_text())
+    names = [e["script"] for f in saved["findings"] for e in f["experiments"]]
+    assert script.name in names
+
+
+@pytest.mark.parametrize(
+    ("a", "b", "effect_a", "effect_b"),
+    [
+        ("gyro_scale", "inertia", "gyro_scale:x=1.08,y=1.08,z=1", "inertia:scale=1.2"),
+        ("latency", "motor_lag", "latency:s=0.02", "motor_lag:tau=0.26"),
+    ],
+)
+@pytest.mark.timeout(1800)
+def test_the_separating_experiment_names_the_right_effect(tmp_path, a, b, effect_a, effect_b):
+    tie = tie_between(a, b)
+    assert tie is not None
+    exp = tie.experiment()
+    script = exp.write(tmp_path / "CMDS.csv")
+    commands = read_commands(script)
+    for k, (present, absent, spec) in enumerate(((a, b, effect_a), (b, a, effect_b))):
+        path = _fly(tmp_path, commands, exp.duration_s, [spec], seed=40 + k, name=f"{k}.csv")
+        verdict = analyze(path, closed_loop=False).verdict
+        assert present in verdict, (spec, verdict)
+        assert absent not in verdict, (spec, verdict)
