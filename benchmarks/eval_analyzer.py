@@ -252,7 +252,7 @@ def hidden_reason(effect_id: str, params: dict[str, float], heading_deg: float) 
     (b + d), the same as a compass bias; away from north, a constant compass offset is one
     more unknown beside the heading the vehicle was set down at. The range finder's scale,
     and an offset that reads low, are not observable in this telemetry
-    (``quadgs.analyzer.effects.NOT_OBSERVABLE``).
+    (the registry entry in ``quadgs.analyzer.registry``).
     """
     north = abs(heading_deg) < 1.0
     if effect_id == "compass_soft_iron" and north:

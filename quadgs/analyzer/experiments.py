@@ -14,7 +14,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from quadgs.analyzer.scenarios import Schedule, commands_for
+from quadgs.analyzer.scenarios import Schedule, commands_for, scenarios
 from quadgs.simulator.commands import Command, write_commands
 
 
@@ -104,40 +104,26 @@ def attitude_doublets() -> Experiment:
     )
 
 
-#: Height steps [m] and the dwell at each [s] of the timing experiment.
-STEP_HEIGHTS_M = (0.3, 0.6, 0.35, 0.65, 0.4, 0.7)
-STEP_DWELL_S = 4.0
-
-
-def sharp_steps() -> Experiment:
-    """Sharp height steps and roll doublets (separates a delay from a slow motor)."""
-    amp = math.radians(6.0)
-
-    def body(t: float) -> tuple[float, float, float]:
-        k = int(t // STEP_DWELL_S) % len(STEP_HEIGHTS_M)
-        return _square(t, amp, 0.75), 0.0, STEP_HEIGHTS_M[k]
-
+def timing_doublets() -> Experiment:
+    """Roll doublets of 8 deg at 0.5 m (separates a delay from a slow motor)."""
+    scen = scenarios()["roll_doublets"]
     return Experiment(
-        "sharp_steps",
-        _flight(2.0, 50.0, body),
-        53.0,
-        "sharp height steps and 0.75 s roll doublets excite the motors over a wide band: a "
-        "pure delay shifts the phase of every frequency alike, a slower motor also damps "
-        "the fast ones",
+        "timing_doublets",
+        scen.schedule,
+        scen.duration_s,
+        "roll doublets make the controller change the widths quickly and often: a pure "
+        "delay shifts the phase of every frequency alike, a slower motor also damps the "
+        "fast ones",
     )
 
 
 def height_steps() -> Experiment:
     """Yaw-free height steps (separates one motor's gain from a centre-of-mass offset)."""
-
-    def body(t: float) -> tuple[float, float, float]:
-        k = int(t // 6.0) % 4
-        return 0.0, 0.0, (0.3, 0.7, 0.4, 0.8)[k]
-
+    scen = scenarios()["height_steps"]
     return Experiment(
         "height_steps",
-        _flight(2.0, 50.0, body),
-        53.0,
+        scen.schedule,
+        scen.duration_s,
         "height steps change the total thrust: a centre-of-mass offset's moment scales with "
         "it, a weak motor's moment with that motor's own thrust and with the yaw it causes",
     )

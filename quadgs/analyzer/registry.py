@@ -451,7 +451,7 @@ ANALYSES: tuple[EffectAnalysis, ...] = (
         _THRUST,
         "a delayed response to every write: needs changing commands (steps, doublets) or "
         "the controller's own activity",
-        ties=(Tie("motor_lag", experiments.sharp_steps),),
+        ties=(Tie("motor_lag", experiments.timing_doublets),),
     ),
     EffectAnalysis(
         "motor_lag",

@@ -303,9 +303,16 @@ def _floor(cand: Candidate, scores: Sequence[Scored]) -> float:
     A strong effect's small shape error shows in its own channels; a candidate on other
     channels (the heading at rest beside a motor's thrust) cannot be that error.
     """
-    mine = set(BY_ID[cand.effect].channels)
-    shared = [s.chi2_gain for s in scores if mine & set(BY_ID[s.term.cand.effect].channels)]
+    mine = _shows_in(cand.effect)
+    shared = [s.chi2_gain for s in scores if mine & _shows_in(s.term.cand.effect)]
     return SECONDARY_FRACTION * max(shared) if shared else 0.0
+
+
+def _shows_in(effect: str) -> set[str]:
+    """The channels an effect's fit reads, and the heading wherever it reads the yaw rate
+    (the compass integrates what a yaw-rate error leaves)."""
+    channels = set(BY_ID[effect].channels)
+    return channels | {"heading"} if "r" in channels else channels
 
 
 def _held_out_only(s: Scored) -> bool:
@@ -500,9 +507,9 @@ def try_on_residual(
     The residual tests flag structure the accepted model leaves on some channels. Before it
     is called unexplained, each candidate of the library that touches those channels (not
     only the few best of a round) is fitted on top of the accepted terms and put through
-    the four tests, without the floor of :data:`SECONDARY_FRACTION` (the structure itself is
-    the evidence that something is left). The best one that passes joins the selection
-    (which is refitted jointly). Returns it (or None) and each tried candidate's reason.
+    the four tests and the per-channel floor of :func:`_floor`. The best one that passes
+    joins the selection (which is refitted jointly). Returns it (or None) and each tried
+    candidate's reason.
     """
     accepted = selection.terms
     fixed = _nuisance_fixed(stack, accepted)
@@ -514,6 +521,9 @@ def try_on_residual(
         if not set(BY_ID[cand.effect].channels) & channels:
             continue
         scored = test_candidate(stack, basis, fit_candidate(stack, basis, cand, fixed), fixed)
+        floor = _floor(cand, selection.scores)
+        if scored.accepted and scored.ic_gain < floor:
+            scored.reason = f"gain {scored.ic_gain:.0f} under 1 % of a stronger effect's"
         tried[cand.label] = scored.reason or "passes"
         if scored.accepted:
             passing.append(scored)
