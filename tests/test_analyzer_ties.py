@@ -50,7 +50,7 @@ def test_a_north_start_ties_compass_bias_with_soft_iron_and_writes_the_turn(tmp_
 @pytest.mark.parametrize(
     ("a", "b", "effect_a", "effect_b"),
     [
-        ("latency", "motor_lag", "latency:s=0.02", "motor_lag:tau=0.26"),
+        ("latency", "motor_lag", "latency:s=0.01", "motor_lag:tau=0.26"),
         ("motor_gain", "com_offset", "motor_gain:motor=4,scale=0.96", "com_offset:x=0.01,y=0"),
     ],
 )
