@@ -44,6 +44,7 @@ SUBCOMMANDS: dict[str, Form] = {
         "quadgs.cli.import_log", "a PX4, ArduPilot or research-stack log as a flight table"
     ),
     "design": Form("quadgs.cli.design", "trim, linearization and LQR beside the thesis"),
+    "effects": Form("quadgs.cli.effects", "the injectable effects, their parameters and ranges"),
     "reproduce": Form(
         "quadgs.cli.reproduce", "the thesis's tables and figures from the project's model"
     ),
