@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +26,7 @@ from quadgs.analyzer.locate import (
 )
 from quadgs.analyzer.model import Basis
 from quadgs.analyzer.registry import BY_ID, library, not_observable, tie_between
+from quadgs.analyzer.result import AnalysisResult, Finding
 from quadgs.analyzer.select import (
     Selection,
     Term,
@@ -39,7 +38,6 @@ from quadgs.analyzer.select import (
 )
 from quadgs.simulator.params import NOMINAL, VehicleParams
 
-FORMAT = "quadrec-analysis/1"
 #: Channels whose window residuals are located, explained and plotted.
 MAIN_CHANNELS = ("z", "p", "q", "r", "az", "heading")
 #: Catch-all: p-value (after a Bonferroni factor) below which residual structure that the
@@ -47,188 +45,6 @@ MAIN_CHANNELS = ("z", "p", "q", "r", "az", "heading")
 UNEXPLAINED_P = 1e-7
 #: Times the known effects are tried on flagged residual structure before it is reported.
 RESIDUAL_ROUNDS = 2
-
-
-@dataclass
-class Finding:
-    """One effect judged present."""
-
-    effect: str
-    variant: str
-    parameters: dict[str, float]
-    uncertainty: dict[str, float]
-    explanation: str
-    fit_before: dict[str, float]
-    fit_after: dict[str, float]
-    channel: str
-    variable: str
-    where: str
-    tests: dict[str, float]
-    indistinguishable_from: list[str]
-    sim_effects: list[str]
-    #: The experiments that would separate it from what it is tied with: ``separates``
-    #: (two effect ids), ``reason``, ``set_down_heading_deg`` and ``script`` (the CMDS.csv
-    #: written into the report directory, None without one).
-    experiments: list[dict[str, object]] = field(default_factory=list)
-
-    def to_json(self) -> dict[str, object]:
-        """The finding as RECORDING.md's JSON object (plus a few extra keys)."""
-        return {
-            "effect": self.effect,
-            "variant": self.variant,
-            "parameters": {k: v for k, v in self.parameters.items() if not k.startswith("_")},
-            "derived": {k[1:]: v for k, v in self.parameters.items() if k.startswith("_")},
-            "uncertainty": {k: v for k, v in self.uncertainty.items() if not k.startswith("_")},
-            "explanation": self.explanation,
-            "fit_before": self.fit_before,
-            "fit_after": self.fit_after,
-            "channel": self.channel,
-            "where": self.where,
-            "tests": self.tests,
-            "indistinguishable_from": self.indistinguishable_from,
-            # the simulator's effect specs of the fit: how `quadgs export` flies it again
-            "sim_effects": self.sim_effects,
-            "experiments": self.experiments,
-        }
-
-
-@dataclass
-class AnalysisResult:
-    """What :func:`analyze` found.
-
-    Attributes
-    ----------
-    recording : str
-        The recording's file name.
-    mismatches : list of dict
-        Channel, time window [s], regime and size of each significant disagreement with the
-        nominal model.
-    findings : list of Finding
-        Effects judged present, most important first.
-    unexplained : list of dict
-        Residual structure the accepted model leaves (a nonparametric model still beats it).
-    diagnostics : dict
-        Per-channel residual tests (whiteness, cross-correlation with each motor's PWM,
-        dependence on conditioning variables) before the fit.
-    candidates : list of dict
-        The first round of forward selection: every candidate's gain and verdict.
-    read_warnings : list of str
-        What was unusual about the file (no format line, a cut last line, missing ticks) or
-        about its analysis (a candidate that could not be evaluated).
-    """
-
-    recording: str
-    mismatches: list[dict[str, object]]
-    findings: list[Finding]
-    unexplained: list[dict[str, object]]
-    diagnostics: dict[str, object]
-    candidates: list[dict[str, object]]
-    duration_s: float
-    airborne_s: float
-    notes: list[str] = field(default_factory=list)
-    read_warnings: list[str] = field(default_factory=list)
-    closed_loop: dict[str, object] = field(default_factory=dict)
-    report_files: list[str] = field(default_factory=list)
-
-    @property
-    def verdict(self) -> list[str]:
-        """Effect ids judged present, most important first, each once."""
-        out: list[str] = []
-        for f in self.findings:
-            if f.effect not in out:
-                out.append(f.effect)
-        return out
-
-    def to_json(self) -> dict[str, object]:
-        """RECORDING.md's ``quadrec-analysis/1`` object."""
-        return {
-            "format": FORMAT,
-            "recording": self.recording,
-            "duration_s": round(self.duration_s, 2),
-            "airborne_s": round(self.airborne_s, 2),
-            "mismatches": self.mismatches,
-            "findings": [f.to_json() for f in self.findings],
-            "verdict": self.verdict,
-            "unexplained": self.unexplained,
-            "diagnostics": self.diagnostics,
-            "candidates": self.candidates,
-            "closed_loop": self.closed_loop,
-            "notes": self.notes,
-            "warnings": self.read_warnings,
-            "report_files": self.report_files,
-        }
-
-    def write_json(
-        self, path: str | os.PathLike[str], extra: dict[str, object] | None = None
-    ) -> None:
-        """Write :meth:`to_json` to ``path``, with ``extra`` keys beside RECORDING.md's."""
-        data = self.to_json()
-        data.update(extra or {})
-        Path(path).write_text(json.dumps(_clean(data), indent=2) + "\n")
-
-    def summary(self) -> str:
-        """Plain-language summary: one paragraph per finding, then what remains."""
-        lines = [
-            f"{self.recording}: {self.airborne_s:.0f} s airborne of {self.duration_s:.0f} s.",
-            *(f"Note: {w}" for w in self.read_warnings),
-        ]
-        if self.mismatches:
-            parts = [
-                f"{m['channel']} {m['t_start']:.0f}-{m['t_end']:.0f} s ({m['regime']}, "
-                f"{m['size']:.3g} {m['unit']})"
-                for m in self.mismatches[:8]
-            ]
-            more = len(self.mismatches) - 8
-            lines.append(
-                "Where the recording and the nominal model differ: "
-                + "; ".join(parts)
-                + (f"; and {more} more windows." if more > 0 else ".")
-            )
-        else:
-            lines.append("No time window differs significantly from the nominal model.")
-        if not self.findings:
-            lines.append(
-                "Verdict: nothing significant is missing from the nominal model"
-                + (" (but see the unexplained structure below)." if self.unexplained else ".")
-            )
-        for f in self.findings:
-            lines.append("")
-            lines.append(f.explanation)
-        for u in self.unexplained:
-            lines.append("")
-            lines.append(str(u["description"]))
-        cl = self.closed_loop
-        if "nominal" in cl:
-            nominal = cl["nominal"]
-            text = (
-                "Closed-loop replay of the recorded setpoints in the simulator: the nominal "
-                f"model differs from the recording by {nominal['height_rms_difference_m']:.3f}"
-                f" m RMS in height and {nominal['mean_pwm_difference_us']:+.1f} us in mean PWM"
-            )
-            if "corrected" in cl:
-                text += (
-                    f"; with the findings by {cl['corrected']['height_rms_difference_m']:.3f} m "
-                    f"and {cl['corrected']['mean_pwm_difference_us']:+.1f} us"
-                )
-            lines.append("")
-            lines.append(text + ".")
-        if self.findings:
-            lines.append("")
-            lines.append("Verdict: " + ", ".join(self.verdict) + ".")
-        return "\n".join(lines)
-
-
-def _clean(obj: object) -> object:
-    if isinstance(obj, dict):
-        return {k: _clean(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_clean(v) for v in obj]
-    if isinstance(obj, float | np.floating):
-        x = float(obj)
-        return round(x, 8) if np.isfinite(x) else None
-    if isinstance(obj, np.integer):
-        return int(obj)
-    return obj
 
 
 def analyze(

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from quadgs.analyzer.core import AnalysisResult
+from quadgs.analyzer.result import AnalysisResult
 from quadgs.importers.phases import Phases, locate_phases
 from quadgs.importers.table import CHANNEL_SPECS, FlightTable
 

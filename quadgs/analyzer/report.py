@@ -14,9 +14,9 @@ from quadgs.analyzer.locate import VARIABLE_UNITS, WINDOW_MEANING, WINDOW_UNITS,
 from quadgs.analyzer.model import Basis, Channel
 
 if TYPE_CHECKING:
-    from quadgs.analyzer.core import AnalysisResult, Finding
     from quadgs.analyzer.evidence import Evidence
     from quadgs.analyzer.replay import ClosedLoop
+    from quadgs.analyzer.result import AnalysisResult, Finding
 
 PHASE_COLOURS = ("#dddddd", "#ffe0b2", "#c8e6c9", "#bbdefb", "#f8bbd0", "#d1c4e9")
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 import viser
@@ -42,7 +42,35 @@ from quadgs.protocol.errors import RecordingError
 from quadgs.protocol.firmwares import capabilities
 
 if TYPE_CHECKING:
-    from quadgs.groundstation.app import Dashboard
+    from quadgs.groundstation.analyze_panel import AnalysisRunner
+    from quadgs.groundstation.control import ControlArbiter
+    from quadgs.groundstation.fleet import Fleet
+    from quadgs.groundstation.recorder import FlightRecorder
+    from quadgs.groundstation.station import Station
+
+
+class Dashboard(Protocol):
+    """What a tab needs of the dashboard that holds it (:class:`~.app.Dashboard` is one).
+
+    Declared here rather than imported, so the page's server and its tabs do not import each
+    other.
+    """
+
+    station: Station
+    recorder: FlightRecorder | None
+    arbiter: ControlArbiter
+    analysis: AnalysisRunner
+    fleet: Fleet | None
+    truth: bool
+    vehicle_label: str
+    wall_offset_s: float
+
+    def take_over(self, view: TabView) -> None: ...
+
+    def live_window(
+        self, seconds: float, now_s: float
+    ) -> tuple[np.ndarray, dict[str, np.ndarray]]: ...
+
 
 #: Slider input arriving this soon after a spring-back is the release's stale echo [s].
 SPRING_ECHO_S = 0.2

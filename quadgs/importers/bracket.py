@@ -15,8 +15,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from quadgs.importers.detect import Progress, open_binary
 from quadgs.importers.errors import LogImportError
+from quadgs.importers.files import Progress, open_binary
 
 _PREFIX = re.compile(r"^\[([^\]]*)\] \[([^\]]*)\] \[([^\]]*)\] \[([^\]]*)\] \[([^\]]*)\] ?")
 _UNIT = re.compile(r"^(.*?)\s*\[([^\]]*)\]$")

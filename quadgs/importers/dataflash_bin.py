@@ -22,8 +22,8 @@ from collections.abc import Iterator
 import numpy as np
 
 from quadgs.importers.dataflash import Messages, MessageType, to_flight_table
-from quadgs.importers.detect import Progress, seekable_path
 from quadgs.importers.errors import LogImportError
+from quadgs.importers.files import Progress, seekable_path
 from quadgs.importers.table import FlightTable
 
 #: The message types the flight table reads (all others are skipped unparsed).

@@ -26,8 +26,8 @@ from collections import Counter
 import numpy as np
 
 from quadgs.importers.dataflash import Messages, MessageType, to_flight_table
-from quadgs.importers.detect import Progress, open_binary
 from quadgs.importers.errors import LogImportError
+from quadgs.importers.files import Progress, open_binary
 from quadgs.importers.table import FlightTable
 
 #: Bytes of each DataFlash format character (to check an FMT's length field).

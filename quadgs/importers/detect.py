@@ -7,25 +7,19 @@ quadrec/1 recording (which is not imported: the analyzer reads it as it is).
 
 from __future__ import annotations
 
-import contextlib
-import gzip
 import os
 import re
-import shutil
-import tempfile
 import zlib
-from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import BinaryIO
 
 from quadgs.importers.errors import LogImportError
+from quadgs.importers.files import Progress, open_binary
 from quadgs.importers.table import FlightTable
 
 #: ULog's file magic ("ULog" then 0x01 0x12 0x35).
 ULOG_MAGIC = b"ULog\x01\x12\x35"
 #: A DataFlash binary message starts with these two bytes, then the type (128 = FMT).
 DATAFLASH_HEAD = b"\xa3\x95\x80"
-GZIP_MAGIC = b"\x1f\x8b"
 #: Bytes looked at to decide.
 SNIFF_BYTES = 8192
 
@@ -33,43 +27,6 @@ _BRACKET = re.compile(rb"^\[[^\]]*\] \[[^\]]*\] \[[^\]]*\] \[[^\]]*\] \[[^\]]*\]
 
 #: The formats :func:`sniff` tells apart; "quadrec" is the project's own recording.
 KINDS = ("px4-ulog", "ardupilot-bin", "ardupilot-text", "bracket-table", "quadrec")
-
-Progress = Callable[[int, int], None]
-
-
-def is_gzip(path: str | os.PathLike) -> bool:
-    """Whether the file starts with gzip's magic bytes."""
-    with open(path, "rb") as handle:
-        return handle.read(2) == GZIP_MAGIC
-
-
-@contextlib.contextmanager
-def open_binary(path: str | os.PathLike) -> Iterator[BinaryIO]:
-    """The file's bytes, decompressed on the fly when it is gzip."""
-    if is_gzip(path):
-        with gzip.open(path, "rb") as handle:
-            yield handle  # type: ignore[misc]
-    else:
-        with open(path, "rb") as handle:
-            yield handle
-
-
-@contextlib.contextmanager
-def seekable_path(path: str | os.PathLike) -> Iterator[str]:
-    """A plain file path for readers that seek or map the file: the file itself, or for a
-    gzip file a temporary copy decompressed in chunks (never held in memory)."""
-    if not is_gzip(path):
-        yield str(path)
-        return
-    with tempfile.TemporaryDirectory(prefix="quadgs-import-") as tmp:
-        plain = Path(tmp) / Path(path).name.removesuffix(".gz")
-        try:
-            with gzip.open(path, "rb") as src, open(plain, "wb") as dst:
-                shutil.copyfileobj(src, dst, 1 << 20)
-        except (EOFError, OSError, zlib.error) as exc:
-            raise LogImportError(f"{path}: the gzip stream is damaged or cut ({exc})") from None
-        yield str(plain)
-
 
 def sniff(path: str | os.PathLike) -> str:
     """The log's format, one of :data:`KINDS`.

@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 
 from quadgs.importers.bracket import BracketTable, read_bracket_tables
-from quadgs.importers.detect import Progress
 from quadgs.importers.errors import LogImportError
+from quadgs.importers.files import Progress
 from quadgs.importers.table import FlightTable, Series, VehicleFacts
 
 

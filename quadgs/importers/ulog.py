@@ -17,8 +17,8 @@ from typing import BinaryIO
 
 import numpy as np
 
-from quadgs.importers.detect import Progress, open_binary
 from quadgs.importers.errors import LogImportError
+from quadgs.importers.files import Progress, open_binary
 from quadgs.importers.rotations import quat_to_euler_rad
 from quadgs.importers.table import Event, FlightTable, Series, VehicleFacts
 
