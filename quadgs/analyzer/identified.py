@@ -1,0 +1,450 @@
+"""A vehicle that is not the thesis vehicle, identified from its own log.
+
+An imported flight table (:mod:`quadgs.importers.table`) is put on the motor command's time
+base (:class:`Samples`); :func:`identify` fits the nominal model a pilot would assume for a
+healthy vehicle of that frame: the rotor speed follows the command with a first-order lag,
+thrust goes with the square of the speed and is the same for every motor
+(``specific thrust = k * sum(u_lag^2)``), the moments come from the frame geometry, and the
+attitude responds to the commanded moments with one gain per axis. What a healthy vehicle
+would not do (a weak motor, a battery sagging, a heavier vehicle than the reference, ground
+effect, drag) is left out on purpose: :mod:`quadgs.analyzer.foreign` finds those.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.signal import lfilter
+
+from quadgs.analyzer.errors import AnalysisError
+from quadgs.importers.table import FlightTable
+from quadgs.simulator.multirotor import FRAME_OF_MOTORS, frame_geometry
+
+G_MPS2 = 9.80665
+#: Candidate rotor-speed time constants [s] of the lag fit.
+LAG_GRID_S = (0.0, 0.01, 0.02, 0.03, 0.04, 0.05, 0.06, 0.08, 0.1)
+#: Mean motor command below which the motors count as idle or stopped [-].
+IDLE_COMMAND = 0.15
+#: Height above the resting level [m] from which the vehicle counts as airborne.
+AIRBORNE_ABOVE_M = 0.08
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """Where the motors are and which way their reaction torque turns the body.
+
+    Attributes
+    ----------
+    xy : numpy.ndarray
+        ``(M, 2)`` motor positions forward and right, over the mean arm length [-].
+    yaw_sign : numpy.ndarray
+        ``(M,)`` +1 where the motor's reaction torque yaws the body clockwise seen from above
+        (+z in FRD), that is a counter-clockwise rotor.
+    source : str
+        Where the geometry came from.
+    """
+
+    xy: np.ndarray
+    yaw_sign: np.ndarray
+    source: str
+
+    @property
+    def moment_rows(self) -> np.ndarray:
+        """``(3, M)`` roll, pitch and yaw moment of each motor's thrust, in arm units."""
+        return np.stack([-self.xy[:, 1], self.xy[:, 0], self.yaw_sign])
+
+
+@dataclass(frozen=True)
+class Samples:
+    """An imported flight on the motor command's time base.
+
+    Attributes
+    ----------
+    t_s : numpy.ndarray
+        Sample times [s] in the imported time base.
+    u : numpy.ndarray
+        ``(n, M)`` motor commands (0-1), the log's numbering.
+    height_m : numpy.ndarray
+        Height above the resting level [m] (NaN where the log has none).
+    thrust_mps2 : numpy.ndarray
+        Specific thrust along the body's up axis [m/s^2] (accelerometer, or differentiated
+        velocity or height).
+    horizontal_mps2 : numpy.ndarray or None
+        ``(n, 2)`` body-frame forward and right specific force [m/s^2].
+    v_body_mps : numpy.ndarray or None
+        ``(n, 2)`` body-frame forward and right velocity [m/s].
+    voltage_v : numpy.ndarray or None
+        Battery voltage [V].
+    airborne : numpy.ndarray
+        bool per sample: motors above idle and clear of the floor.
+    tilt_deg : numpy.ndarray
+        Angle between the body's up axis and the vertical [deg].
+    speed_mps : numpy.ndarray
+        Horizontal speed [m/s] (zeros where the log has no velocity).
+    attitude_error_deg : numpy.ndarray
+        Angle between attitude and its setpoint in roll and pitch [deg] (NaN if unknown).
+    rates_radps : numpy.ndarray or None
+        ``(n, 3)`` body rates [rad/s].
+    sources : dict of str to str
+        What each derived quantity was computed from.
+    warnings : list of str
+        What the log lacks and what was assumed instead.
+    """
+
+    t_s: np.ndarray
+    u: np.ndarray
+    height_m: np.ndarray
+    thrust_mps2: np.ndarray
+    horizontal_mps2: np.ndarray | None
+    v_body_mps: np.ndarray | None
+    voltage_v: np.ndarray | None
+    airborne: np.ndarray
+    tilt_deg: np.ndarray
+    speed_mps: np.ndarray
+    attitude_error_deg: np.ndarray
+    rates_radps: np.ndarray | None
+    sources: dict[str, str]
+    warnings: list[str]
+
+    @property
+    def n(self) -> int:
+        """Number of samples."""
+        return len(self.t_s)
+
+
+def _on(table: FlightTable, name: str, t_s: np.ndarray) -> np.ndarray | None:
+    if name not in table:
+        return None
+    s = table[name]
+    if len(s) < 2:
+        return None
+    v = np.asarray(s.values, float)
+    if v.ndim == 1:
+        return np.interp(t_s, s.t_s, v)
+    return np.stack([np.interp(t_s, s.t_s, v[:, k]) for k in range(v.shape[1])], axis=1)
+
+
+def _rot(q: np.ndarray) -> np.ndarray:
+    """``(n, 3, 3)`` body-to-NED rotations of scalar-first quaternions."""
+    q = q / np.linalg.norm(q, axis=1, keepdims=True)
+    w, x, y, z = q.T
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        axis=1,
+    )
+
+
+def _euler_rot(e: np.ndarray) -> np.ndarray:
+    cr, sr = np.cos(e[:, 0]), np.sin(e[:, 0])
+    cp, sp = np.cos(e[:, 1]), np.sin(e[:, 1])
+    cy, sy = np.cos(e[:, 2]), np.sin(e[:, 2])
+    return np.stack(
+        [
+            np.stack([cp * cy, sr * sp * cy - cr * sy, cr * sp * cy + sr * sy], -1),
+            np.stack([cp * sy, sr * sp * sy + cr * cy, cr * sp * sy - sr * cy], -1),
+            np.stack([-sp, sr * cp, cr * cp], -1),
+        ],
+        axis=1,
+    )
+
+
+def _smooth_derivative(t_s: np.ndarray, x: np.ndarray, width_s: float) -> np.ndarray:
+    """Slope of a centred moving line fit of ``width_s`` [s]: a low-noise derivative."""
+    dt = float(np.median(np.diff(t_s)))
+    k = max(1, round(width_s / dt / 2))
+    d = np.full_like(x, np.nan, dtype=float)
+    d[k:-k] = (x[2 * k :] - x[: -2 * k]) / (t_s[2 * k :] - t_s[: -2 * k])
+    return d
+
+
+def samples_of(table: FlightTable) -> Samples:
+    """Put an imported flight on the motor command's time base and derive what the analysis
+    needs.
+
+    Parameters
+    ----------
+    table : FlightTable
+
+    Returns
+    -------
+    Samples
+
+    Raises
+    ------
+    AnalysisError
+        When the log has no per-motor command or no attitude.
+    """
+    if "motor_cmd" not in table:
+        raise AnalysisError(
+            f"{table.path}: the log has no per-motor command; a vehicle cannot be identified"
+        )
+    cmd = table["motor_cmd"]
+    t = cmd.t_s
+    keep = np.concatenate([[True], np.diff(t) > 0])
+    t = t[keep]
+    u = np.nan_to_num(np.asarray(cmd.values, float)[keep])
+    warnings: list[str] = []
+    sources: dict[str, str] = {"motor command": cmd.source}
+    R = None
+    if "attitude_q" in table:
+        R = _rot(_on(table, "attitude_q", t))
+        sources["attitude"] = table["attitude_q"].source
+    elif "attitude_rad" in table:
+        R = _euler_rot(_on(table, "attitude_rad", t))
+        sources["attitude"] = table["attitude_rad"].source
+    if R is None:
+        raise AnalysisError(f"{table.path}: the log has no attitude estimate")
+    tilt = np.degrees(np.arccos(np.clip(R[:, 2, 2], -1.0, 1.0)))
+
+    height = None
+    for name in ("height_range_m", "height_mocap_m", "position_ned_m", "height_baro_m"):
+        h = _on(table, name, t)
+        if h is None:
+            continue
+        if name == "position_ned_m":
+            h = -h[:, 2]
+        if name == "height_range_m":
+            h = h * R[:, 2, 2]
+        height = h
+        sources["height"] = table[name].source
+        break
+    if height is None:
+        warnings.append("the log has no height: ground effect is not tested")
+        height = np.full(len(t), np.nan)
+    on = u.mean(axis=1) > IDLE_COMMAND
+    rest_rows = ~on
+    rest_level = (
+        float(np.nanmedian(height[rest_rows]))
+        if rest_rows.any() and np.isfinite(height[rest_rows]).any()
+        else float(np.nanmin(height))
+    )
+    height = height - rest_level
+
+    vel = _on(table, "velocity_ned_mps", t)
+    accel = _on(table, "accel_mps2", t)
+    horizontal = v_body = None
+    speed = np.zeros(len(t))
+    if vel is not None:
+        v_b = np.einsum("nji,nj->ni", R, vel)
+        v_body = v_b[:, :2]
+        speed = np.hypot(vel[:, 0], vel[:, 1])
+    if accel is not None:
+        thrust = -accel[:, 2]
+        horizontal = accel[:, :2]
+        sources["specific force"] = table["accel_mps2"].source
+    elif vel is not None:
+        a_ned = np.stack([_smooth_derivative(t, vel[:, k], 0.1) for k in range(3)], axis=1)
+        a_ned[:, 2] -= G_MPS2
+        f_b = np.einsum("nji,nj->ni", R, a_ned)
+        thrust = -f_b[:, 2]
+        horizontal = f_b[:, :2]
+        sources["specific force"] = "differentiated velocity (the log has no accelerometer)"
+        warnings.append(
+            "the log has no accelerometer: specific force from the velocity's slope over 0.1 s"
+        )
+    elif np.isfinite(height).any():
+        a_up = _smooth_derivative(t, _smooth_derivative(t, height, 0.3), 0.3)
+        thrust = (a_up + G_MPS2) / np.maximum(R[:, 2, 2], 0.3)
+        sources["specific force"] = "height differentiated twice (no accelerometer, no velocity)"
+        warnings.append(
+            "the log has neither accelerometer nor velocity: thrust from the height's "
+            "curvature; drag is not tested"
+        )
+    else:
+        raise AnalysisError(f"{table.path}: the log has no accelerometer, velocity or height")
+
+    voltage = _on(table, "battery_v", t)
+    if voltage is None:
+        warnings.append(
+            "the log has no battery voltage: battery sag is tested against the energy drawn"
+        )
+    airborne = on & np.isfinite(thrust)
+    if "landed" in table:
+        landed = _on(table, "landed", t) > 0.5
+        airborne &= ~landed
+    if np.isfinite(height).any():
+        airborne &= np.nan_to_num(height, nan=1.0) > AIRBORNE_ABOVE_M
+    att_err = np.full(len(t), np.nan)
+    sp = _on(table, "attitude_sp_rad", t)
+    if sp is not None:
+        Rs = _euler_rot(sp)
+        cosang = np.clip(np.einsum("ni,ni->n", Rs[:, :, 2], R[:, :, 2]), -1.0, 1.0)
+        att_err = np.degrees(np.arccos(cosang))
+    return Samples(
+        t_s=t,
+        u=u,
+        height_m=height,
+        thrust_mps2=np.nan_to_num(thrust),
+        horizontal_mps2=horizontal,
+        v_body_mps=v_body,
+        voltage_v=voltage,
+        airborne=airborne,
+        tilt_deg=tilt,
+        speed_mps=speed,
+        attitude_error_deg=att_err,
+        rates_radps=_on(table, "rates_radps", t),
+        sources=sources,
+        warnings=warnings,
+    )
+
+
+def geometry_of(table: FlightTable, motor_count: int) -> Geometry | None:
+    """The frame geometry from the log's facts, or PX4's numbering for the motor count.
+
+    Returns ``None`` for a frame whose numbering is not known (a coaxial X8 without a mixer
+    in the log): the per-motor test then has no geometry to balance moments with.
+    """
+    v = table.vehicle
+    if v.motor_position_m is not None and v.motor_spin is not None:
+        xy = np.asarray(v.motor_position_m, float)[:, :2]
+        arm = float(np.mean(np.hypot(xy[:, 0], xy[:, 1])))
+        # The flight table's spin is +1 for a clockwise rotor, whose reaction torque yaws the
+        # body counter-clockwise (-z in FRD).
+        return Geometry(xy / arm, -np.asarray(v.motor_spin, float), "the log's parameters")
+    frame = (v.frame or "").lower()
+    if motor_count not in FRAME_OF_MOTORS or "x8" in frame or "coax" in frame:
+        return None
+    xy, spin = frame_geometry(FRAME_OF_MOTORS[motor_count], 1.0)
+    return Geometry(xy, spin, f"assumed: PX4's {FRAME_OF_MOTORS[motor_count]} numbering")
+
+
+def lagged_square(t_s: np.ndarray, u: np.ndarray, tau_s: float) -> np.ndarray:
+    """``u^2`` through a first-order lag of ``tau_s`` [s]: the rotor speed's square [-].
+
+    The log's median sample interval stands for every interval (logs are near-uniform).
+    """
+    if tau_s <= 0.0:
+        return u**2
+    dt = float(np.median(np.diff(t_s)))
+    a = 1.0 - np.exp(-dt / tau_s)
+    return lfilter([a], [1.0, a - 1.0], u, axis=0) ** 2
+
+
+@dataclass(frozen=True)
+class IdentifiedVehicle:
+    """The nominal model of a vehicle identified from data (one of the two nominal kinds).
+
+    Attributes
+    ----------
+    motor_count : int
+    geometry : Geometry or None
+        ``None`` when the log's motor numbering is not known.
+    lag_s : float
+        Rotor-speed time constant [s] that fits the vertical channel best.
+    thrust_gain_mps2 : float
+        Specific thrust per unit of ``sum(u_lag^2)`` [m/s^2] at the start of the flight.
+    thrust_gain_se : float
+        Its standard error [m/s^2].
+    hover_command : float
+        Mean motor command that hovers the vehicle [-].
+    attitude_gain : numpy.ndarray
+        Roll, pitch and yaw angular acceleration per unit of commanded moment in arm units of
+        ``u_lag^2`` [rad/s^2] (NaN where the log has no rates).
+    start_voltage_v : float or None
+        Battery voltage at take-off [V] (``None`` without a voltage channel).
+    source : str
+        What it was identified from (this flight's training part, or a reference flight).
+    """
+
+    motor_count: int
+    geometry: Geometry | None
+    lag_s: float
+    thrust_gain_mps2: float
+    thrust_gain_se: float
+    hover_command: float
+    attitude_gain: np.ndarray
+    start_voltage_v: float | None
+    source: str
+
+    kind = "identified from data"
+
+    def describe(self) -> str:
+        """One paragraph for the report."""
+        geo = self.geometry.source if self.geometry else "motor positions unknown"
+        gains = ", ".join(f"{g:.3g}" for g in self.attitude_gain)
+        return (
+            f"Nominal model identified from {self.source}: {self.motor_count} motors ({geo}); "
+            f"rotor lag {1000 * self.lag_s:.0f} ms; hover at a mean command of "
+            f"{self.hover_command:.3f}; specific thrust {self.thrust_gain_mps2:.4g} m/s^2 per "
+            f"unit of sum(u^2); attitude response (roll, pitch, yaw) {gains} rad/s^2 per unit "
+            "moment; every motor assumed equal."
+        )
+
+
+def identify(samples: Samples, geometry: Geometry | None, source: str) -> IdentifiedVehicle:
+    """Identify the healthy-vehicle model from the airborne samples given.
+
+    Parameters
+    ----------
+    samples : Samples
+        The flight (only ``samples.airborne`` rows are used).
+    geometry : Geometry or None
+    source : str
+        Words for what the samples are (for the report).
+
+    Returns
+    -------
+    IdentifiedVehicle
+
+    Raises
+    ------
+    AnalysisError
+        When fewer than 5 s of the flight are airborne.
+    """
+    air = samples.airborne
+    dt = float(np.median(np.diff(samples.t_s)))
+    if air.sum() * dt < 5.0:
+        raise AnalysisError(
+            f"only {air.sum() * dt:.1f} s of the flight are airborne: too little to identify "
+            "the vehicle"
+        )
+    y = samples.thrust_mps2[air]
+    best = None
+    for tau in LAG_GRID_S:
+        S = lagged_square(samples.t_s, samples.u, tau).sum(axis=1)[air]
+        k = float(S @ y / (S @ S))
+        sse = float(np.sum((y - k * S) ** 2))
+        if best is None or sse < best[0]:
+            best = (sse, tau, k, S)
+    sse, tau, k, S = best
+    se = float(np.sqrt(sse / (len(y) - 1) / (S @ S)))
+    hover = float(np.sqrt(G_MPS2 / k / samples.u.shape[1]))
+    gain = np.full(3, np.nan)
+    if geometry is not None and samples.rates_radps is not None:
+        gain = _attitude_gain(samples, geometry, tau)
+    v0 = None
+    if samples.voltage_v is not None:
+        v0 = float(np.median(samples.voltage_v[air][: max(10, int(2.0 / dt))]))
+    return IdentifiedVehicle(
+        motor_count=samples.u.shape[1],
+        geometry=geometry,
+        lag_s=float(tau),
+        thrust_gain_mps2=k,
+        thrust_gain_se=se,
+        hover_command=hover,
+        attitude_gain=gain,
+        start_voltage_v=v0,
+        source=source,
+    )
+
+
+def _attitude_gain(samples: Samples, geometry: Geometry, tau_s: float) -> np.ndarray | None:
+    """Angular acceleration per commanded moment, one least-squares gain per axis (with an
+    offset, which a centre-of-mass offset or a trim would make)."""
+    F = lagged_square(samples.t_s, samples.u, tau_s)
+    m = F @ geometry.moment_rows.T
+    out = np.full(3, np.nan)
+    air = samples.airborne
+    for k in range(3):
+        alpha = _smooth_derivative(samples.t_s, samples.rates_radps[:, k], 0.05)
+        ok = air & np.isfinite(alpha)
+        if ok.sum() < 50:
+            continue
+        X = np.column_stack([m[ok, k], np.ones(ok.sum())])
+        out[k] = float(np.linalg.lstsq(X, alpha[ok], rcond=None)[0][0])
+    return out
