@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from quadgs.analyzer.effects import NOT_OBSERVABLE, Candidate, library
+from quadgs.analyzer.errors import AnalysisError
 from quadgs.analyzer.fit import Stack, heldout_rms, project
 from quadgs.analyzer.flight import Flight, load_flight
 from quadgs.analyzer.locate import (
@@ -227,6 +228,7 @@ def analyze(
     params: VehicleParams = NOMINAL,
     closed_loop: bool = True,
     candidates: list[Candidate] | None = None,
+    reference: str | os.PathLike[str] | None = None,
 ) -> AnalysisResult:
     """Compare a recording with the nominal model and explain the differences.
 
@@ -235,7 +237,8 @@ def analyze(
     recording_or_path : str, path or protocol.recording.Recording
         The recording (full telemetry profile), or a log of another flight stack (PX4 ULog,
         ArduPilot DataFlash, bracket-prefixed tables; chosen by content), which
-        :func:`analyzer.foreign.analyze_foreign` imports and locates.
+        :func:`analyzer.identified_effects.analyze_imported` imports, locates and analyses
+        against the vehicle identified from the data (:mod:`analyzer.nominal`).
     report_dir : str or path, optional
         Where to write the PNG plots.
     progress : callable, optional
@@ -247,6 +250,9 @@ def analyze(
         and ``closed_loop`` in the result).
     candidates : list of Candidate, optional
         The effect library (default: :func:`analyzer.effects.library`).
+    reference : str or path, optional
+        For a log of another flight stack: a flight of the same vehicle to identify the
+        nominal model from (and to test a mass change against).
 
     Returns
     -------
@@ -258,12 +264,17 @@ def analyze(
         For a recording or log that cannot be analysed (the message names the file and line).
     """
     if isinstance(recording_or_path, str | os.PathLike):
-        from quadgs.importers.detect import foreign_kind
+        from quadgs.analyzer.nominal import IDENTIFIED, nominal_kind
 
-        if foreign_kind(recording_or_path) is not None:
-            from quadgs.analyzer.foreign import analyze_foreign
+        if nominal_kind(recording_or_path) == IDENTIFIED:
+            from quadgs.analyzer.identified_effects import analyze_imported
 
-            return analyze_foreign(recording_or_path, report_dir, progress)
+            return analyze_imported(recording_or_path, reference, report_dir, progress)
+    if reference is not None:
+        raise AnalysisError(
+            f"{reference}: a reference flight is for logs of other vehicles; the thesis "
+            "vehicle's nominal model is its twin"
+        )
     flight = load_flight(recording_or_path, params)
     cands = library() if candidates is None else candidates
     total = len(cands) * 3 + 4

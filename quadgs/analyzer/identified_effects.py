@@ -1,4 +1,4 @@
-"""Analysis of an imported log of a vehicle that is not the thesis vehicle.
+"""Effects on a vehicle that is not the thesis vehicle, judged against its identified model.
 
 The nominal model is identified from the data (:mod:`quadgs.analyzer.identified`): from this
 flight, or from a reference flight of the same vehicle. Each left-out effect is a candidate
@@ -31,7 +31,9 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import minimize_scalar
 
-from quadgs.analyzer.core import AnalysisResult, Finding
+from quadgs.analyzer.core import Finding
+from quadgs.analyzer.errors import AnalysisError
+from quadgs.analyzer.foreign import NO_MODEL, ForeignAnalysis, analyze_foreign
 from quadgs.analyzer.identified import (
     G_MPS2,
     IdentifiedVehicle,
@@ -306,12 +308,46 @@ def _finding(
     )
 
 
+@dataclass
+class IdentifiedAnalysis(ForeignAnalysis):
+    """:class:`ForeignAnalysis` (import, flight phases, hovers) with the identified vehicle's
+    findings."""
+
+    nominal: IdentifiedVehicle | None = None
+
+    def summary(self) -> str:
+        """The import's summary, then the nominal model, each finding and the verdict."""
+        lines = [f"{self.recording}: {self.airborne_s:.0f} s airborne."]
+        if self.phases is not None:
+            lines = [x for x in super().summary().splitlines() if not x.startswith("Verdict:")]
+        lines += ["", *self.notes]
+        if self.mismatches:
+            parts = [
+                f"{m['t_start']:.0f}-{m['t_end']:.0f} s ({m['regime']}, {100 * m['size']:+.1f} %)"
+                for m in self.mismatches[:8]
+            ]
+            more = len(self.mismatches) - 8
+            lines.append(
+                "Where thrust per command differs from the nominal model: "
+                + "; ".join(parts)
+                + (f"; and {more} more windows." if more > 0 else ".")
+            )
+        for f in self.findings:
+            lines += ["", f.explanation]
+        lines.append("")
+        if self.findings:
+            lines.append("Verdict: " + ", ".join(self.verdict) + ".")
+        else:
+            lines.append("Verdict: nothing significant is missing from the identified model.")
+        return "\n".join(lines)
+
+
 def analyze_identified(
     table: FlightTable,
     reference: FlightTable | None = None,
     progress: Callable[[str, int, int], object] | None = None,
     report_dir: str | os.PathLike[str] | None = None,
-) -> AnalysisResult:
+) -> IdentifiedAnalysis:
     """Identify the vehicle, locate where the flight departs from it and name the physics.
 
     Parameters
@@ -328,7 +364,7 @@ def analyze_identified(
 
     Returns
     -------
-    AnalysisResult
+    IdentifiedAnalysis
         Findings with ``parameters.motor`` in the log's numbering; windows and times in the
         imported time base.
     """
@@ -614,7 +650,7 @@ def analyze_identified(
 
     mismatches = _mismatches(s, rows, y, nominal_fit, S)
     airborne_s = float(len(air) * dt)
-    result = AnalysisResult(
+    result = IdentifiedAnalysis(
         recording=Path(table.path).name,
         mismatches=mismatches,
         findings=findings,
@@ -631,6 +667,8 @@ def analyze_identified(
             else "",
         ],
         read_warnings=warnings,
+        table=table,
+        nominal=vehicle,
     )
     result.notes = [n for n in result.notes if n]
     if report_dir is not None:
@@ -696,3 +734,66 @@ def _plot(
     fig.savefig(path, dpi=90)
     plt.close(fig)
     return [str(path)]
+
+
+def analyze_imported(
+    path: str | os.PathLike[str],
+    reference: str | os.PathLike[str] | None = None,
+    report_dir: str | os.PathLike[str] | None = None,
+    progress: Callable[[str, int, int], object] | None = None,
+) -> ForeignAnalysis:
+    """Import a log of another flight stack, locate its flight, identify the vehicle and name
+    what its model left out.
+
+    Parameters
+    ----------
+    path : str or path
+        The log (any format the importers read, plain or gzip).
+    reference : str or path, optional
+        A log of a flight of the same vehicle to identify the nominal model from.
+    report_dir : str or path, optional
+        Where to write the plots.
+    progress : callable, optional
+        ``progress(stage, done, total)``.
+
+    Returns
+    -------
+    ForeignAnalysis
+        An :class:`IdentifiedAnalysis` when the vehicle could be identified; else the import
+        and its located flight, with the reason in the warnings.
+
+    Raises
+    ------
+    quadgs.importers.errors.LogImportError
+        One line naming the file and what is wrong.
+    """
+    base = analyze_foreign(path, report_dir, progress)
+    ref_table = None
+    if reference is not None:
+        from quadgs.importers.detect import import_log
+
+        ref_table = import_log(reference)
+    try:
+        found = analyze_identified(base.table, ref_table, progress, report_dir)
+    except AnalysisError as exc:
+        base.read_warnings.append(f"the vehicle could not be identified: {exc}")
+        return base
+    warnings = [w for w in base.read_warnings if w != NO_MODEL]
+    warnings += [w for w in found.read_warnings if w not in warnings]
+    return IdentifiedAnalysis(
+        recording=base.recording,
+        mismatches=found.mismatches,
+        findings=found.findings,
+        unexplained=[],
+        diagnostics={**base.diagnostics, "identified": found.diagnostics},
+        candidates=[],
+        duration_s=base.duration_s,
+        airborne_s=found.airborne_s,
+        notes=found.notes,
+        read_warnings=warnings,
+        report_files=[*base.report_files, *found.report_files],
+        table=base.table,
+        phases=base.phases,
+        hover=base.hover,
+        nominal=found.nominal,
+    )

@@ -21,6 +21,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", metavar="OUT.json", help="write the analysis as JSON here")
     parser.add_argument("--report", metavar="DIR", help="write PNG plots into this directory")
     parser.add_argument(
+        "--reference",
+        metavar="REF",
+        help="for a log of another flight stack: a flight of the same vehicle to identify its "
+        "nominal model from (docs/analyzer-foreign.md)",
+    )
+    parser.add_argument(
         "--no-replay",
         action="store_true",
         help="skip the closed-loop replay in the simulator (faster)",
@@ -47,6 +53,7 @@ def run(args: argparse.Namespace) -> int:
             report_dir=args.report,
             progress=progress,
             closed_loop=not args.no_replay,
+            reference=args.reference,
         )
     finally:
         bar.close()
