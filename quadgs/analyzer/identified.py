@@ -18,7 +18,7 @@ import numpy as np
 from scipy.signal import lfilter
 
 from quadgs.analyzer.errors import AnalysisError
-from quadgs.importers.table import FlightTable
+from quadgs.importers.table import CHANNEL_SPECS, FlightTable
 from quadgs.simulator.multirotor import FRAME_OF_MOTORS, frame_geometry
 
 G_MPS2 = 9.80665
@@ -117,6 +117,10 @@ def _on(table: FlightTable, name: str, t_s: np.ndarray) -> np.ndarray | None:
     if name not in table:
         return None
     s = table[name]
+    if CHANNEL_SPECS[name].unit in ("bool", "code") and len(s):
+        # A flag holds its last logged value (NaN before the first).
+        k = np.searchsorted(s.t_s, t_s, side="right") - 1
+        return np.where(k >= 0, np.asarray(s.values, float)[np.maximum(k, 0)], np.nan)
     if len(s) < 2:
         return None
     v = np.asarray(s.values, float)
@@ -179,16 +183,26 @@ def samples_of(table: FlightTable) -> Samples:
     AnalysisError
         When the log has no per-motor command or no attitude.
     """
-    if "motor_cmd" not in table:
-        raise AnalysisError(
-            f"{table.path}: the log has no per-motor command; a vehicle cannot be identified"
+    warnings: list[str] = []
+    if "motor_cmd" in table:
+        cmd = table["motor_cmd"]
+    elif "collective_cmd" in table:
+        cmd = table["collective_cmd"]
+        warnings.append(
+            "the log has no per-motor command: the collective command stands for every motor "
+            "(no per-motor test)"
         )
-    cmd = table["motor_cmd"]
+    else:
+        raise AnalysisError(
+            f"{table.path}: the log has neither per-motor nor collective command; a vehicle "
+            "cannot be identified"
+        )
     t = cmd.t_s
     keep = np.concatenate([[True], np.diff(t) > 0])
     t = t[keep]
     u = np.nan_to_num(np.asarray(cmd.values, float)[keep])
-    warnings: list[str] = []
+    if u.ndim == 1:
+        u = u[:, None]
     sources: dict[str, str] = {"motor command": cmd.source}
     R = None
     if "attitude_q" in table:
@@ -264,9 +278,9 @@ def samples_of(table: FlightTable) -> Samples:
             "the log has no battery voltage: battery sag is tested against the energy drawn"
         )
     airborne = on & np.isfinite(thrust)
-    if "landed" in table:
-        landed = _on(table, "landed", t) > 0.5
-        airborne &= ~landed
+    landed = _on(table, "landed", t)
+    if landed is not None:
+        airborne &= ~(landed > 0.5)
     if np.isfinite(height).any():
         airborne &= np.nan_to_num(height, nan=1.0) > AIRBORNE_ABOVE_M
     att_err = np.full(len(t), np.nan)
@@ -366,13 +380,21 @@ class IdentifiedVehicle:
     def describe(self) -> str:
         """One paragraph for the report."""
         geo = self.geometry.source if self.geometry else "motor positions unknown"
-        gains = ", ".join(f"{g:.3g}" for g in self.attitude_gain)
+        motors = (
+            "the collective command for every motor"
+            if self.motor_count == 1
+            else f"{self.motor_count} motors ({geo})"
+        )
+        if np.isfinite(self.attitude_gain).all():
+            gains = ", ".join(f"{g:.3g}" for g in self.attitude_gain)
+            attitude = f"attitude response (roll, pitch, yaw) {gains} rad/s^2 per unit moment"
+        else:
+            attitude = "attitude response not identified (no rates or no motor positions)"
         return (
-            f"Nominal model identified from {self.source}: {self.motor_count} motors ({geo}); "
-            f"rotor lag {1000 * self.lag_s:.0f} ms; hover at a mean command of "
-            f"{self.hover_command:.3f}; specific thrust {self.thrust_gain_mps2:.4g} m/s^2 per "
-            f"unit of sum(u^2); attitude response (roll, pitch, yaw) {gains} rad/s^2 per unit "
-            "moment; every motor assumed equal."
+            f"Nominal model identified from {self.source}: {motors}; rotor lag "
+            f"{1000 * self.lag_s:.0f} ms; hover at a mean command of {self.hover_command:.3f}; "
+            f"specific thrust {self.thrust_gain_mps2:.4g} m/s^2 per unit of sum(u^2); "
+            f"{attitude}; every motor assumed equal."
         )
 
 

@@ -377,13 +377,13 @@ def analyze_identified(
     s = samples_of(table)
     warnings = [*table.warnings, *s.warnings]
     M = s.u.shape[1]
-    geometry = geometry_of(table, M)
-    if geometry is None:
+    geometry = geometry_of(table, M) if M > 1 else None
+    if geometry is None and M > 1:
         warnings.append(
             f"the log does not say where its {M} motors are ({table.vehicle.frame or 'frame'}"
             " unknown): the weak-motor test is not run"
         )
-    elif geometry.source.startswith("assumed"):
+    elif geometry is not None and geometry.source.startswith("assumed"):
         warnings.append(f"motor positions {geometry.source}")
     air = np.flatnonzero(s.airborne)
     # Leave out the first and last second of each airborne run (touch-down transients).
@@ -572,29 +572,34 @@ def analyze_identified(
         if abs(change) >= MATERIAL["mass_change"] and z >= Z_MIN:
             params = {"mass_change": change}
             text = (
-                f"Mass change: against the reference flight the vehicle needed "
-                f"{100 * abs(change):.0f} % {'more' if change > 0 else 'less'} thrust per "
-                f"command at take-off, so it is about {100 * abs(change):.0f} % "
+                f"Mass change: the same lift took {100 * abs(ratio - 1):.0f} % "
+                f"{'more' if change > 0 else 'less'} motor command (sum of command squared) "
+                "at take-off than on the reference flight, so the vehicle is about "
+                f"{100 * abs(change):.0f} % "
                 f"{'heavier (a payload, a bigger battery)' if change > 0 else 'lighter'}."
             )
             if table.vehicle.mass_kg:
                 params["_mass_change_kg"] = change * table.vehicle.mass_kg
                 text += f" That is {change * table.vehicle.mass_kg:+.2f} kg."
             if s.voltage_v is None:
-                text += " (Both flights assumed to start on a full battery: no voltage logged.)"
-            findings.append(
-                _finding(
-                    "mass_change",
-                    params,
-                    {"mass_change": se},
-                    text,
-                    "thrust",
-                    float(np.sqrt(final.sse / len(y))),
-                    float(np.sqrt(final.sse / len(y))),
-                    "over the whole flight",
-                    z,
+                text += (
+                    " Neither log has the battery voltage, so a battery less charged at "
+                    "take-off than on the reference day would look the same."
                 )
+            found = _finding(
+                "mass_change",
+                params,
+                {"mass_change": se},
+                text,
+                "thrust",
+                float(np.sqrt(np.mean((y - k_ref * S) ** 2))),
+                float(np.sqrt(np.mean((y - final.k * S) ** 2))),
+                "over the whole flight",
+                z,
             )
+            if s.voltage_v is None:
+                found.indistinguishable_from.append("battery_sag")
+            findings.append(found)
 
     # Drag in forward flight.
     if s.horizontal_mps2 is not None and s.v_body_mps is not None:
@@ -648,6 +653,7 @@ def analyze_identified(
                 )
     step("drag", 4)
 
+    notes = _fact_notes(table, s, diagnostics, any(f.effect == "weak_motor" for f in findings))
     mismatches = _mismatches(s, rows, y, nominal_fit, S)
     airborne_s = float(len(air) * dt)
     result = IdentifiedAnalysis(
@@ -665,6 +671,7 @@ def analyze_identified(
             "mass change is only tested against a reference flight (--reference)"
             if ref_vehicle is None
             else "",
+            *notes,
         ],
         read_warnings=warnings,
         table=table,
@@ -675,6 +682,49 @@ def analyze_identified(
         result.report_files = _plot(Path(report_dir), s, rows, y, nominal_fit, final, S)
     step("report", 5)
     return result
+
+
+def _fact_notes(
+    table: FlightTable, s: Samples, diagnostics: dict[str, object], weak_found: bool
+) -> list[str]:
+    """Plain facts the identification shows beside the findings: how the motors share the
+    work, and how the stack's own thrust command compares with the thrust the motion shows."""
+    out = []
+    air = s.airborne
+    share = s.u[air].mean(axis=0) / s.u[air].mean()
+    if len(share) > 1:
+        lo, hi = int(np.argmin(share)), int(np.argmax(share))
+        text = (
+            "Motor command shares (each motor's mean command over the mean of all, the log's "
+            "numbering): "
+            + ", ".join(f"{i + 1}: {x:.3f}" for i, x in enumerate(share))
+            + f"; motor {hi + 1} works hardest ({100 * (share[hi] - 1):+.1f} %), motor "
+            f"{lo + 1} least ({100 * (share[lo] - 1):+.1f} %)."
+        )
+        cand = diagnostics.get("motors", {}).get("candidate")
+        if cand and not weak_found:
+            z = cand["loss"] / max(cand["se"], 1e-12)
+            text += (
+                f" As one weak motor this would be motor {cand['motor']} with "
+                f"{100 * cand['loss']:.0f} +- {100 * cand['se']:.0f} % less thrust (z = {z:.1f}), "
+                f"which explains {100 * cand['explained']:.0f} % of the moment imbalance: "
+            )
+            text += (
+                "not called a fault (an accepted weak motor needs z >= 5, a loss of at least "
+                f"{100 * MATERIAL['weak_motor']:.0f} % and the imbalance along that motor's arm "
+                "and spin)."
+            )
+        out.append(text)
+    if "thrust_cmd_n" in table and table.vehicle.mass_kg:
+        cmd = np.interp(s.t_s, table["thrust_cmd_n"].t_s, table["thrust_cmd_n"].values)
+        measured = table.vehicle.mass_kg * s.thrust_mps2[air]
+        ratio = float(np.median(cmd[air]) / np.median(measured))
+        out.append(
+            f"The stack's own thrust command is {ratio:.2f} times the thrust its motion shows "
+            f"(median {np.median(cmd[air]):.2f} N against {np.median(measured):.2f} N for "
+            f"{table.vehicle.mass_kg:g} kg): its thrust model is off by that factor."
+        )
+    return out
 
 
 def _mismatches(
