@@ -1,6 +1,6 @@
 """An imported hardware log in the real dashboard in real headless chromium: the Record tab
 lists a DataFlash binary log put in the recordings folder, replays it, scrubs to a time and
-shows the height there; the Analyze tab analyses it and says the vehicle has no model yet."""
+shows the height there; the Analyze tab analyses it against the vehicle identified from the log."""
 
 from __future__ import annotations
 
@@ -72,7 +72,7 @@ def test_imported_log_replays_scrubs_and_analyses(tmp_path):
             choose(page, "File to analyze", NAME)
             time.sleep(0.3)
             press(page, "Analyze")
-            page.get_by_text("no model for this vehicle yet").first.wait_for(timeout=60_000)
+            page.get_by_text("identified from the log").first.wait_for(timeout=60_000)
             assert page.get_by_text("nothing significant is missing").count() == 0
             browser.close()
     finally:

@@ -59,7 +59,7 @@ def test_analyze_panel_verdict_for_an_imported_log(tmp_path):
     result = analyze(str(path))
     data = result.to_json()
     text = verdict_markdown(Snapshot(state="done", recording=str(path), result=data))
-    assert "no model for this vehicle yet" in text
+    assert "Verdict against the vehicle identified from the log" in text
     phases = data["diagnostics"]["import"]["phases"]
     # The barometer counts as airborne 1 m above the floor: 7 s climbing, 21.3 s descending.
     assert phases["takeoff_s"] == pytest.approx(7.0, abs=0.2)

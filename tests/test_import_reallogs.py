@@ -165,7 +165,7 @@ def test_analyze_and_import_cli(tmp_path, capsys):
     out = tmp_path / "a.json"
     assert main(["analyze", str(reallog(PX4)), "--json", str(out)]) == 0
     text = capsys.readouterr().out
-    assert "no model for this vehicle yet" in text and "Lacks:" in text
+    assert "Nominal model identified from this flight" in text and "Lacks:" in text
     data = json.loads(out.read_text())
     assert data["format"] == "quadrec-analysis/1" and data["findings"] == []
     phases = data["diagnostics"]["import"]["phases"]

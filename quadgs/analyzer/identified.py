@@ -323,6 +323,10 @@ def geometry_of(table: FlightTable, motor_count: int) -> Geometry | None:
     frame = (v.frame or "").lower()
     if motor_count not in FRAME_OF_MOTORS or "x8" in frame or "coax" in frame:
         return None
+    if table.kind.startswith("ardupilot") and motor_count != 4:
+        # ArduCopter numbers its hexa and octo motors differently from PX4; its quad X is
+        # PX4's.
+        return None
     xy, spin = frame_geometry(FRAME_OF_MOTORS[motor_count], 1.0)
     return Geometry(xy, spin, f"assumed: PX4's {FRAME_OF_MOTORS[motor_count]} numbering")
 

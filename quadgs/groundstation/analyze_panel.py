@@ -320,7 +320,7 @@ def verdict_markdown(snap: Snapshot) -> str:
     )
     imported = (data.get("diagnostics") or {}).get("import")
     if imported:
-        return f"{import_markdown(imported)}\n\n{head}"
+        return f"{import_markdown(imported, data)}\n\n{head}"
     if verdict:
         n = len(verdict)
         what = (
@@ -337,8 +337,9 @@ def verdict_markdown(snap: Snapshot) -> str:
     return f"{what}\n\n{head}"
 
 
-def import_markdown(imported: dict[str, object]) -> str:
-    """A log of another flight stack: no model yet; where it flies, what it has and lacks."""
+def import_markdown(imported: dict[str, object], data: dict[str, object] | None = None) -> str:
+    """A log of another flight stack: the verdict against the vehicle identified from it (or
+    that it could not be identified); where it flies, what it has and lacks."""
     phases = imported.get("phases") or {}
     vehicle = imported.get("vehicle") or {}
 
@@ -351,8 +352,22 @@ def import_markdown(imported: dict[str, object]) -> str:
         str(vehicle.get("frame") or ""),
         f"{vehicle.get('mass_kg')} kg" if vehicle.get("mass_kg") is not None else "",
     ]
+    data = data or {}
+    verdict = list(data.get("verdict", []))  # type: ignore[arg-type]
+    if "identified" not in (data.get("diagnostics") or {}):  # type: ignore[operator]
+        what = "**Verdict: no model for this vehicle yet**"
+    elif verdict:
+        what = (
+            "**Verdict against the vehicle identified from the log: its model lacks "
+            f"{', '.join(verdict)}**"
+        )
+    else:
+        what = (
+            "**Verdict against the vehicle identified from the log: nothing significant is "
+            "missing**"
+        )
     lines = [
-        "**Verdict: no model for this vehicle yet** (imported "
+        f"{what} (imported "
         f"{imported.get('kind')} log; {', '.join(f for f in facts if f) or 'vehicle not stated'}).",
         f"Take-off {at('takeoff_s', 'before the log starts')}, landing "
         f"{at('landing_s', 'after the log ends')} (height from "

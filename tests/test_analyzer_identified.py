@@ -1,0 +1,112 @@
+"""Vehicles that are not the thesis vehicle: the model identified from the log, and the effects
+found against it, on generic simulated multirotors written as research-stack logs and on the
+shared hardware logs."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from reallogs_support import needs_reallogs, reallog
+
+from quadgs.analyzer.core import analyze
+from quadgs.cli import main
+from quadgs.simulator.multirotor import (
+    MultirotorEffects,
+    random_airframe,
+    random_plan,
+    simulate_multirotor,
+)
+from quadgs.simulator.multirotor_log import bracket_lines
+
+PX4 = "px4/esc_status_log.ulg"
+ACSL_0613 = "acsl/log_20240613_115633.log.gz"
+ACSL_0621 = "acsl/log_20240621_103807.log.gz"
+
+
+def _fly(path, n_motors, effects, seed, aggressive=False, low_hover=False):
+    rng = np.random.default_rng(seed)
+    params = random_airframe(rng, n_motors)
+    flight = simulate_multirotor(params, random_plan(rng, aggressive, low_hover), effects, seed)
+    path.write_text("".join(bracket_lines(flight)))
+    return flight, params
+
+
+def test_a_concealed_weak_motor_is_named_in_the_logs_numbering(tmp_path):
+    log = tmp_path / "hexa.log"
+    _fly(log, 6, MultirotorEffects(weak_motor=4, weak_loss=0.3), seed=5)
+    result = analyze(log)
+    weak = [f for f in result.findings if f.effect == "weak_motor"]
+    assert len(weak) == 1, result.summary()
+    assert weak[0].parameters["motor"] == 4
+    assert weak[0].parameters["loss"] == pytest.approx(0.3, abs=0.06)
+    assert "motor 4" in result.summary()
+    assert result.verdict == ["weak_motor"]
+
+
+def test_an_aggressive_healthy_flight_is_not_a_motor_fault(tmp_path):
+    log = tmp_path / "quad.log"
+    flight, _ = _fly(log, 4, MultirotorEffects(), seed=0, aggressive=True)
+    # The flight is hard enough that a motor working above its share over a short stretch
+    # would be mistaken for a weak one: tilts past 40 deg, one motor at over 1.3x the mean
+    # for whole seconds.
+    c = flight.columns
+    assert np.degrees(np.arccos(1 - 2 * (c["q1"] ** 2 + c["q2"] ** 2))).max() > 40.0
+    u = flight.motor_command
+    on = u.mean(axis=1) > 0.15
+    share = u[on] / u[on].mean(axis=1, keepdims=True)
+    assert (share.max(axis=1) > 1.3).sum() > 100
+    result = analyze(log)
+    assert result.findings == [], result.summary()
+    assert "Verdict: nothing significant is missing from the identified model." in (
+        result.summary()
+    )
+
+
+def test_a_mass_change_against_the_reference_flight(tmp_path, capsys):
+    rng = np.random.default_rng(11)
+    params = random_airframe(rng, 8)
+    ref = simulate_multirotor(params, random_plan(rng, False, False), MultirotorEffects(), 1)
+    heavy = simulate_multirotor(
+        params, random_plan(rng, False, False), MultirotorEffects(mass_scale=1.2), 2
+    )
+    (tmp_path / "ref.log").write_text("".join(bracket_lines(ref)))
+    (tmp_path / "heavy.log").write_text("".join(bracket_lines(heavy)))
+    alone = analyze(tmp_path / "heavy.log")
+    assert "mass_change" not in alone.verdict
+    assert any("--reference" in n for n in alone.notes)
+    out = tmp_path / "a.json"
+    args = ["analyze", str(tmp_path / "heavy.log"), "--reference", str(tmp_path / "ref.log")]
+    assert main([*args, "--json", str(out)]) == 0
+    assert "heavier" in capsys.readouterr().out
+    data = json.loads(out.read_text())
+    assert data["format"] == "quadrec-analysis/1"
+    mass = next(f for f in data["findings"] if f["effect"] == "mass_change")
+    assert mass["parameters"]["mass_change"] == pytest.approx(0.2, abs=0.02)
+
+
+@needs_reallogs
+def test_the_px4_logs_unequally_loaded_motors_are_seen_but_not_called_a_fault():
+    # The shared README: ESC rpm [2247, 2388, 2386, 2518] and current [5.2, 6.3, 6.6, 8.0] A
+    # while airborne: motor 4 works hardest, motor 1 least.
+    result = analyze(reallog(PX4))
+    shares = result.diagnostics["identified"]["motors"]["command_share"]
+    assert int(np.argmax(shares)) == 3 and int(np.argmin(shares)) == 0
+    assert result.findings == []
+    assert result.nominal.motor_count == 4
+    assert result.nominal.hover_command == pytest.approx(0.54, abs=0.03)
+
+
+@needs_reallogs
+def test_the_x8_against_its_other_flight_and_its_stacks_thrust_model():
+    result = analyze(reallog(ACSL_0613), reference=reallog(ACSL_0621))
+    mass = next(f for f in result.findings if f.effect == "mass_change")
+    # The same lift took about 1.2x the command on 13 June (U1 26.30 N against 23.09 N).
+    assert mass.parameters["mass_change"] == pytest.approx(0.215, abs=0.03)
+    assert "battery_sag" in mass.indistinguishable_from
+    note = next(n for n in result.notes if "thrust command is" in n)
+    ratio = float(note.split("thrust command is ")[1].split(" times")[0])
+    # U1 = 26.3 N hover for m g = 18.8 N.
+    assert ratio == pytest.approx(1.4, abs=0.06)
+    assert any("weak-motor test is not run" in w for w in result.read_warnings)
