@@ -8,6 +8,8 @@ error and the held-out improvement; the false-positive rate on the no-effect fli
 smallest magnitude detected at least half the time.
 
     .venv/bin/python benchmarks/eval_analyzer.py --out /tmp/eval [--workers 2] [--quick]
+
+``--sets foreign`` runs benchmarks/eval_foreign.py instead (generic 4/6/8-motor vehicles).
 """
 
 from __future__ import annotations
@@ -309,6 +311,13 @@ def table(rows: list[dict[str, object]]) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    rest = list(sys.argv[1:] if argv is None else argv)
+    if "--sets" in rest and rest[rest.index("--sets") + 1 :][:1] == ["foreign"]:
+        # Vehicles that are not the thesis vehicle: their own set and flags (eval_foreign.py).
+        import eval_foreign
+
+        i = rest.index("--sets")
+        return eval_foreign.main(rest[:i] + rest[i + 2 :])
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--out", default="/tmp/quadgs_eval", help="directory for recordings")
     parser.add_argument("--workers", type=int, default=2, help="processes (at most 2 here)")

@@ -110,3 +110,16 @@ def test_the_x8_against_its_other_flight_and_its_stacks_thrust_model():
     # U1 = 26.3 N hover for m g = 18.8 N.
     assert ratio == pytest.approx(1.4, abs=0.06)
     assert any("weak-motor test is not run" in w for w in result.read_warnings)
+
+
+def test_a_motor_that_fails_mid_flight_is_located_in_time(tmp_path):
+    log = tmp_path / "quad.log"
+    _fly(log, 4, MultirotorEffects(weak_motor=3, weak_loss=0.45, weak_from_s=30.0), seed=4)
+    result = analyze(log)
+    weak = next(f for f in result.findings if f.effect == "weak_motor")
+    assert weak.parameters["motor"] == 3
+    # Located to the 2 s block where the moment balance steps; the loss is the one after it.
+    assert weak.parameters["_onset_s"] == pytest.approx(30.0, abs=3.0)
+    assert weak.parameters["loss"] == pytest.approx(0.45, abs=0.06)
+    # The thrust it no longer makes is the motor's, not the battery's.
+    assert "battery_sag" not in result.verdict

@@ -28,6 +28,9 @@ LAG_GRID_S = (0.0, 0.01, 0.02, 0.03, 0.04, 0.05, 0.06, 0.08, 0.1)
 IDLE_COMMAND = 0.15
 #: Height above the resting level [m] from which the vehicle counts as airborne.
 AIRBORNE_ABOVE_M = 0.08
+#: Time [s] left out at each end of an airborne stretch: the floor's push at take-off and
+#: touch-down reaches the specific thrust through the derivative filters.
+CONTACT_MARGIN_S = 0.5
 
 
 @dataclass(frozen=True)
@@ -283,6 +286,7 @@ def samples_of(table: FlightTable) -> Samples:
         airborne &= ~(landed > 0.5)
     if np.isfinite(height).any():
         airborne &= np.nan_to_num(height, nan=1.0) > AIRBORNE_ABOVE_M
+    airborne = _trim_runs(airborne, t, CONTACT_MARGIN_S)
     att_err = np.full(len(t), np.nan)
     sp = _on(table, "attitude_sp_rad", t)
     if sp is not None:
@@ -305,6 +309,16 @@ def samples_of(table: FlightTable) -> Samples:
         sources=sources,
         warnings=warnings,
     )
+
+
+def _trim_runs(mask: np.ndarray, t_s: np.ndarray, margin_s: float) -> np.ndarray:
+    """``mask`` with ``margin_s`` [s] cut from both ends of each run of True."""
+    out = mask.copy()
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(np.int8), [0]])))
+    for a, b in zip(edges[::2], edges[1::2], strict=True):
+        keep = (t_s[a:b] >= t_s[a] + margin_s) & (t_s[a:b] <= t_s[b - 1] - margin_s)
+        out[a:b] = keep
+    return out
 
 
 def geometry_of(table: FlightTable, motor_count: int) -> Geometry | None:

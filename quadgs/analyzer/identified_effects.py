@@ -4,7 +4,7 @@ The nominal model is identified from the data (:mod:`quadgs.analyzer.identified`
 flight, or from a reference flight of the same vehicle. Each left-out effect is a candidate
 with its own regressor; one is accepted when its parameter is material, its robust z above
 :data:`Z_MIN` and it predicts held-out time blocks better than the nominal model (blocked
-cross-validation over :data:`FOLDS` contiguous pieces of the flight). The result is the same
+cross-validation: :data:`BLOCK_S` blocks dealt out to :data:`FOLDS` folds). The result is the same
 ``quadrec-analysis/1`` object as for the thesis vehicle, located in the imported time base.
 
 Candidates (all judged on airborne samples):
@@ -29,7 +29,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.optimize import minimize_scalar
+from scipy.optimize import minimize
 
 from quadgs.analyzer.core import Finding
 from quadgs.analyzer.errors import AnalysisError
@@ -65,7 +65,7 @@ SATURATED = 0.98
 
 @dataclass
 class _Fit:
-    """One vertical-channel model: specific thrust = k S (1 + b x) g_ge(a)."""
+    """One vertical-channel model: specific thrust = k S sag(b, x) g(a, h)."""
 
     k: float
     b: float
@@ -74,6 +74,23 @@ class _Fit:
     se_b: float
     se_a: float
     sse: float
+    quadratic: bool
+
+    def factor(self, x: np.ndarray | None, h: np.ndarray | None) -> np.ndarray | float:
+        """sag(b, x) g(a, h) (1 where a term is left out)."""
+        return _sag_factor(x, self.b, self.quadratic) * (
+            _ge_factor(h, self.a) if h is not None else 1.0
+        )
+
+
+def _sag_factor(x: np.ndarray | None, b: float, quadratic: bool) -> np.ndarray | float:
+    """Thrust per command left by the battery: ``1 + b x`` for ``x = (V / V_0)^2 - 1``, or
+    ``(1 - b q)^2`` for the energy drawn ``q`` (0 at the start, 1 at the end) when the log
+    has no voltage (the voltage falls about linearly with charge; thrust goes with its
+    square)."""
+    if x is None:
+        return 1.0
+    return (1.0 - b * x) ** 2 if quadratic else 1.0 + b * x
 
 
 def _blocks(t_s: np.ndarray, rows: np.ndarray, n: int) -> list[np.ndarray]:
@@ -83,42 +100,64 @@ def _blocks(t_s: np.ndarray, rows: np.ndarray, n: int) -> list[np.ndarray]:
     return [rows[(t >= edges[i]) & (t < edges[i + 1])] for i in range(n)]
 
 
+def _folds(t_s: np.ndarray, n: int) -> list[np.ndarray]:
+    """Positions (into ``t_s``) of ``n`` held-out folds: :data:`BLOCK_S` blocks of time dealt
+    out in turn, so that every fold spans the flight (an effect seen only at its end, like a
+    low hover before landing, is never extrapolated from the rest) while neighbouring,
+    correlated samples stay together."""
+    block = np.floor((t_s - t_s[0]) / BLOCK_S).astype(int)
+    return [np.flatnonzero(block % n == k) for k in range(n)]
+
+
 def _ge_factor(h: np.ndarray, a: float) -> np.ndarray:
     x = a / np.maximum(h, 0.05) ** 2
     return 1.0 / (1.0 - np.minimum(x, 0.5))
 
 
-def _vertical_fit(y: np.ndarray, S: np.ndarray, x: np.ndarray | None, h: np.ndarray | None) -> _Fit:
-    """Least squares of ``y = k S (1 + b x) g(a, h)``; ``x`` or ``h`` None leaves it out."""
+def _vertical_fit(
+    y: np.ndarray, S: np.ndarray, x: np.ndarray | None, h: np.ndarray | None, quadratic: bool
+) -> _Fit:
+    """Least squares of ``y = k S sag(b, x) g(a, h)``; ``x`` or ``h`` None leaves it out.
 
-    def linear(a: float) -> tuple[np.ndarray, float, np.ndarray]:
-        g = _ge_factor(h, a) if h is not None else 1.0
-        cols = [S * g] + ([S * g * x] if x is not None else [])
-        X = np.column_stack(cols)
-        beta, *_ = np.linalg.lstsq(X, y, rcond=None)
-        e = y - X @ beta
-        return beta, float(e @ e), X
+    ``k`` is linear and profiled out; ``b`` and ``a`` are searched within physical bounds,
+    their standard errors from the curvature of the residual sum of squares, inflated for
+    correlated residuals.
+    """
+    names = [n for n, v in (("b", x), ("a", h)) if v is not None]
 
-    a = 0.0
-    if h is not None:
-        res = minimize_scalar(
-            lambda aa: linear(aa)[1], bounds=(0.0, 0.05), method="bounded", options={"xatol": 1e-6}
+    def profile(theta: np.ndarray) -> tuple[float, float, np.ndarray]:
+        p = dict(zip(names, theta, strict=True))
+        z = S * _sag_factor(x, p.get("b", 0.0), quadratic)
+        if h is not None:
+            z = z * _ge_factor(h, p["a"])
+        k = float(z @ y / (z @ z))
+        e = y - k * z
+        return k, float(e @ e), z
+
+    bounds = {"b": (-0.5, 0.9) if quadratic else (-5.0, 5.0), "a": (0.0, 0.05)}
+    theta = np.zeros(len(names))
+    if names:
+        res = minimize(
+            lambda th: profile(th)[1] / len(y),
+            theta,
+            method="L-BFGS-B",
+            bounds=[bounds[n] for n in names],
         )
-        a = float(res.x)
-    beta, sse, X = linear(a)
-    sigma2 = sse / max(1, len(y) - X.shape[1] - (h is not None))
-    # A robust (block) standard error: the residuals are not white.
-    cov = _block_cov(X, y - X @ beta, sigma2)
-    k = float(beta[0])
-    b = float(beta[1] / beta[0]) if x is not None else 0.0
-    se_k = float(np.sqrt(cov[0, 0]))
-    se_b = float(np.sqrt(cov[1, 1]) / abs(beta[0])) if x is not None else 0.0
-    se_a = 0.0
-    if h is not None:
-        eps = max(1e-5, 0.05 * a)
-        d = (linear(a + eps)[1] + linear(max(0.0, a - eps))[1] - 2 * sse) / eps**2
-        se_a = float(np.sqrt(2 * sigma2 / max(d, 1e-30)) * _inflation(y - X @ beta))
-    return _Fit(k, b, a, se_k, se_b, se_a, sse)
+        theta = res.x
+    k, sse, z = profile(theta)
+    sigma2 = sse / max(1, len(y) - 1 - len(names))
+    infl = _inflation(y - k * z)
+    se = dict.fromkeys(("b", "a"), 0.0)
+    for i, n in enumerate(names):
+        eps = max(1e-5, 0.02 * abs(theta[i]))
+        up, down = theta.copy(), theta.copy()
+        up[i] += eps
+        down[i] -= eps
+        curv = (profile(up)[1] + profile(down)[1] - 2 * sse) / eps**2
+        se[n] = float(np.sqrt(2 * sigma2 / max(curv, 1e-30)) * infl)
+    p = dict(zip(names, theta, strict=True))
+    se_k = float(np.sqrt(sigma2 / (z @ z)) * infl)
+    return _Fit(k, p.get("b", 0.0), p.get("a", 0.0), se_k, se["b"], se["a"], sse, quadratic)
 
 
 def _inflation(e: np.ndarray, lag: int = 50) -> float:
@@ -184,100 +223,137 @@ class WeakMotor:
     after: float
 
 
-def _moment_balance(
-    s: Samples, vehicle: IdentifiedVehicle, air: np.ndarray
-) -> tuple[WeakMotor | None, dict[str, object]]:
-    """Which single motor, if any, explains the flight's mean moment imbalance."""
-    geo = vehicle.geometry
-    F = lagged_square(s.t_s, s.u, vehicle.lag_s)
-    G = geo.moment_rows
-    blocks = [
-        b
-        for b in _blocks(s.t_s, air, max(4, int((s.t_s[air][-1] - s.t_s[air][0]) / BLOCK_S)))
-        if len(b) > 10
-    ]
-    fbar = np.array([F[b].mean(axis=0) for b in blocks])
-    scale = fbar.mean(axis=1, keepdims=True)
-    v_blocks = (fbar @ G.T) / scale  # (blocks, 3) imbalance in units of one motor's thrust
+def _best_motor(v_blocks: np.ndarray, fbar: np.ndarray, G: np.ndarray) -> tuple | None:
+    """The single motor whose weakness explains the blocks' mean imbalance best:
+    (index, share of the imbalance explained, loss, its standard error, yaw share)."""
     v = v_blocks.mean(axis=0)
-    se_v = v_blocks.std(axis=0, ddof=1) / np.sqrt(len(blocks))
+    # The scatter from the median absolute deviation: a fast yaw turn's unbalanced moment is
+    # split over two neighbouring blocks and cancels in the mean, but would swamp a variance.
+    mad = np.median(np.abs(v_blocks - np.median(v_blocks, axis=0)), axis=0)
+    se_v = 1.4826 * mad / np.sqrt(len(v_blocks))
     share = fbar.mean(axis=0) / fbar.mean()
-    diag = {
-        "moment_imbalance": [float(x) for x in v],
-        "moment_imbalance_se": [float(x) for x in se_v],
-        "command_share": [float(x) for x in share],
-    }
     best = None
-    for j in range(s.u.shape[1]):
+    for j in range(G.shape[1]):
         g = G[:, j]
         d = float(g @ v / (g @ g))
         r = v - d * g
         explained = 1.0 - float(r @ r) / max(float(v @ v), 1e-30)
-        se_d = float(np.sqrt(np.sum((g * se_v) ** 2)) / (g @ g))
         if d > 0 and (best is None or explained > best[1]):
-            best = (j, explained, d, se_d)
+            # d is the loss times motor j's share of the work; the loss is d / share_j.
+            se_d = float(np.sqrt(np.sum((g * se_v) ** 2)) / (g @ g))
+            yaw_share = float(v[2] * g[2] / (d * g[2] ** 2))
+            best = (j, explained, d / share[j], se_d / share[j], yaw_share)
+    return best
+
+
+def _moment_balance(
+    s: Samples, vehicle: IdentifiedVehicle, air: np.ndarray
+) -> tuple[WeakMotor | None, dict[str, object]]:
+    """Which single motor, if any, explains the flight's mean moment imbalance (from the
+    moment it started, for a motor that failed during the flight)."""
+    F = lagged_square(s.t_s, s.u, vehicle.lag_s)
+    G = vehicle.geometry.moment_rows
+    n_blocks = max(4, int((s.t_s[air][-1] - s.t_s[air][0]) / BLOCK_S))
+    blocks = [b for b in _blocks(s.t_s, air, n_blocks) if len(b) > 10]
+    fbar = np.array([F[b].mean(axis=0) for b in blocks])
+    # Each block's mean imbalance, in units of one motor's thrust times the arm.
+    v_blocks = (fbar @ G.T) / fbar.mean(axis=1, keepdims=True)
+    diag = {
+        "moment_imbalance": [float(x) for x in v_blocks.mean(axis=0)],
+        "command_share": [float(x) for x in fbar.mean(axis=0) / fbar.mean()],
+    }
+    best = _best_motor(v_blocks, fbar, G)
     if best is None:
         return None, diag
-    j, explained, d, se_d = best
-    # d is the loss times motor j's share; the loss itself is d / share_j.
-    loss = d / share[j]
-    yaw_share = float(v[2] * G[2, j] / (d * G[2, j] ** 2)) if d > 0 else 0.0
-    # Held-out: each block's imbalance predicted by the others' fitted motor j.
+    first = _onset(v_blocks, G[:, best[0]])
+    onset = None
+    if first is not None:
+        onset = _refine_onset(s, F, G, best[0], blocks, first, v_blocks)
+        v_blocks, fbar = v_blocks[first:], fbar[first:]
+        blocks = blocks[first:]
+        best = _best_motor(v_blocks, fbar, G)
+        if best is None:
+            return None, diag
+    j, explained, loss, se, yaw_share = best
+    # Held-out: each block's imbalance predicted by motor j fitted on the other blocks.
+    g = G[:, j]
     e_before = np.sum(v_blocks**2, axis=1)
     e_after = []
-    for i in range(len(blocks)):
+    for i in range(len(v_blocks)):
         rest = np.delete(v_blocks, i, axis=0).mean(axis=0)
-        di = float(G[:, j] @ rest / (G[:, j] @ G[:, j]))
-        e_after.append(float(np.sum((v_blocks[i] - di * G[:, j]) ** 2)))
+        e_after.append(float(np.sum((v_blocks[i] - float(g @ rest / (g @ g)) * g) ** 2)))
     sat = s.u[:, j] >= SATURATED
     dt = float(np.median(np.diff(s.t_s)))
-    sat_s = float(np.sum(sat[air]) * dt)
     lost = None
-    if sat.any() and np.isfinite(s.attitude_error_deg).any():
+    if np.isfinite(s.attitude_error_deg).any():
         bad = sat & (np.nan_to_num(s.attitude_error_deg) > 30.0)
-        if bad.any():
-            lost = float(s.t_s[np.argmax(bad)])
-    elif sat.any():
+    else:
         bad = sat & (s.tilt_deg > 60.0)
-        if bad.any():
-            lost = float(s.t_s[np.argmax(bad)])
-    onset = _onset(s, blocks, v_blocks, G[:, j])
-    return (
-        WeakMotor(
-            motor=j + 1,
-            loss=float(loss),
-            se=float(se_d / share[j]),
-            explained=explained,
-            yaw_share=yaw_share,
-            saturated_s=sat_s,
-            lost_control_s=lost,
-            onset_s=onset,
-            before=float(np.sqrt(np.mean(e_before))),
-            after=float(np.sqrt(np.mean(e_after))),
-        ),
-        diag,
+    if bad.any():
+        lost = float(s.t_s[np.argmax(bad)])
+    weak = WeakMotor(
+        motor=j + 1,
+        loss=float(loss),
+        se=float(se),
+        explained=explained,
+        yaw_share=yaw_share,
+        saturated_s=float(np.sum(sat[air]) * dt),
+        lost_control_s=lost,
+        onset_s=onset,
+        before=float(np.sqrt(np.mean(e_before))),
+        after=float(np.sqrt(np.mean(e_after))),
     )
+    return weak, diag
 
 
-def _onset(
-    s: Samples, blocks: list[np.ndarray], v_blocks: np.ndarray, g: np.ndarray
-) -> float | None:
-    """Start time of the motor's weakness when a step fits its block values far better than a
-    constant (a motor that failed during the flight)."""
+def _refine_onset(
+    s: Samples,
+    F: np.ndarray,
+    G: np.ndarray,
+    j: int,
+    blocks: list[np.ndarray],
+    first: int,
+    v_blocks: np.ndarray,
+) -> float:
+    """The onset time [s] to a quarter second: the first 0.25 s piece of the blocks around the
+    step whose imbalance along the motor is past half-way from before to after."""
+    g = G[:, j]
+    d = v_blocks @ g / (g @ g)
+    half = 0.5 * (np.median(d[:first]) + np.median(d[first:]))
+    rows = np.concatenate(blocks[max(0, first - 1) : first + 1])
+    t = s.t_s[rows]
+    for a in np.arange(t[0], t[-1], 0.25):
+        piece = rows[(t >= a) & (t < a + 0.25)]
+        if len(piece) < 3:
+            continue
+        f = F[piece].mean(axis=0)
+        if float((G @ f) @ g) / f.mean() / (g @ g) > half:
+            return float(a)
+    return float(s.t_s[blocks[first][0]])
+
+
+def _onset(v_blocks: np.ndarray, g: np.ndarray) -> int | None:
+    """First block of a motor's weakness when its block values step up from a healthy level
+    (a motor that failed during the flight).
+
+    Medians and the median absolute deviation, not means: a fast yaw turn splits its
+    unbalanced yaw moment over two neighbouring blocks, one high and one low.
+    """
     d = v_blocks @ g / (g @ g)
     n = len(d)
     if n < 6:
         return None
-    sse0 = float(np.sum((d - d.mean()) ** 2))
     best = None
     for c in range(2, n - 1):
-        sse = float(np.sum((d[:c] - d[:c].mean()) ** 2) + np.sum((d[c:] - d[c:].mean()) ** 2))
-        if best is None or sse < best[0]:
-            best = (sse, c)
-    sse, c = best
-    if d[:c].mean() > 0.25 * d[c:].mean() or sse > 0.2 * sse0:
+        a, b = np.median(d[:c]), np.median(d[c:])
+        mad = np.median(np.abs(np.concatenate([d[:c] - a, d[c:] - b])))
+        z = (b - a) / max(1.4826 * mad * np.sqrt(1 / c + 1 / (n - c)), 1e-12)
+        if best is None or z > best[0]:
+            best = (z, c, a, b)
+    z, c, a, b = best
+    if z < Z_MIN or a > 0.3 * b:
         return None
-    return float(s.t_s[blocks[c][0]])
+    return c
 
 
 def _finding(
@@ -386,7 +462,6 @@ def analyze_identified(
     elif geometry is not None and geometry.source.startswith("assumed"):
         warnings.append(f"motor positions {geometry.source}")
     air = np.flatnonzero(s.airborne)
-    # Leave out the first and last second of each airborne run (touch-down transients).
     ref_vehicle = None
     if reference is not None:
         rs = samples_of(reference)
@@ -399,7 +474,7 @@ def analyze_identified(
     diagnostics: dict[str, object] = {"nominal": vehicle.describe()}
     dt = float(np.median(np.diff(s.t_s)))
     t = s.t_s
-    weights = np.ones(M)
+    weights = np.ones((len(t), M))
 
     # Weak or failing motor.
     if geometry is not None:
@@ -417,7 +492,8 @@ def analyze_identified(
                 "yaw_share": weak.yaw_share,
             }
             if material and significant and consistent and weak.after < weak.before:
-                weights[weak.motor - 1] = 1.0 - weak.loss
+                weak_rows = t >= (weak.onset_s or -np.inf)
+                weights[weak_rows, weak.motor - 1] = 1.0 - weak.loss
                 params = {"motor": float(weak.motor), "loss": weak.loss}
                 text = (
                     f"Weak motor: motor {weak.motor} (the log's numbering) makes about "
@@ -463,16 +539,18 @@ def analyze_identified(
     if s.voltage_v is not None:
         v0 = vehicle.start_voltage_v or float(np.median(s.voltage_v[rows][:50]))
         x_sag_all = (s.voltage_v / v0) ** 2 - 1.0
+        quadratic = False
         sag_words = "as the battery voltage fell"
     else:
         drawn = np.cumsum(np.where(s.airborne, S_all, 0.0)) * dt
-        x_sag_all = -drawn / max(drawn[-1], 1e-9)
+        x_sag_all = drawn / max(drawn[-1], 1e-9)
+        quadratic = True
         sag_words = "as the flight went on (energy drawn; the log has no voltage)"
     x_sag = x_sag_all[rows]
     h_all = s.height_m
     has_h = np.isfinite(h_all[rows]).all() and np.nanmin(h_all[rows]) < 1.5
     h = h_all[rows] if has_h else None
-    folds = _blocks(t, np.arange(len(rows)), FOLDS)
+    folds = _folds(t[rows], FOLDS)
     # Where ground effect is judged: the low end of the airborne heights, not the last
     # centimetres of a landing.
     low_h = float(np.nanpercentile(h, 5)) if h is not None else float("nan")
@@ -480,20 +558,23 @@ def analyze_identified(
     def predictor(use_sag: bool, use_ge: bool) -> Callable[[np.ndarray], Callable]:
         def fit_on(train: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
             f = _vertical_fit(
-                y[train], S[train], x_sag[train] if use_sag else None, h[train] if use_ge else None
+                y[train],
+                S[train],
+                x_sag[train] if use_sag else None,
+                h[train] if use_ge else None,
+                quadratic,
             )
 
             def resid(test: np.ndarray) -> np.ndarray:
-                g = _ge_factor(h[test], f.a) if use_ge else 1.0
-                sag = 1.0 + f.b * x_sag[test] if use_sag else 1.0
-                return y[test] - f.k * S[test] * sag * g
+                xs = x_sag[test] if use_sag else None
+                return y[test] - f.k * S[test] * f.factor(xs, h[test] if use_ge else None)
 
             return resid
 
         return fit_on
 
     chosen = {"sag": False, "ge": False}
-    nominal_fit = _vertical_fit(y, S, None, None)
+    nominal_fit = _vertical_fit(y, S, None, None, quadratic)
     for _ in range(2):
         best = None
         for name in ("sag", "ge"):
@@ -508,10 +589,12 @@ def analyze_identified(
                 predictor(trial["sag"], trial["ge"]),
                 predictor(chosen["sag"], chosen["ge"]),
             )
-            f = _vertical_fit(y, S, x_sag if trial["sag"] else None, h if trial["ge"] else None)
+            f = _vertical_fit(
+                y, S, x_sag if trial["sag"] else None, h if trial["ge"] else None, quadratic
+            )
             if name == "sag":
                 end = float(np.median(x_sag[-max(10, len(x_sag) // 50) :]))
-                size = -f.b * end
+                size = float(1.0 - _sag_factor(np.array([end]), f.b, quadratic)[0])
                 z = f.b / max(f.se_b, 1e-12)
                 ok = size >= MATERIAL["battery_sag"] and z >= Z_MIN
             else:
@@ -529,7 +612,7 @@ def analyze_identified(
                 _finding(
                     "battery_sag",
                     {"thrust_loss_at_end": size},
-                    {"thrust_loss_at_end": size * f.se_b / max(abs(f.b), 1e-12)},
+                    {"thrust_loss_at_end": abs(size) * f.se_b / max(abs(f.b), 1e-12)},
                     f"Battery sag: the same motor command made less and less thrust {sag_words};"
                     f" by the end of the flight about {100 * size:.1f} % less, so the motors "
                     "needed more command for the same lift.",
@@ -558,7 +641,9 @@ def analyze_identified(
                     z,
                 )
             )
-    final = _vertical_fit(y, S, x_sag if chosen["sag"] else None, h if chosen["ge"] else None)
+    final = _vertical_fit(
+        y, S, x_sag if chosen["sag"] else None, h if chosen["ge"] else None, quadratic
+    )
     step("thrust", 3)
 
     # Mass change against the reference flight.
@@ -613,7 +698,7 @@ def analyze_identified(
             e = fx - X @ beta
             cov = _block_cov(X, e, float(e @ e) / (len(e) - 3))
             d, se_d = float(beta[0]), float(np.sqrt(cov[0, 0]))
-            dfolds = _blocks(t, r2, FOLDS)
+            dfolds = [r2[f] for f in _folds(t[r2], FOLDS)]
             eb, ef = [], []
             for i, f in enumerate(dfolds):
                 tr = np.concatenate([g for j, g in enumerate(dfolds) if j != i])
