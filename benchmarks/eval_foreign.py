@@ -50,6 +50,9 @@ def draw(index: int, seed: int) -> dict[str, object]:
     if "weak_motor" in names:
         eff["weak_motor"] = int(rng.integers(1, n_motors + 1))
         eff["weak_loss"] = float(rng.uniform(0.15, 0.35))
+        if rng.random() < 0.3:
+            # A motor that fails during the flight: from 30-70 % of the plan on.
+            eff["weak_from_frac"] = float(rng.uniform(0.3, 0.7))
     if "battery_sag" in names:
         eff["battery_sag"] = float(rng.uniform(0.05, 0.12))
     if "ground_effect" in names:
@@ -84,8 +87,11 @@ def run_job(job: dict[str, object], out_dir: str) -> dict[str, object]:
 
     rng = np.random.default_rng(int(job["seed"]))
     params = random_airframe(rng, int(job["n_motors"]))
-    effects = MultirotorEffects(**job["params"])
     plan = random_plan(rng, bool(job["aggressive"]), bool(job["low_hover"]))
+    drawn = dict(job["params"])
+    if "weak_from_frac" in drawn:
+        drawn["weak_from_s"] = drawn.pop("weak_from_frac") * sum(leg.duration_s for leg in plan)
+    effects = MultirotorEffects(**drawn)
     flight = simulate_multirotor(params, plan, effects, seed=int(job["seed"]))
     out = Path(out_dir) / f"flight_{int(job['index']):03d}"
     out.mkdir(parents=True, exist_ok=True)
@@ -126,6 +132,8 @@ def _truth(flight: object, effects: object) -> dict[str, float]:
     if effects.weak_motor:
         out["weak_motor"] = effects.weak_loss
         out["motor"] = float(effects.weak_motor)
+        if effects.weak_from_s:
+            out["onset_s"] = effects.weak_from_s
     if effects.battery_sag:
         on = flight.motor_command.mean(axis=1) > 0.15
         v = flight.columns["voltage"][on]
@@ -161,6 +169,11 @@ def score(rows: list[dict[str, object]]) -> dict[str, object]:
             if hit:
                 est = float(found[e][EFFECTS[e]])
                 per[e]["err"].append(abs(est - truth[e]) / abs(truth[e]))
+    onsets = [
+        abs(float(r["found"]["weak_motor"].get("_onset_s", float("nan"))) - r["truth"]["onset_s"])
+        for r in rows
+        if "onset_s" in r["truth"] and "weak_motor" in r["found"]
+    ]
     errs = [x for p in per.values() for x in p["err"]]
     hits = [x for p in per.values() for x in p["hit"]]
     return {
@@ -177,6 +190,8 @@ def score(rows: list[dict[str, object]]) -> dict[str, object]:
         "false_positive_flights": false_pos,
         "extra_wrong_findings": wrong_extra,
         "median_param_error": float(np.median(errs)) if errs else None,
+        "failing_motors": len(onsets),
+        "median_onset_error_s": float(np.nanmedian(onsets)) if onsets else None,
     }
 
 
@@ -192,6 +207,7 @@ def table(rows: list[dict[str, object]]) -> str:
         err = "-" if p["median_param_error"] is None else f"{100 * p['median_param_error']:.1f} %"
         lines.append(f"| {e} | {p['present']} | {named} | {err} |")
     times = sorted(float(r["elapsed_s"]) for r in rows)
+    onset = s["median_onset_error_s"] if s["median_onset_error_s"] is not None else float("nan")
     lines += [
         "",
         f"{len(rows)} flights; effects named {100 * s['named']:.1f} % of the time; "
@@ -199,6 +215,8 @@ def table(rows: list[dict[str, object]]) -> str:
         f"{s['healthy_flights']}; extra wrong findings on effect flights "
         f"{s['extra_wrong_findings']}; median parameter error "
         f"{100 * s['median_param_error']:.1f} %.",
+        f"Motors failing mid-flight: {s['failing_motors']}, onset located to a median "
+        f"{onset:.1f} s (NaN: onset not reported).",
         f"Analysis time per log: median {times[len(times) // 2]:.1f} s, max {times[-1]:.1f} s.",
     ]
     return "\n".join(lines)

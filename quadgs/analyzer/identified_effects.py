@@ -179,9 +179,6 @@ def _block_cov(X: np.ndarray, e: np.ndarray, sigma2: float) -> np.ndarray:
 
 
 def _heldout_gain(
-    y: np.ndarray,
-    S: np.ndarray,
-    t: np.ndarray,
     folds: list[np.ndarray],
     full: Callable[[np.ndarray], np.ndarray],
     base: Callable[[np.ndarray], np.ndarray],
@@ -582,9 +579,6 @@ def analyze_identified(
                 continue
             trial = dict(chosen, **{name: True})
             rb, rf = _heldout_gain(
-                y,
-                S,
-                t,
                 folds,
                 predictor(trial["sag"], trial["ge"]),
                 predictor(chosen["sag"], chosen["ge"]),
