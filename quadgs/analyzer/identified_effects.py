@@ -686,7 +686,12 @@ def analyze_identified(
         r2 = np.flatnonzero(ok)
         fx = s.horizontal_mps2[r2].reshape(-1)
         vx = s.v_body_mps[r2].reshape(-1)
-        if np.percentile(np.abs(vx), 95) > 1.0:
+        if np.percentile(np.abs(vx), 95) <= 1.0:
+            warnings.append(
+                "the flight has hardly any forward flight (95 % of the time below 1 m/s): "
+                "drag is not tested"
+            )
+        else:
             X = np.column_stack([-vx, np.tile([1.0, 0.0], len(r2)), np.tile([0.0, 1.0], len(r2))])
             beta, *_ = np.linalg.lstsq(X, fx, rcond=None)
             e = fx - X @ beta
