@@ -68,6 +68,15 @@ def test_dataflash_binary_round_trip(tmp_path):
     np.testing.assert_array_equal(import_log(packed)["motor_cmd"].values, table["motor_cmd"].values)
 
 
+def test_dataflash_binary_cut(tmp_path):
+    path = tmp_path / "cut.bin"
+    data = _bin_log()
+    path.write_bytes(data[:-7])
+    table = import_log(path)
+    assert len(table["collective_cmd"]) == 200 and len(table["attitude_rad"]) == 199
+    assert any("not a whole message" in w for w in table.warnings)
+
+
 def test_dataflash_binary_broken_fmt(tmp_path, capsys):
     path = tmp_path / "broken.bin"
     path.write_bytes(encode_fmt(CTUN, length=30) + _bin_log()[CTUN.length + 3 + 86 :])
@@ -111,6 +120,9 @@ def test_dataflash_text_clock_from_gps_and_pm(tmp_path):
     np.testing.assert_allclose(t, 0.1 * np.arange(1, 301), atol=1e-6)
     assert table["collective_cmd"].values[7] == pytest.approx(0.007)
     assert table.mode_names == ("STABILIZE",)
+    packed = tmp_path / "old.log.gz"
+    packed.write_bytes(gzip.compress(path.read_bytes()))
+    np.testing.assert_array_equal(import_log(packed)["collective_cmd"].t_s, t)
 
 
 @pytest.mark.parametrize(
@@ -227,3 +239,21 @@ def test_phases_of_a_known_flight():
     assert ph.landing_s == pytest.approx(32.78, abs=0.1)
     assert [round(a) for a, _ in ph.hovers] == [8, 22]
     assert ph.airborne_s == pytest.approx(27.2, abs=0.4)
+
+
+def test_phases_follow_a_drifting_barometer():
+    # On the floor at 0 m, then 10 m up, and back on the floor that now reads -1.5 m: a
+    # barometer's drift over the flight must not make the start look airborne.
+    t = np.arange(0.0, 120.0, 0.1)
+    baro = np.interp(t, [0, 10, 20, 100, 110, 120], [0, 0, 10, 8.5, -1.5, -1.5])
+    table = FlightTable(
+        path="made-up",
+        kind="ardupilot-text",
+        series={"height_baro_m": Series(t, baro, "test")},
+        vehicle=VehicleFacts(),
+        time_origin="0",
+    )
+    ph = locate_phases(table)
+    assert ph.ground_m == pytest.approx((0.0, -1.5), abs=0.05)
+    assert ph.takeoff_s == pytest.approx(11.0, abs=0.3)  # 1 m above the floor
+    assert ph.landing_s == pytest.approx(109.0, abs=0.3)
