@@ -4,9 +4,11 @@ Generic multirotors (4, 6 and 8 motors; masses 0.8-6 kg, arms 0.15-0.45 m, hover
 0.4-0.6, rotor lags 20-60 ms, a +-2 % motor spread and a centre of mass up to 1 % of the arm
 off centre, all healthy) fly random plans with a PX4-like cascade
 (:mod:`quadgs.simulator.multirotor`); 0-2 effects are drawn at random per flight and written
-nowhere the analyzer looks: each flight is a bracket-prefixed research-stack log
-(:mod:`quadgs.simulator.multirotor_log`) with no accelerometer and no voltage column, read
-back through ``quadgs analyze`` (``analyzer.core.analyze``, with ``reference=`` a healthy
+nowhere the analyzer looks: each flight is written as a log, every other one a PX4 ULog
+(:mod:`quadgs.simulator.multirotor_ulog`: accelerometer, voltage, the frame's CA_ROTOR
+parameters) and the rest a bracket-prefixed research-stack log
+(:mod:`quadgs.simulator.multirotor_log`: no accelerometer, no voltage), read back through
+``quadgs analyze`` (``analyzer.core.analyze``, with ``reference=`` a healthy
 flight of the same airframe where one was flown). Scored: the share of effects present that
 are named (a weak motor only with the right motor number), false positives on healthy
 flights, the median parameter error.
@@ -71,6 +73,9 @@ def draw(index: int, seed: int) -> dict[str, object]:
         "low_hover": bool("ground_effect" in names or rng.random() < 0.5),
         "reference": bool("mass_change" in names or rng.random() < 0.3),
         "seed": int(rng.integers(1 << 30)),
+        # Every other flight a PX4 ULog (accelerometer, voltage, CA_ROTOR geometry), the rest
+        # research-stack bracket tables (neither, and the frame assumed from the motor count).
+        "format": "ulog" if index % 2 else "bracket",
     }
 
 
@@ -84,6 +89,7 @@ def run_job(job: dict[str, object], out_dir: str) -> dict[str, object]:
         simulate_multirotor,
     )
     from quadgs.simulator.multirotor_log import bracket_lines
+    from quadgs.simulator.multirotor_ulog import ulog_bytes
 
     rng = np.random.default_rng(int(job["seed"]))
     params = random_airframe(rng, int(job["n_motors"]))
@@ -95,16 +101,24 @@ def run_job(job: dict[str, object], out_dir: str) -> dict[str, object]:
     flight = simulate_multirotor(params, plan, effects, seed=int(job["seed"]))
     out = Path(out_dir) / f"flight_{int(job['index']):03d}"
     out.mkdir(parents=True, exist_ok=True)
-    log = out / "log.log"
-    log.write_text("".join(bracket_lines(flight)))
+
+    def write(f: object, stem: str) -> Path:
+        if job["format"] == "ulog":
+            path = out / f"{stem}.ulg"
+            path.write_bytes(ulog_bytes(f))
+        else:
+            path = out / f"{stem}.log"
+            path.write_text("".join(bracket_lines(f)))
+        return path
+
+    log = write(flight, "log")
     ref = None
     if job["reference"]:
         ref_plan = random_plan(rng, False, True)
         ref_flight = simulate_multirotor(
             params, ref_plan, MultirotorEffects(), seed=int(job["seed"]) + 1
         )
-        ref = out / "reference.log"
-        ref.write_text("".join(bracket_lines(ref_flight)))
+        ref = write(ref_flight, "reference")
     truth = _truth(flight, effects)
     (out / "truth.json").write_text(
         json.dumps({"job": job, "truth": truth, "airframe": asdict(params)})
@@ -118,6 +132,7 @@ def run_job(job: dict[str, object], out_dir: str) -> dict[str, object]:
         "n_motors": job["n_motors"],
         "aggressive": job["aggressive"],
         "reference": job["reference"],
+        "format": job["format"],
         "effects": job["effects"],
         "truth": truth,
         "found": found,
