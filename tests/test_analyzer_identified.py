@@ -13,12 +13,14 @@ from reallogs_support import needs_reallogs, reallog
 from quadgs.analyzer.core import analyze
 from quadgs.cli import main
 from quadgs.simulator.multirotor import (
+    Leg,
     MultirotorEffects,
     random_airframe,
     random_plan,
     simulate_multirotor,
 )
 from quadgs.simulator.multirotor_log import bracket_lines
+from quadgs.simulator.multirotor_ulog import ulog_bytes
 
 PX4 = "px4/esc_status_log.ulg"
 ACSL_0613 = "acsl/log_20240613_115633.log.gz"
@@ -123,3 +125,24 @@ def test_a_motor_that_fails_mid_flight_is_located_in_time(tmp_path):
     assert weak.parameters["loss"] == pytest.approx(0.45, abs=0.06)
     # The thrust it no longer makes is the motor's, not the battery's.
     assert "battery_sag" not in result.verdict
+
+
+def test_a_ulog_with_its_own_motor_numbering_names_the_motor_by_it(tmp_path):
+    # A short hover flight, its motors numbered in reverse in the log (commands and the
+    # CA_ROTOR parameters alike): PX4's default numbering would name the wrong motor.
+    params = random_airframe(np.random.default_rng(3), 4)
+    plan = [
+        Leg((0.0, 0.0, 0.0), 1.5),
+        Leg((0.0, 0.0, -2.0), 3.0),
+        Leg((4.0, 0.0, -2.0), 6.0),
+        Leg((4.0, 0.0, 0.05), 4.0),
+        Leg((4.0, 0.0, 0.05), 1.0),
+    ]
+    flight = simulate_multirotor(params, plan, MultirotorEffects(weak_motor=2, weak_loss=0.3), 3)
+    log = tmp_path / "reversed.ulg"
+    log.write_bytes(ulog_bytes(flight, motor_order=[3, 2, 1, 0]))
+    result = analyze(log)
+    weak = next(f for f in result.findings if f.effect == "weak_motor")
+    assert weak.parameters["motor"] == 3  # the simulation's motor 2 is the log's motor 3
+    assert weak.parameters["loss"] == pytest.approx(0.3, abs=0.06)
+    assert not any("assumed" in w for w in result.read_warnings)
