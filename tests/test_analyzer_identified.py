@@ -128,8 +128,9 @@ def test_a_motor_that_fails_mid_flight_is_located_in_time(tmp_path):
 
 
 def test_a_ulog_with_its_own_motor_numbering_names_the_motor_by_it(tmp_path):
-    # A short hover flight, its motors numbered in reverse in the log (commands and the
-    # CA_ROTOR parameters alike): PX4's default numbering would name the wrong motor.
+    # A short flight, its motors numbered in reverse in the log (commands and the CA_ROTOR
+    # parameters alike): the finding names the log's number, and the geometry is the log's
+    # own, not PX4's default numbering assumed.
     params = random_airframe(np.random.default_rng(3), 4)
     plan = [
         Leg((0.0, 0.0, 0.0), 1.5),
