@@ -27,6 +27,8 @@ verdict names the tie it sits in; such draws are scored, never dropped.
 
 The flights run on a process pool over all cores; :func:`run_job` is a plain top-level
 function of a picklable job (a dict), so another executor (Dask's) can run it as well.
+
+``--sets foreign`` runs benchmarks/eval_foreign.py instead (generic 4/6/8-motor vehicles).
 """
 
 from __future__ import annotations
@@ -660,6 +662,13 @@ SETS = ("single", "none", "combo", "multi")
 
 
 def main(argv: list[str] | None = None) -> int:
+    rest = list(sys.argv[1:] if argv is None else argv)
+    if "--sets" in rest and rest[rest.index("--sets") + 1 :][:1] == ["foreign"]:
+        # Vehicles that are not the thesis vehicle: their own set and flags (eval_foreign.py).
+        import eval_foreign
+
+        i = rest.index("--sets")
+        return eval_foreign.main(rest[:i] + rest[i + 2 :])
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--out", default="/tmp/quadgs_eval", help="directory for recordings")
     parser.add_argument(
