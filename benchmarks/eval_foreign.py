@@ -5,7 +5,7 @@ Generic multirotors (4, 6 and 8 motors; masses 0.8-6 kg, arms 0.15-0.45 m, hover
 off centre, all healthy) fly random plans with a PX4-like cascade
 (:mod:`quadgs.simulator.multirotor`); 0-2 effects are drawn at random per flight and written
 nowhere the analyzer looks: each flight is written as a log, every other one a PX4 ULog
-(:mod:`quadgs.simulator.multirotor_ulog`: accelerometer, voltage, the frame's CA_ROTOR
+(:mod:`quadgs.importers.multirotor_ulog`: accelerometer, voltage, the frame's CA_ROTOR
 parameters) and the rest a bracket-prefixed research-stack log
 (:mod:`quadgs.simulator.multirotor_log`: no accelerometer, no voltage), read back through
 ``quadgs analyze`` (``analyzer.core.analyze``, with ``reference=`` a healthy
@@ -82,6 +82,7 @@ def draw(index: int, seed: int) -> dict[str, object]:
 def run_job(job: dict[str, object], out_dir: str) -> dict[str, object]:
     """Fly, write, analyze one drawn flight; return its scored row."""
     from quadgs.analyzer.core import analyze
+    from quadgs.importers.multirotor_ulog import ulog_bytes
     from quadgs.simulator.multirotor import (
         MultirotorEffects,
         random_airframe,
@@ -89,7 +90,6 @@ def run_job(job: dict[str, object], out_dir: str) -> dict[str, object]:
         simulate_multirotor,
     )
     from quadgs.simulator.multirotor_log import bracket_lines
-    from quadgs.simulator.multirotor_ulog import ulog_bytes
 
     rng = np.random.default_rng(int(job["seed"]))
     params = random_airframe(rng, int(job["n_motors"]))

@@ -12,6 +12,7 @@ from reallogs_support import needs_reallogs, reallog
 
 from quadgs.analyzer.core import analyze
 from quadgs.cli import main
+from quadgs.importers.multirotor_ulog import ulog_bytes
 from quadgs.simulator.multirotor import (
     Leg,
     MultirotorEffects,
@@ -20,7 +21,6 @@ from quadgs.simulator.multirotor import (
     simulate_multirotor,
 )
 from quadgs.simulator.multirotor_log import bracket_lines
-from quadgs.simulator.multirotor_ulog import ulog_bytes
 
 PX4 = "px4/esc_status_log.ulg"
 ACSL_0613 = "acsl/log_20240613_115633.log.gz"

@@ -31,7 +31,6 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import minimize
 
-from quadgs.analyzer.core import Finding
 from quadgs.analyzer.errors import AnalysisError
 from quadgs.analyzer.foreign import NO_MODEL, ForeignAnalysis, analyze_foreign
 from quadgs.analyzer.identified import (
@@ -43,6 +42,7 @@ from quadgs.analyzer.identified import (
     lagged_square,
     samples_of,
 )
+from quadgs.analyzer.result import Finding
 from quadgs.importers.table import FlightTable
 
 #: Contiguous pieces of the flight for the held-out test.
