@@ -30,6 +30,8 @@ from quadgs.errors import QuadgsError
 from quadgs.groundstation.analyze_panel import AnalysisRunner
 from quadgs.groundstation.control import ControlArbiter
 from quadgs.groundstation.controls import KEY_COMMANDS, KeyCommand
+from quadgs.groundstation.gamepad import Kill, PilotRequest
+from quadgs.groundstation.pilot_socket import PilotSocket
 from quadgs.groundstation.readouts import recordings_html
 from quadgs.groundstation.recorder import FlightRecorder
 from quadgs.groundstation.station import Station
@@ -105,6 +107,8 @@ class Dashboard:
         except GuardError:
             self.server.stop()
             raise
+        #: The pilot script's websocket (gamepad, on-screen stick, held keys).
+        self.pilot_socket = PilotSocket(host, port, self._on_pilot)
         self.server.gui.configure_theme(show_share_button=False)
         self.server.scene.set_up_direction("+z")
         # Behind and to the right of the vehicle, looking at its hover height.
@@ -143,6 +147,16 @@ class Dashboard:
         elif key.action == "floor":
             self._for_pilot(event, lambda v: self.station.set_sticks(height_ref_m=0.0))
 
+    def _on_pilot(self, tab_id: int, request: PilotRequest, step_s: float) -> None:
+        if isinstance(request, Kill):
+            self.station.kill()
+            self.station.log(f"KILL from tab {tab_id} (pilot script)")
+            return
+        with self._views_lock:
+            view = self._views.get(tab_id)
+        if view is not None and not view.closed:
+            view.on_pilot(request, step_s)
+
     def _bump(self, step_m: float) -> None:
         self.station.set_sticks(height_ref_m=self.station.sticks.height_ref_m + step_m)
 
@@ -166,6 +180,7 @@ class Dashboard:
         with self._views_lock:
             view = self._views.pop(client.client_id, None)
             lost = self.arbiter.leave(client.client_id)
+        self.pilot_socket.forget(client.client_id)
         if view is not None:
             view.closed = True
         if lost:
@@ -254,6 +269,7 @@ class Dashboard:
         self._stop.set()
         self._pusher.join(timeout=2.0)
         self.analysis.close()
+        self.pilot_socket.close()
         self.server.stop()
 
 

@@ -134,11 +134,16 @@ KILL_BUTTON_ID = "quadgs-kill"
 
 
 def kill_html(note: str) -> str:
-    """The big red KILL button: ``pointerdown`` presses the KILL hotkey (unthrottled).
+    """The big red KILL button: ``pointerdown`` presses the KILL hotkey (unthrottled) and
+    sends KILL over the pilot socket too when its script runs (``assets/pilot.js``).
 
     ``window.__quadgsKill`` keeps the press time [ms] for the tests' latency figure.
     """
-    press = f"window.__quadgsKill=Date.now();{KILL_KEY.js_keydown()};"
+    press = (
+        "window.__quadgsKill=Date.now();"
+        "if(window.__quadgsPilotKill)window.__quadgsPilotKill();"
+        f"{KILL_KEY.js_keydown()};"
+    )
     return (
         '<div style="margin:4px 0 2px 0">'
         f'<button id="{KILL_BUTTON_ID}" type="button" onpointerdown="{html.escape(press)}"'
@@ -213,13 +218,17 @@ def build_pilot_controls(
     can_arm: bool,
     has_release: bool,
     on: PilotHandlers,
+    pilot_panel: str = "",
 ) -> PilotControls:
     """Lay out the pilot block in ``gui`` showing ``sticks``.
 
     ``can_arm`` is False for firmware without ARM (its button stays, disabled, to say so);
-    ``has_release`` adds the button that frees a latched stick-down KILL.
+    ``has_release`` adds the button that frees a latched stick-down KILL; ``pilot_panel`` is
+    the gamepad and on-screen stick panel's HTML (:mod:`~quadgs.groundstation.pilot_panel`).
     """
     gui.add_html(kill_html(kill_note))
+    if pilot_panel:
+        gui.add_html(pilot_panel)
     take = gui.add_button("Take control", color="yellow", visible=False)
     take.on_click(on.take)
     arm = gui.add_button(

@@ -25,6 +25,9 @@ from quadgs.groundstation.controls import (
     PilotHandlers,
     build_pilot_controls,
 )
+from quadgs.groundstation.gamepad import Arm, Lost, PilotRequest, StickInput, next_sticks
+from quadgs.groundstation.instruments import instrument_frame
+from quadgs.groundstation.pilot_panel import pilot_html
 from quadgs.groundstation.readouts import link_html, readout_html, status_html
 from quadgs.groundstation.replay import Replay
 from quadgs.groundstation.scene import VehicleScene
@@ -78,6 +81,8 @@ class TabView:
         self.last_ui_sticks = None
         self.last_pilot = dash.arbiter.may_fly(self.id)
         self.keys = {"roll": _KeyHold(), "pitch": _KeyHold()}
+        #: The pilot script reported its pad gone; the stream was stopped for the failsafe.
+        self.pad_lost = False
         self._build()
 
     # -- layout ----------------------------------------------------------------------------
@@ -102,6 +107,7 @@ class TabView:
             firmware=firmware,
             can_arm=caps.has_arm,
             has_release=not caps.has_kill,
+            pilot_panel=pilot_html(dash.pilot_socket.port, dash.pilot_socket.register(self.id)),
             on=PilotHandlers(
                 self._on_take,
                 self._on_arm,
@@ -191,6 +197,36 @@ class TabView:
         if self._stick_input(event) and time.monotonic() >= self.spring_echo_until_s:
             pitch_rad = math.radians(float(self.pilot.pitch.value))
             self.dash.station.set_sticks(pitch_ref_rad=pitch_rad)
+
+    def on_pilot(self, request: PilotRequest, step_s: float) -> None:
+        """A request of this tab's pilot script (gamepad, on-screen stick, held keys); KILL is
+        the dashboard's (any tab may KILL)."""
+        station = self.dash.station
+        if isinstance(request, Lost):
+            if self._pilot() and not self.pad_lost:
+                self.pad_lost = True
+                station.pilot_present(False)
+                station.log(f"tab {self.id}: {request.why}: roll and pitch centred, height held")
+                self.say(
+                    f"**{request.why}:** roll and pitch centred; the vehicle's failsafe takes over."
+                )
+            return
+        if not self._pilot():
+            return
+        if isinstance(request, StickInput):
+            if self.pad_lost:
+                self.pad_lost = False
+                station.pilot_present(True)
+                self.say("")
+            new = next_sticks(station.sticks, request, step_s)
+            station.set_sticks(new.roll_ref_rad, new.pitch_ref_rad, new.height_ref_m)
+        elif isinstance(request, Arm):
+            if not request.down:
+                self.say("**ARM refused:** hold the height stick fully down to ARM.")
+                return
+            station.set_sticks(height_ref_m=0.0)
+            decision = station.arm()
+            self.say("" if decision.accepted else f"**ARM refused:** {decision.reason}.")
 
     def centre(self) -> None:
         """Spring back: roll and pitch to level (pointer released, or key 5 / H)."""
@@ -329,6 +365,7 @@ class TabView:
         for plot in self.tabs.plots.plots:
             plot.push(x, columns)
         self.scene.show(latest)
+        self.dash.pilot_socket.send_to(self.id, {"instruments": instrument_frame(latest)})
         wall_offset_s = self.dash.wall_offset_s if self.replay is None else None
         self._send("readout", self.tabs.plots.readout, readout_html(latest, wall_offset_s))
 
