@@ -9,8 +9,10 @@ The tests run in file order on one vehicle.
 from __future__ import annotations
 
 import math
+import os
 import shutil
 import time
+from pathlib import Path
 
 import pytest
 
@@ -41,6 +43,8 @@ FAKE_PAD = """
 })();
 """.replace("PAD_ID", repr(PAD_ID))
 PAGE_WAIT_MS = 15_000
+#: The README's picture of the instruments; refreshed only with QUADGS_UPDATE_SCREENSHOT=1.
+DOCS_INSTRUMENTS = Path(__file__).resolve().parents[1] / "docs" / "instruments.png"
 DEG = math.pi / 180
 
 
@@ -57,6 +61,21 @@ def pad(page, axes=None, button=None, pressed=False, connected=True) -> None:
         }""",
         [axes, button, pressed, connected],
     )
+
+
+def pilot_online(page) -> None:
+    """Wait until the page's pilot script has its websocket open."""
+    page.wait_for_function("() => window.__quadgsPilotState?.online", timeout=PAGE_WAIT_MS)
+
+
+def fly_here(page) -> None:
+    """Make this tab the pilot: a reloaded tab can join before its old self has left."""
+    flying = page.get_by_text("you fly")
+    take = page.get_by_role("button", name="Take control", exact=True)
+    flying.or_(take).first.wait_for(timeout=PAGE_WAIT_MS)
+    if not flying.is_visible():
+        take.dispatch_event("click")
+        flying.wait_for(timeout=PAGE_WAIT_MS)
 
 
 def tap(page, vehicle, button: int) -> None:
@@ -105,6 +124,7 @@ def page(context, dashboard, vehicle):
     tab.locator("#quadgs-kill").wait_for(timeout=30_000)
     assert vehicle.wait_line(lambda v: True, timeout_s=20.0), "no telemetry from the vehicle"
     tab.get_by_text(f"Gamepad: {PAD_ID} (standard mapping)").wait_for(timeout=PAGE_WAIT_MS)
+    pilot_online(tab)
     yield tab
     tab.close()
 
@@ -158,6 +178,87 @@ def test_pad_arms_only_with_the_stick_down_climbs_holds_rolls_and_kills(page, ve
     assert stopped is not None, "button 1 did not KILL"
 
 
+def test_remapping_is_remembered_per_pad_and_an_axis_can_be_absolute(page, vehicle):
+    page.locator("#quadgs-pad-settings summary").click()
+    page.locator("#quadgs-pad-roll-invert").check()
+    saved = page.evaluate(f"() => JSON.parse(localStorage.getItem('quadgs.pad.' + {PAD_ID!r}))")
+    assert saved["roll"]["invert"] is True, saved
+    # A new page load (a new tab) finds the pad's settings again.
+    page.reload()
+    page.get_by_text(f"Gamepad: {PAD_ID} (standard mapping)").wait_for(timeout=PAGE_WAIT_MS)
+    pilot_online(page)
+    fly_here(page)
+    assert page.locator("#quadgs-pad-roll-invert").is_checked()
+    roll_s = time.time()
+    pad(page, axes=[None, None, 1.0])
+    inverted = vehicle.wait_line(lambda v: v["phi_ref"] < -9 * DEG, 5.0, after_s=roll_s)
+    assert inverted is not None, "the inverted roll axis did not roll left"
+    pad(page, axes=[None, None, 0.0])
+    # The height axis as an absolute lever: its position is the height reference.
+    page.locator("#quadgs-pad-settings summary").click()
+    page.locator("#quadgs-pad-roll-invert").uncheck()
+    page.locator("#quadgs-pad-climb-mode").select_option("absolute")
+    lever_s = time.time()
+    pad(page, axes=[None, -0.2])  # inverted: +0.2, i.e. 60 % of the lever: 0.6 m
+    lever = vehicle.wait_line(lambda v: abs(v["z_ref"] - 0.6) < 0.01, 5.0, after_s=lever_s)
+    assert lever is not None, "the absolute height axis did not set the height reference"
+    page.locator("#quadgs-pad-climb-mode").select_option("rate")
+    pad(page, axes=[None, 0.0])
+
+
+def test_instruments_draw_the_telemetry(page, vehicle, tmp_path):
+    page.wait_for_function("() => window.__quadgsInstFrames > 20", timeout=PAGE_WAIT_MS)
+    # The canvas is drawn, not blank: sky and ground colours both present.
+    colours = page.evaluate(
+        """() => {
+            const c = document.getElementById('quadgs-instruments');
+            const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+            let sky = 0, ground = 0;
+            for (let i = 0; i < d.length; i += 4) {
+                if (d[i] === 0x3b && d[i + 1] === 0x82 && d[i + 2] === 0xc4) sky++;
+                if (d[i] === 0x8a && d[i + 1] === 0x5a && d[i + 2] === 0x2b) ground++;
+            }
+            return [sky, ground];
+        }"""
+    )
+    assert min(colours) > 1000, f"the horizon is not drawn: {colours}"
+    page.locator("#quadgs-instruments").screenshot(path=str(tmp_path / "instruments.png"))
+    if os.environ.get("QUADGS_UPDATE_SCREENSHOT") == "1":
+        shutil.copy(tmp_path / "instruments.png", DOCS_INSTRUMENTS)
+
+
+def test_on_screen_stick_rolls_while_dragged_and_springs_back(page, vehicle):
+    stick = page.locator("#quadgs-stick")
+    stick.scroll_into_view_if_needed()
+    box = stick.bounding_box()
+    assert box is not None
+    cx, cy = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+    page.mouse.move(cx, cy)
+    page.mouse.down()
+    page.mouse.move(box["x"] + box["width"] - 1, cy, steps=4)
+    drag_s = time.time()
+    rolled = vehicle.wait_line(lambda v: v["phi_ref"] > 5 * DEG, timeout_s=5.0, after_s=drag_s)
+    page.mouse.up()
+    assert rolled is not None, "dragging the on-screen stick right did not roll right"
+    released_s = time.time()
+    back = vehicle.wait_line(lambda v: abs(v["phi_ref"]) < 1e-3, 5.0, after_s=released_s)
+    assert back is not None, "the on-screen stick did not spring back"
+
+
+def test_held_keys_fly_while_held(page, vehicle):
+    page.locator("body").click(position={"x": 900, "y": 500})  # the 3D view: nothing focused
+    page.evaluate("() => document.activeElement && document.activeElement.blur()")
+    held_s = time.time()
+    page.keyboard.down("ArrowRight")
+    rolled = vehicle.wait_line(lambda v: v["phi_ref"] > 9 * DEG, timeout_s=5.0, after_s=held_s)
+    still = vehicle.wait_line(lambda v: True, timeout_s=3.0, after_s=time.time() + 1.0)
+    page.keyboard.up("ArrowRight")
+    assert rolled is not None, "holding the right arrow did not roll right"
+    assert still is not None and still.values["phi_ref"] > 9 * DEG, "a held key stopped flying"
+    back = vehicle.wait_line(lambda v: abs(v["phi_ref"]) < 1e-3, 5.0, after_s=time.time())
+    assert back is not None, "releasing the key did not level the vehicle"
+
+
 def test_pad_lost_mid_flight_centres_and_says_so(page, vehicle):
     pad(page, axes=[None, 1.0, 0.0])
     tap(page, vehicle, 0)
@@ -172,19 +273,3 @@ def test_pad_lost_mid_flight_centres_and_says_so(page, vehicle):
     kill_s = time.time()
     page.keyboard.press("k")
     assert vehicle.wait_line(motors_stopped, timeout_s=3.0, after_s=kill_s), "key K did not KILL"
-
-
-def test_on_screen_stick_rolls_while_dragged_and_springs_back(page, vehicle):
-    box = page.locator("#quadgs-stick").bounding_box()
-    assert box is not None
-    cx, cy = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
-    page.mouse.move(cx, cy)
-    page.mouse.down()
-    page.mouse.move(box["x"] + box["width"] - 1, cy, steps=4)
-    drag_s = time.time()
-    rolled = vehicle.wait_line(lambda v: v["phi_ref"] > 5 * DEG, timeout_s=5.0, after_s=drag_s)
-    page.mouse.up()
-    assert rolled is not None, "dragging the on-screen stick right did not roll right"
-    released_s = time.time()
-    back = vehicle.wait_line(lambda v: abs(v["phi_ref"]) < 1e-3, 5.0, after_s=released_s)
-    assert back is not None, "the on-screen stick did not spring back"

@@ -169,6 +169,7 @@ class TabView:
         if not self._pilot():
             self.say("Only the tab that holds control can ARM: take control first.")
             return
+        self.resume_after_pad_loss()
         decision = self.dash.station.arm()
         if decision.accepted:
             self.say("")
@@ -182,7 +183,10 @@ class TabView:
 
     def _stick_input(self, event: viser.GuiEvent) -> bool:
         """Whether a slider event is the pilot's own input (not ours, not stale)."""
-        return event.client is not None and self._pilot()
+        mine = event.client is not None and self._pilot()
+        if mine:
+            self.resume_after_pad_loss()
+        return mine
 
     def _on_height(self, event: viser.GuiEvent) -> None:
         if self._stick_input(event):
@@ -214,10 +218,7 @@ class TabView:
         if not self._pilot():
             return
         if isinstance(request, StickInput):
-            if self.pad_lost:
-                self.pad_lost = False
-                station.pilot_present(True)
-                self.say("")
+            self.resume_after_pad_loss()
             new = next_sticks(station.sticks, request, step_s)
             station.set_sticks(new.roll_ref_rad, new.pitch_ref_rad, new.height_ref_m)
         elif isinstance(request, Arm):
@@ -227,6 +228,13 @@ class TabView:
             station.set_sticks(height_ref_m=0.0)
             decision = station.arm()
             self.say("" if decision.accepted else f"**ARM refused:** {decision.reason}.")
+
+    def resume_after_pad_loss(self) -> None:
+        """The pilot flies again after a lost pad (any input of theirs): stream again."""
+        if self.pad_lost:
+            self.pad_lost = False
+            self.dash.station.pilot_present(True)
+            self.say("")
 
     def centre(self) -> None:
         """Spring back: roll and pitch to level (pointer released, or key 5 / H)."""

@@ -35,7 +35,13 @@
     ws = new WebSocket(
       `ws://${location.hostname}:${cfg.port}${cfg.path}?token=${encodeURIComponent(cfg.token)}`
     );
-    ws.onclose = () => setTimeout(connect, 1000);
+    ws.onopen = () => {
+      st.online = true;
+    };
+    ws.onclose = () => {
+      st.online = false;
+      setTimeout(connect, 1000);
+    };
     ws.onmessage = (e) => {
       const msg = JSON.parse(e.data);
       if (msg.instruments) {
@@ -47,7 +53,6 @@
       }
     };
   };
-  connect();
   const send = (msg) => {
     if (ws && ws.readyState === 1) ws.send(JSON.stringify(msg));
   };
@@ -154,8 +159,10 @@
     lastSend: 0,
     manual: null, // {roll, pitch, climb} in [-1, 1] while the on-screen stick is held
     keys: new Set(),
+    online: false, // the pilot websocket is open
   };
   window.__quadgsPilotState = st;
+  connect();
 
   const showSettings = () => {
     const s = st.s;
@@ -217,11 +224,13 @@
     el.addEventListener("pointercancel", release);
   };
   const setManual = (part) => {
-    const m = Object.assign(st.manual || { roll: 0, pitch: 0, climb: 0 }, part);
+    const was = st.manual;
+    const m = Object.assign(was || { roll: 0, pitch: 0, climb: 0 }, part);
     const idle = m.roll === 0 && m.pitch === 0 && m.climb === 0;
     const held = $("quadgs-stick").dataset.held || $("quadgs-climb").dataset.held;
     st.manual = idle && !held ? null : m;
-    if (!st.manual) sendSticks(0, 0, 0, null, false); // released: one centred message
+    // Released: one centred message, only if this script was flying (the sliders may be).
+    if (was && !st.manual) sendSticks(0, 0, 0, null, false);
   };
   dragArea($("quadgs-stick"), (x, y) =>
     setManual(x === null ? { roll: 0, pitch: 0 } : { roll: x, pitch: y })
@@ -262,12 +271,13 @@
     setManual(keyInput());
   };
   const onKeyUp = (e) => {
-    if (!KEYS[e.code]) return;
+    if (!st.keys.has(e.code)) return; // not a key this script took on key-down
     e.stopImmediatePropagation();
     st.keys.delete(e.code);
     setManual(keyInput());
   };
   const onBlur = () => {
+    if (!st.keys.size) return;
     st.keys.clear();
     setManual({ roll: 0, pitch: 0, climb: 0 });
   };
@@ -309,6 +319,7 @@
           "the vehicle's failsafe takes over.";
         $("quadgs-pad-status").textContent = "No gamepad: press a button on one to connect it.";
         st.padId = null;
+        $("quadgs-pad-sticks").textContent = "";
         st.s = load("");
         showSettings();
       }
