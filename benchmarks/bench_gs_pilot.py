@@ -11,7 +11,8 @@ script) and judges the vehicle through an independent zenoh session.
 - kill latency: from the press on the page's clock (the KILL button's ``pointerdown``, or the
   pad's KILL button as the page's script sees it) to the first telemetry line with
   ``armed = 0`` and all PWM at 0 that the observer receives (the same machine's wall clock).
-- instruments: frames the horizon canvas drew per second over a window while hovering.
+- instruments: frames the horizon canvas drew per second over a window while hovering, and
+  the page's own animation frames per second in the same window (the ceiling).
 """
 
 from __future__ import annotations
@@ -35,6 +36,12 @@ from tests.gs_support import (
     start_dashboard,
 )
 from tests.test_gs_pilot_browser import FAKE_PAD, pad
+
+RAF_COUNTER = """() => {
+    window.__benchRaf = 0;
+    const count = () => { window.__benchRaf += 1; requestAnimationFrame(count); };
+    requestAnimationFrame(count);
+}"""
 
 
 def arm_and_climb(page, vehicle: VehicleObserver) -> None:
@@ -108,11 +115,17 @@ def main() -> int:
                 ]
                 results[f"kill_{source}"] = summary(trials)
             arm_and_climb(page, vehicle)
+            page.evaluate(RAF_COUNTER)
             f0 = page.evaluate("window.__quadgsInstFrames")
+            r0 = page.evaluate("window.__benchRaf")
             t0 = time.monotonic()
             time.sleep(args.window)
             frames = page.evaluate("window.__quadgsInstFrames") - f0
-            results["instruments_fps"] = frames / (time.monotonic() - t0)
+            page_frames = page.evaluate("window.__benchRaf") - r0
+            elapsed_s = time.monotonic() - t0
+            results["instruments_fps"] = frames / elapsed_s
+            # The page's own animation frames: the ceiling any canvas on it can reach.
+            results["page_fps"] = page_frames / elapsed_s
             kill_from_page(page)
             browser.close()
     finally:
