@@ -32,6 +32,8 @@ from quadgs.groundstation.control import ControlArbiter
 from quadgs.groundstation.controls import KEY_COMMANDS, KeyCommand
 from quadgs.groundstation.fleet import Fleet
 from quadgs.groundstation.fleet_panel import fleet_html
+from quadgs.groundstation.gamepad import Kill, PilotRequest
+from quadgs.groundstation.pilot_socket import PilotSocket
 from quadgs.groundstation.plots import LINK_RX_COLUMN, LINK_TX_COLUMN
 from quadgs.groundstation.readouts import recordings_html
 from quadgs.groundstation.recorder import FlightRecorder
@@ -110,6 +112,8 @@ class Dashboard:
         except GuardError:
             self.server.stop()
             raise
+        #: The pilot script's websocket (gamepad, on-screen stick, held keys).
+        self.pilot_socket = PilotSocket(host, port, self._on_pilot)
         self.server.gui.configure_theme(show_share_button=False)
         self.server.scene.set_up_direction("+z")
         # Behind and to the right of the vehicle, looking at its hover height.
@@ -152,6 +156,16 @@ class Dashboard:
         elif key.action == "floor":
             self._for_pilot(event, lambda v: self.station.set_sticks(height_ref_m=0.0))
 
+    def _on_pilot(self, tab_id: int, request: PilotRequest, step_s: float) -> None:
+        if isinstance(request, Kill):
+            self.station.kill()
+            self.station.log(f"KILL from tab {tab_id} (pilot script)")
+            return
+        with self._views_lock:
+            view = self._views.get(tab_id)
+        if view is not None and not view.closed:
+            view.on_pilot(request, step_s)
+
     def _bump(self, step_m: float) -> None:
         self.station.set_sticks(height_ref_m=self.station.sticks.height_ref_m + step_m)
 
@@ -175,6 +189,7 @@ class Dashboard:
         with self._views_lock:
             view = self._views.pop(client.client_id, None)
             lost = self.arbiter.leave(client.client_id)
+        self.pilot_socket.forget(client.client_id)
         if view is not None:
             view.closed = True
         if lost:
@@ -268,6 +283,7 @@ class Dashboard:
         self._stop.set()
         self._pusher.join(timeout=2.0)
         self.analysis.close()
+        self.pilot_socket.close()
         self.server.stop()
 
 

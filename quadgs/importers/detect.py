@@ -28,6 +28,7 @@ _BRACKET = re.compile(rb"^\[[^\]]*\] \[[^\]]*\] \[[^\]]*\] \[[^\]]*\] \[[^\]]*\]
 #: The formats :func:`sniff` tells apart; "quadrec" is the project's own recording.
 KINDS = ("px4-ulog", "ardupilot-bin", "ardupilot-text", "bracket-table", "quadrec")
 
+
 def sniff(path: str | os.PathLike) -> str:
     """The log's format, one of :data:`KINDS`.
 
