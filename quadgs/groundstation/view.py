@@ -48,6 +48,7 @@ if TYPE_CHECKING:
     from quadgs.groundstation.analyze_panel import AnalysisRunner
     from quadgs.groundstation.control import ControlArbiter
     from quadgs.groundstation.fleet import Fleet
+    from quadgs.groundstation.pilot_socket import PilotSocket
     from quadgs.groundstation.recorder import FlightRecorder
     from quadgs.groundstation.station import Station
 
@@ -64,6 +65,7 @@ class Dashboard(Protocol):
     arbiter: ControlArbiter
     analysis: AnalysisRunner
     fleet: Fleet | None
+    pilot_socket: PilotSocket
     truth: bool
     vehicle_label: str
     wall_offset_s: float
