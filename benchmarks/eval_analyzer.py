@@ -39,7 +39,6 @@ import math
 import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 #: effect id -> (parameter compared, neutral value, magnitudes as spec tails: three each,
@@ -338,6 +337,11 @@ def plan(
     if only is not None:
         jobs = [j for j in jobs if j["kind"] in only or j["kind"] in ("none", "combo")]
     return jobs
+
+
+def run_task(task: tuple[dict[str, object], str]) -> dict[str, object]:
+    """:func:`run_job` for :func:`quadgs.runner.executor.run_tasks`: one picklable argument."""
+    return run_job(*task)
 
 
 def run_job(job: dict[str, object], out_dir: str) -> dict[str, object]:
@@ -675,6 +679,9 @@ def main(argv: list[str] | None = None) -> int:
         "--workers", type=int, default=os.cpu_count() or 1, help="processes (default: all cores)"
     )
     parser.add_argument(
+        "--cluster", metavar="tcp://SCHEDULER", help="run the flights on a Dask cluster instead"
+    )
+    parser.add_argument(
         "--sets",
         default=",".join(SETS),
         help=f"comma-separated sets to fly, of {', '.join(SETS)} (default all)",
@@ -714,19 +721,25 @@ def main(argv: list[str] | None = None) -> int:
         jobs += multi_plan(args.multi)
     # The long flights first, so that the pool does not end on one of them alone.
     jobs.sort(key=lambda j: j["kind"] != "multi")
+    from quadgs.runner.executor import run_tasks
+
     rows: list[dict[str, object]] = []
-    with ProcessPoolExecutor(max_workers=args.workers) as pool:
-        futures = [pool.submit(run_job, job, str(out)) for job in jobs]
-        for fut in tqdm(
-            as_completed(futures),
-            total=len(futures),
-            desc="evaluation",
-            unit="flight",
-            file=sys.stderr,
-        ):
-            rows.append(fut.result())
+    failed: list[str] = []
+    tasks = [(job, str(out)) for job in jobs]
+    bar = tqdm(total=len(tasks), desc="evaluation", unit="flight", file=sys.stderr)
+    for outcome in run_tasks(run_task, tasks, cluster=args.cluster, processes=args.workers):
+        bar.update()
+        if outcome.ok:
+            rows.append(outcome.result)
             results_path.write_text(json.dumps(rows, indent=1, default=_jsonable))
+        else:
+            job = outcome.task[0]
+            failed.append(f"{job['kind']} seed {job['seed']} {job['effects']}: {outcome.error}")
+            bar.write(f"flight {failed[-1]} (after {outcome.attempts} attempts)", file=sys.stderr)
+    bar.close()
     print(_tables(rows))
+    if failed:
+        print(f"\n{len(failed)} flights failed and are not in the tables:\n" + "\n".join(failed))
     return 0
 
 
