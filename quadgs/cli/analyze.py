@@ -110,7 +110,6 @@ def run(args: argparse.Namespace) -> int:
         bar.n = done
         bar.refresh()
 
-    recording = read_recording(args.recording, strict=False)
     try:
         result = analyze(
             recording,
