@@ -35,7 +35,22 @@ BOOT_S = 20.0  # v2 calibrates about 8 s before its first line
 
 
 @pytest.fixture(scope="module")
-def vehicle():
+def config_home(tmp_path_factory):
+    home = tmp_path_factory.mktemp("mavlink") / "config-home"
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("XDG_CONFIG_HOME", str(home))
+        yield home
+
+
+@pytest.fixture
+def private_config_home(config_home):
+    """The module's vehicle outlives a test: its credentials are the module's (conftest's
+    would be new for each test, and the station would not be let in)."""
+    return config_home
+
+
+@pytest.fixture(scope="module")
+def vehicle(config_home):
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     service = VehicleService(vehicle_id=VEHICLE, listen=endpoint, firmware="v2")
     service.start()

@@ -1,4 +1,4 @@
-"""The ``quadgs`` console script (contract: ``shared/spec/CLI.md``).
+"""The ``quadgs`` console script (contract: ``docs/cli.md``).
 
 Each form lives in the package responsible for it, in a module that exposes
 ``add_arguments(parser)`` and ``run(args) -> int``. Only the chosen form's module is

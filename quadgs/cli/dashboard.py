@@ -1,4 +1,4 @@
-"""``quadgs`` with no command: the dashboard (``shared/spec/CLI.md``).
+"""``quadgs`` with no command: the dashboard (``docs/cli.md``).
 
 With neither ``--serial`` nor ``--zenoh`` it starts the built-in simulated vehicle on zenoh
 (loopback) and connects to it the way it would to any vehicle published on zenoh.

@@ -42,6 +42,7 @@ def main(argv: list[str]) -> int:
         return 2
     recording, out_json, report_dir = argv
     from quadgs.analyzer.core import analyze
+    from quadgs.importers.detect import foreign_kind
     from quadgs.protocol.recording import read_recording
     from quadgs.simulator.calibration import provenance
 
@@ -49,15 +50,19 @@ def main(argv: list[str]) -> int:
         _say({"progress": [stage, done, total]})
 
     try:
-        rec = read_recording(recording, strict=False)
-        result = analyze(rec, report_dir=report_dir, progress=progress)
+        # A log of another flight stack is imported by the analysis itself (told by content).
+        rec = None if foreign_kind(recording) else read_recording(recording, strict=False)
+        result = analyze(
+            recording if rec is None else rec, report_dir=report_dir, progress=progress
+        )
     except QuadgsError as error:
         _say({"error": " ".join(str(error).split())})
         return 2
     except OSError as error:
         _say({"error": f"{recording}: {error.strerror or error}"})
         return 2
-    result.write_json(out_json, extra={"summary": result.summary(), **provenance(rec.meta)})
+    made_against = {} if rec is None else provenance(rec.meta)
+    result.write_json(out_json, extra={"summary": result.summary(), **made_against})
     _say({"done": out_json})
     return 0
 

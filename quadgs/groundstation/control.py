@@ -1,4 +1,4 @@
-"""What the ground station sends, when, and on whose behalf (``shared/spec/PROTOCOL.md``).
+"""What the ground station sends, when, and on whose behalf (``docs/protocol.md``).
 
 Pure state machines: no threads, no I/O, time passed in. :class:`CommandScheduler` turns the
 pilot's sticks and buttons into uplink packets by the firmware's sending policy, decides ARM,

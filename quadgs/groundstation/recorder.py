@@ -1,4 +1,4 @@
-"""The flight recorder: telemetry rows into quadrec/1 files (``shared/spec/RECORDING.md``).
+"""The flight recorder: telemetry rows into quadrec/1 files (``docs/recording.md``).
 
 A file is written while the vehicle flies, through :class:`protocol.recording.RecordingWriter`,
 flushed at least once a second, so a crash of the station loses at most the last second.

@@ -208,7 +208,11 @@ def _websockets_server(port: int):
     from websockets.asyncio.server import Server
 
     for candidate in gc.get_objects():
-        if isinstance(candidate, Server):
+        try:
+            is_server = isinstance(candidate, Server)
+        except ReferenceError:  # a weak proxy whose object is gone (seen with other servers)
+            continue
+        if is_server:
             try:
                 ports = {s.getsockname()[1] for s in candidate.sockets}
             except (OSError, RuntimeError):
