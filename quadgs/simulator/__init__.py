@@ -1,4 +1,4 @@
-"""The thesis vehicle as a twin (``shared/spec/MODEL.md``).
+"""The thesis vehicle as a twin (``docs/model.md``).
 
 - :mod:`quadgs.simulator.params`: every number of the model card (frozen dataclasses).
 - :mod:`quadgs.simulator.plant`: rigid body, feet, motors; numba kernels over a flat model vector.

@@ -7,7 +7,7 @@ single precision without reassociation or fused multiply-adds). ``firmware/core/
 is the same program in C99 for the real board; ``tests/test_firmware_core.py`` runs both on
 the same readings and requires identical servo outputs.
 
-Firmwares (``shared/spec/MODEL.md``, "Firmware"; ``PROTOCOL.md``):
+Firmwares (``docs/model.md``, "Firmware"; ``docs/protocol.md``):
 
 ``thesis``
     The listing exactly, its defects included: (1) no ``break`` after ``case 1``, so a roll

@@ -1,4 +1,4 @@
-"""Parameters of the nominal vehicle (``shared/spec/MODEL.md``), in one place.
+"""Parameters of the nominal vehicle (``docs/model.md``), in one place.
 
 Every number of the model card lives here once, with its unit in the name and its source
 (the thesis's section, table or equation) beside it. Everything else, the plant, the
