@@ -68,8 +68,9 @@ def _build_parser(prog: str, form: Form) -> argparse.ArgumentParser:
 
 def _usage() -> str:
     lines = ["usage: quadgs [dashboard flags] | quadgs COMMAND [flags]", "", "commands:"]
-    lines.append(f"  {'(none)':<10} {DASHBOARD.help}")
-    lines += [f"  {name:<10} {form.help}" for name, form in SUBCOMMANDS.items()]
+    width = max(len(name) for name in SUBCOMMANDS)
+    lines.append(f"  {'(none)':<{width}} {DASHBOARD.help}")
+    lines += [f"  {name:<{width}} {form.help}" for name, form in SUBCOMMANDS.items()]
     lines.append("")
     lines.append("'quadgs --help-dashboard' or 'quadgs COMMAND --help' lists a form's flags.")
     return "\n".join(lines)
