@@ -144,3 +144,25 @@ def pty_device(tmp_path) -> Iterator[PtyDevice]:
     device.plug()
     yield device
     device.unplug()
+
+
+@pytest.fixture(scope="module")
+def vehicle(dashboard):
+    """The module's dashboard process's vehicle, watched over zenoh (browser tests)."""
+    from tests.gs_support import VehicleObserver
+
+    observer = VehicleObserver(dashboard.endpoint)
+    yield observer
+    observer.close()
+
+
+@pytest.fixture(scope="module")
+def browser():
+    """One headless Debian chromium for the module (browser tests)."""
+    playwright_api = pytest.importorskip("playwright.sync_api")
+    from tests.gs_support import launch_chromium
+
+    with playwright_api.sync_playwright() as p:
+        chromium = launch_chromium(p)
+        yield chromium
+        chromium.close()

@@ -20,9 +20,7 @@ from quadgs.protocol.recording import read_recording
 from tests.gs_support import (
     CHROMIUM,
     INPUT_GAP_S,
-    VehicleObserver,
     kill_from_page,
-    launch_chromium,
     motors_stopped,
     open_dashboard_page,
     plot_data,
@@ -57,21 +55,6 @@ def dashboard(record_dir):
     dash = start_dashboard(["--record", str(record_dir)])
     yield dash
     assert dash.stop() == 0, "\n".join(dash.output)
-
-
-@pytest.fixture(scope="module")
-def vehicle(dashboard):
-    observer = VehicleObserver(dashboard.endpoint)
-    yield observer
-    observer.close()
-
-
-@pytest.fixture(scope="module")
-def browser():
-    with playwright_api.sync_playwright() as p:
-        chromium = launch_chromium(p)
-        yield chromium
-        chromium.close()
 
 
 @pytest.fixture(scope="module")

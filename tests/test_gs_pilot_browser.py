@@ -18,8 +18,6 @@ import pytest
 
 from tests.gs_support import (
     CHROMIUM,
-    VehicleObserver,
-    launch_chromium,
     motors_stopped,
     start_dashboard,
 )
@@ -92,21 +90,6 @@ def dashboard():
     dash = start_dashboard()
     yield dash
     assert dash.stop() == 0, "\n".join(dash.output)
-
-
-@pytest.fixture(scope="module")
-def vehicle(dashboard):
-    observer = VehicleObserver(dashboard.endpoint)
-    yield observer
-    observer.close()
-
-
-@pytest.fixture(scope="module")
-def browser():
-    with playwright_api.sync_playwright() as p:
-        chromium = launch_chromium(p)
-        yield chromium
-        chromium.close()
 
 
 @pytest.fixture(scope="module")
