@@ -66,6 +66,12 @@ def open_session(config: zenoh.Config, listen: str) -> zenoh.Session:
         raise LinkError(f"cannot open zenoh on {listen}: {text.splitlines()[0]}") from None
 
 
+def say(line: str) -> None:
+    """One whole line to stderr in one write, so lines from two threads never interleave."""
+    sys.stderr.write(line + "\n")
+    sys.stderr.flush()
+
+
 class Bridge:
     """The serial link and the zenoh session wired together (``close()`` undoes it all)."""
 
@@ -106,7 +112,7 @@ class Bridge:
             elif state is not LinkState.UP and self._token is not None:
                 self._token.undeclare()
                 self._token = None
-        print(f"quadgs bridge: {self.link.port} {state.value}", file=sys.stderr, flush=True)
+        say(f"quadgs bridge: {self.link.port} {state.value}")
 
     def close(self) -> None:
         self.link.close()
@@ -135,13 +141,12 @@ def run(args: argparse.Namespace) -> int:
         session.close()
         raise
     try:
-        link.open()
-        print(
+        # said before the link opens: its reader thread reports "up" on a line of its own
+        say(
             f"quadgs bridge: {args.serial} at {args.baud} baud is vehicle {args.vehicle!r} "
-            f"on {args.listen}",
-            file=sys.stderr,
-            flush=True,
+            f"on {args.listen}"
         )
+        link.open()
         stop.wait()
     finally:
         bridge.close()
