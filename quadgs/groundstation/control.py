@@ -34,7 +34,7 @@ from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
-from quadgs.protocol.firmwares import WireFirmware, capabilities
+from quadgs.protocol.firmwares import FirmwareName, WireFirmware, capabilities
 from quadgs.protocol.uplink import (
     D_MAX,
     DIVIDER_MAX,
@@ -114,7 +114,7 @@ class Decision:
     reason: str
 
 
-def kill_capability(firmware: str) -> str:
+def kill_capability(firmware: FirmwareName) -> str:
     """What KILL can do with ``firmware``, in one sentence for the page."""
     if not capabilities(firmware).has_kill:
         return (

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import viser
 
 from quadgs.groundstation.control import HEIGHT_REF_RANGE_M, MAX_ANGLE_RAD, Sticks
+from quadgs.protocol.firmwares import WireFirmware
 from quadgs.protocol.uplink import DIVIDER_MAX, DIVIDER_MIN
 
 Handler = Callable[[viser.GuiEvent], None]
@@ -214,7 +215,7 @@ def build_pilot_controls(
     gui,
     sticks: Sticks,
     kill_note: str,
-    firmware: str,
+    firmware: WireFirmware,
     can_arm: bool,
     has_release: bool,
     on: PilotHandlers,

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import zenoh
 
 from quadgs.protocol.downlink import FullTelemetry, TelemetryDecoder
-from quadgs.protocol.firmwares import TABLE, capabilities
+from quadgs.protocol.firmwares import TABLE, ReportedFirmware, capabilities
 from quadgs.protocol.links.zenoh_keys import KEY_PREFIX, info_key, uplink_key
 from quadgs.protocol.uplink import Var, encode
 
@@ -36,7 +36,7 @@ class FleetRow:
     """One vehicle as the station sees it now."""
 
     vehicle_id: str
-    firmware: str
+    firmware: ReportedFirmware
     armed: bool | None
     alive: bool
     link_age_s: float
@@ -46,7 +46,7 @@ class FleetRow:
 @dataclass
 class _Seen:
     decoder: TelemetryDecoder = field(default_factory=TelemetryDecoder)
-    firmware: str = "?"
+    firmware: ReportedFirmware = "?"
     armed: bool | None = None
     alive: bool = False
     last_rx_s: float = float("-inf")

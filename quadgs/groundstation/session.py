@@ -17,7 +17,7 @@ from quadgs.groundstation.control import ControlArbiter
 from quadgs.groundstation.fleet import Fleet
 from quadgs.groundstation.recorder import FlightRecorder
 from quadgs.groundstation.station import Station, StationConfig
-from quadgs.protocol.firmwares import WIRE_FIRMWARES
+from quadgs.protocol.firmwares import WIRE_FIRMWARES, WireFirmware
 from quadgs.protocol.links import LinkState, ZenohLink, open_link
 from quadgs.protocol.links.zenoh_keys import truth_key
 
@@ -52,7 +52,7 @@ def feed_truth(link: ZenohLink, station: Station) -> None:
     link.session.declare_subscriber(truth_key(link.vehicle_id), on_sample)
 
 
-def _recorder(args: argparse.Namespace, source: str, firmware: str) -> FlightRecorder:
+def _recorder(args: argparse.Namespace, source: str, firmware: WireFirmware) -> FlightRecorder:
     """``--record DIR`` records every flight; without it the page's button records into
     :data:`DEFAULT_RECORD_DIR` (created only when asked)."""
     meta: dict[str, object] = {"source": source, "vehicle": args.vehicle, "firmware": firmware}

@@ -155,7 +155,7 @@ class StationConfig:
 class StationStatus:
     """The vehicle and link at a glance (a snapshot)."""
 
-    firmware: str
+    firmware: WireFirmware
     link_state: str
     armed: bool | None
     failsafe: bool

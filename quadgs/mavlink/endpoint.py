@@ -35,6 +35,7 @@ from quadgs.mavlink.signing import (
     check_endpoint,
     signing_key,
 )
+from quadgs.protocol.firmwares import Firmware, capabilities
 
 log = logging.getLogger(__name__)
 
@@ -250,10 +251,12 @@ class MavlinkEndpoint:
             if self.arbiter.leave(gcs_id(system_id)):
                 self._pilot.reset()
                 self.station.pilot_present(False)
+                lands = self._firmware.has_heartbeat
+                failsafe = "; the vehicle's failsafe lands it" if lands else ""
                 self.station.log(
                     f"MAVLink ground station {system_id} stopped sending heartbeats while in "
-                    "control: handled like a closed tab (roll and pitch centred, height held"
-                    + ("; the vehicle's failsafe lands it)" if self._v2() else ")")
+                    f"control: handled like a closed tab (roll and pitch centred, height held"
+                    f"{failsafe})"
                 )
         holder = self.arbiter.holder
         ours = self._in_control
@@ -270,8 +273,9 @@ class MavlinkEndpoint:
                 setpoints.roll_ref_rad, setpoints.pitch_ref_rad, setpoints.height_ref_m
             )
 
-    def _v2(self) -> bool:
-        return self.station.config.firmware == "v2"
+    @property
+    def _firmware(self) -> Firmware:
+        return capabilities(self.station.config.firmware)
 
     # -- receiving -------------------------------------------------------------------------
 
@@ -385,7 +389,8 @@ class MavlinkEndpoint:
                 f"KILL (forced disarm) from MAVLink ground station {request.system_id}"
             )
             # the thesis firmware cannot stop its motors: say what KILL did instead
-            self._ack(request, command, True, "" if self._v2() else kill_capability("thesis"))
+            reply = "" if self._firmware.has_kill else kill_capability(self._firmware.name)
+            self._ack(request, command, True, reply)
             return
         status = self.station.status()
         height = self.station.window(1.0).get("z")

@@ -18,6 +18,9 @@ from quadgs.protocol.errors import ProtocolError
 WireFirmware = Literal["thesis", "v2"]
 #: A firmware a simulated vehicle can run.
 FirmwareName = Literal["thesis", "v2", "avr"]
+#: What a remote vehicle's ``info`` says it runs, shown as received: a bridge says
+#: ``unknown``, and a vehicle's reply is not trusted to be a name of :data:`TABLE`.
+ReportedFirmware = str
 
 
 @dataclass(frozen=True)
@@ -75,7 +78,7 @@ _V2 = Firmware(
     simulator="twin",
 )
 
-TABLE: dict[str, Firmware] = {
+TABLE: dict[FirmwareName, Firmware] = {
     "thesis": Firmware(
         name="thesis",
         wire="thesis",
@@ -93,11 +96,13 @@ TABLE: dict[str, Firmware] = {
 }
 
 #: Firmwares the ground station talks to, in the order the CLI offers them.
-WIRE_FIRMWARES: tuple[str, ...] = ("v2", "thesis")
+WIRE_FIRMWARES: tuple[WireFirmware, ...] = ("v2", "thesis")
 #: Firmwares the firmware twin implements (``simulator.firmware``), in its kind order.
-TWIN_FIRMWARES: tuple[str, ...] = tuple(n for n, f in TABLE.items() if f.simulator == "twin")
+TWIN_FIRMWARES: tuple[FirmwareName, ...] = tuple(
+    n for n, f in TABLE.items() if f.simulator == "twin"
+)
 #: Firmwares a simulated vehicle can run, in the order the CLI offers them.
-VEHICLE_FIRMWARES: tuple[str, ...] = ("v2", "thesis", "avr")
+VEHICLE_FIRMWARES: tuple[FirmwareName, ...] = ("v2", "thesis", "avr")
 
 
 def capabilities(name: str) -> Firmware:

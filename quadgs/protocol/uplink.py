@@ -17,7 +17,7 @@ from dataclasses import dataclass, replace
 from enum import IntEnum
 
 from quadgs.protocol.errors import ProtocolError
-from quadgs.protocol.firmwares import capabilities
+from quadgs.protocol.firmwares import FirmwareName, capabilities
 
 START_BYTE = 255
 MAX_VALUE = 254
@@ -274,7 +274,7 @@ class Setpoints:
         return 0.5 + self.throttle_m
 
 
-def apply_setpoint(setpoints: Setpoints, packet: Packet, firmware: str) -> Setpoints:
+def apply_setpoint(setpoints: Setpoints, packet: Packet, firmware: FirmwareName) -> Setpoints:
     """What a firmware makes of one packet's VAR 1..3; any other VAR leaves the setpoints.
 
     Parameters

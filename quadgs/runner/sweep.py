@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 
 from quadgs.errors import QuadgsError
+from quadgs.protocol.firmwares import FirmwareName
 from quadgs.simulator.commands import Command, CommandError, read_commands
 from quadgs.simulator.effects import EffectError, make_effect
 from quadgs.simulator.firmware import FIRMWARES
@@ -79,7 +80,7 @@ class SweepFlight:
     commands: str
     script: tuple[Command, ...]
     duration_s: float
-    firmware: str
+    firmware: FirmwareName
     seed: int
     effects: tuple[str, ...]
     record: str | None = None

@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from quadgs.errors import QuadgsError
-from quadgs.protocol.firmwares import TABLE
+from quadgs.protocol.firmwares import TABLE, FirmwareName
 from quadgs.simulator import firmware as fw
 from quadgs.simulator import plant, sensors
 from quadgs.simulator.effects import Effect, build_model, calibration_model, parse_effects
@@ -398,7 +398,7 @@ class AvrVehicle:
 
     def __init__(
         self,
-        firmware: str = "avr",
+        firmware: FirmwareName = "avr",
         effects: Iterable[str | Effect] = (),
         seed: int = 0,
         params: VehicleParams = NOMINAL,
@@ -409,7 +409,8 @@ class AvrVehicle:
         # receive() may come from a link's thread while step() runs on the clock's.
         self._lock = threading.Lock()
         self.board: AvrBoard | None = None
-        if firmware not in TABLE or TABLE[firmware].wire != "v2":
+        # the board runs the sketch: any firmware that speaks the sketch's wire protocol
+        if firmware not in TABLE or TABLE[firmware].wire != TABLE["avr"].wire:
             raise AvrError(f"the emulated board runs the v2 sketch, not firmware {firmware!r}")
         self.firmware = "avr"
         self.effects = parse_effects(effects)

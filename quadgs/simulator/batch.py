@@ -38,7 +38,7 @@ from numba import njit
 
 from quadgs.errors import QuadgsError
 from quadgs.protocol.downlink import FIELD_DECIMALS, FULL_FIELDS
-from quadgs.protocol.firmwares import capabilities
+from quadgs.protocol.firmwares import FirmwareName, capabilities
 from quadgs.protocol.recording import TRUTH_PREFIX, RecordingWriter
 from quadgs.protocol.uplink import PROFILE_BASIC, PROFILE_FULL, Var
 from quadgs.simulator import firmware as fw
@@ -272,7 +272,7 @@ class SimResult:
         Yaw the vehicle was set down at [deg] (0: north).
     """
 
-    firmware: str
+    firmware: FirmwareName
     effects: tuple[Effect, ...]
     seed: int
     params: VehicleParams
@@ -465,7 +465,9 @@ def _logged(raw: np.ndarray, flags: np.ndarray) -> dict[str, np.ndarray]:
     return {name: table[:, j] for j, name in enumerate(FULL_FIELDS)}
 
 
-def _prepare(commands: CommandsLike, firmware: str, profile: str | None) -> tuple[Command, ...]:
+def _prepare(
+    commands: CommandsLike, firmware: FirmwareName, profile: str | None
+) -> tuple[Command, ...]:
     fw.firmware_kind(firmware)
     cmds = as_commands(commands)
     if profile is not None:
@@ -480,7 +482,7 @@ def _prepare(commands: CommandsLike, firmware: str, profile: str | None) -> tupl
 def _run_one(
     cmds: Sequence[Command],
     duration_s: float,
-    firmware: str,
+    firmware: FirmwareName,
     effects: tuple[Effect, ...],
     seed: int,
     params: VehicleParams,
@@ -558,7 +560,7 @@ def _check_duration(duration_s: float) -> float:
 def simulate(
     commands: CommandsLike,
     duration_s: float,
-    firmware: str = "v2",
+    firmware: FirmwareName = "v2",
     effects: Iterable[str | Effect] = (),
     seed: int = 0,
     params: VehicleParams = NOMINAL,
@@ -618,7 +620,9 @@ def simulate(
     )
 
 
-def tick_count(duration_s: float, firmware: str = "v2", params: VehicleParams = NOMINAL) -> int:
+def tick_count(
+    duration_s: float, firmware: FirmwareName = "v2", params: VehicleParams = NOMINAL
+) -> int:
     """Firmware ticks in a flight of ``duration_s`` seconds from power-on."""
     t0 = fw.boot_timeline(firmware, params).first_tick_s
     return _ticks(duration_s, t0, params.firmware.period_s)
@@ -632,7 +636,7 @@ def simulate_many(
     commands: CommandsLike,
     duration_s: float,
     variants: Sequence[Variant | Iterable[str | Effect] | VehicleParams],
-    firmware: str = "v2",
+    firmware: FirmwareName = "v2",
     seed: int = 0,
     truth: bool = False,
     profile: str | None = "full",

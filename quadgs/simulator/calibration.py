@@ -27,6 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from quadgs.errors import QuadgsError
+from quadgs.protocol.firmwares import FirmwareName
 from quadgs.simulator.effects import EFFECT_IDS, Effect, EffectError, make_effect, parse_effects
 from quadgs.simulator.params import NOMINAL, VehicleParams
 
@@ -72,7 +73,7 @@ class Calibration:
 
     source: str
     recording: str
-    firmware: str
+    firmware: FirmwareName
     effects: tuple[Effect, ...]
 
     def describe(self) -> str:
@@ -133,7 +134,7 @@ def finding_effect(finding: Mapping[str, object]) -> Effect:
 
 def calibration_effects(
     analysis: object,
-    firmware: str,
+    firmware: FirmwareName,
     params: VehicleParams = NOMINAL,
     source: str = "analysis",
 ) -> Calibration:
@@ -198,7 +199,7 @@ def calibration_effects(
 
 
 def read_calibration(
-    path: str | os.PathLike[str], firmware: str, params: VehicleParams = NOMINAL
+    path: str | os.PathLike[str], firmware: FirmwareName, params: VehicleParams = NOMINAL
 ) -> Calibration:
     """:func:`calibration_effects` of an analysis file.
 
@@ -233,7 +234,7 @@ def add_calibration_argument(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def twin_effects(args: argparse.Namespace, firmware: str) -> tuple[Effect, ...]:
+def twin_effects(args: argparse.Namespace, firmware: FirmwareName) -> tuple[Effect, ...]:
     """The effects of the ``--calibration`` and ``--effect`` flags, in that order."""
     effects: tuple[Effect, ...] = ()
     if getattr(args, "calibration", None):

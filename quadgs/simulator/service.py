@@ -34,7 +34,7 @@ import zenoh
 
 from quadgs.errors import QuadgsError
 from quadgs.protocol.errors import LinkError, ProtocolError
-from quadgs.protocol.firmwares import Firmware, capabilities
+from quadgs.protocol.firmwares import Firmware, FirmwareName, capabilities
 from quadgs.protocol.links.zenoh_keys import (
     alive_key,
     downlink_key,
@@ -68,7 +68,7 @@ def firmware_of(name: str) -> Firmware:
 
 
 def make_vehicle(
-    firmware: str,
+    firmware: FirmwareName,
     effects: Iterable[str | Effect] = (),
     seed: int = 0,
     params: VehicleParams = NOMINAL,
@@ -128,7 +128,7 @@ class VehicleService:
         self,
         vehicle_id: str = "sim",
         listen: str | None = "tcp/127.0.0.1:7447",
-        firmware: str = "v2",
+        firmware: FirmwareName = "v2",
         effects: Iterable[str | Effect] = (),
         seed: int = 0,
         speed: float = 1.0,

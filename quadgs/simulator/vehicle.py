@@ -23,6 +23,7 @@ from collections.abc import Iterable
 import numpy as np
 
 from quadgs.protocol.downlink import FULL_FIELDS, format_basic, format_fields_header, format_full
+from quadgs.protocol.firmwares import FirmwareName
 from quadgs.simulator import firmware as fw
 from quadgs.simulator.batch import SUBSTEPS, TRUTH_FIELDS, boot
 from quadgs.simulator.effects import Effect, build_model, parse_effects
@@ -61,7 +62,7 @@ class SimulatedVehicle:
 
     def __init__(
         self,
-        firmware: str = "v2",
+        firmware: FirmwareName = "v2",
         effects: Iterable[str | Effect] = (),
         seed: int = 0,
         params: VehicleParams = NOMINAL,
