@@ -152,3 +152,14 @@ def test_another_tools_csv_is_read(tmp_path, good_lines, capsys):
     # The same numbers read from either file: the same fit, to rounding.
     assert fitted_kg[0] == pytest.approx(fitted_kg[1], rel=1e-6)
     assert fitted_kg[1] == pytest.approx(EXTRA_MASS_KG, rel=0.2)
+
+
+@pytest.mark.parametrize("heading", ["east", "nan", "inf"])
+def test_a_set_down_heading_that_is_not_a_number_is_refused(tmp_path, capsys, heading):
+    path = tmp_path / "r.csv"
+    path.write_text("# format: quadrec/1\n")
+    with pytest.raises(SystemExit) as stopped:
+        main(["analyze", str(path), "--set-down-heading", heading])
+    assert stopped.value.code == 2
+    (line,) = capsys.readouterr().err.strip().splitlines()[-1:]
+    assert line.endswith(f"--set-down-heading: a heading in degrees from north, got {heading!r}")

@@ -41,6 +41,7 @@ def test_a_north_start_ties_compass_bias_with_soft_iron_and_writes_the_turn(tmp_
     commands = read_commands(script)
     assert commands[-1].t_s > 40.0
     assert "set the vehicle down facing 90 deg" in script.read_text().lower()
+    assert "--set-down-heading 90" in script.read_text()
     result.write_json(tmp_path / "analysis.json")
     saved = json.loads((tmp_path / "analysis.json").read_text())
     names = [e["script"] for f in saved["findings"] for e in f["experiments"]]
@@ -52,6 +53,12 @@ def test_a_north_start_ties_compass_bias_with_soft_iron_and_writes_the_turn(tmp_
     [
         ("latency", "motor_lag", "latency:s=0.01", "motor_lag:tau=0.26"),
         ("motor_gain", "com_offset", "motor_gain:motor=4,scale=0.96", "com_offset:x=0.01,y=0"),
+        (
+            "compass_bias",
+            "compass_soft_iron",
+            "compass_bias:deg=6",
+            "compass_soft_iron:a=6,b=2,c=0,d=0",
+        ),
     ],
 )
 @pytest.mark.timeout(1800)
@@ -61,8 +68,10 @@ def test_the_separating_experiment_names_the_right_effect(tmp_path, a, b, effect
     exp = tie.experiment()
     script = exp.write(tmp_path / "CMDS.csv")
     commands = read_commands(script)
+    # The pilot sets the vehicle down as the script says and tells the analysis so.
+    heading = exp.set_down_heading_deg
     for k, (present, absent, spec) in enumerate(((a, b, effect_a), (b, a, effect_b))):
-        path = _fly(tmp_path, commands, exp.duration_s, [spec], seed=40 + k, name=f"{k}.csv")
-        verdict = analyze(path, closed_loop=False).verdict
+        path = _fly(tmp_path, commands, exp.duration_s, [spec], 40 + k, heading or 0.0, f"{k}.csv")
+        verdict = analyze(path, closed_loop=False, set_down_heading_deg=heading).verdict
         assert present in verdict, (spec, verdict)
         assert absent not in verdict, (spec, verdict)

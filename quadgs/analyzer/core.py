@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -56,6 +57,7 @@ def analyze(
     closed_loop: bool = True,
     candidates: list[Candidate] | None = None,
     reference: str | os.PathLike[str] | None = None,
+    set_down_heading_deg: float | None = None,
 ) -> AnalysisResult:
     """Compare a recording with the nominal model and explain the differences.
 
@@ -80,6 +82,10 @@ def analyze(
     reference : str or path, optional
         For a log of another flight stack: a flight of the same vehicle to identify the
         nominal model from (and to test a mass change against).
+    set_down_heading_deg : float, optional
+        The heading [deg from north] the vehicle was set down at, when the pilot knows it
+        (a tie experiment asks for one): the compass at rest is read against it instead of
+        against north.
 
     Returns
     -------
@@ -103,6 +109,8 @@ def analyze(
             "vehicle's nominal model is its twin"
         )
     flight = load_flight(recording_or_path, params)
+    if set_down_heading_deg is not None:
+        flight = replace(flight, set_down_heading_deg=float(set_down_heading_deg))
     cands = library() if candidates is None else candidates
     total = len(cands) * 3 + 4
 

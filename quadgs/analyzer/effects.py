@@ -930,6 +930,15 @@ class CompassSoftIron(Candidate):
             for c, m in zip(cols, mix, strict=True):
                 # The reading counts the other way round (reading = -(psi + error)).
                 c[name] = -np.degrees(harmonics @ m)
+        rest = basis.channels.get("heading_rest")
+        declared = basis.flight.set_down_heading_deg
+        if rest is not None and declared is not None:
+            # At rest the heading is the declared one, so the error there is the harmonics'
+            # value at it: with it, a constant offset no longer stands in for soft iron.
+            psi = np.radians(declared)
+            at_rest = np.array([np.sin(psi), np.cos(psi), np.sin(2 * psi), np.cos(2 * psi)])
+            for c, m in zip(cols, mix, strict=True):
+                c["heading_rest"] = np.full(rest.n, -np.degrees(at_rest @ m))
         return Design(cols)
 
     def parameters(self, basis, theta, beta, se, theta_se):
@@ -968,9 +977,9 @@ COMPASS_BIAS_RANGE_DEG = (2.0, 30.0)
 @dataclass
 class CompassBias(Candidate):
     """A constant (hard-iron) heading offset [deg], read from the heading at rest before
-    take-off on the assumption that the vehicle was set down facing north (a simulator's
-    zero state; a real vehicle needs a reference heading), and matched by a soft-iron error
-    at north (its b + d) as well."""
+    take-off against the heading the vehicle was set down at: north (a simulator's zero
+    state) unless the pilot declares another (``--set-down-heading``). A soft-iron error's
+    value at that heading matches it as well."""
 
     def design(self, basis: Basis, theta: object) -> Design:
         ch = basis.channels.get("heading_rest")
@@ -987,8 +996,9 @@ class CompassBias(Candidate):
         size = abs(float(beta[0]))
         if size > high:
             return (
-                f"the vehicle rested {size:.0f} deg from north: more likely set down facing "
-                "that way than a compass offset (that needs a reference heading)"
+                f"the vehicle rested {size:.0f} deg from its set-down heading: more likely set "
+                "down facing that way than a compass offset (declare the heading with "
+                "--set-down-heading)"
             )
         return f"under {low} deg" if size < low else ""
 

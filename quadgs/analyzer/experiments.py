@@ -55,7 +55,8 @@ class Experiment:
         if self.set_down_heading_deg is not None:
             notes.append(
                 f"# Set the vehicle down facing {self.set_down_heading_deg:g} deg from north "
-                "before power-on."
+                "before power-on, and analyse its recording with quadgs analyze "
+                f"--set-down-heading {self.set_down_heading_deg:g}."
             )
         out.write_text("\n".join(notes) + "\n" + out.read_text())
         return out

@@ -73,6 +73,11 @@ class Flight:
     warnings : tuple of str
         What was unusual about the file (no format line, a cut last line, ticks missing),
         for the report.
+    set_down_heading_deg : float or None
+        The heading [deg from north, as ``quadgs simulate --heading``] the pilot says the
+        vehicle was set down at before power-on (``quadgs analyze --set-down-heading``);
+        None: not declared, and taken as north, MODEL.md's zero state. Never read from the
+        recording: a simulator's own heading is ground truth, which no analysis may read.
     """
 
     name: str
@@ -86,6 +91,7 @@ class Flight:
     regime: np.ndarray
     lines: np.ndarray
     warnings: tuple[str, ...] = ()
+    set_down_heading_deg: float | None = None
 
     @property
     def n(self) -> int:

@@ -568,7 +568,8 @@ class Basis:
         ``heading_turn``: over the take-off window with one free offset, so the heading change
         of the take-off turn is compared with the gyro's; ``heading_rest``: the rows before
         the first airborne one with no free offset, the heading of a vehicle set down facing
-        north (MODEL.md's zero state) against the firmware's truncation.
+        north (MODEL.md's zero state) or the declared set-down heading, against the
+        firmware's truncation.
         """
         flight = self.flight
         t = flight.t_s
@@ -596,7 +597,11 @@ class Basis:
             # Wrapped around its circular mean, so a start near south does not split.
             v = np.radians(y_deg[rest])
             mean = np.arctan2(np.mean(np.sin(v)), np.mean(np.cos(v)))
-            level = np.degrees(mean + np.angle(np.exp(1j * (v - mean))))
+            # reading = -(psi + offset): a declared set-down heading is added back, so the
+            # channel holds minus the offset from any start, as from a north one.
+            declared = np.radians(flight.set_down_heading_deg or 0.0)
+            centre = np.angle(np.exp(1j * (mean + declared)))
+            level = np.degrees(centre + np.angle(np.exp(1j * (v - mean))))
             out["heading_rest"] = Channel(
                 "heading_rest",
                 "deg",

@@ -548,7 +548,8 @@ ANALYSES: tuple[EffectAnalysis, ...] = (
         "compass_bias",
         _compass_bias,
         ("heading_rest",),
-        "the heading at rest before take-off, assuming the vehicle was set down facing north",
+        "the heading at rest before take-off, against north or the heading the pilot declares "
+        "with quadgs analyze --set-down-heading",
         ties=(Tie("compass_soft_iron", experiments.take_off_turn, _no_turn),),
     ),
 )

@@ -8,6 +8,7 @@ docs/flight-table.md.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 from pathlib import Path
@@ -35,10 +36,28 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "nominal model from (docs/analyzer-foreign.md)",
     )
     parser.add_argument(
+        "--set-down-heading",
+        metavar="DEG",
+        type=_heading_deg,
+        help="the heading the vehicle was set down at before power-on [deg from north, "
+        "clockwise]; the compass at rest is read against it (default: north)",
+    )
+    parser.add_argument(
         "--no-replay",
         action="store_true",
         help="skip the closed-loop replay in the simulator (faster)",
     )
+
+
+def _heading_deg(text: str) -> float:
+    """A heading [deg]: any finite number (argparse turns the error into one line, exit 2)."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"a heading in degrees from north, got {text!r}")
+    return value
 
 
 def _writable_parent(flag: str, path: Path) -> None:
@@ -117,6 +136,7 @@ def run(args: argparse.Namespace) -> int:
             progress=progress,
             closed_loop=not args.no_replay,
             reference=args.reference,
+            set_down_heading_deg=args.set_down_heading,
         )
     finally:
         bar.close()
