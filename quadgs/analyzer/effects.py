@@ -977,9 +977,9 @@ COMPASS_BIAS_RANGE_DEG = (2.0, 30.0)
 @dataclass
 class CompassBias(Candidate):
     """A constant (hard-iron) heading offset [deg], read from the heading at rest before
-    take-off against the heading the vehicle was set down at: north (a simulator's zero
-    state) unless the pilot declares another (``--set-down-heading``). A soft-iron error's
-    value at that heading matches it as well."""
+    take-off, taking the vehicle to have been set down facing north (a simulator's zero
+    state) unless the pilot declares another heading (``--set-down-heading``). A soft-iron
+    error's value at that heading matches it as well."""
 
     def design(self, basis: Basis, theta: object) -> Design:
         ch = basis.channels.get("heading_rest")
