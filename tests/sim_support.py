@@ -97,3 +97,18 @@ def hover_controller(rig: PlantRig, h_ref_m: float) -> np.ndarray:
         ]
     )
     return np.clip(base + mix, 1000, 2000).astype(np.int64)
+
+
+#: Length [s] of :func:`payload_hover`, the calibration and Analyze-tab tests' flight.
+PAYLOAD_HOVER_S = 30.0
+
+
+def payload_hover(t: float) -> tuple[float, float, float]:
+    """``t -> (roll_ref_rad, pitch_ref_rad, height_ref_m)``: a 0.4 m hover from 2 to 28 s
+    with a 0.1 rad roll and a 5 cm climb from 14 to 16 s (enough motion to separate a payload
+    from its look-alikes)."""
+    if t < 2.0 or t >= 28.0:
+        return 0.0, 0.0, 0.0
+    if 14.0 <= t < 16.0:
+        return 0.1, 0.0, 0.45
+    return 0.0, 0.0, 0.4

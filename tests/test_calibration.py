@@ -25,24 +25,17 @@ from quadgs.simulator.calibration import (
 from quadgs.simulator.commands import as_commands, write_commands
 from quadgs.simulator.effects import build_model, parse_effects
 from quadgs.simulator.params import NOMINAL
+from tests.sim_support import PAYLOAD_HOVER_S, payload_hover
 
-DURATION_S = 30.0
+DURATION_S = PAYLOAD_HOVER_S
 PAYLOAD_KG = 0.08
-
-
-def _schedule(t: float) -> tuple[float, float, float]:
-    if t < 2.0 or t >= 28.0:
-        return 0.0, 0.0, 0.0
-    if 14.0 <= t < 16.0:
-        return 0.1, 0.0, 0.45
-    return 0.0, 0.0, 0.4
 
 
 @pytest.fixture(scope="module")
 def analysed(tmp_path_factory):
     """A payload flight, its command script, and its analysis (JSON and report)."""
     d = tmp_path_factory.mktemp("calibration")
-    write_commands(d / "cmds.csv", as_commands(commands_for(_schedule, DURATION_S)))
+    write_commands(d / "cmds.csv", as_commands(commands_for(payload_hover, DURATION_S)))
     fly = ["simulate", "--commands", str(d / "cmds.csv"), "--duration", str(DURATION_S)]
     assert main([*fly, "--out", str(d / "rec.csv"), f"--effect=mass:delta_kg={PAYLOAD_KG}"]) == 0
     report = ["--json", str(d / "analysis.json"), "--report", str(d / "report")]

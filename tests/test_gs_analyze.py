@@ -23,24 +23,17 @@ from quadgs.groundstation.analyze_panel import (
 from quadgs.groundstation.recorder import FlightRecorder
 from quadgs.simulator.batch import simulate
 from tests.gs_support import free_port
+from tests.sim_support import PAYLOAD_HOVER_S, payload_hover
 
-DURATION_S = 30.0
+DURATION_S = PAYLOAD_HOVER_S
 TIMEOUT_S = 60.0
-
-
-def _schedule(t: float) -> tuple[float, float, float]:
-    if t < 2.0 or t >= 28.0:
-        return 0.0, 0.0, 0.0
-    if 14.0 <= t < 16.0:
-        return 0.1, 0.0, 0.45
-    return 0.0, 0.0, 0.4
 
 
 @pytest.fixture(scope="module")
 def flights(tmp_path_factory):
     """The recorder's directory with a payload flight in it."""
     folder = tmp_path_factory.mktemp("recordings")
-    commands = commands_for(_schedule, DURATION_S)
+    commands = commands_for(payload_hover, DURATION_S)
     flight = simulate(commands, DURATION_S, seed=5, effects=["mass:delta_kg=0.08"], truth=True)
     flight.write_recording(folder / "payload.csv")
     return folder
