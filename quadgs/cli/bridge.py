@@ -4,9 +4,10 @@ Downlink bytes read from the serial device go out on ``quad/<id>/downlink`` as t
 bytes put on ``quad/<id>/uplink`` are written to the device unchanged. While the device is
 open the bridge holds the liveliness token ``quad/<id>/alive``, so a station sees the
 vehicle come and go with the cable; ``quad/<id>/info`` answers with what the bridge knows
-(the firmware is not known to it). The bridge runs until SIGINT or SIGTERM. It is a
-``vehicle`` role session: only authenticated stations reach the device
-(:mod:`quadgs.protocol.links.zenoh_trust`).
+(the firmware is not known to it). The bridge is the vehicle's side of the one-controller rule
+(docs/fleet.md): only the controlling station's uplink reaches the device, and anyone's KILL.
+The bridge runs until SIGINT or SIGTERM. It is a ``vehicle`` role session: only authenticated
+stations reach the device (:mod:`quadgs.protocol.links.zenoh_trust`).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ import zenoh
 from quadgs.protocol.errors import LinkError
 from quadgs.protocol.links.base import LinkState
 from quadgs.protocol.links.serial_link import DEFAULT_BAUD, SerialLink
+from quadgs.protocol.links.zenoh_control import ControlAuthority
 from quadgs.protocol.links.zenoh_keys import (
     DEFAULT_ENDPOINT,
     DEFAULT_VEHICLE,
@@ -84,6 +86,7 @@ class Bridge:
         self._publisher = session.declare_publisher(
             downlink_key(vehicle_id), congestion_control=zenoh.CongestionControl.BLOCK
         )
+        self.control = ControlAuthority(session, vehicle_id)
         # the uplink subscriber exists before the token, so a station that waits for the
         # token never puts into the void
         session.declare_subscriber(uplink_key(vehicle_id), self._on_uplink)
@@ -92,7 +95,9 @@ class Bridge:
         link.set_state_listener(self._on_state)
 
     def _on_uplink(self, sample: zenoh.Sample) -> None:
-        self.link.send(sample.payload.to_bytes())
+        data = self.control.filter(sample)
+        if data:
+            self.link.send(data)
 
     def _on_info(self, query: zenoh.Query) -> None:
         info = {
@@ -115,6 +120,7 @@ class Bridge:
         say(f"quadgs bridge: {self.link.port} {state.value}")
 
     def close(self) -> None:
+        self.control.close()
         self.link.close()
         self.session.close()
 

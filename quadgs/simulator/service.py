@@ -7,7 +7,9 @@ tick does not delay the next), and
 
 - publishes the firmware's downlink bytes on ``quad/<id>/downlink``;
 - publishes one JSON truth record per tick on ``quad/<id>/truth``;
-- feeds every sample of ``quad/<id>/uplink`` to the vehicle (any chunking);
+- feeds every sample of ``quad/<id>/uplink`` to the vehicle (any chunking), the controlling
+  station's whole and anyone else's KILL only (:class:`ControlAuthority`: the
+  ``control``/``controller`` keys of docs/fleet.md);
 - holds the liveliness token ``quad/<id>/alive`` while it runs;
 - answers ``quad/<id>/info`` with the vehicle id, firmware, model and parameters.
 
@@ -35,6 +37,7 @@ import zenoh
 from quadgs.errors import QuadgsError
 from quadgs.protocol.errors import LinkError, ProtocolError
 from quadgs.protocol.firmwares import Firmware, capabilities
+from quadgs.protocol.links.zenoh_control import ControlAuthority
 from quadgs.protocol.links.zenoh_keys import (
     alive_key,
     downlink_key,
@@ -156,6 +159,7 @@ class VehicleService:
         self.config_file = config_file
         self.connect = connect
         self.vehicle = None
+        self.control: ControlAuthority | None = None
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -192,6 +196,8 @@ class VehicleService:
             self.keys["downlink"], congestion_control=zenoh.CongestionControl.BLOCK
         )
         self._truth = s.declare_publisher(self.keys["truth"])
+        #: Who controls the vehicle (one station at a time, KILL from anyone).
+        self.control = ControlAuthority(s, self.vehicle_id, firmware_of(self.firmware).has_kill)
         self._declared = [
             self._down,
             self._truth,
@@ -213,6 +219,9 @@ class VehicleService:
         for entity in reversed(self._declared):
             entity.undeclare()
         self._declared = []
+        if self.control is not None:
+            self.control.close()
+            self.control = None
         if self._session is not None:
             self._session.close()
             self._session = None
@@ -227,10 +236,11 @@ class VehicleService:
 
     # -- zenoh callbacks ----------------------------------------------------------------------
     def _on_uplink(self, sample: zenoh.Sample) -> None:
-        data = sample.payload.to_bytes()
+        data = self.control.filter(sample)
         with self._lock:
             self.uplink_bytes += len(data)
-            self.vehicle.receive(data)
+            if data:
+                self.vehicle.receive(data)
 
     def info(self) -> dict[str, object]:
         """The info record: vehicle id, the vehicle's own description, parameters, speed.

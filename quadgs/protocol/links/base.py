@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from enum import Enum
 
 from quadgs.protocol.budget import BITS_PER_BYTE
+from quadgs.protocol.control_gate import ClaimReply
 from quadgs.protocol.downlink import BasicTelemetry, FullTelemetry, Parsed, TelemetryDecoder
 from quadgs.protocol.uplink import START_BYTE
 
@@ -188,6 +189,29 @@ class Link(ABC):
                     return False
                 self._state_changed.wait(left)
         return True
+
+    # who controls the vehicle: a point-to-point link (serial) is its one station's alone;
+    # a shared one (zenoh) overrides these (protocol.links.zenoh_control)
+    station: str | None = None
+    #: Whether the vehicle at the other end names its one controlling station.
+    arbitrated = False
+
+    def claim(self, take: bool = False, timeout_s: float = 1.0) -> ClaimReply | None:
+        """Ask the vehicle for control; None where nothing arbitrates (nobody else can fly)."""
+        return None
+
+    def release_claim(self) -> None:
+        """Let go of the vehicle (nothing to do where nothing arbitrates)."""
+        return None
+
+    @property
+    def control_holder(self) -> str | None:
+        """The station the vehicle names as its holder (None where nothing arbitrates)."""
+        return None
+
+    def set_control_listener(self, callback: Callable[[str | None], None] | None) -> None:
+        """``callback(holder)`` whenever the vehicle names a holder (never, here)."""
+        return None
 
     def stats(self) -> LinkStats:
         """A snapshot of the counters."""

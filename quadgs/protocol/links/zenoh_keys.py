@@ -68,6 +68,33 @@ def alive_key(vehicle_id: str = DEFAULT_VEHICLE) -> str:
     return vehicle_key(vehicle_id, "alive")
 
 
+def check_station(station: str) -> str:
+    """A station's name as it may appear in a key (the same characters as a vehicle id)."""
+    if not isinstance(station, str) or not _VEHICLE_ID.fullmatch(station):
+        raise LinkError(
+            f"station name {station!r} must be letters, digits, '_', '.' or '-' "
+            "(it becomes part of a zenoh key)"
+        )
+    return station
+
+
+def control_key(vehicle_id: str = DEFAULT_VEHICLE) -> str:
+    """Queryable of the vehicle: a station claims, takes, releases or asks who holds it."""
+    return vehicle_key(vehicle_id, "control")
+
+
+def controller_key(vehicle_id: str = DEFAULT_VEHICLE) -> str:
+    """Vehicle -> stations: JSON ``{"holder": name or null}`` whenever the holder changes."""
+    return vehicle_key(vehicle_id, "controller")
+
+
+def controller_token_key(vehicle_id: str, station: str = "*") -> str:
+    """Liveliness token a station holds while it claims the vehicle (``*``: any station)."""
+    if station != "*":
+        check_station(station)
+    return vehicle_key(vehicle_id, f"controller/{station}")
+
+
 def _endpoints(value: str | Sequence[str] | None, what: str) -> list[str]:
     if value is None:
         return []

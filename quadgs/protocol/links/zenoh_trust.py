@@ -3,9 +3,12 @@
 Every quadgs session authenticates with zenoh's user/password scheme (``transport/auth/usrpwd``)
 as one of three roles:
 
-- ``station``: may publish uplinks, subscribe to downlinks, truth and liveliness, query info;
-- ``vehicle`` (simulated vehicles and serial bridges): may publish its downlink and truth,
-  hold its liveliness token and answer its info queryable;
+- ``station``: may publish uplinks, subscribe to downlinks, truth and liveliness, query info,
+  claim a vehicle (its ``controller/<station>`` token, ``control`` queries) and hear who holds
+  it (``controller``);
+- ``vehicle`` (simulated vehicles and serial bridges): may publish its downlink, truth and
+  holder, hold its liveliness token, answer its info and control queryables and watch the
+  claim tokens;
 - ``router``: carries both directions between the others.
 
 The credentials are generated on first use into one file, ``zenoh-users`` (``user:password``
@@ -165,6 +168,19 @@ _STATION_RULES = [
     _rule("station-alive-out", "egress", ["liveliness_token"], ["alive"]),
     _rule("station-info-out", "egress", ["reply", "declare_queryable"], ["info"]),
     _rule("station-listens-out", "egress", ["declare_subscriber"], ["uplink"]),
+    # One controller per vehicle (docs/fleet.md): the station's claim token, its requests and
+    # the vehicle's announcements of who holds it.
+    _rule("station-claim-in", "ingress", ["liveliness_token"], ["controller/*"]),
+    _rule("station-control-in", "ingress", ["query"], ["control"]),
+    _rule("station-holder-in", "ingress", ["declare_subscriber"], ["controller"]),
+    _rule("station-control-out", "egress", ["reply", "declare_queryable"], ["control"]),
+    _rule("station-holder-out", "egress", ["put"], ["controller"]),
+    _rule(
+        "station-claims-watched-out",
+        "egress",
+        ["declare_liveliness_subscriber", "liveliness_query"],
+        ["controller/*"],
+    ),
 ]
 _VEHICLE_RULES = [
     _rule("vehicle-telemetry-in", "ingress", ["put"], ["downlink", "truth"]),
@@ -180,6 +196,17 @@ _VEHICLE_RULES = [
         ["alive"],
     ),
     _rule("vehicle-query-out", "egress", ["query"], ["info"]),
+    _rule("vehicle-holder-in", "ingress", ["put"], ["controller"]),
+    _rule("vehicle-control-in", "ingress", ["reply", "declare_queryable"], ["control"]),
+    _rule(
+        "vehicle-claims-watched-in",
+        "ingress",
+        ["declare_liveliness_subscriber", "liveliness_query"],
+        ["controller/*"],
+    ),
+    _rule("vehicle-claim-out", "egress", ["liveliness_token"], ["controller/*"]),
+    _rule("vehicle-control-out", "egress", ["query"], ["control"]),
+    _rule("vehicle-holder-out", "egress", ["declare_subscriber"], ["controller"]),
 ]
 _RULES_OF = {"station": _STATION_RULES, "vehicle": _VEHICLE_RULES}
 
