@@ -9,7 +9,11 @@ A line ``fly ID ...`` on stdin makes the first station arm those vehicles and ho
 0.5 m (a height packet every 0.1 s, as a dashboard's sticks do); ``killall K`` makes station K
 press KILL ALL (the first station stops holding then).
 
-Both run until stdin closes.
+``python fleet_support.py claim ENDPOINT VEHICLE NAME``: one station named NAME that claims
+VEHICLE and prints a JSON line with the vehicle's answer, then holds it until killed (the
+crash test kills it with SIGKILL).
+
+All run until stdin closes.
 """
 
 from __future__ import annotations
@@ -93,9 +97,25 @@ def run_stations(router: str, count: int) -> None:
             session.close()
 
 
+def run_claim(endpoint: str, vehicle_id: str, name: str) -> None:
+    from quadgs.protocol.links import LinkState, ZenohLink
+
+    link = ZenohLink(endpoint, vehicle_id, station=name)
+    link.open()
+    try:
+        link.wait_for_state(LinkState.UP, 10.0)
+        reply = link.claim()
+        _emit({"granted": None if reply is None else reply.granted, "t": time.monotonic()})
+        sys.stdin.read()
+    finally:
+        link.close()
+
+
 if __name__ == "__main__":
     kind, router_endpoint, *rest = sys.argv[1:]
-    if kind == "vehicles":
+    if kind == "claim":
+        run_claim(router_endpoint, *rest)
+    elif kind == "vehicles":
         run_vehicles(router_endpoint, rest)
     else:
         run_stations(router_endpoint, int(rest[0]))

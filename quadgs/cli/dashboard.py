@@ -47,6 +47,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="the vehicle's firmware (default v2; on zenoh the vehicle's info says)",
     )
     parser.add_argument("--vehicle", default="sim", metavar="ID", help="vehicle id (default sim)")
+    parser.add_argument(
+        "--station",
+        metavar="NAME",
+        help="this station's name in a fleet, as other stations see it (default HOST-PID)",
+    )
     parser.add_argument("--port", type=int, default=DEFAULT_PORT, help="web port (default 8080)")
     parser.add_argument(
         "--host",

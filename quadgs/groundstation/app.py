@@ -37,10 +37,10 @@ from quadgs.groundstation.pilot_socket import PilotSocket
 from quadgs.groundstation.plots import LINK_RX_COLUMN, LINK_TX_COLUMN
 from quadgs.groundstation.readouts import recordings_html
 from quadgs.groundstation.recorder import FlightRecorder
-from quadgs.groundstation.station import Station
+from quadgs.groundstation.station import Station, SwitchError
 from quadgs.groundstation.view import TabView
 from quadgs.groundstation.web_guard import GuardError, protect
-from quadgs.protocol.firmwares import capabilities
+from quadgs.protocol.firmwares import WIRE_FIRMWARES, capabilities
 
 log = logging.getLogger(__name__)
 
@@ -90,6 +90,10 @@ class Dashboard:
         self.arbiter = ControlArbiter() if arbiter is None else arbiter
         #: The vehicles the station's zenoh session sees (:meth:`attach_fleet`), or None.
         self.fleet: Fleet | None = None
+        #: Called with the new vehicle id after a switch (the session re-subscribes truth).
+        self.on_switch: Callable[[str], None] | None = None
+        # Held while a frame is drawn and while a switch rebuilds the tabs.
+        self._drawing = threading.Lock()
         #: Wall clock minus the station's monotonic clock [s], for ``data-rx``.
         self.wall_offset_s = time.time() - station.clock()
         self._views: dict[int, TabView] = {}
@@ -128,6 +132,35 @@ class Dashboard:
     def attach_fleet(self, fleet: Fleet) -> None:
         """Show ``fleet`` in a Fleet tab of the tabs that connect from now on."""
         self.fleet = fleet
+
+    def switch_vehicle(self, vehicle_id: str) -> str:
+        """Show and fly ``vehicle_id`` of the fleet instead; returns what happened, in words.
+
+        The station releases the vehicle it flew and claims the new one if a tab pilots; every
+        tab is built again for the new vehicle's firmware.
+        """
+        rows = {} if self.fleet is None else {r.vehicle_id: r for r in self.fleet.rows()}
+        row = rows.get(vehicle_id)
+        if row is None or not row.alive:
+            return f"Vehicle {vehicle_id} is not in the fleet now."
+        previous = self.station.config.vehicle_id
+        known = row.firmware in WIRE_FIRMWARES
+        firmware = row.firmware if known else self.station.config.firmware
+        try:
+            self.station.switch_vehicle(vehicle_id, firmware)
+        except SwitchError as error:
+            return f"**Cannot switch:** {error}."
+        self.truth = row.simulated
+        self.vehicle_label = f"{vehicle_id} · {firmware}"
+        if self.on_switch is not None:
+            self.on_switch(vehicle_id)
+        with self._views_lock:
+            views = [view for view in self._views.values() if not view.closed]
+        with self._drawing:
+            for view in views:
+                view.rebuild()
+        guessed = "" if known else f" (its firmware is not known: {firmware} assumed)"
+        return f"Now showing {vehicle_id}{guessed}; {previous} was released."
 
     @property
     def url(self) -> str:
@@ -172,7 +205,7 @@ class Dashboard:
     def _for_pilot(self, event, action: Callable[[TabView], None]) -> None:
         with self._views_lock:
             view = self._views.get(event.client_id)
-        if view is not None and self.arbiter.may_fly(view.id):
+        if view is not None and self.arbiter.may_fly(view.id) and self.station.in_control():
             action(view)
 
     def _on_connect(self, client: viser.ClientHandle) -> None:
@@ -208,10 +241,12 @@ class Dashboard:
         with self._views_lock:
             previous = self.arbiter.take_over(view.id)
             old = self._views.get(previous) if previous is not None else None
-        self.station.pilot_present(True)
+        # Explicit: from whichever station holds the vehicle, too.
+        reply = self.station.take_control()
         self.station.log(f"tab {view.id} took control")
-        view._apply_pilot(True)
-        view.say("")
+        taken = reply is None or reply.granted
+        view._apply_pilot(taken)
+        view.say("" if taken else f"**Not taken:** {reply.reason}.")
         if old is not None:
             old._apply_pilot(False)
             old.notify("Control taken", f"tab {view.id} took control; this tab now watches")
@@ -238,22 +273,29 @@ class Dashboard:
             next_push = max(next_push + period, now)
             with self._views_lock:
                 views = list(self._views.values())
+            text_due = now >= next_text
+            if text_due:
+                next_text = now + 1.0 / TEXT_HZ
             try:
-                for view in views:
-                    if view.closed:
-                        continue
-                    if self.arbiter.may_fly(view.id):
-                        view.expire_keys(now)
-                    view.push(now)
-                if now >= next_text:
-                    next_text = now + 1.0 / TEXT_HZ
-                    self._refresh_text(views, now)
-                self.server.flush()
+                self._draw(views, now, text_due)
             except Exception:  # the page must keep drawing whatever one frame did
                 self._push_errors += 1
                 if self._push_errors == 1:
                     log.exception("dashboard: drawing failed (logged once; drawing goes on)")
             self._push_times.append(now)
+
+    def _draw(self, views: list[TabView], now: float, text_due: bool) -> None:
+        """One frame: plots and 3D of every tab, and their text when it is due."""
+        with self._drawing:
+            for view in views:
+                if view.closed:
+                    continue
+                if self.arbiter.may_fly(view.id):
+                    view.expire_keys(now)
+                view.push(now)
+            if text_due:
+                self._refresh_text(views, now)
+            self.server.flush()
 
     def _refresh_text(self, views: list[TabView], now: float) -> None:
         status = self.station.status()

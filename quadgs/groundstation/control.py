@@ -222,6 +222,11 @@ class CommandScheduler:
         if self._next_s is None or self._next_s > now_s:
             self._next_s = now_s
 
+    def stop_stream(self) -> None:
+        """Stop sending setpoints at once (another station flies the vehicle now)."""
+        self._streaming = False
+        self._stop_stream_at_s = None
+
     def pilot_lost(self, now_s: float) -> None:
         """The pilot went away: centre roll and pitch; v2 falls silent after the hold.
 

@@ -41,12 +41,15 @@ class FleetRow:
     alive: bool
     link_age_s: float
     rate_hz: float
+    #: The vehicle publishes its ground truth (its info names a model).
+    simulated: bool = False
 
 
 @dataclass
 class _Seen:
     decoder: TelemetryDecoder = field(default_factory=TelemetryDecoder)
     firmware: str = "?"
+    simulated: bool = False
     armed: bool | None = None
     alive: bool = False
     last_rx_s: float = float("-inf")
@@ -111,12 +114,14 @@ class Fleet:
             replies = self._session.get(info_key(vehicle_id), timeout=INFO_TIMEOUT_S)
             for reply in replies:
                 if reply.ok is not None:
-                    firmware = str(json.loads(reply.ok.payload.to_bytes()).get("firmware", "?"))
+                    info = json.loads(reply.ok.payload.to_bytes())
                     with self._lock:
-                        self._entry(vehicle_id).firmware = firmware
+                        seen = self._entry(vehicle_id)
+                        seen.firmware = str(info.get("firmware", "?"))
+                        seen.simulated = "model" in info
                     return
-        except (zenoh.ZError, ValueError):
-            return  # the session closed, or the reply is not JSON: the row keeps "?"
+        except (zenoh.ZError, ValueError, AttributeError):
+            return  # the session closed, or the reply is not a JSON object: the row keeps "?"
 
     def _on_downlink(self, sample: zenoh.Sample) -> None:
         vehicle_id = _vehicle_of(sample.key_expr)
@@ -150,6 +155,7 @@ class Fleet:
                         alive=seen.alive,
                         link_age_s=now - seen.last_rx_s,
                         rate_hz=recent / RATE_WINDOW_S,
+                        simulated=seen.simulated,
                     )
                 )
             return out

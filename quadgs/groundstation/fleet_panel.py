@@ -1,8 +1,9 @@
-"""The dashboard's Fleet tab: every vehicle the station sees through its routers, and KILL ALL.
+"""The dashboard's Fleet tab: every vehicle the station sees, the one to fly, and KILL ALL.
 
 The table is rendered from :meth:`~quadgs.groundstation.fleet.Fleet.rows` by
-:func:`fleet_html` (pure); the tab holds it and the KILL ALL button, whose handler belongs to
-the page (:class:`~quadgs.groundstation.view.TabView`).
+:func:`fleet_html` (pure); the tab holds it, the vehicle picker with its "Fly this vehicle"
+button and the KILL ALL button, whose handlers belong to the page
+(:class:`~quadgs.groundstation.view.TabView`).
 """
 
 from __future__ import annotations
@@ -49,18 +50,41 @@ def fleet_html(rows: Sequence[FleetRow], flown_id: str) -> str:
     return f'<table style="font:12px ui-monospace,monospace">{head}{"".join(body)}</table>'
 
 
+#: The picker's entry before any vehicle is listed.
+NO_VEHICLE = "(none)"
+
+
+def pick_options(rows: Sequence[FleetRow], flown_id: str) -> tuple[str, ...]:
+    """The picker's choices: the flown vehicle first, then every other one listed alive."""
+    others = [row.vehicle_id for row in rows if row.alive and row.vehicle_id != flown_id]
+    return (flown_id, *others)
+
+
 @dataclass
 class FleetTab:
     """The Fleet tab's handles."""
 
     listing: viser.GuiHtmlHandle
+    pick: viser.GuiDropdownHandle
+    switch: viser.GuiButtonHandle
     kill_all: viser.GuiButtonHandle
 
 
-def build_fleet_tab(gui, on_kill_all: Callable[[viser.GuiEvent], None]) -> FleetTab:
-    """The table and KILL ALL (which any tab may press, pilot or not)."""
+def build_fleet_tab(
+    gui,
+    on_kill_all: Callable[[viser.GuiEvent], None],
+    on_switch: Callable[[viser.GuiEvent], None],
+) -> FleetTab:
+    """The table, the vehicle picker and KILL ALL (which any tab may press, pilot or not)."""
     listing = gui.add_html("")
+    pick = gui.add_dropdown("Vehicle", (NO_VEHICLE,))
+    switch = gui.add_button("Fly this vehicle")
+    switch.on_click(on_switch)
+    gui.add_markdown(
+        "Switching releases the vehicle flown now (its failsafe, or another station, takes "
+        "over) and shows and records the chosen one; flying it needs control of it."
+    )
     kill_all = gui.add_button("KILL ALL", color="red")
     kill_all.on_click(on_kill_all)
     gui.add_markdown("KILL ALL stops every vehicle listed, whichever station flies it.")
-    return FleetTab(listing, kill_all)
+    return FleetTab(listing, pick, switch, kill_all)

@@ -43,7 +43,10 @@ def status_html(
     if status.kill_latched:
         badges.append(_badge("KILL latched", red))
     badges.append(_badge(f"firmware {status.firmware}", blue))
-    if me is not None:
+    if not status.in_control:
+        flier = "nobody" if status.control_holder is None else f"station {status.control_holder}"
+        badges.append(_badge(f"watching: {flier} flies {status.vehicle_id}", grey))
+    elif me is not None:
         badges.append(_badge(control_text(me, holder), green if pilot else grey))
     elif pilot:
         badges.append(_badge("you fly", green))
@@ -62,6 +65,28 @@ def status_html(
     return (
         f'<div>{"".join(badges)}</div><div style="font:12px system-ui,sans-serif;color:#555">'
         f"{html.escape(age_text)}{html.escape(kill_text)}</div>"
+    )
+
+
+def flown_html(status: StationStatus) -> str:
+    """The vehicle this page flies, large, and which station controls it.
+
+    ``data-flown`` is the vehicle id and ``data-control`` one of ``this`` (this station holds
+    it, or nothing arbitrates), ``other`` (another station holds it) or ``nobody``.
+    """
+    holder = status.control_holder
+    if status.in_control:
+        kind = "this"
+        who = "this station flies it" + ("" if status.station is None else f" ({status.station})")
+    elif holder is not None:
+        kind, who = "other", f"station {holder} flies it: this station watches"
+    else:
+        kind, who = "nobody", "nobody flies it: Take control to fly it"
+    vid = html.escape(status.vehicle_id)
+    return (
+        f'<div data-flown="{vid}" data-control="{kind}" style="margin:2px 0 4px">'
+        f'<span style="font:700 24px system-ui,sans-serif">{vid}</span> '
+        f'<span style="font:13px system-ui,sans-serif;color:#555">{html.escape(who)}</span></div>'
     )
 
 

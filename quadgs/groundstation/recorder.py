@@ -212,6 +212,21 @@ class FlightRecorder:
             self._flying = False
             return self._close()
 
+    def follow(self, **meta: object) -> Path | None:
+        """Record another vehicle from now on (the dashboard switched): one vehicle per file.
+
+        The open file is closed and returned; a recording started by hand goes on in a new
+        file whose metadata has ``meta`` (``vehicle``, ``firmware``) in place of the old.
+        """
+        with self._lock:
+            closed = self._close()
+            self._pending.clear()
+            self._pending_kind = None
+            self._flying = False
+            self._disarmed_at_s = None
+            self.meta.update(meta)
+            return closed
+
     @property
     def recording(self) -> bool:
         """Whether rows are being written or will be from the next line."""

@@ -37,19 +37,37 @@ class Session:
     endpoint: str | None = None
 
 
-def feed_truth(link: ZenohLink, station: Station) -> None:
-    """Subscribe the station to a simulated vehicle's ground truth on the link's session."""
+class TruthFeed:
+    """The flown vehicle's ground truth into the station, on the link's session.
 
-    def on_sample(sample) -> None:
+    :meth:`follow` moves it to another vehicle (the dashboard switched); a vehicle that
+    publishes no truth (a bridged one) just sends nothing.
+    """
+
+    def __init__(self, link: ZenohLink, station: Station) -> None:
+        self._link = link
+        self._station = station
+        self._subscriber = None
+        self.follow(link.vehicle_id)
+
+    def _on_sample(self, sample, vehicle_id: str) -> None:
+        if vehicle_id != self._station.config.vehicle_id:
+            return  # still queued from the vehicle flown before
         try:
             truth = json.loads(sample.payload.to_bytes())
         except ValueError:
             return
         if isinstance(truth, dict):
-            station.feed_truth(truth)
+            self._station.feed_truth(truth)
 
-    # Lives as long as the link's session: closing the link ends it.
-    link.session.declare_subscriber(truth_key(link.vehicle_id), on_sample)
+    def follow(self, vehicle_id: str) -> None:
+        """Feed ``vehicle_id``'s truth from now on."""
+        if self._subscriber is not None:
+            self._subscriber.undeclare()
+        # Lives as long as the link's session: closing the link ends it.
+        self._subscriber = self._link.session.declare_subscriber(
+            truth_key(vehicle_id), lambda sample: self._on_sample(sample, vehicle_id)
+        )
 
 
 def _recorder(args: argparse.Namespace, source: str, firmware: str) -> FlightRecorder:
@@ -105,7 +123,9 @@ def open_session(args: argparse.Namespace) -> Iterator[Session]:
                 )
                 if getattr(args, "calibration", None):
                     description += f", calibrated by {args.calibration}"
-            link = open_link(f"zenoh://{endpoint}?vehicle={args.vehicle}")
+            station_name = getattr(args, "station", None)
+            named = f"&station={station_name}" if station_name else ""
+            link = open_link(f"zenoh://{endpoint}?vehicle={args.vehicle}{named}")
         truth = source == "sim"
         if args.zenoh is not None:
             # Ask the remote vehicle what it is before flying it (open() is idempotent).
@@ -148,8 +168,9 @@ def open_session(args: argparse.Namespace) -> Iterator[Session]:
             fleet = Fleet(link.session)
             stack.callback(fleet.close)
             dashboard.attach_fleet(fleet)
-        if truth and isinstance(link, ZenohLink):
-            feed_truth(link, station)
+        if isinstance(link, ZenohLink):
+            # A bridged vehicle publishes no truth; one switched to later may.
+            dashboard.on_switch = TruthFeed(link, station).follow
         if getattr(args, "mavlink", None) is not None:
             from quadgs.mavlink.endpoint import MavlinkEndpoint
 

@@ -21,13 +21,15 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from quadgs.errors import QuadgsError
 from quadgs.groundstation.control import CommandScheduler, Decision, Sticks
 from quadgs.groundstation.recorder import FlightRecorder
 from quadgs.protocol.budget import divider_for_baud
+from quadgs.protocol.control_gate import ClaimReply
 from quadgs.protocol.downlink import (
     FULL_FIELDS,
     BasicTelemetry,
@@ -177,6 +179,17 @@ class StationStatus:
     recording: str | None = None
     #: Time [s] since the link went down (``None`` while it is up or before it first was).
     link_down_s: float | None = None
+    #: The vehicle flown, and this station's name in the fleet (None on a serial link).
+    vehicle_id: str = "sim"
+    station: str | None = None
+    #: Whether this station may fly the vehicle (see :meth:`Station.in_control`), and the
+    #: station the vehicle names as its holder (None: nobody, or nothing arbitrates).
+    in_control: bool = True
+    control_holder: str | None = None
+
+
+class SwitchError(QuadgsError, ValueError):
+    """The station cannot fly the vehicle asked for."""
 
 
 class Station:
@@ -228,6 +241,10 @@ class Station:
         self._seen_up = False
         self._link_name: str | None = None
         self._link_down_at_s: float | None = None
+        #: A pilot (tab or ground station) is present, and a claim is on its way.
+        self._pilot = False
+        self._claiming = False
+        self._held = False
 
     # -- life cycle ------------------------------------------------------------------------
 
@@ -235,6 +252,7 @@ class Station:
         """Open the link and start sending."""
         self.link.set_receiver(self._on_bytes)
         self.link.set_state_listener(self._on_link_state)
+        self.link.set_control_listener(self._on_holder)
         self.link.open()
         self._thread = threading.Thread(target=self._sender, name="quadgs-sender", daemon=True)
         self._thread.start()
@@ -277,14 +295,99 @@ class Station:
             return self._scheduler.sticks
 
     def pilot_present(self, present: bool) -> None:
-        """A pilot took control (stream on) or was lost (centre, then v2 goes silent)."""
+        """A pilot took control (stream on) or was lost (centre, then v2 goes silent).
+
+        On a shared link (zenoh) a present pilot first claims the vehicle, without taking it
+        from another station, and streams once the vehicle grants it (or does not answer: it
+        does not arbitrate); a lost one releases it, so its failsafe or another station takes
+        over.
+        """
+        shared = self.link.station is not None  # other stations may fly this vehicle
         with self._lock:
+            self._pilot = present
             now = self.clock()
-            if present:
-                self._scheduler.start_stream(now)
-            else:
+            if not present:
                 self._scheduler.pilot_lost(now)
+            elif not shared:
+                self._scheduler.start_stream(now)
         self._wake.set()
+        if present and shared:
+            self._claim_in_background()  # streams once the vehicle grants it
+        elif shared:
+            threading.Thread(target=self.link.release_claim, daemon=True).start()
+
+    # -- one controller per vehicle, across stations ----------------------------------------
+
+    def in_control(self) -> bool:
+        """Whether this station may fly its vehicle.
+
+        True where nothing arbitrates (a serial link, a vehicle that does not answer claims),
+        where the vehicle names this station, or while a claim is on its way to a vehicle
+        nobody holds.
+        """
+        link = self.link
+        if not link.arbitrated:
+            return True
+        holder = link.control_holder
+        return holder == link.station or (self._claiming and holder is None)
+
+    def take_control(self) -> ClaimReply | None:
+        """Take the vehicle from whichever station holds it (explicit), and stream.
+
+        Returns the vehicle's answer (None where nothing arbitrates). Blocks for the reply:
+        call it from the page's handler threads, never from a link callback.
+        """
+        with self._lock:
+            self._pilot = True
+        reply = self.link.claim(take=True)
+        if reply is None or reply.granted:
+            with self._lock:
+                self._scheduler.start_stream(self.clock())
+            self._wake.set()
+        if reply is not None:
+            self.log(f"{self.config.vehicle_id}: {reply.reason}")
+        return reply
+
+    def _claim_in_background(self) -> None:
+        if self.link.station is None:
+            return  # a serial link: nobody else can fly this vehicle
+        with self._lock:
+            self._claiming = True
+        threading.Thread(target=self._claim, name="quadgs-claim", daemon=True).start()
+
+    def _claim(self) -> None:
+        try:
+            reply = self.link.claim(take=False)
+        finally:
+            with self._lock:
+                self._claiming = False
+        if reply is None or reply.granted:
+            # Granted, or a vehicle that does not arbitrate (or not up: its UP claims again).
+            with self._lock:
+                if self._pilot:
+                    self._scheduler.start_stream(self.clock())
+            self._wake.set()
+            return
+        with self._lock:
+            self._scheduler.stop_stream()
+        self.log(
+            f"{self.config.vehicle_id} is flown by station {reply.holder}: "
+            "this station watches (Take control to fly it)"
+        )
+
+    def _on_holder(self, holder: str | None) -> None:
+        """The vehicle named its holder (zenoh's thread): another station's means we lost it."""
+        me = self.link.station
+        with self._lock:
+            held, self._held = self._held, holder == me
+            lost = held and holder is not None and holder != me
+            if lost:
+                self._scheduler.stop_stream()
+        if lost:
+            self.log(
+                f"station {holder} took control of {self.config.vehicle_id}: "
+                "this station stopped sending setpoints and watches"
+            )
 
     def arm(self) -> Decision:
         """ARM if the rules allow (control.py); the reason is for the pilot."""
@@ -306,6 +409,49 @@ class Station:
         sent_s = self._send(b"".join(p.to_bytes() for p in burst))
         self._wake.set()
         return sent_s
+
+    def switch_vehicle(self, vehicle_id: str, firmware: WireFirmware) -> None:
+        """Fly vehicle ``vehicle_id`` (running ``firmware``) instead, on the same link.
+
+        The previous vehicle is released (its failsafe or another station takes over), the
+        plots and the recorder start afresh on the new one, and a present pilot claims it.
+
+        Raises
+        ------
+        SwitchError
+            If the link carries one vehicle only (serial).
+        """
+        retarget = getattr(self.link, "retarget", None)
+        if retarget is None:
+            raise SwitchError(f"a {self.config.source} link carries one vehicle only")
+        with self._lock:
+            self._scheduler.stop_stream()
+            self._held = False
+        retarget(vehicle_id)  # releases the old vehicle's claim
+        with self._lock:
+            self.config = replace(self.config, vehicle_id=vehicle_id, firmware=firmware)
+            self._scheduler = CommandScheduler(firmware)
+            self._decoder = TelemetryDecoder()
+            self.ring = Ring(RING_COLUMNS, self.ring.capacity)
+            self._truth = np.full(len(TRUTH_COLUMNS), np.nan)
+            self._armed = None
+            self._last_full = {}
+            self._profile = None
+            self._last_line_s = None
+            self._wanted_profile = None
+            self._profile_requested_s = -math.inf
+            self._seen_up = False
+            self._link_name = None
+            self._link_down_at_s = None
+            pilot = self._pilot
+        if self.recorder is not None:
+            self.recorder.follow(vehicle=vehicle_id, firmware=firmware)
+        self.log(f"now flying vehicle {vehicle_id} ({firmware})")
+        if self._link_up():
+            # Its token came before the reset above: take the link's UP as new.
+            self._on_link_state(self.link.state)
+        if pilot:
+            self.pilot_present(True)
 
     def release_kill(self) -> None:
         """Thesis firmware: free the height stick after a kill."""
@@ -412,6 +558,10 @@ class Station:
                 rejected=dict(self._decoder.rejected),
                 recording=None if self.recorder is None else self.recorder.active_name,
                 link_down_s=None if self._link_down_at_s is None else now - self._link_down_at_s,
+                vehicle_id=self.config.vehicle_id,
+                station=self.link.station,
+                in_control=self.in_control(),
+                control_holder=self.link.control_holder,
             )
 
     # -- internals -------------------------------------------------------------------------
@@ -449,6 +599,9 @@ class Station:
             log.warning("link %s: %s, last seen %s", name.lower(), self.config.vehicle_id, was)
         if name == "UP":
             self._seen_up = True
+            if self._pilot and not self._held:
+                # The vehicle came (back): a pilot waiting for it claims it now.
+                self._claim_in_background()
         if (
             name == "UP"
             and capabilities(self.config.firmware).telemetry_settable

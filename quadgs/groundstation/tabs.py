@@ -178,6 +178,8 @@ class TabsLayout:
     record: RecordHandlers
     #: KILL ALL's handler; None: no Fleet tab (the station sees no fleet: serial links).
     on_kill_all: Handler | None = None
+    #: "Fly this vehicle" in the Fleet tab.
+    on_switch: Handler | None = None
 
 
 @dataclass
@@ -212,9 +214,9 @@ def build_tabs(
     with group.add_tab("Analyze", viser.Icon.CHART_DOTS):
         analyze = AnalyzePanel(gui, analysis, recorder)
     fleet = None
-    if layout.on_kill_all is not None:
+    if layout.on_kill_all is not None and layout.on_switch is not None:
         with group.add_tab("Fleet", viser.Icon.DRONE):
-            fleet = build_fleet_tab(gui, layout.on_kill_all)
+            fleet = build_fleet_tab(gui, layout.on_kill_all, layout.on_switch)
     panel = gui.add_panel()
     with panel.add_tab("Plots", viser.Icon.CHART_LINE):
         plots = build_plots_tab(gui, layout.truth, layout.window_s, layout.on_window)

@@ -25,11 +25,12 @@ from quadgs.groundstation.controls import (
     PilotHandlers,
     build_pilot_controls,
 )
+from quadgs.groundstation.fleet_panel import NO_VEHICLE, pick_options
 from quadgs.groundstation.gamepad import Arm, Lost, PilotRequest, StickInput, next_sticks
 from quadgs.groundstation.instruments import instrument_frame
 from quadgs.groundstation.pilot_panel import pilot_html
 from quadgs.groundstation.plots import OVERLAY_PHI_COLUMN, OVERLAY_THETA_COLUMN
-from quadgs.groundstation.readouts import link_html, readout_html, status_html
+from quadgs.groundstation.readouts import flown_html, link_html, readout_html, status_html
 from quadgs.groundstation.replay import Replay
 from quadgs.groundstation.scene import VehicleScene
 from quadgs.groundstation.station import StationStatus
@@ -72,6 +73,8 @@ class Dashboard(Protocol):
 
     def take_over(self, view: TabView) -> None: ...
 
+    def switch_vehicle(self, vehicle_id: str) -> str: ...
+
     def live_window(
         self, seconds: float, now_s: float
     ) -> tuple[np.ndarray, dict[str, np.ndarray]]: ...
@@ -110,7 +113,9 @@ class TabView:
         self.spring_echo_until_s = 0.0
         self._sent: dict[str, str] = {}
         self.last_ui_sticks = None
-        self.last_pilot = dash.arbiter.may_fly(self.id)
+        self.last_pilot = self._pilot()
+        #: Whether this station held its vehicle at the last refresh (a loss is told once).
+        self.last_in_control = dash.station.in_control()
         self.keys = {"roll": _KeyHold(), "pitch": _KeyHold()}
         #: The pilot script reported its pad gone; the stream was stopped for the failsafe.
         self.pad_lost = False
@@ -130,6 +135,8 @@ class TabView:
         )
         gui.set_panel_label(f"quadgs · {dash.vehicle_label}")
         gui.main_panel.dock_left()
+        # Which vehicle this page flies, large: a fleet has several on one screen's Fleet tab.
+        self.flown = gui.add_html("")
         self.status = gui.add_html("")
         self.pilot = build_pilot_controls(
             gui,
@@ -161,6 +168,7 @@ class TabView:
                 on_telemetry=self._on_telemetry,
                 on_window=self._on_window,
                 on_kill_all=self._on_kill_all if dash.fleet is not None else None,
+                on_switch=self._on_switch,
                 record=RecordHandlers(
                     self._on_record,
                     self._on_load,
@@ -172,7 +180,18 @@ class TabView:
             ),
         )
         self.scene = VehicleScene(self.client.scene, dash.truth)
-        self._apply_pilot(dash.arbiter.may_fly(self.id))
+        self._apply_pilot(self._pilot())
+
+    def rebuild(self) -> None:
+        """Build the tab again for the vehicle the station flies now (after a switch)."""
+        self.client.gui.reset()
+        self.client.scene.reset()
+        self._sent = {}
+        self.last_ui_sticks = None
+        self.replay = None
+        self.last_pilot = self._pilot()
+        self.last_in_control = self.dash.station.in_control()
+        self._build()
 
     # -- pilot or watcher -----------------------------------------------------------------
 
@@ -192,7 +211,8 @@ class TabView:
     # -- input -----------------------------------------------------------------------------
 
     def _pilot(self) -> bool:
-        return self.dash.arbiter.may_fly(self.id)
+        """This tab flies: it is the dashboard's pilot, and the station holds the vehicle."""
+        return self.dash.arbiter.may_fly(self.id) and self.dash.station.in_control()
 
     def _on_take(self, event: viser.GuiEvent) -> None:
         self.dash.take_over(self)
@@ -409,6 +429,14 @@ class TabView:
         wall_offset_s = self.dash.wall_offset_s if self.replay is None else None
         self._send("readout", self.tabs.plots.readout, readout_html(latest, wall_offset_s))
 
+    def _on_switch(self, _event) -> None:
+        # Any tab: the station (every tab of it) then shows and flies the vehicle chosen.
+        choice = self.tabs.fleet.pick.value
+        if choice in (NO_VEHICLE, self.dash.station.config.vehicle_id):
+            self.say(f"Already showing {choice}." if choice != NO_VEHICLE else "No vehicle chosen.")
+            return
+        self.say(self.dash.switch_vehicle(choice))
+
     def _on_kill_all(self, _event) -> None:
         # Any tab, pilot or not: stopping every vehicle never waits for control.
         self.dash.station.kill()
@@ -426,11 +454,22 @@ class TabView:
         """Status badges, link table, log, recordings and fleet lists; sent when changed."""
         if self.tabs.fleet is not None:
             self._send("fleet", self.tabs.fleet.listing, fleet)
+            rows = [] if self.dash.fleet is None else self.dash.fleet.rows()
+            options = pick_options(rows, status.vehicle_id)
+            if tuple(self.tabs.fleet.pick.options) != options:
+                self.tabs.fleet.pick.options = options
         holder = self.dash.arbiter.holder
-        pilot = holder == self.id
+        pilot = holder == self.id and status.in_control
         if pilot != self.last_pilot:  # control can move without this tab asking (MAVLink)
             self.last_pilot = pilot
             self._apply_pilot(pilot)
+        if status.in_control != self.last_in_control:
+            self.last_in_control = status.in_control
+            if not status.in_control and holder == self.id:
+                lost = f"station {status.control_holder} flies {status.vehicle_id}"
+                self.say(f"**Control lost:** {lost}; this station watches. Take control to fly.")
+                self.notify("Control lost", f"{lost}; this station watches", "red")
+        self._send("flown", self.flown, flown_html(status))
         self._send("status", self.status, status_html(status, pilot, holder, me=self.id))
         self._send("link", self.tabs.link.health, link_html(status))
         self._send("log", self.tabs.log, log)

@@ -2,7 +2,8 @@
 
 - ``serial:///dev/ttyUSB0?baud=115200`` (or a bare ``/dev/...`` path): :class:`SerialLink`
 - ``loop://?baud=9600``: pyserial's loopback, what is sent comes back
-- ``zenoh://tcp/127.0.0.1:7447?vehicle=sim`` (``&config=FILE`` optional): :class:`ZenohLink`
+- ``zenoh://tcp/127.0.0.1:7447?vehicle=sim`` (``&config=FILE``, ``&station=NAME`` optional):
+  :class:`ZenohLink`
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ _OPTIONS = MappingProxyType(
     {
         "serial": frozenset({"baud"}),
         "loop": frozenset({"baud"}),
-        "zenoh": frozenset({"vehicle", "config"}),
+        "zenoh": frozenset({"vehicle", "config", "station"}),
     }
 )
 
@@ -79,4 +80,5 @@ def open_link(url: str) -> Link:
         endpoint,
         vehicle_id=options.get("vehicle", DEFAULT_VEHICLE),
         config_file=options.get("config"),
+        station=options.get("station"),
     )

@@ -1,0 +1,178 @@
+"""One controller per vehicle across stations, over real zenoh sessions (issue 15, item 1).
+
+A router on loopback (a Python session in router mode, as ``quadgs router`` runs it), one
+simulated vehicle and two stations connected to it, every session authenticated as its role:
+station A flies; B's setpoints are dropped at the vehicle and its KILL is not; B takes over
+explicitly and A hears it lost control; a station that crashes holding the vehicle releases
+it within the lease.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from quadgs.groundstation.station import Station, StationConfig
+from quadgs.protocol.links import LinkState, ZenohLink
+from quadgs.protocol.links.zenoh_control import ControlClaim
+from quadgs.protocol.links.zenoh_keys import controller_key
+from quadgs.protocol.links.zenoh_tls import tls_settings
+from quadgs.protocol.links.zenoh_trust import load_trust
+from quadgs.protocol.uplink import Var, encode, height_ref_to_value
+from quadgs.simulator.service import VehicleService
+from tests.conftest import free_tcp_port
+
+ROOT = Path(__file__).resolve().parents[1]
+SUPPORT = str(ROOT / "tests" / "fleet_support.py")
+VEHICLE = "v0"
+
+
+def wait_until(predicate, timeout_s: float) -> float | None:
+    """Seconds until ``predicate()`` held, or None after ``timeout_s``."""
+    start = time.monotonic()
+    while not predicate():
+        if time.monotonic() - start > timeout_s:
+            return None
+        time.sleep(0.005)
+    return time.monotonic() - start
+
+
+@pytest.fixture
+def router(zenoh_sessions):
+    """Two routers joined over ``tls/`` as docs/fleet.md lays them out: ``(air, ground)``.
+
+    Vehicles connect to "air" and stations to "ground": peers on one router do not reach
+    each other (the router leaves peers to meet directly), and a router that joined another
+    over plain ``tcp/`` cannot name it to its access control (docs/fleet.md).
+    """
+    tls_settings(load_trust().users_file.parent, "router")  # certificates made once, up front
+    air, ground = (f"tcp/127.0.0.1:{free_tcp_port()}" for _ in range(2))
+    across = f"tls/127.0.0.1:{free_tcp_port()}"
+    zenoh_sessions(listen=[air, across], mode="router", role="router")
+    zenoh_sessions(listen=ground, connect=across, mode="router", role="router")
+    return air, ground
+
+
+@pytest.fixture
+def vehicle(router):
+    service = VehicleService(VEHICLE, listen=None, connect=router[0]).start()
+    yield service
+    service.stop()
+
+
+def station(router: tuple[str, str], name: str) -> Station:
+    link = ZenohLink(router[1], VEHICLE, station=name)
+    started = Station(link, StationConfig(source="zenoh", vehicle_id=VEHICLE))
+    started.start()
+    assert link.wait_for_state(LinkState.UP, 10.0), f"station {name} never saw {VEHICLE}"
+    return started
+
+
+def latest(st: Station, field: str) -> float | None:
+    values = st.window(0.3)[field]
+    return float(values[-1]) if len(values) else None
+
+
+def fly_at(st: Station, height_m: float) -> None:
+    st.set_sticks(height_ref_m=0.0)
+    assert st.arm().accepted
+    assert wait_until(lambda: st.status().armed, 5.0) is not None, "the vehicle did not arm"
+    st.set_sticks(height_ref_m=height_m)
+
+
+@pytest.mark.timeout(60)
+def test_one_station_flies_the_other_only_kills_until_it_takes_over(router, vehicle):
+    a, b = station(router, "A"), station(router, "B")
+    heard: list[str | None] = []
+    try:
+        # A third session only listens to who holds the vehicle (what a page shows).
+        watcher = ControlClaim(a.link.session, VEHICLE, "watcher", heard.append)
+        a.pilot_present(True)
+        assert wait_until(lambda: vehicle.control.holder == "A", 3.0) is not None
+        fly_at(a, 0.5)
+        assert wait_until(lambda: latest(a, "z_ref") == pytest.approx(0.5, abs=0.01), 3.0)
+
+        # B's own pilot appears: its claim is refused, it watches and streams nothing.
+        b.pilot_present(True)
+        assert wait_until(lambda: not b.in_control() and not b.status().streaming, 3.0)
+        assert b.status().control_holder == "A"
+        # Whatever B sends anyway (setpoints, another height) is dropped at the vehicle ...
+        dropped = vehicle.control.dropped_packets
+        b.link.send(encode(Var.HEIGHT, height_ref_to_value(0.9)) + encode(Var.ROLL, 50))
+        assert wait_until(lambda: vehicle.control.dropped_packets >= dropped + 2, 3.0)
+        assert latest(a, "z_ref") == pytest.approx(0.5, abs=0.01)
+        # ... and a station may not announce a holder: the key is the vehicle's.
+        b.link.session.put(controller_key(VEHICLE), json.dumps({"holder": "forged"}))
+
+        # B's KILL goes through although A holds the vehicle.
+        b.kill()
+        assert wait_until(lambda: a.status().armed is False, 3.0) is not None
+        assert vehicle.control.holder == "A"
+
+        # B takes over, explicitly; A hears it at once and stops sending.
+        fly_at(a, 0.5)
+        taken_at = time.monotonic()
+        reply = b.take_control()
+        assert reply is not None and reply.granted and "from station A" in reply.reason
+        assert wait_until(lambda: not a.in_control(), 3.0) is not None
+        lost_s = time.monotonic() - taken_at  # from B's request, its reply included
+        assert not a.status().streaming and a.status().control_holder == "B"
+        assert any("station B took control" in text for _, text in a.messages)
+        b.set_sticks(height_ref_m=0.3)
+        assert wait_until(lambda: latest(b, "z_ref") == pytest.approx(0.3, abs=0.01), 3.0)
+        assert wait_until(lambda: heard[-1:] == ["B"], 3.0) is not None
+        assert "forged" not in heard and heard[0] == "A"
+        print(f"\ntake-over: A heard it lost control {lost_s * 1e3:.1f} ms after B asked")
+        watcher.close()
+    finally:
+        b.close()
+        a.close()
+
+
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize("how", [signal.SIGKILL, signal.SIGSTOP], ids=["killed", "frozen"])
+def test_a_station_that_crashes_holding_the_vehicle_releases_it_within_the_lease(
+    router, vehicle, how
+):
+    crashing = subprocess.Popen(
+        [sys.executable, SUPPORT, "claim", router[1], VEHICLE, "C"],
+        cwd=ROOT,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    survivor = station(router, "A")
+    try:
+        line = {}
+        reader = threading.Thread(
+            target=lambda: line.update(json.loads(crashing.stdout.readline()))
+        )
+        reader.start()
+        reader.join(30.0)
+        assert line.get("granted") is True, line
+        assert vehicle.control.holder == "C"
+        refused = survivor.link.claim()
+        assert refused is not None and not refused.granted  # C holds it
+        crashing.send_signal(how)  # killed: its connection closes; frozen: its lease runs out
+        killed_at = time.monotonic()
+        assert wait_until(lambda: vehicle.control.holder is None, 3.0) is not None, (
+            "the crashed station's claim was never released"
+        )
+        released_s = time.monotonic() - killed_at
+        reply = survivor.link.claim()  # no take-over needed now
+        assert reply is not None and reply.granted
+        print(f"\n{how.name}: the claim went {released_s * 1e3:.0f} ms after the signal")
+    finally:
+        survivor.close()
+        if crashing.poll() is None:
+            crashing.kill()  # a frozen process dies of SIGKILL too
+            crashing.wait()
