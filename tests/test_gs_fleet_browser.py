@@ -3,7 +3,8 @@
 Two routers joined over ``tls/`` on loopback (docs/fleet.md's layout), two simulated vehicles
 on one and the real ``quadgs`` dashboard on the other, started on ``v0``. The page switches to
 ``v1``: the station releases ``v0``, claims ``v1`` and streams to it, and the page is built
-again for ``v1``, its id shown large. (A thesis-firmware vehicle would show a different page,
+again for ``v1``, its id shown large. Another station then takes ``v1`` over and the page says
+it lost control. (A thesis-firmware vehicle would show a different page,
 but it calibrates for 65 s before it sends a line.)
 """
 
@@ -15,6 +16,7 @@ import time
 
 import pytest
 
+from quadgs.protocol.links import LinkState, ZenohLink
 from quadgs.protocol.links.zenoh_tls import tls_settings
 from quadgs.protocol.links.zenoh_trust import load_trust
 from quadgs.simulator.service import VehicleService
@@ -73,7 +75,7 @@ def fleet(zenoh_sessions):
 def test_the_fleet_tab_switches_the_vehicle_the_page_and_station_fly(browser, fleet):
     ground, vehicles, starting = fleet
     dash = start_dashboard(["--zenoh", ground, "--vehicle", "v0", "--station", STATION])
-    page = None
+    page = intruder = None
     try:
         starting.join()
         page = open_dashboard_page(browser, dash.url)
@@ -96,7 +98,18 @@ def test_the_fleet_tab_switches_the_vehicle_the_page_and_station_fly(browser, fl
         assert vehicles["v0"].uplink_bytes - v0_bytes < 30  # nothing but a late frame
         page.get_by_role("tab", name="Log").click()
         page.get_by_text("now flying vehicle v1 (v2)").first.wait_for(timeout=PAGE_WAIT_MS)
+
+        # Another station takes v1 over, explicitly: this page says it lost control.
+        intruder = ZenohLink(ground, "v1", station="intruder")
+        intruder.open()
+        assert intruder.wait_for_state(LinkState.UP, 10.0)
+        assert intruder.claim(take=True).granted
+        page.locator('[data-flown="v1"][data-control="other"]').wait_for(timeout=PAGE_WAIT_MS)
+        page.get_by_text("Control lost").first.wait_for(timeout=PAGE_WAIT_MS)
+        assert "station intruder flies it" in page.locator("[data-flown]").inner_text()
     finally:
+        if intruder is not None:
+            intruder.close()
         if page is not None:
             page.close()
         assert dash.stop() == 0, "\n".join(dash.output)
