@@ -89,12 +89,17 @@ def fly_at(st: Station, height_m: float) -> None:
 
 
 @pytest.mark.timeout(60)
-def test_one_station_flies_the_other_only_kills_until_it_takes_over(router, vehicle):
+def test_one_station_flies_the_other_only_kills_until_it_takes_over(
+    router, vehicle, zenoh_sessions
+):
     a, b = station(router, "A"), station(router, "B")
     heard: list[str | None] = []
     try:
-        # A third session only listens to who holds the vehicle (what a page shows).
-        watcher = ControlClaim(a.link.session, VEHICLE, "watcher", heard.append)
+        # A third station only listens to who holds the vehicle. A client: its router relays
+        # to it what any session on that router puts, B's forged announcement below included
+        # if the access control let it in (two peers of one router do not meet).
+        listener = zenoh_sessions(connect=router[1], mode="client", role="station")
+        watcher = ControlClaim(listener, VEHICLE, "watcher", heard.append)
         a.pilot_present(True)
         assert wait_until(lambda: vehicle.control.holder == "A", 3.0) is not None
         fly_at(a, 0.5)
@@ -110,7 +115,8 @@ def test_one_station_flies_the_other_only_kills_until_it_takes_over(router, vehi
         assert wait_until(lambda: vehicle.control.dropped_packets >= dropped + 2, 3.0)
         assert latest(a, "z_ref") == pytest.approx(0.5, abs=0.01)
         # ... and a station may not announce a holder: the key is the vehicle's.
-        b.link.session.put(controller_key(VEHICLE), json.dumps({"holder": "forged"}))
+        forger = zenoh_sessions(connect=router[1], mode="client", role="station")
+        forger.put(controller_key(VEHICLE), json.dumps({"holder": "forged"}))
 
         # B's KILL goes through although A holds the vehicle.
         b.kill()
@@ -119,6 +125,7 @@ def test_one_station_flies_the_other_only_kills_until_it_takes_over(router, vehi
 
         # B takes over, explicitly; A hears it at once and stops sending.
         fly_at(a, 0.5)
+        assert wait_until(lambda: latest(b, "z_ref") == pytest.approx(0.5, abs=0.01), 3.0)
         taken_at = time.monotonic()
         reply = b.take_control()
         assert reply is not None and reply.granted and "from station A" in reply.reason
@@ -126,6 +133,10 @@ def test_one_station_flies_the_other_only_kills_until_it_takes_over(router, vehi
         lost_s = time.monotonic() - taken_at  # from B's request, its reply included
         assert not a.status().streaming and a.status().control_holder == "B"
         assert any("station B took control" in text for _, text in a.messages)
+        # B's sticks start where the vehicle flies (its own were at the floor): it holds.
+        sent = b.link.stats().bytes_tx
+        assert wait_until(lambda: b.link.stats().bytes_tx > sent + 60, 3.0) is not None
+        assert latest(b, "z_ref") == pytest.approx(0.5, abs=0.01)
         b.set_sticks(height_ref_m=0.3)
         assert wait_until(lambda: latest(b, "z_ref") == pytest.approx(0.3, abs=0.01), 3.0)
         assert wait_until(lambda: heard[-1:] == ["B"], 3.0) is not None

@@ -334,11 +334,20 @@ class Station:
     def take_control(self) -> ClaimReply | None:
         """Take the vehicle from whichever station holds it (explicit), and stream.
 
+        Taken from another station, the sticks start level at the height reference the
+        vehicle's telemetry shows, so the vehicle holds where it is.
+
         Returns the vehicle's answer (None where nothing arbitrates). Blocks for the reply:
         call it from the page's handler threads, never from a link callback.
         """
         with self._lock:
             self._pilot = True
+            if self._held_by_other():
+                # Bumpless: hold the height the vehicle flies now, level, rather than send
+                # this station's stale sticks (often the floor) to a vehicle in the air.
+                z_ref = self._last_full.get("z_ref")
+                if z_ref is not None and math.isfinite(z_ref):
+                    self._scheduler.set_sticks(0.0, 0.0, z_ref)
         reply = self.link.claim(take=True)
         if reply is None or reply.granted:
             with self._lock:
@@ -347,6 +356,10 @@ class Station:
         if reply is not None:
             self.log(f"{self.config.vehicle_id}: {reply.reason}")
         return reply
+
+    def _held_by_other(self) -> bool:
+        holder = self.link.control_holder
+        return holder is not None and holder != self.link.station
 
     def _claim_in_background(self) -> None:
         if self.link.station is None:
