@@ -20,6 +20,7 @@ from pathlib import Path
 
 import pytest
 
+from quadgs.groundstation.recorder import FlightRecorder
 from quadgs.groundstation.station import Station, StationConfig
 from quadgs.protocol.links import LinkState, ZenohLink
 from quadgs.protocol.links.zenoh_control import ControlClaim
@@ -187,3 +188,33 @@ def test_a_station_that_crashes_holding_the_vehicle_releases_it_within_the_lease
         if crashing.poll() is None:
             crashing.kill()  # a frozen process dies of SIGKILL too
             crashing.wait()
+
+
+@pytest.mark.timeout(60)
+def test_switching_releases_the_old_vehicle_and_follows_the_new_one(router, vehicle, tmp_path):
+    other = VehicleService("v1", listen=None, connect=router[0]).start()
+    recorder = FlightRecorder(tmp_path, {"vehicle": VEHICLE, "firmware": "v2"})
+    link = ZenohLink(router[1], VEHICLE, station="A")
+    a = Station(link, StationConfig(source="zenoh", vehicle_id=VEHICLE), recorder=recorder)
+    try:
+        a.start()
+        assert link.wait_for_state(LinkState.UP, 10.0)
+        a.pilot_present(True)
+        assert wait_until(lambda: vehicle.control.holder == "A", 3.0) is not None
+        recorder.start()
+        assert wait_until(lambda: recorder.active_name is not None, 3.0) is not None
+        first_file = recorder.active_name
+
+        a.switch_vehicle("v1", "v2")
+        assert wait_until(lambda: other.control.holder == "A", 3.0) is not None
+        assert vehicle.control.holder is None  # released: its failsafe or another takes over
+        sent = other.uplink_bytes
+        assert wait_until(lambda: other.uplink_bytes > sent + 30, 3.0) is not None
+        assert wait_until(lambda: a.status().lines > 10, 3.0) is not None  # a fresh ring
+        assert a.status().vehicle_id == "v1" and link.vehicle_id == "v1"
+        # The recording goes on in a new file with the new vehicle's name in its header.
+        assert wait_until(lambda: recorder.active_name not in (None, first_file), 3.0)
+        assert recorder.meta["vehicle"] == "v1"
+    finally:
+        a.close()
+        other.stop()
