@@ -20,6 +20,7 @@ from pathlib import Path
 
 import pytest
 
+from quadgs.groundstation.fleet import Fleet
 from quadgs.groundstation.recorder import FlightRecorder
 from quadgs.groundstation.station import Station, StationConfig
 from quadgs.protocol.links import LinkState, ZenohLink
@@ -77,6 +78,10 @@ def station(router: tuple[str, str], name: str) -> Station:
     return started
 
 
+def holders(fleet: Fleet) -> dict[str, str | None]:
+    return {row.vehicle_id: row.holder for row in fleet.rows()}
+
+
 def latest(st: Station, field: str) -> float | None:
     values = st.window(0.3)[field]
     return float(values[-1]) if len(values) else None
@@ -105,6 +110,9 @@ def test_one_station_flies_the_other_only_kills_until_it_takes_over(
         assert wait_until(lambda: vehicle.control.holder == "A", 3.0) is not None
         fly_at(a, 0.5)
         assert wait_until(lambda: latest(a, "z_ref") == pytest.approx(0.5, abs=0.01), 3.0)
+        # A Fleet list that starts now asks who holds the vehicle (announcements tell changes).
+        fleet = Fleet(listener)
+        assert wait_until(lambda: holders(fleet) == {VEHICLE: "A"}, 5.0) is not None
 
         # B's own pilot appears: its claim is refused, it watches and streams nothing.
         b.pilot_present(True)
@@ -142,6 +150,8 @@ def test_one_station_flies_the_other_only_kills_until_it_takes_over(
         assert wait_until(lambda: latest(b, "z_ref") == pytest.approx(0.3, abs=0.01), 3.0)
         assert wait_until(lambda: heard[-1:] == ["B"], 3.0) is not None
         assert "forged" not in heard and heard[0] == "A"
+        assert wait_until(lambda: holders(fleet) == {VEHICLE: "B"}, 3.0) is not None
+        fleet.close()
         print(f"\ntake-over: A heard it lost control {lost_s * 1e3:.1f} ms after B asked")
         watcher.close()
     finally:

@@ -27,6 +27,13 @@ def test_the_table_marks_live_stale_gone_and_the_flown_vehicle():
     assert 'data-vehicle="c" data-state="gone"' in table and "no data" in table
     assert "d ◀ this page" in table and "ARMED" in table
     assert "a ◀" not in table
+    assert "<th>flown by</th>" in table
+
+
+def test_the_table_names_the_station_that_flies_each_vehicle():
+    held = FleetRow("a", "v2", True, True, 0.02, 50.0, holder="lab-<2>")
+    table = fleet_html([held, row("b")], flown_id="b")
+    assert "<td>lab-&lt;2&gt;</td>" in table and "<td>-</td>" in table
 
 
 def test_ids_are_escaped_and_an_empty_fleet_says_so():

@@ -2,11 +2,13 @@
 
 :class:`Fleet` watches ``quad/*/alive`` (with history: vehicles already up are listed at once)
 and ``quad/*/downlink`` on a zenoh session, asks each new vehicle's ``info`` once for its
-firmware, and reads the ``armed`` field of full-profile lines. :meth:`Fleet.rows` is a table
+firmware and its holder, and reads the ``armed`` field of full-profile lines and the holders
+the vehicles announce (``quad/*/controller``, docs/fleet.md). :meth:`Fleet.rows` is a table
 for the page: id, firmware, armed, whether the token is held, link age (time since the last
-downlink bytes) and the downlink rate over the last second. A vehicle whose token went away
-stays listed, marked gone, so a station sees what it lost. :meth:`Fleet.kill_all` sends KILL
-to every vehicle listed, whoever holds its control (KILL from any station always works).
+downlink bytes), the downlink rate over the last second and the station that flies it. A
+vehicle whose token went away stays listed, marked gone, so a station sees what it lost.
+:meth:`Fleet.kill_all` sends KILL to every vehicle listed, whoever holds its control (KILL from
+any station always works).
 """
 
 from __future__ import annotations
@@ -22,13 +24,15 @@ import zenoh
 
 from quadgs.protocol.downlink import FullTelemetry, TelemetryDecoder
 from quadgs.protocol.firmwares import TABLE, capabilities
-from quadgs.protocol.links.zenoh_keys import KEY_PREFIX, info_key, uplink_key
+from quadgs.protocol.links.zenoh_keys import KEY_PREFIX, control_key, info_key, uplink_key
 from quadgs.protocol.uplink import Var, encode
 
 #: Downlink sample times kept per vehicle for the rate [s of history].
 RATE_WINDOW_S = 1.0
 #: How long to wait for a vehicle's info reply [s].
 INFO_TIMEOUT_S = 2.0
+#: The name the list asks a vehicle's holder under (asking grants nothing).
+FLEET_WATCHER = "fleet-list"
 
 
 @dataclass(frozen=True)
@@ -43,6 +47,8 @@ class FleetRow:
     rate_hz: float
     #: The vehicle publishes its ground truth (its info names a model).
     simulated: bool = False
+    #: The station that holds the vehicle (None: nobody, or a vehicle that does not say).
+    holder: str | None = None
 
 
 @dataclass
@@ -50,6 +56,7 @@ class _Seen:
     decoder: TelemetryDecoder = field(default_factory=TelemetryDecoder)
     firmware: str = "?"
     simulated: bool = False
+    holder: str | None = None
     armed: bool | None = None
     alive: bool = False
     last_rx_s: float = float("-inf")
@@ -79,6 +86,7 @@ class Fleet:
         self._seen: dict[str, _Seen] = {}
         self._entities = [
             session.declare_subscriber(f"{KEY_PREFIX}/*/downlink", self._on_downlink),
+            session.declare_subscriber(f"{KEY_PREFIX}/*/controller", self._on_holder),
             session.liveliness().declare_subscriber(
                 f"{KEY_PREFIX}/*/alive", self._on_alive, history=True
             ),
@@ -109,6 +117,30 @@ class Fleet:
             # Not from zenoh's callback thread: a get waits for replies that thread delivers.
             threading.Thread(target=self._ask_info, args=(vehicle_id,), daemon=True).start()
 
+    def _set_holder(self, vehicle_id: str, payload: bytes) -> None:
+        holder = json.loads(payload).get("holder")
+        with self._lock:
+            self._entry(vehicle_id).holder = holder if isinstance(holder, str) else None
+
+    def _on_holder(self, sample: zenoh.Sample) -> None:
+        vehicle_id = _vehicle_of(sample.key_expr)
+        if vehicle_id:
+            try:
+                self._set_holder(vehicle_id, sample.payload.to_bytes())
+            except (ValueError, AttributeError):
+                return  # not a holder announcement: the row keeps what it had
+
+    def _ask_holder(self, vehicle_id: str) -> None:
+        """Who holds the vehicle now: its announcements tell only of changes."""
+        request = json.dumps({"op": "state", "station": FLEET_WATCHER})
+        replies = self._session.get(
+            control_key(vehicle_id), payload=request, timeout=INFO_TIMEOUT_S
+        )
+        for reply in replies:
+            if reply.ok is not None:
+                self._set_holder(vehicle_id, reply.ok.payload.to_bytes())
+                return
+
     def _ask_info(self, vehicle_id: str) -> None:
         try:
             replies = self._session.get(info_key(vehicle_id), timeout=INFO_TIMEOUT_S)
@@ -119,7 +151,8 @@ class Fleet:
                         seen = self._entry(vehicle_id)
                         seen.firmware = str(info.get("firmware", "?"))
                         seen.simulated = "model" in info
-                    return
+                    break
+            self._ask_holder(vehicle_id)
         except (zenoh.ZError, ValueError, AttributeError):
             return  # the session closed, or the reply is not a JSON object: the row keeps "?"
 
@@ -156,6 +189,7 @@ class Fleet:
                         link_age_s=now - seen.last_rx_s,
                         rate_hz=recent / RATE_WINDOW_S,
                         simulated=seen.simulated,
+                        holder=seen.holder,
                     )
                 )
             return out

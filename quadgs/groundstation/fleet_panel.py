@@ -41,11 +41,11 @@ def fleet_html(rows: Sequence[FleetRow], flown_id: str) -> str:
             f'<tr{style} data-vehicle="{html.escape(row.vehicle_id)}" data-state="{state}">'
             f"<td>{html.escape(row.vehicle_id)}{mark}</td><td>{html.escape(row.firmware)}</td>"
             f"<td>{armed}</td><td>{state}</td><td>{_age(row)}</td>"
-            f"<td>{row.rate_hz:.0f} Hz</td></tr>"
+            f"<td>{row.rate_hz:.0f} Hz</td><td>{html.escape(row.holder or '-')}</td></tr>"
         )
     head = (
         "<tr><th>vehicle</th><th>firmware</th><th>armed</th><th>link</th><th>age</th>"
-        "<th>rate</th></tr>"
+        "<th>rate</th><th>flown by</th></tr>"
     )
     return f'<table style="font:12px ui-monospace,monospace">{head}{"".join(body)}</table>'
 
