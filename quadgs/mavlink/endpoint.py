@@ -347,11 +347,15 @@ class MavlinkEndpoint:
             self._took_control(request.system_id, now, "took control")
         return True
 
-    def _took_control(self, system_id: int, now: float, verb: str) -> None:
+    def _took_control(self, system_id: int, now: float, verb: str, take: bool = False) -> None:
         self._in_control = system_id
         self._pilot.reset()
         self._heartbeats.beat(system_id, now)  # it has a timeout's grace to send heartbeats
-        self.station.pilot_present(True)
+        if take:
+            # An explicit take-over: from another quadgs station too (docs/fleet.md).
+            self.station.take_control()
+        else:
+            self.station.pilot_present(True)
         self.station.log(f"MAVLink ground station {system_id} {verb}")
 
     def _arm(self, request: incoming.Arm, now: float) -> None:
@@ -408,7 +412,7 @@ class MavlinkEndpoint:
         if request.take:
             self.arbiter.take_over(gid)
             if self._in_control != request.system_id:
-                self._took_control(request.system_id, now, "took over control")
+                self._took_control(request.system_id, now, "took over control", take=True)
         elif self.arbiter.leave(gid):
             self._in_control = None
             self._pilot.reset()
