@@ -59,3 +59,11 @@ def test_a_missing_serial_device_is_one_line(tmp_path):
     assert "Traceback" not in result.stderr
     assert result.returncode == 2, result.stderr
     assert result.stderr.strip() == f"quadgs: --serial {tmp_path / 'ttyNONE'}: no such device"
+
+
+def test_a_station_name_that_cannot_be_a_key_is_one_line():
+    # A '&' would otherwise start another option of the link's URL.
+    result = quadgs("--zenoh", "tcp/127.0.0.1:7447", "--station", "a&vehicle=x")
+    assert "Traceback" not in result.stderr
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.strip().startswith("quadgs: station name 'a&vehicle=x' must be letters")

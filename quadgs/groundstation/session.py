@@ -19,7 +19,7 @@ from quadgs.groundstation.recorder import FlightRecorder
 from quadgs.groundstation.station import Station, StationConfig
 from quadgs.protocol.firmwares import WIRE_FIRMWARES
 from quadgs.protocol.links import LinkState, ZenohLink, open_link
-from quadgs.protocol.links.zenoh_keys import truth_key
+from quadgs.protocol.links.zenoh_keys import check_station, truth_key
 
 #: Where the page's Record button writes when ``--record`` was not given.
 DEFAULT_RECORD_DIR = "recordings"
@@ -124,7 +124,8 @@ def open_session(args: argparse.Namespace) -> Iterator[Session]:
                 if getattr(args, "calibration", None):
                     description += f", calibrated by {args.calibration}"
             station_name = getattr(args, "station", None)
-            named = f"&station={station_name}" if station_name else ""
+            # Checked before it goes into the URL, where a '&' would start another option.
+            named = f"&station={check_station(station_name)}" if station_name else ""
             link = open_link(f"zenoh://{endpoint}?vehicle={args.vehicle}{named}")
         truth = source == "sim"
         if args.zenoh is not None:
