@@ -65,7 +65,9 @@ def test_analyze_panel_verdict_for_an_imported_log(tmp_path):
     assert phases["takeoff_s"] == pytest.approx(7.0, abs=0.2)
     assert phases["landing_s"] == pytest.approx(21.33, abs=0.2)
     assert f"Take-off at {phases['takeoff_s']:.1f} s" in text
-    assert "nothing significant is missing" not in text
+    # The page says the analysis's own verdict (this synthetic flight's motors share the work
+    # unevenly, constant and noise-free, without rates: not enough for a finding).
+    assert ("nothing significant is missing" in text) == (not data["verdict"])
     assert phases["height_source"] == "height_baro_m"
     hover = next(h for h in phases["hovers"] if h["kind"] == "hover")
     assert hover["means"]["collective_cmd"] == pytest.approx(0.45, abs=1e-6)

@@ -1,10 +1,17 @@
-"""``analyze()``: a recording against the nominal model, findings, verdict and report."""
+"""``analyze()``: a recording against the nominal model, findings, verdict and report.
+
+One path for every log: the nominal model (the thesis twin for a quadrec recording, the
+vehicle identified from the data for a log of another flight stack) gives the residual bases;
+:mod:`~quadgs.analyzer.locate` cuts them into mismatch windows, :mod:`~quadgs.analyzer.select`
+accepts the candidates the model supports, :mod:`~quadgs.analyzer.report` draws them.
+"""
 
 from __future__ import annotations
 
 import os
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -18,7 +25,6 @@ from quadgs.analyzer.locate import (
     WINDOW_MEANING,
     WINDOW_UNITS,
     Windows,
-    conditioning_variables,
     cross_correlation,
     dependence,
     ljung_box,
@@ -26,7 +32,8 @@ from quadgs.analyzer.locate import (
     window_values,
 )
 from quadgs.analyzer.model import Basis
-from quadgs.analyzer.registry import BY_ID, library, not_observable, tie_between
+from quadgs.analyzer.nominal import IDENTIFIED, THESIS_TWIN, ThesisTwin, nominal_kind
+from quadgs.analyzer.registry import BY_ID, not_observable, tie_between
 from quadgs.analyzer.result import AnalysisResult, Finding
 from quadgs.analyzer.select import (
     Selection,
@@ -39,6 +46,11 @@ from quadgs.analyzer.select import (
 )
 from quadgs.simulator.params import NOMINAL, VehicleParams
 
+if TYPE_CHECKING:
+    from quadgs.analyzer.foreign import ImportedLog
+    from quadgs.analyzer.identified import IdentifiedVehicle
+    from quadgs.analyzer.identified_basis import IdentifiedBasis
+
 #: Channels whose window residuals are located, explained and plotted.
 MAIN_CHANNELS = ("z", "p", "q", "r", "az", "heading")
 #: Catch-all: p-value (after a Bonferroni factor) below which residual structure that the
@@ -46,6 +58,27 @@ MAIN_CHANNELS = ("z", "p", "q", "r", "az", "heading")
 UNEXPLAINED_P = 1e-7
 #: Times the known effects are tried on flagged residual structure before it is reported.
 RESIDUAL_ROUNDS = 2
+
+
+def _imported(
+    path: str | os.PathLike[str],
+    reference: str | os.PathLike[str] | None,
+    report_dir: str | os.PathLike[str] | None,
+) -> tuple[IdentifiedVehicle, IdentifiedBasis, ImportedLog] | AnalysisResult:
+    """Import a log of another flight stack and identify its vehicle: the nominal model and
+    the flight's residual bases, or, when no vehicle can be identified, the import alone."""
+    from quadgs.analyzer.foreign import locate_import, unidentified
+    from quadgs.analyzer.identified_basis import IdentifiedBasis
+    from quadgs.importers.detect import import_log
+
+    table = import_log(path)
+    ref_table = import_log(reference) if reference is not None else None
+    log = locate_import(table)
+    try:
+        basis = IdentifiedBasis(table, ref_table)
+    except AnalysisError as exc:
+        return unidentified(path, log, str(exc), report_dir)
+    return basis.vehicle, basis, log
 
 
 def analyze(
@@ -63,9 +96,9 @@ def analyze(
     ----------
     recording_or_path : str, path or protocol.recording.Recording
         The recording (full telemetry profile), or a log of another flight stack (PX4 ULog,
-        ArduPilot DataFlash, bracket-prefixed tables; chosen by content), which
-        :func:`analyzer.identified_effects.analyze_imported` imports, locates and analyses
-        against the vehicle identified from the data (:mod:`analyzer.nominal`).
+        ArduPilot DataFlash, bracket-prefixed tables; chosen by content). Either goes through
+        the same stages against its nominal model (:mod:`analyzer.nominal`): the thesis
+        twin, or the vehicle identified from the log (:mod:`analyzer.identified_basis`).
     report_dir : str or path, optional
         Where to write the PNG plots.
     progress : callable, optional
@@ -76,7 +109,8 @@ def analyze(
         Fly the recorded setpoints in the simulator, nominal and corrected (for the report
         and ``closed_loop`` in the result).
     candidates : list of Candidate, optional
-        The effect library (default: :func:`analyzer.registry.library`).
+        The effect library (default: the nominal model's, :func:`analyzer.registry.library`
+        for the thesis twin).
     reference : str or path, optional
         For a log of another flight stack: a flight of the same vehicle to identify the
         nominal model from (and to test a mass change against).
@@ -90,20 +124,30 @@ def analyze(
     AnalysisError, protocol.errors.RecordingError, importers.errors.LogImportError
         For a recording or log that cannot be analysed (the message names the file and line).
     """
-    if isinstance(recording_or_path, str | os.PathLike):
-        from quadgs.analyzer.nominal import IDENTIFIED, nominal_kind
-
-        if nominal_kind(recording_or_path) == IDENTIFIED:
-            from quadgs.analyzer.identified_effects import analyze_imported
-
-            return analyze_imported(recording_or_path, reference, report_dir, progress)
-    if reference is not None:
-        raise AnalysisError(
-            f"{reference}: a reference flight is for logs of other vehicles; the thesis "
-            "vehicle's nominal model is its twin"
-        )
-    flight = load_flight(recording_or_path, params)
-    cands = library() if candidates is None else candidates
+    context: list[str] = []
+    notes: list[str] = []
+    imported: ImportedLog | None = None
+    if isinstance(recording_or_path, str | os.PathLike) and nominal_kind(recording_or_path) == (
+        IDENTIFIED
+    ):
+        found = _imported(recording_or_path, reference, report_dir)
+        if isinstance(found, AnalysisResult):
+            return found
+        nominal, basis, imported = found
+        flight = basis.flight
+        context, notes = imported.lines(), basis.notes()
+    else:
+        if reference is not None:
+            raise AnalysisError(
+                f"{reference}: a reference flight is for logs of other vehicles; the thesis "
+                "vehicle's nominal model is its twin"
+            )
+        flight = load_flight(recording_or_path, params)
+        nominal = ThesisTwin(params)
+        basis = nominal.basis(flight)
+        notes = [f"{k} is not tested: {v}" for k, v in not_observable().items()]
+    twin = nominal.kind == THESIS_TWIN
+    cands = nominal.candidates(basis) if candidates is None else candidates
     total = len(cands) * 3 + 4
 
     done = 0
@@ -114,14 +158,18 @@ def analyze(
         if progress:
             progress(stage, min(done, total), total)
 
-    basis = Basis(flight, params)
+    main = nominal.main_channels
     stack = Stack(basis.channels)
-    variables = conditioning_variables(basis)
+    variables = nominal.variables(basis)
     step("nominal model")
-    before = _windows(basis, {})
-    diagnostics = _diagnostics(basis, stack, before, variables)
+    before = _windows(basis, {}, main)
+    if twin:
+        diagnostics = _diagnostics(basis, stack, before, variables)
+    else:
+        assert imported is not None
+        diagnostics = {"import": imported.to_json(), "identified": basis.diagnostics()}
     mismatches = []
-    for name in MAIN_CHANNELS:
+    for name in main:
         if name in before:
             mismatches += mismatch_windows(flight, before[name])
     mismatches.sort(key=lambda m: (float(m["t_start"]), str(m["channel"])))
@@ -131,7 +179,7 @@ def analyze(
     done = len(cands) * 3 + 2
     fit = final_fit(stack, selection.terms)
     after_raw = _fitted_raw(basis, selection.terms, fit.beta)
-    after = _windows(basis, after_raw)
+    after = _windows(basis, after_raw, main)
     unexplained = _unexplained(flight, after, variables)
     tried: dict[str, str] = {}
     for _ in range(RESIDUAL_ROUNDS):
@@ -144,14 +192,14 @@ def analyze(
             break
         fit = final_fit(stack, selection.terms)
         after_raw = _fitted_raw(basis, selection.terms, fit.beta)
-        after = _windows(basis, after_raw)
+        after = _windows(basis, after_raw, main)
         unexplained = _unexplained(flight, after, variables)
     for u in unexplained:
         if tried:
             listed = "; ".join(f"{k}: {v}" for k, v in tried.items())
             u["tried"] = tried
             u["description"] = str(u["description"]) + f" Tried on it: {listed}."
-    findings = _findings(basis, stack, selection, fit.beta, before, after, variables)
+    findings = _findings(basis, stack, selection, fit.beta, before, after, twin)
     step("explained")
     result = AnalysisResult(
         recording=flight.name,
@@ -162,7 +210,9 @@ def analyze(
         candidates=_candidate_table(selection),
         duration_s=flight.duration_s,
         airborne_s=flight.airborne_s,
-        notes=[f"{k} is not tested: {v}" for k, v in not_observable().items()],
+        notes=notes,
+        context=context,
+        nominal=nominal,
         read_warnings=[
             *flight.warnings,
             *(
@@ -172,7 +222,7 @@ def analyze(
         ],
     )
     sims = None
-    if closed_loop:
+    if closed_loop and twin:
         from quadgs.analyzer.replay import closed_loop_replay
 
         sims = closed_loop_replay(flight, [s for f in findings for s in f.sim_effects])
@@ -184,6 +234,8 @@ def analyze(
 
         evidence = finding_evidence(stack, selection.terms, [f.channel for f in findings])
         experiment_files = _write_experiments(Path(report_dir), findings)
+        if imported is not None:
+            experiment_files.append(Path(imported.plot(report_dir)).name)
         result.report_files = experiment_files + write_report(
             Path(report_dir),
             flight,
@@ -215,9 +267,11 @@ def _fitted_raw(basis: Basis, terms: list[Term], beta: np.ndarray) -> dict[str, 
     return out
 
 
-def _windows(basis: Basis, fitted: dict[str, np.ndarray]) -> dict[str, Windows]:
+def _windows(
+    basis: Basis, fitted: dict[str, np.ndarray], main: tuple[str, ...] = MAIN_CHANNELS
+) -> dict[str, Windows]:
     out = {}
-    for name in MAIN_CHANNELS:
+    for name in main:
         ch = basis.channels.get(name)
         if ch is None or ch.n < 50:
             continue
@@ -288,7 +342,7 @@ def _findings(
     beta: np.ndarray,
     before: dict[str, Windows],
     after: dict[str, Windows],
-    variables: dict[str, np.ndarray],
+    twin: bool = True,
 ) -> list[Finding]:
     flight = basis.flight
     X_all, off_all = combined(selection.terms, stack.n)
@@ -341,8 +395,11 @@ def _findings(
             text += f" That is {100 * params['_thrust_loss_at_end']:.1f} % thrust lost by the end."
         if "_change_time_s" in params:
             text += f" The change happens at about {params['_change_time_s']:.0f} s."
-        tie = _with_unrevealed_ties(basis, cand.effect, tie)
-        experiments = _experiments(cand.effect, tie)
+        text += cand.remarks(basis, params)
+        tie = [*tie, *(t for t in cand.unrevealed_ties(basis) if t not in tie)]
+        # The registry's ties and their command scripts are the thesis twin's.
+        tie = _with_unrevealed_ties(basis, cand.effect, tie) if twin else tie
+        experiments = _experiments(cand.effect, tie) if twin else []
         if tie:
             text += f" From this flight it cannot be told apart from {', '.join(tie)}: {cand.hint}."
         for exp in experiments:

@@ -115,6 +115,14 @@ class Candidate:
         """Why the fit is not physical or too small to report ('' if it is fine)."""
         return ""
 
+    def remarks(self, basis: Basis, params: dict[str, float]) -> str:
+        """Plain words the finding adds after its fit (what a pilot would notice; '' none)."""
+        return ""
+
+    def unrevealed_ties(self, basis: Basis) -> list[str]:
+        """Effect ids this flight cannot tell the effect from, whatever the fit gains."""
+        return []
+
     def sim_spec(self, params: dict[str, float]) -> list[str]:
         """The simulator's effect specs for a corrected replay."""
         keys = [k for k in params if not k.startswith("_")]

@@ -25,7 +25,7 @@ from quadgs.analyzer.select import Term, combined, nuisance_mask
 
 #: Channels read as 1 s windows (the others, such as the rest readings and the take-off's
 #: compass channels, are drawn sample by sample).
-WINDOWED = ("z", "p", "q", "r", "az", "heading")
+WINDOWED = ("z", "p", "q", "r", "az", "heading", "thrust", "fx", "fy")
 
 
 @dataclass(frozen=True)

@@ -1,16 +1,14 @@
-"""The analysis of a log imported from another flight stack, while no model of its vehicle
-exists: import it, locate the flight (take-off, height holds, hovers, landing), say what the
-log has and lacks, and what it shows at each hover.
+"""A log imported from another flight stack, located and described: the flight (take-off,
+height holds, hovers, landing), what the log has and lacks, and what it shows at each hover.
 
-The result is the same ``quadrec-analysis/1`` object as for a quadrec recording (no
-mismatch windows, no findings), with the import in ``diagnostics["import"]``; the summary
-says plainly that the vehicle has no model yet.
+The analysis (:func:`quadgs.analyzer.core.analyze`) puts this description at the head of its
+summary and in ``diagnostics["import"]``; when no vehicle can be identified from the log the
+description is the whole result (:func:`unidentified`), with the reason in its warnings.
 """
 
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -28,10 +26,6 @@ HOVER_MEANS: tuple[tuple[str, str, str], ...] = (
     ("battery_v", "battery", "{:.2f} V"),
     ("motor_rpm", "mean ESC speed", "{:.0f} rpm"),
 )
-NO_MODEL = (
-    "no model for this vehicle yet: the analyzer's nominal model is the thesis quadrotor, so "
-    "this log is imported and its flight located, but not compared with a model"
-)
 
 
 def hover_means(table: FlightTable, window: tuple[float, float]) -> dict[str, float]:
@@ -45,22 +39,28 @@ def hover_means(table: FlightTable, window: tuple[float, float]) -> dict[str, fl
     return out
 
 
-@dataclass
-class ForeignAnalysis(AnalysisResult):
-    """:class:`AnalysisResult` of an imported log, with its import and flight phases."""
+@dataclass(frozen=True)
+class ImportedLog:
+    """An imported log with its flight located: phases and the means at each hover.
 
-    table: FlightTable | None = None
-    phases: Phases | None = None
+    Attributes
+    ----------
+    table : FlightTable
+    phases : Phases
+    hover : list of dict
+        Per hover or height hold: ``kind``, ``t_start``, ``t_end`` [s], ``means`` (channel
+        -> mean) and ``means_text`` (the same in words).
+    """
+
+    table: FlightTable
+    phases: Phases
     hover: list[dict[str, object]] = field(default_factory=list)
 
-    def summary(self) -> str:
+    def lines(self) -> list[str]:
         """What the log is, where it flies, what it has and lacks; no verdict."""
         table, ph = self.table, self.phases
-        assert table is not None and ph is not None
         lo, hi = table.span_s
-        lines = [
-            f"{self.recording}: {table.kind} log, {hi - lo:.1f} s, t = 0 at {table.time_origin}."
-        ]
+        lines = [f"{table.kind} log, {hi - lo:.1f} s, t = 0 at {table.time_origin}."]
         v = table.vehicle
         facts = [
             f"{table.motor_count} motors" if table.motor_count else None,
@@ -77,51 +77,35 @@ class ForeignAnalysis(AnalysisResult):
             landing = "after the log ends" if ph.landing_s is None else f"at {ph.landing_s:.1f} s"
             lines.append(
                 f"Flight (from {ph.height_source}): take-off {takeoff}, landing {landing}, "
-                f"{self.airborne_s:.0f} s airborne."
+                f"{ph.airborne_s:.0f} s airborne."
             )
             for h in self.hover:
                 means = "; ".join(str(x) for x in h["means_text"])  # type: ignore[union-attr]
                 lines.append(f"{h['kind']} {h['t_start']:.1f}-{h['t_end']:.1f} s: {means or '-'}.")
         lines.append("Has: " + ", ".join(table.series))
         lines.append("Lacks: " + (", ".join(table.lacks) or "nothing"))
-        lines += [f"Note: {w}" for w in self.read_warnings]
-        lines.append(f"Verdict: {NO_MODEL}.")
-        return "\n".join(lines)
+        return lines
+
+    def to_json(self) -> dict[str, object]:
+        """``diagnostics["import"]``: the table's channels, the vehicle, the phases."""
+        return _import_json(self.table, self.phases, self.hover)
+
+    def plot(self, directory: str | os.PathLike[str]) -> str:
+        """Write ``flight.png`` (height, phases, commands) into ``directory``; its path."""
+        return _plot(Path(directory), self.table, self.phases)
 
 
-def analyze_foreign(
-    path: str | os.PathLike[str],
-    report_dir: str | os.PathLike[str] | None = None,
-    progress: Callable[[str, int, int], object] | None = None,
-) -> ForeignAnalysis:
-    """Import ``path`` and locate its flight.
+def locate_import(table: FlightTable) -> ImportedLog:
+    """Locate the flight of an imported table: take-off, height holds, hovers, landing.
 
     Parameters
     ----------
-    path : str or path
-        A log of another flight stack (any format :func:`quadgs.importers.detect.sniff`
-        knows, plain or gzip).
-    report_dir : str or path, optional
-        Where to write ``flight.png`` (height, phases, collective command).
-    progress : callable, optional
-        ``progress(stage, done, total)``.
+    table : FlightTable
 
     Returns
     -------
-    ForeignAnalysis
-
-    Raises
-    ------
-    quadgs.importers.errors.LogImportError
-        One line naming the file and what is wrong.
+    ImportedLog
     """
-    from quadgs.importers.detect import import_log
-
-    if progress:
-        progress("import", 0, 3)
-    table = import_log(path)
-    if progress:
-        progress("locate", 1, 3)
     ph = locate_phases(table)
     windows = [("hover", w) for w in ph.hovers]
     windows += [
@@ -136,31 +120,38 @@ def analyze_foreign(
         hover.append(
             {"kind": kind, "t_start": w[0], "t_end": w[1], "means": means, "means_text": text}
         )
-    lacks = list(table.lacks)
+    return ImportedLog(table, ph, hover)
+
+
+def unidentified(
+    path: str | os.PathLike[str],
+    log: ImportedLog,
+    reason: str,
+    report_dir: str | os.PathLike[str] | None = None,
+) -> AnalysisResult:
+    """The result for a log whose vehicle cannot be identified: the import and its located
+    flight, no mismatch windows and no findings, the reason in the warnings."""
+    table = log.table
     warnings = [*table.warnings]
-    warnings.append("the log lacks " + ", ".join(lacks) if lacks else "the log lacks nothing")
-    warnings.append(NO_MODEL)
-    result = ForeignAnalysis(
+    warnings.append(
+        "the log lacks " + ", ".join(table.lacks) if table.lacks else "the log lacks nothing"
+    )
+    warnings.append(f"the vehicle could not be identified: {reason}")
+    result = AnalysisResult(
         recording=Path(path).name,
         mismatches=[],
         findings=[],
         unexplained=[],
-        diagnostics={"import": _import_json(table, ph, hover)},
+        diagnostics={"import": log.to_json()},
         candidates=[],
         duration_s=table.span_s[1] - table.span_s[0],
-        airborne_s=ph.airborne_s,
+        airborne_s=log.phases.airborne_s,
         notes=[],
         read_warnings=warnings,
-        table=table,
-        phases=ph,
-        hover=hover,
+        context=log.lines(),
     )
     if report_dir is not None:
-        if progress:
-            progress("report", 2, 3)
-        result.report_files = [_plot(Path(report_dir), table, ph)]
-    if progress:
-        progress("done", 3, 3)
+        result.report_files = [log.plot(report_dir)]
     return result
 
 

@@ -7,12 +7,14 @@ thrust goes with the square of the speed and is the same for every motor
 (``specific thrust = k * sum(u_lag^2)``), the moments come from the frame geometry, and the
 attitude responds to the commanded moments with one gain per axis. What a healthy vehicle
 would not do (a weak motor, a battery sagging, a heavier vehicle than the reference, ground
-effect, drag) is left out on purpose: :mod:`quadgs.analyzer.foreign` finds those.
+effect, drag) is left out on purpose: :mod:`quadgs.analyzer.identified_effects` offers
+those to the selection.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.signal import lfilter
@@ -394,6 +396,19 @@ class IdentifiedVehicle:
     source: str
 
     kind = "identified from data"
+    main_channels = ("thrust", "fx", "fy")
+
+    def candidates(self, basis: Any) -> list[Any]:
+        """Weak motor (one per motor), battery sag, ground effect, mass change, drag: as far
+        as the flight's channels carry them
+        (:func:`quadgs.analyzer.identified_effects.identified_candidates`)."""
+        from quadgs.analyzer.identified_effects import identified_candidates
+
+        return identified_candidates(basis)
+
+    def variables(self, basis: Any) -> dict[str, np.ndarray]:
+        """Height, time, energy drawn, speed, mean command and tilt per sample."""
+        return basis.variables()
 
     def describe(self) -> str:
         """One paragraph for the report."""

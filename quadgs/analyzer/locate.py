@@ -22,7 +22,21 @@ from quadgs.analyzer.model import Basis, Channel
 
 WINDOW_S = 1.0
 #: Polynomial degree per channel and the derivative taken (value, 1st or 2nd).
-WINDOW_MODEL = {"z": 2, "p": 1, "q": 1, "r": 1, "az": 0, "ax": 0, "ay": 0, "heading": 0}
+#: The identified vehicle's channels (``thrust``, ``fx``, ``fy``:
+#: :mod:`quadgs.analyzer.identified_basis`) by each window's mean residual.
+WINDOW_MODEL = {
+    "z": 2,
+    "p": 1,
+    "q": 1,
+    "r": 1,
+    "az": 0,
+    "ax": 0,
+    "ay": 0,
+    "heading": 0,
+    "thrust": 0,
+    "fx": 0,
+    "fy": 0,
+}
 WINDOW_UNITS = {
     "z": "m/s^2",
     "p": "rad/s^2",
@@ -32,6 +46,9 @@ WINDOW_UNITS = {
     "ax": "m/s^2",
     "ay": "m/s^2",
     "heading": "deg",
+    "thrust": "m/s^2",
+    "fx": "m/s^2",
+    "fy": "m/s^2",
 }
 #: What a window value of each channel means.
 WINDOW_MEANING = {
@@ -43,6 +60,9 @@ WINDOW_MEANING = {
     "ax": "x accelerometer offset",
     "ay": "y accelerometer offset",
     "heading": "heading error",
+    "thrust": "specific thrust",
+    "fx": "forward specific force",
+    "fy": "rightward specific force",
 }
 #: Smallest window value [channel units] worth calling a mismatch or unexplained structure.
 MATERIAL = {
@@ -54,6 +74,9 @@ MATERIAL = {
     "ax": 0.25,
     "ay": 0.25,
     "heading": 1.5,
+    "thrust": 0.15,
+    "fx": 0.25,
+    "fy": 0.25,
 }
 CONDITIONING = (
     "height",
@@ -74,6 +97,8 @@ VARIABLE_UNITS = {
     "throttle rate": "us/s",
     "tilt": "deg",
     "heading": "deg",
+    "speed": "m/s",
+    "command": "0-1",
 }
 
 

@@ -553,8 +553,31 @@ ANALYSES: tuple[EffectAnalysis, ...] = (
     ),
 )
 
-#: effect id -> its analysis.
-BY_ID: Mapping[str, EffectAnalysis] = {a.id: a for a in ANALYSES}
+#: Effects judged only on a vehicle identified from its log, whose candidates
+#: :func:`quadgs.analyzer.identified_effects.identified_candidates` builds from the flight
+#: (one per motor of the log, a mass change only against a reference flight). Its battery
+#: sag, ground effect and drag share the thesis entries' ids. No thesis-simulator half.
+IDENTIFIED_ONLY: tuple[EffectAnalysis, ...] = (
+    EffectAnalysis(
+        "weak_motor",
+        list,
+        ("moment_roll", "moment_pitch", "moment_yaw"),
+        "a mean moment along one motor's arm and of its spin direction, from the start or "
+        "from a moment on",
+        variants_exclusive=True,
+    ),
+    EffectAnalysis(
+        "mass_change",
+        list,
+        ("thrust",),
+        "thrust per command against a reference flight of the same vehicle",
+    ),
+)
+
+#: effect id -> its analysis (the thesis twin's, then the identified vehicle's own).
+BY_ID: Mapping[str, EffectAnalysis] = {a.id: a for a in (*ANALYSES, *IDENTIFIED_ONLY)}
+#: The thesis twin's effects only: the ids the thesis simulator's registry must match.
+THESIS_BY_ID: Mapping[str, EffectAnalysis] = {a.id: a for a in ANALYSES}
 
 
 @dataclass(frozen=True)
@@ -576,7 +599,7 @@ class RegistryError(RuntimeError):
 
 def check(
     simulator: Mapping[str, EffectDef] = REGISTRY,
-    analyses: Mapping[str, EffectAnalysis] = BY_ID,
+    analyses: Mapping[str, EffectAnalysis] = THESIS_BY_ID,
 ) -> None:
     """Refuse ids on one side only and references to unknown ids.
 

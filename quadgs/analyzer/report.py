@@ -68,27 +68,30 @@ def write_report(
     out_dir.mkdir(parents=True, exist_ok=True)
     files: list[str] = []
 
-    names = [n for n in ("z", "p", "q", "r", "az", "heading") if n in before]
-    fig, axes = plt.subplots(len(names), 1, figsize=(11, 2.0 * len(names) + 1), sharex=True)
-    axes = np.atleast_1d(axes)
-    for ax, name in zip(axes, names, strict=True):
-        _phases(ax, flight)
-        for wins, label, colour in ((before, "nominal", "C3"), (after, "with findings", "C0")):
-            w = wins.get(name)
-            if w is None or not len(w.value):
-                continue
-            mid = 0.5 * (w.t_start + w.t_end)
-            ax.errorbar(mid, w.value, yerr=w.se, fmt=".", ms=3, lw=0.5, color=colour, label=label)
-        ax.axhline(0, color="k", lw=0.5)
-        ax.set_ylabel(f"{name}\n[{WINDOW_UNITS[name]}]")
-    axes[0].legend(loc="upper right", fontsize=7, ncol=4)
-    axes[0].set_title(f"{flight.name}: residual per 1 s window (recording minus model)")
-    axes[-1].set_xlabel("time [s]")
-    fig.tight_layout()
-    path = out_dir / "residual_vs_time.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    files.append(path.name)
+    names = list(before)
+    if names:
+        fig, axes = plt.subplots(len(names), 1, figsize=(11, 2.0 * len(names) + 1), sharex=True)
+        axes = np.atleast_1d(axes)
+        for ax, name in zip(axes, names, strict=True):
+            _phases(ax, flight)
+            for wins, label, colour in ((before, "nominal", "C3"), (after, "with findings", "C0")):
+                w = wins.get(name)
+                if w is None or not len(w.value):
+                    continue
+                mid = 0.5 * (w.t_start + w.t_end)
+                ax.errorbar(
+                    mid, w.value, yerr=w.se, fmt=".", ms=3, lw=0.5, color=colour, label=label
+                )
+            ax.axhline(0, color="k", lw=0.5)
+            ax.set_ylabel(f"{name}\n[{WINDOW_UNITS[name]}]")
+        axes[0].legend(loc="upper right", fontsize=7, ncol=4)
+        axes[0].set_title(f"{flight.name}: residual per 1 s window (recording minus model)")
+        axes[-1].set_xlabel("time [s]")
+        fig.tight_layout()
+        path = out_dir / "residual_vs_time.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        files.append(path.name)
 
     for k, (finding, ev) in enumerate(zip(result.findings, evidence, strict=False)):
         if ev is not None:

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from quadgs.analyzer.nominal import IDENTIFIED
+
 FORMAT = "quadrec-analysis/1"
 
 
@@ -96,6 +98,11 @@ class AnalysisResult:
     read_warnings: list[str] = field(default_factory=list)
     closed_loop: dict[str, object] = field(default_factory=dict)
     report_files: list[str] = field(default_factory=list)
+    #: What the log is, for a log of another flight stack (its import, located): the
+    #: summary's head.
+    context: list[str] = field(default_factory=list)
+    #: The nominal model the flight was compared with (:mod:`quadgs.analyzer.nominal`).
+    nominal: object | None = None
 
     @property
     def verdict(self) -> list[str]:
@@ -137,8 +144,13 @@ class AnalysisResult:
         """Plain-language summary: one paragraph per finding, then what remains."""
         lines = [
             f"{self.recording}: {self.airborne_s:.0f} s airborne of {self.duration_s:.0f} s.",
+            *self.context,
             *(f"Note: {w}" for w in self.read_warnings),
         ]
+        model = "the nominal model"
+        if getattr(self.nominal, "kind", "") == IDENTIFIED:
+            model = "the identified model"
+            lines += self.notes
         if self.mismatches:
             parts = [
                 f"{m['channel']} {m['t_start']:.0f}-{m['t_end']:.0f} s ({m['regime']}, "
@@ -147,15 +159,15 @@ class AnalysisResult:
             ]
             more = len(self.mismatches) - 8
             lines.append(
-                "Where the recording and the nominal model differ: "
+                f"Where the recording and {model} differ: "
                 + "; ".join(parts)
                 + (f"; and {more} more windows." if more > 0 else ".")
             )
         else:
-            lines.append("No time window differs significantly from the nominal model.")
+            lines.append(f"No time window differs significantly from {model}.")
         if not self.findings:
             lines.append(
-                "Verdict: nothing significant is missing from the nominal model"
+                f"Verdict: nothing significant is missing from {model}"
                 + (" (but see the unexplained structure below)." if self.unexplained else ".")
             )
         for f in self.findings:

@@ -355,7 +355,7 @@ def import_markdown(imported: dict[str, object], data: dict[str, object] | None 
     data = data or {}
     verdict = list(data.get("verdict", []))  # type: ignore[arg-type]
     if "identified" not in (data.get("diagnostics") or {}):  # type: ignore[operator]
-        what = "**Verdict: no model for this vehicle yet**"
+        what = "**Verdict: the vehicle could not be identified from the log**"
     elif verdict:
         what = (
             "**Verdict against the vehicle identified from the log: its model lacks "

@@ -1,0 +1,391 @@
+"""An imported flight against the vehicle identified from data, as the residual bases that
+:mod:`quadgs.analyzer.locate`, :mod:`quadgs.analyzer.select` and :mod:`quadgs.analyzer.report`
+read: the same :class:`~quadgs.analyzer.model.Channel` objects as the thesis twin's
+:class:`~quadgs.analyzer.model.Basis` makes, in the imported time base.
+
+Channels (the nominal model's prediction subtracted; airborne samples only):
+
+- ``thrust`` [m/s^2]: the specific thrust along the body's up axis minus ``k sum(u_lag^2)``.
+  With a reference flight ``k`` is the reference's and the level is absolute (a mass change
+  shows as an offset); else ``k`` is this flight's and one free level is removed.
+- ``moment_roll``, ``moment_pitch``, ``moment_yaw`` [one motor's thrust times the arm]: per
+  block of :data:`BLOCK_S`, the mean moment the motor commands make over the mean command.
+  A healthy vehicle's angular rate ends a block about where it started, so the commanded
+  moments balance; a weak motor leaves a mean moment along its own arm and of its own spin.
+- ``fx``, ``fy`` [m/s^2]: the body-horizontal specific force (zero for a drag-free rotor
+  craft), each with a free level (an accelerometer bias, a tilt offset), when the flight
+  has some forward flight.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from quadgs.analyzer.flight import REGIMES
+from quadgs.analyzer.identified import (
+    IdentifiedVehicle,
+    Samples,
+    geometry_of,
+    identify,
+    lagged_square,
+    samples_of,
+)
+from quadgs.analyzer.identified_effects import MOMENT_AXES
+from quadgs.analyzer.model import Channel
+from quadgs.importers.table import FlightTable
+
+#: Rate [Hz] of the thrust and horizontal channels (samples averaged in groups).
+CHANNEL_RATE_HZ = 25.0
+#: Longest block [s] of the moment balance.
+BLOCK_S = 2.0
+#: Fewest blocks of the moment balance (a short flight gets shorter blocks).
+MIN_BLOCKS = 24
+#: Shortest block [s].
+MIN_BLOCK_S = 0.25
+#: Smallest noise scale [arm thrust] of a block's moment imbalance: about what a healthy
+#: vehicle's motor spread and centre-of-mass offset leave (a simulated flight's blocks are
+#: far more alike than that, and would make every percent of imbalance look significant).
+MOMENT_SIGMA_FLOOR = 0.03
+#: Ground effect is tested when the airborne heights reach below this [m].
+GROUND_EFFECT_BELOW_M = 1.5
+#: Drag is tested when 5 % of the airborne time is faster than this [m/s].
+FORWARD_FLIGHT_MPS = 1.0
+#: Height [m] below which a hover counts as low.
+LOW_HOVER_BELOW_M = 1.0
+#: Time [s] after take-off and before touch-down labelled take-off and landing.
+TRANSITION_S = 2.0
+#: A motor command at or above this is saturated [-].
+SATURATED = 0.98
+#: Attitude error [deg] past which a saturated vehicle has lost control.
+LOST_CONTROL_DEG = 30.0
+
+
+@dataclass(frozen=True)
+class ImportedFlight:
+    """What the windows, the regimes and the report need of an imported flight.
+
+    Attributes
+    ----------
+    name : str
+        The log's file name.
+    t_s : numpy.ndarray
+        Sample times [s] in the imported time base (the motor command's).
+    regime : numpy.ndarray
+        Index into :data:`quadgs.analyzer.flight.REGIMES` per sample.
+    airborne : numpy.ndarray
+        bool per sample.
+    warnings : list of str
+        What the log lacks and what was assumed instead.
+    """
+
+    name: str
+    t_s: np.ndarray
+    regime: np.ndarray
+    airborne: np.ndarray
+    warnings: list[str]
+
+    @property
+    def n(self) -> int:
+        """Number of samples."""
+        return len(self.t_s)
+
+    @property
+    def duration_s(self) -> float:
+        """Span of the samples [s]."""
+        return float(self.t_s[-1] - self.t_s[0])
+
+    @property
+    def airborne_s(self) -> float:
+        """Time [s] in the air."""
+        return float(self.airborne.sum() * np.median(np.diff(self.t_s)))
+
+    def regime_name(self, mask: np.ndarray) -> str:
+        """The most common regime among the samples of ``mask``."""
+        labels = self.regime[mask]
+        if len(labels) == 0:
+            return REGIMES[0]
+        return REGIMES[int(np.bincount(labels, minlength=len(REGIMES)).argmax())]
+
+
+def _regimes(s: Samples) -> np.ndarray:
+    out = np.zeros(s.n, dtype=np.int64)
+    air = s.airborne
+    low = np.nan_to_num(s.height_m, nan=np.inf) < LOW_HOVER_BELOW_M
+    out[air & low] = REGIMES.index("low hover")
+    out[air & ~low] = REGIMES.index("high hover")
+    out[air & ((s.speed_mps > 1.0) | (s.tilt_deg > 10.0))] = REGIMES.index("manoeuvre")
+    rows = np.flatnonzero(air)
+    if len(rows):
+        first, last = s.t_s[rows[0]], s.t_s[rows[-1]]
+        out[air & (s.t_s < first + TRANSITION_S)] = REGIMES.index("take-off")
+        out[air & (s.t_s > last - TRANSITION_S)] = REGIMES.index("landing")
+    return out
+
+
+class IdentifiedBasis:
+    """An imported flight's residual channels against its identified vehicle.
+
+    Parameters
+    ----------
+    table : FlightTable
+        The imported flight.
+    reference : FlightTable, optional
+        A flight of the same vehicle: the nominal thrust per command is its, and a mass
+        change is tested against it.
+
+    Raises
+    ------
+    AnalysisError
+        When the log cannot identify a vehicle (no motor command, no attitude, too little
+        airborne time).
+    """
+
+    def __init__(self, table: FlightTable, reference: FlightTable | None = None) -> None:
+        self.table = table
+        self.reference = reference
+        #: Designs of candidates, as :func:`analyzer.select.build_term` keeps them.
+        self.cache: dict[tuple, object] = {}
+        s = samples_of(table)
+        self.samples = s
+        warnings = [*table.warnings]
+        warnings.append(
+            "the log lacks " + ", ".join(table.lacks) if table.lacks else "the log lacks nothing"
+        )
+        warnings += s.warnings
+        M = s.u.shape[1]
+        geometry = geometry_of(table, M) if M > 1 else None
+        if geometry is None and M > 1:
+            warnings.append(
+                f"the log does not say where its {M} motors are "
+                f"({table.vehicle.frame or 'frame'} unknown): the weak-motor test is not run"
+            )
+        elif geometry is not None and geometry.source.startswith("assumed"):
+            warnings.append(f"motor positions {geometry.source}")
+        self.vehicle: IdentifiedVehicle = identify(s, geometry, "this flight (its training blocks)")
+        self.reference_vehicle: IdentifiedVehicle | None = None
+        if self.reference is not None:
+            self.reference_vehicle = identify(
+                samples_of(self.reference),
+                geometry_of(self.reference, M),
+                f"the reference flight {Path(self.reference.path).name}",
+            )
+        self.flight = ImportedFlight(
+            Path(table.path).name, s.t_s, _regimes(s), s.airborne, warnings
+        )
+        self.lagged = lagged_square(s.t_s, s.u, self.vehicle.lag_s)
+        ref = self.reference_vehicle
+        #: Specific thrust per unit of sum(u_lag^2) [m/s^2] of the nominal model.
+        self.thrust_gain_mps2 = (ref or self.vehicle).thrust_gain_mps2
+        self.air_rows = np.flatnonzero(s.airborne)
+        self.channels: dict[str, Channel] = {}
+        #: Each pooled channel's rows (samples) and the starts of its groups.
+        self.rows_of: dict[str, np.ndarray] = {}
+        self._starts: dict[str, np.ndarray] = {}
+        self._thrust_channel()
+        self.sag_variable, self.sag_words = self._sag_variable()
+        h = s.height_m[self.air_rows]
+        self.has_height = bool(np.isfinite(h).all() and np.nanmin(h) < GROUND_EFFECT_BELOW_M)
+        if not self.has_height and np.isfinite(s.height_m).any():
+            warnings.append(
+                f"the flight never comes below {GROUND_EFFECT_BELOW_M} m (or its height has "
+                "gaps): ground effect is not tested"
+            )
+        self.block_rows: list[np.ndarray] = []
+        if geometry is not None:
+            self._moment_channels()
+        self._horizontal_channels(warnings)
+
+    # ------------------------------------------------------------------ the channels
+    def _groups(self, rows: np.ndarray) -> np.ndarray:
+        """Starts (positions into ``rows``) of the groups of :meth:`pool`."""
+        dt = float(np.median(np.diff(self.samples.t_s)))
+        k = max(1, int(1.0 / dt // CHANNEL_RATE_HZ))
+        return np.arange(0, len(rows), k)
+
+    def pool(self, name: str, values: np.ndarray) -> np.ndarray:
+        """Values at a channel's own rows (airborne samples, for ``thrust``) averaged into
+        the channel's samples: :data:`CHANNEL_RATE_HZ` is plenty for effects that change
+        over seconds, and keeps the stacked regression small."""
+        starts = self._starts[name]
+        counts = np.diff(np.append(starts, len(values)))
+        return np.add.reduceat(values, starts, axis=0) / counts.reshape(
+            -1, *[1] * (values.ndim - 1)
+        )
+
+    def _pooled_channel(
+        self, name: str, rows: np.ndarray, y: np.ndarray, order: int, about_mean: bool = False
+    ) -> None:
+        self._starts[name] = self._groups(rows)
+        starts = self._starts[name]
+        n = len(starts)
+        self.rows_of[name] = rows
+        self.channels[name] = Channel(
+            name,
+            "m/s^2",
+            rows[
+                np.minimum(
+                    starts + (starts[1] - starts[0]) // 2 if n > 1 else starts, len(rows) - 1
+                )
+            ],
+            self.pool(name, self.samples.t_s[rows]),
+            self.pool(name, y),
+            np.ones(n),
+            np.zeros(n, dtype=np.int64),
+            order,
+            whiten_about_mean=about_mean,
+        )
+
+    def _thrust_channel(self) -> None:
+        s, rows = self.samples, self.air_rows
+        S = self.lagged.sum(axis=1)[rows]
+        y = s.thrust_mps2[rows] - self.thrust_gain_mps2 * S
+        absolute = self.reference_vehicle is not None
+        self._pooled_channel("thrust", rows, y, -1 if absolute else 0, absolute)
+
+    def nominal_thrust(self) -> np.ndarray:
+        """The nominal model's specific thrust [m/s^2] at each airborne sample."""
+        return self.thrust_gain_mps2 * self.lagged.sum(axis=1)[self.air_rows]
+
+    def _sag_variable(self) -> tuple[np.ndarray, str]:
+        """The battery's state per airborne sample: ``(V / V_0)^2 - 1`` with a voltage, else
+        the share of the flight's energy drawn so far (0 at the start, 1 at the end)."""
+        s, rows = self.samples, self.air_rows
+        if s.voltage_v is not None:
+            v0 = self.vehicle.start_voltage_v or float(np.median(s.voltage_v[rows][:50]))
+            return (s.voltage_v[rows] / v0) ** 2 - 1.0, "as the battery voltage fell"
+        dt = float(np.median(np.diff(s.t_s)))
+        S_all = self.lagged.sum(axis=1)
+        drawn = np.cumsum(np.where(s.airborne, S_all, 0.0)) * dt
+        return (
+            (drawn / max(drawn[-1], 1e-9))[rows],
+            "as the flight went on (energy drawn; the log has no voltage)",
+        )
+
+    def _moment_channels(self) -> None:
+        s, rows = self.samples, self.air_rows
+        G = self.vehicle.geometry.moment_rows  # type: ignore[union-attr]
+        span = float(s.t_s[rows[-1]] - s.t_s[rows[0]])
+        block_s = float(np.clip(span / MIN_BLOCKS, MIN_BLOCK_S, BLOCK_S))
+        # Blocks of the airborne samples, cut at gaps (a touch-down between two flights).
+        t = s.t_s[rows]
+        index = np.floor((t - t[0]) / block_s).astype(np.int64)
+        blocks = [rows[index == k] for k in np.unique(index)]
+        blocks = [b for b in blocks if len(b) > 10]
+        if len(blocks) < MIN_BLOCKS // 2:
+            return
+        F = self.lagged
+        fbar = np.array([F[b].mean(axis=0) for b in blocks])
+        norm = fbar.mean(axis=1, keepdims=True)
+        #: Each block's mean moment imbalance over its mean command, in arm units.
+        v = (fbar @ G.T) / norm
+        self.block_rows = blocks
+        #: Each motor's share of the work per block (1 for an even share).
+        self.block_share = fbar / norm
+        self.block_t_s = np.array([s.t_s[b[0]] for b in blocks])
+        mid = np.array([b[len(b) // 2] for b in blocks])
+        for k, name in enumerate(MOMENT_AXES):
+            self.channels[name] = Channel(
+                name,
+                "arm thrust",
+                mid,
+                s.t_s[mid],
+                v[:, k],
+                np.ones(len(blocks)),
+                np.zeros(len(blocks), dtype=np.int64),
+                -1,
+                sigma_floor=MOMENT_SIGMA_FLOOR,
+                whiten=False,
+            )
+
+    def _horizontal_channels(self, warnings: list[str]) -> None:
+        s = self.samples
+        if s.horizontal_mps2 is None or s.v_body_mps is None:
+            warnings.append("the log has no horizontal specific force: drag is not tested")
+            return
+        ok = s.airborne & np.isfinite(s.horizontal_mps2).all(axis=1)
+        ok &= np.isfinite(s.v_body_mps).all(axis=1)
+        rows = np.flatnonzero(ok)
+        if len(rows) < 100 or np.percentile(np.abs(s.v_body_mps[rows]), 95) <= FORWARD_FLIGHT_MPS:
+            warnings.append(
+                "the flight has hardly any forward flight (95 % of the time below "
+                f"{FORWARD_FLIGHT_MPS:g} m/s): drag is not tested"
+            )
+            return
+        for k, name in enumerate(("fx", "fy")):
+            self._pooled_channel(name, rows, s.horizontal_mps2[rows, k], 0)
+
+    # ------------------------------------------------------------------ what the stages read
+    def variables(self) -> dict[str, np.ndarray]:
+        """Per-sample conditioning variables of the windows (:mod:`analyzer.locate`)."""
+        s = self.samples
+        dt = float(np.median(np.diff(s.t_s)))
+        S_all = self.lagged.sum(axis=1)
+        drawn = np.cumsum(np.where(s.airborne, S_all, 0.0)) * dt
+        return {
+            "height": np.nan_to_num(s.height_m),
+            "time": s.t_s,
+            "energy": drawn / max(drawn[-1], 1e-9),
+            "speed": s.speed_mps,
+            "command": s.u.mean(axis=1),
+            "tilt": s.tilt_deg,
+        }
+
+    def saturation(self, motor: int, from_s: float) -> tuple[float, float | None]:
+        """Seconds motor ``motor`` (1-based) ran at full command from ``from_s`` [s], and when
+        control was lost while it did (the attitude far from its setpoint), or None."""
+        s = self.samples
+        sat = s.u[:, motor - 1] >= SATURATED
+        dt = float(np.median(np.diff(s.t_s)))
+        seconds = float(np.sum(sat & s.airborne & (s.t_s >= from_s)) * dt)
+        if np.isfinite(s.attitude_error_deg).any():
+            bad = sat & (np.nan_to_num(s.attitude_error_deg) > LOST_CONTROL_DEG)
+        else:
+            bad = sat & (s.tilt_deg > 2 * LOST_CONTROL_DEG)
+        return seconds, (float(s.t_s[np.argmax(bad)]) if bad.any() else None)
+
+    def diagnostics(self) -> dict[str, object]:
+        """The identification's numbers for the JSON (``diagnostics["identified"]``)."""
+        out: dict[str, object] = {"nominal": self.vehicle.describe()}
+        s = self.samples
+        share = s.u[s.airborne].mean(axis=0) / s.u[s.airborne].mean()
+        motors: dict[str, object] = {"command_share": [float(x) for x in share]}
+        if "moment_roll" in self.channels:
+            motors["moment_imbalance"] = [float(np.mean(self.channels[n].y)) for n in MOMENT_AXES]
+        out["motors"] = motors
+        if self.reference_vehicle is not None:
+            out["reference"] = self.reference_vehicle.describe()
+        return out
+
+    def notes(self) -> list[str]:
+        """Plain facts beside the findings: the nominal model, how the motors share the work,
+        how the stack's own thrust command compares with the thrust the motion shows."""
+        out = [self.vehicle.describe()]
+        if self.reference_vehicle is not None:
+            out.append(self.reference_vehicle.describe())
+        else:
+            out.append("mass change is only tested against a reference flight (--reference)")
+        s, table = self.samples, self.table
+        air = s.airborne
+        share = s.u[air].mean(axis=0) / s.u[air].mean()
+        if len(share) > 1:
+            lo, hi = int(np.argmin(share)), int(np.argmax(share))
+            out.append(
+                "Motor command shares (each motor's mean command over the mean of all, the "
+                "log's numbering): "
+                + ", ".join(f"{i + 1}: {x:.3f}" for i, x in enumerate(share))
+                + f"; motor {hi + 1} works hardest ({100 * (share[hi] - 1):+.1f} %), motor "
+                f"{lo + 1} least ({100 * (share[lo] - 1):+.1f} %)."
+            )
+        if "thrust_cmd_n" in table and table.vehicle.mass_kg:
+            cmd = np.interp(s.t_s, table["thrust_cmd_n"].t_s, table["thrust_cmd_n"].values)
+            measured = table.vehicle.mass_kg * s.thrust_mps2[air]
+            ratio = float(np.median(cmd[air]) / np.median(measured))
+            out.append(
+                f"The stack's own thrust command is {ratio:.2f} times the thrust its motion "
+                f"shows (median {np.median(cmd[air]):.2f} N against {np.median(measured):.2f} N "
+                f"for {table.vehicle.mass_kg:g} kg): its thrust model is off by that factor."
+            )
+        return out
