@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from scipy.ndimage import uniform_filter1d
 
 from quadgs.analyzer.flight import REGIMES
 from quadgs.analyzer.identified import (
@@ -39,6 +40,8 @@ from quadgs.importers.table import FlightTable
 
 #: Rate [Hz] of the thrust and horizontal channels (samples averaged in groups).
 CHANNEL_RATE_HZ = 25.0
+#: Width [s] of the moving mean that takes the voltage's trend.
+SAG_SMOOTH_S = 5.0
 #: Longest block [s] of the moment balance.
 BLOCK_S = 2.0
 #: Fewest blocks of the moment balance (a short flight gets shorter blocks).
@@ -215,9 +218,7 @@ class IdentifiedBasis:
             -1, *[1] * (values.ndim - 1)
         )
 
-    def _pooled_channel(
-        self, name: str, rows: np.ndarray, y: np.ndarray, order: int, about_mean: bool = False
-    ) -> None:
+    def _pooled_channel(self, name: str, rows: np.ndarray, y: np.ndarray, order: int) -> None:
         self._starts[name] = self._groups(rows)
         starts = self._starts[name]
         n = len(starts)
@@ -235,15 +236,19 @@ class IdentifiedBasis:
             np.ones(n),
             np.zeros(n, dtype=np.int64),
             order,
-            whiten_about_mean=about_mean,
+            # Not whitened: what the nominal model leaves here is mostly slow (a ramp, an
+            # offset), and a filter fitted to it would keep only its fast remainder, where
+            # the interpolated voltage and the differentiated velocity are least exact.
+            # The robust Wald statistic's covariance carries the correlation instead.
+            whiten=False,
         )
 
     def _thrust_channel(self) -> None:
         s, rows = self.samples, self.air_rows
         S = self.lagged.sum(axis=1)[rows]
         y = s.thrust_mps2[rows] - self.thrust_gain_mps2 * S
-        absolute = self.reference_vehicle is not None
-        self._pooled_channel("thrust", rows, y, -1 if absolute else 0, absolute)
+        # Against a reference flight the level is absolute (a mass change is an offset).
+        self._pooled_channel("thrust", rows, y, -1 if self.reference_vehicle is not None else 0)
 
     def nominal_thrust(self) -> np.ndarray:
         """The nominal model's specific thrust [m/s^2] at each airborne sample."""
@@ -255,7 +260,11 @@ class IdentifiedBasis:
         s, rows = self.samples, self.air_rows
         if s.voltage_v is not None:
             v0 = self.vehicle.start_voltage_v or float(np.median(s.voltage_v[rows][:50]))
-            return (s.voltage_v[rows] / v0) ** 2 - 1.0, "as the battery voltage fell"
+            # The charge's trend, not the sag under each burst of load (which a logged
+            # voltage, sampled slower than the motors, smears in time).
+            dt = float(np.median(np.diff(s.t_s)))
+            v = uniform_filter1d(s.voltage_v, max(1, round(SAG_SMOOTH_S / dt)), mode="nearest")
+            return (v[rows] / v0) ** 2 - 1.0, "as the battery voltage fell"
         dt = float(np.median(np.diff(s.t_s)))
         S_all = self.lagged.sum(axis=1)
         drawn = np.cumsum(np.where(s.airborne, S_all, 0.0)) * dt

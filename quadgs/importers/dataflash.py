@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from quadgs.importers.ardupilot_frames import frame_geometry
 from quadgs.importers.errors import LogImportError
 from quadgs.importers.rotations import euler_to_quat
 from quadgs.importers.table import Event, FlightTable, Series, VehicleFacts
@@ -201,6 +202,9 @@ def to_flight_table(msgs: Messages) -> FlightTable:
 
     motor_count, frame, fact = _motor_count(msgs, params)
     facts_from = [fact] if fact else []
+    geometry = frame_geometry(params, motor_count)
+    if geometry is not None:
+        facts_from.append(geometry.words)
 
     # Motors: MOT (3.0-3.2) or RCOU (3.2 on) PWM, scaled by the throttle range.
     lo, hi, how = _pwm_range(params)
@@ -326,6 +330,8 @@ def to_flight_table(msgs: Messages) -> FlightTable:
     vehicle = VehicleFacts(
         motor_count=motor_count,
         frame=frame,
+        motor_position_m=None if geometry is None else geometry.position_m,
+        motor_spin=None if geometry is None else geometry.spin,
         facts_from=tuple(facts_from),
         parameters=dict(params),
     )
