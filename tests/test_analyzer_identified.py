@@ -38,13 +38,23 @@ def _fly(path, n_motors, effects, seed, aggressive=False, low_hover=False):
 def test_a_concealed_weak_motor_is_named_in_the_logs_numbering(tmp_path):
     log = tmp_path / "hexa.log"
     _fly(log, 6, MultirotorEffects(weak_motor=4, weak_loss=0.3), seed=5)
-    result = analyze(log)
+    result = analyze(log, report_dir=tmp_path / "report")
     weak = [f for f in result.findings if f.effect == "weak_motor"]
     assert len(weak) == 1, result.summary()
     assert weak[0].parameters["motor"] == 4
     assert weak[0].parameters["loss"] == pytest.approx(0.3, abs=0.06)
     assert "motor 4" in result.summary()
     assert result.verdict == ["weak_motor"]
+    # The thesis twin's path: the selection's candidate table (one weak-motor candidate per
+    # motor of the log, each with its test result), the residual windows and the held-out
+    # evidence figure of the finding.
+    tested = {c["candidate"]: c["result"] for c in result.candidates}
+    assert {f"weak_motor (motor {j})" for j in range(1, 7)} <= set(tested)
+    assert tested["weak_motor (motor 4)"] == "accepted"
+    files = set(result.report_files)
+    assert {"flight.png", "residual_vs_time.png", "evidence1_weak_motor_moment_roll.png"} <= files
+    assert all((tmp_path / "report" / f).stat().st_size > 10_000 for f in files)
+    assert weak[0].fit_after["moment_roll"] < 0.2 * weak[0].fit_before["moment_roll"]
 
 
 def test_an_aggressive_healthy_flight_is_not_a_motor_fault(tmp_path):

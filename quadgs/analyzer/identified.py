@@ -372,8 +372,6 @@ class IdentifiedVehicle:
         Rotor-speed time constant [s] that fits the vertical channel best.
     thrust_gain_mps2 : float
         Specific thrust per unit of ``sum(u_lag^2)`` [m/s^2] at the start of the flight.
-    thrust_gain_se : float
-        Its standard error [m/s^2].
     hover_command : float
         Mean motor command that hovers the vehicle [-].
     attitude_gain : numpy.ndarray
@@ -389,7 +387,6 @@ class IdentifiedVehicle:
     geometry: Geometry | None
     lag_s: float
     thrust_gain_mps2: float
-    thrust_gain_se: float
     hover_command: float
     attitude_gain: np.ndarray
     start_voltage_v: float | None
@@ -465,9 +462,8 @@ def identify(samples: Samples, geometry: Geometry | None, source: str) -> Identi
         k = float(S @ y / (S @ S))
         sse = float(np.sum((y - k * S) ** 2))
         if best is None or sse < best[0]:
-            best = (sse, tau, k, S)
-    sse, tau, k, S = best
-    se = float(np.sqrt(sse / (len(y) - 1) / (S @ S)))
+            best = (sse, tau, k)
+    _, tau, k = best
     hover = float(np.sqrt(G_MPS2 / k / samples.u.shape[1]))
     gain = np.full(3, np.nan)
     if geometry is not None and samples.rates_radps is not None:
@@ -480,7 +476,6 @@ def identify(samples: Samples, geometry: Geometry | None, source: str) -> Identi
         geometry=geometry,
         lag_s=float(tau),
         thrust_gain_mps2=k,
-        thrust_gain_se=se,
         hover_command=hover,
         attitude_gain=gain,
         start_voltage_v=v0,

@@ -214,23 +214,18 @@ class IdentifiedBasis:
         over seconds, and keeps the stacked regression small."""
         starts = self._starts[name]
         counts = np.diff(np.append(starts, len(values)))
-        return np.add.reduceat(values, starts, axis=0) / counts.reshape(
-            -1, *[1] * (values.ndim - 1)
-        )
+        return np.add.reduceat(values, starts) / counts
 
     def _pooled_channel(self, name: str, rows: np.ndarray, y: np.ndarray, order: int) -> None:
-        self._starts[name] = self._groups(rows)
-        starts = self._starts[name]
-        n = len(starts)
+        starts = self._groups(rows)
+        self._starts[name] = starts
         self.rows_of[name] = rows
+        n = len(starts)
+        middle = np.minimum(starts + np.diff(np.append(starts, len(rows))) // 2, len(rows) - 1)
         self.channels[name] = Channel(
             name,
             "m/s^2",
-            rows[
-                np.minimum(
-                    starts + (starts[1] - starts[0]) // 2 if n > 1 else starts, len(rows) - 1
-                )
-            ],
+            rows[middle],
             self.pool(name, self.samples.t_s[rows]),
             self.pool(name, y),
             np.ones(n),
