@@ -198,7 +198,7 @@ def prepare_channel(ch: Channel) -> ChannelPrep:
     """Noise scale and AR(2) whitening from the channel's nominal residual."""
     e = project(ch, ch.y) * ch.w
     s = _robust_sigma(e, ch.sigma_floor)
-    u = (e - np.mean(e) if ch.whiten_about_mean else e) / s
+    u = e / s
     ar = np.zeros(2)
     if len(u) > 200 and ch.whiten:
         u = np.clip(u, -5, 5)

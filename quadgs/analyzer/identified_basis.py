@@ -167,7 +167,9 @@ class IdentifiedBasis:
             )
         elif geometry is not None and geometry.source.startswith("assumed"):
             warnings.append(f"motor positions {geometry.source}")
-        self.vehicle: IdentifiedVehicle = identify(s, geometry, "this flight (its airborne samples)")
+        self.vehicle: IdentifiedVehicle = identify(
+            s, geometry, "this flight (its airborne samples)"
+        )
         self.reference_vehicle: IdentifiedVehicle | None = None
         if self.reference is not None:
             self.reference_vehicle = identify(

@@ -118,10 +118,6 @@ class Channel:
     #: polynomial, removed by a causal Kalman filter: the ratio of the level's step variance
     #: to the white noise variance.
     level_ratio: float = 0.0
-    #: Estimate the whitening filter about the residual's mean: for a channel without
-    #: nuisance (``order`` -1) whose nominal level is absolute, an offset the model lacks
-    #: (a mass change) would otherwise read as a unit root and be whitened away.
-    whiten_about_mean: bool = False
 
     @property
     def n(self) -> int:
