@@ -12,6 +12,7 @@ import pytest
 
 from quadgs.analyzer import core
 from quadgs.analyzer.evidence import finding_evidence
+from quadgs.analyzer.registry import library
 from quadgs.analyzer.scenarios import commands_for
 from quadgs.cli import main
 from quadgs.groundstation.analyze_panel import load_image
@@ -103,7 +104,7 @@ def test_the_headline_replay_scores_height_and_attitude_and_each_finding_has_evi
     flight = core.load_flight(d / "rec.csv")
     basis = core.Basis(flight, NOMINAL)
     stack = core.Stack(basis.channels)
-    mass = [c for c in core.library() if c.effect == "mass"]
+    mass = [c for c in library() if c.effect == "mass"]
     selection = core.forward_select(stack, basis, mass, lambda n: None)
     (evidence,) = finding_evidence(stack, selection.terms, ["z"])
     before, after = evidence.rms()
