@@ -7,12 +7,14 @@ thrust goes with the square of the speed and is the same for every motor
 (``specific thrust = k * sum(u_lag^2)``), the moments come from the frame geometry, and the
 attitude responds to the commanded moments with one gain per axis. What a healthy vehicle
 would not do (a weak motor, a battery sagging, a heavier vehicle than the reference, ground
-effect, drag) is left out on purpose: :mod:`quadgs.analyzer.foreign` finds those.
+effect, drag) is left out on purpose: :mod:`quadgs.analyzer.identified_effects` offers
+those to the selection.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.signal import lfilter
@@ -370,8 +372,6 @@ class IdentifiedVehicle:
         Rotor-speed time constant [s] that fits the vertical channel best.
     thrust_gain_mps2 : float
         Specific thrust per unit of ``sum(u_lag^2)`` [m/s^2] at the start of the flight.
-    thrust_gain_se : float
-        Its standard error [m/s^2].
     hover_command : float
         Mean motor command that hovers the vehicle [-].
     attitude_gain : numpy.ndarray
@@ -387,13 +387,25 @@ class IdentifiedVehicle:
     geometry: Geometry | None
     lag_s: float
     thrust_gain_mps2: float
-    thrust_gain_se: float
     hover_command: float
     attitude_gain: np.ndarray
     start_voltage_v: float | None
     source: str
 
     kind = "identified from data"
+    main_channels = ("thrust", "fx", "fy")
+
+    def candidates(self, basis: Any) -> list[Any]:
+        """Weak motor (one per motor), battery sag, ground effect, mass change, drag: as far
+        as the flight's channels carry them
+        (:func:`quadgs.analyzer.identified_effects.identified_candidates`)."""
+        from quadgs.analyzer.identified_effects import identified_candidates
+
+        return identified_candidates(basis)
+
+    def variables(self, basis: Any) -> dict[str, np.ndarray]:
+        """Height, time, energy drawn, speed, mean command and tilt per sample."""
+        return basis.variables()
 
     def describe(self) -> str:
         """One paragraph for the report."""
@@ -450,9 +462,8 @@ def identify(samples: Samples, geometry: Geometry | None, source: str) -> Identi
         k = float(S @ y / (S @ S))
         sse = float(np.sum((y - k * S) ** 2))
         if best is None or sse < best[0]:
-            best = (sse, tau, k, S)
-    sse, tau, k, S = best
-    se = float(np.sqrt(sse / (len(y) - 1) / (S @ S)))
+            best = (sse, tau, k)
+    _, tau, k = best
     hover = float(np.sqrt(G_MPS2 / k / samples.u.shape[1]))
     gain = np.full(3, np.nan)
     if geometry is not None and samples.rates_radps is not None:
@@ -465,7 +476,6 @@ def identify(samples: Samples, geometry: Geometry | None, source: str) -> Identi
         geometry=geometry,
         lag_s=float(tau),
         thrust_gain_mps2=k,
-        thrust_gain_se=se,
         hover_command=hover,
         attitude_gain=gain,
         start_voltage_v=v0,
