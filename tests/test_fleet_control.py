@@ -51,9 +51,9 @@ def wait_until(predicate, timeout_s: float) -> float | None:
 def router(zenoh_sessions):
     """Two routers joined over ``tls/`` as docs/fleet.md lays them out: ``(air, ground)``.
 
-    Vehicles connect to "air" and stations to "ground": peers on one router do not reach
-    each other (the router leaves peers to meet directly), and a router that joined another
-    over plain ``tcp/`` cannot name it to its access control (docs/fleet.md).
+    Vehicles connect to "air" and stations to "ground" (the last test puts a station on "air"
+    too); a router that joined another over plain ``tcp/`` cannot name it to its access
+    control (docs/fleet.md).
     """
     tls_settings(load_trust().users_file.parent, "router")  # certificates made once, up front
     air, ground = (f"tcp/127.0.0.1:{free_tcp_port()}" for _ in range(2))
@@ -228,3 +228,19 @@ def test_switching_releases_the_old_vehicle_and_follows_the_new_one(router, vehi
     finally:
         a.close()
         other.stop()
+
+
+def test_a_station_and_a_vehicle_on_one_router_reach_each_other(router):
+    """The layout of one router per host, with a station on the vehicles' host: both only
+    connect, so both are the router's clients, and it relays between them (two peers it
+    would leave to meet directly, which a vehicle listening nowhere cannot)."""
+    air = router[0]
+    service = VehicleService("solo", listen=None, connect=air).start()
+    try:
+        with ZenohLink(air, "solo", station="beside") as link:
+            received: list[bytes] = []
+            link.set_receiver(received.append)
+            assert link.wait_for_state(LinkState.UP, 10.0), "the station never saw the vehicle"
+            assert wait_until(lambda: b"\n" in b"".join(received), 5.0) is not None
+    finally:
+        service.stop()

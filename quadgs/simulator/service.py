@@ -179,8 +179,16 @@ class VehicleService:
         self.vehicle = make_vehicle(self.firmware, self.effects, self.seed, self.params)
         if isinstance(self.vehicle, SimulatedVehicle):
             _warm_up(self.params)
+        # A vehicle that only connects is its router's client: a router relays between its
+        # clients but leaves two peers to meet directly, which a vehicle listening nowhere
+        # cannot, so a station on the same router would never see it.
+        only_connects = self.listen is None and self.connect is not None
         config = zenoh_config(
-            listen=self.listen, connect=self.connect, config_file=self.config_file, role="vehicle"
+            listen=self.listen,
+            connect=self.connect,
+            mode="client" if only_connects else "peer",
+            config_file=self.config_file,
+            role="vehicle",
         )
         config.insert_json5("transport/link/tx/lease", str(LEASE_MS))
         try:
