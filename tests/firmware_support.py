@@ -18,6 +18,7 @@ import numpy as np
 
 from quadgs.protocol.downlink import FULL_FIELDS
 from quadgs.simulator import firmware as fw
+from quadgs.simulator import firmware_layout as layout
 from quadgs.simulator.effects import build_model
 from quadgs.simulator.params import NOMINAL
 from quadgs.simulator.plant import SERVO_HISTORY, STATE_SIZE, X_POS, plant_tick, rest_state
@@ -31,41 +32,24 @@ _i32 = ctypes.c_int32
 _u32 = ctypes.c_uint32
 
 
+_C_TYPES = {"fpar": _f, "ipar": _i32}
+
+
+def _param_fields() -> tuple[tuple[str, type], ...]:
+    """``qg_params``'s fields from the twin's slot layout (what qg_params.h is generated from)."""
+    fields = [("gains", (_f * 8) * 4)]
+    for array in (layout.FLOAT_PARAMS, layout.INT_PARAMS):
+        ctype = _C_TYPES[array.field]
+        for slot in array.slots:
+            if slot.c_name is not None:
+                fields.append((slot.c_name, ctype * slot.count if slot.count > 1 else ctype))
+    return tuple(fields)
+
+
 class QgParams(ctypes.Structure):
-    """ctypes mirror of ``qg_params``."""
+    """ctypes mirror of ``qg_params``, built from :mod:`simulator.firmware_layout`."""
 
-    _fields_ = (
-        ("gains", (_f * 8) * 4),
-        ("servo_base_us", _f * 4),
-        ("period_s", _f),
-        ("q", _f * 3),
-        ("r_acc_x", _f),
-        ("r_acc_y", _f),
-        ("r_cos", _f),
-        ("r_sin", _f),
-        ("gravity", _f),
-        ("height_lowpass", _f),
-        ("w_divisor_s", _f),
-        ("height_base_m", _f),
-        ("landing_armed_above_m", _f),
-        ("landing_cut_below_m", _f),
-        ("arm_max_height_ref_m", _f),
-        ("failsafe_step_m", _f),
-        ("range_numerator", _f),
-        ("range_count_offset", _f),
-        ("range_offset_cm", _f),
-        ("accel_z_offset_count", _i32),
-        ("failsafe_timeout_ms", _i32),
-        ("header_period_ms", _i32),
-        ("offset_readings", _i32),
-        ("range_period_ticks", _i32),
-    )
-
-
-#: The float fields of qg_params after the gains, in the order of FirmwareState.fpar.
-FLOAT_PARAM_NAMES = tuple(
-    name for name, ctype in QgParams._fields_[1:] if ctype is _f or issubclass(ctype, ctypes.Array)
-)
+    _fields_ = _param_fields()
 
 
 class QgState(ctypes.Structure):
@@ -176,19 +160,15 @@ class CoreRun:
         p = self.state.params
         for i in range(4):
             p.gains[i][:] = [float(g) for g in state.gains[i]]
-        names = [name for name, _ in QgParams._fields_[1:]]
-        floats = iter(float(v) for v in state.fpar)
-        for name in names:
-            field = getattr(p, name)
-            if isinstance(field, ctypes.Array):
-                field[:] = [next(floats) for _ in range(len(field))]
-            elif name in FLOAT_PARAM_NAMES:
-                setattr(p, name, next(floats))
-        p.accel_z_offset_count = int(state.ipar[fw._I_AZ_OFFSET])
-        p.failsafe_timeout_ms = int(state.ipar[fw._I_FS_TIMEOUT_MS])
-        p.header_period_ms = int(state.ipar[fw._I_HEADER_MS])
-        p.offset_readings = int(state.ipar[fw._I_OFFSET_READINGS])
-        p.range_period_ticks = int(state.ipar[fw._I_RANGE_TICKS])
+        for array in (layout.FLOAT_PARAMS, layout.INT_PARAMS):
+            values = getattr(state, array.field)
+            for _, index, slot in layout.numbered(array):
+                if slot.c_name is None:
+                    continue
+                if slot.count > 1:
+                    getattr(p, slot.c_name)[:] = values[index : index + slot.count].tolist()
+                else:
+                    setattr(p, slot.c_name, values[index].item())
 
     def calibrate(self, adc_samples: np.ndarray, mag_samples: np.ndarray) -> None:
         """Feed the boot readings and finish the calibration."""

@@ -53,6 +53,7 @@ from quadgs.protocol.uplink import (
     roll_ref_to_value,
 )
 from quadgs.simulator import firmware as fw
+from quadgs.simulator import firmware_layout as layout
 from quadgs.simulator.params import NOMINAL
 
 ULP_TOLERANCE = 4
@@ -201,30 +202,15 @@ def test_core_defaults_are_the_twins_parameters(lib, kind):
     p = core.state.params
     state = fw.new_firmware_state(kind)
     np.testing.assert_array_equal(np.ctypeslib.as_array(p.gains), state.gains)
-    c_floats = [
-        *p.servo_base_us,
-        p.period_s,
-        *p.q,
-        p.r_acc_x,
-        p.r_acc_y,
-        p.r_cos,
-        p.r_sin,
-        p.gravity,
-        p.height_lowpass,
-        p.w_divisor_s,
-        p.height_base_m,
-        p.landing_armed_above_m,
-        p.landing_cut_below_m,
-        p.arm_max_height_ref_m,
-        p.failsafe_step_m,
-        p.range_numerator,
-        p.range_count_offset,
-        p.range_offset_cm,
-    ]
-    np.testing.assert_array_equal(np.array(c_floats, dtype=np.float32), state.fpar)
-    assert p.accel_z_offset_count == state.ipar[fw._I_AZ_OFFSET]
-    assert p.failsafe_timeout_ms == state.ipar[fw._I_FS_TIMEOUT_MS]
-    assert p.header_period_ms == state.ipar[fw._I_HEADER_MS]
+    # every parameter slot the C struct keeps, by the layout both are generated from
+    for array in (layout.FLOAT_PARAMS, layout.INT_PARAMS):
+        values = getattr(state, array.field)
+        for name, index, slot in layout.numbered(array):
+            if slot.c_name is None:
+                continue
+            raw = getattr(p, slot.c_name)
+            c_value = np.array(raw[:] if slot.count > 1 else [raw], dtype=values.dtype)
+            np.testing.assert_array_equal(c_value, values[index : index + slot.count], name)
     assert p.offset_readings == fw.boot_timeline(kind).calibration_readings
     assert p.range_period_ticks == state.ipar[fw._I_RANGE_TICKS]
     assert core.state.stop_engine == int(fw.firmware_armed(state))

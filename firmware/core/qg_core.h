@@ -81,6 +81,7 @@
 #include <stdint.h>
 
 #include "qg_fields.h" /* generated from quadgs.protocol.downlink.FULL_FIELDS */
+#include "qg_params.h" /* qg_params, generated from quadgs.simulator.firmware_layout */
 
 #ifdef __cplusplus
 extern "C" {
@@ -119,36 +120,6 @@ extern "C" {
 
 /* Longest line qg_format_line can produce, header and data line together, with margin. */
 #define QG_LINE_MAX 512
-
-/* Tunable numbers, in their float32 form (simulator/params.py is their source; the defaults
- * of qg_default_params are the nominal vehicle). Every field is 4 bytes, no padding, so a
- * host can mirror this struct with ctypes. */
-typedef struct {
-    float gains[4][8];      /* K, rows per motor, columns e = (W,p,q,r,h_ref-h,phi-phi_ref,theta-theta_ref,psi) */
-    float servo_base_us[4]; /* 1254, 1250, 1265, 1322 */
-    float period_s;         /* Tin = 0.02, the EKF's integration step */
-    float q[3];             /* process noise diagonal */
-    float r_acc_x;          /* R[0][0] (theta from accelerometer x) */
-    float r_acc_y;          /* R[1][1] (phi from accelerometer y) */
-    float r_cos;            /* R[6][6] */
-    float r_sin;            /* R[7][7] */
-    float gravity;          /* the listing's 9.81 in C[0][1] = -g, C[1][0] = g */
-    float height_lowpass;   /* con = exp(-0.02 / 0.005) */
-    float w_divisor_s;      /* thesis 0.02 (the defect), v2 0.04 (heights 40 ms apart) */
-    float height_base_m;    /* h_ref = 0.5 + Throttle */
-    float landing_armed_above_m; /* 0.20 */
-    float landing_cut_below_m;   /* 0.15 */
-    float arm_max_height_ref_m;  /* v2: 0.05 */
-    float failsafe_step_m;       /* v2: h_ref decrease per tick, 0.2 m/s * 0.02 s */
-    float range_numerator;       /* 14883.6 */
-    float range_count_offset;    /* 92.8 */
-    float range_offset_cm;       /* 6.7 */
-    int32_t accel_z_offset_count; /* 101 */
-    int32_t failsafe_timeout_ms;  /* v2: 1000 */
-    int32_t header_period_ms;     /* v2: `#fields` repeated every 5000 ms */
-    int32_t offset_readings;      /* thesis 5000, v2 500 (what the boot loop feeds) */
-    int32_t range_period_ticks;   /* the range finder is read every this many ticks: 2 */
-} qg_params;
 
 typedef struct {
     qg_params params;

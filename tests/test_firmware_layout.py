@@ -1,7 +1,11 @@
-"""The telemetry field list is defined once: the C header and the twin's indices follow it."""
+"""Defined once in Python: the telemetry field list and the twin's slot layout.
+
+The C headers (qg_fields.h, qg_params.h) and the twin's constants follow them.
+"""
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 from pathlib import Path
 
@@ -10,30 +14,53 @@ import pytest
 from quadgs.protocol.downlink import FULL_FIELDS, FullTelemetry, TelemetryDecoder
 from quadgs.protocol.uplink import PROFILE_FULL, Var, encode
 from quadgs.simulator import firmware as fw
+from quadgs.simulator import firmware_layout as layout
 from quadgs.simulator.vehicle import SimulatedVehicle
 
-GENERATOR = Path(__file__).resolve().parents[1] / "tools" / "gen_telemetry_fields.py"
+GENERATOR = Path(__file__).resolve().parents[1] / "tools" / "gen_firmware_layout.py"
 
 
 def _generator():
-    spec = importlib.util.spec_from_file_location("gen_telemetry_fields", GENERATOR)
+    spec = importlib.util.spec_from_file_location("gen_firmware_layout", GENERATOR)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
 
 
+gen = _generator()
+
+
 def test_the_generated_files_are_current(capsys):
-    gen = _generator()
     code = gen.main(["--check"])
     assert code == 0, capsys.readouterr().out
 
 
 def test_a_changed_field_list_makes_them_stale():
-    gen = _generator()
     moved = (FULL_FIELDS[1], FULL_FIELDS[0], *FULL_FIELDS[2:])
     assert gen.c_header(moved) != gen.C_HEADER.read_text()
     source = gen.TWIN.read_text()
     assert gen.with_twin_block(source, gen.twin_block(moved)) != source
+
+
+def test_a_changed_slot_layout_makes_them_stale():
+    # swapping two float parameters changes the C struct and the twin's numbers alike
+    slots = layout.FLOAT_PARAMS.slots
+    swapped = dataclasses.replace(layout.FLOAT_PARAMS, slots=(slots[1], slots[0], *slots[2:]))
+    assert gen.c_params((swapped, layout.INT_PARAMS)) != gen.C_PARAMS.read_text()
+    source = gen.TWIN.read_text()
+    arrays = (swapped, *layout.ARRAYS[1:])
+    assert gen.with_twin_block(source, gen.twin_block(arrays=arrays)) != source
+
+
+def test_the_twins_slot_numbers_are_the_layouts():
+    for array in layout.ARRAYS:
+        state_array = getattr(fw.new_firmware_state("v2"), array.field)
+        assert state_array.size == array.size == getattr(fw, array.size_name)
+        ends = [0]
+        for name, index, slot in layout.numbered(array):
+            assert getattr(fw, name) == index == ends[-1], name
+            ends.append(index + slot.count)
+        assert ends[-1] == array.size
 
 
 def test_the_twins_indices_name_its_values():

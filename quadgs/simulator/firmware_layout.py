@@ -1,0 +1,178 @@
+"""The firmware twin's memory layout, defined once: named slots of its parameter and state arrays.
+
+:class:`simulator.firmware.FirmwareState` keeps a firmware instance in four flat arrays
+(``fpar`` float32 parameters, ``ipar`` int64 parameters, ``fst`` float32 state, ``ist`` int64
+state). Each array is a tuple of :class:`Slot` here, numbered in order by :func:`numbered`.
+``tools/gen_firmware_layout.py`` writes the numbers into ``simulator/firmware.py`` as plain
+integer constants (``_P_BASE = 0``, ...; numba folds module globals at compile time, and its
+cache only notices changes to the kernel's own file) and writes the C core's ``qg_params``
+struct (``firmware/core/qg_params.h``), whose fields are the float parameters then the integer
+parameters in this very order: the host's ``set_params`` copies ``fpar`` into it slot by slot.
+The state arrays have no C counterpart of the same layout (``qg_state`` is a struct of named
+fields); tests/firmware_support.py mirrors that one by hand and checks its size.
+
+This module is pure data: no numba, no numpy.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Slot:
+    """One named run of array entries.
+
+    Attributes
+    ----------
+    name : str
+        The constant's name without its array prefix (``"BASE"`` -> ``_P_BASE``).
+    count : int
+        How many consecutive entries it takes.
+    doc : str
+        What it holds, with its unit: the comment beside the constant and the C field.
+    c_name : str or None
+        The ``qg_params`` field it is (parameter arrays only); None if the C core keeps it
+        elsewhere (the firmware kind is ``qg_state.kind``).
+    """
+
+    name: str
+    count: int = 1
+    doc: str = ""
+    c_name: str | None = None
+
+
+@dataclass(frozen=True)
+class SlotArray:
+    """A flat array of the twin's state and its slots.
+
+    Attributes
+    ----------
+    prefix : str
+        The constants' prefix (``"_P_"``).
+    size_name : str
+        The name of the constant that holds the array's size (``"_NFPAR"``).
+    field : str
+        The :class:`FirmwareState` field (``"fpar"``).
+    slots : tuple of Slot
+        In array order.
+    """
+
+    prefix: str
+    size_name: str
+    field: str
+    slots: tuple[Slot, ...]
+
+    @property
+    def size(self) -> int:
+        """Entries in the array."""
+        return sum(slot.count for slot in self.slots)
+
+
+def numbered(array: SlotArray) -> tuple[tuple[str, int, Slot], ...]:
+    """``(constant name, first index, slot)`` of every slot of ``array``, in order."""
+    out = []
+    index = 0
+    for slot in array.slots:
+        out.append((f"{array.prefix}{slot.name}", index, slot))
+        index += slot.count
+    return tuple(out)
+
+
+FLOAT_PARAMS = SlotArray(
+    "_P_",
+    "_NFPAR",
+    "fpar",
+    (
+        Slot("BASE", 4, "servo bases [us]", "servo_base_us"),
+        Slot("PERIOD", 1, "Tin, the EKF's integration step [s]", "period_s"),
+        Slot("Q", 3, "process noise diagonal", "q"),
+        Slot("R_ACC_X", 1, "R[0][0] (theta from accelerometer x)", "r_acc_x"),
+        Slot("R_ACC_Y", 1, "R[1][1] (phi from accelerometer y)", "r_acc_y"),
+        Slot("R_COS", 1, "R[6][6]", "r_cos"),
+        Slot("R_SIN", 1, "R[7][7]", "r_sin"),
+        Slot("GRAVITY", 1, "the listing's 9.81: C[1][0] = -C[0][1]", "gravity"),
+        Slot("CON", 1, "height low-pass coefficient exp(-0.02 / 0.005)", "height_lowpass"),
+        Slot("WDIV", 1, "W's divisor: thesis 0.02 (the defect), v2 0.04 [s]", "w_divisor_s"),
+        Slot("HBASE", 1, "h_ref = this + Throttle [m]", "height_base_m"),
+        Slot(
+            "LAND_ABOVE", 1, "the landing cut arms above this height [m]", "landing_armed_above_m"
+        ),
+        Slot("LAND_BELOW", 1, "... and stops the motors below it [m]", "landing_cut_below_m"),
+        Slot("ARM_MAX", 1, "v2: ARM only with h_ref at or below this [m]", "arm_max_height_ref_m"),
+        Slot("FS_STEP", 1, "v2: h_ref decrease per failsafe tick [m]", "failsafe_step_m"),
+        Slot("RANGE_NUM", 1, "range finder: numerator [cm counts]", "range_numerator"),
+        Slot("RANGE_COUNT_OFF", 1, "range finder: count offset [counts]", "range_count_offset"),
+        Slot("RANGE_OFF_CM", 1, "range finder: distance offset [cm]", "range_offset_cm"),
+    ),
+)
+
+INT_PARAMS = SlotArray(
+    "_I_",
+    "_NIPAR",
+    "ipar",
+    (
+        Slot("KIND", 1, "firmware kind (qg_state.kind in C)"),
+        Slot("AZ_OFFSET", 1, "counts added to the z accelerometer", "accel_z_offset_count"),
+        Slot("FS_TIMEOUT_MS", 1, "v2: no valid packet for this long [ms]", "failsafe_timeout_ms"),
+        Slot("HEADER_MS", 1, "v2: `#fields` repeated this often [ms]", "header_period_ms"),
+        Slot("OFFSET_READINGS", 1, "boot calibration readings", "offset_readings"),
+        Slot("RANGE_TICKS", 1, "range finder read every this many ticks: 2", "range_period_ticks"),
+    ),
+)
+
+FLOAT_STATE = SlotArray(
+    "_S_",
+    "_NFST",
+    "fst",
+    (
+        Slot("SV", 10, "sensor_value[0..9]"),
+        Slot("X", 3, "phi, theta, psi [rad]"),
+        Slot("P", 3, "P diagonal"),
+        Slot("W", 1, "vertical speed, NED [m/s]"),
+        Slot("WX", 1, "the height filter's low-pass state [m]"),
+        Slot("DFI", 1, "phi_ref [rad]"),
+        Slot("DTETA", 1, "theta_ref [rad]"),
+        Slot("THR", 1, "Throttle = h_ref - 0.5 [m]"),
+        Slot("OFF", 6, "v2 float offsets [counts]"),
+        Slot("PSI_GAIN", 1, "this tick's gain on the psi innovation (diagnostic)"),
+    ),
+)
+
+INT_STATE = SlotArray(
+    "_T_",
+    "_NIST",
+    "ist",
+    (
+        Slot("RANGE_PHASE", 1, "the listing's `flag`"),
+        Slot("WX_STARTED", 1, "v2: Wx initialised from the first height"),
+        Slot("LAND_ARMED", 1, "`anotherflag`"),
+        Slot("STOP", 1, "StopEngine"),
+        Slot("HEADING", 1, "int(magReading / 10) [deg]"),
+        Slot("KILL", 1, "v2: KILL latched"),
+        Slot("FAILSAFE", 1, "v2: failsafe latched"),
+        Slot("LAST_PKT_MS", 1, "t_ms of the last valid packet [ms]"),
+        Slot("PROFILE", 1, "telemetry profile"),
+        Slot("DIVIDER", 1, "telemetry divider"),
+        Slot("SINCE_LINE", 1, "ticks since the last line"),
+        Slot("HDR_PENDING", 1, "a `#fields` line is due"),
+        Slot("LAST_HDR_MS", 1, "t_ms of the last `#fields` line [ms]"),
+        Slot("PACKETS", 1, "packets handled"),
+        Slot("STRAY", 1, "stray bytes"),
+        Slot("UNKNOWN", 1, "packets with an unknown VAR"),
+        Slot("BAD_VALUE", 1, "known VAR, refused value"),
+        Slot("ARM_REFUSED", 1, "ARM refused"),
+        Slot("RX_OVERFLOW", 1, "bytes dropped, ring full"),
+        Slot("RX_HEAD", 1, "ring: next write position"),
+        Slot("RX_TAIL", 1, "ring: next read position"),
+        Slot("OFF_INT", 6, "thesis integer offsets [counts]"),
+        Slot("CAL_SUM", 6, "v2 calibration sums [counts]"),
+        Slot("CAL_COUNT", 1, "calibration readings taken"),
+        Slot("SERVO", 4, "last servo widths [us]"),
+        Slot("TICKS", 1, "ticks run"),
+        Slot("LANDED", 1, "the landing cut fired (cleared by ARM)"),
+    ),
+)
+
+#: Every slot array of FirmwareState, in its field order (the gains are a plain 4 x 8 array).
+ARRAYS = (FLOAT_PARAMS, INT_PARAMS, FLOAT_STATE, INT_STATE)
