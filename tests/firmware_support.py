@@ -96,6 +96,7 @@ class QgState(ctypes.Structure):
         ("landed", _i32),
         ("ticks", _i32),
         ("psi_gain", _f),
+        ("on_ground", _i32),
     )
 
 

@@ -182,6 +182,19 @@ def test_host_core_flies_the_thesis_flight_of_the_twin_tick_by_tick(lib, thesis_
     assert result["lines"] == f.t_ms.size
 
 
+def test_host_core_idles_on_the_ground_and_lifts_off_like_the_twin(lib):
+    # armed with the stick down for 6 s (idle widths, the still estimate), then a climb
+    cmds = [(0.6, encode(Var.HEIGHT, height_ref_to_value(0.0))), (0.7, arm_packet())]
+    cmds += [(0.8 + 0.2 * k, heartbeat_packet(k)) for k in range(60)]
+    cmds += _station_stream(6.5, 12.0, thesis=False)
+    f = fly("v2", cmds, 12.0, seed=7)
+    idle = np.all(f.servo == NOMINAL.firmware.ground_idle_us, axis=1)
+    assert idle.sum() > 250  # > 5 s at idle
+    assert f.height_m.max() > 0.25  # and then it flew
+    result = _replay(lib, f)
+    assert result["worst_ulp"] <= ULP_TOLERANCE  # 0 measured here
+
+
 def test_numba_float32_sin_cos_exp_are_libms_sinf_cosf_expf():
     # the reason the twin and the host core can agree bit for bit
     libm = ctypes.CDLL(ctypes.util.find_library("m"))

@@ -529,7 +529,7 @@ def test_landing_cut_arms_above_0_2_m_and_cuts_below_0_15_m():
 
 @pytest.mark.parametrize(
     "kernel",
-    ["firmware_tick", "_ekf", "_failsafe", "_decode_d", "firmware_calibrate"],
+    ["firmware_tick", "_ekf", "_on_ground", "_failsafe", "_decode_d", "firmware_calibrate"],
 )
 def test_kernels_compute_in_float32_only(kernel):
     state = fw.new_firmware_state("v2")
@@ -537,7 +537,8 @@ def test_kernels_compute_in_float32_only(kernel):
     f32 = types.Array(types.float32, 1, "C")
     sigs = {
         "firmware_tick": (typeof(state), i64, a64, i64, a64, types.Array(types.float64, 1, "C")),
-        "_ekf": (f32, f32, types.boolean),
+        "_ekf": (f32, f32, types.boolean, types.boolean),
+        "_on_ground": (a64, f32, f32),
         "_failsafe": (a64, f32, f32, a64, i64),
         "_decode_d": (i64,),
         "firmware_calibrate": (typeof(state), types.Array(types.int64, 2, "C"), a64),

@@ -65,6 +65,7 @@ void qg_default_params(qg_params *p, int kind)
     p->range_numerator = 14883.6f;
     p->range_count_offset = 92.8f;
     p->range_offset_cm = 6.7f;
+    p->ground_idle_us = 1200.0f; /* the listing's post-arming ESC width */
     p->accel_z_offset_count = 101;
     p->failsafe_timeout_ms = 1000;
     p->header_period_ms = 5000;
@@ -306,6 +307,21 @@ static void receive_v2(qg_state *s, uint32_t t_ms)
 
 /* ---------------------------------------------------------------- estimator */
 
+/* v2: armed, the stick down (h_ref where ARM is accepted) and below the landing cut's height:
+ * the feet carry the vehicle, and the LQR's height error would command nearly hover thrust
+ * into the floor. The landing cut ran first: a landed vehicle is already stopped. */
+static void on_ground(qg_state *s)
+{
+    const qg_params *p = &s->params;
+    const float h_ref = p->height_base_m + s->throttle;
+    s->on_ground = s->stop_engine && h_ref <= p->arm_max_height_ref_m &&
+                   s->sv[9] < p->landing_cut_below_m;
+}
+
+/* On the ground (v2, the previous tick's decision) the roll and pitch filters predict no
+ * motion and add no process noise: the feet hold the attitude, the rotors' vibration is all
+ * the sensors see, and the flight tuning would pass it into the estimate; the gain then falls
+ * as 1/n and the estimate becomes the accelerometers' mean. psi is filtered as in flight. */
 static void ekf(qg_state *s)
 {
     const qg_params *pr = &s->params;
@@ -320,11 +336,18 @@ static void ekf(qg_state *s)
     y06 = cosf(x2); /* Y_0[6]=cos(X[2]); */
     y07 = -sinf(x2);
     x02 = x2;
-    xu0 = x0 + tin * s->sv[3]; /* X_update */
-    xu1 = x1 + tin * s->sv[4];
+    if (s->on_ground) {
+        xu0 = x0;
+        xu1 = x1;
+        p2_00 = s->p[0];
+        p2_11 = s->p[1];
+    } else {
+        xu0 = x0 + tin * s->sv[3]; /* X_update */
+        xu1 = x1 + tin * s->sv[4];
+        p2_00 = s->p[0] + pr->q[0]; /* Matrix_Add(P,Q,P2) */
+        p2_11 = s->p[1] + pr->q[1];
+    }
     xu2 = x2 + tin * s->sv[5];
-    p2_00 = s->p[0] + pr->q[0]; /* Matrix_Add(P,Q,P2) */
-    p2_11 = s->p[1] + pr->q[1];
     p2_22 = s->p[2] + pr->q[2];
     c62 = -sinf(xu2);
     c72 = -cosf(xu2);
@@ -463,6 +486,7 @@ int qg_tick(qg_state *s, uint32_t t_ms, const int16_t adc[QG_ADC_CHANNELS], int1
     } else {
         receive_v2(s, t_ms);
         failsafe(s, t_ms);
+        on_ground(s);
     }
 
     /* LQR: PWMi = sum_j K_ij e_j in the listing's order; servo = (base - PWMi) * StopEngine */
@@ -473,7 +497,13 @@ int qg_tick(qg_state *s, uint32_t t_ms, const int16_t adc[QG_ADC_CHANNELS], int1
     stop = (float)s->stop_engine;
     for (i = 0; i < 4; i++) {
         const float *k = pr->gains[i];
-        float pwm = k[0] * w;
+        float pwm;
+        if (s->on_ground) {
+            servo_us[i] = qg_trunc_int16(pr->ground_idle_us * stop);
+            s->servo_us[i] = servo_us[i];
+            continue;
+        }
+        pwm = k[0] * w;
         pwm = pwm + k[1] * s->sv[3];
         pwm = pwm + k[2] * s->sv[4];
         pwm = pwm + k[3] * s->sv[5];

@@ -54,6 +54,10 @@
  *     already armed it changes nothing (clearing the landing flags in flight would disable
  *     the landing cut); accepted, it sets StopEngine = 1 and clears the landing and KILL flags;
  *   - KILL: StopEngine = 0 in this very tick, clears the failsafe latch;
+ *   - on the ground: armed, h_ref <= 0.05 m and the height below 0.15 m (decided after the
+ *     uplink and the failsafe) -> every servo gets ground_idle_us (1200 us) instead of the
+ *     LQR's command, and the next tick's roll and pitch filters hold still (no gyro
+ *     prediction, no process noise); raising h_ref above 0.05 m lifts off at once;
  *   - failsafe: armed and (t_ms - last valid packet) >= 1000 ms -> phi_ref = theta_ref = 0,
  *     the landing cut armed, h_ref lowered by 0.004 m per tick down to 0; while latched the
  *     setpoint packets are ignored; the landing cut then stops the motors below 0.15 m;
@@ -175,6 +179,7 @@ typedef struct {
     int32_t landed;      /* the landing cut stopped the motors (cleared by an accepted ARM) */
     int32_t ticks;
     float psi_gain;      /* diagnostic: the gain the last tick applied to the psi innovation */
+    int32_t on_ground;   /* v2: armed on the ground at the idle width (this tick's decision) */
 } qg_state;
 
 /* sizeof(qg_state), for hosts that mirror the struct (ctypes). */

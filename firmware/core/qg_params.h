@@ -30,6 +30,7 @@ typedef struct {
     float range_numerator;        /* range finder: numerator [cm counts] */
     float range_count_offset;     /* range finder: count offset [counts] */
     float range_offset_cm;        /* range finder: distance offset [cm] */
+    float ground_idle_us;         /* v2: every motor's width while armed on the ground [us] */
     int32_t accel_z_offset_count; /* counts added to the z accelerometer */
     int32_t failsafe_timeout_ms;  /* v2: no valid packet for this long [ms] */
     int32_t header_period_ms;     /* v2: `#fields` repeated this often [ms] */

@@ -21,7 +21,11 @@ Firmwares (``docs/model.md``, "Firmware"; ``docs/protocol.md``):
     The five defects fixed (Wx starts at the first height, float-mean offsets, W over 0.04 s,
     every complete packet handled each tick) and the protocol extensions: boots disarmed with
     the motors at 0 us; ARM (VAR 4 value 1) accepted only while ``h_ref <= 0.05 m``, clears the
-    landing flags; KILL (VAR 4 value 0) stops the motors at once, latched until ARM;
+    landing flags; KILL (VAR 4 value 0) stops the motors at once, latched until ARM; on the
+    ground (armed, ``h_ref <= 0.05 m`` and the height below 0.15 m, decided each tick after
+    the uplink) every motor gets the idle width (1200 us) instead of the LQR's command, and
+    the next tick's roll and pitch filters hold still (no gyro prediction, no process noise)
+    so that the rotors' vibration does not walk the estimate; raising ``h_ref`` lifts off;
     heartbeat failsafe: armed and no valid packet for 1.0 s -> the roll and pitch setpoints
     return to 0, ``h_ref`` ramps down at 0.2 m/s to 0 and the landing cut (armed by the
     failsafe) stops the motors below 0.15 m; the failsafe stays latched (setpoint packets and
@@ -118,7 +122,8 @@ _P_FS_STEP = 19  # v2: h_ref decrease per failsafe tick [m]
 _P_RANGE_NUM = 20  # range finder: numerator [cm counts]
 _P_RANGE_COUNT_OFF = 21  # range finder: count offset [counts]
 _P_RANGE_OFF_CM = 22  # range finder: distance offset [cm]
-_NFPAR = 23
+_P_IDLE = 23  # v2: every motor's width while armed on the ground [us]
+_NFPAR = 24
 # FirmwareState.ipar slots (simulator.firmware_layout)
 _I_KIND = 0  # firmware kind (qg_state.kind in C)
 _I_AZ_OFFSET = 1  # counts added to the z accelerometer
@@ -167,7 +172,8 @@ _T_CAL_COUNT = 33  # calibration readings taken
 _T_SERVO = 34  # 4 slots: last servo widths [us]
 _T_TICKS = 38  # ticks run
 _T_LANDED = 39  # the landing cut fired (cleared by ARM)
-_NIST = 40
+_T_ON_GROUND = 40  # v2: armed on the ground at idle (decided after the uplink)
+_NIST = 41
 # -- end generated --
 ADC_CHANNELS = 7
 OFFSET_CHANNELS = 6
@@ -321,6 +327,7 @@ def new_firmware_state(kind: str, params: VehicleParams = NOMINAL) -> FirmwareSt
     fpar[_P_RANGE_NUM] = np.float32(sensors.range_numerator)
     fpar[_P_RANGE_COUNT_OFF] = np.float32(sensors.range_count_offset)
     fpar[_P_RANGE_OFF_CM] = np.float32(sensors.range_offset_cm)
+    fpar[_P_IDLE] = np.float32(fwp.ground_idle_us)
     ipar = np.zeros(_NIPAR, dtype=np.int64)
     ipar[_I_KIND] = k
     ipar[_I_AZ_OFFSET] = sensors.accel_z_firmware_offset_count
@@ -662,13 +669,15 @@ def firmware_tick(state, t_ms, adc, mag_reading, servo_out, telemetry_out):
             ist[_T_LANDED] = 1
         ist[_T_STOP] = 0
 
-    _ekf(fst, fpar, thesis)
+    # the on-ground decision of the previous tick (it follows the uplink, handled below)
+    _ekf(fst, fpar, thesis, ist[_T_ON_GROUND] != 0)
 
     if thesis:
         _receive_thesis(ist, fst, rx)
     else:
         _receive_v2(ist, fst, fpar, rx, t_ms)
         _failsafe(ist, fst, fpar, ipar, t_ms)
+        _on_ground(ist, fst, fpar)
 
     # LQR: PWMi = sum_j K_ij e_j in the listing's order; servo = (base - PWMi) * StopEngine
     w = fst[_S_W]
@@ -682,6 +691,11 @@ def firmware_tick(state, t_ms, adc, mag_reading, servo_out, telemetry_out):
     stop = np.float32(ist[_T_STOP])
     g = gains
     for i in range(4):
+        if ist[_T_ON_GROUND] != 0:
+            us = _trunc_int(fpar[_P_IDLE] * stop)
+            ist[_T_SERVO + i] = us
+            servo_out[i] = us
+            continue
         pwm = g[i, 0] * w
         pwm = pwm + g[i, 1] * p
         pwm = pwm + g[i, 2] * q
@@ -729,8 +743,24 @@ def _write_telemetry(fst, ist, fpar, t_ms, heading_deg, telemetry_out):
 
 
 @njit(cache=True)
-def _ekf(fst, fpar, thesis):
-    # Three decoupled scalar filters; names as in the listing.
+def _on_ground(ist, fst, fpar):
+    # v2: armed, the stick down (h_ref where ARM is accepted) and below the landing cut's
+    # height: the feet carry the vehicle, and the LQR's height error would command nearly
+    # hover thrust into the floor. The landing cut ran first: a landed vehicle is stopped.
+    h_ref = fpar[_P_HBASE] + fst[_S_THR]
+    ground = (
+        ist[_T_STOP] != 0 and h_ref <= fpar[_P_ARM_MAX] and fst[_S_SV + 9] < fpar[_P_LAND_BELOW]
+    )
+    ist[_T_ON_GROUND] = 1 if ground else 0
+
+
+@njit(cache=True)
+def _ekf(fst, fpar, thesis, on_ground):
+    # Three decoupled scalar filters; names as in the listing. On the ground (v2) the roll
+    # and pitch filters predict no motion and add no process noise: the feet hold the
+    # attitude, the spinning rotors' vibration is all the gyros and accelerometers see, and
+    # the flight tuning would pass it into the estimate (degrees); the gain then falls as
+    # 1/n and the estimate becomes the accelerometers' mean. psi is filtered as in flight.
     g = fpar[_P_GRAVITY]
     c01 = -g
     c10 = g
@@ -741,11 +771,17 @@ def _ekf(fst, fpar, thesis):
     y06 = math.cos(x2)
     y07 = -math.sin(x2)
     x02 = x2
-    xu0 = x0 + tin * fst[_S_SV + 3]
-    xu1 = x1 + tin * fst[_S_SV + 4]
+    if on_ground:
+        xu0 = x0
+        xu1 = x1
+        p2_00 = fst[_S_P + 0]
+        p2_11 = fst[_S_P + 1]
+    else:
+        xu0 = x0 + tin * fst[_S_SV + 3]
+        xu1 = x1 + tin * fst[_S_SV + 4]
+        p2_00 = fst[_S_P + 0] + fpar[_P_Q + 0]
+        p2_11 = fst[_S_P + 1] + fpar[_P_Q + 1]
     xu2 = x2 + tin * fst[_S_SV + 5]
-    p2_00 = fst[_S_P + 0] + fpar[_P_Q + 0]
-    p2_11 = fst[_S_P + 1] + fpar[_P_Q + 1]
     p2_22 = fst[_S_P + 2] + fpar[_P_Q + 2]
     c62 = -math.sin(xu2)
     c72 = -math.cos(xu2)
@@ -834,6 +870,12 @@ def firmware_armed(state):
 def firmware_landing_latched(state):
     """True once the landing cut stopped the motors (v2: until the next accepted ARM)."""
     return state.ist[_T_LANDED] != 0
+
+
+@njit(cache=True)
+def firmware_on_ground(state):
+    """True while v2 sits armed on the ground at the idle width (set by the last tick)."""
+    return state.ist[_T_ON_GROUND] != 0
 
 
 @njit(cache=True)

@@ -104,6 +104,7 @@ FLOAT_PARAMS = SlotArray(
         Slot("RANGE_NUM", 1, "range finder: numerator [cm counts]", "range_numerator"),
         Slot("RANGE_COUNT_OFF", 1, "range finder: count offset [counts]", "range_count_offset"),
         Slot("RANGE_OFF_CM", 1, "range finder: distance offset [cm]", "range_offset_cm"),
+        Slot("IDLE", 1, "v2: every motor's width while armed on the ground [us]", "ground_idle_us"),
     ),
 )
 
@@ -171,6 +172,7 @@ INT_STATE = SlotArray(
         Slot("SERVO", 4, "last servo widths [us]"),
         Slot("TICKS", 1, "ticks run"),
         Slot("LANDED", 1, "the landing cut fired (cleared by ARM)"),
+        Slot("ON_GROUND", 1, "v2: armed on the ground at idle (decided after the uplink)"),
     ),
 )
 

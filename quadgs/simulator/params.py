@@ -158,6 +158,10 @@ class FirmwareParams:
     landing_cut_below_m: float = 0.15  # ... and stops the motors below this
     #: v2 only: arm only with h_ref at or below this [m] (PROTOCOL.md).
     arm_max_height_ref_m: float = 0.05
+    #: v2 only: while armed with h_ref at or below arm_max_height_ref_m and the height below
+    #: landing_cut_below_m, every motor gets this width [us] instead of the LQR's command:
+    #: the listing's own post-arming ESC width, 0.26 of the weight in thrust (docs/model.md).
+    ground_idle_us: int = 1200
     failsafe_timeout_s: float = 1.0  # v2: no valid packet for this long
     failsafe_descent_mps: float = 0.2  # v2: h_ref ramps down at this rate
     thesis_offset_readings: int = 5000  # thesis boot: 5000 readings, 10 ms each
