@@ -39,6 +39,8 @@ BOOT_HEADING = 1234
 LEAD_US = 10_000
 ANGLE_FIELDS = ("phi", "theta", "psi")
 MAX_DIFFERING_FRACTION = 0.01
+#: Armed with the stick down from tick 5 (the ground idle), setpoints from this tick on.
+LIFT_OFF_TICK = 40
 
 
 def readings(seed: int = 7) -> tuple[np.ndarray, np.ndarray]:
@@ -54,7 +56,7 @@ def readings(seed: int = 7) -> tuple[np.ndarray, np.ndarray]:
     adc[:, 3:6] = 381 + np.round(8 * np.sin(k[:, None] / np.array([11.0, 13.0, 17.0])))
     adc[:, 3:6] += rng.integers(-3, 4, (TICKS, 3))
     # Range finder: on the floor, up to about 0.5 m (count 170), hover, down again.
-    height = np.interp(k, [0, 20, 70, 220, 270, TICKS], [1023, 1023, 170, 170, 1023, 1023])
+    height = np.interp(k, [0, 60, 110, 220, 270, TICKS], [1023, 1023, 170, 170, 1023, 1023])
     adc[:, 6] = np.round(height) + rng.integers(-8, 9, TICKS)
     adc = np.clip(adc, 0, 1023)
     # Compass: a heading that turns through north and back, with noise.
@@ -67,12 +69,14 @@ def readings(seed: int = 7) -> tuple[np.ndarray, np.ndarray]:
 
 def uplink(tick: int) -> bytes:
     """Packets to handle at ``tick``: full profile (sent during the boot), ARM with the stick
-    down, then flying."""
+    down, heartbeats on the ground (idle), then flying from ``LIFT_OFF_TICK``."""
     if tick == 0:
         return encode(Var.PROFILE, 1)
     if tick == 5:
         return encode(Var.HEIGHT, 254) + encode(Var.MOTORS, 1)
-    if tick >= 10 and tick % 2 == 0:
+    if 5 < tick < LIFT_OFF_TICK and tick % 5 == 0:
+        return encode(Var.HEARTBEAT, tick)
+    if tick >= LIFT_OFF_TICK and tick % 2 == 0:
         roll = 127 + round(40 * np.sin(tick / 25.0))
         return (
             encode(Var.ROLL, roll)
@@ -156,6 +160,9 @@ def test_the_script_exercises_the_flight_program(both) -> None:
     pwm1 = [float(r[FULL_FIELDS.index("pwm1")]) for r in rows]
     heading = {float(r[FULL_FIELDS.index("heading")]) for r in rows}
     assert armed[3] == 0.0 and armed[10] == 1.0  # ARM accepted at tick 5
+    pwm = [[float(r[FULL_FIELDS.index(f"pwm{i}")]) for i in (1, 2, 3, 4)] for r in rows]
+    idle = NOMINAL.firmware.ground_idle_us
+    assert all(p == [idle] * 4 for p in pwm[7:LIFT_OFF_TICK])  # on the ground, at idle
     assert armed[-1] == 0.0  # the landing cut after the climb and descent
     assert len(set(pwm1)) > 50
     assert {0.0, 359.0} <= heading  # the heading wraps through north

@@ -8,7 +8,8 @@
  *                   telemetry only);
  *   QG_KIND_V2      the defects fixed plus the protocol extensions of PROTOCOL.md (boots
  *                   disarmed, ARM with the stick down, KILL latched, heartbeat failsafe,
- *                   telemetry profiles with `#fields` and `*HH` checksums, divider).
+ *                   telemetry profiles with `#fields` and `*HH` checksums, divider) and the
+ *                   ground idle (armed with the stick down: 1200 us, still roll/pitch filters).
  *
  * The core does no I/O: no Arduino headers, no globals, no allocation, float only (on AVR
  * `double` is a 32-bit float, so the listing computes in float; this core writes every

@@ -2,8 +2,9 @@
  * quadgs v2: the flight program of the thesis quadrotor (appendix A.4) for an Arduino Mega
  * (ATmega1280 or ATmega2560), with the defects of the listing fixed and the protocol
  * extensions of PROTOCOL.md (boot disarmed, ARM, KILL, heartbeat failsafe, telemetry
- * profiles). The estimator, the controller and the protocol live in core/qg_core.c, plain C
- * shared with the simulator's twin; this file is the board around it:
+ * profiles, the ground idle: armed with the stick down the ESCs get 1200 us). The estimator,
+ * the controller and the protocol live in core/qg_core.c, plain C shared with the simulator's
+ * twin; this file is the board around it:
  *
  *   sensors  IMU on analog pins 10, 11, 12 (accelerometer x, y, z) and 13, 14, 15 (gyro
  *            Z, Y, X), Sharp GP2D12 on analog pin 8, AREF = the IMU's 3.3 V (external);
