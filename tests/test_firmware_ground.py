@@ -2,7 +2,7 @@
 
 The twin flies in the simulator's plant (simulator.batch, the vehicle set down level at rest).
 Before this state existed the LQR's height error drove the motors at 1239-1325 us on the floor
-(near hover) and the estimate wandered 5.5-6.0 deg over 30 s; now the widths are the idle
+(near hover) and the estimate wandered 5.8-6.0 deg over 30 s; now the widths are the idle
 1200 us and the estimate stays within 1.6 deg (seeds 0-2, measured here).
 """
 
