@@ -23,6 +23,7 @@ from quadgs.protocol.uplink import (
     divider_packet,
     encode,
     heartbeat_packet,
+    height_ref_to_value,
     kill_packet,
     profile_packet,
     value_to_height_ref,
@@ -511,6 +512,27 @@ def test_disarmed_v2_writes_zero_microseconds():
         twin.tick(level_adc(h))
         assert np.all(twin.servo == 0)
         assert np.all(twin.tel[14:18] == 0.0)
+
+
+def test_v2_idles_on_the_ground_until_the_stick_rises_or_the_height_leaves():
+    twin = armed_v2()
+    idle = FWP.ground_idle_us
+    assert fw.firmware_on_ground(twin.state) and np.all(twin.servo == idle)  # the ARM tick
+    # the stick rises: the LQR commands in this very tick
+    twin.send(encode(Var.HEIGHT, height_ref_to_value(0.3)))
+    twin.tick()
+    assert not fw.firmware_on_ground(twin.state) and np.all(twin.servo > idle)
+    twin.send(encode(Var.HEIGHT, STICK_DOWN))
+    twin.tick()
+    assert fw.firmware_on_ground(twin.state) and np.all(twin.servo == idle)
+    # stick down but above the landing cut's height (never above 0.2 m: the cut is not armed)
+    for _ in range(2):
+        twin.tick(level_adc(0.17))
+    assert not fw.firmware_on_ground(twin.state) and np.all(twin.servo != idle)
+    twin.send(kill_packet())
+    twin.tick()
+    assert not fw.firmware_on_ground(twin.state) and np.all(twin.servo == 0)
+    assert not fw.firmware_on_ground(Twin("thesis").state)
 
 
 def test_landing_cut_arms_above_0_2_m_and_cuts_below_0_15_m():
