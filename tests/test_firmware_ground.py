@@ -3,10 +3,14 @@
 The twin flies in the simulator's plant (simulator.batch, the vehicle set down level at rest).
 Before this state existed the LQR's height error drove the motors at 1239-1325 us on the floor
 (near hover) and the estimate wandered 5.8-6.0 deg over 30 s; now the widths are the idle
-1200 us and the estimate stays within 1.6 deg (seeds 0-2, measured here).
+1150 us (no rotor turns) and the estimate stays within 0.01 deg. With an idle at which rotors
+do turn (1200 us, a vehicle variant) the still filters keep it within 1.6 deg (seeds 0-2,
+measured here); the flight filters let it walk 5.8 deg.
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 import pytest
@@ -19,6 +23,8 @@ FWP = NOMINAL.firmware
 ARM_S = 0.7
 #: The bound the docs state for the roll and pitch estimates over 30 s armed on the floor [deg].
 GROUND_ATTITUDE_BOUND_DEG = 2.5
+#: A vehicle whose idle turns three rotors (M4 starts at 1260 us): the motors-on vibration.
+TURNING_IDLE = dataclasses.replace(NOMINAL, firmware=dataclasses.replace(FWP, ground_idle_us=1200))
 
 
 def _floor_script(duration_s: float, climb_at_s: float | None = None) -> list[tuple]:
@@ -33,9 +39,9 @@ def _floor_script(duration_s: float, climb_at_s: float | None = None) -> list[tu
     return cmds
 
 
-@pytest.fixture(scope="module")
-def floor_flight():
-    return simulate(_floor_script(31.0), 31.0, "v2", seed=0, truth=True)
+@pytest.fixture(scope="module", params=[NOMINAL, TURNING_IDLE], ids=["idle", "turning_idle"])
+def floor_flight(request):
+    return simulate(_floor_script(31.0), 31.0, "v2", seed=0, params=request.param, truth=True)
 
 
 def _pwm(result) -> np.ndarray:
@@ -43,19 +49,17 @@ def _pwm(result) -> np.ndarray:
     return np.stack([tel[f"pwm{i}"] for i in range(1, 5)], axis=1)
 
 
-def test_the_idle_width_is_well_below_lift_off():
-    omega = [NOMINAL.motor.omega_ss_radps(FWP.ground_idle_us, i) for i in range(4)]
-    thrust_N = NOMINAL.rotor.thrust_coeff_N_per_radps2 * float(np.sum(np.square(omega)))
-    weight_N = NOMINAL.body.mass_kg * NOMINAL.body.gravity_mps2
-    assert thrust_N < 0.3 * weight_N  # 0.26 of the weight
-    assert FWP.ground_idle_us < min(FWP.servo_base_us)
+def test_the_idle_width_is_below_every_dead_zone():
+    omega = [float(NOMINAL.motor.omega_ss_radps(FWP.ground_idle_us, i)) for i in range(4)]
+    assert omega == [0.0] * 4  # no rotor turns: no thrust, no vibration
+    assert FWP.ground_idle_us < min(NOMINAL.motor.dead_zone_us) - 20
 
 
 def test_armed_on_the_floor_with_the_stick_down_the_motors_idle(floor_flight):
     r = floor_flight
     armed = r.t_s > ARM_S + 0.1
     assert np.all(r.telemetry["armed"][armed] == 1)
-    np.testing.assert_array_equal(_pwm(r)[armed], FWP.ground_idle_us)
+    np.testing.assert_array_equal(_pwm(r)[armed], r.params.firmware.ground_idle_us)
     # the feet never leave the floor: the centre of mass stays at its rest height
     assert np.abs(r.truth["h"][armed] - NOMINAL.rest_height_m).max() < 0.002
 
@@ -65,8 +69,9 @@ def test_the_estimate_stays_still_for_30_s_on_the_floor(floor_flight):
     armed = r.t_s > ARM_S + 0.1
     assert r.t_s[-1] - r.t_s[armed][0] > 30.0 - 0.1
     tel = r.telemetry
-    # the rotors turn (motors-on vibration figures), yet the estimate does not walk
-    assert tel["ay"][armed].std() > 1.5
+    if r.params.firmware.ground_idle_us >= min(NOMINAL.motor.dead_zone_us):
+        # the rotors turn (motors-on vibration figures), yet the estimate does not walk
+        assert tel["ay"][armed].std() > 1.5
     worst_deg = np.degrees(max(np.abs(tel["phi"][armed]).max(), np.abs(tel["theta"][armed]).max()))
     assert worst_deg < GROUND_ATTITUDE_BOUND_DEG
 

@@ -65,7 +65,7 @@ void qg_default_params(qg_params *p, int kind)
     p->range_numerator = 14883.6f;
     p->range_count_offset = 92.8f;
     p->range_offset_cm = 6.7f;
-    p->ground_idle_us = 1200.0f; /* the listing's post-arming ESC width */
+    p->ground_idle_us = 1150.0f; /* below every motor's dead zone: the rotors stand still */
     p->accel_z_offset_count = 101;
     p->failsafe_timeout_ms = 1000;
     p->header_period_ms = 5000;

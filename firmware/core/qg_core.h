@@ -9,7 +9,7 @@
  *   QG_KIND_V2      the defects fixed plus the protocol extensions of PROTOCOL.md (boots
  *                   disarmed, ARM with the stick down, KILL latched, heartbeat failsafe,
  *                   telemetry profiles with `#fields` and `*HH` checksums, divider) and the
- *                   ground idle (armed with the stick down: 1200 us, still roll/pitch filters).
+ *                   ground idle (armed with the stick down: 1150 us, still roll/pitch filters).
  *
  * The core does no I/O: no Arduino headers, no globals, no allocation, float only (on AVR
  * `double` is a 32-bit float, so the listing computes in float; this core writes every
@@ -35,7 +35,7 @@
  * the same with times):
  *   thesis: print "Calculating offset. Please wait " (println), 5000 calibration readings
  *           about 11 ms apart (each waits 10 ms for the compass), then write 0 us, 5 s later
- *           1000 us, 5 s later 1200 us on the ESCs (the listing attaches only servo1; the
+ *           1000 us, 5 s later 1150 us on the ESCs (the listing attaches only servo1; the
  *           twin and this core's users drive all four), then the 20 ms loop starts at once.
  *   v2:     servos at 0 us from power-up, print the same status line, 500 calibration
  *           readings about 1 ms apart (no compass wait; the compass word is not needed for
@@ -56,7 +56,7 @@
  *     the landing cut); accepted, it sets StopEngine = 1 and clears the landing and KILL flags;
  *   - KILL: StopEngine = 0 in this very tick, clears the failsafe latch;
  *   - on the ground: armed, h_ref <= 0.05 m and the height below 0.15 m (decided after the
- *     uplink and the failsafe) -> every servo gets ground_idle_us (1200 us) instead of the
+ *     uplink and the failsafe) -> every servo gets ground_idle_us (1150 us) instead of the
  *     LQR's command, and the next tick's roll and pitch filters hold still (no gyro
  *     prediction, no process noise); raising h_ref above 0.05 m lifts off at once;
  *   - failsafe: armed and (t_ms - last valid packet) >= 1000 ms -> phi_ref = theta_ref = 0,

@@ -2,7 +2,7 @@
  * quadgs v2: the flight program of the thesis quadrotor (appendix A.4) for an Arduino Mega
  * (ATmega1280 or ATmega2560), with the defects of the listing fixed and the protocol
  * extensions of PROTOCOL.md (boot disarmed, ARM, KILL, heartbeat failsafe, telemetry
- * profiles, the ground idle: armed with the stick down the ESCs get 1200 us). The estimator,
+ * profiles, the ground idle: armed with the stick down the ESCs get 1150 us). The estimator,
  * the controller and the protocol live in core/qg_core.c, plain C shared with the simulator's
  * twin; this file is the board around it:
  *

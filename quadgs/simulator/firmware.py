@@ -23,7 +23,7 @@ Firmwares (``docs/model.md``, "Firmware"; ``docs/protocol.md``):
     the motors at 0 us; ARM (VAR 4 value 1) accepted only while ``h_ref <= 0.05 m``, clears the
     landing flags; KILL (VAR 4 value 0) stops the motors at once, latched until ARM; on the
     ground (armed, ``h_ref <= 0.05 m`` and the height below 0.15 m, decided each tick after
-    the uplink) every motor gets the idle width (1200 us) instead of the LQR's command, and
+    the uplink) every motor gets the idle width (1150 us) instead of the LQR's command, and
     the next tick's roll and pitch filters hold still (no gyro prediction, no process noise)
     so that the rotors' vibration does not walk the estimate; raising ``h_ref`` lifts off;
     heartbeat failsafe: armed and no valid packet for 1.0 s -> the roll and pitch setpoints
@@ -995,7 +995,7 @@ def boot_timeline(kind: str, params: VehicleParams = NOMINAL) -> BootTimeline:
 
     thesis (A.4 setup()): ``Serial.println("Calculating offset. Please wait ")`` at 0 s;
     5000 readings every ~11 ms (each waits 10 ms for the compass) = 55 s; then the ESC
-    arming writes 0 us, 1000 us after 5 s, 1200 us after another 5 s (the listing attaches
+    arming writes 0 us, 1000 us after 5 s, 1150 us after another 5 s (the listing attaches
     only servo1; the twin drives all four); the loop starts at once: first tick at 65 s,
     with the motors running (StopEngine = 1).
 

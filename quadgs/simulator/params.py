@@ -160,8 +160,9 @@ class FirmwareParams:
     arm_max_height_ref_m: float = 0.05
     #: v2 only: while armed with h_ref at or below arm_max_height_ref_m and the height below
     #: landing_cut_below_m, every motor gets this width [us] instead of the LQR's command:
-    #: the listing's own post-arming ESC width, 0.26 of the weight in thrust (docs/model.md).
-    ground_idle_us: int = 1200
+    #: 29 us below the lowest dead zone (M1's 1179 us): no rotor turns, no thrust, no vibration
+    #: (docs/model.md, "Firmware").
+    ground_idle_us: int = 1150
     failsafe_timeout_s: float = 1.0  # v2: no valid packet for this long
     failsafe_descent_mps: float = 0.2  # v2: h_ref ramps down at this rate
     thesis_offset_readings: int = 5000  # thesis boot: 5000 readings, 10 ms each
