@@ -3,9 +3,9 @@
 The twin flies in the simulator's plant (simulator.batch, the vehicle set down level at rest).
 Before this state existed the LQR's height error drove the motors at 1239-1325 us on the floor
 (near hover) and the estimate wandered 5.8-6.0 deg over 30 s; now the widths are the idle
-1150 us (no rotor turns) and the estimate stays within 0.01 deg. With an idle at which rotors
-do turn (1200 us, a vehicle variant) the still filters keep it within 1.6 deg (seeds 0-2,
-measured here); the flight filters let it walk 5.8 deg.
+1150 us (no rotor turns) and the estimate stays within 0.03 deg. With an idle at which rotors
+do turn (1200 us, a vehicle variant) the still filters keep it within 1.65 deg (seeds 0-2,
+benchmarks/floor_idle.py); the flight filters let it walk 5.8 deg.
 """
 
 from __future__ import annotations
