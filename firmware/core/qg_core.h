@@ -35,7 +35,7 @@
  * the same with times):
  *   thesis: print "Calculating offset. Please wait " (println), 5000 calibration readings
  *           about 11 ms apart (each waits 10 ms for the compass), then write 0 us, 5 s later
- *           1000 us, 5 s later 1150 us on the ESCs (the listing attaches only servo1; the
+ *           1000 us, 5 s later 1200 us on the ESCs (the listing attaches only servo1; the
  *           twin and this core's users drive all four), then the 20 ms loop starts at once.
  *   v2:     servos at 0 us from power-up, print the same status line, 500 calibration
  *           readings about 1 ms apart (no compass wait; the compass word is not needed for

@@ -995,7 +995,7 @@ def boot_timeline(kind: str, params: VehicleParams = NOMINAL) -> BootTimeline:
 
     thesis (A.4 setup()): ``Serial.println("Calculating offset. Please wait ")`` at 0 s;
     5000 readings every ~11 ms (each waits 10 ms for the compass) = 55 s; then the ESC
-    arming writes 0 us, 1000 us after 5 s, 1150 us after another 5 s (the listing attaches
+    arming writes 0 us, 1000 us after 5 s, 1200 us after another 5 s (the listing attaches
     only servo1; the twin drives all four); the loop starts at once: first tick at 65 s,
     with the motors running (StopEngine = 1).
 
