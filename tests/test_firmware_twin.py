@@ -23,6 +23,7 @@ from quadgs.protocol.uplink import (
     divider_packet,
     encode,
     heartbeat_packet,
+    height_ref_to_value,
     kill_packet,
     profile_packet,
     value_to_height_ref,
@@ -513,6 +514,27 @@ def test_disarmed_v2_writes_zero_microseconds():
         assert np.all(twin.tel[14:18] == 0.0)
 
 
+def test_v2_idles_on_the_ground_until_the_stick_rises_or_the_height_leaves():
+    twin = armed_v2()
+    idle = FWP.ground_idle_us
+    assert fw.firmware_on_ground(twin.state) and np.all(twin.servo == idle)  # the ARM tick
+    # the stick rises: the LQR commands in this very tick
+    twin.send(encode(Var.HEIGHT, height_ref_to_value(0.3)))
+    twin.tick()
+    assert not fw.firmware_on_ground(twin.state) and np.all(twin.servo > idle)
+    twin.send(encode(Var.HEIGHT, STICK_DOWN))
+    twin.tick()
+    assert fw.firmware_on_ground(twin.state) and np.all(twin.servo == idle)
+    # stick down but above the landing cut's height (never above 0.2 m: the cut is not armed)
+    for _ in range(2):
+        twin.tick(level_adc(0.17))
+    assert not fw.firmware_on_ground(twin.state) and np.all(twin.servo != idle)
+    twin.send(kill_packet())
+    twin.tick()
+    assert not fw.firmware_on_ground(twin.state) and np.all(twin.servo == 0)
+    assert not fw.firmware_on_ground(Twin("thesis").state)
+
+
 def test_landing_cut_arms_above_0_2_m_and_cuts_below_0_15_m():
     twin = Twin("thesis")
     for h in (0.066, 0.066, 0.14, 0.14, 0.21, 0.21, 0.16, 0.16):
@@ -529,7 +551,7 @@ def test_landing_cut_arms_above_0_2_m_and_cuts_below_0_15_m():
 
 @pytest.mark.parametrize(
     "kernel",
-    ["firmware_tick", "_ekf", "_failsafe", "_decode_d", "firmware_calibrate"],
+    ["firmware_tick", "_ekf", "_on_ground", "_failsafe", "_decode_d", "firmware_calibrate"],
 )
 def test_kernels_compute_in_float32_only(kernel):
     state = fw.new_firmware_state("v2")
@@ -537,7 +559,8 @@ def test_kernels_compute_in_float32_only(kernel):
     f32 = types.Array(types.float32, 1, "C")
     sigs = {
         "firmware_tick": (typeof(state), i64, a64, i64, a64, types.Array(types.float64, 1, "C")),
-        "_ekf": (f32, f32, types.boolean),
+        "_ekf": (f32, f32, types.boolean, types.boolean),
+        "_on_ground": (a64, f32, f32),
         "_failsafe": (a64, f32, f32, a64, i64),
         "_decode_d": (i64,),
         "firmware_calibrate": (typeof(state), types.Array(types.int64, 2, "C"), a64),
