@@ -129,6 +129,22 @@ def test_arm_rides_after_the_height_packet_of_the_next_frame():
     assert len(arms) == 1 + ARM_REPEATS
 
 
+def test_arm_of_a_stopped_v2_vehicle_clears_a_failsafe_landing_with_kill_first():
+    # The failsafe landed the vehicle (no KILL pressed): v2 refuses ARM until a KILL.
+    s = CommandScheduler("v2")
+    s.start_stream(0.0)
+    s.poll(0.0)
+    s.observe_telemetry(armed=False, pwm_us=(0, 0, 0, 0))
+    assert s.request_arm().accepted
+    motors = [p.value for p in s.poll(FRAME_PERIOD_S) if p.var == Var.MOTORS]
+    assert motors == [MOTORS_KILL, MOTORS_ARM]
+    # Only while telemetry shows it stopped: a KILL to a flying vehicle would drop it.
+    s.observe_telemetry(armed=True, pwm_us=(1200, 1200, 1200, 1200))
+    s.request_arm()
+    motors = [p.value for p in s.poll(2 * FRAME_PERIOD_S) if p.var == Var.MOTORS]
+    assert motors == [MOTORS_ARM]
+
+
 def test_v2_kill_burst_then_resend_until_telemetry_shows_motors_stopped():
     s = CommandScheduler("v2")
     s.set_sticks(height_ref_m=0.6)

@@ -256,3 +256,40 @@ def test_pad_lost_mid_flight_centres_and_says_so(page, vehicle):
     kill_s = time.time()
     page.keyboard.press("k")
     assert vehicle.wait_line(motors_stopped, timeout_s=3.0, after_s=kill_s), "key K did not KILL"
+
+
+
+def test_pad_back_after_the_failsafe_landed_arms_again(page, vehicle):
+    # The pad flies, then goes away mid-flight: nothing is pressed, the vehicle's own
+    # failsafe lands it and its landing cut stops the motors (latched in the firmware).
+    pad(page, axes=[0.0, 0.0, 0.0, 0.0], connected=True)
+    page.get_by_text(f"Gamepad: {PAD_ID} (standard mapping)").wait_for(timeout=PAGE_WAIT_MS)
+    pad(page, axes=[None, 1.0])
+    tap(page, vehicle, 0)
+    assert vehicle.wait_line(lambda v: v["armed"] == 1, 5.0, after_s=time.time() - 0.5)
+    pad(page, axes=[None, -1.0])
+    assert vehicle.wait_line(lambda v: v["z_ref"] > 0.3, 10.0, after_s=time.time())
+    pad(page, axes=[None, 0.0])
+    lost_s = time.time()
+    pad(page, connected=False)
+    page.get_by_text("disconnected: roll and pitch centred").first.wait_for(timeout=PAGE_WAIT_MS)
+    landed = vehicle.wait_line(motors_stopped, timeout_s=20.0, after_s=lost_s)
+    assert landed is not None, "the failsafe did not land the vehicle"
+    # The pad comes back; stick fully down and button 0 must arm again.
+    pad(page, axes=[None, 1.0], connected=True)
+    page.wait_for_function(
+        "() => document.getElementById('quadgs-pad-lost').textContent === ''",
+        timeout=PAGE_WAIT_MS,
+    )
+    pressed_s = time.time()
+    tap(page, vehicle, 0)
+    armed = vehicle.wait_line(lambda v: v["armed"] == 1, timeout_s=5.0, after_s=pressed_s)
+    assert armed is not None, "button 0 with the stick down did not arm after the pad came back"
+    pad(page, axes=[None, -1.0])
+    climb_s = time.time()
+    rising = vehicle.wait_line(lambda v: v["z_ref"] > 0.2, timeout_s=10.0, after_s=climb_s)
+    pad(page, axes=[None, 0.0])
+    assert rising is not None, "the returned pad's height stick did not climb"
+    kill_s = time.time()
+    tap(page, vehicle, 1)
+    assert vehicle.wait_line(motors_stopped, timeout_s=3.0, after_s=kill_s), "button 1: no KILL"

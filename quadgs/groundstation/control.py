@@ -158,6 +158,8 @@ class CommandScheduler:
         self._kill_resend = False
         self._kill_confirmed = False
         self._arm_repeats = 0
+        #: The newest full telemetry showed the vehicle disarmed with every motor at 0.
+        self._vehicle_stopped = False
 
     # -- state -----------------------------------------------------------------------------
 
@@ -259,6 +261,12 @@ class CommandScheduler:
         self._kill_latched = False
         self._kill_resend = False
         self._kill_confirmed = False
+        if self.caps.has_kill and self.caps.has_heartbeat and self._vehicle_stopped:
+            # A v2 vehicle its failsafe landed refuses ARM until KILL (PROTOCOL.md), and the
+            # station cannot see that latch. On a vehicle already stopped KILL changes nothing
+            # else; on one still flying it would stop the motors, so only then is it left out.
+            self._one_offs.append(Packet(int(Var.MOTORS), MOTORS_KILL))
+            self._vehicle_stopped = False  # until telemetry shows it again
         self._one_offs.append(Packet(int(Var.MOTORS), MOTORS_ARM))
         self._arm_repeats = ARM_REPEATS
         return Decision(True, "ARM sent")
@@ -341,6 +349,7 @@ class CommandScheduler:
         if armed:
             self._arm_repeats = 0
         stopped = not armed and all(p == 0 for p in pwm_us)
+        self._vehicle_stopped = stopped
         if self._kill_latched and stopped:
             self._kill_confirmed = True
             self._kill_resend = False
