@@ -38,6 +38,27 @@ def test_a_busy_port_is_one_line_and_exit_2_before_the_vehicle_starts():
     assert lines[0].startswith("quadgs: warning: serving on 127.0.0.2, not 127.0.0.1")
     assert len(lines) == 2, lines
     assert lines[1].startswith(f"quadgs: port {port} on 127.0.0.2 is in use"), lines
+    assert "--port" in lines[1], lines
+    # Nothing of viser's on the other stream either (its banner, "Server stopped").
+    assert result.stdout.strip() == "", result.stdout
+
+
+def test_a_second_quadgs_on_a_taken_vehicle_endpoint_names_the_flag():
+    # The first quadgs's built-in vehicle holds the zenoh endpoint (here: a plain listener).
+    with socket.socket() as first:
+        first.bind(("127.0.0.1", 0))
+        first.listen()
+        zport = first.getsockname()[1]
+        result = quadgs("--port", str(free_port()), "--sim-listen", f"tcp/127.0.0.1:{zport}")
+    assert result.returncode == 2, result.stderr
+    assert "Traceback" not in result.stderr
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1, lines
+    assert lines[0].startswith(f"quadgs: cannot listen on tcp/127.0.0.1:{zport}"), lines
+    assert "--sim-listen tcp/127.0.0.1:" in lines[0], lines
+    assert f"--zenoh tcp/127.0.0.1:{zport}" in lines[0], lines
+    # The page it had opened is closed without viser's words on stdout.
+    assert "viser" not in result.stdout, result.stdout
 
 
 def test_record_into_a_file_is_refused_by_name(tmp_path):

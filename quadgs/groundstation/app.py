@@ -16,8 +16,12 @@ centring hotkey.
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import html
+import io
 import logging
+import socket
 import threading
 import time
 from collections import deque
@@ -98,19 +102,25 @@ class Dashboard:
         self._link_log: deque[tuple[float, float, float]] = deque(maxlen=int(60 * TEXT_HZ) + 1)
         self._push_times: deque[float] = deque(maxlen=200)
         self._push_errors = 0
-        self.server = viser.ViserServer(host=host, port=port, verbose=False)
-        if self.server.get_port() != port:
+        if not port_is_free(host, port):
+            raise PortInUseError(f"port {port} on {host} is in use (--port chooses another)")
+        # viser prints a banner (without the page's token) and "Server stopped" whatever
+        # ``verbose`` says; quadgs prints the page's address itself.
+        with _quiet():
+            self.server = viser.ViserServer(host=host, port=port, verbose=False)
+        if self.server.get_port() != port:  # taken between the check and viser's bind
             taken = self.server.get_port()
-            self.server.stop()
+            self._stop_server()
             raise PortInUseError(
-                f"port {port} on {host} is in use (viser would have taken {taken})"
+                f"port {port} on {host} is in use (viser would have taken {taken}; "
+                "--port chooses another)"
             )
         self.port = port
         self.host = host
         try:
             self.guard = protect(self.server, host, port)
         except GuardError:
-            self.server.stop()
+            self._stop_server()
             raise
         #: The pilot script's websocket (gamepad, on-screen stick, held keys).
         self.pilot_socket = PilotSocket(host, port, self._on_pilot)
@@ -284,8 +294,36 @@ class Dashboard:
         self._pusher.join(timeout=2.0)
         self.analysis.close()
         self.pilot_socket.close()
-        self.server.stop()
+        self._stop_server()
+
+    def _stop_server(self) -> None:
+        with _quiet():
+            self.server.stop()
 
 
 class PortInUseError(QuadgsError, OSError):
     """The dashboard's port is taken."""
+
+
+def port_is_free(host: str, port: int) -> bool:
+    """Whether a TCP server could listen on ``host``:``port`` now (bound and let go again).
+
+    viser would move to the next port silently; asking first lets the user hear why. An
+    address this machine does not have raises :class:`PortInUseError` with the reason.
+    """
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    with socket.socket(family, socket.SOCK_STREAM) as probe:
+        # As asyncio's servers do: a port left in TIME_WAIT by a previous run is free.
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            probe.bind((host, port))
+        except OSError as error:
+            if error.errno == errno.EADDRINUSE:
+                return False
+            raise PortInUseError(f"cannot serve on {host}:{port}: {error.strerror}") from None
+    return True
+
+
+def _quiet() -> contextlib.AbstractContextManager:
+    """Standard output swallowed while viser prints what quadgs says itself."""
+    return contextlib.redirect_stdout(io.StringIO())

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import socket
 from collections.abc import Iterator
 from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
@@ -17,6 +18,7 @@ from quadgs.groundstation.control import ControlArbiter
 from quadgs.groundstation.fleet import Fleet
 from quadgs.groundstation.recorder import FlightRecorder
 from quadgs.groundstation.station import Station, StationConfig
+from quadgs.protocol.errors import LinkError
 from quadgs.protocol.firmwares import WIRE_FIRMWARES
 from quadgs.protocol.links import LinkState, ZenohLink, open_link
 from quadgs.protocol.links.zenoh_keys import truth_key
@@ -50,6 +52,24 @@ def feed_truth(link: ZenohLink, station: Station) -> None:
 
     # Lives as long as the link's session: closing the link ends it.
     link.session.declare_subscriber(truth_key(link.vehicle_id), on_sample)
+
+
+def _sim_listen_hint(error: LinkError, endpoint: str) -> str:
+    """``error`` of the built-in vehicle's listen on ``endpoint``, with the flag that helps.
+
+    The usual cause is a second ``quadgs`` while the first one's vehicle holds the endpoint.
+    """
+    text = str(error)
+    if "in use" not in text:
+        return f"{text} (--sim-listen ENDPOINT chooses where the built-in vehicle listens)"
+    with socket.socket() as probe:  # a port free now, as an example the user can paste
+        probe.bind(("127.0.0.1", 0))
+        free = probe.getsockname()[1]
+    return (
+        f"{text} (another quadgs's vehicle?): start this one's built-in vehicle on another "
+        f"endpoint with --sim-listen tcp/127.0.0.1:{free}, or fly that vehicle with "
+        f"--zenoh {endpoint}"
+    )
 
 
 def _recorder(args: argparse.Namespace, source: str, firmware: str) -> FlightRecorder:
@@ -138,7 +158,10 @@ def open_session(args: argparse.Namespace) -> Iterator[Session]:
         stack.callback(dashboard.close)
         if source == "sim":
             # After the page: a busy web port is reported before the vehicle is started.
-            service.start()
+            try:
+                service.start()
+            except LinkError as error:
+                raise LinkError(_sim_listen_hint(error, endpoint)) from None
             stack.callback(service.stop)
         station.start()
         stack.callback(station.close)
