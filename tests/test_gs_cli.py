@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import asyncio
 import socket
 import subprocess
 import sys
+import warnings
 
 from tests.gs_support import REPO, free_port
 
@@ -80,3 +82,25 @@ def test_a_missing_serial_device_is_one_line(tmp_path):
     assert "Traceback" not in result.stderr
     assert result.returncode == 2, result.stderr
     assert result.stderr.strip() == f"quadgs: --serial {tmp_path / 'ttyNONE'}: no such device"
+
+
+def test_an_update_to_a_tab_that_just_closed_is_not_a_warning_in_the_log():
+    # viser's own message buffer of a closed tab, as the pusher meets it when a tab closes
+    # while it draws (a race of milliseconds a browser test cannot hit at will).
+    from viser import _messages
+    from viser.infra._async_message_buffer import AsyncMessageBuffer
+
+    from quadgs.cli.dashboard import _quiet_viser
+
+    loop = asyncio.new_event_loop()
+    try:
+        closed = AsyncMessageBuffer(loop, persistent_messages=False)
+        closed.done = True
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            _quiet_viser()
+            closed.push(_messages.GuiUpdateMessage("a-handle", {"content": "x"}))
+            warnings.warn("any other warning still shows", UserWarning, stacklevel=1)
+    finally:
+        loop.close()
+    assert [str(w.message) for w in caught] == ["any other warning still shows"]

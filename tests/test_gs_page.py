@@ -22,7 +22,7 @@ from quadgs.groundstation.plots import (
 )
 from quadgs.groundstation.readouts import link_html, readout_html, recordings_html, status_html
 from quadgs.groundstation.recorder import RecordingInfo
-from quadgs.groundstation.scene import euler_ned_to_viser_wxyz
+from quadgs.groundstation.scene import TRAIL_POINTS, euler_ned_to_viser_wxyz, trail_points
 from quadgs.groundstation.station import RING_COLUMNS, TRUTH_COLUMNS, StationStatus
 from quadgs.protocol.downlink import FULL_FIELDS
 
@@ -149,3 +149,29 @@ def test_every_plotted_column_is_one_the_page_has():
         # A series that needs the simulator's truth is drawn only when there is truth.
         assert all(s.truth_only == (s.column in TRUTH_COLUMNS) for s in spec.series)
     assert {s.column for s in OVERLAY_PLOT.series} <= replayed
+
+
+def test_the_trail_is_the_last_span_of_the_path_at_a_fixed_length_in_the_scene_frame():
+    # 20 s flying north-east at 0.1 m/s each way, 1 m up, at an uneven telemetry rate with a
+    # gap (NaN) in the middle.
+    t = np.cumsum(np.r_[0.0, np.full(199, 0.07), np.full(200, 0.03)])
+    north, east = 0.1 * t, 0.1 * t
+    east[150:160] = np.nan
+    points = trail_points(t, north, east, np.ones_like(t), span_s=10.0)
+    assert points.shape == (TRAIL_POINTS, 3)
+    # Oldest first, ending at the newest sample; the scene is north, west, up.
+    np.testing.assert_allclose(points[-1], [0.1 * t[-1], -0.1 * t[-1], 1.0])
+    np.testing.assert_allclose(points[0], [0.1 * (t[-1] - 10), -0.1 * (t[-1] - 10), 1.0])
+    assert np.all(np.diff(points[:, 0]) > 0) and np.all(np.diff(points[:, 1]) < 0)
+    # A short flight is drawn whole, still at the same length.
+    short = trail_points(t[:5], north[:5], east[:5], np.ones(5), span_s=10.0)
+    assert short.shape == (TRAIL_POINTS, 3) and short[0, 0] == 0.0
+    # No truth (a real vehicle): nothing to draw.
+    nan = np.full_like(t, np.nan)
+    assert trail_points(t, nan, nan, nan) is None
+
+
+def test_readout_gives_the_true_position_only_when_there_is_truth():
+    row = {"z": 0.5, "z_ref": 0.5, "true_x": 1.234, "true_y": -0.5}
+    assert "N +1.23 E -0.50</span> m" in readout_html(row, None)
+    assert "position" not in readout_html({"z": 0.5}, None)

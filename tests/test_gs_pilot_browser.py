@@ -258,7 +258,6 @@ def test_pad_lost_mid_flight_centres_and_says_so(page, vehicle):
     assert vehicle.wait_line(motors_stopped, timeout_s=3.0, after_s=kill_s), "key K did not KILL"
 
 
-
 def test_pad_back_after_the_failsafe_landed_arms_again(page, vehicle):
     # The pad flies, then goes away mid-flight: nothing is pressed, the vehicle's own
     # failsafe lands it and its landing cut stops the motors (latched in the firmware).

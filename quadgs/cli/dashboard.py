@@ -12,6 +12,7 @@ import logging
 import signal
 import sys
 import threading
+import warnings
 from pathlib import Path
 
 from quadgs.cli.mavlink import add_mavlink_key_argument
@@ -103,6 +104,17 @@ def _terminal_log() -> None:
     logger.propagate = False
 
 
+def _quiet_viser() -> None:
+    """No warning for an update to a tab that just closed.
+
+    A tab can close while the pusher draws it or while its controls are still being built;
+    viser then warns that the message "will never be delivered", which is the point.
+    """
+    warnings.filterwarnings(
+        "ignore", message=r"Queued a \w+ on a closed connection", category=UserWarning
+    )
+
+
 def run(args: argparse.Namespace) -> int:
     """Start the dashboard and serve until interrupted."""
     from quadgs.groundstation.session import open_session
@@ -139,6 +151,7 @@ def run(args: argparse.Namespace) -> int:
         args.mavlink_key = read_key(args.mavlink_key_file)
         check_endpoint(args.mavlink, args.mavlink_key)
     _terminal_log()
+    _quiet_viser()
 
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())

@@ -180,6 +180,11 @@ def spring_back_html(slider_ids: list[str]) -> str:
     return f'<img alt="" src="data:," style="display:none" onerror="{html.escape(script)}">'
 
 
+#: The value bubble a viser (Mantine) slider shows above its thumb while dragged covered the
+#: slider above it; the number box beside every slider shows the same value.
+SLIDER_LABEL_STYLE = "<style>.mantine-Slider-label{display:none}</style>"
+
+
 @dataclass(frozen=True)
 class PilotHandlers:
     """What the pilot block's inputs do (each a viser event callback)."""
@@ -244,7 +249,7 @@ def build_pilot_controls(
     height = HEIGHT.add_slider(gui, sticks.height_ref_m)
     roll = ROLL.add_slider(gui, math.degrees(sticks.roll_ref_rad))
     pitch = PITCH.add_slider(gui, math.degrees(sticks.pitch_ref_rad))
-    gui.add_html(spring_back_html([dom_id(roll), dom_id(pitch)]))
+    gui.add_html(spring_back_html([dom_id(roll), dom_id(pitch)]) + SLIDER_LABEL_STYLE)
     height.on_update(on.height)
     roll.on_update(on.roll)
     pitch.on_update(on.pitch)

@@ -118,11 +118,19 @@ def readout_html(latest: dict[str, float], wall_offset_s: float | None) -> str:
         else ""
     )
     pwm = " ".join(num(f"pwm{i}", ".0f") for i in range(1, 5))
+    north = latest.get("true_x", math.nan)
+    position = (
+        f' · true position <span id="quadgs-position">N {num("true_x", "+.2f")} '
+        f"E {num('true_y', '+.2f')}</span> m"
+        if math.isfinite(north)
+        else ""
+    )
     return (
         f'<div id="quadgs-readout"{rx_attr} style="font:13px ui-monospace,monospace">'
         f'height <b id="quadgs-z">{num("z", ".2f")}</b> m (ref {num("z_ref", ".2f")}) · '
         f"climb {num('w', '+.2f', -1.0)} m/s · roll {num('phi', '+.1f', deg)}° · "
-        f"pitch {num('theta', '+.1f', deg)}°<br>PWM {pwm} us · armed {num('armed', '.0f')}</div>"
+        f"pitch {num('theta', '+.1f', deg)}°<br>PWM {pwm} us · armed {num('armed', '.0f')}"
+        f"{position}</div>"
     )
 
 

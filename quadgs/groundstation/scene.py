@@ -1,8 +1,16 @@
 """The dashboard's 3D view: the vehicle at its estimated attitude and height.
 
 The scene is Z up (north, west, up); the spec's frames are NED/FRD, converted in one place,
-:func:`euler_ned_to_viser_wxyz`. The default environment map and shadows are off: in software
-WebGL they froze the page for seconds (``shared/notes/viser.md``).
+:func:`euler_ned_to_viser_wxyz` (and :func:`ned_to_scene` for positions). The default
+environment map and shadows are off: in software WebGL they froze the page for seconds
+(``shared/notes/viser.md``).
+
+The vehicle's telemetry has no horizontal position; a simulated vehicle's ground truth does.
+With truth the view follows the vehicle's true north and east position: the vehicle stays
+where the camera looks while the floor grid and a trail move under it. The trail is the last
+:data:`TRAIL_S` of the true path, always :data:`TRAIL_POINTS` points (one fixed-size line,
+redrawn at :data:`TRAIL_HZ`; between redraws only its offset moves and one short segment
+joins its newest point to the vehicle, so the page's frame rate does not depend on the flight).
 """
 
 from __future__ import annotations
@@ -13,8 +21,61 @@ import numpy as np
 
 from quadgs.simulator.params import NOMINAL
 
+#: The floor grid's cell [m]; it moves by less than one cell as the vehicle travels.
+GRID_CELL_M = 0.25
 #: Radius of the height reference's ring [m].
 HREF_RING_M = 0.42
+#: The trail shows this much of the vehicle's true path [s].
+TRAIL_S = 10.0
+#: Points of the trail's line, whatever the telemetry rate.
+TRAIL_POINTS = 80
+#: The trail is redrawn at most this often [Hz] (the vehicle itself at the push rate).
+TRAIL_HZ = 5.0
+TRAIL_COLOUR = (44, 160, 44)
+
+
+def ned_to_scene(north_m: np.ndarray, east_m: np.ndarray, up_m: np.ndarray) -> np.ndarray:
+    """Points of the scene (north, west, up) [m] from north, east and height [m]; shape (n, 3)."""
+    return np.stack([np.asarray(north_m), -np.asarray(east_m), np.asarray(up_m)], axis=-1)
+
+
+def trail_points(
+    t_s: np.ndarray,
+    north_m: np.ndarray,
+    east_m: np.ndarray,
+    height_m: np.ndarray,
+    span_s: float = TRAIL_S,
+    points: int = TRAIL_POINTS,
+) -> np.ndarray | None:
+    """The last ``span_s`` [s] of a path, resampled to ``points`` scene points, oldest first.
+
+    Parameters
+    ----------
+    t_s : numpy.ndarray
+        Sample times [s], not decreasing (any origin).
+    north_m, east_m, height_m : numpy.ndarray
+        Position [m] at those times; rows with any NaN are left out.
+    span_s : float
+        How much of the path [s].
+    points : int
+        Points returned (at least 2), evenly spaced in time.
+
+    Returns
+    -------
+    numpy.ndarray or None
+        Shape ``(points, 3)`` in the scene's frame; None with fewer than two usable samples.
+    """
+    t_s = np.asarray(t_s, dtype=float)
+    good = np.isfinite(t_s) & np.isfinite(north_m) & np.isfinite(east_m) & np.isfinite(height_m)
+    if np.count_nonzero(good) < 2:
+        return None
+    t = t_s[good]
+    grid = np.linspace(max(t[0], t[-1] - span_s), t[-1], points)
+    return ned_to_scene(
+        np.interp(grid, t, np.asarray(north_m)[good]),
+        np.interp(grid, t, np.asarray(east_m)[good]),
+        np.interp(grid, t, np.asarray(height_m)[good]),
+    )
 
 
 def euler_ned_to_viser_wxyz(phi_rad: float, theta_rad: float, psi_rad: float) -> np.ndarray:
@@ -93,13 +154,16 @@ class VehicleScene:
     scene : viser scene API
         The tab's ``client.scene``.
     truth : bool
-        The vehicle is simulated: draw a translucent ghost at its true attitude.
+        The vehicle is simulated: draw a translucent ghost at its true attitude, place both
+        at the true horizontal position and draw the trail.
     """
 
     def __init__(self, scene, truth: bool) -> None:
         scene.configure_environment_map(hdri=None)
         scene.configure_default_lights(cast_shadow=False)
-        scene.add_grid("/floor", width=4.0, height=4.0, cell_size=0.25, shadow_opacity=0.0)
+        self.floor = scene.add_grid(
+            "/floor", width=4.0, height=4.0, cell_size=GRID_CELL_M, shadow_opacity=0.0
+        )
         self.body = _add_vehicle(scene, "/vehicle", opacity=None, colour=(60, 64, 72))
         self.ghost = (
             _add_vehicle(scene, "/truth", opacity=0.35, colour=(44, 160, 44)) if truth else None
@@ -118,6 +182,38 @@ class VehicleScene:
             colors=(120, 120, 120),
             line_width=2.0,
         )
+        self.trail = None
+        self.trail_head = None
+        self._trail_end = np.zeros(3)  # the trail's newest point, in the scene [m]
+        self._trail_due_s = -math.inf
+        if truth:
+            self.trail = scene.add_line_segments(
+                "/trail",
+                points=np.zeros((TRAIL_POINTS - 1, 2, 3)),
+                colors=TRAIL_COLOUR,
+                line_width=2.5,
+            )
+            self.trail_head = scene.add_line_segments(
+                "/trail_head", points=np.zeros((1, 2, 3)), colors=TRAIL_COLOUR, line_width=2.5
+            )
+            self.trail.visible = self.trail_head.visible = False
+
+    def show_trail(self, t_s: np.ndarray, columns: dict[str, np.ndarray], now_s: float) -> None:
+        """Redraw the trail from a telemetry window (times ``t_s`` [s]) if it is due."""
+        if self.trail is None or now_s < self._trail_due_s:
+            return
+        self._trail_due_s = now_s + 1.0 / TRAIL_HZ
+        empty = np.full(len(t_s), np.nan)
+        path = trail_points(
+            t_s,
+            columns.get("true_x", empty),
+            columns.get("true_y", empty),
+            columns.get("true_h", empty),
+        )
+        self.trail.visible = self.trail_head.visible = path is not None
+        if path is not None:
+            self.trail.points = np.stack([path[:-1], path[1:]], axis=1)
+            self._trail_end = path[-1]
 
     def show(self, latest: dict[str, float]) -> None:
         """Pose everything from the newest row (NaN or missing fields: level, on the floor)."""
@@ -132,6 +228,18 @@ class VehicleScene:
         self.href.visible = math.isfinite(z_ref)
         if math.isfinite(z_ref):
             self.href.position = (0.0, 0.0, z_ref)
+        if self.trail is not None:
+            # Telemetry has no horizontal position; truth has: the world moves under the
+            # vehicle, so it never flies out of the camera's view.
+            north, west, up = ned_to_scene(
+                _finite_or(latest.get("true_x", math.nan), 0.0),
+                _finite_or(latest.get("true_y", math.nan), 0.0),
+                _finite_or(latest.get("true_h", math.nan), z),
+            )
+            self.trail.position = (-north, -west, 0.0)
+            end = self._trail_end - (north, west, 0.0)
+            self.trail_head.points = np.array([[end, [0.0, 0.0, up]]])
+            self.floor.position = (-(north % GRID_CELL_M), -(west % GRID_CELL_M), 0.0)
         if self.ghost is not None:
             t_phi = latest.get("true_phi", math.nan)
             self.ghost.visible = math.isfinite(t_phi)

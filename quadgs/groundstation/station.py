@@ -44,7 +44,15 @@ from quadgs.simulator.params import NOMINAL
 log = logging.getLogger(__name__)
 
 #: Ground truth kept beside each telemetry row for a simulated vehicle (sample and hold).
-TRUTH_COLUMNS: tuple[str, ...] = ("true_phi", "true_theta", "true_psi", "true_h", "true_w")
+TRUTH_COLUMNS: tuple[str, ...] = (
+    "true_phi",
+    "true_theta",
+    "true_psi",
+    "true_h",
+    "true_w",
+    "true_x",
+    "true_y",
+)
 #: Columns of the ring: the station's receive time, the full profile, the truth.
 RING_COLUMNS: tuple[str, ...] = ("rx_s", *FULL_FIELDS, *TRUTH_COLUMNS)
 #: Truth JSON keys (PROTOCOL.md) -> ring column.
@@ -54,6 +62,8 @@ _TRUTH_KEYS = {
     "psi": "true_psi",
     "h": "true_h",
     "w": "true_w",
+    "x": "true_x",
+    "y": "true_y",
 }
 _PWM = ("pwm1", "pwm2", "pwm3", "pwm4")
 _FAILSAFE_SAG_M = 0.02

@@ -153,7 +153,12 @@ def build_plots_tab(gui, truth: bool, window_s: float, on_window: Handler) -> Pl
     window.on_click(on_window)
     gui.add_markdown(
         "3D: dark body = the vehicle's own estimate at its height"
-        + (", green ghost = true attitude" if truth else "")
+        + (
+            ", green ghost = true attitude; the view follows the true horizontal position: "
+            "the floor moves under the vehicle and the green line is its last 10 s of path"
+            if truth
+            else ""
+        )
         + ", orange ring = height reference."
     )
     mode = gui.add_markdown(live_mode_text(window_s))

@@ -405,6 +405,7 @@ class TabView:
         for plot in self.tabs.plots.plots:
             plot.push(x, columns)
         self.scene.show(latest)
+        self.scene.show_trail(x, columns, now_s)
         self.dash.pilot_socket.send_to(self.id, {"instruments": instrument_frame(latest)})
         wall_offset_s = self.dash.wall_offset_s if self.replay is None else None
         self._send("readout", self.tabs.plots.readout, readout_html(latest, wall_offset_s))
