@@ -9,10 +9,8 @@ The tests run in file order on one vehicle.
 from __future__ import annotations
 
 import math
-import os
 import shutil
 import time
-from pathlib import Path
 
 import pytest
 
@@ -41,8 +39,6 @@ FAKE_PAD = """
 })();
 """.replace("PAD_ID", repr(PAD_ID))
 PAGE_WAIT_MS = 15_000
-#: The README's picture of the instruments; refreshed only with QUADGS_UPDATE_SCREENSHOT=1.
-DOCS_INSTRUMENTS = Path(__file__).resolve().parents[1] / "docs" / "instruments.png"
 DEG = math.pi / 180
 
 
@@ -206,8 +202,6 @@ def test_instruments_draw_the_telemetry(page, vehicle, tmp_path):
     )
     assert min(colours) > 1000, f"the horizon is not drawn: {colours}"
     page.locator("#quadgs-instruments").screenshot(path=str(tmp_path / "instruments.png"))
-    if os.environ.get("QUADGS_UPDATE_SCREENSHOT") == "1":
-        shutil.copy(tmp_path / "instruments.png", DOCS_INSTRUMENTS)
 
 
 def test_on_screen_stick_rolls_while_dragged_and_springs_back(page, vehicle):

@@ -79,6 +79,10 @@ class Dashboard(Protocol):
 
 #: Slider input arriving this soon after a spring-back is the release's stale echo [s].
 SPRING_ECHO_S = 0.2
+#: The plots and the numbers above them are redrawn at most this often [Hz]; the 3D view and
+#: the instruments at every push. Each uPlot redraw costs the page a layout and a canvas
+#: repaint: six charts at the push rate halved a software-rendered page's frame rate.
+PLOT_HZ = 10.0
 
 
 @dataclass
@@ -109,6 +113,7 @@ class TabView:
         self.window_s = 10.0
         self.spring_echo_until_s = 0.0
         self._sent: dict[str, str] = {}
+        self._plots_due_s = -math.inf
         self.last_ui_sticks = None
         self.last_pilot = dash.arbiter.may_fly(self.id)
         self.keys = {"roll": _KeyHold(), "pitch": _KeyHold()}
@@ -402,11 +407,14 @@ class TabView:
         else:
             x, columns = self.replay.window(self.window_s, now_s)
             latest = self.replay.at(now_s)
-        for plot in self.tabs.plots.plots:
-            plot.push(x, columns)
         self.scene.show(latest)
         self.scene.show_trail(x, columns, now_s)
         self.dash.pilot_socket.send_to(self.id, {"instruments": instrument_frame(latest)})
+        if now_s < self._plots_due_s:
+            return
+        self._plots_due_s = now_s + 1.0 / PLOT_HZ
+        for plot in self.tabs.plots.plots:
+            plot.push(x, columns)
         wall_offset_s = self.dash.wall_offset_s if self.replay is None else None
         self._send("readout", self.tabs.plots.readout, readout_html(latest, wall_offset_s))
 
