@@ -137,7 +137,7 @@ def test_the_simulated_vehicle_leaves_a_trail_of_its_true_position(page, vehicle
         """() => {
             const m = document.getElementById('quadgs-position')?.textContent
                       .match(/E ([-+][0-9.]+)/);
-            return m && Number(m[1]) > 0.3;
+            return m && Number(m[1]) > 0.6;
         }""",
         timeout=PAGE_WAIT_MS,
     )
@@ -145,7 +145,12 @@ def test_the_simulated_vehicle_leaves_a_trail_of_its_true_position(page, vehicle
     for close in page.locator(".mantine-Notification-closeButton").all():
         close.dispatch_event("click")  # viser's "software WebGL" note covers the 3D view
     page.wait_for_function("() => window.__quadgsInstFrames > 20", timeout=PAGE_WAIT_MS)
-    page.screenshot(path=str(picture), clip={"x": 0, "y": 0, "width": 900, "height": 520})
+    # The picture: the pilot panel (instruments) and the 3D view beside it, not the plots.
+    right = page.evaluate(
+        """() => Math.max(...Array.from(document.querySelectorAll('canvas'))
+                              .map(c => c.getBoundingClientRect().right))"""
+    )
+    page.screenshot(path=str(picture), clip={"x": 0, "y": 0, "width": right, "height": 520})
     clicked_s = kill_from_page(page)
     assert vehicle.wait_line(motors_stopped, timeout_s=3.0, after_s=clicked_s), "KILL failed"
     if os.environ.get("QUADGS_UPDATE_SCREENSHOT") == "1":
