@@ -28,6 +28,7 @@ from quadgs.protocol.uplink import (
     UplinkDecoder,
     Var,
     apply_setpoint,
+    height_ref_to_value,
 )
 
 
@@ -143,6 +144,25 @@ def test_arm_of_a_stopped_v2_vehicle_clears_a_failsafe_landing_with_kill_first()
     s.request_arm()
     motors = [p.value for p in s.poll(2 * FRAME_PERIOD_S) if p.var == Var.MOTORS]
     assert motors == [MOTORS_ARM]
+
+
+def test_while_nobody_flies_a_disarmed_vehicle_gets_the_sticks_height_once_a_second():
+    s = CommandScheduler("v2")  # sticks down, no pilot: nothing streams
+    stopped = (0, 0, 0, 0)
+    s.observe_telemetry(False, stopped, height_ref_m=0.5, now_s=10.0)  # v2 as it boots
+    assert s.poll(10.0) == [Packet(int(Var.HEIGHT), height_ref_to_value(0.0))]
+    s.observe_telemetry(False, stopped, height_ref_m=0.5, now_s=10.5)  # not yet applied
+    assert s.poll(10.5) == []
+    s.observe_telemetry(False, stopped, height_ref_m=0.5, now_s=11.0)
+    assert [p.var for p in s.poll(11.0)] == [Var.HEIGHT]
+    s.observe_telemetry(False, stopped, height_ref_m=0.0, now_s=12.0)  # in agreement
+    assert s.poll(12.0) == []
+    # Never to an armed vehicle, and not while a pilot streams (the stream carries it).
+    s.observe_telemetry(True, (1200,) * 4, height_ref_m=0.5, now_s=13.0)
+    assert s.poll(13.0) == []
+    s.start_stream(14.0)
+    s.observe_telemetry(False, stopped, height_ref_m=0.5, now_s=14.0)
+    assert [p.var for p in s.poll(14.0)].count(Var.HEIGHT) == 1  # the frame's own
 
 
 def test_v2_kill_burst_then_resend_until_telemetry_shows_motors_stopped():

@@ -34,6 +34,8 @@ pytestmark = [
 playwright_api = pytest.importorskip("playwright.sync_api")
 
 PAGE_WAIT_MS = 15_000
+#: The vehicle's first seconds of telemetry, with no tab open yet [s].
+BOOT_S = 3.0
 #: The README's picture of the instruments and the 3D view with its trail; refreshed only
 #: with QUADGS_UPDATE_SCREENSHOT=1.
 DOCS_INSTRUMENTS = Path(__file__).resolve().parents[1] / "docs" / "instruments.png"
@@ -49,11 +51,20 @@ def dashboard():
 
 
 @pytest.fixture(scope="module")
-def page(browser, dashboard, vehicle):
+def page(browser, dashboard, vehicle, boot_lines):
     tab = open_dashboard_page(browser, dashboard.url, size=(1280, 800))
     assert vehicle.wait_line(lambda v: True, timeout_s=20.0), "no telemetry from the vehicle"
     yield tab
     tab.close()
+
+
+@pytest.fixture(scope="module")
+def boot_lines(dashboard, vehicle):
+    """The vehicle's telemetry of its first seconds, before any tab connected."""
+    assert vehicle.wait_line(lambda v: True, timeout_s=20.0), "no telemetry from the vehicle"
+    first = vehicle.lines[0].wall_s
+    assert vehicle.wait_line(lambda v: True, timeout_s=5.0, after_s=first + BOOT_S)
+    return [line for line in vehicle.lines if line.wall_s <= first + BOOT_S]
 
 
 @pytest.fixture(scope="module")
@@ -72,6 +83,15 @@ def height_box(page):
     """The number box beside the height slider."""
     thumb = slider(page, "Height [m]")
     return thumb.locator("xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]//input").last
+
+
+def test_before_any_tab_the_vehicle_holds_the_stick_down_reference(boot_lines):
+    # v2 boots with h_ref = 0.5 m; the station's stick is down. The first height plot drew
+    # that 0.5 m reference for the time before a tab connected.
+    full = [line.values for line in boot_lines if "z_ref" in line.values]
+    assert full, "no full telemetry line in the vehicle's first seconds"
+    held = [v["z_ref"] for v in full[-10:]]
+    assert max(held) < 0.011, f"the vehicle still holds z_ref {held} with the stick down"
 
 
 def test_a_watching_tab_shows_the_height_setpoint_of_now(page, watcher):

@@ -63,6 +63,12 @@ KILL_BURST = 3
 ARM_REPEATS = 4
 #: After the pilot is lost, v2 keeps streaming centred setpoints this long, then goes silent.
 CENTRE_HOLD_S = 0.25
+#: While nobody flies, a disarmed vehicle whose height reference differs from the station's
+#: stick by more than this [m] is sent the stick's height (v2 boots with h_ref = 0.5 m, which
+#: the page would show as the reference until a pilot's tab connects) ...
+REF_SYNC_M = 0.01
+#: ... at most this often [s].
+REF_SYNC_PERIOD_S = 1.0
 #: Largest roll or pitch setpoint the uplink can express [rad] (D = +-10 deg).
 MAX_ANGLE_RAD = math.radians(D_MAX)
 #: Height reference range [m]: the stick fully down is 0, fully up 1.
@@ -160,6 +166,7 @@ class CommandScheduler:
         self._arm_repeats = 0
         #: The newest full telemetry showed the vehicle disarmed with every motor at 0.
         self._vehicle_stopped = False
+        self._next_ref_sync_s = -math.inf
 
     # -- state -----------------------------------------------------------------------------
 
@@ -334,8 +341,18 @@ class CommandScheduler:
 
     # -- telemetry -------------------------------------------------------------------------
 
-    def observe_telemetry(self, armed: bool | None, pwm_us: Sequence[float] | None) -> None:
+    def observe_telemetry(
+        self,
+        armed: bool | None,
+        pwm_us: Sequence[float] | None,
+        height_ref_m: float | None = None,
+        now_s: float | None = None,
+    ) -> None:
         """Feed what a telemetry line shows; a stopped vehicle ends the kill re-send.
+
+        While no pilot streams, a disarmed vehicle (with ARM) whose height reference is not the
+        station's stick is sent the stick's height (:data:`REF_SYNC_M`), so that what the page
+        shows as the reference is the stick from the first line on.
 
         Parameters
         ----------
@@ -343,9 +360,26 @@ class CommandScheduler:
             The line's ``armed`` field; ``None`` for a basic line, which cannot tell.
         pwm_us : sequence of float or None
             The four PWM values [us]; ``None`` for a basic line.
+        height_ref_m : float or None
+            The line's height reference ``z_ref`` [m], if it has one.
+        now_s : float or None
+            The current time [s] (needed with ``height_ref_m``).
         """
         if armed is None or pwm_us is None:
             return
+        if (
+            height_ref_m is not None
+            and now_s is not None
+            and not armed
+            and not self._streaming
+            and self.caps.has_arm
+            and math.isfinite(height_ref_m)
+            and abs(height_ref_m - self._sticks.height_ref_m) > REF_SYNC_M
+            and now_s >= self._next_ref_sync_s
+        ):
+            self._next_ref_sync_s = now_s + REF_SYNC_PERIOD_S
+            height = height_ref_to_value(self._sticks.height_ref_m)
+            self._one_offs.append(Packet(int(Var.HEIGHT), height))
         if armed:
             self._arm_repeats = 0
         stopped = not armed and all(p == 0 for p in pwm_us)

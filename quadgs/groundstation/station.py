@@ -531,7 +531,9 @@ class Station:
             was_armed = self._armed
             self._armed = armed
             self._last_full = values
-            self._scheduler.observe_telemetry(armed, [values.get(p, 0.0) for p in _PWM])
+            self._scheduler.observe_telemetry(
+                armed, [values.get(p, 0.0) for p in _PWM], values.get("z_ref"), now
+            )
             row = self._row(now, values)
         self.ring.append(row)
         if was_armed is not None and was_armed != armed:
