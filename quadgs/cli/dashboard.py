@@ -156,8 +156,11 @@ def run(args: argparse.Namespace) -> int:
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     with open_session(args) as session:
-        print(f"quadgs: dashboard on {session.dashboard.url}", flush=True)
-        print(f"quadgs: {session.description}", flush=True)
+        # One write per line: print() writes the text and its newline apart (unbuffered
+        # output), and the station's thread logging "link up" to stderr can come between.
+        sys.stdout.write(f"quadgs: dashboard on {session.dashboard.url}\n")
+        sys.stdout.write(f"quadgs: {session.description}\n")
+        sys.stdout.flush()
         try:
             while not stop.wait(0.5):
                 pass
