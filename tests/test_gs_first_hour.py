@@ -1,5 +1,6 @@
 """The dashboard's first hour as a new user meets it, and the position trail, in real headless
-chromium against the real ``quadgs`` and its simulated vehicle.
+chromium against the real ``quadgs`` and its simulated vehicle: the height reference before any
+tab connects, a watching tab's height box, the slider value bubble, the trail.
 
 The CLI's first-hour findings (a busy port, a taken vehicle endpoint, viser's warning about
 tabs that closed) are in test_gs_cli.py.
