@@ -132,6 +132,11 @@ def main() -> int:
         default="both",
         help="the page's KILL button, the stand-in pad's KILL button, or both in turn",
     )
+    parser.add_argument(
+        "--gc-freeze",
+        action="store_true",
+        help="gc.freeze() once the session runs (a full collection then skips its objects)",
+    )
     args = parser.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -150,6 +155,8 @@ def main() -> int:
     with open_session(session_args) as session:
         (service,) = [o for o in gc.get_objects() if isinstance(o, VehicleService)]
         hook(service, session.station, probe, push_s)
+        if args.gc_freeze:
+            gc.freeze()
         vehicle = VehicleObserver(session.endpoint)
         try:
             vehicle.wait_line(lambda v: True, timeout_s=20.0)
@@ -196,6 +203,8 @@ def main() -> int:
         for source in sorted({str(t["source"]) for t in trials})
     }
     results = {
+        "gc_freeze": args.gc_freeze,
+        "gc_collections": [g["collections"] for g in gc.get_stats()],
         "kills": len(trials),
         "stages": by_source,
         "server_threads": sorted({str(t["server_thread"]) for t in trials}),
