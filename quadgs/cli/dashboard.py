@@ -7,6 +7,7 @@ With neither ``--serial`` nor ``--zenoh`` it starts the built-in simulated vehic
 from __future__ import annotations
 
 import argparse
+import gc
 import importlib.util
 import logging
 import signal
@@ -161,6 +162,11 @@ def run(args: argparse.Namespace) -> int:
         sys.stdout.write(f"quadgs: dashboard on {session.dashboard.url}\n")
         sys.stdout.write(f"quadgs: {session.description}\n")
         sys.stdout.flush()
+        # What start-up made (numba, zenoh, viser, the twin) lives as long as the process: out
+        # of the cyclic collector's reach, a full collection no longer holds the GIL for about
+        # 100 ms of CPU, stalling KILL and the built-in vehicle's tick with it
+        # (benchmarks/bench_gs_kill_path.py --gc-freeze).
+        gc.freeze()
         try:
             while not stop.wait(0.5):
                 pass
