@@ -7,11 +7,13 @@ With neither ``--serial`` nor ``--zenoh`` it starts the built-in simulated vehic
 from __future__ import annotations
 
 import argparse
+import gc
 import importlib.util
 import logging
 import signal
 import sys
 import threading
+import warnings
 from pathlib import Path
 
 from quadgs.cli.mavlink import add_mavlink_key_argument
@@ -108,6 +110,17 @@ def _terminal_log() -> None:
     logger.propagate = False
 
 
+def _quiet_viser() -> None:
+    """No warning for an update to a tab that just closed.
+
+    A tab can close while the pusher draws it or while its controls are still being built;
+    viser then warns that the message "will never be delivered", which is the point.
+    """
+    warnings.filterwarnings(
+        "ignore", message=r"Queued a \w+ on a closed connection", category=UserWarning
+    )
+
+
 def run(args: argparse.Namespace) -> int:
     """Start the dashboard and serve until interrupted."""
     from quadgs.groundstation.session import open_session
@@ -144,12 +157,21 @@ def run(args: argparse.Namespace) -> int:
         args.mavlink_key = read_key(args.mavlink_key_file)
         check_endpoint(args.mavlink, args.mavlink_key)
     _terminal_log()
+    _quiet_viser()
 
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     with open_session(args) as session:
-        print(f"quadgs: dashboard on {session.dashboard.url}", flush=True)
-        print(f"quadgs: {session.description}", flush=True)
+        # One write per line: print() writes the text and its newline apart (unbuffered
+        # output), and the station's thread logging "link up" to stderr can come between.
+        sys.stdout.write(f"quadgs: dashboard on {session.dashboard.url}\n")
+        sys.stdout.write(f"quadgs: {session.description}\n")
+        sys.stdout.flush()
+        # What start-up made (numba, zenoh, viser, the twin) lives as long as the process: out
+        # of the cyclic collector's reach, a full collection no longer holds the GIL for about
+        # 100 ms of CPU, stalling KILL and the built-in vehicle's tick with it
+        # (benchmarks/bench_gs_kill_path.py --gc-freeze).
+        gc.freeze()
         try:
             while not stop.wait(0.5):
                 pass
