@@ -189,12 +189,21 @@ def draw_effects(rng) -> list[str]:
     return [make_effect(e, **MULTI_DRAWS[e](rng)).spec() for e in chosen]
 
 
-def multi_plan(n: int) -> list[dict[str, object]]:
-    """The multi-effect set: ``n`` flights, seeds rotating with the index."""
+#: Noise seed of the multi set's first flight: the README's evaluation uses this one.
+MULTI_SEED = 300
+
+
+def multi_plan(n: int, seed: int = MULTI_SEED) -> list[dict[str, object]]:
+    """The multi-effect set: ``n`` flights, seeds rotating with the index.
+
+    ``seed`` is the first flight's noise seed; another start (``--multi-seed 500``) shifts
+    the flight index, so script, draw, heading and noise all differ from the standard set:
+    the set to develop on, keeping the standard one for confirming.
+    """
     import numpy as np
 
     jobs: list[dict[str, object]] = []
-    for k in range(n):
+    for k in range(seed - MULTI_SEED, seed - MULTI_SEED + n):
         rng = np.random.default_rng(9000 + k)
         heading = 0.0 if rng.random() < NORTH_SHARE else float(round(rng.uniform(-180, 180)))
         jobs.append(
@@ -203,7 +212,7 @@ def multi_plan(n: int) -> list[dict[str, object]]:
                 "script": f"random{k}",
                 "script_seed": 19000 + k,
                 "draw_seed": 29000 + k,
-                "seed": 300 + k,
+                "seed": MULTI_SEED + k,
                 "effects": [],
                 "heading_deg": heading,
                 "index": k,
@@ -687,6 +696,13 @@ def main(argv: list[str] | None = None) -> int:
         help=f"comma-separated sets to fly, of {', '.join(SETS)} (default all)",
     )
     parser.add_argument("--multi", type=int, default=40, help="flights of the multi set")
+    parser.add_argument(
+        "--multi-seed",
+        type=int,
+        default=MULTI_SEED,
+        help=f"noise seed of the multi set's first flight (default {MULTI_SEED}, the standard "
+        "set; another start flies other scripts and draws too, for development)",
+    )
     parser.add_argument("--quick", action="store_true", help="10 no-effect flights, no combos")
     parser.add_argument("--reps", type=int, default=1, help="flights per effect and magnitude")
     parser.add_argument("--table-only", action="store_true", help="reprint from results.json")
@@ -718,7 +734,7 @@ def main(argv: list[str] | None = None) -> int:
         if {"none": "none", "combo": "combo"}.get(str(j["kind"]), "single") in sets
     ]
     if "multi" in sets:
-        jobs += multi_plan(args.multi)
+        jobs += multi_plan(args.multi, args.multi_seed)
     # The long flights first, so that the pool does not end on one of them alone.
     jobs.sort(key=lambda j: j["kind"] != "multi")
     from quadgs.runner.executor import run_tasks
