@@ -599,7 +599,6 @@ def _horizontal_velocity(basis: Basis) -> tuple[np.ndarray, np.ndarray]:
     accelerometer noise stays out); row k's value integrates rows before k only. Zero at
     take-off (the vehicle leaves the floor at rest) and off the air.
     """
-    col = basis.flight.col
     g = basis.params.body.gravity_mps2
     T = basis.params.firmware.period_s
     phi, theta = basis.smoothed_attitude()
@@ -608,7 +607,9 @@ def _horizontal_velocity(basis: Basis) -> tuple[np.ndarray, np.ndarray]:
     for start, stop in runs(basis.flight.airborne):
         # In a frame turned by the yaw angle so far the velocity is a plain sum:
         # w_k e^{i yaw_k} = sum over j < k of T a_j e^{i yaw_(j+1)}.
-        yaw = np.concatenate([[0.0], np.cumsum(col["r"][start : stop - 1]) * T])
+        # The debiased yaw rate: a drifting yaw gyro would turn the velocity round.
+        r = basis.rates_debiased[:, 2]
+        yaw = np.concatenate([[0.0], np.cumsum(r[start : stop - 1]) * T])
         turned = T * accel[start : stop - 1] * np.exp(1j * yaw[1:])
         vel[start + 1 : stop] = np.cumsum(turned) * np.exp(-1j * yaw[1:])
     return vel.real, vel.imag
@@ -638,9 +639,10 @@ class GyroBiasDrift(Candidate):
     accelerometers': the gyro-integrated tilt drifts by the ramp's integral, held back by
     the tilt reference's pull towards the EKF prior, which itself lags by ``T b / (K g)`` (K
     its steady gain). At rest on the floor after landing the roll and pitch gyros read the
-    bias gathered since the boot calibration directly. Yaw is not estimated (reported as 0):
-    it has no accelerometer view, its rate channel in flight is driven by noise through the
-    controller (see yaw_torque) and a landed vehicle often still turns on the floor.
+    bias gathered since the boot calibration directly. Yaw has no accelerometer view, its
+    rate channel in flight is driven by noise through the controller (see yaw_torque) and a
+    landed vehicle often still turns on the floor: its ramp is read from the compass, which
+    the gyro-integrated yaw leaves behind by the ramp's integral, t^2 / 2.
     """
 
     def _tilt_error(self, basis: Basis) -> np.ndarray:
@@ -668,17 +670,31 @@ class GyroBiasDrift(Candidate):
             elif acc in basis.channels:
                 c[acc] = sign * basis.at_rows(acc, err)
             cols.append(c)
+        cols.append(_yaw_drift_columns(basis))
         return Design(cols)
 
     def parameters(self, basis, theta, beta, se, theta_se):
-        names = ("x", "y")
+        names = ("x", "y", "z")
         out = {n: float(np.degrees(b)) for n, b in zip(names, beta, strict=True)}
         unc = {n: float(np.degrees(s)) for n, s in zip(names, se, strict=True)}
-        out["z"], unc["z"] = 0.0, float("nan")
         return out, unc
 
     def implausible(self, basis, theta, beta, se):
         return "under 0.01 deg/s per s" if np.degrees(np.max(np.abs(beta))) < 0.01 else ""
+
+
+def _yaw_drift_columns(basis: Basis) -> Columns:
+    """The compass channels' view of a yaw gyro ramping at 1 rad/s^2 since power-on [deg].
+
+    Against the gyro-integrated yaw the compass reads the ramp's integral, t^2 / 2: per
+    segment the free offset and rate take its value and slope there, and the bend that is
+    left is the same in every segment, independent of the heading.
+    """
+    return {
+        name: np.degrees(0.5 * basis.channels[name].t_s ** 2)
+        for name in ("heading", "heading_turn")
+        if name in basis.channels
+    }
 
 
 def steady_ekf_gain(basis: Basis) -> float:

@@ -29,6 +29,7 @@ import itertools
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.ndimage import median_filter
 from scipy.signal import butter, filtfilt, lfilter
 
 from quadgs.analyzer.flight import RANGE_HOLD_FROM_M, REST_BELOW_M, Flight, runs
@@ -52,6 +53,9 @@ SEGMENT_S = {
 #: a gyro drift's lag behind it (this time constant times the bias) is what those channels
 #: see of the drift.
 TILT_LEVEL_S = 6.0
+#: Window [s] of the running median taken as the gyros' slow offset: longer than a doublet
+#: or the take-off turn, short against a drifting bias's change.
+GYRO_LEVEL_S = 8.0
 #: A tilt [deg] beyond any controlled flight here (doublets and the controller's own
 #: excursions stay under about 20 deg): the vehicle is tumbling or has a foot on the floor.
 LOST_CONTROL_DEG = 30.0
@@ -171,19 +175,42 @@ class Basis:
         self.psi_prior = np.concatenate([[col["psi"][0]], col["psi"][:-1] + T * col["r"][1:]])
         rog = self.row_of_grid
         self.cos_tilt_grid = np.cos(col["phi"][rog]) * np.cos(col["theta"][rog])
-        self.rates_grid = np.stack([col["p"][rog], col["q"][rog], col["r"][rog]], axis=1)
+        #: Body rates [rad/s] per row with the gyros' slow offset taken out (see
+        #: :meth:`_debiased_rates`): what the gyroscopic and lever-arm terms multiply.
+        self.rates_debiased = self._debiased_rates()
+        self.rates_grid = self.rates_debiased[rog]
         self._targets: np.ndarray | None = None
         self.nominal = self.replay()
         self.cache: dict[tuple, object] = {}
         #: Yaw's Euler rate [rad/s] from the gyros, per row.
+        #: The pitch gyro enters through the roll angle, debiased (a drifting pitch gyro
+        #: would yaw a tilted vehicle's integral); the yaw gyro as measured (its drift is
+        #: gyro_bias_drift's z).
         self.psi_rate_radps = (
-            col["q"] * np.sin(col["phi"]) + col["r"] * np.cos(col["phi"])
+            self.rates_debiased[:, 1] * np.sin(col["phi"]) + col["r"] * np.cos(col["phi"])
         ) / np.cos(col["theta"])
         #: Yaw [deg] integrated from the gyros (Euler rate), per row.
         self.psi_gyro_deg = np.degrees(self.integrate_once(self.psi_rate_radps[self.row_of_grid]))
         self.channels = self._channels()
         #: The nominal prediction's level-form columns (height and gyro channels).
         self.nominal_columns = self.dynamic_columns(self.nominal_accelerations())
+
+    def _debiased_rates(self) -> np.ndarray:
+        """``(n, 3)`` gyro rates [rad/s] minus their running median over :data:`GYRO_LEVEL_S`.
+
+        A controlled vehicle's roll, pitch and yaw rates average out within seconds (its tilt
+        is bounded, its heading held), so a gyro level that persists for longer is the gyro's
+        own offset (a drifting bias reaches tens of deg/s by the end of a flight). In the
+        products of rates (gyroscopic coupling, the IMU's centripetal terms) a biased rate
+        would make up moments and accelerations that no motor produced; the median keeps a
+        doublet's or the take-off turn's few seconds.
+        """
+        col = self.flight.col
+        period_s = self.params.firmware.period_s
+        size = max(1, round(GYRO_LEVEL_S / period_s) | 1)
+        rates = np.stack([col["p"], col["q"], col["r"]], axis=1)
+        level = median_filter(rates, size=(size, 1), mode="nearest")
+        return rates - level
 
     def smoothed_attitude(self) -> tuple[np.ndarray, np.ndarray]:
         """Roll and pitch [rad] per row from the gyros and accelerometers alone, two-sided.
@@ -223,10 +250,14 @@ class Basis:
             col = self.flight.col
             T = self.params.firmware.period_s
             phi, theta = col["phi"], col["theta"]
-            p, q, r = col["p"], col["q"], col["r"]
+            p, q = col["p"], col["q"]
+            # The other axes' rates enter through the tilt, where a drifting yaw gyro's
+            # offset would turn into a roll rate: their debiased values. The axis's own
+            # gyro stays as measured (its offset is gyro_bias_drift's to find).
+            _, qd, rd = self.rates_debiased.T
             rates = (
-                p + np.tan(theta) * (q * np.sin(phi) + r * np.cos(phi)),
-                q * np.cos(phi) - r * np.sin(phi),
+                p + np.tan(theta) * (qd * np.sin(phi) + rd * np.cos(phi)),
+                q * np.cos(phi) - rd * np.sin(phi),
             )
             out = []
             for rate, prior in zip(rates, (self.phi_prior, self.theta_prior), strict=True):
@@ -450,7 +481,7 @@ class Basis:
         # second order only).
         rx, ry, rz = sens.imu_position_m
         del rx, ry
-        p, q, r = col["p"], col["q"], col["r"]
+        p, q, r = self.rates_debiased.T
         pdot = np.concatenate([[0.0], np.diff(self.integrate_once(acc["p"]))]) / 0.02
         qdot = np.concatenate([[0.0], np.diff(self.integrate_once(acc["q"]))]) / 0.02
         lever_x = qdot * rz + p * r * rz

@@ -498,9 +498,10 @@ ANALYSES: tuple[EffectAnalysis, ...] = (
     EffectAnalysis(
         "gyro_bias_drift",
         _gyro_bias_drift,
-        ("ax", "ay", "rest_p", "rest_q"),
+        ("ax", "ay", "rest_p", "rest_q", "heading", "heading_turn"),
         "the landed gyros' reading after the flight, or the tilt drift the accelerometers "
-        "see in flight; the yaw axis is not estimated",
+        "see in flight; the yaw axis from the compass, which the gyro-integrated yaw leaves "
+        "behind by the ramp's integral",
     ),
     EffectAnalysis(
         "accel_bias",
