@@ -6,7 +6,12 @@ import numpy as np
 import pytest
 
 from quadgs.analyzer.core import analyze
+from quadgs.analyzer.effects import CompassBias, GyroBiasDrift
+from quadgs.analyzer.fit import Stack
+from quadgs.analyzer.flight import load_flight
+from quadgs.analyzer.model import Basis
 from quadgs.analyzer.scenarios import commands_for
+from quadgs.analyzer.select import TESTED_PER_ROUND, forward_select
 from quadgs.simulator.batch import simulate
 
 DURATION_S = 45.0
@@ -25,21 +30,41 @@ def _schedule(t: float) -> tuple[float, float, float]:
     return float(roll), float(pitch), 0.5
 
 
-def _flight(tmp_path, effects: list[str], seed: int = 7):
-    path = tmp_path / "flight.csv"
+@pytest.fixture(scope="module")
+def drift_flight(tmp_path_factory):
+    """A drifting gyro (all three axes) and a dipping field, set down facing away from north."""
+    path = tmp_path_factory.mktemp("drift") / "flight.csv"
+    effects = ["gyro_bias_drift:x=0.2,y=-0.15,z=0.6", "mag_inclination:deg=45"]
     commands = commands_for(_schedule, DURATION_S)
     simulate(
-        commands, DURATION_S, seed=seed, effects=effects, heading_deg=HEADING_DEG
+        commands, DURATION_S, seed=7, effects=effects, heading_deg=HEADING_DEG
     ).write_recording(path)
     return path
 
 
-def test_a_drifting_yaw_gyro_is_read_from_the_compass_not_taken_for_soft_iron(tmp_path):
+def test_a_drifting_yaw_gyro_is_read_from_the_compass_not_taken_for_soft_iron(drift_flight):
     # The gyro-integrated yaw runs ahead of the compass by the ramp's integral, a bend in
     # every heading segment: without its own column it was read as a soft-iron error.
-    effects = ["gyro_bias_drift:x=0.2,y=-0.15,z=0.6", "mag_inclination:deg=45"]
-    result = analyze(_flight(tmp_path, effects), closed_loop=False)
+    result = analyze(drift_flight, closed_loop=False)
     assert sorted(result.verdict) == ["gyro_bias_drift", "mag_inclination"]
     drift = next(f for f in result.findings if f.effect == "gyro_bias_drift")
     assert drift.parameters["z"] == pytest.approx(0.6, rel=0.25)
     assert drift.parameters["x"] == pytest.approx(0.2, rel=0.25)
+
+
+def test_fits_that_are_not_physical_leave_their_test_places_to_the_next(drift_flight):
+    # Set down 100 deg from north, the heading at rest gains hugely as a compass offset,
+    # which is refused as a vehicle set down facing that way. Six such fits ahead of the
+    # gyro drift used to fill the round's six test places, and the search stopped there.
+    basis = Basis(load_flight(drift_flight))
+    stack = Stack(basis.channels)
+    crowd = [
+        CompassBias("compass_bias", f"copy {k}", ("deg",), "heading_rest", "heading")
+        for k in range(TESTED_PER_ROUND)
+    ]
+    drift = GyroBiasDrift("gyro_bias_drift", "", ("x", "y", "z"), "rest_p", "time")
+    selection = forward_select(stack, basis, [*crowd, drift])
+    assert [s.term.cand.label for s in selection.rounds[0][:TESTED_PER_ROUND]] == [
+        c.label for c in crowd
+    ]
+    assert [t.cand.effect for t in selection.terms] == ["gyro_bias_drift"]

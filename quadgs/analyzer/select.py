@@ -37,6 +37,8 @@ MAX_ROUNDS = 12
 #: effect on its channels: a strong effect's small shape error (or a side effect the library
 #: models differently) must not be read as a second effect.
 SECONDARY_FRACTION = 0.01
+#: How the reason of a fit that passed the statistics but not the physical check begins.
+NOT_PHYSICAL = "not physical or too small: "
 
 
 @dataclass
@@ -192,7 +194,7 @@ def test_candidate(stack: Stack, basis: Basis, scored: Scored, accepted: Sequenc
         return scored
     reason = term.cand.implausible(basis, term.theta, scored.beta, scored.se)
     if reason:
-        scored.reason = "not physical or too small: " + reason
+        scored.reason = NOT_PHYSICAL + reason
     return scored
 
 
@@ -255,7 +257,8 @@ class Selection:
     failed: dict[str, str] = field(default_factory=dict)
 
 
-#: Candidates tested per round, best information-criterion gain first.
+#: Candidates tested per round, best information-criterion gain first (not counting those
+#: that fail only the physical check, up to twice as many in all).
 TESTED_PER_ROUND = 6
 
 
@@ -457,15 +460,22 @@ def forward_select(
         _prefer_listed_first(scored)
         rounds.append(scored)
         winner = None
-        top = scored[:TESTED_PER_ROUND]
-        for s in top:
+        top: list[Scored] = []
+        for s in scored[: 2 * TESTED_PER_ROUND]:
+            if len(top) >= TESTED_PER_ROUND:
+                break
             test_candidate(stack, basis, s, fixed)
             floor = _floor(s.term.cand, scores)
             if s.accepted and s.ic_gain < floor:
                 s.reason = f"gain {s.ic_gain:.0f} under 1 % of a stronger effect's on its channels"
             if s.accepted:
                 winner = s
+                top.append(s)
                 break
+            # A fit that passed the statistics but is not physical (an inertia off by a
+            # factor 2 standing in for an unmodelled moment) leaves its place to the next.
+            if not s.reason.startswith(NOT_PHYSICAL):
+                top.append(s)
         if winner is not None:
             winner = _better_of_kind(basis, winner, top)
         elif accepted:
