@@ -32,9 +32,14 @@ def _schedule(t: float) -> tuple[float, float, float]:
 
 @pytest.fixture(scope="module")
 def drift_flight(tmp_path_factory):
-    """A drifting gyro (all three axes) and a dipping field, set down facing away from north."""
+    """A drifting gyro (all three axes), a biased accelerometer and a dipping field, set down
+    facing away from north."""
     path = tmp_path_factory.mktemp("drift") / "flight.csv"
-    effects = ["gyro_bias_drift:x=0.2,y=-0.15,z=0.6", "mag_inclination:deg=45"]
+    effects = [
+        "gyro_bias_drift:x=0.2,y=-0.15,z=0.6",
+        "accel_bias:x=0.12,y=-0.1,z=0.2",
+        "mag_inclination:deg=45",
+    ]
     commands = commands_for(_schedule, DURATION_S)
     simulate(
         commands, DURATION_S, seed=7, effects=effects, heading_deg=HEADING_DEG
@@ -44,9 +49,10 @@ def drift_flight(tmp_path_factory):
 
 def test_a_drifting_yaw_gyro_is_read_from_the_compass_not_taken_for_soft_iron(drift_flight):
     # The gyro-integrated yaw runs ahead of the compass by the ramp's integral, a bend in
-    # every heading segment: without its own column it was read as a soft-iron error.
+    # every heading segment: without its own column it was read as a soft-iron error. With
+    # it, the drift's large gain at rest must not bar the field's dip from the compass.
     result = analyze(drift_flight, closed_loop=False)
-    assert sorted(result.verdict) == ["gyro_bias_drift", "mag_inclination"]
+    assert sorted(result.verdict) == ["accel_bias", "gyro_bias_drift", "mag_inclination"]
     drift = next(f for f in result.findings if f.effect == "gyro_bias_drift")
     assert drift.parameters["z"] == pytest.approx(0.6, rel=0.25)
     assert drift.parameters["x"] == pytest.approx(0.2, rel=0.25)
@@ -68,3 +74,17 @@ def test_fits_that_are_not_physical_leave_their_test_places_to_the_next(drift_fl
         c.label for c in crowd
     ]
     assert [t.cand.effect for t in selection.terms] == ["gyro_bias_drift"]
+
+
+def test_the_level_at_rest_is_not_whitened_away(drift_flight):
+    # Landed, the gyros and accelerometers read their biases as a level. An AR(2) filter
+    # fitted to that residual took the level for a unit root and kept a small fraction of
+    # its chi-square (on a 150 s flight a 0.12 m/s^2 bias gained 25 instead of ~17000).
+    basis = Basis(load_flight(drift_flight))
+    stack = Stack(basis.channels)
+    for name in ("rest_p", "rest_q", "rest_ax", "rest_ay", "rest_az"):
+        ch = basis.channels[name]
+        prep = stack.preps[name]
+        level = np.full(ch.n, ch.y.mean())
+        kept = float(np.sum(prep.apply(level) ** 2))
+        assert kept == pytest.approx(ch.n * (ch.y.mean() / prep.sigma) ** 2, rel=0.1), name

@@ -534,6 +534,10 @@ class Basis:
         settled = flight.t_s - np.maximum.accumulate(powered_t) > SETTLE_AFTER_STOP_S
         rest = np.flatnonzero(flight.at_rest & ~crashed & settled)
         if len(rest) >= 50:
+            # Not prewhitened: with the motors off the noise is the sensors' own, and the
+            # structure sought is the level itself, which an AR(2) filter fitted to it
+            # would take for a unit root and remove (a 0.12 m/s^2 bias at rest, 3.4 noise
+            # scales, kept under a tenth of its chi-square).
             rest_value = {
                 "ax": 0.0,
                 "ay": 0.0,
@@ -557,6 +561,7 @@ class Basis:
                     # The rest after landing sits in the last time block: cross-validated
                     # on pieces of its own span, or no held-out block could test it.
                     own_cv_blocks=True,
+                    whiten=False,
                 )
             for name in ("ax", "ay", "az"):
                 channels[f"rest_{name}"] = Channel(
@@ -569,6 +574,8 @@ class Basis:
                     np.full(len(rest), -1, dtype=np.int64),
                     -1,
                     sens.accel_count_mps2 / np.sqrt(12.0),
+                    own_cv_blocks=True,
+                    whiten=False,
                 )
         # The range at rest: clipped at the ADC's top, so the nominal reading is one value; a
         # range finder reading high lifts it off the clip. Before the motors first start the

@@ -498,7 +498,11 @@ ANALYSES: tuple[EffectAnalysis, ...] = (
     EffectAnalysis(
         "gyro_bias_drift",
         _gyro_bias_drift,
-        ("ax", "ay", "rest_p", "rest_q", "heading", "heading_turn"),
+        # Not the compass channels its z column reads: the floor of a later effect is 1 % of
+        # an accepted one's whole gain on shared channels, and this gain is mostly the
+        # landed gyros' (a drift of 0.2 deg/s per s gains ~10^4 there, its bend in the
+        # heading a few hundred), which would bar a field's dip from the compass.
+        ("ax", "ay", "rest_p", "rest_q"),
         "the landed gyros' reading after the flight, or the tilt drift the accelerometers "
         "see in flight; the yaw axis from the compass, which the gyro-integrated yaw leaves "
         "behind by the ramp's integral",
