@@ -103,6 +103,9 @@ class EffectAnalysis:
     ties : tuple of Tie
         Effects it can be mistaken for, with the experiment that separates them (declared
         on one side of each pair; :func:`tie_between` looks both ways).
+    minor_channels : tuple of str
+        Channels of ``channels`` that carry a small part of the effect's gain: a later
+        effect on them is not held to a fraction of this one's whole gain.
     """
 
     id: str
@@ -114,6 +117,7 @@ class EffectAnalysis:
     variants_exclusive: bool = False
     not_observable: str = ""
     ties: tuple[Tie, ...] = ()
+    minor_channels: tuple[str, ...] = ()
 
 
 def _no_turn(basis: Basis) -> bool:
@@ -498,14 +502,15 @@ ANALYSES: tuple[EffectAnalysis, ...] = (
     EffectAnalysis(
         "gyro_bias_drift",
         _gyro_bias_drift,
-        # Not the compass channels its z column reads: the floor of a later effect is 1 % of
-        # an accepted one's whole gain on shared channels, and this gain is mostly the
-        # landed gyros' (a drift of 0.2 deg/s per s gains ~10^4 there, its bend in the
-        # heading a few hundred), which would bar a field's dip from the compass.
-        ("ax", "ay", "rest_p", "rest_q"),
+        ("ax", "ay", "rest_p", "rest_q", "heading", "heading_turn"),
         "the landed gyros' reading after the flight, or the tilt drift the accelerometers "
         "see in flight; the yaw axis from the compass, which the gyro-integrated yaw leaves "
         "behind by the ramp's integral",
+        # The floor of a later effect is 1 % of an accepted one's whole gain on shared
+        # channels, and this gain is mostly the landed gyros' (a drift of 0.2 deg/s per s
+        # gains ~10^4 there, its bend in the heading a few hundred), which would bar a
+        # field's dip from the compass.
+        minor_channels=("heading", "heading_turn"),
     ),
     EffectAnalysis(
         "accel_bias",

@@ -314,7 +314,8 @@ def _floor(cand: Candidate, scores: Sequence[Scored]) -> float:
 def _shows_in(effect: str) -> set[str]:
     """The channels an effect's fit reads, and the heading wherever it reads the yaw rate
     (the compass integrates what a yaw-rate error leaves)."""
-    channels = set(BY_ID[effect].channels)
+    analysis = BY_ID[effect]
+    channels = set(analysis.channels) - set(analysis.minor_channels)
     return channels | {"heading"} if "r" in channels else channels
 
 
