@@ -1,0 +1,90 @@
+"""The sensor and attitude candidates on short flights with several effects at once."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from quadgs.analyzer.core import analyze
+from quadgs.analyzer.effects import CompassBias, GyroBiasDrift
+from quadgs.analyzer.fit import Stack
+from quadgs.analyzer.flight import load_flight
+from quadgs.analyzer.model import Basis
+from quadgs.analyzer.scenarios import commands_for
+from quadgs.analyzer.select import TESTED_PER_ROUND, forward_select
+from quadgs.simulator.batch import simulate
+
+DURATION_S = 45.0
+#: Set down facing away from north: the take-off turn gives the compass channels a span.
+HEADING_DEG = 100.0
+
+
+def _schedule(t: float) -> tuple[float, float, float]:
+    """A 0.5 m hover with a roll and a pitch doublet every 8 s, landed from 36 s."""
+    if t < 2.0 or t >= 36.0:
+        return 0.0, 0.0, 0.0
+    phase = (t - 2.0) % 8.0
+    amp = np.radians(8.0)
+    roll = amp if 4 <= phase < 5 else (-amp if 5 <= phase < 6 else 0.0)
+    pitch = amp if 6 <= phase < 7 else (-amp if 7 <= phase < 8 else 0.0)
+    return float(roll), float(pitch), 0.5
+
+
+@pytest.fixture(scope="module")
+def drift_flight(tmp_path_factory):
+    """A drifting gyro (all three axes), a biased accelerometer and a dipping field, set down
+    facing away from north."""
+    path = tmp_path_factory.mktemp("drift") / "flight.csv"
+    effects = [
+        "gyro_bias_drift:x=0.2,y=-0.15,z=0.6",
+        "accel_bias:x=0.12,y=-0.1,z=0.2",
+        "mag_inclination:deg=45",
+    ]
+    commands = commands_for(_schedule, DURATION_S)
+    simulate(
+        commands, DURATION_S, seed=7, effects=effects, heading_deg=HEADING_DEG
+    ).write_recording(path)
+    return path
+
+
+def test_a_drifting_yaw_gyro_is_read_from_the_compass_not_taken_for_soft_iron(drift_flight):
+    # The gyro-integrated yaw runs ahead of the compass by the ramp's integral, a bend in
+    # every heading segment: without its own column it was read as a soft-iron error. With
+    # it, the drift's large gain at rest must not bar the field's dip from the compass.
+    result = analyze(drift_flight, closed_loop=False)
+    assert sorted(result.verdict) == ["accel_bias", "gyro_bias_drift", "mag_inclination"]
+    drift = next(f for f in result.findings if f.effect == "gyro_bias_drift")
+    assert drift.parameters["z"] == pytest.approx(0.6, rel=0.25)
+    assert drift.parameters["x"] == pytest.approx(0.2, rel=0.25)
+
+
+def test_fits_that_are_not_physical_leave_their_test_places_to_the_next(drift_flight):
+    # Set down 100 deg from north, the heading at rest gains hugely as a compass offset,
+    # which is refused as a vehicle set down facing that way. Six such fits ahead of the
+    # gyro drift used to fill the round's six test places, and the search stopped there.
+    basis = Basis(load_flight(drift_flight))
+    stack = Stack(basis.channels)
+    crowd = [
+        CompassBias("compass_bias", f"copy {k}", ("deg",), "heading_rest", "heading")
+        for k in range(TESTED_PER_ROUND)
+    ]
+    drift = GyroBiasDrift("gyro_bias_drift", "", ("x", "y", "z"), "rest_p", "time")
+    selection = forward_select(stack, basis, [*crowd, drift])
+    assert [s.term.cand.label for s in selection.rounds[0][:TESTED_PER_ROUND]] == [
+        c.label for c in crowd
+    ]
+    assert [t.cand.effect for t in selection.terms] == ["gyro_bias_drift"]
+
+
+def test_the_level_at_rest_is_not_whitened_away(drift_flight):
+    # Landed, the gyros and accelerometers read their biases as a level. An AR(2) filter
+    # fitted to that residual took the level for a unit root and kept a small fraction of
+    # its chi-square (on a 150 s flight a 0.12 m/s^2 bias gained 25 instead of ~17000).
+    basis = Basis(load_flight(drift_flight))
+    stack = Stack(basis.channels)
+    for name in ("rest_p", "rest_q", "rest_ax", "rest_ay", "rest_az"):
+        ch = basis.channels[name]
+        prep = stack.preps[name]
+        level = np.full(ch.n, ch.y.mean())
+        kept = float(np.sum(prep.apply(level) ** 2))
+        assert kept == pytest.approx(ch.n * (ch.y.mean() / prep.sigma) ** 2, rel=0.1), name
