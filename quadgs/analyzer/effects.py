@@ -140,6 +140,16 @@ def thrust_columns(basis: Basis, d_thrust_N: np.ndarray) -> Columns:
 
 
 # ------------------------------------------------------------------------ thrust effects
+#: Largest thrust loss [fraction] a battery sag may reach by the end of a flight. Thrust
+#: effects of different shapes (a ramp, a step, a height profile) are nearly collinear near
+#: hover: fitted together as stand-ins for an effect the library misses, two of them can
+#: run to large opposite values (a 0.4 kg lighter vehicle with a 70 % weaker pack) that fit
+#: a small difference. A real pack loses a few percent in a flight of minutes.
+SAG_MAX_LOSS = 0.3
+#: Largest mass change [fraction of the nominal mass] read as a payload (see SAG_MAX_LOSS).
+MASS_MAX_FRACTION = 0.25
+
+
 @dataclass
 class BatterySag(Candidate):
     """Static curves scaled by ``1 - rate t`` (time since power-on) or ``1 - rate Q``
@@ -172,6 +182,11 @@ class BatterySag(Candidate):
             return "the thrust grows, a battery does not"
         if 2 * beta[0] * t_end < 0.01:
             return "under 1 % thrust lost by the end of the flight"
+        if 2 * beta[0] * t_end > SAG_MAX_LOSS:
+            return (
+                f"{100 * 2 * beta[0] * t_end:.0f} % thrust lost by the end of the flight: "
+                "no pack sags that far in one flight"
+            )
         return ""
 
 
@@ -294,6 +309,12 @@ class Mass(Candidate):
         return out, unc
 
     def implausible(self, basis, theta, beta, se):
+        limit_kg = MASS_MAX_FRACTION * basis.params.body.mass_kg
+        if abs(beta[0]) > limit_kg:
+            return (
+                f"{1000 * beta[0]:+.0f} g is more than {100 * MASS_MAX_FRACTION:.0f} % of the "
+                "vehicle: not a payload it carries or drops"
+            )
         return "under 10 g" if abs(beta[0]) < 0.010 else ""
 
     def sim_spec(self, params):
