@@ -52,7 +52,10 @@ CENTRE = 127
 
 HEIGHT_TOL_M = 0.02
 ATTITUDE_TOL_RAD = 0.025
-HORIZONTAL_TOL_M = 0.4
+# The horizontal position is the tilt integrated twice: the attitude tolerance alone would
+# allow metres over the 7.5 s flight. Measured 0.56 m since the v2 ground idle (0.012 rad of
+# pitch apart at most); the bound catches a board that flies off somewhere else.
+HORIZONTAL_TOL_M = 0.8
 PWM_MEAN_TOL_US = 2.0
 LANDING_TIME_TOL_S = 0.1
 RISE_JITTER_S = 2e-6

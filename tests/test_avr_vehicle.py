@@ -110,6 +110,9 @@ def test_latency_effect_delays_the_motors_not_the_pins() -> None:
             for _ in range(30):
                 vehicle.step()
             vehicle.receive(encode(Var.HEIGHT, 254) + encode(Var.MOTORS, 1))
+            for _ in range(3):  # armed on the floor: the pins carry the idle, no rotor turns
+                vehicle.step()
+            vehicle.receive(encode(Var.HEIGHT, 127))  # the stick rises: lift-off
             spin = None
             for _ in range(20):
                 _, truth = vehicle.step()
