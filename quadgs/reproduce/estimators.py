@@ -312,8 +312,9 @@ class LinearKalman(_Kalman):
     """Simple linear Kalman filter (eq 9.12) on ``X = (P, Q, R, phi, theta, psi)``.
 
     The model is the observable part of eq 6.8 driven by the PWM (its rate rows of B),
-    discretized with eq 6.11; the outputs ``(a_x, a_y, g_x, g_y, g_z, N_y)``. Stopped
-    motors (PWM 0, on the floor) count as the trim: the linear model knows no floor.
+    discretized with eq 6.11; the outputs ``(a_x, a_y, g_x, g_y, g_z, N_y)``. Stopped or
+    idling motors (PWM 0, or the v2 ground idle below every dead zone: on the floor) count
+    as the trim: the linear model knows no floor.
     """
 
     name = "linear_kalman"
@@ -330,6 +331,7 @@ class LinearKalman(_Kalman):
         # ZOH models by step length [us]: a recording at a telemetry divider has longer steps.
         self._models: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._pwm0 = np.asarray(hover.pwm0_us)
+        self._idle_us = params.firmware.ground_idle_us
         self._Q = np.diag(LINEAR_KF_Q) * params.firmware.period_s
         self._R = _r_diag(params, params.firmware.period_s, tuple(range(6)))
         super().__init__(params)
@@ -348,7 +350,7 @@ class LinearKalman(_Kalman):
             self._x = Ad @ self._x + Bd @ self._u
             self._P = Ad @ self._P @ Ad.T + self._Q * (dt / self.period_s)
         pwm = self._pwm0 if sample.pwm_us is None else np.asarray(sample.pwm_us, dtype=float)
-        self._u = np.where(pwm > 0, pwm - self._pwm0, 0.0)
+        self._u = np.where(pwm > self._idle_us, pwm - self._pwm0, 0.0)
         y = np.concatenate(
             [
                 np.asarray(sample.accel_mps2)[:2],
