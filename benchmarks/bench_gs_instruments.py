@@ -41,12 +41,11 @@ from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks.bench_gs_pilot import RAF_COUNTER, arm_and_climb
+from benchmarks.bench_gs_pilot import RAF_COUNTER, arm_and_climb, open_pad_page
 from quadgs.cli.dashboard import add_arguments
 from quadgs.groundstation import view as view_module
 from quadgs.groundstation.session import open_session
-from tests.gs_support import VehicleObserver, free_port, kill_from_page, launch_chromium
-from tests.test_gs_pilot_browser import FAKE_PAD
+from tests.gs_support import VehicleObserver, free_port, kill_from_page
 
 CHROME_COUNTS = ("LayoutCount", "RecalcStyleCount")
 CHROME_SECONDS = ("ScriptDuration", "LayoutDuration", "RecalcStyleDuration", "TaskDuration")
@@ -165,14 +164,8 @@ def main() -> int:
         try:
             vehicle.wait_line(lambda v: True, timeout_s=20.0)
             with sync_playwright() as p:
-                browser = launch_chromium(p)
-                context = browser.new_context(viewport={"width": 1600, "height": 1000})
-                context.add_init_script(FAKE_PAD)
-                page = context.new_page()
-                page.goto(session.dashboard.url)
-                page.locator("#quadgs-kill").wait_for(timeout=60_000)
-                page.wait_for_function("() => window.__quadgsPilotState?.padId", timeout=60_000)
-                cdp = context.new_cdp_session(page)
+                browser, page = open_pad_page(p, session.dashboard.url)
+                cdp = page.context.new_cdp_session(page)
                 cdp.send("Performance.enable")
                 arm_and_climb(page, vehicle)
                 page.evaluate(RAF_COUNTER)

@@ -36,15 +36,14 @@ from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks.bench_gs_pilot import arm_and_climb, press_button
+from benchmarks.bench_gs_pilot import arm_and_climb, open_pad_page, press_button
 from quadgs.cli.dashboard import add_arguments
 from quadgs.groundstation import view as view_module
 from quadgs.groundstation.session import open_session
 from quadgs.protocol.downlink import FullTelemetry, TelemetryDecoder
 from quadgs.protocol.uplink import MOTORS_KILL, Var, encode
 from quadgs.simulator.service import VehicleService
-from tests.gs_support import free_port, kill_from_page, launch_chromium, motors_stopped
-from tests.test_gs_pilot_browser import FAKE_PAD
+from tests.gs_support import free_port, kill_from_page, motors_stopped
 
 
 class KillProbe:
@@ -161,13 +160,7 @@ def main() -> int:
         try:
             vehicle.wait_line(lambda v: True, timeout_s=20.0)
             with sync_playwright() as p:
-                browser = launch_chromium(p)
-                context = browser.new_context(viewport={"width": 1600, "height": 1000})
-                context.add_init_script(FAKE_PAD)
-                page = context.new_page()
-                page.goto(session.dashboard.url)
-                page.locator("#quadgs-kill").wait_for(timeout=60_000)
-                page.wait_for_function("() => window.__quadgsPilotState?.padId", timeout=60_000)
+                browser, page = open_pad_page(p, session.dashboard.url)
                 sources = ("button", "pad") if args.source == "both" else (args.source,)
                 plan = [s for _ in range(args.kills) for s in sources]
                 for source in tqdm(plan, desc="kill", unit="kill"):

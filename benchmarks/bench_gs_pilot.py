@@ -44,6 +44,19 @@ RAF_COUNTER = """() => {
 }"""
 
 
+def open_pad_page(playwright, url: str):
+    """A 1600x1000 chromium tab on the dashboard at ``url`` with the fake pad connected,
+    returned once the page has its KILL button and sees the pad: ``(browser, page)``."""
+    browser = launch_chromium(playwright)
+    context = browser.new_context(viewport={"width": 1600, "height": 1000})
+    context.add_init_script(FAKE_PAD)
+    page = context.new_page()
+    page.goto(url)
+    page.locator("#quadgs-kill").wait_for(timeout=60_000)
+    page.wait_for_function("() => window.__quadgsPilotState?.padId", timeout=60_000)
+    return browser, page
+
+
 def arm_and_climb(page, vehicle: VehicleObserver) -> None:
     """ARM with the pad's left stick down, climb until the motors run, then let go."""
     pad(page, axes=[0.0, 1.0, 0.0, 0.0])
@@ -101,13 +114,7 @@ def main() -> int:
     try:
         vehicle.wait_line(lambda v: True, timeout_s=20.0)
         with sync_playwright() as p:
-            browser = launch_chromium(p)
-            context = browser.new_context(viewport={"width": 1600, "height": 1000})
-            context.add_init_script(FAKE_PAD)
-            page = context.new_page()
-            page.goto(dash.url)
-            page.locator("#quadgs-kill").wait_for(timeout=60_000)
-            page.wait_for_function("() => window.__quadgsPilotState?.padId", timeout=60_000)
+            browser, page = open_pad_page(p, dash.url)
             for source in ("button", "pad"):
                 trials = [
                     kill_latency(page, vehicle, source)
