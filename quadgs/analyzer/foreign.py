@@ -69,7 +69,9 @@ class ImportedLog:
         ]
         lines.append("Vehicle: " + (", ".join(f for f in facts if f) or "the log does not say"))
         if not ph.height_source:
-            lines.append("The log has no height: the flight cannot be located.")
+            lines.append(f"The flight cannot be located: {ph.no_height_reason}.")
+        elif not ph.airborne.any():
+            lines.append(f"Flight (from {ph.height_source}): never airborne.")
         else:
             takeoff = (
                 "before the log starts" if ph.takeoff_s is None else f"at {ph.takeoff_s:.1f} s"
@@ -180,6 +182,7 @@ def _import_json(table: FlightTable, ph: Phases, hover: list[dict[str, object]])
         "lacks": list(table.lacks),
         "phases": {
             "height_source": ph.height_source,
+            "no_height_reason": ph.no_height_reason,
             "takeoff_s": ph.takeoff_s,
             "landing_s": ph.landing_s,
             "airborne_s": ph.airborne_s,

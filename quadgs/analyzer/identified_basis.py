@@ -48,6 +48,8 @@ BLOCK_S = 2.0
 MIN_BLOCKS = 24
 #: Shortest block [s].
 MIN_BLOCK_S = 0.25
+#: Spread of the motor command shares below which every motor counts as equally loaded.
+EQUAL_SHARE = 0.001
 #: Smallest noise scale [arm thrust] of a block's moment imbalance: about what a healthy
 #: vehicle's motor spread and centre-of-mass offset leave (a simulated flight's blocks are
 #: far more alike than that, and would make every percent of imbalance look significant).
@@ -378,12 +380,18 @@ class IdentifiedBasis:
         share = s.u[air].mean(axis=0) / s.u[air].mean()
         if len(share) > 1:
             lo, hi = int(np.argmin(share)), int(np.argmax(share))
+            shares = ", ".join(f"{i + 1}: {x:.3f}" for i, x in enumerate(share))
+            # A simulator's symmetric vehicle gets the same command on every motor: there is
+            # no hardest-working motor to name.
+            ranking = (
+                "every motor gets the same command (within 0.1 %)"
+                if share[hi] - share[lo] < EQUAL_SHARE
+                else f"motor {hi + 1} works hardest ({100 * (share[hi] - 1):+.1f} %), motor "
+                f"{lo + 1} least ({100 * (share[lo] - 1):+.1f} %)"
+            )
             out.append(
                 "Motor command shares (each motor's mean command over the mean of all, the "
-                "log's numbering): "
-                + ", ".join(f"{i + 1}: {x:.3f}" for i, x in enumerate(share))
-                + f"; motor {hi + 1} works hardest ({100 * (share[hi] - 1):+.1f} %), motor "
-                f"{lo + 1} least ({100 * (share[lo] - 1):+.1f} %)."
+                f"log's numbering): {shares}; {ranking}."
             )
         if "thrust_cmd_n" in table and table.vehicle.mass_kg:
             cmd = np.interp(s.t_s, table["thrust_cmd_n"].t_s, table["thrust_cmd_n"].values)

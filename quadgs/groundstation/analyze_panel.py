@@ -19,6 +19,7 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -337,6 +338,19 @@ def verdict_markdown(snap: Snapshot) -> str:
     return f"{what}\n\n{head}"
 
 
+def _flight_line(phases: dict[str, object], at: Callable[[str, str], str]) -> str:
+    """Where the imported flight is in the air, or why it cannot be located."""
+    if not phases.get("height_source"):
+        reason = phases.get("no_height_reason") or "the log has no height"
+        return f"The flight cannot be located: {reason}."
+    if not phases.get("airborne_s"):
+        return f"Never airborne (height from {phases['height_source']})."
+    return (
+        f"Take-off {at('takeoff_s', 'before the log starts')}, landing "
+        f"{at('landing_s', 'after the log ends')} (height from {phases['height_source']})."
+    )
+
+
 def import_markdown(imported: dict[str, object], data: dict[str, object] | None = None) -> str:
     """A log of another flight stack: the verdict against the vehicle identified from it (or
     that it could not be identified); where it flies, what it has and lacks."""
@@ -369,9 +383,7 @@ def import_markdown(imported: dict[str, object], data: dict[str, object] | None 
     lines = [
         f"{what} (imported "
         f"{imported.get('kind')} log; {', '.join(f for f in facts if f) or 'vehicle not stated'}).",
-        f"Take-off {at('takeoff_s', 'before the log starts')}, landing "
-        f"{at('landing_s', 'after the log ends')} (height from "
-        f"{phases.get('height_source') or 'nowhere: the log has none'}).",  # type: ignore[union-attr]
+        _flight_line(phases, at),  # type: ignore[arg-type]
     ]
     for hover in phases.get("hovers", []):  # type: ignore[union-attr]
         means = ", ".join(f"{k} {_num(v)}" for k, v in hover["means"].items())

@@ -49,7 +49,8 @@ class Phases:
     Attributes
     ----------
     height_source : str
-        The channel used (``"height_mocap_m"``, ...), or ``""`` when the log has no height.
+        The channel used (``"height_mocap_m"``, ...), or ``""`` when the log has no height
+        that covers the flight.
     t_s : numpy.ndarray
         Times [s] of the height samples.
     height_m : numpy.ndarray
@@ -67,6 +68,9 @@ class Phases:
     ground_m : tuple of float
         The ground level [m] of the source at the start and at the end (a barometer drifts:
         the level in between is interpolated).
+    no_height_reason : str
+        Why no height source was used (``""`` when one was): none in the log, or which
+        heights there are and how little of the flight they cover.
     """
 
     height_source: str
@@ -78,6 +82,7 @@ class Phases:
     levels: tuple[tuple[float, float], ...]
     hovers: tuple[tuple[float, float], ...]
     ground_m: tuple[float, float]
+    no_height_reason: str = ""
 
     @property
     def airborne_s(self) -> float:
@@ -120,18 +125,46 @@ def _smooth(t_s: np.ndarray, x: np.ndarray, span_s: float) -> np.ndarray:
     return (c[hi] - c[lo]) / np.maximum(hi - lo, 1)
 
 
-def _height_source(table: FlightTable) -> tuple[str, float, float] | None:
-    """The first of :data:`HEIGHT_SOURCES` the log has over the whole flight."""
+def _flight_span_s(table: FlightTable) -> tuple[float, float]:
+    """The span [s] a height must cover: the armed time where the log says when it was armed
+    (an estimator often starts publishing after the log does, while still disarmed), else
+    the whole log."""
     lo, hi = table.span_s
+    if "armed" in table:
+        armed = table["armed"]
+        on = np.flatnonzero(np.asarray(armed.values, bool))
+        if on.size:
+            last = on[-1] + 1
+            end = hi if last >= len(armed.t_s) else float(armed.t_s[last])
+            return float(armed.t_s[on[0]]), end
+    return lo, hi
+
+
+def _height_source(table: FlightTable) -> tuple[tuple[str, float, float] | None, str]:
+    """The first of :data:`HEIGHT_SOURCES` the log has over the whole flight, or None and
+    why none is."""
+    lo, hi = _flight_span_s(table)
+    short = []
     for name, sign, margin in HEIGHT_SOURCES:
         if name not in table:
             continue
         series = table[name]
         values = series.values[:, 2] if series.values.ndim == 2 else series.values
         ok = np.isfinite(values)
-        if ok.sum() >= 10 and np.ptp(series.t_s[ok]) >= MIN_COVER * (hi - lo):
-            return name, sign, margin
-    return None
+        if ok.sum() < 10:
+            short.append(f"{name} has {int(ok.sum())} samples")
+            continue
+        t = series.t_s[ok]
+        covered = max(0.0, min(t[-1], hi) - max(t[0], lo))
+        if covered >= MIN_COVER * (hi - lo):
+            return (name, sign, margin), ""
+        short.append(f"{name} covers {t[0]:.1f}-{t[-1]:.1f} s")
+    if not short:
+        return None, "the log has no height"
+    return None, (
+        f"no height covers {100 * MIN_COVER:.0f} % of the flight ({lo:.1f}-{hi:.1f} s): "
+        + "; ".join(short)
+    )
 
 
 def locate_phases(table: FlightTable) -> Phases:
@@ -147,10 +180,10 @@ def locate_phases(table: FlightTable) -> Phases:
     Phases
         With ``height_source == ""`` and nothing airborne when the log has no height.
     """
-    source = _height_source(table)
+    source, reason = _height_source(table)
     if source is None:
         empty = np.zeros(0)
-        return Phases("", empty, empty, np.zeros(0, bool), None, None, (), (), (0.0, 0.0))
+        return Phases("", empty, empty, np.zeros(0, bool), None, None, (), (), (0.0, 0.0), reason)
     name, sign, margin = source
     series = table[name]
     values = series.values[:, 2] if series.values.ndim == 2 else series.values

@@ -43,6 +43,7 @@ TOPICS = (
     "trajectory_setpoint",
     "vehicle_land_detected",
     "vehicle_status",
+    "vtol_vehicle_status",
 )
 #: PX4's vehicle_status.nav_state values (msg/vehicle_status.msg).
 NAV_STATES: Mapping[int, str] = {
@@ -72,6 +73,17 @@ MAV_TYPES: Mapping[int, tuple[int, str]] = {
     14: (8, "octorotor"),
     15: (3, "tricopter"),
 }
+#: MAV_TYPE of VTOLs: the frame in words. Their hover rotors are a multirotor; which outputs
+#: drive them is in VT_MOT_ID (older PX4) or in the control-allocation rotors.
+VTOL_TYPES: Mapping[int, str] = {
+    19: "VTOL tailsitter (duo)",
+    20: "VTOL tailsitter (quad)",
+    21: "VTOL tiltrotor",
+    22: "standard VTOL (hover rotors and a pusher)",
+    23: "VTOL tailsitter",
+}
+#: vtol_vehicle_status.vehicle_vtol_state while it hovers as a multirotor (PX4 1.13 on).
+VTOL_STATE_MC = 3
 #: distance_sensor.orientation of a sensor looking down (ROTATION_DOWNWARD_FACING).
 ORIENTATION_DOWN = 25
 #: Full scale of a UAVCAN ESC's raw command (actuator_outputs on the UAVCAN instance).
@@ -196,11 +208,11 @@ def _vec(*names: str) -> tuple[tuple[str, ...], ...]:
     return tuple((n,) for n in names)
 
 
-def _active_outputs(log: object, count: int) -> tuple[int, Mapping[str, np.ndarray]] | None:
-    """The actuator_outputs instance whose first ``count`` outputs change during the log."""
+def _active_outputs(log: object, outputs: list[int]) -> tuple[int, Mapping[str, np.ndarray]] | None:
+    """The actuator_outputs instance whose ``outputs`` (0-based) all change during the log."""
     best = None
     for k, data in enumerate(_instances(log, "actuator_outputs")):
-        cols = [f"output[{i}]" for i in range(count)]
+        cols = [f"output[{i}]" for i in outputs]
         if not all(c in data for c in cols):
             continue
         spread = min(float(np.ptp(data[c])) for c in cols)
@@ -242,9 +254,21 @@ def read_ulog(path: str | os.PathLike, progress: Progress | None = None) -> Flig
     if mav_type in MAV_TYPES:
         motor_count, frame = MAV_TYPES[mav_type]
         facts_from.append(f"{motor_count} motors, {frame}: MAV_TYPE {mav_type}")
+    hover_outputs = None
+    if mav_type in VTOL_TYPES:
+        frame = VTOL_TYPES[mav_type]
+        facts_from.append(f"{frame}: MAV_TYPE {mav_type}")
+        hover_outputs = _vtol_hover_outputs(params)
+        if hover_outputs is not None:
+            motor_count = len(hover_outputs)
+            facts_from.append(
+                f"{motor_count} hover motors on outputs "
+                f"{', '.join(str(i + 1) for i in hover_outputs)}: VT_MOT_ID"
+            )
     rotor_count = int(params.get("CA_ROTOR_COUNT", 0))
     if rotor_count:
         motor_count = rotor_count
+        hover_outputs = None
         facts_from.append(f"{rotor_count} motors: CA_ROTOR_COUNT")
     esc = _first(log, "esc_status")
     if motor_count is None and esc is not None:
@@ -261,10 +285,11 @@ def read_ulog(path: str | os.PathLike, progress: Progress | None = None) -> Flig
             _vec(*[f"control[{i}]" for i in range(motor_count)]),
         )
     elif motor_count:
-        found = _active_outputs(log, motor_count)
+        outputs = hover_outputs or list(range(motor_count))
+        found = _active_outputs(log, outputs)
         if found is not None:
             k, data = found
-            raw = np.stack([data[f"output[{i}]"] for i in range(motor_count)], axis=1)
+            raw = np.stack([data[f"output[{i}]"] for i in outputs], axis=1)
             raw = raw.astype(float)
             if np.max(raw) > 2200.0:
                 cmd, how = raw / UAVCAN_FULL_SCALE, f"/ {UAVCAN_FULL_SCALE:g} (UAVCAN raw)"
@@ -273,9 +298,12 @@ def read_ulog(path: str | os.PathLike, progress: Progress | None = None) -> Flig
                 hi = float(params.get("PWM_MAX", params.get("PWM_MAIN_MAX", 2000.0)))
                 cmd = np.clip((raw - lo) / (hi - lo), 0.0, 1.0)
                 how = f"PWM {lo:g}..{hi:g} us to 0..1"
-            b.series["motor_cmd"] = Series(
-                b.t(data), cmd, f"actuator_outputs[{k}].output[0..{motor_count - 1}] {how}"
+            which = (
+                f"output[{','.join(str(i) for i in outputs)}]"
+                if hover_outputs
+                else f"output[0..{motor_count - 1}]"
             )
+            b.series["motor_cmd"] = Series(b.t(data), cmd, f"actuator_outputs[{k}].{which} {how}")
     if esc is not None:
         n_esc = int(np.max(esc["esc_count"]))
         for channel, field in (
@@ -305,6 +333,7 @@ def read_ulog(path: str | os.PathLike, progress: Progress | None = None) -> Flig
     bat = _first(log, "battery_status")
     b.add("battery_v", bat, "battery_status", (("voltage_v", "voltage_filtered_v"),))
     b.add("battery_a", bat, "battery_status", (("current_a", "current_filtered_a"),))
+    warnings += _unmeasured_current(b.series)
 
     att = _first(log, "vehicle_attitude")
     if b.add("attitude_q", att, "vehicle_attitude", _vec("q[0]", "q[1]", "q[2]", "q[3]")):
@@ -390,6 +419,8 @@ def read_ulog(path: str | os.PathLike, progress: Progress | None = None) -> Flig
                 events.append(Event(float(t[i]), "armed" if a[i] else "disarmed"))
 
     warnings += _current_check(b.series)
+    if mav_type in VTOL_TYPES:
+        warnings += _vtol_forward_flight(b, _first(log, "vtol_vehicle_status"))
     info = log.msg_info_dict  # type: ignore[attr-defined]
     origin = f"ULog timestamp {origin_us} us"
     if "ver_hw" in info:
@@ -431,6 +462,52 @@ def _geometry(params: Mapping[str, float], motor_count: int | None) -> dict[str,
     # PX4's moment coefficient KM is positive for a rotor turning counter-clockwise.
     spin = np.array([-np.sign(params.get(f"CA_ROTOR{i}_KM", 0.05)) for i in range(motor_count)])
     return {"motor_position_m": pos, "motor_spin": spin}
+
+
+def _vtol_hover_outputs(params: Mapping[str, float]) -> list[int] | None:
+    """The 0-based outputs of a VTOL's hover rotors from VT_MOT_ID (digits 1-8, e.g. 5678)."""
+    code = int(params.get("VT_MOT_ID", 0))
+    digits = [int(c) for c in str(code)] if code > 0 else []
+    if not digits or any(not 1 <= d <= 8 for d in digits) or len(set(digits)) != len(digits):
+        return None
+    return [d - 1 for d in digits]
+
+
+def _vtol_forward_flight(b: _Builder, status: Mapping[str, np.ndarray] | None) -> list[str]:
+    """Say how long a VTOL flew outside multicopter mode: the multirotor model does not
+    describe a wing or a transition, so findings in that time are not the hover rotors'."""
+    if status is None:
+        return []
+    if "vehicle_vtol_state" in status:
+        other = status["vehicle_vtol_state"].astype(int) != VTOL_STATE_MC
+        how = "vtol_vehicle_status.vehicle_vtol_state"
+    elif "vtol_in_rw_mode" in status:
+        other = status["vtol_in_rw_mode"].astype(int) == 0
+        how = "vtol_vehicle_status.vtol_in_rw_mode"
+    else:
+        return []
+    t = b.t(status)
+    if not other.any() or len(t) < 2:
+        return []
+    step = np.diff(t, append=t[-1])
+    return [
+        f"a VTOL: {float(np.sum(step[other])):.0f} s of the log are fixed-wing flight or "
+        f"transition ({how}), where only the multirotor part of the model holds"
+    ]
+
+
+def _unmeasured_current(series: dict[str, Series]) -> list[str]:
+    """PX4 writes a battery current of exactly -1 A when it does not measure one: such samples
+    are no reading, and a channel of only them is dropped."""
+    bat = series.get("battery_a")
+    if bat is None:
+        return []
+    values = np.where(bat.values == -1.0, np.nan, bat.values.astype(float))
+    if np.isfinite(values).any():
+        series["battery_a"] = Series(bat.t_s, values, bat.source)
+        return []
+    del series["battery_a"]
+    return [f"no battery current: {bat.source} is -1 A (PX4's 'not measured') throughout"]
 
 
 def _current_check(series: Mapping[str, Series]) -> list[str]:
