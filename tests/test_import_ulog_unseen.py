@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from quadgs.analyzer.core import analyze
 from quadgs.analyzer.foreign import locate_import
 from quadgs.importers.detect import import_log
 from quadgs.importers.ulog_encode import ULogWriter
@@ -137,3 +138,12 @@ def test_a_height_that_starts_late_is_judged_against_the_armed_time(tmp_path):
     assert any(
         "cannot be located" in line and "position_ned_m covers 7.0-" in line for line in lines
     ), lines
+
+
+def test_a_log_whose_vehicle_cannot_be_identified_gets_no_verdict(tmp_path):
+    result = analyze(_fly(_writer(), tmp_path / "bench.ulg", 14.0, lambda t: 0.0))
+    summary = result.summary()
+    assert "No verdict: the vehicle could not be identified" in summary, summary
+    assert "nothing significant is missing" not in summary, summary
+    saved = result.to_json()
+    assert saved["verdict"] == [] and "identified" in saved["no_model_reason"]

@@ -151,6 +151,7 @@ def unidentified(
         notes=[],
         read_warnings=warnings,
         context=log.lines(),
+        no_model_reason="the vehicle could not be identified from the log",
     )
     if report_dir is not None:
         result.report_files = [log.plot(report_dir)]

@@ -103,6 +103,9 @@ class AnalysisResult:
     context: list[str] = field(default_factory=list)
     #: The nominal model the flight was compared with (:mod:`quadgs.analyzer.nominal`).
     nominal: object | None = None
+    #: Why no nominal model could be had (a log too short or too still to identify its
+    #: vehicle from): then nothing was compared and there is no verdict. "" otherwise.
+    no_model_reason: str = ""
 
     @property
     def verdict(self) -> list[str]:
@@ -130,6 +133,7 @@ class AnalysisResult:
             "notes": self.notes,
             "warnings": self.read_warnings,
             "report_files": self.report_files,
+            **({"no_model_reason": self.no_model_reason} if self.no_model_reason else {}),
         }
 
     def write_json(
@@ -147,6 +151,9 @@ class AnalysisResult:
             *self.context,
             *(f"Note: {w}" for w in self.read_warnings),
         ]
+        if self.no_model_reason:
+            lines.append(f"No verdict: {self.no_model_reason}, so nothing was compared.")
+            return "\n".join(lines)
         model = "the nominal model"
         if getattr(self.nominal, "kind", "") == IDENTIFIED:
             model = "the identified model"
