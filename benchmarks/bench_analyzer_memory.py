@@ -30,11 +30,15 @@ BAD_LINE = 1487
 def _flight(path: Path) -> None:
     from quadgs.analyzer.scenarios import _flight as schedule_of
     from quadgs.analyzer.scenarios import _hover, commands_for
+    from quadgs.effects import parse_effects
     from quadgs.simulator.batch import simulate
 
     schedule = schedule_of(2.0, FLIGHT_S - 5.0, _hover(0.5))
     result = simulate(
-        commands_for(schedule, FLIGHT_S), FLIGHT_S, seed=7, effects=["battery_sag:rate_per_s=2e-4"]
+        commands_for(schedule, FLIGHT_S),
+        FLIGHT_S,
+        seed=7,
+        effects=parse_effects(["battery_sag:rate_per_s=2e-4"]),
     )
     result.write_recording(path)
 

@@ -23,6 +23,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     from quadgs.analyzer.core import analyze
     from quadgs.analyzer.scenarios import commands_for, scenarios
+    from quadgs.effects import parse_effects
     from quadgs.protocol.recording import read_recording
     from quadgs.simulator.batch import simulate
 
@@ -31,7 +32,7 @@ def main(argv: list[str] | None = None) -> int:
         path = Path(tmp) / "long_hover.csv"
         cmds = commands_for(scen.schedule, scen.duration_s)
         simulate(
-            cmds, scen.duration_s, seed=7, effects=["battery_sag:rate_per_s=0.0002"]
+            cmds, scen.duration_s, seed=7, effects=parse_effects(["battery_sag:rate_per_s=0.0002"])
         ).write_recording(path)
         t0 = time.perf_counter()
         read_recording(path)

@@ -63,6 +63,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     from quadgs.analyzer.core import analyze
     from quadgs.analyzer.scenarios import commands_for
+    from quadgs.effects import parse_effects
     from quadgs.groundstation.analyze_panel import AnalysisRunner
     from quadgs.simulator.batch import simulate
 
@@ -74,7 +75,10 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         rec = Path(tmp) / "flight.csv"
         flight = simulate(
-            commands_for(schedule, 60.0), 60.0, seed=3, effects=["mass:delta_kg=0.05"]
+            commands_for(schedule, 60.0),
+            60.0,
+            seed=3,
+            effects=parse_effects(["mass:delta_kg=0.05"]),
         )
         flight.write_recording(rec)
         analyze(rec, closed_loop=False)  # warm the numba cache outside the timing

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
+from quadgs.effects import parse_effects
 from quadgs.simulator import plant
 from quadgs.simulator.batch import Variant, simulate, simulate_many
 from quadgs.simulator.commands import Command
@@ -151,7 +152,7 @@ def main() -> None:
     compiled_cpu = min(_plant_compiled(FLIGHT_S) for _ in range(3))
 
     effects = [(f"mass:delta_kg={0.005 * k}",) for k in range(args.variants)]
-    variants = [Variant(effects=e) for e in effects]
+    variants = [Variant(effects=parse_effects(e)) for e in effects]
     many1 = _timed(lambda: simulate_many(cmds, FLIGHT_S, variants), 2)
     many2 = _timed(lambda: simulate_many(cmds, FLIGHT_S, variants, workers=2), 2)
 

@@ -175,7 +175,7 @@ COMPARED: dict[str, dict[str, float]] = {
 
 def draw_effects(rng) -> list[str]:
     """3 to 7 distinct effects with drawn parameters, as simulator specs."""
-    from quadgs.simulator.effects import EFFECT_IDS, make_effect
+    from quadgs.effects import EFFECT_IDS, make_effect
 
     ids = [e for e in EFFECT_IDS if e in MULTI_DRAWS]
     count = int(rng.integers(3, 8))
@@ -234,6 +234,7 @@ def flyable_effects(job: dict[str, object], script, heading_deg: float) -> tuple
     number of draws rejected before it."""
     import numpy as np
 
+    from quadgs.effects import parse_effects
     from quadgs.simulator.batch import simulate
 
     mids = [0.5 * (s.start_s + s.end_s) for s in script.segments if s.kind != "ground"]
@@ -243,7 +244,7 @@ def flyable_effects(job: dict[str, object], script, heading_deg: float) -> tuple
             script.commands(),
             script.duration_s,
             seed=int(job["seed"]),  # type: ignore[call-overload]
-            effects=effects,
+            effects=parse_effects(effects),
             heading_deg=heading_deg,
             truth=True,
         )
@@ -262,7 +263,7 @@ def hidden_reason(effect_id: str, params: dict[str, float], heading_deg: float) 
     (b + d), the same as a compass bias; away from north, a constant compass offset is one
     more unknown beside the heading the vehicle was set down at. The range finder's scale,
     and an offset that reads low, are not observable in this telemetry
-    (the registry entry in ``quadgs.analyzer.registry``).
+    (its module in ``quadgs.effects``).
     """
     north = abs(heading_deg) < 1.0
     if effect_id == "compass_soft_iron" and north:
@@ -357,6 +358,7 @@ def run_job(job: dict[str, object], out_dir: str) -> dict[str, object]:
     """Simulate, write, analyze one flight; returns the verdict and the main finding."""
     from quadgs.analyzer.core import analyze
     from quadgs.analyzer.scenarios import commands_for, scenarios
+    from quadgs.effects import parse_effects
     from quadgs.simulator.batch import simulate
 
     if "script_seed" in job:
@@ -382,7 +384,11 @@ def run_job(job: dict[str, object], out_dir: str) -> dict[str, object]:
     path = Path(out_dir) / name
     t0 = time.perf_counter()
     simulate(
-        cmds, duration_s, seed=int(job["seed"]), effects=job["effects"], heading_deg=heading
+        cmds,
+        duration_s,
+        seed=int(job["seed"]),
+        effects=parse_effects(job["effects"]),
+        heading_deg=heading,
     ).write_recording(path)
     from quadgs.errors import QuadgsError
 
@@ -533,7 +539,7 @@ def table(rows: list[dict[str, object]]) -> str:
 
 def _spec_values(spec: str) -> tuple[str, dict[str, float]]:
     """The id and every parameter (defaults filled in) of a simulator spec."""
-    from quadgs.simulator.effects import parse_effect
+    from quadgs.effects import parse_effect
 
     effect = parse_effect(spec)
     values = effect.parameters

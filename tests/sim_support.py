@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from quadgs.effects import parse_effects
 from quadgs.protocol.uplink import Var
 from quadgs.simulator import plant
 from quadgs.simulator.commands import Command
@@ -38,7 +39,7 @@ class PlantRig:
     """The plant alone, stepped tick by tick with servo widths chosen by the test."""
 
     def __init__(self, effects=(), x=None, ground: bool = True) -> None:
-        self.model = build_model(effects)
+        self.model = build_model(parse_effects(effects))
         self.x = plant.rest_state(model=self.model) if x is None else np.array(x, dtype=float)
         self.ground = ground
         self.hist = np.zeros((plant.SERVO_HISTORY, 4), dtype=np.int64)

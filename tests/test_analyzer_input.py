@@ -8,6 +8,7 @@ import pytest
 
 from quadgs.analyzer.scenarios import commands_for
 from quadgs.cli import main
+from quadgs.effects import parse_effects
 from quadgs.protocol.uplink import Var
 from quadgs.simulator.batch import simulate
 
@@ -26,7 +27,9 @@ EXTRA_MASS_KG = 0.08
 def good_lines(tmp_path_factory):
     path = tmp_path_factory.mktemp("rec") / "good.csv"
     effects = [f"mass:delta_kg={EXTRA_MASS_KG}"]
-    simulate(commands_for(_schedule, 22.0), 22.0, seed=1, effects=effects).write_recording(path)
+    simulate(
+        commands_for(_schedule, 22.0), 22.0, seed=1, effects=parse_effects(effects)
+    ).write_recording(path)
     return path.read_text().splitlines(keepends=True)
 
 

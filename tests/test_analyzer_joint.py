@@ -5,10 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from quadgs.analyzer.effects import BatterySag, Mass
 from quadgs.analyzer.flight import load_flight
 from quadgs.analyzer.model import Basis
 from quadgs.analyzer.scenarios import commands_for
+from quadgs.effects.battery_sag import BatterySag
+from quadgs.effects.mass import Mass
 from quadgs.simulator.batch import simulate
 from quadgs.simulator.params import NOMINAL
 

@@ -6,12 +6,14 @@ import numpy as np
 import pytest
 
 from quadgs.analyzer.core import analyze
-from quadgs.analyzer.effects import CompassBias, GyroBiasDrift
 from quadgs.analyzer.fit import Stack
 from quadgs.analyzer.flight import load_flight
 from quadgs.analyzer.model import Basis
 from quadgs.analyzer.scenarios import commands_for
 from quadgs.analyzer.select import TESTED_PER_ROUND, forward_select
+from quadgs.effects import parse_effects
+from quadgs.effects.compass_bias import CompassBias
+from quadgs.effects.gyro_bias_drift import GyroBiasDrift
 from quadgs.simulator.batch import simulate
 
 DURATION_S = 45.0
@@ -42,7 +44,7 @@ def drift_flight(tmp_path_factory):
     ]
     commands = commands_for(_schedule, DURATION_S)
     simulate(
-        commands, DURATION_S, seed=7, effects=effects, heading_deg=HEADING_DEG
+        commands, DURATION_S, seed=7, effects=parse_effects(effects), heading_deg=HEADING_DEG
     ).write_recording(path)
     return path
 

@@ -10,6 +10,7 @@ import pytest
 from quadgs.analyzer.core import analyze
 from quadgs.analyzer.registry import tie_between
 from quadgs.analyzer.scenarios import commands_for
+from quadgs.effects import parse_effects
 from quadgs.simulator.batch import simulate
 from quadgs.simulator.commands import read_commands
 
@@ -17,7 +18,7 @@ from quadgs.simulator.commands import read_commands
 def _fly(tmp_path, commands, duration_s, effects, seed, heading_deg=0.0, name="flight.csv"):
     path = tmp_path / name
     simulate(
-        commands, duration_s, seed=seed, effects=effects, heading_deg=heading_deg
+        commands, duration_s, seed=seed, effects=parse_effects(effects), heading_deg=heading_deg
     ).write_recording(path)
     return path
 

@@ -8,13 +8,14 @@ import numpy as np
 import pytest
 
 from quadgs.analyzer.core import analyze
-from quadgs.analyzer.effects import Mass
 from quadgs.analyzer.fit import level_innovations
 from quadgs.analyzer.flight import load_flight
 from quadgs.analyzer.model import Basis, Channel
 from quadgs.analyzer.registry import library
 from quadgs.analyzer.scenarios import commands_for
 from quadgs.cli import main
+from quadgs.effects import parse_effects
+from quadgs.effects.mass import Mass
 from quadgs.simulator.batch import simulate
 
 DURATION_S = 45.0
@@ -35,7 +36,9 @@ def commands():
 
 def _flight(tmp_path, commands, effects, seed):
     path = tmp_path / "flight.csv"
-    simulate(commands, DURATION_S, seed=seed, effects=effects, truth=True).write_recording(path)
+    simulate(
+        commands, DURATION_S, seed=seed, effects=parse_effects(effects), truth=True
+    ).write_recording(path)
     return path
 
 
@@ -135,7 +138,11 @@ def test_compass_bias_is_read_from_a_start_facing_north(tmp_path, commands):
 def test_soft_iron_is_seen_in_the_take_off_turn_from_a_start_facing_away(tmp_path, commands):
     path = tmp_path / "flight.csv"
     simulate(
-        commands, DURATION_S, seed=4, effects=["compass_soft_iron:a=10,c=0"], heading_deg=-120.0
+        commands,
+        DURATION_S,
+        seed=4,
+        effects=parse_effects(["compass_soft_iron:a=10,c=0"]),
+        heading_deg=-120.0,
     ).write_recording(path)
     result = analyze(path, closed_loop=False)
     # The rest heading, 120 deg from north, is a start facing away, not a compass offset.

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import pytest
 
+from quadgs.effects import parse_effects
 from quadgs.errors import QuadgsError
 from quadgs.protocol.downlink import BasicTelemetry, LineSplitter, StatusLine, TelemetryParser
 from quadgs.protocol.uplink import Var, encode
@@ -106,7 +107,7 @@ def test_latency_effect_delays_the_motors_not_the_pins() -> None:
     from quadgs.simulator.avr import AvrVehicle
 
     def first_pulse_and_spin_s(effects: list[str]) -> tuple[float, float]:
-        with AvrVehicle(effects=effects, record_pulses=True) as vehicle:
+        with AvrVehicle(effects=parse_effects(effects), record_pulses=True) as vehicle:
             for _ in range(30):
                 vehicle.step()
             vehicle.receive(encode(Var.HEIGHT, 254) + encode(Var.MOTORS, 1))

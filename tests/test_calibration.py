@@ -15,6 +15,7 @@ from quadgs.analyzer.evidence import finding_evidence
 from quadgs.analyzer.registry import library
 from quadgs.analyzer.scenarios import commands_for
 from quadgs.cli import main
+from quadgs.effects import parse_effects
 from quadgs.groundstation.analyze_panel import load_image
 from quadgs.protocol.recording import read_recording
 from quadgs.simulator.calibration import (
@@ -24,7 +25,7 @@ from quadgs.simulator.calibration import (
     model_id,
 )
 from quadgs.simulator.commands import as_commands, write_commands
-from quadgs.simulator.effects import build_model, parse_effects
+from quadgs.simulator.effects import build_model
 from quadgs.simulator.params import NOMINAL
 from tests.sim_support import PAYLOAD_HOVER_S, payload_hover
 

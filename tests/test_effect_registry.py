@@ -13,8 +13,9 @@ from quadgs.analyzer.model import Basis
 from quadgs.analyzer.registry import ANALYSES, BY_ID, RegistryError, check, entries, library
 from quadgs.analyzer.scenarios import commands_for
 from quadgs.cli import main
+from quadgs.effects import EFFECT_IDS, REGISTRY, parse_effect
 from quadgs.simulator.batch import simulate
-from quadgs.simulator.effects import EFFECT_IDS, REGISTRY, EffectError, parse_effect
+from quadgs.simulator.effects import EffectError
 
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "effects.md"
 

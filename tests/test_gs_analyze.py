@@ -11,6 +11,7 @@ import pytest
 import viser
 
 from quadgs.analyzer.scenarios import commands_for
+from quadgs.effects import parse_effects
 from quadgs.groundstation.analyze_panel import (
     NO_RECORDING,
     AnalysisRunner,
@@ -34,7 +35,9 @@ def flights(tmp_path_factory):
     """The recorder's directory with a payload flight in it."""
     folder = tmp_path_factory.mktemp("recordings")
     commands = commands_for(payload_hover, DURATION_S)
-    flight = simulate(commands, DURATION_S, seed=5, effects=["mass:delta_kg=0.08"], truth=True)
+    flight = simulate(
+        commands, DURATION_S, seed=5, effects=parse_effects(["mass:delta_kg=0.08"]), truth=True
+    )
     flight.write_recording(folder / "payload.csv")
     return folder
 

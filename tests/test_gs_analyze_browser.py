@@ -10,6 +10,7 @@ import time
 import pytest
 
 from quadgs.analyzer.scenarios import commands_for
+from quadgs.effects import parse_effects
 from quadgs.simulator.batch import simulate
 from tests.gs_support import (
     CHROMIUM,
@@ -67,7 +68,7 @@ def test_analyze_panel_runs_a_recording_and_shows_the_verdict(tmp_path):
     record_dir.mkdir()
     commands = commands_for(_schedule, DURATION_S)
     simulate(
-        commands, DURATION_S, seed=5, effects=["mass:delta_kg=0.08"], truth=True
+        commands, DURATION_S, seed=5, effects=parse_effects(["mass:delta_kg=0.08"]), truth=True
     ).write_recording(record_dir / "payload.csv")
     dash = start_dashboard(["--record", str(record_dir)])
     try:

@@ -14,22 +14,41 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1] / "quadgs"
 
-# Lower numbers are lower layers; a package may import its own modules and any lower layer.
-# The longest matching name gives a module's layer, so a module can sit above its package.
+# Lower numbers are lower layers; a package may import any lower layer, and its own modules
+# at the same or a lower layer. The longest matching name gives a module's layer, so a module
+# can sit above (or below) the rest of its package.
 LAYERS: dict[str, int] = {
     "quadgs.errors": 0,
     "quadgs.protocol": 1,
     "quadgs.simulator": 2,
     "quadgs.importers": 3,
     "quadgs.reproduce": 4,
-    "quadgs.analyzer": 4,
-    "quadgs.runner": 5,
-    "quadgs.groundstation": 6,
-    "quadgs.mavlink": 7,
+    # The analyzer's candidate machinery: what an effect module builds its candidates and its
+    # analysis from (the Candidate base and shared columns, the analysis types, the flight, its
+    # residual bases and the experiments a tie names). Below quadgs.effects, which imports it.
+    "quadgs.analyzer.errors": 4,
+    "quadgs.analyzer.limits": 4,
+    "quadgs.analyzer.flight": 4,
+    "quadgs.analyzer.model": 4,
+    "quadgs.analyzer.effects": 4,
+    "quadgs.analyzer.effect_analysis": 4,
+    "quadgs.analyzer.scenarios": 4,
+    "quadgs.analyzer.experiments": 4,
+    # One module per effect: the simulator's definition and the analyzer's candidates and
+    # analysis together, so above both halves' base types.
+    "quadgs.effects": 5,
+    # Turns an analysis's findings into effects by id: it reads the registry.
+    "quadgs.simulator.calibration": 6,
+    # The rest of the analyzer works on the whole set of effects (the library, selection, the
+    # docs page) or on the calibrated twin (the closed-loop replay).
+    "quadgs.analyzer": 7,
+    "quadgs.runner": 8,
+    "quadgs.groundstation": 9,
+    "quadgs.mavlink": 10,
     # The dashboard's assembly: vehicle, link, station, page and the MAVLink endpoint beside it.
-    "quadgs.groundstation.session": 8,
-    "quadgs.cli": 9,
-    "quadgs.__main__": 10,
+    "quadgs.groundstation.session": 11,
+    "quadgs.cli": 12,
+    "quadgs.__main__": 13,
 }
 
 
@@ -65,6 +84,10 @@ def _package(module: str) -> str:
     return best
 
 
+def _top(name: str) -> str:
+    return ".".join(name.split(".")[:2])
+
+
 def test_every_package_has_a_layer():
     unknown = sorted({m for m in _graph() if m != "quadgs" and not _package(m)})
     assert not unknown, f"add these to LAYERS in {Path(__file__).name}: {unknown}"
@@ -78,7 +101,10 @@ def test_no_package_imports_upwards_or_sideways():
             continue
         for dep in deps:
             there = _package(dep)
-            if there and there != here and LAYERS[there] >= LAYERS[here]:
+            if not there or there == here:
+                continue
+            same_package = _top(there) == _top(here)
+            if LAYERS[there] > LAYERS[here] or (LAYERS[there] == LAYERS[here] and not same_package):
                 bad.append(f"{module} imports {dep}")
     assert not bad, "\n".join(sorted(bad))
 

@@ -7,16 +7,10 @@ import math
 import numpy as np
 import pytest
 
+from quadgs.effects import EFFECT_IDS, make_effect, parse_effect, parse_effects
 from quadgs.errors import QuadgsError
 from quadgs.simulator import plant, sensors
-from quadgs.simulator.effects import (
-    EFFECT_IDS,
-    Effect,
-    EffectError,
-    build_model,
-    make_effect,
-    parse_effect,
-)
+from quadgs.simulator.effects import Effect, EffectError, build_model
 from quadgs.simulator.params import NOMINAL
 from tests.test_sim_sensors import _state
 
@@ -63,6 +57,10 @@ def _read(model, x, dx=None, t_s=0.0):
     dx = np.zeros(plant.STATE_SIZE) if dx is None else dx
     mag = sensors.sense(x, dx, t_s, model, np.zeros(sensors.NOISE_SIZE), adc)
     return adc, mag
+
+
+def _model(specs: list[str]) -> np.ndarray:
+    return build_model(parse_effects(specs))
 
 
 NOMINAL_MODEL = build_model()
@@ -127,7 +125,7 @@ def test_unknown_id_message_lists_all_known_ids():
 
 
 def test_ground_effect_adds_thrust_near_the_floor_only():
-    model = build_model(["ground_effect:k=1.0"])
+    model = _model(["ground_effect:k=1.0"])
     low, high = _hover(h=0.15), _hover(h=5.0)
     up_low = -_deriv(model, low)[plant.X_VEL + 2]
     up_nominal = -_deriv(NOMINAL_MODEL, low)[plant.X_VEL + 2]
@@ -142,10 +140,10 @@ def test_battery_sag_scales_the_rotor_target_down_with_time_and_charge():
     target = np.full(4, 400.0)
     tau = 0.162
     nominal = _deriv(NOMINAL_MODEL, x, target, t_s=100.0)[plant.X_ROTOR]
-    sag = _deriv(build_model(["battery_sag:rate_per_s=0.001"]), x, target, t_s=100.0)
+    sag = _deriv(_model(["battery_sag:rate_per_s=0.001"]), x, target, t_s=100.0)
     assert sag[plant.X_ROTOR] == pytest.approx(nominal - 0.1 * 400.0 / tau)
     x[plant.X_CHARGE] = 50.0
-    charge = _deriv(build_model(["battery_sag:rate_per_s=0,per_charge=0.002"]), x, target)
+    charge = _deriv(_model(["battery_sag:rate_per_s=0,per_charge=0.002"]), x, target)
     assert charge[plant.X_ROTOR] == pytest.approx(nominal - 0.1 * 400.0 / tau)
     assert sag[plant.X_CHARGE] == pytest.approx(1.0)  # 1 hover-second per second at omega0
 
@@ -154,15 +152,15 @@ def test_motor_gain_scales_one_motor():
     out_n, out_e = np.zeros(4), np.zeros(4)
     pwm = np.full(4, 1400, dtype=np.int64)
     plant.rotor_target(pwm, NOMINAL_MODEL, out_n)
-    plant.rotor_target(pwm, build_model(["motor_gain:motor=3,scale=0.9"]), out_e)
+    plant.rotor_target(pwm, _model(["motor_gain:motor=3,scale=0.9"]), out_e)
     np.testing.assert_allclose(out_e, out_n * np.array([1, 1, 0.9, 1]))
 
 
 def test_motor_lag_slows_the_chosen_motors():
     x = _hover()
     target = np.full(4, OMEGA0 + 100.0)
-    one = _deriv(build_model(["motor_lag:tau=0.3,motor=2"]), x, target)
-    every = _deriv(build_model(["motor_lag:tau=0.3"]), x, target)
+    one = _deriv(_model(["motor_lag:tau=0.3,motor=2"]), x, target)
+    every = _deriv(_model(["motor_lag:tau=0.3"]), x, target)
     rotors = slice(plant.X_ROTOR, plant.X_ROTOR + 4)
     np.testing.assert_allclose(one[rotors], [100 / 0.162, 100 / 0.3, 100 / 0.162, 100 / 0.162])
     np.testing.assert_allclose(every[rotors], np.full(4, 100 / 0.3))
@@ -171,7 +169,7 @@ def test_motor_lag_slows_the_chosen_motors():
 def test_drag_opposes_horizontal_velocity_and_the_accelerometer_feels_it():
     x = _hover()
     x[plant.X_VEL : plant.X_VEL + 3] = (2.0, -1.0, 0.0)
-    model = build_model(["drag:c=0.3"])
+    model = _model(["drag:c=0.3"])
     d_nom, d_drag = _deriv(NOMINAL_MODEL, x), _deriv(model, x)
     assert d_drag[plant.X_VEL] - d_nom[plant.X_VEL] == pytest.approx(-0.6 / 0.976)
     assert d_drag[plant.X_VEL + 1] - d_nom[plant.X_VEL + 1] == pytest.approx(0.3 / 0.976)
@@ -183,7 +181,7 @@ def test_drag_opposes_horizontal_velocity_and_the_accelerometer_feels_it():
 
 def test_specific_force_accelerometer_reads_zero_in_free_fall():
     x = _state(h=5.0)  # rotors stopped, no floor: free fall
-    model = build_model(["accel_specific_force"])
+    model = _model(["accel_specific_force"])
     adc_sf, _ = _read(model, x, _deriv(model, x))
     adc_nom, _ = _read(NOMINAL_MODEL, x, _deriv(NOMINAL_MODEL, x))
     assert adc_nom[2] == 614
@@ -192,25 +190,23 @@ def test_specific_force_accelerometer_reads_zero_in_free_fall():
 
 def test_mass_and_inertia_change_the_accelerations():
     x = _hover()
-    assert _deriv(build_model(["mass:delta_kg=0.05"]), x)[plant.X_VEL + 2] == pytest.approx(
+    assert _deriv(_model(["mass:delta_kg=0.05"]), x)[plant.X_VEL + 2] == pytest.approx(
         9.81 * (1 - 0.976 / 1.026)
     )
-    assert _deriv(build_model(["mass:kg=0.926"]), x)[plant.X_VEL + 2] < 0  # lighter: climbs
+    assert _deriv(_model(["mass:kg=0.926"]), x)[plant.X_VEL + 2] < 0  # lighter: climbs
     x[plant.X_ROTOR + 1] += 20.0  # roll moment
     nominal = _deriv(NOMINAL_MODEL, x)[plant.X_RATE]
-    assert _deriv(build_model(["inertia:scale=1.25"]), x)[plant.X_RATE] == pytest.approx(
-        nominal / 1.25
-    )
-    assert _deriv(build_model(["inertia:ix=0.0162"]), x)[plant.X_RATE] == pytest.approx(nominal / 2)
+    assert _deriv(_model(["inertia:scale=1.25"]), x)[plant.X_RATE] == pytest.approx(nominal / 1.25)
+    assert _deriv(_model(["inertia:ix=0.0162"]), x)[plant.X_RATE] == pytest.approx(nominal / 2)
 
 
 def test_com_offset_forward_pitches_the_nose_down_at_equal_thrust():
     x = _hover()
-    dq = _deriv(build_model(["com_offset:x=0.01"]), x)[plant.X_RATE + 1]
+    dq = _deriv(_model(["com_offset:x=0.01"]), x)[plant.X_RATE + 1]
     thrust = 1.46e-5 * OMEGA0**2
     # All four rotors sit 1 cm behind the centre of mass: My = -4 T 0.01 m.
     assert dq == pytest.approx(-4 * thrust * 0.01 / 0.0081)
-    dp = _deriv(build_model(["com_offset:x=0,y=0.01"]), x)[plant.X_RATE]
+    dp = _deriv(_model(["com_offset:x=0,y=0.01"]), x)[plant.X_RATE]
     assert dp > 0  # centre of mass to the right: rolls right
 
 
@@ -218,32 +214,32 @@ def test_yaw_torque_and_blade_flapping_moments():
     x = _hover()
     x[plant.X_ROTOR] += 30.0  # M1 faster: yaw +
     nominal = _deriv(NOMINAL_MODEL, x)[plant.X_RATE + 2]
-    stronger = _deriv(build_model(["yaw_torque:k=0.039"]), x)[plant.X_RATE + 2]
+    stronger = _deriv(_model(["yaw_torque:k=0.039"]), x)[plant.X_RATE + 2]
     assert stronger == pytest.approx(nominal * 0.039 / (3.8e-7 / 1.46e-5))
     y = _hover()
     y[plant.X_VEL] = 1.0  # forward flight: the discs tilt back, nose-up moment
-    dq = _deriv(build_model(["blade_flapping:k_f=1e-5"]), y)[plant.X_RATE + 1]
+    dq = _deriv(_model(["blade_flapping:k_f=1e-5"]), y)[plant.X_RATE + 1]
     assert dq == pytest.approx(4 * 1e-5 * OMEGA0 * 1.0 / 0.0081)
     assert _deriv(NOMINAL_MODEL, y)[plant.X_RATE + 1] == 0.0
 
 
 def test_latency_is_carried_in_the_model():
-    assert build_model(["latency:s=0.03"])[plant.M_LATENCY] == pytest.approx(0.03)
+    assert _model(["latency:s=0.03"])[plant.M_LATENCY] == pytest.approx(0.03)
 
 
 def test_gyro_effects_reach_the_counts():
     x = _state(rates=(0.3, 0.3, 0.3))
     base, _ = _read(NOMINAL_MODEL, x)
-    drift, _ = _read(build_model(["gyro_bias_drift"]), x, t_s=20.0)
+    drift, _ = _read(_model(["gyro_bias_drift"]), x, t_s=20.0)
     assert (drift[3:5] > base[3:5]).all() and drift[5] < base[5]  # z reads -r
-    scaled, _ = _read(build_model(["gyro_scale:x=2,y=1,z=1"]), x)
+    scaled, _ = _read(_model(["gyro_scale:x=2,y=1,z=1"]), x)
     assert scaled[3] - 381 == pytest.approx(2 * (base[3] - 381), abs=1)
     assert scaled[4] == base[4]
 
 
 def test_accel_bias_adds_to_each_axis():
     x = _state()
-    adc, _ = _read(build_model(["accel_bias:x=0.3,y=0.3,z=0.3"]), x)
+    adc, _ = _read(_model(["accel_bias:x=0.3,y=0.3,z=0.3"]), x)
     c_a = 3.3 / 1023 / 0.33 * 9.81
     step = math.floor(0.3 / c_a + 0.5)
     assert adc[:3].tolist() == [512 + step, 512 - step, 614 + step]
@@ -253,21 +249,21 @@ def test_compass_effects_shift_the_heading():
     x = _state(psi=math.radians(90))
     _, base = _read(NOMINAL_MODEL, x)
     assert base == 2700
-    assert _read(build_model(["compass_bias:deg=5"]), x)[1] == 2650  # reads -psi
+    assert _read(_model(["compass_bias:deg=5"]), x)[1] == 2650  # reads -psi
     # Soft iron a sin psi at psi = 90 deg: +3 deg of heading, 30 tenths less reading.
-    assert _read(build_model(["compass_soft_iron:a=3,b=0,c=0,d=0"]), x)[1] == 2670
-    assert _read(build_model(["compass_soft_iron:a=0,b=3,c=0,d=0"]), x)[1] == 2700
+    assert _read(_model(["compass_soft_iron:a=3,b=0,c=0,d=0"]), x)[1] == 2670
+    assert _read(_model(["compass_soft_iron:a=0,b=3,c=0,d=0"]), x)[1] == 2700
     # Inclination: level, no error; rolled 20 deg while heading north-east, the dip leaks in.
-    assert _read(build_model(["mag_inclination:deg=60"]), x)[1] == base
+    assert _read(_model(["mag_inclination:deg=60"]), x)[1] == base
     tilted = _state(psi=math.radians(45), phi=math.radians(20))
     _, nominal_tilted = _read(NOMINAL_MODEL, tilted)
-    _, dipped = _read(build_model(["mag_inclination:deg=60"]), tilted)
+    _, dipped = _read(_model(["mag_inclination:deg=60"]), tilted)
     assert abs(dipped - nominal_tilted) > 100  # over 10 degrees of error
 
 
 def test_rangefinder_bias_scales_and_offsets_the_distance():
     x = _state(h=0.4)
-    adc, _ = _read(build_model(["rangefinder_bias:s=1.1,b=0.02"]), x)
+    adc, _ = _read(_model(["rangefinder_bias:s=1.1,b=0.02"]), x)
     d = 1.1 * 0.4 + 0.02
     assert adc[sensors.ADC_RANGE] == math.floor(14883.6 / (100 * d + 6.7) - 92.8 + 0.5)
 
@@ -278,6 +274,6 @@ def test_accel_bias_appears_after_the_offset_calibration():
     from quadgs.simulator.batch import simulate
 
     nominal = simulate([], 3.0, seed=4)
-    biased = simulate([], 3.0, seed=4, effects=["accel_bias:x=0.3,y=0,z=0"])
+    biased = simulate([], 3.0, seed=4, effects=parse_effects(["accel_bias:x=0.3,y=0,z=0"]))
     ax = biased.telemetry["ax"]
     assert np.nanmean(ax) - np.nanmean(nominal.telemetry["ax"]) == pytest.approx(0.3, abs=0.1)

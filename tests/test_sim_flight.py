@@ -15,6 +15,7 @@ import math
 import numpy as np
 import pytest
 
+from quadgs.effects import parse_effects
 from quadgs.protocol.downlink import BasicTelemetry, FullTelemetry, LineSplitter, TelemetryParser
 from quadgs.protocol.recording import read_recording
 from quadgs.protocol.uplink import Var
@@ -249,7 +250,7 @@ def test_recording_round_trip_with_truth(tmp_path, v2_flight):
 
 def test_effects_reach_the_recording_meta_and_change_the_flight(tmp_path):
     cmds = v2_takeoff(link_until_s=12.0)
-    heavy = simulate(cmds, 12.0, effects=["mass:delta_kg=0.1"], truth=True)
+    heavy = simulate(cmds, 12.0, effects=parse_effects(["mass:delta_kg=0.1"]), truth=True)
     path = tmp_path / "heavy.csv"
     heavy.write_recording(path)
     assert read_recording(path).meta["effects"] == "mass:delta_kg=0.1,kg=0"
@@ -260,7 +261,11 @@ def test_effects_reach_the_recording_meta_and_change_the_flight(tmp_path):
 
 def test_simulate_many_matches_simulate_and_orders_variants():
     cmds = v2_takeoff(link_until_s=8.0)
-    variants = [Variant(), Variant(effects=("mass:delta_kg=0.1",)), ["ground_effect:k=1"]]
+    variants = [
+        Variant(),
+        Variant(effects=parse_effects(["mass:delta_kg=0.1"])),
+        parse_effects(["ground_effect:k=1"]),
+    ]
     many = simulate_many(cmds, 8.0, variants, workers=2)
     single = simulate(cmds, 8.0)
     np.testing.assert_array_equal(many[0].telemetry_raw, single.telemetry_raw)

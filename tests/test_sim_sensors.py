@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from quadgs.effects import parse_effects
 from quadgs.simulator import plant, sensors
 from quadgs.simulator.effects import build_model
 from quadgs.simulator.params import NOMINAL
@@ -81,7 +82,7 @@ def test_com_offset_moves_the_imu_lever_arm():
     rates = np.array([0.0, 0.0, 3.0])  # yaw spin: centripetal at an off-axis IMU
     x = _state(rates=rates)
     adc_nominal, _ = _read(x)
-    adc_offset, _ = _read(x, model=build_model(["com_offset:x=0.05,y=0"]))
+    adc_offset, _ = _read(x, model=build_model(parse_effects(["com_offset:x=0.05,y=0"])))
     # IMU 5 cm behind the centre of mass: omega x (omega x r) = (+0.45, 0, 0) m/s^2,
     # subtracted: a_x = -0.45 m/s^2 -> about 4.7 counts below 512.
     assert adc_nominal[0] == 512
@@ -165,11 +166,11 @@ def test_same_seed_same_noise():
 def test_gyro_drift_and_scale_and_accel_bias_reach_the_counts():
     x = _state(rates=(0.5, 0.5, 0.5))
     base, _ = _read(x)
-    drift, _ = _read(x, model=build_model(["gyro_bias_drift"]), t_s=10.0)
+    drift, _ = _read(x, model=build_model(parse_effects(["gyro_bias_drift"])), t_s=10.0)
     # 0.40 deg/s/s x 10 s = 4 deg/s = 4.1 counts on x and y, 9.3 deg/s on z (sign: -r).
     assert (drift[3:5] - base[3:5]).tolist() == [4, 4]
     assert drift[5] - base[5] == -10 or drift[5] - base[5] == -9
-    scaled, _ = _read(x, model=build_model(["gyro_scale:x=1.5,y=1,z=1"]))
+    scaled, _ = _read(x, model=build_model(parse_effects(["gyro_scale:x=1.5,y=1,z=1"])))
     assert scaled[3] > base[3] and scaled[4] == base[4]
-    biased, _ = _read(x, model=build_model(["accel_bias:x=0.5,y=0,z=0"]))
+    biased, _ = _read(x, model=build_model(parse_effects(["accel_bias:x=0.5,y=0,z=0"])))
     assert biased[0] - base[0] == 5  # 0.5 m/s^2 = 5.2 counts

@@ -1,8 +1,8 @@
 """Experiments that separate two explanations a flight could not tell apart.
 
-When the analyzer names an effect that is tied with another (the registry's
-:class:`~quadgs.analyzer.registry.Tie`), it writes the experiment that would separate them as a
-command script (the ``t,var,value`` CMDS.csv that ``quadgs simulate --commands`` and a
+When the analyzer names an effect that is tied with another (an effect's
+:class:`~quadgs.analyzer.effect_analysis.Tie`), it writes the experiment that would separate
+them as a command script (the ``t,var,value`` CMDS.csv that ``quadgs simulate --commands`` and a
 ground station can fly) and says in one sentence why that flight separates them.
 """
 

@@ -35,14 +35,14 @@ MOMENT_AXES = ("moment_roll", "moment_pitch", "moment_yaw")
 #: its channel names; named here without importing it back).
 IdentifiedBasis = Any
 
-#: Smallest material size of each effect's parameter.
-MATERIAL = {
-    "weak_motor": 0.08,
-    "battery_sag": 0.02,
-    "ground_effect": 0.015,
-    "mass_change": 0.03,
-    "drag": 0.05,
-}
+#: Smallest material size of each candidate's parameter: a weak motor's thrust loss, the
+#: battery's loss over the flight [fractions], the thrust gain at the lowest height, a mass
+#: change [fractions] and drag [m/s^2 per m/s].
+MATERIAL_WEAK_MOTOR = 0.08
+MATERIAL_SAG = 0.02
+MATERIAL_GROUND_EFFECT = 0.015
+MATERIAL_MASS_CHANGE = 0.03
+MATERIAL_DRAG = 0.05
 #: A weak motor explains at least this share of the mean moment imbalance ...
 WEAK_EXPLAINS = 0.6
 #: ... and at least this share of the yaw imbalance its loss predicts (a centre-of-mass
@@ -125,8 +125,8 @@ class WeakMotor(IdentifiedCandidate):
         loss = float(beta[0])
         if loss <= 0:
             return "the motor would make more thrust than its command, not less"
-        if loss < MATERIAL["weak_motor"]:
-            return f"a loss of {100 * loss:.0f} % is under {100 * MATERIAL['weak_motor']:.0f} %"
+        if loss < MATERIAL_WEAK_MOTOR:
+            return f"a loss of {100 * loss:.0f} % is under {100 * MATERIAL_WEAK_MOTOR:.0f} %"
         explained, yaw_share = self.consistency(basis, theta, loss)
         if explained < WEAK_EXPLAINS or yaw_share < WEAK_YAW_SHARE:
             return (
@@ -184,7 +184,7 @@ class BatterySag(IdentifiedCandidate):
         loss = self._loss_at_end(basis, float(beta[0]))
         if loss <= 0:
             return "the thrust per command grows, a battery's does not"
-        if loss < MATERIAL["battery_sag"]:
+        if loss < MATERIAL_SAG:
             return f"{100 * loss:.1f} % thrust lost by the end is under 2 %"
         return ""
 
@@ -237,7 +237,7 @@ class GroundEffect(IdentifiedCandidate):
         params, _ = self.parameters(basis, theta, beta, se, 0.0)
         if params["a_m2"] <= 0:
             return "less lift near the floor, not more"
-        if params["_thrust_gain_at_lowest"] < MATERIAL["ground_effect"]:
+        if params["_thrust_gain_at_lowest"] < MATERIAL_GROUND_EFFECT:
             return (
                 f"{100 * params['_thrust_gain_at_lowest']:.1f} % more thrust at the lowest "
                 "height is under 1.5 %"
@@ -274,7 +274,7 @@ class MassChange(IdentifiedCandidate):
 
     def implausible(self, basis, theta, beta, se):  # type: ignore[override]
         change = self.parameters(basis, theta, beta, se, 0.0)[0]["mass_change"]
-        if abs(change) < MATERIAL["mass_change"]:
+        if abs(change) < MATERIAL_MASS_CHANGE:
             return f"{100 * change:+.1f} % is under 3 %"
         return ""
 
@@ -322,8 +322,8 @@ class Drag(IdentifiedCandidate):
 
     def implausible(self, basis, theta, beta, se):  # type: ignore[override]
         d = float(beta[0])
-        if d < MATERIAL["drag"]:
-            return f"{d:.3f} m/s^2 per m/s is under {MATERIAL['drag']:g}"
+        if d < MATERIAL_DRAG:
+            return f"{d:.3f} m/s^2 per m/s is under {MATERIAL_DRAG:g}"
         return ""
 
     def remarks(self, basis: IdentifiedBasis, params: dict[str, float]) -> str:

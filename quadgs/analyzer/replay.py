@@ -147,6 +147,7 @@ def closed_loop_replay(
     Returns None when the recording's setpoints cannot be flown (the simulator refuses the
     effects or the commands).
     """
+    from quadgs.effects import parse_effects
     from quadgs.errors import QuadgsError
     from quadgs.simulator.batch import simulate
 
@@ -155,7 +156,9 @@ def closed_loop_replay(
     try:
         effects = calibrated_specs(effects)
         nominal = simulate(cmds, duration, seed=seed)
-        corrected = simulate(cmds, duration, seed=seed, effects=effects) if effects else None
+        corrected = (
+            simulate(cmds, duration, seed=seed, effects=parse_effects(effects)) if effects else None
+        )
     except QuadgsError:
         return None
     col = flight.col

@@ -43,13 +43,14 @@ def fly(task: SweepFlight) -> dict[str, Any]:
     Heights are the firmware's range-finder height, as the telemetry carries it; the height
     error is ``z - z_ref`` over the ticks airborne with a reference above the floor [m].
     """
+    from quadgs.effects import parse_effects
     from quadgs.simulator.batch import simulate
 
     result = simulate(
         task.script,
         task.duration_s,
         firmware=task.firmware,
-        effects=task.effects,
+        effects=parse_effects(task.effects),
         seed=task.seed,
     )
     if task.record is not None:

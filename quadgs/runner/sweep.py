@@ -38,10 +38,11 @@ from typing import Any
 
 import numpy as np
 
+from quadgs.effects import make_effect
 from quadgs.errors import QuadgsError
 from quadgs.protocol.firmwares import FirmwareName
 from quadgs.simulator.commands import Command, CommandError, read_commands
-from quadgs.simulator.effects import EffectError, make_effect
+from quadgs.simulator.effects import EffectError
 from quadgs.simulator.firmware import FIRMWARES
 
 _TOP_KEYS = {"duration_s", "firmware", "commands", "seeds", "grid", "random"}

@@ -35,7 +35,7 @@ from quadgs.errors import QuadgsError
 from quadgs.protocol.firmwares import TABLE, FirmwareName
 from quadgs.simulator import firmware as fw
 from quadgs.simulator import plant, sensors
-from quadgs.simulator.effects import Effect, build_model, calibration_model, parse_effects
+from quadgs.simulator.effects import Effect, build_model, calibration_model, effect_tuple
 from quadgs.simulator.params import MOTOR_COUNT, NOMINAL, VehicleParams
 
 #: The firmware tree (firmware/Makefile builds the sketch and the harness there).
@@ -381,7 +381,7 @@ class AvrVehicle:
     firmware : str
         ``"avr"`` (or ``"v2"``: the sketch is the v2 firmware); the same first parameter as
         :class:`simulator.vehicle.SimulatedVehicle`.
-    effects : iterable of str or Effect
+    effects : iterable of Effect
         Left-out effects injected into the plant (MODEL.md), as for the Python twin.
     seed : int
         Seed of the sensor noise.
@@ -399,7 +399,7 @@ class AvrVehicle:
     def __init__(
         self,
         firmware: FirmwareName = "avr",
-        effects: Iterable[str | Effect] = (),
+        effects: Iterable[Effect] = (),
         seed: int = 0,
         params: VehicleParams = NOMINAL,
         mcu: str = "atmega1280",
@@ -413,7 +413,7 @@ class AvrVehicle:
         if firmware not in TABLE or TABLE[firmware].wire != TABLE["avr"].wire:
             raise AvrError(f"the emulated board runs the v2 sketch, not firmware {firmware!r}")
         self.firmware = "avr"
-        self.effects = parse_effects(effects)
+        self.effects = effect_tuple(effects)
         self.seed = int(seed)
         self.params = params
         self.period_s = TICK_S

@@ -43,7 +43,7 @@ from quadgs.protocol.recording import TRUTH_PREFIX, RecordingWriter
 from quadgs.protocol.uplink import PROFILE_BASIC, PROFILE_FULL, Var
 from quadgs.simulator import firmware as fw
 from quadgs.simulator.commands import Command, CommandsLike, as_commands, uplink_stream
-from quadgs.simulator.effects import Effect, build_model, calibration_model, parse_effects
+from quadgs.simulator.effects import Effect, build_model, calibration_model, effect_tuple
 from quadgs.simulator.params import NOMINAL, VehicleParams
 from quadgs.simulator.plant import (
     M_LATENCY,
@@ -561,7 +561,7 @@ def simulate(
     commands: CommandsLike,
     duration_s: float,
     firmware: FirmwareName = "v2",
-    effects: Iterable[str | Effect] = (),
+    effects: Iterable[Effect] = (),
     seed: int = 0,
     params: VehicleParams = NOMINAL,
     truth: bool = False,
@@ -579,8 +579,8 @@ def simulate(
         Flight length from power-on [s] (the boot is part of it).
     firmware : str
         ``"v2"`` or ``"thesis"``.
-    effects : iterable of str or Effect
-        Effects to inject (``"ground_effect:k=2.0"``).
+    effects : iterable of Effect
+        Parsed effects to inject (``quadgs.effects.parse_effects(["ground_effect:k=2.0"])``).
     seed : int
         Noise seed.
     params : VehicleParams
@@ -610,7 +610,7 @@ def simulate(
         cmds,
         duration_s,
         firmware,
-        parse_effects(effects),
+        effect_tuple(effects),
         int(seed),
         params,
         truth,
@@ -635,7 +635,7 @@ def _ticks(duration_s: float, t0_s: float, period_s: float) -> int:
 def simulate_many(
     commands: CommandsLike,
     duration_s: float,
-    variants: Sequence[Variant | Iterable[str | Effect] | VehicleParams],
+    variants: Sequence[Variant | Iterable[Effect] | VehicleParams],
     firmware: FirmwareName = "v2",
     seed: int = 0,
     truth: bool = False,
@@ -650,7 +650,7 @@ def simulate_many(
         As for :func:`simulate`.
     variants : sequence
         Each a :class:`Variant`, a :class:`VehicleParams` (no effects) or an iterable of
-        effect specs (nominal vehicle).
+        parsed effects (nominal vehicle).
     workers : int
         Threads flying variants at once (the compiled loop releases the GIL).
 
@@ -664,13 +664,13 @@ def simulate_many(
     runs = []
     for v in variants:
         if isinstance(v, Variant):
-            runs.append((parse_effects(v.effects), v.params))
+            runs.append((effect_tuple(v.effects), v.params))
         elif isinstance(v, VehicleParams):
             runs.append(((), v))
         elif isinstance(v, Mapping):
-            raise SimulationError("a variant is a Variant, VehicleParams or effect specs")
+            raise SimulationError("a variant is a Variant, VehicleParams or effects")
         else:
-            runs.append((parse_effects(v), NOMINAL))
+            runs.append((effect_tuple(v), NOMINAL))
     cache: dict[int, np.ndarray] = {}
 
     def one(run: tuple[tuple[Effect, ...], VehicleParams]) -> SimResult:

@@ -5,7 +5,11 @@ fitted parameters; ``--calibration analysis.json`` (``quadgs simulate``, ``quadg
 and the dashboard's built-in vehicle) injects each finding into the simulated vehicle as
 the effect of the same id with those parameters (:func:`make_effect`), so that the twin flies
 like the recorded vehicle. A finding gives only the parameters it fitted; the others are
-set to their neutral value (:data:`NEUTRAL`), never to the effect's default magnitude.
+set to their neutral value (each definition's ``neutral``), never to the effect's default
+magnitude.
+
+This module reads the effect registry (:mod:`quadgs.effects`) to turn an id into an effect,
+so it sits above that package, not with the rest of the simulator (tests/test_layering.py).
 
 The analysis says what it was made against (:func:`provenance`): the recording's vehicle id
 and firmware, and the id of the nominal model (:func:`model_id`). A calibration is refused,
@@ -26,29 +30,16 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from quadgs.effects import REGISTRY, make_effect, parse_effects
 from quadgs.errors import QuadgsError
 from quadgs.protocol.firmwares import FirmwareName
-from quadgs.simulator.effects import EFFECT_IDS, Effect, EffectError, make_effect, parse_effects
+from quadgs.simulator.effects import Effect, EffectError
 from quadgs.simulator.params import NOMINAL, VehicleParams
 
 ANALYSIS_FORMAT = "quadrec-analysis/1"
 #: The firmware an analysis was made on -> the twins it calibrates (``avr`` runs the v2
 #: sketch itself in simavr).
 CALIBRATES: Mapping[str, tuple[str, ...]] = {"v2": ("v2", "avr"), "thesis": ("thesis",)}
-#: The parameters a finding may leave out whose default is not neutral, at the value that
-#: changes nothing (an ``inertia`` of ``iz`` alone must not scale ix and iy by 1.2).
-NEUTRAL: Mapping[str, Mapping[str, float]] = {
-    "battery_sag": {"rate_per_s": 0.0, "per_charge": 0.0},
-    "motor_gain": {"scale": 1.0},
-    "mass": {"delta_kg": 0.0},
-    "inertia": {"scale": 1.0, "ix": 0.0, "iy": 0.0, "iz": 0.0},
-    "com_offset": {"x": 0.0, "y": 0.0},
-    "gyro_bias_drift": {"x": 0.0, "y": 0.0, "z": 0.0},
-    "gyro_scale": {"x": 1.0, "y": 1.0, "z": 1.0},
-    "compass_soft_iron": {"a": 0.0, "b": 0.0, "c": 0.0, "d": 0.0},
-    "accel_bias": {"x": 0.0, "y": 0.0, "z": 0.0},
-    "rangefinder_bias": {"s": 1.0, "b": 0.0},
-}
 
 
 class CalibrationError(QuadgsError, ValueError):
@@ -123,12 +114,13 @@ def finding_effect(finding: Mapping[str, object]) -> Effect:
         For an id the simulator does not know, or a parameter it refuses.
     """
     effect_id = str(finding.get("effect", ""))
-    if effect_id not in EFFECT_IDS:
+    definition = REGISTRY.get(effect_id)
+    if definition is None:
         raise EffectError(f"effect {effect_id!r} is not one this simulator can inject")
     fitted = finding.get("parameters") or {}
     if not isinstance(fitted, Mapping):
         raise EffectError(f"effect {effect_id!r}: parameters must be an object")
-    params = {**NEUTRAL.get(effect_id, {}), **fitted}
+    params = {**definition.neutral, **fitted}
     return make_effect(effect_id, **params)
 
 

@@ -1,13 +1,16 @@
 """Effects the nominal model leaves out (MODEL.md's last table), injectable by id.
 
 An effect is written ``id`` or ``id:name=value,name=value`` (``--effect ground_effect:k=2.0``,
-``motor_gain:motor=3,scale=0.95``); :func:`parse_effect` turns it into an :class:`Effect` with
-every parameter typed, defaulted and range-checked. :func:`build_model` folds a vehicle and its
-effects into the numeric model vector that the plant and sensor kernels read; with no effects
-it is the nominal model (every effect at its neutral value).
+``motor_gain:motor=3,scale=0.95``); :func:`parse_spec` turns it, against a set of definitions,
+into an :class:`Effect` with every parameter typed, defaulted and range-checked and its
+:class:`EffectDef` attached. :func:`build_model` folds a vehicle and its effects into the
+numeric model vector that the plant and sensor kernels read; with no effects it is the
+nominal model (every effect at its neutral value).
 
 The effects themselves (ids, parameters, units, ranges, documentation, implementation) are
-the registry's entries in :mod:`quadgs.simulator.effect_defs`; ``docs/effects.md`` lists them.
+the modules of :mod:`quadgs.effects`, which sits above the analyzer's candidate machinery and
+so above this package: the simulator never looks an id up, it takes parsed effects
+(``quadgs.effects.parse_effects``). ``docs/effects.md`` lists them.
 """
 
 from __future__ import annotations
@@ -15,35 +18,26 @@ from __future__ import annotations
 import argparse
 import math
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from quadgs.simulator import plant
-from quadgs.simulator.effect_defs import DEFINITIONS, EffectDef, EffectError, ParamSpec
+from quadgs.simulator.effect_defs import EffectDef, EffectError, ParamSpec
 from quadgs.simulator.params import NOMINAL, VehicleParams
 
 __all__ = [
-    "EFFECT_IDS",
-    "REGISTRY",
     "Effect",
     "EffectDef",
     "EffectError",
     "ParamSpec",
     "add_effect_arguments",
+    "build_effect",
     "build_model",
     "calibration_model",
-    "make_effect",
-    "parse_effect",
-    "parse_effects",
+    "effect_tuple",
+    "parse_spec",
 ]
-
-
-#: The registry: effect id -> its definition, in MODEL.md's order.
-REGISTRY: Mapping[str, EffectDef] = {d.id: d for d in DEFINITIONS}
-
-#: Every effect id of MODEL.md's last table, in its order.
-EFFECT_IDS: tuple[str, ...] = tuple(REGISTRY)
 
 
 @dataclass(frozen=True)
@@ -53,13 +47,17 @@ class Effect:
     Attributes
     ----------
     id : str
-        One of :data:`EFFECT_IDS`.
+        The effect's id (its definition's).
     params : tuple of (str, float)
         Every parameter of the effect, in the order of its spec.
+    definition : EffectDef
+        What the effect is and how it changes the model (left out of equality and repr:
+        the id names it).
     """
 
     id: str
     params: tuple[tuple[str, float], ...]
+    definition: EffectDef = field(repr=False, compare=False)
 
     @property
     def parameters(self) -> dict[str, float]:
@@ -80,18 +78,22 @@ def _fmt(value: float) -> str:
     return str(int(value)) if float(value).is_integer() else repr(float(value))
 
 
-def make_effect(effect_id: str, **params: float) -> Effect:
-    """Build an :class:`Effect` from keyword parameters, checked like :func:`parse_effect`."""
-    return _build(effect_id, {k: str(v) for k, v in params.items()}, str(effect_id))
+def build_effect(
+    effect_id: str, params: Mapping[str, float], definitions: Mapping[str, EffectDef]
+) -> Effect:
+    """Build an :class:`Effect` from its parameters, checked like :func:`parse_spec`."""
+    return _build(effect_id, {k: str(v) for k, v in params.items()}, str(effect_id), definitions)
 
 
-def parse_effect(text: str) -> Effect:
+def parse_spec(text: str, definitions: Mapping[str, EffectDef]) -> Effect:
     """Parse ``id`` or ``id:name=value,...`` into an :class:`Effect`.
 
     Parameters
     ----------
     text : str
         The spec, e.g. ``"ground_effect:k=2.0"``.
+    definitions : mapping of str to EffectDef
+        The known effects by id (``quadgs.effects.REGISTRY``).
 
     Returns
     -------
@@ -117,13 +119,16 @@ def parse_effect(text: str) -> Effect:
             if name in given:
                 raise EffectError(f"effect {text!r}: parameter {name!r} given twice")
             given[name] = value.strip()
-    return _build(effect_id, given, text)
+    return _build(effect_id, given, text, definitions)
 
 
-def _build(effect_id: str, given: Mapping[str, str], text: str) -> Effect:
-    spec = REGISTRY.get(effect_id)
+def _build(
+    effect_id: str, given: Mapping[str, str], text: str, definitions: Mapping[str, EffectDef]
+) -> Effect:
+    spec = definitions.get(effect_id)
     if spec is None:
-        raise EffectError(f"unknown effect {effect_id!r} in {text!r}; known: {', '.join(REGISTRY)}")
+        known = ", ".join(definitions)
+        raise EffectError(f"unknown effect {effect_id!r} in {text!r}; known: {known}")
     values: list[tuple[str, float]] = []
     for name in given:
         if name not in spec.params:
@@ -161,15 +166,15 @@ def _build(effect_id: str, given: Mapping[str, str], text: str) -> Effect:
                 f"[{_fmt(ps.low)}, {_fmt(ps.high)}]{unit}{realistic}"
             )
         values.append((name, value))
-    return Effect(effect_id, tuple(values))
+    return Effect(effect_id, tuple(values), spec)
 
 
 def add_effect_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the ``--effect SPEC`` (repeatable) and ``--seed N`` flags of a simulated vehicle.
 
     Every command that starts a simulated vehicle (``quadgs``, ``quadgs vehicle``,
-    ``quadgs simulate``) takes them with the same meaning; ``parse_effects(args.effect)``
-    turns them into effects.
+    ``quadgs simulate``) takes them with the same meaning;
+    ``quadgs.effects.parse_effects(args.effect)`` turns them into effects.
     """
     parser.add_argument(
         "--effect",
@@ -204,20 +209,31 @@ def calibration_model(model: np.ndarray) -> np.ndarray:
     return boot
 
 
-def parse_effects(specs: Iterable[str | Effect]) -> tuple[Effect, ...]:
-    """Parse several specs (strings or :class:`Effect`), keeping their order."""
-    return tuple(s if isinstance(s, Effect) else parse_effect(s) for s in specs)
+def effect_tuple(effects: Iterable[Effect]) -> tuple[Effect, ...]:
+    """``effects`` as a tuple, refusing anything but a parsed :class:`Effect`.
+
+    Raises
+    ------
+    EffectError
+        For a spec string (or anything else): the simulator does not look ids up.
+    """
+    out = tuple(effects)
+    for e in out:
+        if not isinstance(e, Effect):
+            raise EffectError(
+                f"effect {e!r} is not parsed: the simulator takes Effect objects "
+                "(quadgs.effects.parse_effects turns specs into them)"
+            )
+    return out
 
 
-def build_model(
-    effects: Iterable[str | Effect] = (), params: VehicleParams = NOMINAL
-) -> np.ndarray:
+def build_model(effects: Iterable[Effect] = (), params: VehicleParams = NOMINAL) -> np.ndarray:
     """The model vector of ``params`` with ``effects`` applied in order.
 
     Parameters
     ----------
-    effects : iterable of str or Effect
-        Effect specs or parsed effects.
+    effects : iterable of Effect
+        Parsed effects (each carries its definition).
     params : VehicleParams
         The vehicle.
 
@@ -227,6 +243,6 @@ def build_model(
         ``float64[plant.MODEL_SIZE]``.
     """
     model = plant.nominal_model(params)
-    for effect in parse_effects(effects):
-        REGISTRY[effect.id].apply(model, effect.parameters, params)
+    for effect in effect_tuple(effects):
+        effect.definition.apply(model, effect.parameters, params)
     return model

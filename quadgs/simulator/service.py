@@ -46,7 +46,7 @@ from quadgs.protocol.links.zenoh_keys import (
     uplink_key,
     zenoh_config,
 )
-from quadgs.simulator.effects import Effect, parse_effects
+from quadgs.simulator.effects import Effect, effect_tuple
 from quadgs.simulator.params import NOMINAL, VehicleParams
 from quadgs.simulator.vehicle import SimulatedVehicle
 
@@ -72,7 +72,7 @@ def firmware_of(name: str) -> Firmware:
 
 def make_vehicle(
     firmware: FirmwareName,
-    effects: Iterable[str | Effect] = (),
+    effects: Iterable[Effect] = (),
     seed: int = 0,
     params: VehicleParams = NOMINAL,
 ):
@@ -113,7 +113,7 @@ class VehicleService:
         Zenoh endpoint to listen on.
     firmware : str
         ``"v2"``, ``"thesis"`` or ``"avr"``.
-    effects : iterable of str or Effect
+    effects : iterable of Effect
         Effects to inject.
     seed : int
         Noise seed.
@@ -132,7 +132,7 @@ class VehicleService:
         vehicle_id: str = "sim",
         listen: str | None = "tcp/127.0.0.1:7447",
         firmware: FirmwareName = "v2",
-        effects: Iterable[str | Effect] = (),
+        effects: Iterable[Effect] = (),
         seed: int = 0,
         speed: float = 1.0,
         params: VehicleParams = NOMINAL,
@@ -152,7 +152,7 @@ class VehicleService:
         }
         self.listen = listen
         self.firmware = firmware
-        self.effects = parse_effects(effects)
+        self.effects = effect_tuple(effects)
         self.seed = int(seed)
         self.speed = float(speed)
         self.params = params

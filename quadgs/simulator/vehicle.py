@@ -26,7 +26,7 @@ from quadgs.protocol.downlink import FULL_FIELDS, format_basic, format_fields_he
 from quadgs.protocol.firmwares import FirmwareName
 from quadgs.simulator import firmware as fw
 from quadgs.simulator.batch import SUBSTEPS, TRUTH_FIELDS, boot
-from quadgs.simulator.effects import Effect, build_model, parse_effects
+from quadgs.simulator.effects import Effect, build_model, effect_tuple
 from quadgs.simulator.params import NOMINAL, VehicleParams
 from quadgs.simulator.plant import (
     SERVO_HISTORY,
@@ -52,7 +52,7 @@ class SimulatedVehicle:
     ----------
     firmware : str
         ``"v2"`` or ``"thesis"``.
-    effects : iterable of str or Effect
+    effects : iterable of Effect
         Effects to inject.
     seed : int
         Noise seed.
@@ -63,13 +63,13 @@ class SimulatedVehicle:
     def __init__(
         self,
         firmware: FirmwareName = "v2",
-        effects: Iterable[str | Effect] = (),
+        effects: Iterable[Effect] = (),
         seed: int = 0,
         params: VehicleParams = NOMINAL,
     ) -> None:
         fw.firmware_kind(firmware)
         self.firmware = firmware
-        self.effects = parse_effects(effects)
+        self.effects = effect_tuple(effects)
         self.seed = int(seed)
         self.params = params
         self.period_s = params.firmware.period_s

@@ -1,0 +1,108 @@
+"""The ground_effect effect: thrust gain near the floor.
+
+Both halves of its registry entry: the simulator's definition (parameters, documentation
+and how it changes the model vector) and the analyzer's candidates and analysis.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from quadgs.analyzer.effect_analysis import THRUST_HINT, EffectAnalysis, Entry
+from quadgs.analyzer.effects import Candidate, Columns, Design, thrust_columns
+from quadgs.analyzer.model import Basis
+from quadgs.simulator import plant
+from quadgs.simulator.effect_defs import EffectDef, param
+from quadgs.simulator.params import VehicleParams
+
+
+# ---------------------------------------------------------------- the simulator's half
+def _apply(m: np.ndarray, e: dict[str, float], params: VehicleParams) -> None:
+    m[plant.M_GROUND_K] = e["k"]
+
+
+DEFINITION = EffectDef(
+    "ground_effect",
+    "thrust gain near the floor",
+    "Each rotor's thrust is multiplied by 1 / (1 - k (R / 4 z_r)^2) (Cheeseman-Bennett), "
+    "z_r that rotor's height above the floor and R the rotor radius; the ratio is capped "
+    "at 3. It matters below about two rotor diameters.",
+    {"k": param(1.0, "", 0.0, 6.0, (0.5, 2.0), "strength (1: Cheeseman-Bennett)")},
+    _apply,
+)
+
+
+# ----------------------------------------------------------------- the analyzer's half
+def _rotor_layout(basis: Basis) -> np.ndarray:
+    d = basis.params.body.arm_m
+    return np.array([[d, 0.0], [0.0, -d], [-d, 0.0], [0.0, d]])
+
+
+@dataclass
+class GroundEffect(Candidate):
+    """Thrust x 1 / (1 - k (R / 4 z_r)^2), z_r each rotor's height (Cheeseman-Bennett)."""
+
+    def _gain_columns(self, basis: Basis, k0: float) -> Columns:
+        key = ("ground", round(k0, 3))
+        if key not in basis.cache:
+            f = basis.flight
+            col = f.col
+            h_row = col["z"] * np.cos(col["phi"]) * np.cos(col["theta"])
+            rog = basis.row_of_grid
+            # Height between range reads by interpolation: in a fast take-off the held
+            # reading lags by up to 40 ms, centimetres where the gain changes fastest. Only
+            # the last 40 ms before a sample see that sample's reading, a negligible weight
+            # in the double integral the column enters.
+            upd = np.flatnonzero(f.range_update)
+            h = np.interp(basis.grid_t_s, f.t_s[upd], h_row[upd])
+            phi_s, theta_s = basis.smoothed_attitude()
+            phi, theta = phi_s[rog], theta_s[rog]
+            radius = basis.params.rotor.radius_m
+            layout = _rotor_layout(basis)
+            d_thrust = np.zeros_like(basis.nominal.thrust_N)
+            for i, (x, y) in enumerate(layout):
+                h_i = np.maximum(h + np.sin(theta) * x - np.cos(theta) * np.sin(phi) * y, 0.03)
+                c = (radius / (4.0 * h_i)) ** 2
+                c = np.where(h > 0.7, 0.0, c)
+                lin = c / np.maximum(1.0 - k0 * c, 0.2)
+                d_thrust[:, i] = basis.nominal.thrust_N[:, i] * lin
+            # Height channel only: the gain's moment (the lower rotor lifts more) hangs on
+            # the tilt estimate's error at the rotors' 0.29 m arm, and in the strong gyro
+            # channels that error would set the fitted strength.
+            basis.cache[key] = {"z": thrust_columns(basis, d_thrust)["z"]}
+        return basis.cache[key]
+
+    def design(self, basis: Basis, theta: object) -> Design:
+        k0 = 1.0 if theta is None else float(theta)  # type: ignore[arg-type]
+        return Design([self._gain_columns(basis, k0)])
+
+    def refine(self, theta, beta):
+        return float(np.clip(beta[0], 0.0, 6.0))
+
+    def parameters(self, basis, theta, beta, se, theta_se):
+        return {"k": float(beta[0])}, {"k": float(se[0])}
+
+    def implausible(self, basis, theta, beta, se):
+        if beta[0] <= 0:
+            return "less thrust near the floor, not more"
+        if beta[0] < 0.25:
+            return "k under 0.25"
+        return ""
+
+
+def _candidates() -> list[Candidate]:
+    return [GroundEffect("ground_effect", "", ("k",), "z", "height", THRUST_HINT, "thrust")]
+
+
+ANALYSIS = EffectAnalysis(
+    "ground_effect",
+    _candidates,
+    ("z",),
+    "extra thrust below about 0.7 m in the height channel: needs time near the floor "
+    "(take-off, landing, a low hover)",
+)
+
+#: The registry's entry: both halves under one id.
+ENTRY = Entry(DEFINITION, ANALYSIS)

@@ -1,0 +1,153 @@
+"""The gyro_bias_drift effect: gyro bias drifts in flight.
+
+Both halves of its registry entry: the simulator's definition (parameters, documentation
+and how it changes the model vector) and the analyzer's candidates and analysis.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from quadgs.analyzer.effect_analysis import EffectAnalysis, Entry
+from quadgs.analyzer.effects import Candidate, Columns, Design
+from quadgs.analyzer.model import Basis
+from quadgs.simulator import plant
+from quadgs.simulator.effect_defs import EffectDef, param
+from quadgs.simulator.params import VehicleParams
+
+# ---------------------------------------------------------------- the simulator's half
+_DRIFT = (-1.0, 1.0)
+
+
+def _apply(m: np.ndarray, e: dict[str, float], params: VehicleParams) -> None:
+    m[plant.M_GYRO_DRIFT : plant.M_GYRO_DRIFT + 3] += np.radians([e["x"], e["y"], e["z"]])
+
+
+DEFINITION = EffectDef(
+    "gyro_bias_drift",
+    "gyro bias drifts in flight",
+    "Each gyro's bias ramps at (x, y, z) deg/s per second since power-on (chapter 9's "
+    "figures), after the boot calibration removed the initial offset.",
+    {
+        "x": param(0.40, "deg/s/s", -5.0, 5.0, _DRIFT, "roll gyro ramp"),
+        "y": param(0.40, "deg/s/s", -5.0, 5.0, _DRIFT, "pitch gyro ramp"),
+        "z": param(0.93, "deg/s/s", -5.0, 5.0, _DRIFT, "yaw gyro ramp"),
+    },
+    _apply,
+    neutral={"x": 0.0, "y": 0.0, "z": 0.0},
+)
+
+
+# ----------------------------------------------------------------- the analyzer's half
+def _yaw_drift_columns(basis: Basis) -> Columns:
+    """The compass channels' view of a yaw gyro ramping at 1 rad/s^2 since power-on [deg].
+
+    Against the gyro-integrated yaw the compass reads the ramp's integral, t^2 / 2: per
+    segment the free offset and rate take its value and slope there, and the bend that is
+    left is the same in every segment, independent of the heading.
+    """
+    return {
+        name: np.degrees(0.5 * basis.channels[name].t_s ** 2)
+        for name in ("heading", "heading_turn")
+        if name in basis.channels
+    }
+
+
+def steady_ekf_gain(basis: Basis) -> float:
+    """Steady Kalman gain [rad per m/s^2] of the firmware's roll and pitch filters (A.4)."""
+    fw = basis.params.firmware
+    g = basis.params.body.gravity_mps2
+    q, r = fw.process_noise[0], fw.measurement_noise[0]
+    p = 0.0
+    for _ in range(5000):
+        p2 = p + q
+        k = g * p2 / (g * g * p2 + r)
+        p = (1.0 - k * g) * p2
+    return k
+
+
+@dataclass
+class GyroBiasDrift(Candidate):
+    """Gyro bias ramping at (x, y) [deg/s per s] since power-on.
+
+    In flight the level form's free start values absorb a bias, and its ramp is a slope per
+    segment there, the same as a constant moment's, so the in-flight evidence is the x and y
+    accelerometers': the gyro-integrated tilt drifts by the ramp's integral, held back by
+    the tilt reference's pull towards the EKF prior, which itself lags by ``T b / (K g)`` (K
+    its steady gain). At rest on the floor after landing the roll and pitch gyros read the
+    bias gathered since the boot calibration directly. Yaw has no accelerometer view, its
+    rate channel in flight is driven by noise through the controller (see yaw_torque) and a
+    landed vehicle often still turns on the floor: its ramp is read from the compass, which
+    the gyro-integrated yaw leaves behind by the ramp's integral, t^2 / 2.
+    """
+
+    def _tilt_error(self, basis: Basis) -> np.ndarray:
+        """The tilt reference's error per row [rad] per unit ramp [rad/s^2]."""
+        if ("drift_tilt",) not in basis.cache:
+            T = basis.params.firmware.period_s
+            g = basis.params.body.gravity_mps2
+            t = basis.flight.t_s
+            gyro = np.cumsum(t) * T
+            prior = T * t / (steady_ekf_gain(basis) * g)
+            basis.cache[("drift_tilt",)] = gyro - basis.level_lowpass(gyro - prior)
+        return basis.cache[("drift_tilt",)]  # type: ignore[return-value]
+
+    def design(self, basis: Basis, theta: object) -> Design:
+        g = basis.params.body.gravity_mps2
+        err = self._tilt_error(basis)
+        cols = []
+        for axis, acc, sign in (("p", "ay", -g), ("q", "ax", g)):
+            c: Columns = {}
+            rest = f"rest_{axis}"
+            if rest in basis.channels:
+                # The landed gyro reads the bias itself; the in-flight view is a
+                # linearisation that a large drift (tens of degrees of tilt error) breaks.
+                c[rest] = basis.channels[rest].t_s
+            elif acc in basis.channels:
+                c[acc] = sign * basis.at_rows(acc, err)
+            cols.append(c)
+        cols.append(_yaw_drift_columns(basis))
+        return Design(cols)
+
+    def parameters(self, basis, theta, beta, se, theta_se):
+        names = ("x", "y", "z")
+        out = {n: float(np.degrees(b)) for n, b in zip(names, beta, strict=True)}
+        unc = {n: float(np.degrees(s)) for n, s in zip(names, se, strict=True)}
+        return out, unc
+
+    def implausible(self, basis, theta, beta, se):
+        return "under 0.01 deg/s per s" if np.degrees(np.max(np.abs(beta))) < 0.01 else ""
+
+
+def _candidates() -> list[Candidate]:
+    return [
+        GyroBiasDrift(
+            "gyro_bias_drift",
+            "",
+            ("x", "y", "z"),
+            "rest_p",
+            "time",
+            "rest on the floor before and after the flight pins a gyro drift",
+            "gyro",
+        )
+    ]
+
+
+ANALYSIS = EffectAnalysis(
+    "gyro_bias_drift",
+    _candidates,
+    ("ax", "ay", "rest_p", "rest_q", "heading", "heading_turn"),
+    "the landed gyros' reading after the flight, or the tilt drift the accelerometers "
+    "see in flight; the yaw axis from the compass, which the gyro-integrated yaw leaves "
+    "behind by the ramp's integral",
+    # The floor of a later effect is 1 % of an accepted one's whole gain on shared
+    # channels, and this gain is mostly the landed gyros' (a drift of 0.2 deg/s per s
+    # gains ~10^4 there, its bend in the heading a few hundred), which would bar a
+    # field's dip from the compass.
+    minor_channels=("heading", "heading_turn"),
+)
+
+#: The registry's entry: both halves under one id.
+ENTRY = Entry(DEFINITION, ANALYSIS)

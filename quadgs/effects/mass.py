@@ -1,0 +1,106 @@
+"""The mass effect: mass differs (a payload).
+
+Both halves of its registry entry: the simulator's definition (parameters, documentation
+and how it changes the model vector) and the analyzer's candidates and analysis.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from quadgs.analyzer.effect_analysis import THRUST_HINT, EffectAnalysis, Entry
+from quadgs.analyzer.effects import Candidate, Design
+from quadgs.analyzer.model import Basis
+from quadgs.simulator import plant
+from quadgs.simulator.effect_defs import EffectDef, EffectError, param
+from quadgs.simulator.params import VehicleParams
+
+
+# ---------------------------------------------------------------- the simulator's half
+def _apply(m: np.ndarray, e: dict[str, float], params: VehicleParams) -> None:
+    m[plant.M_MASS] = e["kg"] if e["kg"] > 0 else m[plant.M_MASS] + e["delta_kg"]
+    if m[plant.M_MASS] <= 0:
+        raise EffectError(f"effect 'mass': the mass would be {m[plant.M_MASS]} kg")
+
+
+DEFINITION = EffectDef(
+    "mass",
+    "mass differs (a payload)",
+    "The vehicle's mass is the nominal 0.976 kg plus delta_kg, or kg when given.",
+    {
+        "delta_kg": param(0.05, "kg", -0.5, 1.0, (-0.1, 0.2), "change from the nominal"),
+        "kg": param(0.0, "kg", 0.0, 3.0, None, "the mass itself (0: use delta_kg)"),
+    },
+    _apply,
+    neutral={"delta_kg": 0.0},
+)
+
+
+# ----------------------------------------------------------------- the analyzer's half
+#: Largest mass change [fraction of the nominal mass] read as a payload (see SAG_MAX_LOSS).
+MASS_MAX_FRACTION = 0.25
+
+
+@dataclass
+class Mass(Candidate):
+    """The mass differs by delta_kg, from the start or from a change time (a payload)."""
+
+    def grid(self, basis: Basis) -> Sequence[object]:
+        t_air = basis.flight.t_s[basis.flight.airborne]
+        # Not within 10 s of the take-off, where a step would mimic ground effect.
+        times = np.arange(t_air[0] + 10.0, t_air[-1] - 5.0, 5.0)
+        return [None, *[float(t) for t in times]]
+
+    def design(self, basis: Basis, theta: object) -> Design:
+        key = ("mass", theta)
+        if key not in basis.cache:
+            m = basis.params.body.mass_kg
+            acc = basis.accelerations(basis.nominal.thrust_N)
+            f = -acc["z"] / m
+            if theta is not None:
+                f = np.where(basis.grid_t_s >= float(theta), f, 0.0)  # type: ignore[arg-type]
+            basis.cache[key] = basis.dynamic_columns({"z": f})
+        return Design([basis.cache[key]])
+
+    def extra_dof(self, theta: object) -> int:
+        # A free change time is a parameter too (pitfall: steps overfit drifts).
+        return 0 if theta is None else 1
+
+    def parameters(self, basis, theta, beta, se, theta_se):
+        out = {"delta_kg": float(beta[0])}
+        unc = {"delta_kg": float(se[0])}
+        if theta is not None:
+            out["_change_time_s"] = float(theta)  # type: ignore[arg-type]
+            unc["_change_time_s"] = float(theta_se)
+        return out, unc
+
+    def implausible(self, basis, theta, beta, se):
+        limit_kg = MASS_MAX_FRACTION * basis.params.body.mass_kg
+        if abs(beta[0]) > limit_kg:
+            return (
+                f"{1000 * beta[0]:+.0f} g is more than {100 * MASS_MAX_FRACTION:.0f} % of the "
+                "vehicle: not a payload it carries or drops"
+            )
+        return "under 10 g" if abs(beta[0]) < 0.010 else ""
+
+    def sim_spec(self, params):
+        return [f"mass:delta_kg={params['delta_kg']:.6g}"]
+
+
+def _candidates() -> list[Candidate]:
+    return [Mass("mass", "", ("delta_kg",), "z", "time", THRUST_HINT, "thrust")]
+
+
+ANALYSIS = EffectAnalysis(
+    "mass",
+    _candidates,
+    ("z",),
+    "a constant (or from one moment on) thrust deficit in the height channel",
+)
+
+#: The registry's entry: both halves under one id.
+ENTRY = Entry(DEFINITION, ANALYSIS)
+

@@ -1,0 +1,104 @@
+"""The motor_gain effect: one motor's static curve differs from its identification.
+
+Both halves of its registry entry: the simulator's definition (parameters, documentation
+and how it changes the model vector) and the analyzer's candidates and analysis.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from quadgs.analyzer.effect_analysis import THRUST_CHANNELS, EffectAnalysis, Entry, Tie
+from quadgs.analyzer.effects import Candidate, Design, thrust_columns
+from quadgs.analyzer.experiments import height_steps
+from quadgs.analyzer.model import Basis
+from quadgs.simulator import plant
+from quadgs.simulator.effect_defs import EffectDef, motor_param, param
+from quadgs.simulator.params import VehicleParams
+
+
+# ---------------------------------------------------------------- the simulator's half
+def _apply(m: np.ndarray, e: dict[str, float], params: VehicleParams) -> None:
+    m[plant.M_MOTOR_SCALE + int(e["motor"]) - 1] *= e["scale"]
+
+
+DEFINITION = EffectDef(
+    "motor_gain",
+    "one motor's static curve differs from its identification",
+    "That motor's steady rotor speed for a width is multiplied by scale (its thrust by "
+    "scale^2): a weak or strong motor, a chipped propeller.",
+    {
+        "motor": motor_param(1, 1, "which motor, 1..4"),
+        "scale": param(0.95, "", 0.5, 1.5, (0.9, 1.05), "rotor speed factor"),
+    },
+    _apply,
+    neutral={"scale": 1.0},
+)
+
+
+# ----------------------------------------------------------------- the analyzer's half
+@dataclass
+class MotorGain(Candidate):
+    """One motor's static curve x scale (its thrust x scale^2)."""
+
+    motor: int = 1
+
+    def design(self, basis: Basis, theta: object) -> Design:
+        # Thrust x scale^2: (s^2 - 1) = (s + 1)(s - 1), linear in s - 1 at a fixed s + 1,
+        # exact once the refinement has converged.
+        s0 = 1.0 if theta is None else float(theta)  # type: ignore[arg-type]
+        key = ("gain", self.motor, round(s0, 4))
+        if key not in basis.cache:
+            d_thrust = np.zeros_like(basis.nominal.thrust_N)
+            d_thrust[:, self.motor - 1] = (s0 + 1.0) * basis.nominal.thrust_N[:, self.motor - 1]
+            basis.cache[key] = thrust_columns(basis, d_thrust)
+        return Design([basis.cache[key]])
+
+    def refine(self, theta, beta):
+        return float(np.clip(1.0 + beta[0], 0.5, 1.5))
+
+    def parameters(self, basis, theta, beta, se, theta_se):
+        return {"motor": float(self.motor), "scale": float(1 + beta[0])}, {
+            "motor": 0.0,
+            "scale": float(se[0]),
+        }
+
+    def implausible(self, basis, theta, beta, se):
+        return "under 1 %" if abs(beta[0]) < 0.01 else ""
+
+    def sim_spec(self, params):
+        return [f"motor_gain:motor={self.motor},scale={params['scale']:.6g}"]
+
+
+def _candidates() -> list[Candidate]:
+    hint = (
+        "a yaw-free height step loads each motor differently and separates one motor's "
+        "gain from a centre-of-mass offset"
+    )
+    return [
+        MotorGain(
+            "motor_gain",
+            f"motor {m}",
+            ("scale",),
+            "q" if m in (1, 3) else "p",
+            "throttle",
+            hint,
+            "thrust",
+            motor=m,
+        )
+        for m in (1, 2, 3, 4)
+    ]
+
+
+ANALYSIS = EffectAnalysis(
+    "motor_gain",
+    _candidates,
+    THRUST_CHANNELS,
+    "one motor's thrust off: a moment that scales with that motor's thrust",
+    ties=(Tie("com_offset", height_steps),),
+)
+
+#: The registry's entry: both halves under one id.
+ENTRY = Entry(DEFINITION, ANALYSIS)

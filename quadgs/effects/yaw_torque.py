@@ -1,0 +1,80 @@
+"""The yaw_torque effect: K = K_M / K_T differs.
+
+Both halves of its registry entry: the simulator's definition (parameters, documentation
+and how it changes the model vector) and the analyzer's candidates and analysis.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from quadgs.analyzer.effect_analysis import YAW_COLUMN, YAW_HINT, EffectAnalysis, Entry
+from quadgs.analyzer.effects import Candidate, Design, yaw_design, yaw_scale_implausible
+from quadgs.analyzer.model import Basis
+from quadgs.simulator import plant
+from quadgs.simulator.effect_defs import EffectDef, param
+from quadgs.simulator.params import VehicleParams
+
+
+# ---------------------------------------------------------------- the simulator's half
+def _apply(m: np.ndarray, e: dict[str, float], params: VehicleParams) -> None:
+    m[plant.M_YAW_ARM] = e["k"]
+
+
+DEFINITION = EffectDef(
+    "yaw_torque",
+    "K = K_M / K_T differs",
+    "The rotors' reaction torque per newton of thrust is k instead of the nominal 0.026 m.",
+    {"k": param(0.032, "m", 0.0, 0.2, (0.02, 0.04), "K_M / K_T")},
+    _apply,
+)
+
+
+# ----------------------------------------------------------------- the analyzer's half
+@dataclass
+class YawTorque(Candidate):
+    """The rotors' reaction torque per newton of thrust, K = K_M / K_T, differs from 0.026 m:
+    the yaw rate answers the motors' yaw moment by K / K_nominal."""
+
+    def design(self, basis: Basis, theta: object) -> Design:
+        return yaw_design(basis)
+
+    def parameters(self, basis, theta, beta, se, theta_se):
+        k0 = basis.params.rotor.yaw_arm_m
+        return {"k": float(k0 * (1 + beta[0]))}, {"k": float(k0 * se[0])}
+
+    def implausible(self, basis, theta, beta, se):
+        return yaw_scale_implausible(beta[0])
+
+
+def _candidates() -> list[Candidate]:
+    # Alone it is the likelier reading of a yaw-rate scale: first of the yaw column.
+    return [
+        YawTorque(
+            "yaw_torque",
+            "",
+            ("k",),
+            "r",
+            "throttle",
+            YAW_HINT,
+            "moment",
+            shared_column=YAW_COLUMN,
+            # With a gyro scale or inertia error found on x and y, the yaw rate's scale is
+            # read as that effect's z axis.
+            excluded_by=("gyro_scale", "inertia"),
+        )
+    ]
+
+
+ANALYSIS = EffectAnalysis(
+    "yaw_torque",
+    _candidates,
+    ("r",),
+    "the yaw rate's answer to the motors' yaw moment, found by instrumental variables "
+    "(no yaw command exists)",
+)
+
+#: The registry's entry: both halves under one id.
+ENTRY = Entry(DEFINITION, ANALYSIS)
