@@ -103,4 +103,3 @@ ANALYSIS = EffectAnalysis(
 
 #: The registry's entry: both halves under one id.
 ENTRY = Entry(DEFINITION, ANALYSIS)
-
