@@ -52,10 +52,20 @@ class Evidence:
     windows_before: Windows | None
     windows_after: Windows | None
 
+    @property
+    def has_windows(self) -> bool:
+        """Whether there are 1 s window estimates to show (a flight too short or too gappy
+        for any window has none)."""
+        return (
+            self.windows_before is not None
+            and self.windows_after is not None
+            and len(self.windows_before.value) > 0
+        )
+
     def rms(self) -> tuple[float, float]:
         """RMS of before and after [channel unit]: of the windows where there are windows
         (the level a person reads off the plot), else of the samples."""
-        if self.windows_before is not None and self.windows_after is not None:
+        if self.has_windows:
             return (
                 float(np.sqrt(np.mean(self.windows_before.value**2))),
                 float(np.sqrt(np.mean(self.windows_after.value**2))),

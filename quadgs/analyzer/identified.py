@@ -20,6 +20,7 @@ import numpy as np
 from scipy.signal import lfilter
 
 from quadgs.analyzer.errors import AnalysisError
+from quadgs.importers.phases import untrusted_range_finder
 from quadgs.importers.table import CHANNEL_SPECS, FlightTable
 from quadgs.simulator.multirotor import FRAME_OF_MOTORS, frame_geometry
 
@@ -28,6 +29,16 @@ G_MPS2 = 9.80665
 LAG_GRID_S = (0.0, 0.01, 0.02, 0.03, 0.04, 0.05, 0.06, 0.08, 0.1)
 #: Mean motor command below which the motors count as idle or stopped [-].
 IDLE_COMMAND = 0.15
+#: Attitude error [deg] past which a vehicle running a motor flat out has lost control.
+LOST_CONTROL_DEG = 30.0
+#: Shortest spell [s] of such an error that counts as control lost (not a gust or a flip
+#: the pilot asked for).
+LOST_CONTROL_S = 0.5
+#: A command within this fraction of the highest the log shows counts as at the top, for a
+#: stack whose output range stops short of 1 (ArduCopter's THR_MAX, MOT_SPIN_MAX).
+AT_TOP_FRACTION = 0.98
+#: Highest command [0-1] that can be taken for a stack's top (below it, nothing ran flat out).
+TOP_AT_LEAST = 0.85
 #: Height above the resting level [m] from which the vehicle counts as airborne.
 AIRBORNE_ABOVE_M = 0.08
 #: Time [s] left out at each end of an airborne stretch: the floor's push at take-off and
@@ -95,6 +106,9 @@ class Samples:
         What each derived quantity was computed from.
     warnings : list of str
         What the log lacks and what was assumed instead.
+    lost_control : tuple of float, optional
+        When control was lost [s] and the largest attitude error from then on [deg]; the
+        samples from that time are not ``airborne`` (they are no healthy flight).
     """
 
     t_s: np.ndarray
@@ -111,6 +125,7 @@ class Samples:
     rates_radps: np.ndarray | None
     sources: dict[str, str]
     warnings: list[str]
+    lost_control: tuple[float, float] | None = None
 
     @property
     def n(self) -> int:
@@ -171,6 +186,28 @@ def _smooth_derivative(t_s: np.ndarray, x: np.ndarray, width_s: float) -> np.nda
     return d
 
 
+def flat_out(u: np.ndarray, airborne: np.ndarray) -> tuple[np.ndarray, float]:
+    """Samples where a motor ran at the top of the log's command range, and that top [0-1]
+    (all False when no motor came within reach of full command)."""
+    top = float(np.max(u[airborne])) if airborne.any() else 0.0
+    if top < TOP_AT_LEAST:
+        return np.zeros(len(u), bool), top
+    return airborne & (u.max(axis=1) >= AT_TOP_FRACTION * top), top
+
+
+def _rates_from_attitude(t_s: np.ndarray, euler_rad: np.ndarray) -> np.ndarray:
+    """Body rates [rad/s] from ZYX Euler angles [rad] and their slopes (a log that has the
+    attitude but not the gyros, as ArduCopter's older text logs)."""
+    phi, theta = euler_rad[:, 0], euler_rad[:, 1]
+    d_phi, d_theta, d_psi = (
+        np.nan_to_num(_smooth_derivative(t_s, np.unwrap(euler_rad[:, k]), 0.3)) for k in range(3)
+    )
+    p = d_phi - d_psi * np.sin(theta)
+    q = d_theta * np.cos(phi) + d_psi * np.sin(phi) * np.cos(theta)
+    r = -d_theta * np.sin(phi) + d_psi * np.cos(phi) * np.cos(theta)
+    return np.column_stack([p, q, r])
+
+
 def samples_of(table: FlightTable) -> Samples:
     """Put an imported flight on the motor command's time base and derive what the analysis
     needs.
@@ -221,8 +258,11 @@ def samples_of(table: FlightTable) -> Samples:
     tilt = np.degrees(np.arccos(np.clip(R[:, 2, 2], -1.0, 1.0)))
 
     height = None
+    bad_range = untrusted_range_finder(table)
+    if bad_range:
+        warnings.append(bad_range)
     for name in ("height_range_m", "height_mocap_m", "position_ned_m", "height_baro_m"):
-        h = _on(table, name, t)
+        h = _on(table, name, t) if not (name == "height_range_m" and bad_range) else None
         if h is None:
             continue
         if name == "position_ned_m":
@@ -295,6 +335,16 @@ def samples_of(table: FlightTable) -> Samples:
         Rs = _euler_rot(sp)
         cosang = np.clip(np.einsum("ni,ni->n", Rs[:, :, 2], R[:, :, 2]), -1.0, 1.0)
         att_err = np.degrees(np.arccos(cosang))
+    # Judged while the motors run, not on the trimmed airborne samples: a tumble ends in
+    # the floor within a second, inside the margin trimmed before a touch-down.
+    lost = _lost_control(t, u, on, att_err, tilt)
+    if lost is not None:
+        airborne = airborne & (t < lost[0])
+    rates = _on(table, "rates_radps", t)
+    if rates is None and "attitude_rad" in table:
+        rates = _rates_from_attitude(t, _on(table, "attitude_rad", t))
+        sources["body rates"] = f"the slope of {table['attitude_rad'].source}"
+        warnings.append("the log has no body rates: they are the attitude's slope over 0.3 s")
     return Samples(
         t_s=t,
         u=u,
@@ -307,9 +357,10 @@ def samples_of(table: FlightTable) -> Samples:
         tilt_deg=tilt,
         speed_mps=speed,
         attitude_error_deg=att_err,
-        rates_radps=_on(table, "rates_radps", t),
+        rates_radps=rates,
         sources=sources,
         warnings=warnings,
+        lost_control=lost,
     )
 
 
@@ -419,7 +470,10 @@ class IdentifiedVehicle:
             gains = ", ".join(f"{g:.3g}" for g in self.attitude_gain)
             attitude = f"attitude response (roll, pitch, yaw) {gains} rad/s^2 per unit moment"
         else:
-            attitude = "attitude response not identified (no rates or no motor positions)"
+            attitude = (
+                "attitude response not identified (no rates, no motor positions, or rates "
+                "that do not follow the commanded moments)"
+            )
         return (
             f"Nominal model identified from {self.source}: {motors}; rotor lag "
             f"{1000 * self.lag_s:.0f} ms; hover at a mean command of {self.hover_command:.3f}; "
@@ -496,5 +550,35 @@ def _attitude_gain(samples: Samples, geometry: Geometry, tau_s: float) -> np.nda
         if ok.sum() < 50:
             continue
         X = np.column_stack([m[ok, k], np.ones(ok.sum())])
-        out[k] = float(np.linalg.lstsq(X, alpha[ok], rcond=None)[0][0])
+        gain = float(np.linalg.lstsq(X, alpha[ok], rcond=None)[0][0])
+        # A commanded moment that turns the vehicle the other way is no response: the rates
+        # are too coarse (an attitude's slope at 10 Hz) or the motor numbering is not the log's.
+        out[k] = gain if gain > 0 else np.nan
     return out
+
+
+def _lost_control(
+    t_s: np.ndarray,
+    u: np.ndarray,
+    running: np.ndarray,
+    attitude_error_deg: np.ndarray,
+    tilt_deg: np.ndarray,
+) -> tuple[float, float] | None:
+    """When (time [s]) the attitude first stayed :data:`LOST_CONTROL_DEG` from its setpoint
+    (or from level, without a setpoint) for :data:`LOST_CONTROL_S`, the motors ``running``
+    and one of them flat out
+    within 2 s before or during that spell, and the largest error [deg] from then on; None
+    if it never did."""
+    error = (
+        np.nan_to_num(attitude_error_deg)
+        if np.isfinite(attitude_error_deg).any()
+        else np.where(tilt_deg > 2 * LOST_CONTROL_DEG, tilt_deg, 0.0)
+    )
+    at_top, _ = flat_out(u, running)
+    dt = float(np.median(np.diff(t_s)))
+    off = running & (error > LOST_CONTROL_DEG)
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], off.astype(np.int8), [0]])))
+    for a, b in zip(edges[::2], edges[1::2], strict=True):
+        if (b - a) * dt >= LOST_CONTROL_S and at_top[max(a - int(2.0 / dt), 0) : b].any():
+            return float(t_s[a]), float(np.max(error[a:]))
+    return None

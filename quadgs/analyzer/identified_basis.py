@@ -27,8 +27,10 @@ from scipy.ndimage import uniform_filter1d
 
 from quadgs.analyzer.flight import REGIMES
 from quadgs.analyzer.identified import (
+    LOST_CONTROL_DEG,
     IdentifiedVehicle,
     Samples,
+    flat_out,
     geometry_of,
     identify,
     lagged_square,
@@ -64,8 +66,9 @@ LOW_HOVER_BELOW_M = 1.0
 TRANSITION_S = 2.0
 #: A motor command at or above this is saturated [-].
 SATURATED = 0.98
-#: Attitude error [deg] past which a saturated vehicle has lost control.
-LOST_CONTROL_DEG = 30.0
+#: Mean hover command [0-1] above which the summary says there is little margin: a healthy
+#: multirotor hovers near half of its full command.
+LITTLE_MARGIN_COMMAND = 0.7
 
 
 @dataclass(frozen=True)
@@ -354,6 +357,38 @@ class IdentifiedBasis:
             bad = sat & (s.tilt_deg > 2 * LOST_CONTROL_DEG)
         return seconds, (float(s.t_s[np.argmax(bad)]) if bad.any() else None)
 
+    def _margin_notes(self) -> list[str]:
+        """What the log says about the vehicle's margin: a hover near full command, motors
+        running flat out, the attitude lost while they did."""
+        s = self.samples
+        air = s.airborne
+        out: list[str] = []
+        hover = float(np.mean(s.u[air]))
+        if hover >= LITTLE_MARGIN_COMMAND:
+            out.append(
+                f"Flying takes a mean command of {hover:.2f} of full: little margin to climb or "
+                "to correct (a healthy multirotor hovers near half): the vehicle is underpowered "
+                "for its weight, or its battery or motors are weak."
+            )
+        at_top, top = flat_out(s.u, air)
+        dt = float(np.median(np.diff(s.t_s)))
+        if at_top.sum() * dt >= 1.0:
+            first = float(s.t_s[np.argmax(at_top)])
+            out.append(
+                f"A motor ran at the highest command the log shows ({top:.2f}) for "
+                f"{at_top.sum() * dt:.1f} s, first at {first:.1f} s: there the vehicle had no "
+                "thrust left to control with, and the model fitted here does not hold."
+            )
+        if s.lost_control is not None:
+            t_lost, worst = s.lost_control
+            out.append(
+                f"Control was lost at {t_lost:.1f} s: the attitude went up to {worst:.0f} deg "
+                "from its setpoint while a motor ran flat out (a motor, propeller or ESC that "
+                "failed, or too little thrust). The samples from then on describe a falling or "
+                "tumbling vehicle, so the model above was identified from the flight before it."
+            )
+        return out
+
     def diagnostics(self) -> dict[str, object]:
         """The identification's numbers for the JSON (``diagnostics["identified"]``)."""
         out: dict[str, object] = {"nominal": self.vehicle.describe()}
@@ -393,6 +428,7 @@ class IdentifiedBasis:
                 "Motor command shares (each motor's mean command over the mean of all, the "
                 f"log's numbering): {shares}; {ranking}."
             )
+        out += self._margin_notes()
         if "thrust_cmd_n" in table and table.vehicle.mass_kg:
             cmd = np.interp(s.t_s, table["thrust_cmd_n"].t_s, table["thrust_cmd_n"].values)
             measured = table.vehicle.mass_kg * s.thrust_mps2[air]

@@ -139,13 +139,13 @@ def _evidence_plot(
     unit = basis.channels[ev.channel].unit
     rms_before, rms_after = ev.rms()
     var = finding.variable
-    by_var = ev.windows_before is not None and var in variables
+    by_var = ev.has_windows and var in variables
     fig, axes = plt.subplots(1, 2 if by_var else 1, figsize=(12 if by_var else 7, 4.2))
     axes = np.atleast_1d(axes)
     ax = axes[0]
     _phases(ax, basis.flight)
     pairs = (("before: without this finding", "C3"), ("after: with it", "C0"))
-    if ev.windows_before is not None and ev.windows_after is not None:
+    if ev.has_windows:
         for wins, (label, colour) in zip((ev.windows_before, ev.windows_after), pairs, strict=True):
             mid = 0.5 * (wins.t_start + wins.t_end)
             ax.errorbar(

@@ -40,6 +40,11 @@ MIN_AIRBORNE_S = 1.0
 END_S = 2.0
 #: The heights are smoothed over this span [s] before differentiating.
 SMOOTH_S = 1.0
+#: Mean motor (or collective) command [0-1] below which the motors are at rest.
+REST_COMMAND = 0.15
+#: A range finder that reads more than this [m] higher at rest than under power is out of
+#: its range on the ground (a sonar too close to the floor reads its maximum).
+RANGE_INVERTED_M = 0.5
 
 
 @dataclass(frozen=True)
@@ -140,13 +145,47 @@ def _flight_span_s(table: FlightTable) -> tuple[float, float]:
     return lo, hi
 
 
+def _command(table: FlightTable) -> tuple[np.ndarray, np.ndarray] | None:
+    """Times [s] and mean command [0-1] of the motors (or the collective)."""
+    for name in ("motor_cmd", "collective_cmd"):
+        if name in table:
+            series = table[name]
+            values = np.asarray(series.values, float)
+            return series.t_s, values.mean(axis=1) if values.ndim == 2 else values
+    return None
+
+
+def untrusted_range_finder(table: FlightTable) -> str:
+    """Why the log's range finder cannot give the height ("" when it can): it reads higher
+    with the motors at rest, on the ground, than under power, in the air."""
+    command = _command(table)
+    if "height_range_m" not in table or command is None:
+        return ""
+    series = table["height_range_m"]
+    ok = np.isfinite(series.values)
+    if ok.sum() < 10:
+        return ""
+    t, h = series.t_s[ok], series.values[ok].astype(float)
+    powered = np.interp(t, *command) > REST_COMMAND
+    if powered.all() or not powered.any():
+        return ""
+    at_rest, flying = float(np.median(h[~powered])), float(np.median(h[powered]))
+    if at_rest <= flying + RANGE_INVERTED_M:
+        return ""
+    return (
+        f"{series.source} reads higher with the motors at rest (median {at_rest:.2f} m) than "
+        f"under power ({flying:.2f} m): out of its range on the ground, so not used as the height"
+    )
+
+
 def _height_source(table: FlightTable) -> tuple[tuple[str, float, float] | None, str]:
     """The first of :data:`HEIGHT_SOURCES` the log has over the whole flight, or None and
     why none is."""
     lo, hi = _flight_span_s(table)
     short = []
+    bad_range = untrusted_range_finder(table)
     for name, sign, margin in HEIGHT_SOURCES:
-        if name not in table:
+        if name not in table or (name == "height_range_m" and bad_range):
             continue
         series = table[name]
         values = series.values[:, 2] if series.values.ndim == 2 else series.values

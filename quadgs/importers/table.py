@@ -112,10 +112,13 @@ class Series:
 
     @property
     def rate_hz(self) -> float:
-        """Median sample rate [Hz] (NaN below two samples)."""
-        if len(self.t_s) < 2:
+        """Median sample rate [Hz] over the steps between distinct times (NaN below two
+        distinct times): a log whose rebuilt clock gives rows the same time has steps of 0."""
+        steps = np.diff(self.t_s)
+        steps = steps[steps > 0]
+        if steps.size == 0:
             return float("nan")
-        return float(1.0 / np.median(np.diff(self.t_s)))
+        return float(1.0 / np.median(steps))
 
     def between(self, t0_s: float, t1_s: float) -> np.ndarray:
         """Values sampled in ``[t0_s, t1_s]`` [s]."""
