@@ -16,7 +16,10 @@ import pytest
 
 from tests.gs_support import (
     CHROMIUM,
+    kill_from_page,
     motors_stopped,
+    press,
+    set_height,
     start_dashboard,
 )
 
@@ -252,11 +255,6 @@ def test_pad_lost_mid_flight_centres_and_says_so(page, vehicle):
     assert vehicle.wait_line(motors_stopped, timeout_s=3.0, after_s=kill_s), "key K did not KILL"
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known bug since the v2 ground idle met the station's KILL-then-ARM re-arm: after a "
-    "failsafe landing the returned pad does not arm (passes on either change alone)",
-)
 def test_pad_back_after_the_failsafe_landed_arms_again(page, vehicle):
     # The pad flies, then goes away mid-flight: nothing is pressed, the vehicle's own
     # failsafe lands it and its landing cut stops the motors (latched in the firmware).
@@ -291,3 +289,29 @@ def test_pad_back_after_the_failsafe_landed_arms_again(page, vehicle):
     kill_s = time.time()
     tap(page, vehicle, 1)
     assert vehicle.wait_line(motors_stopped, timeout_s=3.0, after_s=kill_s), "button 1: no KILL"
+
+
+def test_on_screen_arm_after_the_failsafe_landed_arms_again(page, vehicle):
+    # As above, the pad flies and is lost mid-flight, and the failsafe lands the vehicle...
+    pad(page, axes=[0.0, 1.0, 0.0, 0.0], connected=True)
+    page.get_by_text(f"Gamepad: {PAD_ID} (standard mapping)").wait_for(timeout=PAGE_WAIT_MS)
+    tap(page, vehicle, 0)
+    assert vehicle.wait_line(lambda v: v["armed"] == 1, 5.0, after_s=time.time())
+    pad(page, axes=[None, -1.0])
+    assert vehicle.wait_line(lambda v: v["z_ref"] > 0.3, 10.0, after_s=time.time())
+    pad(page, axes=[None, 0.0])
+    lost_s = time.time()
+    pad(page, connected=False)
+    told = page.get_by_text("roll and pitch centred; the vehicle's failsafe takes over")
+    told.first.wait_for(timeout=PAGE_WAIT_MS)
+    landed = vehicle.wait_line(motors_stopped, timeout_s=20.0, after_s=lost_s)
+    assert landed is not None, "the failsafe did not land the vehicle"
+    # ...then, with no pad, the pilot lowers the height slider and presses the page's ARM.
+    set_height(page, 0.0)
+    told.first.wait_for(state="hidden", timeout=PAGE_WAIT_MS)  # the station took the input
+    pressed_s = time.time()
+    press(page, "ARM (height stick down)")
+    armed = vehicle.wait_line(lambda v: v["armed"] == 1, timeout_s=5.0, after_s=pressed_s)
+    assert armed is not None, "the on-screen ARM did not arm after the failsafe landing"
+    killed_s = kill_from_page(page)
+    assert vehicle.wait_line(motors_stopped, timeout_s=3.0, after_s=killed_s), "KILL: no stop"

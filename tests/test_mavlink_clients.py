@@ -186,6 +186,45 @@ def test_a_second_ground_station_a_flood_and_lost_heartbeats(station):
         rival.close()
 
 
+def test_a_ground_station_back_after_the_failsafe_landed_arms_again(station):
+    # The ground station climbs, then goes quiet mid-flight: the station lets the vehicle go,
+    # its failsafe lands it and the landing cut stops the motors (the failsafe stays latched).
+    port = free_udp_port()
+    gcs = Gcs(f"udpin:127.0.0.1:{port}")
+    arbiter = ControlArbiter()
+    pwm = ("pwm1", "pwm2", "pwm3", "pwm4")
+
+    def stopped() -> bool:
+        return latest(station, "armed") == 0.0 and all(latest(station, p) == 0 for p in pwm)
+
+    try:
+        with MavlinkEndpoint(station, arbiter, f"udpout:127.0.0.1:{port}"):
+            assert wait_for(lambda: "HEARTBEAT" in gcs.last, 5.0)
+            gcs.arm()
+            assert wait_for(lambda: latest(station, "armed") == 1.0, 5.0)
+            fly(gcs, 1.0, z=1000)
+            assert latest(station, "z_ref") > 0.2
+            gcs.beating = False
+            assert wait_for(lambda: arbiter.holder is None, GCS_TIMEOUT_S + 5.0)
+            assert wait_for(stopped, 20.0), "the failsafe did not land the vehicle"
+            # Back: heartbeats again, the height stick held down (the held height comes down
+            # at the climb rate), and ARM arms: the station sends KILL first, then ARM.
+            gcs.beating = True
+            deadline = time.monotonic() + 10.0
+            while station.sticks.height_ref_m > 0.0 and time.monotonic() < deadline:
+                fly(gcs, 0.1, z=0)
+            n = len(gcs.acks)
+            gcs.arm()
+            assert wait_for(lambda: len(gcs.acks) > n, 5.0) and gcs.acks[-1].result == 0, gcs.texts
+            assert wait_for(lambda: latest(station, "armed") == 1.0, 5.0), (
+                "ARM from the returned ground station did not arm after the failsafe landing"
+            )
+            gcs.arm(arm=False, force=True)
+            assert wait_for(stopped, 5.0)
+    finally:
+        gcs.close()
+
+
 def test_with_a_key_only_signed_commands_act(station):
     key = signing_key("correct horse battery staple")
     port = free_udp_port()

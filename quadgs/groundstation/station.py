@@ -341,6 +341,10 @@ class Station:
         holder = link.control_holder
         return holder == link.station or (self._claiming and holder is None)
 
+    def control_free(self) -> bool:
+        """Whether no station holds the vehicle (so that a claim of this station is granted)."""
+        return self.link.control_holder is None
+
     def take_control(self) -> ClaimReply | None:
         """Take the vehicle from whichever station holds it (explicit), and stream.
 

@@ -118,12 +118,12 @@ class TabView:
         self._sent: dict[str, str] = {}
         self._plots_due_s = -math.inf
         self.last_ui_sticks = None
+        #: The pilot script reported its pad gone; the stream was stopped for the failsafe.
+        self.pad_lost = False
         self.last_pilot = self._pilot()
         #: Whether this station held its vehicle at the last refresh (a loss is told once).
         self.last_in_control = dash.station.in_control()
         self.keys = {"roll": _KeyHold(), "pitch": _KeyHold()}
-        #: The pilot script reported its pad gone; the stream was stopped for the failsafe.
-        self.pad_lost = False
         self._build()
 
     # -- layout ----------------------------------------------------------------------------
@@ -215,9 +215,25 @@ class TabView:
 
     # -- input -----------------------------------------------------------------------------
 
-    def _pilot(self) -> bool:
-        """This tab flies: it is the dashboard's pilot, and the station holds the vehicle."""
-        return self.dash.arbiter.may_fly(self.id) and self.dash.station.in_control()
+    def _pilot(self, in_control: bool | None = None) -> bool:
+        """This tab flies: it is the dashboard's pilot, and the station holds the vehicle.
+
+        After this tab's pad was lost the station let the vehicle go so that its failsafe
+        lands it; while no other station took it, this tab still flies: its pilot's next
+        input (the pad back, ARM, a stick) claims the vehicle again.
+
+        Parameters
+        ----------
+        in_control : bool or None
+            The station's :meth:`~quadgs.groundstation.station.Station.in_control`, if the
+            caller has it already.
+        """
+        if not self.dash.arbiter.may_fly(self.id):
+            return False
+        station = self.dash.station
+        if in_control is None:
+            in_control = station.in_control()
+        return in_control or (self.pad_lost and station.control_free())
 
     def _on_take(self, event: viser.GuiEvent) -> None:
         self.dash.take_over(self)
@@ -283,6 +299,7 @@ class TabView:
                 self.say("**ARM refused:** hold the height stick fully down to ARM.")
                 return
             station.set_sticks(height_ref_m=0.0)
+            self.resume_after_pad_loss()
             decision = station.arm()
             self.say("" if decision.accepted else f"**ARM refused:** {decision.reason}.")
 
@@ -468,13 +485,15 @@ class TabView:
             if tuple(self.tabs.fleet.pick.options) != options:
                 self.tabs.fleet.pick.options = options
         holder = self.dash.arbiter.holder
-        pilot = holder == self.id and status.in_control
+        pilot = self._pilot(status.in_control)
         if pilot != self.last_pilot:  # control can move without this tab asking (MAVLink)
             self.last_pilot = pilot
             self._apply_pilot(pilot)
         if status.in_control != self.last_in_control:
             self.last_in_control = status.in_control
-            if not status.in_control and holder == self.id:
+            # Let go with nobody holding it (this tab's pad lost) is no loss to another.
+            taken = status.control_holder is not None
+            if not status.in_control and holder == self.id and taken:
                 lost = f"station {status.control_holder} flies {status.vehicle_id}"
                 self.say(f"**Control lost:** {lost}; this station watches. Take control to fly.")
                 self.notify("Control lost", f"{lost}; this station watches", "red")
