@@ -98,13 +98,24 @@ def start_dashboard(extra: list[str] = (), timeout_s: float = 60.0) -> Dashboard
                 found.set()
 
     threading.Thread(target=read, daemon=True).start()
-    deadline = time.monotonic() + timeout_s
-    while not found.wait(0.1):
-        if proc.poll() is not None or time.monotonic() > deadline:
-            dash.stop()
-            raise RuntimeError("quadgs did not start:\n" + "\n".join(dash.output))
-    with urllib.request.urlopen(dash.url, timeout=10) as reply:  # an HTTP probe, not bare TCP
-        assert reply.status == 200
+    try:
+        deadline = time.monotonic() + timeout_s
+        while not found.wait(0.1):
+            if proc.poll() is not None or time.monotonic() > deadline:
+                raise RuntimeError("quadgs did not start:\n" + "\n".join(dash.output))
+        try:
+            # an HTTP probe, not bare TCP (viser logs a traceback for a bare connect)
+            with urllib.request.urlopen(dash.url, timeout=10) as reply:
+                status = reply.status
+        except OSError as error:
+            raise RuntimeError(f"quadgs did not answer {dash.url}: {error}") from error
+        if status != 200:
+            raise RuntimeError(f"quadgs answered {dash.url} with HTTP {status}")
+    except BaseException:
+        # Whatever failed (the probe, a timeout, Ctrl-C): the child must not outlive us
+        # holding its ports; stop() terminates, kills if need be, and reaps it.
+        dash.stop()
+        raise
     return dash
 
 

@@ -241,8 +241,9 @@ def test_held_keys_fly_while_held(page, vehicle):
 
 def test_pad_lost_mid_flight_centres_and_says_so(page, vehicle):
     pad(page, axes=[None, 1.0, 0.0])
+    pressed_s = time.time()
     tap(page, vehicle, 0)
-    assert vehicle.wait_line(lambda v: v["armed"] == 1, 5.0, after_s=time.time() - 0.5)
+    assert vehicle.wait_line(lambda v: v["armed"] == 1, 5.0, after_s=pressed_s)
     pad(page, axes=[None, 0.0, 1.0])
     assert vehicle.wait_line(lambda v: v["phi_ref"] > 9 * DEG, 5.0, after_s=time.time())
     lost_s = time.time()
@@ -261,8 +262,9 @@ def test_pad_back_after_the_failsafe_landed_arms_again(page, vehicle):
     pad(page, axes=[0.0, 0.0, 0.0, 0.0], connected=True)
     page.get_by_text(f"Gamepad: {PAD_ID} (standard mapping)").wait_for(timeout=PAGE_WAIT_MS)
     pad(page, axes=[None, 1.0])
+    pressed_s = time.time()
     tap(page, vehicle, 0)
-    assert vehicle.wait_line(lambda v: v["armed"] == 1, 5.0, after_s=time.time() - 0.5)
+    assert vehicle.wait_line(lambda v: v["armed"] == 1, 5.0, after_s=pressed_s)
     pad(page, axes=[None, -1.0])
     assert vehicle.wait_line(lambda v: v["z_ref"] > 0.3, 10.0, after_s=time.time())
     pad(page, axes=[None, 0.0])
