@@ -43,6 +43,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from benchmarks.bench_gs_pilot import RAF_COUNTER, arm_and_climb, open_pad_page
 from quadgs.cli.dashboard import add_arguments
+from quadgs.groundstation import app as app_module
 from quadgs.groundstation import view as view_module
 from quadgs.groundstation.session import open_session
 from tests.gs_support import VehicleObserver, free_port, kill_from_page
@@ -124,6 +125,21 @@ def main() -> int:
         default=[25.0],
         help="3D view rates [Hz] to try with each plot rate (0: frozen; 25 is every push)",
     )
+    parser.add_argument(
+        "--adaptive",
+        nargs="+",
+        choices=("on", "off"),
+        default=["on"],
+        help="the 3D view's rate adapted to the page (scene_rate.py) or always the push rate",
+    )
+    parser.add_argument(
+        "--instruments-hz",
+        type=float,
+        nargs="+",
+        default=[50.0],
+        help="the pusher's tick [Hz] (app.INSTRUMENTS_HZ; 25 was the push rate before)",
+    )
+    parser.add_argument("--settle", type=float, default=0.5, help="pause before each window [s]")
     args = parser.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -160,6 +176,15 @@ def main() -> int:
                 show(scene, latest)
 
         view_module.VehicleScene.show = rated_show
+        adapt = view_module.next_scene_hz
+        adaptive = ["on"]
+
+        def switched_next_scene_hz(scene_hz, sent_fps, drawn_fps, push_hz):
+            if adaptive[0] == "off":
+                return push_hz
+            return adapt(scene_hz, sent_fps, drawn_fps, push_hz)
+
+        view_module.next_scene_hz = switched_next_scene_hz
         vehicle = VehicleObserver(session.endpoint)
         try:
             vehicle.wait_line(lambda v: True, timeout_s=20.0)
@@ -170,17 +195,23 @@ def main() -> int:
                 arm_and_climb(page, vehicle)
                 page.evaluate(RAF_COUNTER)
                 plan = [
-                    (hz, scene_hz)
+                    (hz, scene_hz, mode, tick_hz)
                     for _ in range(args.rounds)
                     for hz in args.plot_hz
                     for scene_hz in args.scene_hz
+                    for mode in args.adaptive
+                    for tick_hz in args.instruments_hz
                 ]
-                for hz, scene_hz in tqdm(plan, desc="windows", unit="window"):
+                for hz, scene_hz, mode, tick_hz in tqdm(plan, desc="windows", unit="window"):
                     view_module.PLOT_HZ = hz if hz > 0 else 1e-9
                     scene_rate[0] = scene_hz
-                    time.sleep(0.5)  # let the previous rate's last redraw land
+                    adaptive[0] = mode
+                    app_module.INSTRUMENTS_HZ = tick_hz
+                    # Let the previous rate's last redraw land (and the adaptation settle).
+                    time.sleep(args.settle)
                     row = window(page, cdp, sent, args.window)
-                    row["plot_hz"], row["scene_hz"] = hz, scene_hz
+                    row["plot_hz"], row["scene_hz"], row["adaptive"] = hz, scene_hz, mode
+                    row["instruments_hz"] = tick_hz
                     rows.append(row)
                     load.append(os.getloadavg()[0])
                 kill_from_page(page)
@@ -188,23 +219,29 @@ def main() -> int:
         finally:
             vehicle.close()
     gc.collect()
-    keys = [k for k in rows[0] if k not in ("plot_hz", "scene_hz")]
+    settings = ("plot_hz", "scene_hz", "adaptive", "instruments_hz")
+    keys = [k for k in rows[0] if k not in settings]
 
-    def median(k: str, rates: tuple[float, float]) -> float:
-        return round(
-            float(np.median([r[k] for r in rows if (r["plot_hz"], r["scene_hz"]) == rates])), 1
-        )
+    def median(k: str, chosen: tuple) -> float:
+        values = [r[k] for r in rows if tuple(r[s] for s in settings) == chosen]
+        return round(float(np.median(values)), 1)
 
     by_rate = {
-        f"plots {hz:g} Hz, 3D {scene_hz:g} Hz": {k: median(k, (hz, scene_hz)) for k in keys}
+        f"plots {hz:g} Hz, 3D {scene_hz:g} Hz, adaptive {mode}, tick {tick:g} Hz": {
+            k: median(k, (hz, scene_hz, mode, tick)) for k in keys
+        }
         for hz in args.plot_hz
         for scene_hz in args.scene_hz
+        for mode in args.adaptive
+        for tick in args.instruments_hz
     }
     results = {
         "load_average_1min": [round(x, 1) for x in load],
         "cores": os.cpu_count(),
         "median_by_rates": by_rate,
-        "windows": [{k: round(v, 2) for k, v in r.items()} for r in rows],
+        "windows": [
+            {k: v if isinstance(v, str) else round(v, 2) for k, v in r.items()} for r in rows
+        ],
     }
     (out / "bench_gs_instruments.json").write_text(json.dumps(results, indent=2))
     print(json.dumps({k: v for k, v in results.items() if k != "windows"}, indent=2))

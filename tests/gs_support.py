@@ -34,8 +34,10 @@ CHROMIUM_ARGS = [
 ]
 REPO = Path(__file__).resolve().parents[1]
 #: viser's control panel sends only the last input of each 50 ms (viser.md): two inputs a
-#: test means as two are kept this far apart. Nothing the server shows tells a test that an
-#: input arrived before the next one is made, so this is a pause, not a wait on a condition.
+#: test means as two are kept this far apart. Where the vehicle shows that an input arrived
+#: (a height: :func:`set_height_seen`) tests wait on that instead; for a dropdown pick or a
+#: replay button nothing the server shows tells a test that the input arrived before the
+#: next one is made, so there this is a pause, not a wait on a condition.
 INPUT_GAP_S = 0.3
 
 
@@ -242,6 +244,19 @@ def set_height(page, height_m: float) -> None:
     box = thumb.locator("xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]//input").last
     box.fill(f"{height_m:g}")
     box.press("Enter")
+
+
+def set_height_seen(page, vehicle: VehicleObserver, height_m: float, timeout_s: float = 15.0):
+    """:func:`set_height`, then wait until the vehicle's telemetry shows that height reference.
+
+    The station streams the stick while a tab flies, so the vehicle showing the height says
+    the input left viser's 50 ms input window: the next input cannot replace it (a wait on a
+    condition where :data:`INPUT_GAP_S` would be a pause). Returns the line, or None.
+    """
+    set_height(page, height_m)
+    return vehicle.wait_line(
+        lambda v: abs(v["z_ref"] - height_m) < 0.006, timeout_s=timeout_s, after_s=time.time()
+    )
 
 
 def press(page, name: str) -> None:

@@ -18,12 +18,12 @@ import pytest
 
 from tests.gs_support import (
     CHROMIUM,
-    INPUT_GAP_S,
     kill_from_page,
     motors_stopped,
     open_dashboard_page,
     press,
     set_height,
+    set_height_seen,
     slider,
     start_dashboard,
 )
@@ -126,13 +126,12 @@ def test_the_slider_value_bubble_never_covers_the_controls(page):
 
 
 def test_the_simulated_vehicle_leaves_a_trail_of_its_true_position(page, vehicle, tmp_path):
-    set_height(page, 0.0)
-    time.sleep(INPUT_GAP_S)  # the height must not share viser's 50 ms input window with ARM
+    # The height must not share viser's 50 ms input window with ARM: wait until it arrived.
+    assert set_height_seen(page, vehicle, 0.0) is not None, "the stick-down height never came"
     pressed_s = time.time()
     press(page, "ARM (height stick down)")
     assert vehicle.wait_line(lambda v: v["armed"] == 1, 5.0, after_s=pressed_s), "ARM failed"
-    time.sleep(INPUT_GAP_S)
-    set_height(page, 0.5)
+    set_height(page, 0.5)  # the vehicle showed the ARM: it left the input window
     assert vehicle.wait_truth(lambda t: t["h"] > 0.3, 15.0, after_s=pressed_s), "no climb"
     page.evaluate("() => document.activeElement && document.activeElement.blur()")
     rolled_s = time.time()

@@ -22,7 +22,14 @@ from quadgs.groundstation.plots import (
 )
 from quadgs.groundstation.readouts import link_html, readout_html, recordings_html, status_html
 from quadgs.groundstation.recorder import RecordingInfo
-from quadgs.groundstation.scene import TRAIL_POINTS, euler_ned_to_viser_wxyz, trail_points
+from quadgs.groundstation.scene import (
+    GRID_CELL_M,
+    GRID_HALF_M,
+    TRAIL_POINTS,
+    euler_ned_to_viser_wxyz,
+    floor_segments,
+    trail_points,
+)
 from quadgs.groundstation.station import RING_COLUMNS, TRUTH_COLUMNS, StationStatus
 from quadgs.protocol.downlink import FULL_FIELDS
 
@@ -175,3 +182,17 @@ def test_readout_gives_the_true_position_only_when_there_is_truth():
     row = {"z": 0.5, "z_ref": 0.5, "true_x": 1.234, "true_y": -0.5}
     assert "N +1.23 E -0.50</span> m" in readout_html(row, None)
     assert "position" not in readout_html({"z": 0.5}, None)
+
+
+def test_the_floor_grid_is_lines_every_cell_both_ways_in_the_floor_plane():
+    segments = floor_segments()
+    lines = round(2 * GRID_HALF_M / GRID_CELL_M) + 1
+    assert segments.shape == (2 * lines, 2, 3)
+    assert np.all(segments[..., 2] == 0.0)
+    # Each line spans the grid; the first family runs along y at every x tick, the other
+    # along x at every y tick.
+    along_y, along_x = segments[:lines], segments[lines:]
+    np.testing.assert_allclose(along_y[:, :, 1], [[-GRID_HALF_M, GRID_HALF_M]] * lines)
+    np.testing.assert_allclose(np.diff(along_y[:, 0, 0]), GRID_CELL_M)
+    np.testing.assert_allclose(along_x[:, :, 0], [[-GRID_HALF_M, GRID_HALF_M]] * lines)
+    np.testing.assert_allclose(np.diff(along_x[:, 0, 1]), GRID_CELL_M)

@@ -12,6 +12,7 @@ from quadgs.groundstation.control import MAX_ANGLE_RAD, Sticks
 from quadgs.groundstation.gamepad import (
     MAX_STEP_S,
     Arm,
+    FrameReport,
     Kill,
     Lost,
     PilotMessageError,
@@ -20,6 +21,7 @@ from quadgs.groundstation.gamepad import (
     parse,
 )
 from quadgs.groundstation.pilot_socket import PATH, PilotSocket
+from quadgs.groundstation.scene_rate import MIN_SCENE_HZ, TARGET_FPS, next_scene_hz
 
 
 def sticks(**values) -> dict:
@@ -54,6 +56,27 @@ def test_buttons_and_loss_parse_and_bad_messages_are_refused():
     for bad in ([], {"sticks": {"roll_deg": float("nan")}}, {"sticks": {"climb_mps": "1"}}, {}):
         with pytest.raises(PilotMessageError):
             parse(bad)
+
+
+def test_a_page_that_falls_behind_gets_a_slower_3d_view_and_one_that_keeps_up_a_faster():
+    report = parse({"frames": {"sent": 50, "drawn": 24, "span_s": 2.0}})
+    assert report == FrameReport(sent_fps=25.0, drawn_fps=12.0)
+    with pytest.raises(PilotMessageError):
+        parse({"frames": {"sent": 5, "drawn": 5, "span_s": 0}})
+    push_hz = 25.0
+    # Behind and below target: the 3D view slows, down to its floor, never below.
+    hz = push_hz
+    for _ in range(20):
+        slower = next_scene_hz(hz, report.sent_fps, report.drawn_fps, push_hz)
+        assert slower < hz or slower == MIN_SCENE_HZ
+        hz = slower
+    assert hz == MIN_SCENE_HZ
+    # Behind but at the target (a 50 Hz tick on a 30 fps page): left as it is.
+    assert next_scene_hz(10.0, 50.0, TARGET_FPS + 5, push_hz) == 10.0
+    # Drawing all it is sent: faster again, up to the push rate (a GPU page never slows).
+    for _ in range(20):
+        hz = next_scene_hz(hz, 25.0, 25.0, push_hz)
+    assert hz == push_hz
 
 
 def test_the_socket_admits_only_a_tab_token_from_the_page_origin():

@@ -2,7 +2,8 @@
 
 Every tab gets its own controls, plots and 3D view (``client.gui``, ``client.scene``): one tab
 is the pilot (:class:`~groundstation.control.ControlArbiter`), the others watch and may take
-over. One pusher thread redraws every tab at :data:`PUSH_HZ`. The tab's parts live in their
+over. One pusher thread redraws every tab (instruments at :data:`INSTRUMENTS_HZ`, plots and
+the 3D view at most at :data:`PUSH_HZ`). The tab's parts live in their
 own modules: :mod:`.view` (one tab), :mod:`.controls`, :mod:`.tabs`, :mod:`.plots`,
 :mod:`.scene` and :mod:`.readouts`.
 
@@ -48,8 +49,13 @@ from quadgs.protocol.firmwares import WIRE_FIRMWARES, capabilities
 
 log = logging.getLogger(__name__)
 
-#: Plots and 3D poses are redrawn this often [Hz] (viser.md: 10-25 Hz keeps up).
+#: Plots and 3D poses are redrawn at most this often [Hz] (viser.md: 10-25 Hz keeps up).
 PUSH_HZ = 25.0
+#: The pusher's tick [Hz]: every tab's instruments get a frame at each (a frame is about
+#: 150 bytes on the pilot socket, not viser's), the 3D view and plots when theirs is due.
+#: Twice the push rate: the page draws a frame per arrival, and arrivals 40 ms apart that
+#: jitter share the page's frames, so at 25 Hz the horizon drew about 20 of them.
+INSTRUMENTS_HZ = 50.0
 #: Status, link and log text is refreshed this often [Hz].
 TEXT_HZ = 5.0
 
@@ -100,6 +106,8 @@ class Dashboard:
         self._drawing = threading.Lock()
         #: Wall clock minus the station's monotonic clock [s], for ``data-rx``.
         self.wall_offset_s = time.time() - station.clock()
+        self.push_hz = PUSH_HZ
+        self.instruments_hz = INSTRUMENTS_HZ
         self._views: dict[int, TabView] = {}
         self._views_lock = threading.Lock()
         self._stop = threading.Event()
@@ -272,7 +280,6 @@ class Dashboard:
         return x, columns
 
     def _push_loop(self) -> None:
-        period = 1.0 / PUSH_HZ
         next_push = time.monotonic()
         next_text = next_push
         while not self._stop.is_set():
@@ -280,7 +287,7 @@ class Dashboard:
             if now < next_push:
                 self._stop.wait(next_push - now)
                 continue
-            next_push = max(next_push + period, now)
+            next_push = max(next_push + 1.0 / INSTRUMENTS_HZ, now)
             with self._views_lock:
                 views = list(self._views.values())
             text_due = now >= next_text

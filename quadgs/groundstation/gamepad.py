@@ -14,6 +14,9 @@ the sticks now in force into the station's new sticks, or into ARM, KILL or "pil
 - ``{"arm": true, "down": bool}``: ARM, refused unless the height stick is fully down.
 - ``{"kill": true}``: KILL (any tab).
 - ``{"lost": "why"}``: the pad went away mid-flight; treated as a closed tab.
+- ``{"frames": {"sent": n, "drawn": m, "span_s": s}}``: of the instrument frames the page
+  received over its last ``span_s`` [s], how many it drew (any tab; see
+  :mod:`~quadgs.groundstation.scene_rate`).
 """
 
 from __future__ import annotations
@@ -64,7 +67,15 @@ class Lost:
     why: str
 
 
-PilotRequest = StickInput | Arm | Kill | Lost
+@dataclass(frozen=True)
+class FrameReport:
+    """The page's instrument frames per second over its last report's span."""
+
+    sent_fps: float
+    drawn_fps: float
+
+
+PilotRequest = StickInput | Arm | Kill | Lost | FrameReport
 
 
 def _number(values: dict, key: str, low: float, high: float) -> float:
@@ -84,6 +95,15 @@ def parse(message: object) -> PilotRequest:
         return Arm(down=message.get("down") is True)
     if isinstance(message.get("lost"), str):
         return Lost(message["lost"][:200])
+    frames = message.get("frames")
+    if isinstance(frames, dict):
+        span_s = _number(frames, "span_s", 0.0, 60.0)
+        if span_s <= 0.0:
+            raise PilotMessageError("a frames report needs a positive span_s")
+        return FrameReport(
+            sent_fps=_number(frames, "sent", 0.0, 1e4) / span_s,
+            drawn_fps=_number(frames, "drawn", 0.0, 1e4) / span_s,
+        )
     sticks = message.get("sticks")
     if not isinstance(sticks, dict):
         raise PilotMessageError(f"unknown message with keys {sorted(message)[:5]}")

@@ -22,7 +22,10 @@ import numpy as np
 from quadgs.simulator.params import NOMINAL
 
 #: The floor grid's cell [m]; it moves by less than one cell as the vehicle travels.
-GRID_CELL_M = 0.25
+GRID_CELL_M = 0.5
+#: The floor grid's half width [m] (it spans twice this each way).
+GRID_HALF_M = 2.0
+GRID_COLOUR = (170, 170, 170)
 #: Radius of the height reference's ring [m].
 HREF_RING_M = 0.42
 #: The trail shows this much of the vehicle's true path [s].
@@ -76,6 +79,26 @@ def trail_points(
         np.interp(grid, t, np.asarray(east_m)[good]),
         np.interp(grid, t, np.asarray(height_m)[good]),
     )
+
+
+def floor_segments(half_m: float = GRID_HALF_M, cell_m: float = GRID_CELL_M) -> np.ndarray:
+    """The floor grid as line segments in the scene's z = 0 plane, shape ``(n, 2, 3)`` [m].
+
+    Lines rather than viser's shader grid: the shader shades every pixel the floor covers at
+    every frame, and in software rendering it was the largest part of the 3D view's frame
+    (benchmarks/bench_gs_instruments.py); lines cost only their own pixels.
+    """
+    ticks = np.arange(-half_m, half_m + cell_m / 2, cell_m)
+    ones = np.ones_like(ticks)
+    along_x = np.stack(
+        [
+            np.stack([ticks, -half_m * ones, 0 * ones], -1),
+            np.stack([ticks, half_m * ones, 0 * ones], -1),
+        ],
+        axis=1,
+    )
+    along_y = along_x[:, :, [1, 0, 2]]
+    return np.concatenate([along_x, along_y])
 
 
 def euler_ned_to_viser_wxyz(phi_rad: float, theta_rad: float, psi_rad: float) -> np.ndarray:
@@ -161,8 +184,8 @@ class VehicleScene:
     def __init__(self, scene, truth: bool) -> None:
         scene.configure_environment_map(hdri=None)
         scene.configure_default_lights(cast_shadow=False)
-        self.floor = scene.add_grid(
-            "/floor", width=4.0, height=4.0, cell_size=GRID_CELL_M, shadow_opacity=0.0
+        self.floor = scene.add_line_segments(
+            "/floor", points=floor_segments(), colors=GRID_COLOUR, line_width=1.0
         )
         self.body = _add_vehicle(scene, "/vehicle", opacity=None, colour=(60, 64, 72))
         self.ghost = (

@@ -26,13 +26,21 @@ from quadgs.groundstation.controls import (
     build_pilot_controls,
 )
 from quadgs.groundstation.fleet_panel import NO_VEHICLE, pick_options
-from quadgs.groundstation.gamepad import Arm, Lost, PilotRequest, StickInput, next_sticks
+from quadgs.groundstation.gamepad import (
+    Arm,
+    FrameReport,
+    Lost,
+    PilotRequest,
+    StickInput,
+    next_sticks,
+)
 from quadgs.groundstation.instruments import instrument_frame
 from quadgs.groundstation.pilot_panel import pilot_html
 from quadgs.groundstation.plots import OVERLAY_PHI_COLUMN, OVERLAY_THETA_COLUMN
 from quadgs.groundstation.readouts import flown_html, link_html, readout_html, status_html
 from quadgs.groundstation.replay import Replay
 from quadgs.groundstation.scene import VehicleScene
+from quadgs.groundstation.scene_rate import next_scene_hz
 from quadgs.groundstation.station import StationStatus
 from quadgs.groundstation.tabs import (
     HOW_TO_FLY,
@@ -70,6 +78,8 @@ class Dashboard(Protocol):
     truth: bool
     vehicle_label: str
     wall_offset_s: float
+    push_hz: float
+    instruments_hz: float
 
     def take_over(self, view: TabView) -> None: ...
 
@@ -82,9 +92,10 @@ class Dashboard(Protocol):
 
 #: Slider input arriving this soon after a spring-back is the release's stale echo [s].
 SPRING_ECHO_S = 0.2
-#: The plots and the numbers above them are redrawn at most this often [Hz]; the 3D view and
-#: the instruments at every push. Each uPlot redraw costs the page a layout and a canvas
-#: repaint: six charts at the push rate halved a software-rendered page's frame rate.
+#: The plots and the numbers above them are redrawn at most this often [Hz]; the 3D view at
+#: the rate its page affords (scene_rate.py), the instruments at every tick of the pusher.
+#: Each uPlot redraw costs the page a layout and a canvas repaint: six charts at the push
+#: rate halved a software-rendered page's frame rate.
 PLOT_HZ = 10.0
 
 
@@ -120,6 +131,9 @@ class TabView:
         self.last_ui_sticks = None
         #: The pilot script reported its pad gone; the stream was stopped for the failsafe.
         self.pad_lost = False
+        #: How often this tab's 3D view is redrawn [Hz] (scene_rate.py: the page's reports).
+        self.scene_hz = dash.push_hz
+        self._scene_due_s = -math.inf
         self.last_pilot = self._pilot()
         #: Whether this station held its vehicle at the last refresh (a loss is told once).
         self.last_in_control = dash.station.in_control()
@@ -279,6 +293,11 @@ class TabView:
         """A request of this tab's pilot script (gamepad, on-screen stick, held keys); KILL is
         the dashboard's (any tab may KILL)."""
         station = self.dash.station
+        if isinstance(request, FrameReport):  # any tab, pilot or not
+            self.scene_hz = next_scene_hz(
+                self.scene_hz, request.sent_fps, request.drawn_fps, self.dash.push_hz
+            )
+            return
         if isinstance(request, Lost):
             if self._pilot() and not self.pad_lost:
                 self.pad_lost = True
@@ -437,16 +456,22 @@ class TabView:
             self._sent[key] = content
 
     def push(self, now_s: float) -> None:
-        """Redraw plots and the 3D view from the live station or the replay."""
+        """Send the instruments a frame; redraw the 3D view and the plots when they are due,
+        from the live station or the replay."""
         if self.replay is None:
             x, columns = self.dash.live_window(self.window_s, now_s)
             latest = {name: values[-1] for name, values in columns.items() if len(values)}
         else:
             x, columns = self.replay.window(self.window_s, now_s)
             latest = self.replay.at(now_s)
-        self.scene.show(latest)
-        self.scene.show_trail(x, columns, now_s)
         self.dash.pilot_socket.send_to(self.id, {"instruments": instrument_frame(latest)})
+        if now_s >= self._scene_due_s:
+            # Half a tick early: at the fastest rate every due push is taken, whatever the
+            # jitter of the pusher's wake-ups.
+            hz = min(self.scene_hz, self.dash.push_hz)
+            self._scene_due_s = now_s + 1.0 / hz - 0.5 / self.dash.instruments_hz
+            self.scene.show(latest)
+            self.scene.show_trail(x, columns, now_s)
         if now_s < self._plots_due_s:
             return
         self._plots_due_s = now_s + 1.0 / PLOT_HZ

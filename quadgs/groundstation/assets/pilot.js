@@ -11,6 +11,7 @@
 
   const POLL_MS = 20; // buttons (KILL) are read this often
   const SEND_MS = 50; // sticks go out this often (the v2 frame period)
+  const REPORT_MS = 1000; // instrument frames sent and drawn are reported this often
   const DOWN = -0.95; // a height stick at or below this is "fully down"
   const STORE = "quadgs.pad.";
   const DEFAULTS = {
@@ -30,6 +31,20 @@
   let stopped = false;
   let inst = null;
   let drawPending = false;
+  // The server slows this tab's 3D view while the instruments draw fewer frames than they
+  // are sent (quadgs.groundstation.scene_rate): both counts, once a second.
+  const frames = { sent: 0, drawn: 0, since: performance.now() };
+  const report = () => {
+    const now = performance.now();
+    if (now - frames.since < REPORT_MS) return;
+    if (ws && ws.readyState === 1 && frames.sent > 0) {
+      const span_s = (now - frames.since) / 1000;
+      send({ frames: { sent: frames.sent, drawn: frames.drawn, span_s } });
+    }
+    frames.sent = 0;
+    frames.drawn = 0;
+    frames.since = now;
+  };
   const connect = () => {
     if (stopped) return;
     ws = new WebSocket(
@@ -46,6 +61,7 @@
       const msg = JSON.parse(e.data);
       if (msg.instruments) {
         inst = msg.instruments;
+        frames.sent += 1;
         if (!drawPending) {
           drawPending = true;
           requestAnimationFrame(draw);
@@ -309,6 +325,7 @@
     navigator.getGamepads ? Array.from(navigator.getGamepads()).filter((p) => p && p.connected) : [];
 
   const tick = () => {
+    report();
     const pad = pads()[0];
     if (!pad) {
       if (st.padId) {
@@ -474,6 +491,7 @@
     mark(inst.true_height_m, "#ff9f0a", 10, null);
     mark(inst.height_m, "#fff", 20, inst.height_m === null ? null : inst.height_m.toFixed(2));
     window.__quadgsInstFrames += 1;
+    frames.drawn += 1;
   }
 
   const timer = setInterval(tick, POLL_MS);
