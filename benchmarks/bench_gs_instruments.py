@@ -9,7 +9,10 @@ hovers), one 1600x1000 tab of Debian's headless chromium (software WebGL), and w
 ``--window`` seconds taken in turn, ``--rounds`` times, with the plots redrawn at each rate of
 ``--plot-hz`` (0: never) and the 3D view's poses at each rate of ``--scene-hz`` (0: frozen).
 Interleaving the rates in one run makes their ratios meaningful on a shared machine whose load
-moves; the load average is recorded beside them.
+moves; the load average is recorded beside them. ``--adaptive off on`` compares the 3D view
+always at the push rate with the rate adapted to the page (``scene_rate.py``; give it
+``--settle 6`` seconds to adapt before each window), ``--instruments-hz 25 50`` the pusher's
+tick (25 Hz was the push rate before the instruments got their own).
 
 Per window:
 

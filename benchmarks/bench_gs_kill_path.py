@@ -38,6 +38,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from benchmarks.bench_gs_pilot import arm_and_climb, open_pad_page, press_button
 from quadgs.cli.dashboard import add_arguments
+from quadgs.groundstation import app as app_module
 from quadgs.groundstation import view as view_module
 from quadgs.groundstation.session import open_session
 from quadgs.protocol.downlink import FullTelemetry, TelemetryDecoder
@@ -132,11 +133,18 @@ def main() -> int:
         help="the page's KILL button, the stand-in pad's KILL button, or both in turn",
     )
     parser.add_argument(
+        "--instruments-hz",
+        type=float,
+        default=app_module.INSTRUMENTS_HZ,
+        help="the pusher's tick [Hz] (25 was the push rate before the instruments had their own)",
+    )
+    parser.add_argument(
         "--gc-freeze",
         action="store_true",
         help="gc.freeze() once the session runs (a full collection then skips its objects)",
     )
     args = parser.parse_args()
+    app_module.INSTRUMENTS_HZ = args.instruments_hz
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     session_parser = argparse.ArgumentParser()
