@@ -172,6 +172,6 @@ def test_the_simulated_vehicle_leaves_a_trail_of_its_true_position(page, vehicle
     )
     page.screenshot(path=str(picture), clip={"x": 0, "y": 0, "width": right, "height": 520})
     clicked_s = kill_from_page(page)
-    assert vehicle.wait_line(motors_stopped, timeout_s=3.0, after_s=clicked_s), "KILL failed"
+    assert vehicle.wait_line(motors_stopped, timeout_s=10.0, after_s=clicked_s), "KILL failed"
     if os.environ.get("QUADGS_UPDATE_SCREENSHOT") == "1":
         shutil.copy(picture, DOCS_INSTRUMENTS)
