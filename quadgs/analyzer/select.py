@@ -78,8 +78,16 @@ def _stack_term(stack: Stack, design: Design) -> tuple[np.ndarray, np.ndarray]:
     X = np.column_stack([stack.vector(c) for c in design.linear]) if design.linear else None
     X = X if X is not None else np.zeros((stack.n, 0))
     if design.instruments and X.shape[1]:
+        # Only the channels the instruments are for: a column's part on another channel (the
+        # yaw gyro's scale in the compass's take-off turn) is not driven by that channel's
+        # noise and enters as it is.
+        names = {name for c in design.instruments for name in c}
+        rows = np.zeros(stack.n, bool)
+        for name in names & set(stack.offsets):
+            rows[stack.offsets[name]] = True
         Z = np.column_stack([stack.instrument_vector(c) for c in design.instruments])
-        X = two_stage(X, Z)
+        X = X.copy()
+        X[rows] = two_stage(X[rows], Z[rows])
     off = stack.vector(design.offset) if design.offset else np.zeros(stack.n)
     return X, off
 
