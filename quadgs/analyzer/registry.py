@@ -473,9 +473,10 @@ ANALYSES: tuple[EffectAnalysis, ...] = (
     EffectAnalysis(
         "gyro_scale",
         _gyro_scale,
-        ("p", "q", "r", "ax", "ay"),
+        ("p", "q", "r", "ax", "ay", "heading_turn"),
         "the gyro-integrated tilt against the accelerometers' view of it: needs roll or "
-        "pitch motion",
+        "pitch motion; the yaw axis also from the compass, whose take-off turn (from a start "
+        "facing away from north) the gyro-integrated yaw gets wrong by the scale",
         excludes=("inertia",),
         preferred_over=("inertia",),
         ties=(Tie("inertia", experiments.attitude_doublets),),
