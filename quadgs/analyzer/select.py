@@ -243,14 +243,45 @@ def _excluded(cand: Candidate, accepted: Sequence[Term]) -> bool:
     return any(conflicts(cand, t.cand) for t in accepted)
 
 
+def _shared_column_margin(scored: Sequence[Scored], a: Scored, b: Scored) -> float:
+    """How much more ``a``'s effect than ``b``'s gains on a column both share [chi-square].
+
+    Two effects tied on their main columns (a gyro scale and an inertia in the roll and
+    pitch rates) may each have a variant on one shared column (the yaw rate's scale), where
+    one of them also reads a channel the other does not (the yaw gyro's scale the compass
+    in the take-off turn). The difference of those variants' gains is then evidence the
+    tied pair lacks; 0 when either has no such variant in the round.
+    """
+
+    def shared(of: Scored) -> dict[str, float]:
+        return {
+            s.term.cand.shared_column: s.chi2_gain
+            for s in scored
+            if s is not of
+            and s.term.cand.effect == of.term.cand.effect
+            and s.term.cand.shared_column
+        }
+
+    sa, sb = shared(a), shared(b)
+    common = sorted(sa.keys() & sb.keys())
+    return sa[common[0]] - sb[common[0]] if common else 0.0
+
+
 def _prefer_listed_first(scored: list[Scored]) -> None:
-    """Move the leader of a registry preference pair ahead of the other on a tie."""
+    """Move the leader of a registry preference pair ahead of the other on a tie.
+
+    The listed leader, unless the pair's variants on a shared column separate them
+    (:func:`_shared_column_margin` beyond :data:`TIE_CHI2`): then the one they favour.
+    """
     for first, second in preferences():
         pos = {s.term.cand.effect: i for i, s in reversed(list(enumerate(scored)))}
-        if first in pos and second in pos and pos[second] < pos[first]:
-            a, b = scored[pos[first]], scored[pos[second]]
-            if a.chi2_gain >= b.chi2_gain - TIE_CHI2:
-                scored.insert(pos[second], scored.pop(pos[first]))
+        if first not in pos or second not in pos:
+            continue
+        a, b = scored[pos[first]], scored[pos[second]]
+        lead, other = (b, a) if _shared_column_margin(scored, b, a) > TIE_CHI2 else (a, b)
+        i, j = (next(k for k, s in enumerate(scored) if s is x) for x in (lead, other))
+        if j < i and lead.chi2_gain >= other.chi2_gain - TIE_CHI2:
+            scored.insert(j, scored.pop(i))
 
 
 @dataclass
@@ -503,6 +534,7 @@ def forward_select(
             and s.term.cand.effect != winner.term.cand.effect
             and s.chi2_gain >= winner.chi2_gain - TIE_CHI2
             and not s.term.cand.implausible(basis, s.term.theta, s.beta, s.se)
+            and _shared_column_margin(scored, winner, s) <= TIE_CHI2
         ]
         accepted.append(winner.term)
         scores.append(winner)
