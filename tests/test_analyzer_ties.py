@@ -52,6 +52,8 @@ def test_a_north_start_ties_compass_bias_with_soft_iron_and_writes_the_turn(tmp_
     ("a", "b", "effect_a", "effect_b"),
     [
         ("latency", "motor_lag", "latency:s=0.01", "motor_lag:tau=0.26"),
+        # Set down facing 90 deg: the compass's take-off turn against the gyro's yaw.
+        ("gyro_scale", "inertia", "gyro_scale:x=1.08,y=1.08,z=1.08", "inertia:scale=1.1"),
         ("motor_gain", "com_offset", "motor_gain:motor=4,scale=0.96", "com_offset:x=0.01,y=0"),
         (
             "compass_bias",

@@ -87,7 +87,17 @@ DOUBLET_HALF_S = 1.5
 
 
 def attitude_doublets() -> Experiment:
-    """Alternating roll and pitch doublets at 0.5 m (separates gyro scale from inertia)."""
+    """Alternating roll and pitch doublets at 0.5 m after a set-down facing east (separates
+    gyro scale from inertia).
+
+    In the rates the two are one column. A sensor that sees the true angle independently
+    of the gyros tells them apart: the accelerometers see the doublets' tilt, but against
+    their in-flight vibration (about 2 m/s^2 per sample) an 8 % scale error of an 8 deg
+    tilt is 0.1 m/s^2, a chi-square of a few over the flight; the compass sees the
+    take-off turn of a vehicle set down facing 90 deg, and the gyro-integrated yaw
+    differs from it by the scale error times the turn (7 deg for 8 %), against a compass
+    read to the degree.
+    """
     amp = math.radians(DOUBLET_DEG)
 
     def body(t: float) -> tuple[float, float, float]:
@@ -99,9 +109,11 @@ def attitude_doublets() -> Experiment:
         "attitude_doublets",
         _flight(2.0, 52.0, body),
         55.0,
-        f"roll and pitch doublets of {DOUBLET_DEG:g} deg let the accelerometers measure the "
-        "tilt the gyros integrate: a gyro scale error makes the two disagree, an inertia "
-        "difference does not",
+        f"set down facing {TURN_START_DEG:g} deg, the vehicle turns to north at take-off: the "
+        "compass reads the true turn and a gyro scale error makes the gyro-integrated turn "
+        "differ from it, an inertia difference does not; the roll and pitch doublets of "
+        f"{DOUBLET_DEG:g} deg then give the roll and pitch rates' response to fit",
+        set_down_heading_deg=TURN_START_DEG,
     )
 
 
