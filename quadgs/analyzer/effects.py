@@ -535,19 +535,22 @@ class GyroScaleZ(Candidate):
     """The yaw gyro's scale factor differs: the measured yaw rate is scale x rate.
 
     In the yaw rate the same column as a different Iz or yaw torque; the compass separates
-    them where the heading turns (the take-off turn of a vehicle set down facing away from
-    north): it reads the true turn, while the gyro-integrated yaw is scale times it, so
-    against the gyro's yaw the compass leaves ``(1 - 1 / scale)`` of it. That column is
-    linear in the scale at the linearisation point ``theta`` (refined to the fitted scale).
+    them where the heading turns through :data:`SOFT_IRON_MIN_SPAN_DEG` or more (the take-off
+    turn of a vehicle set down facing away from north): it reads the true turn, while the
+    gyro-integrated yaw is scale times it, so against the gyro's yaw the compass leaves
+    ``(1 - 1 / scale)`` of it. That column is linear in the scale at the linearisation point
+    ``theta`` (refined to the fitted scale).
     """
 
     def design(self, basis: Basis, theta: object) -> Design:
         yaw = yaw_design(basis)
         turn = basis.channels.get("heading_turn")
-        if turn is None:
+        psi = basis.psi_gyro_deg[turn.rows] if turn is not None else np.zeros(0)
+        # Without a turn (a north start) the column is the yaw's small wobble, which shows
+        # no scale but lets the compass's own errors (its whole-degree reading) pass for one.
+        if len(psi) == 0 or np.ptp(np.percentile(psi, [2, 98])) < SOFT_IRON_MIN_SPAN_DEG:
             return yaw
         s0 = 1.0 if theta is None else float(theta)  # type: ignore[arg-type]
-        psi = basis.psi_gyro_deg[turn.rows]
         # 1 - 1/s = (1 - 1/s0) + (s - s0) / s0^2 to first order; its coefficient is s - 1.
         linear = [{**yaw.linear[0], "heading_turn": psi / s0**2}]
         offset = {"heading_turn": psi * (s0 - 1.0) ** 2 / s0**2} if s0 != 1.0 else None
