@@ -243,31 +243,37 @@ def _excluded(cand: Candidate, accepted: Sequence[Term]) -> bool:
     return any(conflicts(cand, t.cand) for t in accepted)
 
 
-def _shared_column_margin(scored: Sequence[Scored], a: Scored, b: Scored) -> float:
+def _shared_column_margin(
+    scored: Sequence[Scored], a: Scored, b: Scored, memo: dict[tuple[str, str], float]
+) -> float:
     """How much more ``a``'s effect than ``b``'s gains on a column both share [chi-square].
 
     Two effects tied on their main columns (a gyro scale and an inertia in the roll and
     pitch rates) may each have a variant on one shared column (the yaw rate's scale), where
     one of them also reads a channel the other does not (the yaw gyro's scale the compass
     in the take-off turn). The difference of those variants' gains is then evidence the
-    tied pair lacks; 0 when either has no such variant in the round.
+    tied pair lacks. Once the shared column is taken (a yaw torque accepted first), those
+    variants are no longer fitted: the margin of the last round that fitted both stands
+    (``memo``, by effect pair); 0 when no round has.
     """
 
     def shared(of: Scored) -> dict[str, float]:
         return {
             s.term.cand.shared_column: s.chi2_gain
             for s in scored
-            if s is not of
-            and s.term.cand.effect == of.term.cand.effect
-            and s.term.cand.shared_column
+            if s.term.cand.effect == of.term.cand.effect and s.term.cand.shared_column
         }
 
     sa, sb = shared(a), shared(b)
     common = sorted(sa.keys() & sb.keys())
-    return sa[common[0]] - sb[common[0]] if common else 0.0
+    pair = (a.term.cand.effect, b.term.cand.effect)
+    if common:
+        memo[pair] = sa[common[0]] - sb[common[0]]
+        memo[pair[::-1]] = -memo[pair]
+    return memo.get(pair, 0.0)
 
 
-def _prefer_listed_first(scored: list[Scored]) -> None:
+def _prefer_listed_first(scored: list[Scored], memo: dict[tuple[str, str], float]) -> None:
     """Move the leader of a registry preference pair ahead of the other on a tie.
 
     The listed leader, unless the pair's variants on a shared column separate them
@@ -278,7 +284,7 @@ def _prefer_listed_first(scored: list[Scored]) -> None:
         if first not in pos or second not in pos:
             continue
         a, b = scored[pos[first]], scored[pos[second]]
-        lead, other = (b, a) if _shared_column_margin(scored, b, a) > TIE_CHI2 else (a, b)
+        lead, other = (b, a) if _shared_column_margin(scored, b, a, memo) > TIE_CHI2 else (a, b)
         i, j = (next(k for k, s in enumerate(scored) if s is x) for x in (lead, other))
         if j < i and lead.chi2_gain >= other.chi2_gain - TIE_CHI2:
             scored.insert(j, scored.pop(i))
@@ -477,6 +483,7 @@ def forward_select(
     rounds: list[list[Scored]] = []
     failed: dict[str, str] = {}
     dropped: dict[str, int] = {}
+    margins: dict[tuple[str, str], float] = {}
     for _ in range(MAX_ROUNDS):
         if len(accepted) >= MAX_EFFECTS:
             break
@@ -497,7 +504,7 @@ def forward_select(
             if progress:
                 progress(1)
         scored.sort(key=lambda s: -s.ic_gain)
-        _prefer_listed_first(scored)
+        _prefer_listed_first(scored, margins)
         rounds.append(scored)
         winner = None
         top: list[Scored] = []
@@ -534,7 +541,7 @@ def forward_select(
             and s.term.cand.effect != winner.term.cand.effect
             and s.chi2_gain >= winner.chi2_gain - TIE_CHI2
             and not s.term.cand.implausible(basis, s.term.theta, s.beta, s.se)
-            and _shared_column_margin(scored, winner, s) <= TIE_CHI2
+            and _shared_column_margin(scored, winner, s, margins) <= TIE_CHI2
         ]
         accepted.append(winner.term)
         scores.append(winner)
