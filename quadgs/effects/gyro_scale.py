@@ -1,0 +1,172 @@
+"""The gyro_scale effect: gyro scale factor error.
+
+Both halves of its registry entry: the simulator's definition (parameters, documentation
+and how it changes the model vector) and the analyzer's candidates and analysis.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from quadgs.analyzer.effect_analysis import (
+    MOMENT_HINT,
+    YAW_COLUMN,
+    YAW_HINT,
+    EffectAnalysis,
+    Entry,
+    Tie,
+)
+from quadgs.analyzer.effects import (
+    Candidate,
+    Columns,
+    Design,
+    rate_column,
+    yaw_design,
+    yaw_scale_implausible,
+)
+from quadgs.analyzer.experiments import attitude_doublets
+from quadgs.analyzer.model import Basis
+from quadgs.simulator import plant
+from quadgs.simulator.effect_defs import EffectDef, param
+from quadgs.simulator.params import VehicleParams
+
+# ---------------------------------------------------------------- the simulator's half
+_GYRO_SCALE = (0.95, 1.15)
+
+
+def _apply(m: np.ndarray, e: dict[str, float], params: VehicleParams) -> None:
+    m[plant.M_GYRO_SCALE : plant.M_GYRO_SCALE + 3] *= (e["x"], e["y"], e["z"])
+
+
+DEFINITION = EffectDef(
+    "gyro_scale",
+    "gyro scale factor error",
+    "Each gyro reads scale x its rate.",
+    {
+        "x": param(1.05, "", 0.5, 2.0, _GYRO_SCALE, "roll gyro scale"),
+        "y": param(1.05, "", 0.5, 2.0, _GYRO_SCALE, "pitch gyro scale"),
+        "z": param(1.05, "", 0.5, 2.0, _GYRO_SCALE, "yaw gyro scale"),
+    },
+    _apply,
+    neutral={"x": 1.0, "y": 1.0, "z": 1.0},
+)
+
+
+# ----------------------------------------------------------------- the analyzer's half
+def _tilt_highpass(basis: Basis) -> Columns:
+    """The gyro-integrated tilt above the reference's level time constant, as the x and y
+    accelerometer channels see a fractional error of it [m/s^2 per unit fraction]."""
+    if ("tilt_hp",) not in basis.cache:
+        g = basis.params.body.gravity_mps2
+        phr, thr = basis.tilt_reference()
+        cos_tilt = np.cos(phr) * np.cos(thr)
+        out = {}
+        for name, angle, factor in (("ax", thr, g * np.cos(thr)), ("ay", phr, -g * cos_tilt)):
+            # The reference's low-pass part follows the EKF, which the accelerometer holds
+            # right at low frequency; above it the integral carries the gyro's scale.
+            hp = angle - basis.level_lowpass(angle)
+            out[name] = basis.at_rows(name, factor * hp)
+        basis.cache[("tilt_hp",)] = out
+    return basis.cache[("tilt_hp",)]  # type: ignore[return-value]
+
+
+@dataclass
+class GyroScale(Candidate):
+    """Measured rate = scale x rate, per axis.
+
+    In the rate channels the same column as an inertia error; the accelerometers separate
+    them: the gyro-integrated tilt is scale times the tilt that the (gravity-reading) x and
+    y accelerometers see, while with an inertia error the two agree.
+    """
+
+    def design(self, basis: Basis, theta: object) -> Design:
+        tilt = _tilt_highpass(basis)
+        return Design(
+            [
+                {"p": rate_column(basis, "p"), "ay": tilt["ay"]},
+                {"q": rate_column(basis, "q"), "ax": tilt["ax"]},
+            ]
+        )
+
+    def parameters(self, basis, theta, beta, se, theta_se):
+        names = ("x", "y")
+        out = {n: float(1 + b) for n, b in zip(names, beta, strict=True)}
+        unc = {n: float(s) for n, s in zip(names, se, strict=True)}
+        out["z"], unc["z"] = 1.0, float("nan")
+        return out, unc
+
+    def implausible(self, basis, theta, beta, se):
+        if np.max(np.abs(beta)) > 0.25:
+            return "a scale error over 25 % is not a gyro's"
+        return "every axis within 2 %" if np.max(np.abs(beta)) < 0.02 else ""
+
+
+#: Heading span [deg] the take-off turn must cover for the compass to show a yaw gyro's scale
+#: (the span from which a heading-dependent compass error is looked for, too).
+TURN_MIN_SPAN_DEG = 30.0
+
+
+@dataclass
+class GyroScaleZ(Candidate):
+    """The yaw gyro's scale factor differs: the measured yaw rate is scale x rate.
+
+    In the yaw rate the same column as a different Iz or yaw torque; the compass separates
+    them where the heading turns through :data:`TURN_MIN_SPAN_DEG` or more (the take-off
+    turn of a vehicle set down facing away from north): it reads the true turn, while the
+    gyro-integrated yaw is scale times it, so against the gyro's yaw the compass leaves
+    ``(1 - 1 / scale)`` of it. That column is linear in the scale at the linearisation point
+    ``theta`` (refined to the fitted scale).
+    """
+
+    def design(self, basis: Basis, theta: object) -> Design:
+        yaw = yaw_design(basis)
+        turn = basis.channels.get("heading_turn")
+        psi = basis.psi_gyro_deg[turn.rows] if turn is not None else np.zeros(0)
+        # Without a turn (a north start) the column is the yaw's small wobble, which shows
+        # no scale but lets the compass's own errors (its whole-degree reading) pass for one.
+        if len(psi) == 0 or np.ptp(np.percentile(psi, [2, 98])) < TURN_MIN_SPAN_DEG:
+            return yaw
+        s0 = 1.0 if theta is None else float(theta)  # type: ignore[arg-type]
+        # 1 - 1/s = (1 - 1/s0) + (s - s0) / s0^2 to first order; its coefficient is s - 1.
+        linear = [{**yaw.linear[0], "heading_turn": psi / s0**2}]
+        offset = {"heading_turn": psi * (s0 - 1.0) ** 2 / s0**2} if s0 != 1.0 else None
+        return Design(linear, offset, yaw.instruments)
+
+    def refine(self, theta, beta):
+        return float(np.clip(1.0 + beta[0], 0.5, 2.0))
+
+    def parameters(self, basis, theta, beta, se, theta_se):
+        return {"z": float(1 + beta[0])}, {"z": float(se[0])}
+
+    def implausible(self, basis, theta, beta, se):
+        return yaw_scale_implausible(beta[0])
+
+    def sim_spec(self, params):
+        return [f"gyro_scale:x=1,y=1,z={params['z']:.6g}"]
+
+
+def _candidates() -> list[Candidate]:
+    return [
+        GyroScale("gyro_scale", "", ("x", "y", "z"), "p", "tilt", MOMENT_HINT, "moment"),
+        GyroScaleZ(
+            "gyro_scale", "z", ("z",), "r", "throttle", YAW_HINT, "moment", shared_column=YAW_COLUMN
+        ),
+    ]
+
+
+ANALYSIS = EffectAnalysis(
+    "gyro_scale",
+    _candidates,
+    ("p", "q", "r", "ax", "ay", "heading_turn"),
+    "the gyro-integrated tilt against the accelerometers' view of it: needs roll or pitch "
+    "motion; the yaw axis also from the compass, whose take-off turn (from a start facing away "
+    "from north) the gyro-integrated yaw gets wrong by the scale",
+    excludes=("inertia",),
+    preferred_over=("inertia",),
+    ties=(Tie("inertia", attitude_doublets),),
+)
+
+#: The registry's entry: both halves under one id.
+ENTRY = Entry(DEFINITION, ANALYSIS)
