@@ -78,8 +78,16 @@ def _stack_term(stack: Stack, design: Design) -> tuple[np.ndarray, np.ndarray]:
     X = np.column_stack([stack.vector(c) for c in design.linear]) if design.linear else None
     X = X if X is not None else np.zeros((stack.n, 0))
     if design.instruments and X.shape[1]:
+        # Only the channels the instruments are for: a column's part on another channel (the
+        # yaw gyro's scale in the compass's take-off turn) is not driven by that channel's
+        # noise and enters as it is.
+        names = {name for c in design.instruments for name in c}
+        rows = np.zeros(stack.n, bool)
+        for name in names & set(stack.offsets):
+            rows[stack.offsets[name]] = True
         Z = np.column_stack([stack.instrument_vector(c) for c in design.instruments])
-        X = two_stage(X, Z)
+        X = X.copy()
+        X[rows] = two_stage(X[rows], Z[rows])
     off = stack.vector(design.offset) if design.offset else np.zeros(stack.n)
     return X, off
 
@@ -235,14 +243,51 @@ def _excluded(cand: Candidate, accepted: Sequence[Term]) -> bool:
     return any(conflicts(cand, t.cand) for t in accepted)
 
 
-def _prefer_listed_first(scored: list[Scored]) -> None:
-    """Move the leader of a registry preference pair ahead of the other on a tie."""
+def _shared_column_margin(
+    scored: Sequence[Scored], a: Scored, b: Scored, memo: dict[tuple[str, str], float]
+) -> float:
+    """How much more ``a``'s effect than ``b``'s gains on a column both share [chi-square].
+
+    Two effects tied on their main columns (a gyro scale and an inertia in the roll and
+    pitch rates) may each have a variant on one shared column (the yaw rate's scale), where
+    one of them also reads a channel the other does not (the yaw gyro's scale the compass
+    in the take-off turn). The difference of those variants' gains is then evidence the
+    tied pair lacks. Once the shared column is taken (a yaw torque accepted first), those
+    variants are no longer fitted: the margin of the last round that fitted both stands
+    (``memo``, by effect pair); 0 when no round has.
+    """
+
+    def shared(of: Scored) -> dict[str, float]:
+        return {
+            s.term.cand.shared_column: s.chi2_gain
+            for s in scored
+            if s.term.cand.effect == of.term.cand.effect and s.term.cand.shared_column
+        }
+
+    sa, sb = shared(a), shared(b)
+    common = sorted(sa.keys() & sb.keys())
+    pair = (a.term.cand.effect, b.term.cand.effect)
+    if common:
+        memo[pair] = sa[common[0]] - sb[common[0]]
+        memo[pair[::-1]] = -memo[pair]
+    return memo.get(pair, 0.0)
+
+
+def _prefer_listed_first(scored: list[Scored], memo: dict[tuple[str, str], float]) -> None:
+    """Move the leader of a registry preference pair ahead of the other on a tie.
+
+    The listed leader, unless the pair's variants on a shared column separate them
+    (:func:`_shared_column_margin` beyond :data:`TIE_CHI2`): then the one they favour.
+    """
     for first, second in preferences():
         pos = {s.term.cand.effect: i for i, s in reversed(list(enumerate(scored)))}
-        if first in pos and second in pos and pos[second] < pos[first]:
-            a, b = scored[pos[first]], scored[pos[second]]
-            if a.chi2_gain >= b.chi2_gain - TIE_CHI2:
-                scored.insert(pos[second], scored.pop(pos[first]))
+        if first not in pos or second not in pos:
+            continue
+        a, b = scored[pos[first]], scored[pos[second]]
+        lead, other = (b, a) if _shared_column_margin(scored, b, a, memo) > TIE_CHI2 else (a, b)
+        i, j = (next(k for k, s in enumerate(scored) if s is x) for x in (lead, other))
+        if j < i and lead.chi2_gain >= other.chi2_gain - TIE_CHI2:
+            scored.insert(j, scored.pop(i))
 
 
 @dataclass
@@ -438,6 +483,7 @@ def forward_select(
     rounds: list[list[Scored]] = []
     failed: dict[str, str] = {}
     dropped: dict[str, int] = {}
+    margins: dict[tuple[str, str], float] = {}
     for _ in range(MAX_ROUNDS):
         if len(accepted) >= MAX_EFFECTS:
             break
@@ -458,7 +504,7 @@ def forward_select(
             if progress:
                 progress(1)
         scored.sort(key=lambda s: -s.ic_gain)
-        _prefer_listed_first(scored)
+        _prefer_listed_first(scored, margins)
         rounds.append(scored)
         winner = None
         top: list[Scored] = []
@@ -495,6 +541,7 @@ def forward_select(
             and s.term.cand.effect != winner.term.cand.effect
             and s.chi2_gain >= winner.chi2_gain - TIE_CHI2
             and not s.term.cand.implausible(basis, s.term.theta, s.beta, s.se)
+            and _shared_column_margin(scored, winner, s, margins) <= TIE_CHI2
         ]
         accepted.append(winner.term)
         scores.append(winner)

@@ -103,12 +103,39 @@ class GyroScale(Candidate):
         return "every axis within 2 %" if np.max(np.abs(beta)) < 0.02 else ""
 
 
+#: Heading span [deg] the take-off turn must cover for the compass to show a yaw gyro's scale
+#: (the span from which a heading-dependent compass error is looked for, too).
+TURN_MIN_SPAN_DEG = 30.0
+
+
 @dataclass
 class GyroScaleZ(Candidate):
-    """The yaw gyro's scale factor differs: the measured yaw rate is scale x rate."""
+    """The yaw gyro's scale factor differs: the measured yaw rate is scale x rate.
+
+    In the yaw rate the same column as a different Iz or yaw torque; the compass separates
+    them where the heading turns through :data:`TURN_MIN_SPAN_DEG` or more (the take-off
+    turn of a vehicle set down facing away from north): it reads the true turn, while the
+    gyro-integrated yaw is scale times it, so against the gyro's yaw the compass leaves
+    ``(1 - 1 / scale)`` of it. That column is linear in the scale at the linearisation point
+    ``theta`` (refined to the fitted scale).
+    """
 
     def design(self, basis: Basis, theta: object) -> Design:
-        return yaw_design(basis)
+        yaw = yaw_design(basis)
+        turn = basis.channels.get("heading_turn")
+        psi = basis.psi_gyro_deg[turn.rows] if turn is not None else np.zeros(0)
+        # Without a turn (a north start) the column is the yaw's small wobble, which shows
+        # no scale but lets the compass's own errors (its whole-degree reading) pass for one.
+        if len(psi) == 0 or np.ptp(np.percentile(psi, [2, 98])) < TURN_MIN_SPAN_DEG:
+            return yaw
+        s0 = 1.0 if theta is None else float(theta)  # type: ignore[arg-type]
+        # 1 - 1/s = (1 - 1/s0) + (s - s0) / s0^2 to first order; its coefficient is s - 1.
+        linear = [{**yaw.linear[0], "heading_turn": psi / s0**2}]
+        offset = {"heading_turn": psi * (s0 - 1.0) ** 2 / s0**2} if s0 != 1.0 else None
+        return Design(linear, offset, yaw.instruments)
+
+    def refine(self, theta, beta):
+        return float(np.clip(1.0 + beta[0], 0.5, 2.0))
 
     def parameters(self, basis, theta, beta, se, theta_se):
         return {"z": float(1 + beta[0])}, {"z": float(se[0])}
@@ -132,8 +159,10 @@ def _candidates() -> list[Candidate]:
 ANALYSIS = EffectAnalysis(
     "gyro_scale",
     _candidates,
-    ("p", "q", "r", "ax", "ay"),
-    "the gyro-integrated tilt against the accelerometers' view of it: needs roll or pitch motion",
+    ("p", "q", "r", "ax", "ay", "heading_turn"),
+    "the gyro-integrated tilt against the accelerometers' view of it: needs roll or pitch "
+    "motion; the yaw axis also from the compass, whose take-off turn (from a start facing away "
+    "from north) the gyro-integrated yaw gets wrong by the scale",
     excludes=("inertia",),
     preferred_over=("inertia",),
     ties=(Tie("inertia", attitude_doublets),),
