@@ -2,7 +2,8 @@
 
 ``build_core(dir)`` compiles ``firmware/core/qg_core.c`` with the host gcc
 (``-O2 -shared -fPIC -ffp-contract=off``) and loads it with ctypes; :class:`QgState`
-mirrors ``qg_state`` field for field (checked against ``qg_state_bytes()``).
+mirrors ``qg_state`` field for field, built from the slots qg_state.h is generated from
+(checked against ``qg_state_bytes()``).
 """
 
 from __future__ import annotations
@@ -32,71 +33,36 @@ _i32 = ctypes.c_int32
 _u32 = ctypes.c_uint32
 
 
-_C_TYPES = {"fpar": _f, "ipar": _i32}
+_C_TYPES = {"fpar": _f, "ipar": _i32, "fst": _f, "ist": _i32}
+_C_TYPE_NAMES = {"uint32_t": _u32}
 
 
-def _param_fields() -> tuple[tuple[str, type], ...]:
-    """``qg_params``'s fields from the twin's slot layout (what qg_params.h is generated from)."""
-    fields = [("gains", (_f * 8) * 4)]
-    for array in (layout.FLOAT_PARAMS, layout.INT_PARAMS):
-        ctype = _C_TYPES[array.field]
+def _slot_fields(arrays: tuple[layout.SlotArray, ...]) -> list[tuple[str, type]]:
+    """The C fields of the slots of ``arrays`` that C keeps, in slot order."""
+    fields = []
+    for array in arrays:
         for slot in array.slots:
             if slot.c_name is not None:
+                ctype = _C_TYPE_NAMES[slot.c_type] if slot.c_type else _C_TYPES[array.field]
                 fields.append((slot.c_name, ctype * slot.count if slot.count > 1 else ctype))
-    return tuple(fields)
+    return fields
 
 
 class QgParams(ctypes.Structure):
-    """ctypes mirror of ``qg_params``, built from :mod:`simulator.firmware_layout`."""
+    """ctypes mirror of ``qg_params``, built from :mod:`simulator.firmware_layout` (what
+    qg_params.h is generated from)."""
 
-    _fields_ = _param_fields()
+    _fields_ = (("gains", (_f * 8) * 4), *_slot_fields((layout.FLOAT_PARAMS, layout.INT_PARAMS)))
 
 
 class QgState(ctypes.Structure):
-    """ctypes mirror of ``qg_state``."""
+    """ctypes mirror of ``qg_state``, built from the same slots as qg_state.h."""
 
     _fields_ = (
         ("params", QgParams),
         ("kind", _i32),
-        ("offset_int", _i32 * 6),
-        ("offset", _f * 6),
-        ("cal_sum", _i32 * 6),
-        ("cal_count", _i32),
-        ("sv", _f * 10),
-        ("x", _f * 3),
-        ("p", _f * 3),
-        ("w", _f),
-        ("wx", _f),
-        ("range_phase", _i32),
-        ("wx_started", _i32),
-        ("landing_armed", _i32),
-        ("stop_engine", _i32),
-        ("heading_deg", _i32),
-        ("d_fi", _f),
-        ("d_teta", _f),
-        ("throttle", _f),
-        ("kill_latched", _i32),
-        ("failsafe", _i32),
-        ("last_packet_ms", _u32),
-        ("profile", _i32),
-        ("divider", _i32),
-        ("ticks_since_line", _i32),
-        ("header_pending", _i32),
-        ("last_header_ms", _u32),
-        ("packets", _i32),
-        ("stray_bytes", _i32),
-        ("unknown_var", _i32),
-        ("bad_value", _i32),
-        ("arm_refused", _i32),
-        ("rx_overflow", _i32),
-        ("rx", ctypes.c_uint8 * 128),
-        ("rx_head", _i32),
-        ("rx_tail", _i32),
-        ("servo_us", _i32 * 4),
-        ("landed", _i32),
-        ("ticks", _i32),
-        ("psi_gain", _f),
-        ("on_ground", _i32),
+        *_slot_fields((layout.FLOAT_STATE, layout.INT_STATE)),
+        ("rx", ctypes.c_uint8 * fw.RX_SIZE),
     )
 
 

@@ -1,6 +1,6 @@
 """Defined once in Python: the telemetry field list and the twin's slot layout.
 
-The C headers (qg_fields.h, qg_params.h) and the twin's constants follow them.
+The C headers (qg_fields.h, qg_params.h, qg_state.h) and the twin's constants follow them.
 """
 
 from __future__ import annotations
@@ -50,6 +50,25 @@ def test_a_changed_slot_layout_makes_them_stale():
     source = gen.TWIN.read_text()
     arrays = (swapped, *layout.ARRAYS[1:])
     assert gen.with_twin_block(source, gen.twin_block(arrays=arrays)) != source
+
+
+def test_a_changed_state_slot_makes_qg_state_stale():
+    # the C struct names every state slot: a renamed or reordered slot changes it
+    slots = layout.INT_STATE.slots
+    swapped = dataclasses.replace(layout.INT_STATE, slots=(slots[1], slots[0], *slots[2:]))
+    assert gen.c_state((layout.FLOAT_STATE, swapped)) != gen.C_STATE.read_text()
+    renamed = dataclasses.replace(slots[0], c_name="phase")
+    renamed_state = dataclasses.replace(layout.INT_STATE, slots=(renamed, *slots[1:]))
+    arrays = (layout.FLOAT_STATE, renamed_state)
+    assert "int32_t phase;" in gen.c_state(arrays)
+
+
+def test_every_state_slot_has_a_c_field():
+    for array in (layout.FLOAT_STATE, layout.INT_STATE):
+        names = [slot.c_name for slot in array.slots]
+        assert None not in names and len(set(names)) == len(names), array.field
+        for slot in array.slots:
+            assert f" {slot.c_name}" in gen.C_STATE.read_text(), slot.name
 
 
 def test_the_twins_slot_numbers_are_the_layouts():

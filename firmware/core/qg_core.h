@@ -87,6 +87,7 @@
 
 #include "qg_fields.h" /* generated from quadgs.protocol.downlink.FULL_FIELDS */
 #include "qg_params.h" /* qg_params, generated from quadgs.simulator.firmware_layout */
+#include "qg_state.h"  /* qg_state and QG_RX_SIZE, generated from the same layout */
 
 #ifdef __cplusplus
 extern "C" {
@@ -94,11 +95,6 @@ extern "C" {
 
 #define QG_KIND_THESIS 0
 #define QG_KIND_V2 1
-
-/* Uplink receive ring: the Arduino core's HardwareSerial ring of 128 bytes, which holds at
- * most 127 (head may not catch up with tail); a byte arriving when it is full is dropped. */
-#define QG_RX_SIZE 128
-#define QG_RX_CAPACITY (QG_RX_SIZE - 1)
 
 #define QG_ADC_CHANNELS 7
 #define QG_OFFSET_CHANNELS 6
@@ -125,63 +121,6 @@ extern "C" {
 
 /* Longest line qg_format_line can produce, header and data line together, with margin. */
 #define QG_LINE_MAX 512
-
-typedef struct {
-    qg_params params;
-    int32_t kind;
-
-    /* offsets: thesis ints (offset_int), v2 float means (offset); sums while calibrating */
-    int32_t offset_int[QG_OFFSET_CHANNELS];
-    float offset[QG_OFFSET_CHANNELS];
-    int32_t cal_sum[QG_OFFSET_CHANNELS];
-    int32_t cal_count;
-
-    /* estimator: sensor_value[0..9] of the listing, EKF state and covariance diagonal */
-    float sv[10];
-    float x[3];     /* phi, theta, psi [rad] */
-    float p[3];     /* P diagonal; the off-diagonal entries stay 0 in the listing */
-    float w;        /* vertical speed, NED (positive down) [m/s] */
-    float wx;       /* the height filter's low-pass state [m] */
-    int32_t range_phase; /* the listing's `flag`: 0 = read the range finder this tick */
-    int32_t wx_started;  /* v2: Wx initialised from the first height */
-    int32_t landing_armed; /* the listing's `anotherflag` */
-    int32_t stop_engine;   /* StopEngine: 1 = motors run */
-    int32_t heading_deg;   /* int(magReading / 10) */
-
-    /* setpoints */
-    float d_fi;     /* phi_ref [rad] */
-    float d_teta;   /* theta_ref [rad] */
-    float throttle; /* h_ref - 0.5 [m] */
-
-    /* v2 protocol state */
-    int32_t kill_latched;
-    int32_t failsafe;       /* latched until KILL then ARM */
-    uint32_t last_packet_ms; /* t_ms of the tick that handled the last valid packet */
-    int32_t profile;        /* QG_PROFILE_BASIC or QG_PROFILE_FULL */
-    int32_t divider;        /* 1..50 */
-    int32_t ticks_since_line;
-    int32_t header_pending;
-    uint32_t last_header_ms;
-
-    /* counters */
-    int32_t packets;       /* packets handled */
-    int32_t stray_bytes;   /* bytes dropped while looking for a start byte */
-    int32_t unknown_var;   /* packets with an unknown VAR (v2: ignored and counted) */
-    int32_t bad_value;     /* v2: known VAR with a value it refuses (profile 2, divider 0, ...) */
-    int32_t arm_refused;   /* v2: ARM while h_ref > 0.05 m or the failsafe is latched */
-    int32_t rx_overflow;   /* bytes dropped because the ring was full */
-
-    /* receive ring (Arduino HardwareSerial semantics) */
-    uint8_t rx[QG_RX_SIZE];
-    int32_t rx_head; /* next write position */
-    int32_t rx_tail; /* next read position */
-
-    int32_t servo_us[4]; /* last values written */
-    int32_t landed;      /* the landing cut stopped the motors (cleared by an accepted ARM) */
-    int32_t ticks;
-    float psi_gain;      /* diagnostic: the gain the last tick applied to the psi innovation */
-    int32_t on_ground;   /* v2: armed on the ground at the idle width (this tick's decision) */
-} qg_state;
 
 /* sizeof(qg_state), for hosts that mirror the struct (ctypes). */
 unsigned long qg_state_bytes(void);

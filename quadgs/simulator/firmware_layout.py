@@ -8,8 +8,10 @@ integer constants (``_P_BASE = 0``, ...; numba folds module globals at compile t
 cache only notices changes to the kernel's own file) and writes the C core's ``qg_params``
 struct (``firmware/core/qg_params.h``), whose fields are the float parameters then the integer
 parameters in this very order: the host's ``set_params`` copies ``fpar`` into it slot by slot.
-The state arrays have no C counterpart of the same layout (``qg_state`` is a struct of named
-fields); tests/firmware_support.py mirrors that one by hand and checks its size.
+It also writes the C core's ``qg_state`` struct (``firmware/core/qg_state.h``): its
+``qg_params``, the kind, every float state slot then every integer state slot under its
+``c_name`` (C names them; the twin numbers them), then the receive ring the twin keeps in an
+array of its own. tests/firmware_support.py builds its ctypes mirrors from the same slots.
 
 This module is pure data: no numba, no numpy.
 """
@@ -32,14 +34,17 @@ class Slot:
     doc : str
         What it holds, with its unit: the comment beside the constant and the C field.
     c_name : str or None
-        The ``qg_params`` field it is (parameter arrays only); None if the C core keeps it
-        elsewhere (the firmware kind is ``qg_state.kind``).
+        The C field it is: of ``qg_params`` for a parameter slot, of ``qg_state`` for a state
+        slot; None if the C core keeps it elsewhere (the firmware kind is ``qg_state.kind``).
+    c_type : str or None
+        Its C type where it is not the array's (``uint32_t`` for a time in ms).
     """
 
     name: str
     count: int = 1
     doc: str = ""
     c_name: str | None = None
+    c_type: str | None = None
 
 
 @dataclass(frozen=True)
@@ -127,16 +132,16 @@ FLOAT_STATE = SlotArray(
     "_NFST",
     "fst",
     (
-        Slot("SV", 10, "sensor_value[0..9]"),
-        Slot("X", 3, "phi, theta, psi [rad]"),
-        Slot("P", 3, "P diagonal"),
-        Slot("W", 1, "vertical speed, NED [m/s]"),
-        Slot("WX", 1, "the height filter's low-pass state [m]"),
-        Slot("DFI", 1, "phi_ref [rad]"),
-        Slot("DTETA", 1, "theta_ref [rad]"),
-        Slot("THR", 1, "Throttle = h_ref - 0.5 [m]"),
-        Slot("OFF", 6, "v2 float offsets [counts]"),
-        Slot("PSI_GAIN", 1, "this tick's gain on the psi innovation (diagnostic)"),
+        Slot("SV", 10, "sensor_value[0..9]", "sv"),
+        Slot("X", 3, "phi, theta, psi [rad]", "x"),
+        Slot("P", 3, "P diagonal; the off-diagonal entries stay 0 in the listing", "p"),
+        Slot("W", 1, "vertical speed, NED (positive down) [m/s]", "w"),
+        Slot("WX", 1, "the height filter's low-pass state [m]", "wx"),
+        Slot("DFI", 1, "phi_ref [rad]", "d_fi"),
+        Slot("DTETA", 1, "theta_ref [rad]", "d_teta"),
+        Slot("THR", 1, "Throttle = h_ref - 0.5 [m]", "throttle"),
+        Slot("OFF", 6, "v2 float offsets [counts]", "offset"),
+        Slot("PSI_GAIN", 1, "this tick's gain on the psi innovation (diagnostic)", "psi_gain"),
     ),
 )
 
@@ -145,34 +150,41 @@ INT_STATE = SlotArray(
     "_NIST",
     "ist",
     (
-        Slot("RANGE_PHASE", 1, "the listing's `flag`"),
-        Slot("WX_STARTED", 1, "v2: Wx initialised from the first height"),
-        Slot("LAND_ARMED", 1, "`anotherflag`"),
-        Slot("STOP", 1, "StopEngine"),
-        Slot("HEADING", 1, "int(magReading / 10) [deg]"),
-        Slot("KILL", 1, "v2: KILL latched"),
-        Slot("FAILSAFE", 1, "v2: failsafe latched"),
-        Slot("LAST_PKT_MS", 1, "t_ms of the last valid packet [ms]"),
-        Slot("PROFILE", 1, "telemetry profile"),
-        Slot("DIVIDER", 1, "telemetry divider"),
-        Slot("SINCE_LINE", 1, "ticks since the last line"),
-        Slot("HDR_PENDING", 1, "a `#fields` line is due"),
-        Slot("LAST_HDR_MS", 1, "t_ms of the last `#fields` line [ms]"),
-        Slot("PACKETS", 1, "packets handled"),
-        Slot("STRAY", 1, "stray bytes"),
-        Slot("UNKNOWN", 1, "packets with an unknown VAR"),
-        Slot("BAD_VALUE", 1, "known VAR, refused value"),
-        Slot("ARM_REFUSED", 1, "ARM refused"),
-        Slot("RX_OVERFLOW", 1, "bytes dropped, ring full"),
-        Slot("RX_HEAD", 1, "ring: next write position"),
-        Slot("RX_TAIL", 1, "ring: next read position"),
-        Slot("OFF_INT", 6, "thesis integer offsets [counts]"),
-        Slot("CAL_SUM", 6, "v2 calibration sums [counts]"),
-        Slot("CAL_COUNT", 1, "calibration readings taken"),
-        Slot("SERVO", 4, "last servo widths [us]"),
-        Slot("TICKS", 1, "ticks run"),
-        Slot("LANDED", 1, "the landing cut fired (cleared by ARM)"),
-        Slot("ON_GROUND", 1, "v2: armed on the ground at idle (decided after the uplink)"),
+        Slot("RANGE_PHASE", 1, "the listing's `flag`", "range_phase"),
+        Slot("WX_STARTED", 1, "v2: Wx initialised from the first height", "wx_started"),
+        Slot("LAND_ARMED", 1, "`anotherflag`", "landing_armed"),
+        Slot("STOP", 1, "StopEngine: 1 = motors run", "stop_engine"),
+        Slot("HEADING", 1, "int(magReading / 10) [deg]", "heading_deg"),
+        Slot("KILL", 1, "v2: KILL latched", "kill_latched"),
+        Slot("FAILSAFE", 1, "v2: failsafe latched (until KILL then ARM)", "failsafe"),
+        Slot("LAST_PKT_MS", 1, "t_ms of the last valid packet [ms]", "last_packet_ms", "uint32_t"),
+        Slot("PROFILE", 1, "telemetry profile (QG_PROFILE_BASIC or _FULL)", "profile"),
+        Slot("DIVIDER", 1, "telemetry divider, 1..50", "divider"),
+        Slot("SINCE_LINE", 1, "ticks since the last line", "ticks_since_line"),
+        Slot("HDR_PENDING", 1, "a `#fields` line is due", "header_pending"),
+        Slot(
+            "LAST_HDR_MS", 1, "t_ms of the last `#fields` line [ms]", "last_header_ms", "uint32_t"
+        ),
+        Slot("PACKETS", 1, "packets handled", "packets"),
+        Slot("STRAY", 1, "stray bytes", "stray_bytes"),
+        Slot("UNKNOWN", 1, "packets with an unknown VAR", "unknown_var"),
+        Slot("BAD_VALUE", 1, "known VAR, refused value", "bad_value"),
+        Slot("ARM_REFUSED", 1, "v2: ARM refused (h_ref > 0.05 m or failsafe)", "arm_refused"),
+        Slot("RX_OVERFLOW", 1, "bytes dropped, ring full", "rx_overflow"),
+        Slot("RX_HEAD", 1, "ring: next write position", "rx_head"),
+        Slot("RX_TAIL", 1, "ring: next read position", "rx_tail"),
+        Slot("OFF_INT", 6, "thesis integer offsets [counts]", "offset_int"),
+        Slot("CAL_SUM", 6, "v2 calibration sums [counts]", "cal_sum"),
+        Slot("CAL_COUNT", 1, "calibration readings taken", "cal_count"),
+        Slot("SERVO", 4, "last servo widths [us]", "servo_us"),
+        Slot("TICKS", 1, "ticks run", "ticks"),
+        Slot("LANDED", 1, "the landing cut fired (cleared by ARM)", "landed"),
+        Slot(
+            "ON_GROUND",
+            1,
+            "v2: armed on the ground at idle (decided after the uplink)",
+            "on_ground",
+        ),
     ),
 )
 
