@@ -272,15 +272,45 @@ class Stack:
         )
 
 
-@dataclass
 class LinearFit:
-    """A least-squares fit of the stacked system."""
+    """A least-squares fit of the stacked system.
 
-    beta: np.ndarray
-    rss: float
-    resid: np.ndarray
-    cov: np.ndarray
-    cov_hac: np.ndarray
+    The robust (Newey-West) covariance ``cov_hac`` is computed on first use: the selection
+    fits every candidate over its grid each round and reads it for a few of them only.
+    """
+
+    def __init__(
+        self,
+        beta: np.ndarray,
+        rss: float,
+        resid: np.ndarray,
+        cov: np.ndarray,
+        hac_from: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+    ) -> None:
+        self.beta = beta
+        self.rss = rss
+        self.resid = resid
+        self.cov = cov
+        # (scaled columns, inverse Gram, column scales); None: the plain covariance.
+        self._hac_from = hac_from
+        self._cov_hac: np.ndarray | None = None if hac_from is not None else cov
+
+    @property
+    def cov_hac(self) -> np.ndarray:
+        """The robust covariance of ``beta`` (the plain one for a fit made without it)."""
+        if self._cov_hac is None:
+            if self._hac_from is None:
+                raise RuntimeError("the fit's arrays were dropped before its robust covariance")
+            xs, inv, scale = self._hac_from
+            self._cov_hac = _hac(xs, self.resid, inv) / np.outer(scale, scale)
+            self._hac_from = None
+        return self._cov_hac
+
+    def drop_arrays(self) -> None:
+        """Let go of the sample-sized arrays (the residual; the robust covariance's inputs,
+        if it was never asked for) once only the fit's numbers are read again."""
+        self.resid = np.zeros(0)
+        self._hac_from = None
 
 
 def solve(
@@ -289,7 +319,7 @@ def solve(
     """Least squares of ``y`` on the columns of ``X`` (rows in ``mask`` only); the robust
     covariance only when ``hac`` (it costs more than the fit)."""
     if X.shape[1] == 0:
-        return LinearFit(np.zeros(0), float(y @ y), y.copy(), np.zeros((0, 0)), np.zeros((0, 0)))
+        return LinearFit(np.zeros(0), float(y @ y), y.copy(), np.zeros((0, 0)))
     if mask is not None:
         y, X = y[mask], X[mask]
     xtx = X.T @ X
@@ -300,8 +330,7 @@ def solve(
     resid = y - X @ beta
     rss = float(resid @ resid)
     cov = inv / np.outer(scale, scale)
-    cov_hac = _hac(xs, resid, inv) / np.outer(scale, scale) if hac else cov
-    return LinearFit(beta, rss, resid, cov, cov_hac)
+    return LinearFit(beta, rss, resid, cov, (xs, inv, scale) if hac else None)
 
 
 def _hac(xs: np.ndarray, e: np.ndarray, inv: np.ndarray) -> np.ndarray:

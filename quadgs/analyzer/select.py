@@ -63,7 +63,8 @@ class Scored:
     ic_gain: float
     fit: LinearFit
     beta: np.ndarray
-    se: np.ndarray
+    #: Where the candidate's own coefficients start in ``fit.beta``.
+    first: int
     wald: float = 0.0
     cv_gains: np.ndarray = field(default_factory=lambda: np.zeros(CV_BLOCKS))
     reason: str = ""
@@ -72,6 +73,12 @@ class Scored:
     def accepted(self) -> bool:
         """True if every test passed."""
         return not self.reason
+
+    @property
+    def se(self) -> np.ndarray:
+        """Robust standard errors of ``beta`` (computed on first use: most candidates of a
+        round are never tested)."""
+        return np.sqrt(np.maximum(np.diag(self.fit.cov_hac)[self.first :], 0.0))
 
 
 def _stack_term(stack: Stack, design: Design) -> tuple[np.ndarray, np.ndarray]:
@@ -105,6 +112,46 @@ def combined(terms: Sequence[Term], n: int) -> tuple[np.ndarray, np.ndarray]:
     return X, off
 
 
+class Base:
+    """The accepted terms as one model, computed once for every candidate fitted on top.
+
+    A round fits and tests dozens of candidates on the same accepted terms: their stacked
+    columns, offsets, the fit without the candidate and its held-out residuals per block do
+    not change between them. Built from the terms alone, so it holds nothing stale: a
+    different set of accepted terms is a different Base.
+
+    Parameters
+    ----------
+    stack : Stack
+        The prepared stacked system.
+    terms : sequence of Term
+        The accepted terms (nuisance already held fixed where the caller wants it).
+    """
+
+    def __init__(self, stack: Stack, terms: Sequence[Term]) -> None:
+        self.terms = tuple(terms)
+        self.X, self.offset = combined(self.terms, stack.n)
+        #: The data less the accepted offsets.
+        self.y = stack.y - self.offset
+        self.fit = solve(self.y, self.X, hac=False)
+        self.nuisance = nuisance_mask(self.terms)
+        self._cv_rss: np.ndarray | None = None
+
+    def cv_rss(self, stack: Stack) -> np.ndarray:
+        """Held-out residual sum of squares of this model alone, per time block."""
+        if self._cv_rss is None:
+            rss = np.zeros(CV_BLOCKS)
+            for b in range(CV_BLOCKS):
+                e = heldout_predict(self.y, self.X, stack.block != b, self.nuisance)
+                rss[b] = float(e @ e)
+            self._cv_rss = rss
+        return self._cv_rss
+
+
+def _as_base(stack: Stack, accepted: Sequence[Term] | Base) -> Base:
+    return accepted if isinstance(accepted, Base) else Base(stack, accepted)
+
+
 def _profile_se(values: list[float], rss: list[float], best: int) -> tuple[float, float]:
     """Parabola through the profile's minimum: the refined value and its standard error."""
     if len(values) < 3:
@@ -119,17 +166,19 @@ def _profile_se(values: list[float], rss: list[float], best: int) -> tuple[float
     return vertex, float(1.0 / np.sqrt(a))
 
 
-def fit_candidate(stack: Stack, basis: Basis, cand: Candidate, accepted: Sequence[Term]) -> Scored:
+def fit_candidate(
+    stack: Stack, basis: Basis, cand: Candidate, accepted: Sequence[Term] | Base
+) -> Scored:
     """Profile and refine a candidate on top of ``accepted``; returns its best fit."""
-    X0, off0 = combined(accepted, stack.n)
-    base = solve(stack.y - off0, X0, hac=False)
+    model = _as_base(stack, accepted)
+    X0, y0, base = model.X, model.y, model.fit
     grid = list(cand.grid(basis))
     best: tuple[float, Term, LinearFit] | None = None
     rss_curve: list[float] = []
     for theta in grid:
         term = build_term(stack, basis, cand, theta)
         for _ in range(4):
-            fit = solve(stack.y - off0 - term.offset, np.column_stack([X0, term.X]), hac=False)
+            fit = solve(y0 - term.offset, np.column_stack([X0, term.X]), hac=False)
             new = cand.refine(term.theta, fit.beta[X0.shape[1] :])
             if new is None or abs(float(new) - float(term.theta or 0.0)) < 1e-3:  # type: ignore[arg-type]
                 break
@@ -150,20 +199,21 @@ def fit_candidate(stack: Stack, basis: Basis, cand: Candidate, accepted: Sequenc
             term = build_term(stack, basis, cand, rounded)
             term.theta_se = se
             term.profile = [(float(g), r) for g, r in zip(grid, rss_curve, strict=True)]  # type: ignore[arg-type]
-    fit = solve(stack.y - off0 - term.offset, np.column_stack([X0, term.X]))
+    fit = solve(y0 - term.offset, np.column_stack([X0, term.X]))
     k = max(1, term.X.shape[1]) + term.cand.extra_dof(term.theta)
     chi2_gain = base.rss - fit.rss
     ic_gain = chi2_gain - k * np.log(stack.n) - (2 * np.log(n_grid) if n_grid > 1 else 0.0)
     nb = X0.shape[1]
-    beta = fit.beta[nb:]
-    se = np.sqrt(np.maximum(np.diag(fit.cov_hac)[nb:], 0.0))
-    return Scored(term, float(chi2_gain), float(ic_gain), fit, beta, se)
+    return Scored(term, float(chi2_gain), float(ic_gain), fit, fit.beta[nb:], nb)
 
 
-def test_candidate(stack: Stack, basis: Basis, scored: Scored, accepted: Sequence[Term]) -> Scored:
+def test_candidate(
+    stack: Stack, basis: Basis, scored: Scored, accepted: Sequence[Term] | Base
+) -> Scored:
     """Run the four acceptance tests; sets ``scored.reason`` ('' when accepted)."""
     term = scored.term
-    X0, off0 = combined(accepted, stack.n)
+    model = _as_base(stack, accepted)
+    X0, y0 = model.X, model.y
     if scored.ic_gain < IC_MIN:
         scored.reason = f"information-criterion gain {scored.ic_gain:.0f} < {IC_MIN:.0f}"
         return scored
@@ -174,7 +224,7 @@ def test_candidate(stack: Stack, basis: Basis, scored: Scored, accepted: Sequenc
         beta = scored.beta[:m]
         scored.wald = float(beta @ np.linalg.pinv(cov) @ beta)
     else:
-        fit = solve(stack.y - off0, np.column_stack([X0, term.offset]))
+        fit = solve(y0, np.column_stack([X0, term.offset]))
         b, s = fit.beta[-1], np.sqrt(max(fit.cov_hac[-1, -1], 1e-300))
         scored.wald = float((b / s) ** 2)
         if not 0.5 <= b <= 1.6:
@@ -183,7 +233,7 @@ def test_candidate(stack: Stack, basis: Basis, scored: Scored, accepted: Sequenc
     if scored.wald < WALD_MIN:
         scored.reason = f"robust Wald statistic {scored.wald:.1f} < {WALD_MIN:.0f}"
         return scored
-    scored.cv_gains = _cv(stack, X0, off0, term, nuisance_mask(accepted))
+    scored.cv_gains = _cv(stack, model, term)
     total = float(scored.cv_gains.sum())
     informative = np.abs(scored.cv_gains) > 1.0
     wins = int(np.sum(scored.cv_gains[informative] > 0))
@@ -208,10 +258,8 @@ def nuisance_mask(terms: Sequence[Term]) -> np.ndarray:
     return np.concatenate(parts) if parts else np.zeros(0, bool)
 
 
-def _cv(
-    stack: Stack, X0: np.ndarray, off0: np.ndarray, term: Term, nuis0: np.ndarray
-) -> np.ndarray:
-    y0 = stack.y - off0
+def _cv(stack: Stack, model: Base, term: Term) -> np.ndarray:
+    X0, y0, nuis0 = model.X, model.y, model.nuisance
     y1 = y0 - term.offset
     nuis_t = nuisance_mask([term])
     # Both models get every nuisance column (the candidate's too), refitted on the held-out
@@ -220,14 +268,19 @@ def _cv(
     nb = np.concatenate([nuis0, np.ones(int(nuis_t.sum()), bool)])
     X1 = np.column_stack([X0, term.X])
     n1 = np.concatenate([nuis0, nuis_t])
+    # Without nuisance of its own the candidate's base model is the accepted terms alone,
+    # the same for every candidate of a round.
+    base_rss = model.cv_rss(stack) if not nuis_t.any() else None
     gains = np.zeros(CV_BLOCKS)
     for b in range(CV_BLOCKS):
-        test = stack.block == b
-        rss = []
-        for y, X, nuis in ((y0, Xb, nb), (y1, X1, n1)):
-            e = heldout_predict(y, X, ~test, nuis)
-            rss.append(float(e @ e))
-        gains[b] = rss[0] - rss[1]
+        train = stack.block != b
+        if base_rss is None:
+            e0 = heldout_predict(y0, Xb, train, nb)
+            rss0 = float(e0 @ e0)
+        else:
+            rss0 = float(base_rss[b])
+        e1 = heldout_predict(y1, X1, train, n1)
+        gains[b] = rss0 - float(e1 @ e1)
     return gains
 
 
@@ -264,8 +317,8 @@ TESTED_PER_ROUND = 6
 
 def _tested_alone(stack: Stack, basis: Basis, cand: Candidate, others: Sequence[Term]) -> Scored:
     """``cand`` refitted and tested as if it were added last to ``others``."""
-    fixed = _nuisance_fixed(stack, list(others))
-    return test_candidate(stack, basis, fit_candidate(stack, basis, cand, fixed), fixed)
+    model = Base(stack, _nuisance_fixed(stack, list(others)))
+    return test_candidate(stack, basis, fit_candidate(stack, basis, cand, model), model)
 
 
 def _backward(
@@ -385,17 +438,15 @@ def _reprofiled(
     X = np.column_stack([own, s.term.X[:, m:], *extra])
     design = Design(s.term.design.linear, s.term.design.offset, s.term.design.instruments, m)
     compound = Term(s.term.cand, s.term.theta, design, X, s.term.offset)
-    fixed = _nuisance_fixed(stack, accepted)
-    X0, off0 = combined(fixed, stack.n)
-    base = solve(stack.y - off0, X0, hac=False)
-    fit = solve(stack.y - off0 - compound.offset, np.column_stack([X0, X]))
+    model = Base(stack, _nuisance_fixed(stack, accepted))
+    X0, base = model.X, model.fit
+    fit = solve(model.y - compound.offset, np.column_stack([X0, X]))
     chi2 = base.rss - fit.rss
     k = X.shape[1] + sum(int(n.theta != o.theta) for n, o in zip(moved, accepted, strict=True))
     ic = chi2 - k * np.log(stack.n)
     nb = X0.shape[1]
-    se = np.sqrt(np.maximum(np.diag(fit.cov_hac)[nb:], 0.0))
-    trial = Scored(compound, float(chi2), float(ic), fit, fit.beta[nb:], se)
-    test_candidate(stack, basis, trial, fixed)
+    trial = Scored(compound, float(chi2), float(ic), fit, fit.beta[nb:], nb)
+    test_candidate(stack, basis, trial, model)
     if trial.accepted and trial.ic_gain < floor:
         trial.reason = "under the floor"
     if not trial.accepted:
@@ -441,7 +492,7 @@ def forward_select(
     for _ in range(MAX_ROUNDS):
         if len(accepted) >= MAX_EFFECTS:
             break
-        fixed = _nuisance_fixed(stack, accepted)
+        model = Base(stack, _nuisance_fixed(stack, accepted))
         scored = []
         for cand in candidates:
             if (
@@ -450,7 +501,7 @@ def forward_select(
                 and not _excluded(cand, accepted)
             ):
                 try:
-                    scored.append(fit_candidate(stack, basis, cand, fixed))
+                    scored.append(fit_candidate(stack, basis, cand, model))
                 except (ValueError, ArithmeticError, IndexError, np.linalg.LinAlgError) as error:
                     # A recording unlike any seen (an odd flight shape) must cost one
                     # candidate, said in the result, not the whole analysis.
@@ -465,7 +516,7 @@ def forward_select(
         for s in scored[: 2 * TESTED_PER_ROUND]:
             if len(top) >= TESTED_PER_ROUND:
                 break
-            test_candidate(stack, basis, s, fixed)
+            test_candidate(stack, basis, s, model)
             floor = _floor(s.term.cand, scores)
             if s.accepted and s.ic_gain < floor:
                 s.reason = f"gain {s.ic_gain:.0f} under 1 % of a stronger effect's on its channels"
@@ -487,6 +538,8 @@ def forward_select(
                     winner.term = build_term(stack, basis, winner.term.cand, winner.term.theta)
                     break
         if winner is None:
+            for s in scored:
+                s.fit.drop_arrays()
             break
         tie = [
             s.term.cand.label
@@ -499,6 +552,11 @@ def forward_select(
         accepted.append(winner.term)
         scores.append(winner)
         ties.append(tie)
+        # The round's other fits are kept for their numbers only (the candidate table):
+        # their sample-sized arrays would hold about a megabyte each per 100 s of flight.
+        for s in scored:
+            if s is not winner:
+                s.fit.drop_arrays()
         for label in _backward(stack, basis, accepted, scores, ties):
             dropped[label] = dropped.get(label, 0) + 1
     if len(accepted) > 1:
@@ -523,7 +581,7 @@ def try_on_residual(
     candidate's reason.
     """
     accepted = selection.terms
-    fixed = _nuisance_fixed(stack, accepted)
+    model = Base(stack, _nuisance_fixed(stack, accepted))
     tried: dict[str, str] = {}
     passing: list[Scored] = []
     for cand in candidates:
@@ -531,7 +589,7 @@ def try_on_residual(
             continue
         if not set(BY_ID[cand.effect].channels) & channels:
             continue
-        scored = test_candidate(stack, basis, fit_candidate(stack, basis, cand, fixed), fixed)
+        scored = test_candidate(stack, basis, fit_candidate(stack, basis, cand, model), model)
         floor = _floor(cand, selection.scores)
         if scored.accepted and scored.ic_gain < floor:
             scored.reason = f"gain {scored.ic_gain:.0f} under 1 % of a stronger effect's"
@@ -586,6 +644,8 @@ def _joint_refit(
         others = terms[:i] + terms[i + 1 :]
         s = fit_candidate(stack, basis, term.cand, others)
         s.wald, s.cv_gains = scores[i].wald, scores[i].cv_gains
+        # Only its numbers are read again (its tests are the ones it entered with).
+        s.fit.drop_arrays()
         terms[i] = s.term
         new_scores[i] = s
     return terms, new_scores
