@@ -18,7 +18,7 @@ import numpy as np
 
 from quadgs.analyzer.effects import Candidate
 from quadgs.analyzer.errors import AnalysisError
-from quadgs.analyzer.fit import Stack, heldout_rms, project
+from quadgs.analyzer.fit import LinearFit, Stack, heldout_rms, project
 from quadgs.analyzer.flight import Flight, load_flight
 from quadgs.analyzer.locate import (
     MATERIAL,
@@ -207,7 +207,7 @@ def analyze(
             listed = "; ".join(f"{k}: {v}" for k, v in tried.items())
             u["tried"] = tried
             u["description"] = str(u["description"]) + f" Tried on it: {listed}."
-    findings = _findings(basis, stack, selection, fit.beta, before, after, twin)
+    findings = _findings(basis, stack, selection, fit, before, after, twin)
     step("explained")
     result = AnalysisResult(
         recording=flight.name,
@@ -347,7 +347,7 @@ def _findings(
     basis: Basis,
     stack: Stack,
     selection: Selection,
-    beta: np.ndarray,
+    fit: LinearFit,
     before: dict[str, Windows],
     after: dict[str, Windows],
     twin: bool = True,
@@ -358,7 +358,9 @@ def _findings(
     nominal_rms = heldout_rms(stack, np.zeros((stack.n, 0)))
     findings = []
     k = 0
-    cov = final_fit(stack, selection.terms).cov_hac
+    # The joint fit of the accepted terms, as the caller made it (its robust covariance is
+    # the costliest product of one fit).
+    beta, cov = fit.beta, fit.cov_hac
     for term, scored, tie in zip(selection.terms, selection.scores, selection.ties, strict=True):
         cand = term.cand
         nb = term.X.shape[1]

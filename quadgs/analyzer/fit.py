@@ -313,24 +313,56 @@ class LinearFit:
         self._hac_from = None
 
 
+class Normal:
+    """The part of :func:`solve` that depends on the columns alone, kept for many data.
+
+    The selection fits the same columns to many data vectors: a delay or a motor time
+    constant profiled over its grid changes only a fixed offset, and every candidate of a
+    round is fitted on top of the same accepted columns. The column scales, the scaled
+    columns and the inverse normal matrix are the same for all of them; :meth:`fit` does
+    what :func:`solve` does with them, so its results are the same to the bit.
+
+    Parameters
+    ----------
+    X : numpy.ndarray
+        ``(n, k)`` the columns.
+    mask : numpy.ndarray, optional
+        The rows to use.
+    """
+
+    def __init__(self, X: np.ndarray, mask: np.ndarray | None = None) -> None:
+        self.k = X.shape[1]
+        self.mask = mask
+        if self.k == 0:
+            return
+        if mask is not None:
+            X = X[mask]
+        self.X = X
+        xtx = X.T @ X
+        self.scale = np.sqrt(np.maximum(np.diag(xtx), 1e-300))
+        self.xs = X / self.scale
+        self.inv = np.linalg.pinv(self.xs.T @ self.xs)
+
+    def fit(self, y: np.ndarray, hac: bool = True) -> LinearFit:
+        """Least squares of ``y`` (all rows; the mask is applied here) on the columns."""
+        if self.k == 0:
+            return LinearFit(np.zeros(0), float(y @ y), y.copy(), np.zeros((0, 0)))
+        if self.mask is not None:
+            y = y[self.mask]
+        scale, xs, inv = self.scale, self.xs, self.inv
+        beta = (inv @ (xs.T @ y)) / scale
+        resid = y - self.X @ beta
+        rss = float(resid @ resid)
+        cov = inv / np.outer(scale, scale)
+        return LinearFit(beta, rss, resid, cov, (xs, inv, scale) if hac else None)
+
+
 def solve(
     y: np.ndarray, X: np.ndarray, mask: np.ndarray | None = None, hac: bool = True
 ) -> LinearFit:
     """Least squares of ``y`` on the columns of ``X`` (rows in ``mask`` only); the robust
     covariance only when ``hac`` (it costs more than the fit)."""
-    if X.shape[1] == 0:
-        return LinearFit(np.zeros(0), float(y @ y), y.copy(), np.zeros((0, 0)))
-    if mask is not None:
-        y, X = y[mask], X[mask]
-    xtx = X.T @ X
-    scale = np.sqrt(np.maximum(np.diag(xtx), 1e-300))
-    xs = X / scale
-    inv = np.linalg.pinv(xs.T @ xs)
-    beta = (inv @ (xs.T @ y)) / scale
-    resid = y - X @ beta
-    rss = float(resid @ resid)
-    cov = inv / np.outer(scale, scale)
-    return LinearFit(beta, rss, resid, cov, (xs, inv, scale) if hac else None)
+    return Normal(X, mask).fit(y, hac)
 
 
 def _hac(xs: np.ndarray, e: np.ndarray, inv: np.ndarray) -> np.ndarray:
@@ -346,16 +378,21 @@ def _hac(xs: np.ndarray, e: np.ndarray, inv: np.ndarray) -> np.ndarray:
 
 
 def heldout_predict(
-    y: np.ndarray, X: np.ndarray, train: np.ndarray, nuisance: np.ndarray | None = None
+    y: np.ndarray,
+    X: np.ndarray,
+    train: np.ndarray,
+    nuisance: np.ndarray | None = None,
+    normal: Normal | None = None,
 ) -> np.ndarray:
     """Residual of ``y`` on the rows outside ``train`` from a fit on ``train``.
 
     Columns flagged in ``nuisance`` (free per-flight nuisance such as a smooth drift, which
     a block's own data must set) are fitted on the training rows along with the rest but
     not extrapolated: they are refitted on the held-out rows to what the others leave.
+    ``normal``: ``Normal(X, train)`` when the caller has it already.
     """
     test = ~train
-    fit = solve(y, X, train, hac=False)
+    fit = (normal or Normal(X, train)).fit(y, hac=False)
     if nuisance is None or not nuisance.any():
         return y[test] - (X[test] @ fit.beta if X.shape[1] else 0.0)
     keep = ~nuisance

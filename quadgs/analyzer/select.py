@@ -22,7 +22,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from quadgs.analyzer.effects import Candidate, Design
-from quadgs.analyzer.fit import CV_BLOCKS, LinearFit, Stack, heldout_predict, solve, two_stage
+from quadgs.analyzer.fit import (
+    CV_BLOCKS,
+    LinearFit,
+    Normal,
+    Stack,
+    heldout_predict,
+    solve,
+    two_stage,
+)
 from quadgs.analyzer.model import Basis
 from quadgs.analyzer.registry import BY_ID, conflicts, preferences
 
@@ -133,16 +141,28 @@ class Base:
         self.X, self.offset = combined(self.terms, stack.n)
         #: The data less the accepted offsets.
         self.y = stack.y - self.offset
-        self.fit = solve(self.y, self.X, hac=False)
+        #: The accepted columns' normal matrix: every candidate that only moves an offset
+        #: (a delay, a motor time constant) is fitted with it.
+        self.normal = Normal(self.X)
+        self.fit = self.normal.fit(self.y, hac=False)
         self.nuisance = nuisance_mask(self.terms)
         self._cv_rss: np.ndarray | None = None
+        self._block_normals: dict[int, Normal] = {}
+
+    def block_normal(self, stack: Stack, block: int) -> Normal:
+        """The accepted columns' normal matrix without time block ``block``."""
+        if block not in self._block_normals:
+            self._block_normals[block] = Normal(self.X, stack.block != block)
+        return self._block_normals[block]
 
     def cv_rss(self, stack: Stack) -> np.ndarray:
         """Held-out residual sum of squares of this model alone, per time block."""
         if self._cv_rss is None:
             rss = np.zeros(CV_BLOCKS)
             for b in range(CV_BLOCKS):
-                e = heldout_predict(self.y, self.X, stack.block != b, self.nuisance)
+                e = heldout_predict(
+                    self.y, self.X, stack.block != b, self.nuisance, self.block_normal(stack, b)
+                )
                 rss[b] = float(e @ e)
             self._cv_rss = rss
         return self._cv_rss
@@ -178,7 +198,11 @@ def fit_candidate(
     for theta in grid:
         term = build_term(stack, basis, cand, theta)
         for _ in range(4):
-            fit = solve(y0 - term.offset, np.column_stack([X0, term.X]), hac=False)
+            if term.X.shape[1]:
+                fit = solve(y0 - term.offset, np.column_stack([X0, term.X]), hac=False)
+            else:
+                # Only the offset moves: the accepted columns' normal matrix serves.
+                fit = model.normal.fit(y0 - term.offset, hac=False)
             new = cand.refine(term.theta, fit.beta[X0.shape[1] :])
             if new is None or abs(float(new) - float(term.theta or 0.0)) < 1e-3:  # type: ignore[arg-type]
                 break
@@ -199,7 +223,10 @@ def fit_candidate(
             term = build_term(stack, basis, cand, rounded)
             term.theta_se = se
             term.profile = [(float(g), r) for g, r in zip(grid, rss_curve, strict=True)]  # type: ignore[arg-type]
-    fit = solve(y0 - term.offset, np.column_stack([X0, term.X]))
+    if term.X.shape[1]:
+        fit = solve(y0 - term.offset, np.column_stack([X0, term.X]))
+    else:
+        fit = model.normal.fit(y0 - term.offset)
     k = max(1, term.X.shape[1]) + term.cand.extra_dof(term.theta)
     chi2_gain = base.rss - fit.rss
     ic_gain = chi2_gain - k * np.log(stack.n) - (2 * np.log(n_grid) if n_grid > 1 else 0.0)
@@ -259,28 +286,32 @@ def nuisance_mask(terms: Sequence[Term]) -> np.ndarray:
 
 
 def _cv(stack: Stack, model: Base, term: Term) -> np.ndarray:
-    X0, y0, nuis0 = model.X, model.y, model.nuisance
-    y1 = y0 - term.offset
+    """Held-out gain per time block of ``term`` on top of ``model``."""
     nuis_t = nuisance_mask([term])
     # Both models get every nuisance column (the candidate's too), refitted on the held-out
-    # block: the gain is the tested coefficients' alone.
-    Xb = np.column_stack([X0, term.X[:, nuis_t]])
-    nb = np.concatenate([nuis0, np.ones(int(nuis_t.sum()), bool)])
-    X1 = np.column_stack([X0, term.X])
-    n1 = np.concatenate([nuis0, nuis_t])
-    # Without nuisance of its own the candidate's base model is the accepted terms alone,
-    # the same for every candidate of a round.
-    base_rss = model.cv_rss(stack) if not nuis_t.any() else None
+    # block: the gain is the tested coefficients' alone. Without nuisance of its own the
+    # candidate's base model is the accepted terms alone, the same for every candidate of
+    # a round. One wide matrix at a time: a spline nuisance makes each hundreds of columns.
+    if nuis_t.any():
+        Xb = np.column_stack([model.X, term.X[:, nuis_t]])
+        nb = np.concatenate([model.nuisance, np.ones(int(nuis_t.sum()), bool)])
+        rss0 = np.zeros(CV_BLOCKS)
+        for b in range(CV_BLOCKS):
+            e0 = heldout_predict(model.y, Xb, stack.block != b, nb)
+            rss0[b] = float(e0 @ e0)
+        del Xb
+    else:
+        rss0 = model.cv_rss(stack)
+    y1 = model.y - term.offset
+    own = term.X.shape[1] > 0
+    X1 = np.column_stack([model.X, term.X]) if own else model.X
+    n1 = np.concatenate([model.nuisance, nuis_t])
     gains = np.zeros(CV_BLOCKS)
     for b in range(CV_BLOCKS):
-        train = stack.block != b
-        if base_rss is None:
-            e0 = heldout_predict(y0, Xb, train, nb)
-            rss0 = float(e0 @ e0)
-        else:
-            rss0 = float(base_rss[b])
-        e1 = heldout_predict(y1, X1, train, n1)
-        gains[b] = rss0 - float(e1 @ e1)
+        # A candidate of an offset alone is fitted on the accepted columns only.
+        normal = None if own else model.block_normal(stack, b)
+        e1 = heldout_predict(y1, X1, stack.block != b, n1, normal)
+        gains[b] = rss0[b] - float(e1 @ e1)
     return gains
 
 
@@ -403,7 +434,7 @@ def _better_of_kind(basis: Basis, winner: Scored, tested: Sequence[Scored]) -> S
 
 
 def _reprofiled(
-    stack: Stack, basis: Basis, s: Scored, accepted: list[Term], floor: float
+    stack: Stack, basis: Basis, s: Scored, accepted: list[Term], model: Base, floor: float
 ) -> tuple[Scored, list[Term]] | None:
     """``s`` tested with the accepted terms' nonlinear parameters free to move.
 
@@ -411,7 +442,8 @@ def _reprofiled(
     may have bent to absorb part of what ``s`` explains. The accepted terms are re-profiled
     in the presence of ``s``; the columns that changed join ``s`` as nuisance (free in both
     models of the held-out test), so the tests judge ``s``'s own coefficients against the
-    original model. Returns the scored candidate and the re-profiled terms, or None.
+    original model (``model``: ``accepted`` with their nuisance held fixed). Returns the
+    scored candidate and the re-profiled terms, or None.
     """
     if not s.term.X.shape[1]:
         return None
@@ -438,7 +470,6 @@ def _reprofiled(
     X = np.column_stack([own, s.term.X[:, m:], *extra])
     design = Design(s.term.design.linear, s.term.design.offset, s.term.design.instruments, m)
     compound = Term(s.term.cand, s.term.theta, design, X, s.term.offset)
-    model = Base(stack, _nuisance_fixed(stack, accepted))
     X0, base = model.X, model.fit
     fit = solve(model.y - compound.offset, np.column_stack([X0, X]))
     chi2 = base.rss - fit.rss
@@ -532,7 +563,8 @@ def forward_select(
             winner = _better_of_kind(basis, winner, top)
         elif accepted:
             for s in top:
-                found = _reprofiled(stack, basis, s, accepted, _floor(s.term.cand, scores))
+                floor = _floor(s.term.cand, scores)
+                found = _reprofiled(stack, basis, s, accepted, model, floor)
                 if found is not None:
                     winner, accepted = found[0], found[1]
                     winner.term = build_term(stack, basis, winner.term.cand, winner.term.theta)
