@@ -20,7 +20,8 @@ the processed noise.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import functools
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -277,6 +278,7 @@ class LinearFit:
 
     The robust (Newey-West) covariance ``cov_hac`` is computed on first use: the selection
     fits every candidate over its grid each round and reads it for a few of them only.
+    ``robust`` computes it (None: the plain covariance serves).
     """
 
     def __init__(
@@ -285,32 +287,35 @@ class LinearFit:
         rss: float,
         resid: np.ndarray,
         cov: np.ndarray,
-        hac_from: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+        robust: Callable[[], np.ndarray] | None = None,
     ) -> None:
         self.beta = beta
         self.rss = rss
         self.resid = resid
         self.cov = cov
-        # (scaled columns, inverse Gram, column scales); None: the plain covariance.
-        self._hac_from = hac_from
-        self._cov_hac: np.ndarray | None = None if hac_from is not None else cov
+        self._robust = robust
+        self._cov_hac: np.ndarray | None = None if robust is not None else cov
 
     @property
     def cov_hac(self) -> np.ndarray:
         """The robust covariance of ``beta`` (the plain one for a fit made without it)."""
         if self._cov_hac is None:
-            if self._hac_from is None:
+            if self._robust is None:
                 raise RuntimeError("the fit's arrays were dropped before its robust covariance")
-            xs, inv, scale = self._hac_from
-            self._cov_hac = _hac(xs, self.resid, inv) / np.outer(scale, scale)
-            self._hac_from = None
+            self._cov_hac = self._robust()
+            self._robust = None
         return self._cov_hac
 
+    def defer_robust(self, robust: Callable[[], np.ndarray]) -> None:
+        """Compute the robust covariance with ``robust`` when it is asked for (a refit from
+        columns the caller keeps anyway, so this fit holds no sample-sized array for it)."""
+        self._robust, self._cov_hac = robust, None
+
     def drop_arrays(self) -> None:
-        """Let go of the sample-sized arrays (the residual; the robust covariance's inputs,
-        if it was never asked for) once only the fit's numbers are read again."""
+        """Let go of the sample-sized arrays (the residual; what the robust covariance would
+        be computed from, if it never was) once only the fit's numbers are read again."""
         self.resid = np.zeros(0)
-        self._hac_from = None
+        self._robust = None
 
 
 class Normal:
@@ -354,7 +359,8 @@ class Normal:
         resid = y - self.X @ beta
         rss = float(resid @ resid)
         cov = inv / np.outer(scale, scale)
-        return LinearFit(beta, rss, resid, cov, (xs, inv, scale) if hac else None)
+        robust = functools.partial(_robust_cov, xs, resid, inv, scale) if hac else None
+        return LinearFit(beta, rss, resid, cov, robust)
 
 
 def solve(
@@ -363,6 +369,10 @@ def solve(
     """Least squares of ``y`` on the columns of ``X`` (rows in ``mask`` only); the robust
     covariance only when ``hac`` (it costs more than the fit)."""
     return Normal(X, mask).fit(y, hac)
+
+
+def _robust_cov(xs: np.ndarray, e: np.ndarray, inv: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    return _hac(xs, e, inv) / np.outer(scale, scale)
 
 
 def _hac(xs: np.ndarray, e: np.ndarray, inv: np.ndarray) -> np.ndarray:
@@ -396,8 +406,9 @@ def heldout_predict(
     if nuisance is None or not nuisance.any():
         return y[test] - (X[test] @ fit.beta if X.shape[1] else 0.0)
     keep = ~nuisance
-    e = y[test] - X[test][:, keep] @ fit.beta[keep]
-    N = X[test][:, nuisance]
+    held = X[test]
+    e = y[test] - held[:, keep] @ fit.beta[keep]
+    N = held[:, nuisance]
     return e - N @ np.linalg.lstsq(N, e, rcond=None)[0]
 
 

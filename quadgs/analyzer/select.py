@@ -16,6 +16,7 @@ Candidates whose gain comes within :data:`TIE_CHI2` of the winner's are reported
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -90,8 +91,10 @@ class Scored:
 
 
 def _stack_term(stack: Stack, design: Design) -> tuple[np.ndarray, np.ndarray]:
-    X = np.column_stack([stack.vector(c) for c in design.linear]) if design.linear else None
-    X = X if X is not None else np.zeros((stack.n, 0))
+    # Filled column by column: a spline nuisance has about a hundred columns.
+    X = np.zeros((stack.n, len(design.linear)))
+    for j, c in enumerate(design.linear):
+        X[:, j] = stack.vector(c)
     if design.instruments and X.shape[1]:
         Z = np.column_stack([stack.instrument_vector(c) for c in design.instruments])
         X = two_stage(X, Z)
@@ -191,18 +194,14 @@ def fit_candidate(
 ) -> Scored:
     """Profile and refine a candidate on top of ``accepted``; returns its best fit."""
     model = _as_base(stack, accepted)
-    X0, y0, base = model.X, model.y, model.fit
+    X0, base = model.X, model.fit
     grid = list(cand.grid(basis))
     best: tuple[float, Term, LinearFit] | None = None
     rss_curve: list[float] = []
     for theta in grid:
         term = build_term(stack, basis, cand, theta)
         for _ in range(4):
-            if term.X.shape[1]:
-                fit = solve(y0 - term.offset, np.column_stack([X0, term.X]), hac=False)
-            else:
-                # Only the offset moves: the accepted columns' normal matrix serves.
-                fit = model.normal.fit(y0 - term.offset, hac=False)
+            fit = _fit_on(model, term, hac=False)
             new = cand.refine(term.theta, fit.beta[X0.shape[1] :])
             if new is None or abs(float(new) - float(term.theta or 0.0)) < 1e-3:  # type: ignore[arg-type]
                 break
@@ -223,15 +222,30 @@ def fit_candidate(
             term = build_term(stack, basis, cand, rounded)
             term.theta_se = se
             term.profile = [(float(g), r) for g, r in zip(grid, rss_curve, strict=True)]  # type: ignore[arg-type]
-    if term.X.shape[1]:
-        fit = solve(y0 - term.offset, np.column_stack([X0, term.X]))
-    else:
-        fit = model.normal.fit(y0 - term.offset)
+    fit = _fit_on(model, term, hac=False)
+    # Kept for its numbers and, for the few candidates a test reads it of, the robust
+    # covariance: refitted from the columns the round and the basis keep anyway, so that
+    # dozens of candidates per round hold no sample-sized arrays.
+    fit.drop_arrays()
+    fit.defer_robust(functools.partial(_robust_on, model, term))
     k = max(1, term.X.shape[1]) + term.cand.extra_dof(term.theta)
     chi2_gain = base.rss - fit.rss
     ic_gain = chi2_gain - k * np.log(stack.n) - (2 * np.log(n_grid) if n_grid > 1 else 0.0)
     nb = X0.shape[1]
     return Scored(term, float(chi2_gain), float(ic_gain), fit, fit.beta[nb:], nb)
+
+
+def _fit_on(model: Base, term: Term, hac: bool) -> LinearFit:
+    """``term`` fitted on top of ``model``'s columns."""
+    y = model.y - term.offset
+    if term.X.shape[1]:
+        return solve(y, np.column_stack([model.X, term.X]), hac=hac)
+    # Only the offset moves: the accepted columns' normal matrix serves.
+    return model.normal.fit(y, hac=hac)
+
+
+def _robust_on(model: Base, term: Term) -> np.ndarray:
+    return _fit_on(model, term, hac=True).cov_hac
 
 
 def test_candidate(
@@ -584,11 +598,10 @@ def forward_select(
         accepted.append(winner.term)
         scores.append(winner)
         ties.append(tie)
-        # The round's other fits are kept for their numbers only (the candidate table):
-        # their sample-sized arrays would hold about a megabyte each per 100 s of flight.
-        for s in scored:
-            if s is not winner:
-                s.fit.drop_arrays()
+        # The round's fits are kept for their numbers only (the candidate table, the
+        # accepted terms' tests): what they were computed from would hold the round.
+        for s in [*scored, winner]:
+            s.fit.drop_arrays()
         for label in _backward(stack, basis, accepted, scores, ties):
             dropped[label] = dropped.get(label, 0) + 1
     if len(accepted) > 1:
