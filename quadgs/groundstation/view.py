@@ -26,13 +26,21 @@ from quadgs.groundstation.controls import (
     build_pilot_controls,
 )
 from quadgs.groundstation.fleet_panel import NO_VEHICLE, pick_options
-from quadgs.groundstation.gamepad import Arm, Lost, PilotRequest, StickInput, next_sticks
+from quadgs.groundstation.gamepad import (
+    Arm,
+    FrameReport,
+    Lost,
+    PilotRequest,
+    StickInput,
+    next_sticks,
+)
 from quadgs.groundstation.instruments import instrument_frame
 from quadgs.groundstation.pilot_panel import pilot_html
 from quadgs.groundstation.plots import OVERLAY_PHI_COLUMN, OVERLAY_THETA_COLUMN
 from quadgs.groundstation.readouts import flown_html, link_html, readout_html, status_html
 from quadgs.groundstation.replay import Replay
 from quadgs.groundstation.scene import VehicleScene
+from quadgs.groundstation.scene_rate import next_scene_hz
 from quadgs.groundstation.station import StationStatus
 from quadgs.groundstation.tabs import (
     HOW_TO_FLY,
@@ -70,6 +78,8 @@ class Dashboard(Protocol):
     truth: bool
     vehicle_label: str
     wall_offset_s: float
+    push_hz: float
+    instruments_hz: float
 
     def take_over(self, view: TabView) -> None: ...
 
@@ -82,9 +92,10 @@ class Dashboard(Protocol):
 
 #: Slider input arriving this soon after a spring-back is the release's stale echo [s].
 SPRING_ECHO_S = 0.2
-#: The plots and the numbers above them are redrawn at most this often [Hz]; the 3D view and
-#: the instruments at every push. Each uPlot redraw costs the page a layout and a canvas
-#: repaint: six charts at the push rate halved a software-rendered page's frame rate.
+#: The plots and the numbers above them are redrawn at most this often [Hz]; the 3D view at
+#: the rate its page affords (scene_rate.py), the instruments at every tick of the pusher.
+#: Each uPlot redraw costs the page a layout and a canvas repaint: six charts at the push
+#: rate halved a software-rendered page's frame rate.
 PLOT_HZ = 10.0
 
 
@@ -118,12 +129,15 @@ class TabView:
         self._sent: dict[str, str] = {}
         self._plots_due_s = -math.inf
         self.last_ui_sticks = None
+        #: The pilot script reported its pad gone; the stream was stopped for the failsafe.
+        self.pad_lost = False
+        #: How often this tab's 3D view is redrawn [Hz] (scene_rate.py: the page's reports).
+        self.scene_hz = dash.push_hz
+        self._scene_due_s = -math.inf
         self.last_pilot = self._pilot()
         #: Whether this station held its vehicle at the last refresh (a loss is told once).
         self.last_in_control = dash.station.in_control()
         self.keys = {"roll": _KeyHold(), "pitch": _KeyHold()}
-        #: The pilot script reported its pad gone; the stream was stopped for the failsafe.
-        self.pad_lost = False
         self._build()
 
     # -- layout ----------------------------------------------------------------------------
@@ -215,9 +229,25 @@ class TabView:
 
     # -- input -----------------------------------------------------------------------------
 
-    def _pilot(self) -> bool:
-        """This tab flies: it is the dashboard's pilot, and the station holds the vehicle."""
-        return self.dash.arbiter.may_fly(self.id) and self.dash.station.in_control()
+    def _pilot(self, in_control: bool | None = None) -> bool:
+        """This tab flies: it is the dashboard's pilot, and the station holds the vehicle.
+
+        After this tab's pad was lost the station let the vehicle go so that its failsafe
+        lands it; while no other station took it, this tab still flies: its pilot's next
+        input (the pad back, ARM, a stick) claims the vehicle again.
+
+        Parameters
+        ----------
+        in_control : bool or None
+            The station's :meth:`~quadgs.groundstation.station.Station.in_control`, if the
+            caller has it already.
+        """
+        if not self.dash.arbiter.may_fly(self.id):
+            return False
+        station = self.dash.station
+        if in_control is None:
+            in_control = station.in_control()
+        return in_control or (self.pad_lost and station.control_free())
 
     def _on_take(self, event: viser.GuiEvent) -> None:
         self.dash.take_over(self)
@@ -263,6 +293,11 @@ class TabView:
         """A request of this tab's pilot script (gamepad, on-screen stick, held keys); KILL is
         the dashboard's (any tab may KILL)."""
         station = self.dash.station
+        if isinstance(request, FrameReport):  # any tab, pilot or not
+            self.scene_hz = next_scene_hz(
+                self.scene_hz, request.sent_fps, request.drawn_fps, self.dash.push_hz
+            )
+            return
         if isinstance(request, Lost):
             if self._pilot() and not self.pad_lost:
                 self.pad_lost = True
@@ -283,6 +318,7 @@ class TabView:
                 self.say("**ARM refused:** hold the height stick fully down to ARM.")
                 return
             station.set_sticks(height_ref_m=0.0)
+            self.resume_after_pad_loss()
             decision = station.arm()
             self.say("" if decision.accepted else f"**ARM refused:** {decision.reason}.")
 
@@ -420,16 +456,22 @@ class TabView:
             self._sent[key] = content
 
     def push(self, now_s: float) -> None:
-        """Redraw plots and the 3D view from the live station or the replay."""
+        """Send the instruments a frame; redraw the 3D view and the plots when they are due,
+        from the live station or the replay."""
         if self.replay is None:
             x, columns = self.dash.live_window(self.window_s, now_s)
             latest = {name: values[-1] for name, values in columns.items() if len(values)}
         else:
             x, columns = self.replay.window(self.window_s, now_s)
             latest = self.replay.at(now_s)
-        self.scene.show(latest)
-        self.scene.show_trail(x, columns, now_s)
         self.dash.pilot_socket.send_to(self.id, {"instruments": instrument_frame(latest)})
+        if now_s >= self._scene_due_s:
+            # Half a tick early: at the fastest rate every due push is taken, whatever the
+            # jitter of the pusher's wake-ups.
+            hz = min(self.scene_hz, self.dash.push_hz)
+            self._scene_due_s = now_s + 1.0 / hz - 0.5 / self.dash.instruments_hz
+            self.scene.show(latest)
+            self.scene.show_trail(x, columns, now_s)
         if now_s < self._plots_due_s:
             return
         self._plots_due_s = now_s + 1.0 / PLOT_HZ
@@ -468,13 +510,15 @@ class TabView:
             if tuple(self.tabs.fleet.pick.options) != options:
                 self.tabs.fleet.pick.options = options
         holder = self.dash.arbiter.holder
-        pilot = holder == self.id and status.in_control
+        pilot = self._pilot(status.in_control)
         if pilot != self.last_pilot:  # control can move without this tab asking (MAVLink)
             self.last_pilot = pilot
             self._apply_pilot(pilot)
         if status.in_control != self.last_in_control:
             self.last_in_control = status.in_control
-            if not status.in_control and holder == self.id:
+            # Let go with nobody holding it (this tab's pad lost) is no loss to another.
+            taken = status.control_holder is not None
+            if not status.in_control and holder == self.id and taken:
                 lost = f"station {status.control_holder} flies {status.vehicle_id}"
                 self.say(f"**Control lost:** {lost}; this station watches. Take control to fly.")
                 self.notify("Control lost", f"{lost}; this station watches", "red")

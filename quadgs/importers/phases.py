@@ -40,6 +40,11 @@ MIN_AIRBORNE_S = 1.0
 END_S = 2.0
 #: The heights are smoothed over this span [s] before differentiating.
 SMOOTH_S = 1.0
+#: Mean motor (or collective) command [0-1] below which the motors are at rest.
+REST_COMMAND = 0.15
+#: A range finder that reads more than this [m] higher at rest than under power is out of
+#: its range on the ground (a sonar too close to the floor reads its maximum).
+RANGE_INVERTED_M = 0.5
 
 
 @dataclass(frozen=True)
@@ -49,7 +54,8 @@ class Phases:
     Attributes
     ----------
     height_source : str
-        The channel used (``"height_mocap_m"``, ...), or ``""`` when the log has no height.
+        The channel used (``"height_mocap_m"``, ...), or ``""`` when the log has no height
+        that covers the flight.
     t_s : numpy.ndarray
         Times [s] of the height samples.
     height_m : numpy.ndarray
@@ -67,6 +73,9 @@ class Phases:
     ground_m : tuple of float
         The ground level [m] of the source at the start and at the end (a barometer drifts:
         the level in between is interpolated).
+    no_height_reason : str
+        Why no height source was used (``""`` when one was): none in the log, or which
+        heights there are and how little of the flight they cover.
     """
 
     height_source: str
@@ -78,6 +87,7 @@ class Phases:
     levels: tuple[tuple[float, float], ...]
     hovers: tuple[tuple[float, float], ...]
     ground_m: tuple[float, float]
+    no_height_reason: str = ""
 
     @property
     def airborne_s(self) -> float:
@@ -120,18 +130,80 @@ def _smooth(t_s: np.ndarray, x: np.ndarray, span_s: float) -> np.ndarray:
     return (c[hi] - c[lo]) / np.maximum(hi - lo, 1)
 
 
-def _height_source(table: FlightTable) -> tuple[str, float, float] | None:
-    """The first of :data:`HEIGHT_SOURCES` the log has over the whole flight."""
+def _flight_span_s(table: FlightTable) -> tuple[float, float]:
+    """The span [s] a height must cover: the armed time where the log says when it was armed
+    (an estimator often starts publishing after the log does, while still disarmed), else
+    the whole log."""
     lo, hi = table.span_s
+    if "armed" in table:
+        armed = table["armed"]
+        on = np.flatnonzero(np.asarray(armed.values, bool))
+        if on.size:
+            last = on[-1] + 1
+            end = hi if last >= len(armed.t_s) else float(armed.t_s[last])
+            return float(armed.t_s[on[0]]), end
+    return lo, hi
+
+
+def _command(table: FlightTable) -> tuple[np.ndarray, np.ndarray] | None:
+    """Times [s] and mean command [0-1] of the motors (or the collective)."""
+    for name in ("motor_cmd", "collective_cmd"):
+        if name in table:
+            series = table[name]
+            values = np.asarray(series.values, float)
+            return series.t_s, values.mean(axis=1) if values.ndim == 2 else values
+    return None
+
+
+def untrusted_range_finder(table: FlightTable) -> str:
+    """Why the log's range finder cannot give the height ("" when it can): it reads higher
+    with the motors at rest, on the ground, than under power, in the air."""
+    command = _command(table)
+    if "height_range_m" not in table or command is None:
+        return ""
+    series = table["height_range_m"]
+    ok = np.isfinite(series.values)
+    if ok.sum() < 10:
+        return ""
+    t, h = series.t_s[ok], series.values[ok].astype(float)
+    powered = np.interp(t, *command) > REST_COMMAND
+    if powered.all() or not powered.any():
+        return ""
+    at_rest, flying = float(np.median(h[~powered])), float(np.median(h[powered]))
+    if at_rest <= flying + RANGE_INVERTED_M:
+        return ""
+    return (
+        f"{series.source} reads higher with the motors at rest (median {at_rest:.2f} m) than "
+        f"under power ({flying:.2f} m): out of its range on the ground, so not used as the height"
+    )
+
+
+def _height_source(table: FlightTable) -> tuple[tuple[str, float, float] | None, str]:
+    """The first of :data:`HEIGHT_SOURCES` the log has over the whole flight, or None and
+    why none is."""
+    lo, hi = _flight_span_s(table)
+    short = []
+    bad_range = untrusted_range_finder(table)
     for name, sign, margin in HEIGHT_SOURCES:
-        if name not in table:
+        if name not in table or (name == "height_range_m" and bad_range):
             continue
         series = table[name]
         values = series.values[:, 2] if series.values.ndim == 2 else series.values
         ok = np.isfinite(values)
-        if ok.sum() >= 10 and np.ptp(series.t_s[ok]) >= MIN_COVER * (hi - lo):
-            return name, sign, margin
-    return None
+        if ok.sum() < 10:
+            short.append(f"{name} has {int(ok.sum())} samples")
+            continue
+        t = series.t_s[ok]
+        covered = max(0.0, min(t[-1], hi) - max(t[0], lo))
+        if covered >= MIN_COVER * (hi - lo):
+            return (name, sign, margin), ""
+        short.append(f"{name} covers {t[0]:.1f}-{t[-1]:.1f} s")
+    if not short:
+        return None, "the log has no height"
+    return None, (
+        f"no height covers {100 * MIN_COVER:.0f} % of the flight ({lo:.1f}-{hi:.1f} s): "
+        + "; ".join(short)
+    )
 
 
 def locate_phases(table: FlightTable) -> Phases:
@@ -147,10 +219,10 @@ def locate_phases(table: FlightTable) -> Phases:
     Phases
         With ``height_source == ""`` and nothing airborne when the log has no height.
     """
-    source = _height_source(table)
+    source, reason = _height_source(table)
     if source is None:
         empty = np.zeros(0)
-        return Phases("", empty, empty, np.zeros(0, bool), None, None, (), (), (0.0, 0.0))
+        return Phases("", empty, empty, np.zeros(0, bool), None, None, (), (), (0.0, 0.0), reason)
     name, sign, margin = source
     series = table[name]
     values = series.values[:, 2] if series.values.ndim == 2 else series.values
