@@ -89,6 +89,7 @@ def _flights(n: int, seed: int, out_dir: Path) -> list[tuple[Path, float, int]]:
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     import eval_analyzer as ev
 
+    from quadgs.effects import parse_effects
     from quadgs.simulator.batch import simulate
     from quadgs.simulator.scripts import random_script
 
@@ -102,7 +103,7 @@ def _flights(n: int, seed: int, out_dir: Path) -> list[tuple[Path, float, int]]:
             script.commands(),
             script.duration_s,
             seed=int(job["seed"]),  # type: ignore[call-overload]
-            effects=effects,
+            effects=parse_effects(effects),
             heading_deg=heading,
         ).write_recording(path)
         out.append((path, float(script.duration_s), len(effects)))

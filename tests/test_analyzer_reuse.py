@@ -18,6 +18,7 @@ from quadgs.analyzer.model import Basis
 from quadgs.analyzer.registry import library
 from quadgs.analyzer.scenarios import commands_for
 from quadgs.analyzer.select import Base, _cv, build_term, fit_candidate, nuisance_mask
+from quadgs.effects import parse_effects
 from quadgs.simulator.batch import simulate
 
 DURATION_S = 30.0
@@ -36,7 +37,7 @@ def _schedule(t: float) -> tuple[float, float, float]:
 def system(tmp_path_factory):
     """The flight's basis, stack and candidates by label (a delay and a heavier vehicle)."""
     path = tmp_path_factory.mktemp("reuse") / "flight.csv"
-    effects = ["latency:s=0.02", "mass:delta_kg=0.06"]
+    effects = parse_effects(["latency:s=0.02", "mass:delta_kg=0.06"])
     simulate(
         commands_for(_schedule, DURATION_S), DURATION_S, seed=11, effects=effects
     ).write_recording(path)
