@@ -33,8 +33,9 @@ from tqdm import tqdm
 TARGET_S = 60.0
 #: Flight length [s] the target is stated for.
 PER_S = 200.0
-#: Relative difference below which two results' numbers count as the same (BLAS rounding).
-SAME_REL = 1e-9
+#: Relative difference below which two results' numbers count as the same: a different BLAS
+#: thread count changes the order of some sums (measured up to about 1e-9 on a chi-square).
+SAME_REL = 1e-6
 
 #: Runs one analysis in a child process: argv = source tree ('-' for this one), recording,
 #: JSON out. Another tree's modules are put ahead of the editable install's finder.
