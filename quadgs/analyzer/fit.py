@@ -20,7 +20,8 @@ the processed noise.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import functools
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -272,15 +273,94 @@ class Stack:
         )
 
 
-@dataclass
 class LinearFit:
-    """A least-squares fit of the stacked system."""
+    """A least-squares fit of the stacked system.
 
-    beta: np.ndarray
-    rss: float
-    resid: np.ndarray
-    cov: np.ndarray
-    cov_hac: np.ndarray
+    The robust (Newey-West) covariance ``cov_hac`` is computed on first use: the selection
+    fits every candidate over its grid each round and reads it for a few of them only.
+    ``robust`` computes it (None: the plain covariance serves).
+    """
+
+    def __init__(
+        self,
+        beta: np.ndarray,
+        rss: float,
+        resid: np.ndarray,
+        cov: np.ndarray,
+        robust: Callable[[], np.ndarray] | None = None,
+    ) -> None:
+        self.beta = beta
+        self.rss = rss
+        self.resid = resid
+        self.cov = cov
+        self._robust = robust
+        self._cov_hac: np.ndarray | None = None if robust is not None else cov
+
+    @property
+    def cov_hac(self) -> np.ndarray:
+        """The robust covariance of ``beta`` (the plain one for a fit made without it)."""
+        if self._cov_hac is None:
+            if self._robust is None:
+                raise RuntimeError("the fit's arrays were dropped before its robust covariance")
+            self._cov_hac = self._robust()
+            self._robust = None
+        return self._cov_hac
+
+    def defer_robust(self, robust: Callable[[], np.ndarray]) -> None:
+        """Compute the robust covariance with ``robust`` when it is asked for (a refit from
+        columns the caller keeps anyway, so this fit holds no sample-sized array for it)."""
+        self._robust, self._cov_hac = robust, None
+
+    def drop_arrays(self) -> None:
+        """Let go of the sample-sized arrays (the residual; what the robust covariance would
+        be computed from, if it never was) once only the fit's numbers are read again."""
+        self.resid = np.zeros(0)
+        self._robust = None
+
+
+class Normal:
+    """The part of :func:`solve` that depends on the columns alone, kept for many data.
+
+    The selection fits the same columns to many data vectors: a delay or a motor time
+    constant profiled over its grid changes only a fixed offset, and every candidate of a
+    round is fitted on top of the same accepted columns. The column scales, the scaled
+    columns and the inverse normal matrix are the same for all of them; :meth:`fit` does
+    what :func:`solve` does with them, so its results are the same to the bit.
+
+    Parameters
+    ----------
+    X : numpy.ndarray
+        ``(n, k)`` the columns.
+    mask : numpy.ndarray, optional
+        The rows to use.
+    """
+
+    def __init__(self, X: np.ndarray, mask: np.ndarray | None = None) -> None:
+        self.k = X.shape[1]
+        self.mask = mask
+        if self.k == 0:
+            return
+        if mask is not None:
+            X = X[mask]
+        self.X = X
+        xtx = X.T @ X
+        self.scale = np.sqrt(np.maximum(np.diag(xtx), 1e-300))
+        self.xs = X / self.scale
+        self.inv = np.linalg.pinv(self.xs.T @ self.xs)
+
+    def fit(self, y: np.ndarray, hac: bool = True) -> LinearFit:
+        """Least squares of ``y`` (all rows; the mask is applied here) on the columns."""
+        if self.k == 0:
+            return LinearFit(np.zeros(0), float(y @ y), y.copy(), np.zeros((0, 0)))
+        if self.mask is not None:
+            y = y[self.mask]
+        scale, xs, inv = self.scale, self.xs, self.inv
+        beta = (inv @ (xs.T @ y)) / scale
+        resid = y - self.X @ beta
+        rss = float(resid @ resid)
+        cov = inv / np.outer(scale, scale)
+        robust = functools.partial(_robust_cov, xs, resid, inv, scale) if hac else None
+        return LinearFit(beta, rss, resid, cov, robust)
 
 
 def solve(
@@ -288,20 +368,11 @@ def solve(
 ) -> LinearFit:
     """Least squares of ``y`` on the columns of ``X`` (rows in ``mask`` only); the robust
     covariance only when ``hac`` (it costs more than the fit)."""
-    if X.shape[1] == 0:
-        return LinearFit(np.zeros(0), float(y @ y), y.copy(), np.zeros((0, 0)), np.zeros((0, 0)))
-    if mask is not None:
-        y, X = y[mask], X[mask]
-    xtx = X.T @ X
-    scale = np.sqrt(np.maximum(np.diag(xtx), 1e-300))
-    xs = X / scale
-    inv = np.linalg.pinv(xs.T @ xs)
-    beta = (inv @ (xs.T @ y)) / scale
-    resid = y - X @ beta
-    rss = float(resid @ resid)
-    cov = inv / np.outer(scale, scale)
-    cov_hac = _hac(xs, resid, inv) / np.outer(scale, scale) if hac else cov
-    return LinearFit(beta, rss, resid, cov, cov_hac)
+    return Normal(X, mask).fit(y, hac)
+
+
+def _robust_cov(xs: np.ndarray, e: np.ndarray, inv: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    return _hac(xs, e, inv) / np.outer(scale, scale)
 
 
 def _hac(xs: np.ndarray, e: np.ndarray, inv: np.ndarray) -> np.ndarray:
@@ -317,21 +388,27 @@ def _hac(xs: np.ndarray, e: np.ndarray, inv: np.ndarray) -> np.ndarray:
 
 
 def heldout_predict(
-    y: np.ndarray, X: np.ndarray, train: np.ndarray, nuisance: np.ndarray | None = None
+    y: np.ndarray,
+    X: np.ndarray,
+    train: np.ndarray,
+    nuisance: np.ndarray | None = None,
+    normal: Normal | None = None,
 ) -> np.ndarray:
     """Residual of ``y`` on the rows outside ``train`` from a fit on ``train``.
 
     Columns flagged in ``nuisance`` (free per-flight nuisance such as a smooth drift, which
     a block's own data must set) are fitted on the training rows along with the rest but
     not extrapolated: they are refitted on the held-out rows to what the others leave.
+    ``normal``: ``Normal(X, train)`` when the caller has it already.
     """
     test = ~train
-    fit = solve(y, X, train, hac=False)
+    fit = (normal or Normal(X, train)).fit(y, hac=False)
     if nuisance is None or not nuisance.any():
         return y[test] - (X[test] @ fit.beta if X.shape[1] else 0.0)
     keep = ~nuisance
-    e = y[test] - X[test][:, keep] @ fit.beta[keep]
-    N = X[test][:, nuisance]
+    held = X[test]
+    e = y[test] - held[:, keep] @ fit.beta[keep]
+    N = held[:, nuisance]
     return e - N @ np.linalg.lstsq(N, e, rcond=None)[0]
 
 

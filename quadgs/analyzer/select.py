@@ -16,13 +16,22 @@ Candidates whose gain comes within :data:`TIE_CHI2` of the winner's are reported
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from quadgs.analyzer.effects import Candidate, Design
-from quadgs.analyzer.fit import CV_BLOCKS, LinearFit, Stack, heldout_predict, solve, two_stage
+from quadgs.analyzer.fit import (
+    CV_BLOCKS,
+    LinearFit,
+    Normal,
+    Stack,
+    heldout_predict,
+    solve,
+    two_stage,
+)
 from quadgs.analyzer.model import Basis
 from quadgs.analyzer.registry import BY_ID, conflicts, preferences
 
@@ -63,7 +72,8 @@ class Scored:
     ic_gain: float
     fit: LinearFit
     beta: np.ndarray
-    se: np.ndarray
+    #: Where the candidate's own coefficients start in ``fit.beta``.
+    first: int
     wald: float = 0.0
     cv_gains: np.ndarray = field(default_factory=lambda: np.zeros(CV_BLOCKS))
     reason: str = ""
@@ -73,10 +83,18 @@ class Scored:
         """True if every test passed."""
         return not self.reason
 
+    @property
+    def se(self) -> np.ndarray:
+        """Robust standard errors of ``beta`` (computed on first use: most candidates of a
+        round are never tested)."""
+        return np.sqrt(np.maximum(np.diag(self.fit.cov_hac)[self.first :], 0.0))
+
 
 def _stack_term(stack: Stack, design: Design) -> tuple[np.ndarray, np.ndarray]:
-    X = np.column_stack([stack.vector(c) for c in design.linear]) if design.linear else None
-    X = X if X is not None else np.zeros((stack.n, 0))
+    # Filled column by column: a spline nuisance has about a hundred columns.
+    X = np.zeros((stack.n, len(design.linear)))
+    for j, c in enumerate(design.linear):
+        X[:, j] = stack.vector(c)
     if design.instruments and X.shape[1]:
         # Only the channels the instruments are for: a column's part on another channel (the
         # yaw gyro's scale in the compass's take-off turn) is not driven by that channel's
@@ -113,6 +131,58 @@ def combined(terms: Sequence[Term], n: int) -> tuple[np.ndarray, np.ndarray]:
     return X, off
 
 
+class Base:
+    """The accepted terms as one model, computed once for every candidate fitted on top.
+
+    A round fits and tests dozens of candidates on the same accepted terms: their stacked
+    columns, offsets, the fit without the candidate and its held-out residuals per block do
+    not change between them. Built from the terms alone, so it holds nothing stale: a
+    different set of accepted terms is a different Base.
+
+    Parameters
+    ----------
+    stack : Stack
+        The prepared stacked system.
+    terms : sequence of Term
+        The accepted terms (nuisance already held fixed where the caller wants it).
+    """
+
+    def __init__(self, stack: Stack, terms: Sequence[Term]) -> None:
+        self.terms = tuple(terms)
+        self.X, self.offset = combined(self.terms, stack.n)
+        #: The data less the accepted offsets.
+        self.y = stack.y - self.offset
+        #: The accepted columns' normal matrix: every candidate that only moves an offset
+        #: (a delay, a motor time constant) is fitted with it.
+        self.normal = Normal(self.X)
+        self.fit = self.normal.fit(self.y, hac=False)
+        self.nuisance = nuisance_mask(self.terms)
+        self._cv_rss: np.ndarray | None = None
+        self._block_normals: dict[int, Normal] = {}
+
+    def block_normal(self, stack: Stack, block: int) -> Normal:
+        """The accepted columns' normal matrix without time block ``block``."""
+        if block not in self._block_normals:
+            self._block_normals[block] = Normal(self.X, stack.block != block)
+        return self._block_normals[block]
+
+    def cv_rss(self, stack: Stack) -> np.ndarray:
+        """Held-out residual sum of squares of this model alone, per time block."""
+        if self._cv_rss is None:
+            rss = np.zeros(CV_BLOCKS)
+            for b in range(CV_BLOCKS):
+                e = heldout_predict(
+                    self.y, self.X, stack.block != b, self.nuisance, self.block_normal(stack, b)
+                )
+                rss[b] = float(e @ e)
+            self._cv_rss = rss
+        return self._cv_rss
+
+
+def _as_base(stack: Stack, accepted: Sequence[Term] | Base) -> Base:
+    return accepted if isinstance(accepted, Base) else Base(stack, accepted)
+
+
 def _profile_se(values: list[float], rss: list[float], best: int) -> tuple[float, float]:
     """Parabola through the profile's minimum: the refined value and its standard error."""
     if len(values) < 3:
@@ -127,17 +197,19 @@ def _profile_se(values: list[float], rss: list[float], best: int) -> tuple[float
     return vertex, float(1.0 / np.sqrt(a))
 
 
-def fit_candidate(stack: Stack, basis: Basis, cand: Candidate, accepted: Sequence[Term]) -> Scored:
+def fit_candidate(
+    stack: Stack, basis: Basis, cand: Candidate, accepted: Sequence[Term] | Base
+) -> Scored:
     """Profile and refine a candidate on top of ``accepted``; returns its best fit."""
-    X0, off0 = combined(accepted, stack.n)
-    base = solve(stack.y - off0, X0, hac=False)
+    model = _as_base(stack, accepted)
+    X0, base = model.X, model.fit
     grid = list(cand.grid(basis))
     best: tuple[float, Term, LinearFit] | None = None
     rss_curve: list[float] = []
     for theta in grid:
         term = build_term(stack, basis, cand, theta)
         for _ in range(4):
-            fit = solve(stack.y - off0 - term.offset, np.column_stack([X0, term.X]), hac=False)
+            fit = _fit_on(model, term, hac=False)
             new = cand.refine(term.theta, fit.beta[X0.shape[1] :])
             if new is None or abs(float(new) - float(term.theta or 0.0)) < 1e-3:  # type: ignore[arg-type]
                 break
@@ -158,20 +230,39 @@ def fit_candidate(stack: Stack, basis: Basis, cand: Candidate, accepted: Sequenc
             term = build_term(stack, basis, cand, rounded)
             term.theta_se = se
             term.profile = [(float(g), r) for g, r in zip(grid, rss_curve, strict=True)]  # type: ignore[arg-type]
-    fit = solve(stack.y - off0 - term.offset, np.column_stack([X0, term.X]))
+    fit = _fit_on(model, term, hac=False)
+    # Kept for its numbers and, for the few candidates a test reads it of, the robust
+    # covariance: refitted from the columns the round and the basis keep anyway, so that
+    # dozens of candidates per round hold no sample-sized arrays.
+    fit.drop_arrays()
+    fit.defer_robust(functools.partial(_robust_on, model, term))
     k = max(1, term.X.shape[1]) + term.cand.extra_dof(term.theta)
     chi2_gain = base.rss - fit.rss
     ic_gain = chi2_gain - k * np.log(stack.n) - (2 * np.log(n_grid) if n_grid > 1 else 0.0)
     nb = X0.shape[1]
-    beta = fit.beta[nb:]
-    se = np.sqrt(np.maximum(np.diag(fit.cov_hac)[nb:], 0.0))
-    return Scored(term, float(chi2_gain), float(ic_gain), fit, beta, se)
+    return Scored(term, float(chi2_gain), float(ic_gain), fit, fit.beta[nb:], nb)
 
 
-def test_candidate(stack: Stack, basis: Basis, scored: Scored, accepted: Sequence[Term]) -> Scored:
+def _fit_on(model: Base, term: Term, hac: bool) -> LinearFit:
+    """``term`` fitted on top of ``model``'s columns."""
+    y = model.y - term.offset
+    if term.X.shape[1]:
+        return solve(y, np.column_stack([model.X, term.X]), hac=hac)
+    # Only the offset moves: the accepted columns' normal matrix serves.
+    return model.normal.fit(y, hac=hac)
+
+
+def _robust_on(model: Base, term: Term) -> np.ndarray:
+    return _fit_on(model, term, hac=True).cov_hac
+
+
+def test_candidate(
+    stack: Stack, basis: Basis, scored: Scored, accepted: Sequence[Term] | Base
+) -> Scored:
     """Run the four acceptance tests; sets ``scored.reason`` ('' when accepted)."""
     term = scored.term
-    X0, off0 = combined(accepted, stack.n)
+    model = _as_base(stack, accepted)
+    X0, y0 = model.X, model.y
     if scored.ic_gain < IC_MIN:
         scored.reason = f"information-criterion gain {scored.ic_gain:.0f} < {IC_MIN:.0f}"
         return scored
@@ -182,7 +273,7 @@ def test_candidate(stack: Stack, basis: Basis, scored: Scored, accepted: Sequenc
         beta = scored.beta[:m]
         scored.wald = float(beta @ np.linalg.pinv(cov) @ beta)
     else:
-        fit = solve(stack.y - off0, np.column_stack([X0, term.offset]))
+        fit = solve(y0, np.column_stack([X0, term.offset]))
         b, s = fit.beta[-1], np.sqrt(max(fit.cov_hac[-1, -1], 1e-300))
         scored.wald = float((b / s) ** 2)
         if not 0.5 <= b <= 1.6:
@@ -191,7 +282,7 @@ def test_candidate(stack: Stack, basis: Basis, scored: Scored, accepted: Sequenc
     if scored.wald < WALD_MIN:
         scored.reason = f"robust Wald statistic {scored.wald:.1f} < {WALD_MIN:.0f}"
         return scored
-    scored.cv_gains = _cv(stack, X0, off0, term, nuisance_mask(accepted))
+    scored.cv_gains = _cv(stack, model, term)
     total = float(scored.cv_gains.sum())
     informative = np.abs(scored.cv_gains) > 1.0
     wins = int(np.sum(scored.cv_gains[informative] > 0))
@@ -216,26 +307,33 @@ def nuisance_mask(terms: Sequence[Term]) -> np.ndarray:
     return np.concatenate(parts) if parts else np.zeros(0, bool)
 
 
-def _cv(
-    stack: Stack, X0: np.ndarray, off0: np.ndarray, term: Term, nuis0: np.ndarray
-) -> np.ndarray:
-    y0 = stack.y - off0
-    y1 = y0 - term.offset
+def _cv(stack: Stack, model: Base, term: Term) -> np.ndarray:
+    """Held-out gain per time block of ``term`` on top of ``model``."""
     nuis_t = nuisance_mask([term])
     # Both models get every nuisance column (the candidate's too), refitted on the held-out
-    # block: the gain is the tested coefficients' alone.
-    Xb = np.column_stack([X0, term.X[:, nuis_t]])
-    nb = np.concatenate([nuis0, np.ones(int(nuis_t.sum()), bool)])
-    X1 = np.column_stack([X0, term.X])
-    n1 = np.concatenate([nuis0, nuis_t])
+    # block: the gain is the tested coefficients' alone. Without nuisance of its own the
+    # candidate's base model is the accepted terms alone, the same for every candidate of
+    # a round. One wide matrix at a time: a spline nuisance makes each hundreds of columns.
+    if nuis_t.any():
+        Xb = np.column_stack([model.X, term.X[:, nuis_t]])
+        nb = np.concatenate([model.nuisance, np.ones(int(nuis_t.sum()), bool)])
+        rss0 = np.zeros(CV_BLOCKS)
+        for b in range(CV_BLOCKS):
+            e0 = heldout_predict(model.y, Xb, stack.block != b, nb)
+            rss0[b] = float(e0 @ e0)
+        del Xb
+    else:
+        rss0 = model.cv_rss(stack)
+    y1 = model.y - term.offset
+    own = term.X.shape[1] > 0
+    X1 = np.column_stack([model.X, term.X]) if own else model.X
+    n1 = np.concatenate([model.nuisance, nuis_t])
     gains = np.zeros(CV_BLOCKS)
     for b in range(CV_BLOCKS):
-        test = stack.block == b
-        rss = []
-        for y, X, nuis in ((y0, Xb, nb), (y1, X1, n1)):
-            e = heldout_predict(y, X, ~test, nuis)
-            rss.append(float(e @ e))
-        gains[b] = rss[0] - rss[1]
+        # A candidate of an offset alone is fitted on the accepted columns only.
+        normal = None if own else model.block_normal(stack, b)
+        e1 = heldout_predict(y1, X1, stack.block != b, n1, normal)
+        gains[b] = rss0[b] - float(e1 @ e1)
     return gains
 
 
@@ -309,8 +407,8 @@ TESTED_PER_ROUND = 6
 
 def _tested_alone(stack: Stack, basis: Basis, cand: Candidate, others: Sequence[Term]) -> Scored:
     """``cand`` refitted and tested as if it were added last to ``others``."""
-    fixed = _nuisance_fixed(stack, list(others))
-    return test_candidate(stack, basis, fit_candidate(stack, basis, cand, fixed), fixed)
+    model = Base(stack, _nuisance_fixed(stack, list(others)))
+    return test_candidate(stack, basis, fit_candidate(stack, basis, cand, model), model)
 
 
 def _backward(
@@ -395,7 +493,7 @@ def _better_of_kind(basis: Basis, winner: Scored, tested: Sequence[Scored]) -> S
 
 
 def _reprofiled(
-    stack: Stack, basis: Basis, s: Scored, accepted: list[Term], floor: float
+    stack: Stack, basis: Basis, s: Scored, accepted: list[Term], model: Base, floor: float
 ) -> tuple[Scored, list[Term]] | None:
     """``s`` tested with the accepted terms' nonlinear parameters free to move.
 
@@ -403,7 +501,8 @@ def _reprofiled(
     may have bent to absorb part of what ``s`` explains. The accepted terms are re-profiled
     in the presence of ``s``; the columns that changed join ``s`` as nuisance (free in both
     models of the held-out test), so the tests judge ``s``'s own coefficients against the
-    original model. Returns the scored candidate and the re-profiled terms, or None.
+    original model (``model``: ``accepted`` with their nuisance held fixed). Returns the
+    scored candidate and the re-profiled terms, or None.
     """
     if not s.term.X.shape[1]:
         return None
@@ -430,17 +529,14 @@ def _reprofiled(
     X = np.column_stack([own, s.term.X[:, m:], *extra])
     design = Design(s.term.design.linear, s.term.design.offset, s.term.design.instruments, m)
     compound = Term(s.term.cand, s.term.theta, design, X, s.term.offset)
-    fixed = _nuisance_fixed(stack, accepted)
-    X0, off0 = combined(fixed, stack.n)
-    base = solve(stack.y - off0, X0, hac=False)
-    fit = solve(stack.y - off0 - compound.offset, np.column_stack([X0, X]))
+    X0, base = model.X, model.fit
+    fit = solve(model.y - compound.offset, np.column_stack([X0, X]))
     chi2 = base.rss - fit.rss
     k = X.shape[1] + sum(int(n.theta != o.theta) for n, o in zip(moved, accepted, strict=True))
     ic = chi2 - k * np.log(stack.n)
     nb = X0.shape[1]
-    se = np.sqrt(np.maximum(np.diag(fit.cov_hac)[nb:], 0.0))
-    trial = Scored(compound, float(chi2), float(ic), fit, fit.beta[nb:], se)
-    test_candidate(stack, basis, trial, fixed)
+    trial = Scored(compound, float(chi2), float(ic), fit, fit.beta[nb:], nb)
+    test_candidate(stack, basis, trial, model)
     if trial.accepted and trial.ic_gain < floor:
         trial.reason = "under the floor"
     if not trial.accepted:
@@ -487,7 +583,7 @@ def forward_select(
     for _ in range(MAX_ROUNDS):
         if len(accepted) >= MAX_EFFECTS:
             break
-        fixed = _nuisance_fixed(stack, accepted)
+        model = Base(stack, _nuisance_fixed(stack, accepted))
         scored = []
         for cand in candidates:
             if (
@@ -496,7 +592,7 @@ def forward_select(
                 and not _excluded(cand, accepted)
             ):
                 try:
-                    scored.append(fit_candidate(stack, basis, cand, fixed))
+                    scored.append(fit_candidate(stack, basis, cand, model))
                 except (ValueError, ArithmeticError, IndexError, np.linalg.LinAlgError) as error:
                     # A recording unlike any seen (an odd flight shape) must cost one
                     # candidate, said in the result, not the whole analysis.
@@ -511,7 +607,7 @@ def forward_select(
         for s in scored[: 2 * TESTED_PER_ROUND]:
             if len(top) >= TESTED_PER_ROUND:
                 break
-            test_candidate(stack, basis, s, fixed)
+            test_candidate(stack, basis, s, model)
             floor = _floor(s.term.cand, scores)
             if s.accepted and s.ic_gain < floor:
                 s.reason = f"gain {s.ic_gain:.0f} under 1 % of a stronger effect's on its channels"
@@ -527,12 +623,15 @@ def forward_select(
             winner = _better_of_kind(basis, winner, top)
         elif accepted:
             for s in top:
-                found = _reprofiled(stack, basis, s, accepted, _floor(s.term.cand, scores))
+                floor = _floor(s.term.cand, scores)
+                found = _reprofiled(stack, basis, s, accepted, model, floor)
                 if found is not None:
                     winner, accepted = found[0], found[1]
                     winner.term = build_term(stack, basis, winner.term.cand, winner.term.theta)
                     break
         if winner is None:
+            for s in scored:
+                s.fit.drop_arrays()
             break
         tie = [
             s.term.cand.label
@@ -546,6 +645,10 @@ def forward_select(
         accepted.append(winner.term)
         scores.append(winner)
         ties.append(tie)
+        # The round's fits are kept for their numbers only (the candidate table, the
+        # accepted terms' tests): what they were computed from would hold the round.
+        for s in [*scored, winner]:
+            s.fit.drop_arrays()
         for label in _backward(stack, basis, accepted, scores, ties):
             dropped[label] = dropped.get(label, 0) + 1
     if len(accepted) > 1:
@@ -570,7 +673,7 @@ def try_on_residual(
     candidate's reason.
     """
     accepted = selection.terms
-    fixed = _nuisance_fixed(stack, accepted)
+    model = Base(stack, _nuisance_fixed(stack, accepted))
     tried: dict[str, str] = {}
     passing: list[Scored] = []
     for cand in candidates:
@@ -578,7 +681,7 @@ def try_on_residual(
             continue
         if not set(BY_ID[cand.effect].channels) & channels:
             continue
-        scored = test_candidate(stack, basis, fit_candidate(stack, basis, cand, fixed), fixed)
+        scored = test_candidate(stack, basis, fit_candidate(stack, basis, cand, model), model)
         floor = _floor(cand, selection.scores)
         if scored.accepted and scored.ic_gain < floor:
             scored.reason = f"gain {scored.ic_gain:.0f} under 1 % of a stronger effect's"
@@ -633,6 +736,8 @@ def _joint_refit(
         others = terms[:i] + terms[i + 1 :]
         s = fit_candidate(stack, basis, term.cand, others)
         s.wald, s.cv_gains = scores[i].wald, scores[i].cv_gains
+        # Only its numbers are read again (its tests are the ones it entered with).
+        s.fit.drop_arrays()
         terms[i] = s.term
         new_scores[i] = s
     return terms, new_scores
