@@ -194,7 +194,7 @@ class BatterySag(Candidate):
 class GroundEffect(Candidate):
     """Thrust x 1 / (1 - k (R / 4 z_r)^2), z_r each rotor's height (Cheeseman-Bennett)."""
 
-    def _gain_columns(self, basis: Basis, k0: float) -> Columns:
+    def _gain_columns(self, basis: Basis, k0: float) -> list[Columns]:
         key = ("ground", round(k0, 3))
         if key not in basis.cache:
             f = basis.flight
@@ -211,22 +211,38 @@ class GroundEffect(Candidate):
             phi, theta = phi_s[rog], theta_s[rog]
             radius = basis.params.rotor.radius_m
             layout = _rotor_layout(basis)
-            d_thrust = np.zeros_like(basis.nominal.thrust_N)
-            for i, (x, y) in enumerate(layout):
-                h_i = np.maximum(h + np.sin(theta) * x - np.cos(theta) * np.sin(phi) * y, 0.03)
-                c = (radius / (4.0 * h_i)) ** 2
+
+            def gain(h_m: np.ndarray) -> np.ndarray:
+                c = (radius / (4.0 * np.maximum(h_m, 0.03))) ** 2
                 c = np.where(h > 0.7, 0.0, c)
-                lin = c / np.maximum(1.0 - k0 * c, 0.2)
-                d_thrust[:, i] = basis.nominal.thrust_N[:, i] * lin
-            # Height channel only: the gain's moment (the lower rotor lifts more) hangs on
-            # the tilt estimate's error at the rotors' 0.29 m arm, and in the strong gyro
-            # channels that error would set the fitted strength.
-            basis.cache[key] = {"z": thrust_columns(basis, d_thrust)["z"]}
-        return basis.cache[key]
+                return c / np.maximum(1.0 - k0 * c, 0.2)
+
+            thrust = basis.nominal.thrust_N
+            d_rotor = np.zeros_like(thrust)
+            for i, (x, y) in enumerate(layout):
+                d_rotor[:, i] = thrust[:, i] * gain(
+                    h + np.sin(theta) * x - np.cos(theta) * np.sin(phi) * y
+                )
+            # The gain's roll and pitch moments are one nuisance column, free beside the
+            # tested height column: near the floor every motor's share of the control moment
+            # grows with the gain, and the lower rotor lifts more. Left out, they were taken
+            # by an inertia 50-98 % low or a centre-of-mass offset. Their size hangs on the
+            # tilt estimate's error at the rotors' 0.29 m arm (fitted with the strength, the
+            # gyro channels pulled k = 2 to 1.56), so k is read from the height alone. The
+            # common gain and the tilt's differential are not split: the controller's
+            # differential thrust answers the tilt, and the two columns' coefficients ran
+            # to -18 and 0.7 on a k = 2 flight.
+            full = thrust_columns(basis, d_rotor)
+            basis.cache[key] = [
+                {"z": full["z"]},
+                {a: full[a] for a in ("p", "q") if a in full},
+            ]
+        return basis.cache[key]  # type: ignore[return-value]
 
     def design(self, basis: Basis, theta: object) -> Design:
         k0 = 1.0 if theta is None else float(theta)  # type: ignore[arg-type]
-        return Design([self._gain_columns(basis, k0)])
+        columns = [c for c in self._gain_columns(basis, k0) if c]
+        return Design(columns, tested=1)
 
     def refine(self, theta, beta):
         return float(np.clip(beta[0], 0.0, 6.0))

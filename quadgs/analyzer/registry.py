@@ -432,9 +432,12 @@ ANALYSES: tuple[EffectAnalysis, ...] = (
     EffectAnalysis(
         "ground_effect",
         _ground_effect,
-        ("z",),
+        ("z", "p", "q"),
         "extra thrust below about 0.7 m in the height channel: needs time near the floor "
         "(take-off, landing, a low hover)",
+        # The roll and pitch moments of the gain are a nuisance column: the strength is
+        # read from the height, and its gain there is the floor of later height effects.
+        minor_channels=("p", "q"),
     ),
     EffectAnalysis(
         "mass",
