@@ -6,8 +6,13 @@ import numpy as np
 import pytest
 
 from quadgs.analyzer.core import analyze
+from quadgs.analyzer.effects import Mass
+from quadgs.analyzer.flight import load_flight, runs
+from quadgs.analyzer.model import Basis
 from quadgs.analyzer.scenarios import commands_for
 from quadgs.simulator.batch import simulate
+from quadgs.simulator.params import NOMINAL
+from quadgs.simulator.scripts import Script, Segment
 
 LOW_DOUBLETS_S = 30.0
 
@@ -41,3 +46,28 @@ def test_the_ground_effect_explains_its_roll_and_pitch_moments_on_held_out_time(
     assert not [
         u for u in result.unexplained if u["channel"] in ("p", "q") and u["variable"] == "height"
     ]
+
+
+@pytest.mark.timeout(300)
+def test_a_payload_changes_only_while_the_vehicle_sits_on_the_floor(tmp_path):
+    # A mass step free to fall anywhere in flight stood in for a weak motor's or a gyro
+    # error's thrust deficit over part of the multi-effect flights: it is offered only at
+    # the take-off that follows a landing.
+    script = Script(
+        48.0,
+        (
+            Segment("ground", 0.0, 2.5),
+            Segment("hover", 2.5, 18.0, (0.4,)),
+            Segment("ground", 18.0, 27.0),
+            Segment("hover", 27.0, 40.0, (0.5,)),
+            Segment("ground", 40.0, 48.0),
+        ),
+    )
+    path = tmp_path / "hops.csv"
+    simulate(list(script.commands()), script.duration_s, seed=5).write_recording(path)
+    basis = Basis(load_flight(path, NOMINAL), NOMINAL)
+    assert len(runs(basis.flight.airborne)) == 2
+    grid = Mass("mass").grid(basis)
+    assert grid[0] is None
+    (change_s,) = grid[1:]
+    assert 27.0 < change_s < 31.0

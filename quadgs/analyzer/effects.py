@@ -296,10 +296,13 @@ class Mass(Candidate):
     """The mass differs by delta_kg, from the start or from a change time (a payload)."""
 
     def grid(self, basis: Basis) -> Sequence[object]:
-        t_air = basis.flight.t_s[basis.flight.airborne]
-        # Not within 10 s of the take-off, where a step would mimic ground effect.
-        times = np.arange(t_air[0] + 10.0, t_air[-1] - 5.0, 5.0)
-        return [None, *[float(t) for t in times]]
+        # A payload is put on or taken off while the vehicle sits on the floor (it has no
+        # release to drop one in flight): the change times are the take-offs after a
+        # landing. A step free to fall anywhere in flight was the stand-in of a weak
+        # motor's, a ground effect's or a gyro error's thrust deficit over part of a flight.
+        f = basis.flight
+        take_offs = [float(f.t_s[start]) for start, _ in runs(f.airborne)[1:]]
+        return [None, *take_offs]
 
     def design(self, basis: Basis, theta: object) -> Design:
         key = ("mass", theta)
