@@ -293,7 +293,7 @@ class MotorGain(Candidate):
 
 @dataclass
 class Mass(Candidate):
-    """The mass differs by delta_kg, from the start or from a change time (a payload)."""
+    """The mass differs by delta_kg, from the start or from a take-off after a landing."""
 
     def grid(self, basis: Basis) -> Sequence[object]:
         # A payload is put on or taken off while the vehicle sits on the floor (it has no
