@@ -10,6 +10,7 @@ from quadgs.analyzer.effects import Mass
 from quadgs.analyzer.flight import load_flight, runs
 from quadgs.analyzer.model import Basis
 from quadgs.analyzer.scenarios import commands_for
+from quadgs.analyzer.select import _same_residual
 from quadgs.simulator.batch import simulate
 from quadgs.simulator.params import NOMINAL
 from quadgs.simulator.scripts import Script, Segment
@@ -71,3 +72,16 @@ def test_a_payload_changes_only_while_the_vehicle_sits_on_the_floor(tmp_path):
     assert grid[0] is None
     (change_s,) = grid[1:]
     assert 27.0 < change_s < 31.0
+
+
+def test_a_tie_needs_a_residual_both_effects_explain():
+    # Seen on the multi set: a range offset at rest "tied" with a slower motor, a
+    # specific-force accelerometer with a ground effect, because their gains came within
+    # the margin; neither can stand for the other, and the experiment named was useless.
+    assert not _same_residual("rangefinder_bias", "motor_lag")
+    assert not _same_residual("accel_specific_force", "ground_effect")
+    assert not _same_residual("mag_inclination", "mass")
+    assert _same_residual("motor_gain", "com_offset")
+    assert _same_residual("inertia", "ground_effect")  # its moments: a minor channel
+    # Declared in the registry: the compass at rest against its error at the turn.
+    assert _same_residual("compass_bias", "compass_soft_iron")

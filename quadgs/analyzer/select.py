@@ -24,7 +24,7 @@ import numpy as np
 from quadgs.analyzer.effects import Candidate, Design
 from quadgs.analyzer.fit import CV_BLOCKS, LinearFit, Stack, heldout_predict, solve, two_stage
 from quadgs.analyzer.model import Basis
-from quadgs.analyzer.registry import BY_ID, conflicts, preferences
+from quadgs.analyzer.registry import BY_ID, conflicts, preferences, tie_between
 
 IC_MIN = 25.0
 CV_MIN = 10.0
@@ -319,6 +319,18 @@ def _shows_in(effect: str) -> set[str]:
     return channels | {"heading"} if "r" in channels else channels
 
 
+def _same_residual(a: str, b: str) -> bool:
+    """True if effects ``a`` and ``b`` read a channel in common (their minor ones included).
+
+    Two candidates can stand for each other only where they explain the same residual: a
+    range offset seen at rest and a motor lag seen in flight that happen to gain alike are
+    not a tie, and naming one as the other's would send the pilot to fly a useless test.
+    A tie the registry declares (a compass offset at rest and soft iron) always counts.
+    """
+    shared = set(BY_ID[a].channels) & set(BY_ID[b].channels)
+    return bool(shared) or tie_between(a, b) is not None
+
+
 def _held_out_only(s: Scored) -> bool:
     """True if ``s`` failed only the held-out block vote, with a real held-out total gain."""
     return s.reason.startswith("held-out gain") and float(s.cv_gains.sum()) >= CV_MIN
@@ -494,6 +506,7 @@ def forward_select(
             if s is not winner
             and s.term.cand.effect != winner.term.cand.effect
             and s.chi2_gain >= winner.chi2_gain - TIE_CHI2
+            and _same_residual(s.term.cand.effect, winner.term.cand.effect)
             and not s.term.cand.implausible(basis, s.term.theta, s.beta, s.se)
         ]
         accepted.append(winner.term)
