@@ -6,11 +6,12 @@ import numpy as np
 import pytest
 
 from quadgs.analyzer.core import analyze
-from quadgs.analyzer.effects import Mass
 from quadgs.analyzer.flight import load_flight, runs
 from quadgs.analyzer.model import Basis
 from quadgs.analyzer.scenarios import commands_for
 from quadgs.analyzer.select import _same_residual
+from quadgs.effects import parse_effects
+from quadgs.effects.mass import Mass
 from quadgs.simulator.batch import simulate
 from quadgs.simulator.params import NOMINAL
 from quadgs.simulator.scripts import Script, Segment
@@ -36,7 +37,8 @@ def test_the_ground_effect_explains_its_roll_and_pitch_moments_on_held_out_time(
     # those moments to an inertia or a centre-of-mass offset stand-in.
     path = tmp_path / "low.csv"
     commands = commands_for(_low_doublets, LOW_DOUBLETS_S)
-    simulate(commands, LOW_DOUBLETS_S, seed=12, effects=["ground_effect:k=2"]).write_recording(path)
+    effects = parse_effects(["ground_effect:k=2"])
+    simulate(commands, LOW_DOUBLETS_S, seed=12, effects=effects).write_recording(path)
     result = analyze(path, closed_loop=False)
     assert result.verdict == ["ground_effect"]
     (finding,) = result.findings
