@@ -515,8 +515,6 @@ def forward_select(
             # factor 2 standing in for an unmodelled moment) leaves its place to the next.
             if not s.reason.startswith(NOT_PHYSICAL):
                 top.append(s)
-        if winner is None:
-            winner = _apart(stack, basis, scored, fixed, scores)
         if winner is not None:
             winner = _better_of_kind(basis, winner, top)
         elif accepted:
@@ -526,6 +524,10 @@ def forward_select(
                     winner, accepted = found[0], found[1]
                     winner.term = build_term(stack, basis, winner.term.cand, winner.term.theta)
                     break
+        if winner is None:
+            # Last, where the search would stop: a term on channels of its own changes no
+            # other fit, so it cannot open the way to stand-ins on theirs.
+            winner = _apart(stack, basis, scored, fixed, scores)
         if winner is None:
             break
         tie = [
