@@ -87,25 +87,3 @@ def test_a_tie_needs_a_residual_both_effects_explain():
     assert _same_residual("inertia", "ground_effect")  # its moments: a minor channel
     # Declared in the registry: the compass at rest against its error at the turn.
     assert _same_residual("compass_bias", "compass_soft_iron")
-
-
-def _hops(t: float) -> tuple[float, float, float]:
-    """Hovers at 0.15, 0.5, 0.25 and 0.6 m for 6 s each from 2 s, landing at 36 s."""
-    if t < 2.0 or t >= 36.0:
-        return 0.0, 0.0, 0.0
-    return 0.0, 0.0, (0.15, 0.5, 0.25, 0.6)[int((t - 2.0) // 6.0) % 4]
-
-
-@pytest.mark.timeout(600)
-def test_a_small_effect_on_its_own_channel_is_reached_when_the_strong_ones_fail(tmp_path):
-    # A slow motor on every rotor leaves the height channel a residual that the lag
-    # candidates fit only with a factor of 2-5 and the thrust candidates fail the robust
-    # Wald test: every one of the round's dozen best failed, and the range finder's offset,
-    # seen at rest where none of them reads, was never tested.
-    path = tmp_path / "hops.csv"
-    effects = parse_effects(["rangefinder_bias:s=1,b=0.03", "motor_lag:tau=0.26"])
-    simulate(commands_for(_hops, 40.0), 40.0, seed=13, effects=effects).write_recording(path)
-    result = analyze(path, closed_loop=False)
-    assert "rangefinder_bias" in result.verdict
-    finding = next(f for f in result.findings if f.effect == "rangefinder_bias")
-    assert finding.parameters["b"] == pytest.approx(0.03, abs=0.005)

@@ -361,32 +361,6 @@ def _better_of_kind(basis: Basis, winner: Scored, tested: Sequence[Scored]) -> S
     return best
 
 
-def _apart(
-    stack: Stack,
-    basis: Basis,
-    scored: Sequence[Scored],
-    fixed: Sequence[Term],
-    scores: Sequence[Scored],
-) -> Scored | None:
-    """The best passing candidate on channels that no candidate tested this round reads.
-
-    The round tests the best dozen gains; when all of them fail (strong effects the library
-    models imperfectly), a small effect on a channel of its own (the range at rest, the
-    compass at rest) was never reached, though nothing tested can stand in for it.
-    """
-    tested = [s for s in scored if s.reason]
-    seen = set().union(*(set(BY_ID[s.term.cand.effect].channels) for s in tested))
-    for s in scored:
-        if s.reason or set(BY_ID[s.term.cand.effect].channels) & seen:
-            continue
-        test_candidate(stack, basis, s, fixed)
-        if s.accepted and s.ic_gain < _floor(s.term.cand, scores):
-            s.reason = f"gain {s.ic_gain:.0f} under 1 % of a stronger effect's on its channels"
-        if s.accepted:
-            return s
-    return None
-
-
 def _reprofiled(
     stack: Stack, basis: Basis, s: Scored, accepted: list[Term], floor: float
 ) -> tuple[Scored, list[Term]] | None:
@@ -524,10 +498,6 @@ def forward_select(
                     winner, accepted = found[0], found[1]
                     winner.term = build_term(stack, basis, winner.term.cand, winner.term.theta)
                     break
-        if winner is None:
-            # Last, where the search would stop: a term on channels of its own changes no
-            # other fit, so it cannot open the way to stand-ins on theirs.
-            winner = _apart(stack, basis, scored, fixed, scores)
         if winner is None:
             break
         tie = [
