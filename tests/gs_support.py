@@ -39,6 +39,12 @@ REPO = Path(__file__).resolve().parents[1]
 #: replay button nothing the server shows tells a test that the input arrived before the
 #: next one is made, so there this is a pause, not a wait on a condition.
 INPUT_GAP_S = 0.3
+#: How long a page text may take to show [ms]: the page redraws its text at 5 Hz, but on
+#: this shared machine (load 20-36 on two cores) a frame can take seconds.
+PAGE_WAIT_MS = 15_000
+#: A generous deadline for KILL to show in the vehicle's telemetry [s]: whether it stops the
+#: motors is what the browser tests check; how fast is benchmarks/bench_gs_kill_path.py's.
+KILL_DEADLINE_S = 10.0
 
 
 def free_port() -> int:

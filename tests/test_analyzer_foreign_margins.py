@@ -45,10 +45,12 @@ def _write(path, hover_cmd: float, sonar_on_floor_m: float | None, fail_at_s: fl
         motors = np.full(4, cmd) + (0.01 * rng.standard_normal(4) if air else 0.0)
         des_roll = 4.0 * np.sin(0.5 * t) if air else 0.0
         if fail_at_s is not None and t >= fail_at_s and air:
-            # Motor 3 stops; the others go flat out and the vehicle rolls over.
+            # Motor 3 stops; the others go flat out. The vehicle hangs at 60 deg of roll for
+            # 3 s (still high enough to count as airborne), then rolls over and falls.
             motors = np.array([1.0, 1.0, 0.0, 1.0])
-            roll = min(roll + 12.0, 170.0)
-            h = max(0.0, 2.0 - 0.8 * (t - fail_at_s) ** 2)
+            hanging = t < fail_at_s + 3.0
+            roll = min(roll + 12.0, 60.0 if hanging else 170.0)
+            h = 2.0 if hanging else max(0.0, 2.0 - 0.8 * (t - fail_at_s - 3.0) ** 2)
         else:
             roll = des_roll + 0.5 * rng.standard_normal() if air else 0.0
         sonar = 0.3 + h if air else (sonar_on_floor_m or 0.3)

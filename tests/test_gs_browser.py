@@ -20,6 +20,8 @@ from quadgs.protocol.recording import read_recording
 from tests.gs_support import (
     CHROMIUM,
     INPUT_GAP_S,
+    KILL_DEADLINE_S,
+    PAGE_WAIT_MS,
     kill_from_page,
     motors_stopped,
     open_dashboard_page,
@@ -37,12 +39,6 @@ pytestmark = [
 ]
 playwright_api = pytest.importorskip("playwright.sync_api")
 
-#: A generous deadline for KILL to show in the vehicle's telemetry [s]: whether it stops the
-#: motors is tested here, how fast is benchmarks/bench_gs_kill_path.py's.
-KILL_DEADLINE_S = 10.0
-#: How long a page text may take to show [ms]: the page redraws its text at 5 Hz, but on
-#: this shared machine (load 20-36 on two cores) a frame can take seconds.
-PAGE_WAIT_MS = 15_000
 #: The README's picture; refreshed only on request (QUADGS_UPDATE_SCREENSHOT=1), so that a
 #: test run leaves the checkout as it found it.
 DOCS_SCREENSHOT = Path(__file__).resolve().parents[1] / "docs" / "screenshot.png"

@@ -18,6 +18,8 @@ import pytest
 
 from tests.gs_support import (
     CHROMIUM,
+    KILL_DEADLINE_S,
+    PAGE_WAIT_MS,
     kill_from_page,
     motors_stopped,
     open_dashboard_page,
@@ -34,7 +36,6 @@ pytestmark = [
 ]
 playwright_api = pytest.importorskip("playwright.sync_api")
 
-PAGE_WAIT_MS = 15_000
 #: The vehicle's first seconds of telemetry, with no tab open yet [s].
 BOOT_S = 3.0
 #: The README's picture of the instruments and the 3D view with its trail; refreshed only
@@ -172,6 +173,8 @@ def test_the_simulated_vehicle_leaves_a_trail_of_its_true_position(page, vehicle
     )
     page.screenshot(path=str(picture), clip={"x": 0, "y": 0, "width": right, "height": 520})
     clicked_s = kill_from_page(page)
-    assert vehicle.wait_line(motors_stopped, timeout_s=10.0, after_s=clicked_s), "KILL failed"
+    assert vehicle.wait_line(motors_stopped, timeout_s=KILL_DEADLINE_S, after_s=clicked_s), (
+        "KILL failed"
+    )
     if os.environ.get("QUADGS_UPDATE_SCREENSHOT") == "1":
         shutil.copy(picture, DOCS_INSTRUMENTS)

@@ -21,7 +21,7 @@ from quadgs.protocol.links.zenoh_tls import tls_settings
 from quadgs.protocol.links.zenoh_trust import load_trust
 from quadgs.simulator.service import VehicleService
 from tests.conftest import free_tcp_port
-from tests.gs_support import CHROMIUM, open_dashboard_page, press, start_dashboard
+from tests.gs_support import CHROMIUM, PAGE_WAIT_MS, open_dashboard_page, press, start_dashboard
 
 pytestmark = [
     pytest.mark.browser,
@@ -30,7 +30,6 @@ pytestmark = [
 playwright_api = pytest.importorskip("playwright.sync_api")
 
 #: Page text may take seconds on this shared machine (the text redraws at 5 Hz).
-PAGE_WAIT_MS = 15_000
 STATION = "bench-a"
 
 

@@ -16,6 +16,8 @@ import pytest
 
 from tests.gs_support import (
     CHROMIUM,
+    KILL_DEADLINE_S,
+    PAGE_WAIT_MS,
     kill_from_page,
     motors_stopped,
     press,
@@ -41,7 +43,6 @@ FAKE_PAD = """
                         {configurable: true, value: () => window.__testPads});
 })();
 """.replace("PAD_ID", repr(PAD_ID))
-PAGE_WAIT_MS = 15_000
 DEG = math.pi / 180
 
 
@@ -156,7 +157,7 @@ def test_pad_arms_only_with_the_stick_down_climbs_holds_rolls_and_kills(page, ve
     # Button 1: KILL, all motors at 0 in the vehicle's telemetry.
     kill_s = time.time()
     tap(page, vehicle, 1)
-    stopped = vehicle.wait_line(motors_stopped, timeout_s=10.0, after_s=kill_s)
+    stopped = vehicle.wait_line(motors_stopped, timeout_s=KILL_DEADLINE_S, after_s=kill_s)
     assert stopped is not None, "button 1 did not KILL"
 
 
@@ -253,7 +254,9 @@ def test_pad_lost_mid_flight_centres_and_says_so(page, vehicle):
     assert centred is not None, "a lost pad left the roll setpoint where it was"
     kill_s = time.time()
     page.keyboard.press("k")
-    assert vehicle.wait_line(motors_stopped, timeout_s=10.0, after_s=kill_s), "key K did not KILL"
+    assert vehicle.wait_line(motors_stopped, timeout_s=KILL_DEADLINE_S, after_s=kill_s), (
+        "key K did not KILL"
+    )
 
 
 def test_pad_back_after_the_failsafe_landed_arms_again(page, vehicle):
@@ -290,7 +293,9 @@ def test_pad_back_after_the_failsafe_landed_arms_again(page, vehicle):
     assert rising is not None, "the returned pad's height stick did not climb"
     kill_s = time.time()
     tap(page, vehicle, 1)
-    assert vehicle.wait_line(motors_stopped, timeout_s=10.0, after_s=kill_s), "button 1: no KILL"
+    assert vehicle.wait_line(motors_stopped, timeout_s=KILL_DEADLINE_S, after_s=kill_s), (
+        "button 1: no KILL"
+    )
 
 
 def test_on_screen_arm_after_the_failsafe_landed_arms_again(page, vehicle):
@@ -316,4 +321,6 @@ def test_on_screen_arm_after_the_failsafe_landed_arms_again(page, vehicle):
     armed = vehicle.wait_line(lambda v: v["armed"] == 1, timeout_s=5.0, after_s=pressed_s)
     assert armed is not None, "the on-screen ARM did not arm after the failsafe landing"
     killed_s = kill_from_page(page)
-    assert vehicle.wait_line(motors_stopped, timeout_s=10.0, after_s=killed_s), "KILL: no stop"
+    assert vehicle.wait_line(motors_stopped, timeout_s=KILL_DEADLINE_S, after_s=killed_s), (
+        "KILL: no stop"
+    )

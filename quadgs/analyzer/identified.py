@@ -20,15 +20,13 @@ import numpy as np
 from scipy.signal import lfilter
 
 from quadgs.analyzer.errors import AnalysisError
-from quadgs.importers.phases import untrusted_range_finder
+from quadgs.importers.phases import REST_COMMAND, untrusted_range_finder
 from quadgs.importers.table import CHANNEL_SPECS, FlightTable
 from quadgs.simulator.multirotor import FRAME_OF_MOTORS, frame_geometry
 
 G_MPS2 = 9.80665
 #: Candidate rotor-speed time constants [s] of the lag fit.
 LAG_GRID_S = (0.0, 0.01, 0.02, 0.03, 0.04, 0.05, 0.06, 0.08, 0.1)
-#: Mean motor command below which the motors count as idle or stopped [-].
-IDLE_COMMAND = 0.15
 #: Attitude error [deg] past which a vehicle running a motor flat out has lost control.
 LOST_CONTROL_DEG = 30.0
 #: Shortest spell [s] of such an error that counts as control lost (not a gust or a flip
@@ -275,7 +273,7 @@ def samples_of(table: FlightTable) -> Samples:
     if height is None:
         warnings.append("the log has no height: ground effect is not tested")
         height = np.full(len(t), np.nan)
-    on = u.mean(axis=1) > IDLE_COMMAND
+    on = u.mean(axis=1) > REST_COMMAND
     rest_rows = ~on
     rest_level = (
         float(np.nanmedian(height[rest_rows]))

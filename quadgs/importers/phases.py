@@ -40,7 +40,8 @@ MIN_AIRBORNE_S = 1.0
 END_S = 2.0
 #: The heights are smoothed over this span [s] before differentiating.
 SMOOTH_S = 1.0
-#: Mean motor (or collective) command [0-1] below which the motors are at rest.
+#: Mean motor (or collective) command [0-1] below which the motors count as idle or stopped
+#: (the flight locator and the identified vehicle use the same line).
 REST_COMMAND = 0.15
 #: A range finder that reads more than this [m] higher at rest than under power is out of
 #: its range on the ground (a sonar too close to the floor reads its maximum).
