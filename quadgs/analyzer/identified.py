@@ -107,6 +107,8 @@ class Samples:
     lost_control : tuple of float, optional
         When control was lost [s] and the largest attitude error from then on [deg]; the
         samples from that time are not ``airborne`` (they are no healthy flight).
+    command_top : float, optional
+        The stack's highest motor command [0-1] where the log says (:func:`flat_out`).
     """
 
     t_s: np.ndarray
@@ -124,6 +126,7 @@ class Samples:
     sources: dict[str, str]
     warnings: list[str]
     lost_control: tuple[float, float] | None = None
+    command_top: float | None = None
 
     @property
     def n(self) -> int:
@@ -184,13 +187,36 @@ def _smooth_derivative(t_s: np.ndarray, x: np.ndarray, width_s: float) -> np.nda
     return d
 
 
-def flat_out(u: np.ndarray, airborne: np.ndarray) -> tuple[np.ndarray, float]:
-    """Samples where a motor ran at the top of the log's command range, and that top [0-1]
-    (all False when no motor came within reach of full command)."""
-    top = float(np.max(u[airborne])) if airborne.any() else 0.0
-    if top < TOP_AT_LEAST:
-        return np.zeros(len(u), bool), top
-    return airborne & (u.max(axis=1) >= AT_TOP_FRACTION * top), top
+def flat_out(
+    u: np.ndarray, airborne: np.ndarray, command_top: float | None = None
+) -> tuple[np.ndarray, float]:
+    """Samples where a motor ran at the top of its command range, and that top [0-1].
+
+    Parameters
+    ----------
+    u : numpy.ndarray
+        ``(n, M)`` motor commands [0-1].
+    airborne : numpy.ndarray
+        ``(n,)`` bool: the samples judged.
+    command_top : float, optional
+        The stack's own top [0-1] (ArduCopter's MOT_SPIN_MAX), when the log says: a motor
+        pinned there is flat out however far below 1 that is. Else the highest command of
+        the log, when it comes within reach of full command (:data:`TOP_AT_LEAST`).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(n, M)`` bool per sample and motor (all False when no motor reached the top).
+    float
+        The top [0-1].
+    """
+    if command_top is not None:
+        top = float(command_top)
+    else:
+        top = float(np.max(u[airborne])) if airborne.any() else 0.0
+        if top < TOP_AT_LEAST:
+            return np.zeros(u.shape, bool), top
+    return airborne[:, None] & (u >= AT_TOP_FRACTION * top), top
 
 
 def _rates_from_attitude(t_s: np.ndarray, euler_rad: np.ndarray) -> np.ndarray:
@@ -223,6 +249,11 @@ def samples_of(table: FlightTable) -> Samples:
     AnalysisError
         When the log has no per-motor command or no attitude.
     """
+    if table.vehicle.not_multirotor is not None:
+        raise AnalysisError(
+            f"the log is of {table.vehicle.not_multirotor}, not a multirotor: the identified "
+            "model (thrust from each motor's command, moments from the frame) does not apply"
+        )
     warnings: list[str] = []
     if "motor_cmd" in table:
         cmd = table["motor_cmd"]
@@ -335,7 +366,7 @@ def samples_of(table: FlightTable) -> Samples:
         att_err = np.degrees(np.arccos(cosang))
     # Judged while the motors run, not on the trimmed airborne samples: a tumble ends in
     # the floor within a second, inside the margin trimmed before a touch-down.
-    lost = _lost_control(t, u, on, att_err, tilt)
+    lost = _lost_control(t, u, on, att_err, tilt, table.vehicle.command_top)
     if lost is not None:
         airborne = airborne & (t < lost[0])
     rates = _on(table, "rates_radps", t)
@@ -359,6 +390,7 @@ def samples_of(table: FlightTable) -> Samples:
         sources=sources,
         warnings=warnings,
         lost_control=lost,
+        command_top=table.vehicle.command_top,
     )
 
 
@@ -561,6 +593,7 @@ def _lost_control(
     running: np.ndarray,
     attitude_error_deg: np.ndarray,
     tilt_deg: np.ndarray,
+    command_top: float | None,
 ) -> tuple[float, float] | None:
     """When (time [s]) the attitude first stayed :data:`LOST_CONTROL_DEG` from its setpoint
     (or from level, without a setpoint) for :data:`LOST_CONTROL_S`, the motors ``running``
@@ -572,7 +605,7 @@ def _lost_control(
         if np.isfinite(attitude_error_deg).any()
         else np.where(tilt_deg > 2 * LOST_CONTROL_DEG, tilt_deg, 0.0)
     )
-    at_top, _ = flat_out(u, running)
+    at_top = flat_out(u, running, command_top)[0].any(axis=1)
     dt = float(np.median(np.diff(t_s)))
     off = running & (error > LOST_CONTROL_DEG)
     edges = np.flatnonzero(np.diff(np.concatenate([[0], off.astype(np.int8), [0]])))

@@ -64,8 +64,6 @@ FORWARD_FLIGHT_MPS = 1.0
 LOW_HOVER_BELOW_M = 1.0
 #: Time [s] after take-off and before touch-down labelled take-off and landing.
 TRANSITION_S = 2.0
-#: A motor command at or above this is saturated [-].
-SATURATED = 0.98
 #: Mean hover command [0-1] above which the summary says there is little margin: a healthy
 #: multirotor hovers near half of its full command.
 LITTLE_MARGIN_COMMAND = 0.7
@@ -348,7 +346,7 @@ class IdentifiedBasis:
         """Seconds motor ``motor`` (1-based) ran at full command from ``from_s`` [s], and when
         control was lost while it did (the attitude far from its setpoint), or None."""
         s = self.samples
-        sat = s.u[:, motor - 1] >= SATURATED
+        sat = flat_out(s.u, np.ones(s.n, bool), s.command_top)[0][:, motor - 1]
         dt = float(np.median(np.diff(s.t_s)))
         seconds = float(np.sum(sat & s.airborne & (s.t_s >= from_s)) * dt)
         if np.isfinite(s.attitude_error_deg).any():
@@ -370,14 +368,32 @@ class IdentifiedBasis:
                 "to correct (a healthy multirotor hovers near half): the vehicle is underpowered "
                 "for its weight, or its battery or motors are weak."
             )
-        at_top, top = flat_out(s.u, air)
+        at_top, top = flat_out(s.u, air, s.command_top)
         dt = float(np.median(np.diff(s.t_s)))
-        if at_top.sum() * dt >= 1.0:
-            first = float(s.t_s[np.argmax(at_top)])
+        any_top = at_top.any(axis=1)
+        if any_top.sum() * dt >= 1.0:
+            first = float(s.t_s[np.argmax(any_top)])
+            where = (
+                f"its top ({top:.2f} of the output range: MOT_SPIN_MAX)"
+                if s.command_top is not None
+                else f"the highest command the log shows ({top:.2f})"
+            )
+            per_motor = at_top.sum(axis=0) * dt
+            which = ", ".join(
+                f"motor {k + 1} {per_motor[k]:.1f} s"
+                for k in np.argsort(-per_motor)
+                if per_motor[k] > 0
+            )
+            # One column is the collective standing in for every motor (no per-motor log).
+            what = (
+                "The collective command"
+                if s.u.shape[1] == 1
+                else f"A motor ({which}; the log's numbering)"
+            )
             out.append(
-                f"A motor ran at the highest command the log shows ({top:.2f}) for "
-                f"{at_top.sum() * dt:.1f} s, first at {first:.1f} s: there the vehicle had no "
-                "thrust left to control with, and the model fitted here does not hold."
+                f"{what} ran flat out at {where} for {any_top.sum() * dt:.1f} s, first at "
+                f"{first:.1f} s: there the vehicle had no thrust left to control with, and the "
+                "model fitted here does not hold."
             )
         if s.lost_control is not None:
             t_lost, worst = s.lost_control

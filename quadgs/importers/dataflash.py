@@ -162,6 +162,33 @@ def _motor_count(msgs: Messages, params: Mapping[str, float]) -> tuple[int | Non
     return None, None, ""
 
 
+#: Firmware names in the log's MSG rows of vehicles that are no multirotor.
+OTHER_FIRMWARES: Mapping[str, str] = {
+    "ArduPlane": "a fixed-wing aircraft",
+    "ArduRover": "a ground rover",
+    "APMrover2": "a ground rover",
+    "ArduSub": "a submarine",
+    "Heli": "a traditional helicopter",
+}
+#: Fewest H_* parameters that make a log a traditional helicopter's (ArduCopter's heli
+#: build logs a few dozen: swashplate, rotor speed control, collective range).
+HELI_PARAMETERS = 3
+
+
+def _not_multirotor(msgs: Messages, params: Mapping[str, float]) -> str | None:
+    """What the vehicle is when it is no multirotor, with the evidence; None otherwise."""
+    if m := _col(msgs, "MSG", "Message"):
+        for text in m.values["Message"]:
+            text = text.decode(errors="replace") if isinstance(text, bytes) else str(text)
+            for name, what in OTHER_FIRMWARES.items():
+                if name in text:
+                    return f"{what} (MSG {text.strip()!r})"
+    heli = sorted(p for p in params if p.startswith("H_"))
+    if len(heli) >= HELI_PARAMETERS:
+        return f"a traditional helicopter ({len(heli)} H_* parameters, e.g. {', '.join(heli[:3])})"
+    return None
+
+
 def _pwm_range(params: Mapping[str, float]) -> tuple[float, float, str]:
     lo, hi = params.get("MOT_PWM_MIN", 0.0), params.get("MOT_PWM_MAX", 0.0)
     if lo > 0 and hi > lo:
@@ -200,15 +227,26 @@ def to_flight_table(msgs: Messages) -> FlightTable:
         if channel not in series:
             series[channel] = Series(m.t_s - t0, values, f"{m.name}.{source}")
 
-    motor_count, frame, fact = _motor_count(msgs, params)
+    not_multirotor = _not_multirotor(msgs, params)
+    if not_multirotor is None:
+        motor_count, frame, fact = _motor_count(msgs, params)
+    else:
+        # FRAME and the MOT format are logged by every build, a helicopter's too: they say
+        # nothing of its rotors.
+        motor_count, frame, fact = None, not_multirotor.split(" (")[0].removeprefix("a "), ""
     facts_from = [fact] if fact else []
+    if not_multirotor is not None:
+        facts_from.append(not_multirotor)
+    command_top = params.get("MOT_SPIN_MAX")
     geometry = frame_geometry(params, motor_count)
     if geometry is not None:
         facts_from.append(geometry.words)
 
     # Motors: MOT (3.0-3.2) or RCOU (3.2 on) PWM, scaled by the throttle range.
     lo, hi, how = _pwm_range(params)
-    for name, prefix in (("MOT", "Mot"), ("RCOU", "C"), ("RCOU", "Ch"), ("RCOU", "Chan")):
+    # A helicopter's or a plane's outputs are servos and one throttle, no motors.
+    motor_tables = (("MOT", "Mot"), ("RCOU", "C"), ("RCOU", "Ch"), ("RCOU", "Chan"))
+    for name, prefix in () if not_multirotor else motor_tables:
         m = msgs.types.get(name)
         n = motor_count or 4
         cols = [f"{prefix}{i}" for i in range(1, n + 1)]
@@ -327,9 +365,13 @@ def to_flight_table(msgs: Messages) -> FlightTable:
             Event(float(t), f"ERR subsystem {int(s)} code {int(c)}")
             for t, s, c in zip(m.t_s - t0, m.values["Subsys"], m.values["ECode"], strict=True)
         ]
+    if command_top is not None:
+        facts_from.append(f"a motor flat out at {command_top:g} of its range: MOT_SPIN_MAX")
     vehicle = VehicleFacts(
         motor_count=motor_count,
         frame=frame,
+        not_multirotor=not_multirotor,
+        command_top=command_top,
         motor_position_m=None if geometry is None else geometry.position_m,
         motor_spin=None if geometry is None else geometry.spin,
         facts_from=tuple(facts_from),

@@ -20,6 +20,9 @@ from quadgs.importers.table import FlightTable
 ULOG_MAGIC = b"ULog\x01\x12\x35"
 #: A DataFlash binary message starts with these two bytes, then the type (128 = FMT).
 DATAFLASH_HEAD = b"\xa3\x95\x80"
+#: Names of binary log formats (ULog, DataFlash binary; also gzip-compressed): text under
+#: such a name is refused as no known log, not read as a recording.
+BINARY_LOG_SUFFIXES = (".ulg", ".bin", ".ulg.gz", ".bin.gz")
 #: Bytes looked at to decide.
 SNIFF_BYTES = 8192
 
@@ -62,6 +65,10 @@ def sniff(path: str | os.PathLike) -> str:
         line.split(",")[:1] == ["t_ms"] or line.startswith("rx_s,") for line in lines[:40]
     ):
         return "quadrec"
+    if text.startswith("version https://git-lfs.github.com/spec/"):
+        raise LogImportError(
+            f"{path}: a Git LFS pointer, not the log itself: fetch the file (git lfs pull)"
+        )
     shown = head[:16].hex(" ") if "\ufffd" in text[:64] else repr(text[:40])
     raise LogImportError(
         f"{path}: not a log format quadgs reads (starts {shown}); it reads PX4 ULog, ArduPilot "
@@ -83,6 +90,11 @@ def foreign_kind(path: str | os.PathLike) -> str | None:
         kind = sniff(path)
     except LogImportError as unknown:
         if not Path(path).is_file() or Path(path).stat().st_size == 0:
+            raise
+        if Path(path).name.lower().endswith(BINARY_LOG_SUFFIXES):
+            # Text under a binary log's name (an error page saved instead of the log, a
+            # Git LFS pointer) is no recording: the recording reader's column list would
+            # mislead.
             raise
         with open_binary(path) as handle:
             head = handle.read(SNIFF_BYTES)

@@ -145,6 +145,13 @@ class VehicleFacts:
         ``(M,)`` +1 for a rotor turning clockwise seen from above, -1 counter-clockwise.
     mixer : numpy.ndarray or None
         ``(M, 4)`` share of roll, pitch, yaw and collective command of each motor.
+    not_multirotor : str or None
+        What the vehicle is instead, in words with the evidence (``"a traditional
+        helicopter (H_* parameters)"``), for a log of a vehicle that is no multirotor; None
+        for a multirotor or where the log does not say.
+    command_top : float or None
+        Highest motor command [0-1] the stack gives a motor that runs flat out (ArduCopter's
+        MOT_SPIN_MAX of MOT_PWM_MIN..MOT_PWM_MAX); None where the log does not say.
     facts_from : tuple of str
         Where each fact came from (a parameter, a file beside the log).
     parameters : Mapping of str to float
@@ -158,6 +165,8 @@ class VehicleFacts:
     motor_position_m: np.ndarray | None = None
     motor_spin: np.ndarray | None = None
     mixer: np.ndarray | None = None
+    not_multirotor: str | None = None
+    command_top: float | None = None
     facts_from: tuple[str, ...] = ()
     parameters: Mapping[str, float] = field(default_factory=lambda: MappingProxyType({}))
 

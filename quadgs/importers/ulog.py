@@ -64,6 +64,16 @@ NAV_STATES: Mapping[int, str] = {
     20: "AUTO_PRECLAND",
     21: "ORBIT",
 }
+#: MAV_TYPE of vehicles that are no multirotor, in words.
+OTHER_TYPES: Mapping[int, str] = {
+    1: "a fixed-wing aircraft",
+    4: "a helicopter",
+    10: "a ground rover",
+    11: "a boat",
+    12: "a submarine",
+}
+#: ver_hw of PX4's software-in-the-loop builds.
+SITL_HARDWARE = ("SITL", "PX4_SITL")
 #: vehicle_status.arming_state of an armed vehicle (the same from v1.9 to v1.15).
 ARMING_STATE_ARMED = 2
 #: MAV_TYPE of multirotors: motor count and frame in words.
@@ -254,6 +264,10 @@ def read_ulog(path: str | os.PathLike, progress: Progress | None = None) -> Flig
     if mav_type in MAV_TYPES:
         motor_count, frame = MAV_TYPES[mav_type]
         facts_from.append(f"{motor_count} motors, {frame}: MAV_TYPE {mav_type}")
+    not_multirotor = None
+    if mav_type in OTHER_TYPES:
+        not_multirotor = f"{OTHER_TYPES[mav_type]} (MAV_TYPE {mav_type})"
+        frame = OTHER_TYPES[mav_type].removeprefix("a ")
     hover_outputs = None
     if mav_type in VTOL_TYPES:
         frame = VTOL_TYPES[mav_type]
@@ -271,7 +285,7 @@ def read_ulog(path: str | os.PathLike, progress: Progress | None = None) -> Flig
         hover_outputs = None
         facts_from.append(f"{rotor_count} motors: CA_ROTOR_COUNT")
     esc = _first(log, "esc_status")
-    if motor_count is None and esc is not None:
+    if motor_count is None and esc is not None and np.max(esc["esc_count"], initial=0) > 0:
         motor_count = int(np.max(esc["esc_count"]))
         facts_from.append(f"{motor_count} motors: esc_status.esc_count")
 
@@ -304,8 +318,11 @@ def read_ulog(path: str | os.PathLike, progress: Progress | None = None) -> Flig
                 else f"output[0..{motor_count - 1}]"
             )
             b.series["motor_cmd"] = Series(b.t(data), cmd, f"actuator_outputs[{k}].{which} {how}")
-    if esc is not None:
-        n_esc = int(np.max(esc["esc_count"]))
+    n_esc = int(np.max(esc["esc_count"])) if esc is not None and len(esc["esc_count"]) else 0
+    if esc is not None and n_esc == 0:
+        # The topic is logged whenever the driver runs, also with no ESC answering.
+        warnings.append("esc_status is logged but reports no ESC (esc_count 0): no ESC data")
+    if esc is not None and n_esc > 0:
         for channel, field in (
             ("motor_rpm", "esc_rpm"),
             ("motor_voltage_v", "esc_voltage"),
@@ -425,9 +442,14 @@ def read_ulog(path: str | os.PathLike, progress: Progress | None = None) -> Flig
     origin = f"ULog timestamp {origin_us} us"
     if "ver_hw" in info:
         facts_from.append(f"hardware {info['ver_hw']}")
+    if info.get("ver_hw") in SITL_HARDWARE:
+        warnings.append(
+            f"ver_hw {info['ver_hw']}: a software-in-the-loop simulation, not a hardware flight"
+        )
     vehicle = VehicleFacts(
         motor_count=motor_count,
         frame=frame,
+        not_multirotor=not_multirotor,
         facts_from=tuple(facts_from),
         parameters=params,
         **_geometry(params, motor_count),

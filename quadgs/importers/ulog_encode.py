@@ -66,6 +66,12 @@ class ULogWriter:
         text = f"{name}:" + "".join(f"{t};" for t in (f.strip() for f in fields.split(";")) if t)
         self._parts.append(_message(b"F", text.encode()))
 
+    def info(self, name: str, text: str) -> None:
+        """An information message (``ver_hw``, ``sys_name``): a string value."""
+        value = text.encode()
+        key = f"char[{len(value)}] {name}"
+        self._parts.append(_message(b"I", bytes([len(key)]) + key.encode() + value))
+
     def parameter(self, name: str, value: float | int) -> None:
         """An initial parameter (int32 for an int, float otherwise)."""
         if isinstance(value, int):

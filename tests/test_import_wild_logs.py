@@ -1,0 +1,152 @@
+"""Habits of public hardware logs the importers met in the wild, each reproduced here with
+the project's own writers: text saved under a binary log's name (an error page, a Git LFS
+pointer), a PX4 log whose esc_status topic reports no ESC, a traditional helicopter and a
+fixed-wing aircraft (described, never judged as a multirotor), PX4's simulator builds, and
+ArduCopter's motors pinned at MOT_SPIN_MAX, well short of full PWM."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from quadgs.analyzer.core import analyze
+from quadgs.analyzer.identified import flat_out, samples_of
+from quadgs.cli import main
+from quadgs.importers.dataflash_encode import MessageFormat, encode_fmt, encode_message
+from quadgs.importers.detect import import_log
+from quadgs.importers.ulog_encode import ULogWriter
+
+PARM = MessageFormat(64, "PARM", "QNf", ("TimeUS", "Name", "Value"))
+CTUN = MessageFormat(65, "CTUN", "Qfff", ("TimeUS", "ThI", "ThO", "BAlt"))
+RCOU = MessageFormat(66, "RCOU", "QHHHH", ("TimeUS", "C1", "C2", "C3", "C4"))
+ATT = MessageFormat(
+    67, "ATT", "Qcccccc", ("TimeUS", "DesRoll", "Roll", "DesPitch", "Pitch", "DesYaw", "Yaw")
+)
+RATE_HZ = 50.0
+
+
+def _cli_error(args: list[str], capsys) -> str:
+    assert main(args) == 2
+    captured = capsys.readouterr()
+    err = captured.err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert "Traceback" not in captured.err + captured.out
+    return err
+
+
+@pytest.mark.parametrize("command", ["analyze", "import"])
+def test_text_under_a_binary_logs_name_is_no_log(tmp_path, capsys, command):
+    # A git error saved instead of the log: named as no known log, not as a recording that
+    # lacks the thesis vehicle's columns.
+    page = tmp_path / "2024-08-05 18-48-54.bin"
+    page.write_text("fatal: bad object HEAD:vehicle_templates/flight.bin\n")
+    err = _cli_error([command, str(page)], capsys)
+    assert "not a log format quadgs reads" in err and "fatal: bad object" in err
+    assert "t_ms" not in err
+    pointer = tmp_path / "flight.ulg"
+    pointer.write_text("version https://git-lfs.github.com/spec/v1\noid sha256:00\nsize 9\n")
+    assert "Git LFS pointer" in _cli_error([command, str(pointer)], capsys)
+
+
+def _ulog(path, mav_type: int, hardware: str, esc_count: int):
+    w = ULogWriter(1_000_000)
+    w.format("actuator_outputs", "uint64_t timestamp;uint32_t noutputs;float[16] output")
+    w.format("vehicle_local_position", "uint64_t timestamp;float x;float y;float z")
+    w.format("esc_report", "uint64_t timestamp;int32_t esc_rpm;float esc_voltage")
+    w.format("esc_status", "uint64_t timestamp;uint8_t esc_count;esc_report[8] esc")
+    w.info("ver_hw", hardware)
+    w.parameter("MAV_TYPE", mav_type)
+    ids = [w.subscribe(n) for n in ("actuator_outputs", "vehicle_local_position", "esc_status")]
+    for k in range(200):
+        ts = 1_000_000 + k * 20_000
+        w.data(ids[0], {"timestamp": ts, "noutputs": 4, **{f"output[{i}]": 1100 for i in range(4)}})
+        w.data(ids[1], {"timestamp": ts, "z": 0.0})
+        w.data(ids[2], {"timestamp": ts, "esc_count": esc_count, "esc[0].esc_rpm": 900})
+    path.write_bytes(w.to_bytes())
+    return path
+
+
+def test_an_esc_topic_with_no_esc_is_said_not_a_crash(tmp_path):
+    # A PX4 v1.12 log from a Pixhawk 5 logs esc_status with esc_count 0 throughout.
+    table = import_log(_ulog(tmp_path / "bench.ulg", 2, "PX4_FMU_V5", esc_count=0))
+    assert "motor_rpm" not in table and table.motor_count == 4
+    assert any("reports no ESC (esc_count 0)" in w for w in table.warnings)
+    # One ESC answering is read.
+    table = import_log(_ulog(tmp_path / "one.ulg", 2, "PX4_FMU_V5", esc_count=1))
+    assert np.all(table["motor_rpm"].values == 900)
+
+
+def test_a_fixed_wing_and_a_simulated_flight_are_said(tmp_path):
+    table = import_log(_ulog(tmp_path / "plane.ulg", 1, "PX4_SITL", esc_count=0))
+    assert table.vehicle.not_multirotor == "a fixed-wing aircraft (MAV_TYPE 1)"
+    assert any("software-in-the-loop simulation" in w for w in table.warnings)
+    result = analyze(tmp_path / "plane.ulg")
+    assert not result.findings
+    assert any("fixed-wing aircraft" in w and "not a multirotor" in w for w in result.read_warnings)
+    quad = import_log(_ulog(tmp_path / "quad.ulg", 2, "PX4_FMU_V5", esc_count=0))
+    assert quad.vehicle.not_multirotor is None
+    assert not any("simulation" in w for w in quad.warnings)
+
+
+def _bin_flight(path, params, pwm_us, n_s: float = 30.0):
+    """An ArduCopter binary log: a hop to 1.5 m from 5 to 24 s; ``pwm_us(t)`` gives the four
+    RCOU outputs [us]."""
+    out = [encode_fmt(f) for f in (PARM, CTUN, RCOU, ATT)]
+    out += [encode_message(PARM, [0, name, value]) for name, value in params.items()]
+    for t in np.arange(0.0, n_s, 1.0 / RATE_HZ):
+        t_us = 2_000_000 + round(t * 1e6)
+        h = float(np.interp(t, [0, 5, 8, 20, 24, 30], [0, 0, 1.5, 1.5, 0, 0]))
+        throttle = 0.45 if h > 0 else 0.1
+        out.append(encode_message(CTUN, [t_us, throttle, throttle, h]))
+        out.append(encode_message(RCOU, [t_us, *pwm_us(t, h)]))
+        roll = 3.0 * np.sin(t) if h > 0 else 0.0
+        out.append(encode_message(ATT, [t_us, roll, roll, 0.0, 0.0, 45.0, 45.0]))
+    path.write_bytes(b"".join(out))
+    return path
+
+
+def _hover_pwm(t: float, h: float) -> list[int]:
+    pwm = 1450 + round(20 * np.sin(3 * t)) if h > 0 else 1100
+    return [pwm, pwm + 10, pwm - 10, pwm]
+
+
+def test_a_traditional_helicopter_is_described_not_judged(tmp_path):
+    heli = {"FRAME": 0, "H_SWASH_TYPE": 0, "H_COL_MIN": 1250, "H_COL_MAX": 1750, "H_RSC_MODE": 1}
+    path = _bin_flight(tmp_path / "heli.bin", heli, _hover_pwm)
+    table = import_log(path)
+    # FRAME 0 and four RCOU channels would make it a quad +: the H_ parameters say otherwise.
+    assert table.vehicle.frame == "traditional helicopter" and table.motor_count is None
+    result = analyze(path)
+    assert not result.findings and not result.mismatches
+    assert any("traditional helicopter (4 H_* parameters" in w for w in result.read_warnings)
+    assert any("take-off" in line for line in result.context)  # the flight is still located
+    quad = import_log(_bin_flight(tmp_path / "quad.bin", {"FRAME": 0}, _hover_pwm))
+    assert quad.vehicle.not_multirotor is None and quad.motor_count == 4
+
+
+def test_a_motor_pinned_at_mot_spin_max_runs_flat_out(tmp_path):
+    # Motor 1 sits at 1950 us, MOT_SPIN_MAX 0.95 of 1000..2000 us, for 6 s of the hover; one
+    # output sample of 2000 us later on makes the log's own top 1.0, so without the
+    # parameter 0.95 is no top at all.
+    def pwm(t: float, h: float) -> list[int]:
+        out = _hover_pwm(t, h)
+        if 10.0 <= t < 16.0:
+            out[0] = 1950
+        if abs(t - 18.0) < 0.01:
+            out[0] = 2000
+        return out
+
+    base = {"FRAME_CLASS": 1, "FRAME_TYPE": 1, "MOT_PWM_MIN": 1000, "MOT_PWM_MAX": 2000}
+    with_top = import_log(_bin_flight(tmp_path / "spin.bin", {**base, "MOT_SPIN_MAX": 0.95}, pwm))
+    assert with_top.vehicle.command_top == pytest.approx(0.95)
+    s = samples_of(with_top)
+    at_top, top = flat_out(s.u, s.airborne, s.command_top)
+    assert top == pytest.approx(0.95)
+    pinned = at_top[:, 0]
+    assert 5.5 < pinned.sum() / RATE_HZ <= 6.1 and not at_top[:, 1:].any()
+    without = samples_of(import_log(_bin_flight(tmp_path / "no.bin", base, pwm)))
+    assert flat_out(without.u, without.airborne, without.command_top)[0].sum() == 1  # the spike
+    assert not any("flat out" in n for n in analyze(tmp_path / "no.bin").notes)
+    flat = [n for n in analyze(tmp_path / "spin.bin").notes if "ran flat out" in n]
+    assert len(flat) == 1 and "its top (0.95 of the output range: MOT_SPIN_MAX)" in flat[0]
+    assert "(motor 1 6.0 s;" in flat[0]
