@@ -265,6 +265,7 @@ def analyze(
         experiment_files = _write_experiments(Path(report_dir), findings)
         if imported is not None:
             experiment_files.append(Path(imported.plot(report_dir)).name)
+            experiment_files += basis.plots(report_dir)
         result.report_files = experiment_files + write_report(
             Path(report_dir),
             flight,

@@ -37,6 +37,12 @@ from quadgs.analyzer.identified import (
     samples_of,
 )
 from quadgs.analyzer.identified_effects import MOMENT_AXES
+from quadgs.analyzer.identified_evidence import (
+    battery_evidence,
+    battery_lines,
+    plot_battery,
+    vibration_lines,
+)
 from quadgs.analyzer.model import Channel
 from quadgs.importers.table import FlightTable
 
@@ -405,6 +411,13 @@ class IdentifiedBasis:
             )
         return out
 
+    def plots(self, directory: str | Path) -> list[str]:
+        """Write the measured evidence beside the fit (``battery.png``) into ``directory``;
+        the file names written."""
+        evidence = battery_evidence(self.table, self.samples, self.lagged)
+        out = plot_battery(Path(directory), self.flight.name, self.table, evidence)
+        return [] if out is None else [Path(out).name]
+
     def diagnostics(self) -> dict[str, object]:
         """The identification's numbers for the JSON (``diagnostics["identified"]``)."""
         out: dict[str, object] = {"nominal": self.vehicle.describe()}
@@ -445,6 +458,9 @@ class IdentifiedBasis:
                 f"log's numbering): {shares}; {ranking}."
             )
         out += self._margin_notes()
+        evidence = battery_evidence(table, s, self.lagged)
+        out += battery_lines(evidence, s.voltage_v is not None)
+        out += vibration_lines(table, s.t_s[air])
         if "thrust_cmd_n" in table and table.vehicle.mass_kg:
             cmd = np.interp(s.t_s, table["thrust_cmd_n"].t_s, table["thrust_cmd_n"].values)
             measured = table.vehicle.mass_kg * s.thrust_mps2[air]

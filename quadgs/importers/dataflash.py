@@ -299,6 +299,16 @@ def to_flight_table(msgs: Messages) -> FlightTable:
         sp = np.radians(np.stack([m.values[c] for c in ("RDes", "PDes", "YDes")], axis=1))
         put("rates_sp_radps", m, sp, "RDes,PDes,YDes [deg/s] to rad/s")
 
+    if m := _col(msgs, "VIBE", "VibeX", "VibeY", "VibeZ"):
+        # Newer logs interleave one row per IMU: the first IMU's rows.
+        first = m.values["IMU"] == 0 if "IMU" in m.values else np.ones(len(m), bool)
+        vibe = np.stack([m.values[c] for c in ("VibeX", "VibeY", "VibeZ")], axis=1)
+        sub = MessageType(m.name, m.columns, m.formats, m.t_s[first], {})
+        put("vibration_mps2", sub, vibe[first].max(axis=1), "VibeX,VibeY,VibeZ (the largest)")
+        clips = [c for c in ("Clip0", "Clip1", "Clip2", "Clip") if c in m.values]
+        if clips:
+            count = np.sum([m.values[c].astype(float) for c in clips], axis=0)[first]
+            put("accel_clip", sub, count, "+".join(clips))
     for name in ("CURR", "BAT"):
         if m := _col(msgs, name, "Volt"):
             centi = m.fmt("Volt") in INTEGER_FORMATS

@@ -42,6 +42,8 @@ USED_TYPES = (
     "EV",
     "MODE",
     "ERR",
+    "VIBE",
+    "MSG",
 )
 _HEADER = 3
 #: Format characters of text fields.

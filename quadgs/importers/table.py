@@ -64,6 +64,8 @@ CHANNELS: tuple[ChannelSpec, ...] = (
     ChannelSpec("rates_radps", "rad/s", 3, "body rates p, q, r, body FRD"),
     ChannelSpec("rates_sp_radps", "rad/s", 3, "body rate setpoint p, q, r, body FRD"),
     ChannelSpec("accel_mps2", "m/s^2", 3, "specific force (accelerometer), body FRD"),
+    ChannelSpec("vibration_mps2", "m/s^2", 1, "accelerometer vibration level, the worst axis's"),
+    ChannelSpec("accel_clip", "-", 1, "accelerometer clipping events so far (cumulative)"),
     ChannelSpec("height_baro_m", "m", 1, "barometric height, up, above the log's reference"),
     ChannelSpec("height_range_m", "m", 1, "range finder distance to the floor"),
     ChannelSpec("height_mocap_m", "m", 1, "motion-capture height, up, above its origin"),

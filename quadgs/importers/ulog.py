@@ -44,6 +44,7 @@ TOPICS = (
     "vehicle_land_detected",
     "vehicle_status",
     "vtol_vehicle_status",
+    "vehicle_imu_status",
 )
 #: PX4's vehicle_status.nav_state values (msg/vehicle_status.msg).
 NAV_STATES: Mapping[int, str] = {
@@ -330,6 +331,13 @@ def read_ulog(path: str | os.PathLike, progress: Progress | None = None) -> Flig
         ):
             b.add(channel, esc, "esc_status", _vec(*[f"esc[{i}].{field}" for i in range(n_esc)]))
 
+    imu_status = _first(log, "vehicle_imu_status")
+    b.add("vibration_mps2", imu_status, "vehicle_imu_status", _vec("accel_vibration_metric"))
+    if imu_status is not None and "accel_clipping[0]" in imu_status:
+        clip = sum(imu_status[f"accel_clipping[{i}]"].astype(float) for i in range(3))
+        b.series["accel_clip"] = Series(
+            b.t(imu_status), clip, "vehicle_imu_status.accel_clipping[0..2] summed"
+        )
     ac = _first(log, "actuator_controls_0")
     b.add("collective_cmd", ac, "actuator_controls_0", _vec("control[3]"))
     b.add("moment_cmd", ac, "actuator_controls_0", _vec("control[0]", "control[1]", "control[2]"))

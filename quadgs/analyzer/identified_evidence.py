@@ -1,0 +1,323 @@
+"""What a real vehicle's log shows of its battery and its vibration, stated beside the fit of
+:mod:`quadgs.analyzer.identified_basis` with its number and drawn as ``battery.png``.
+
+These are measurements, not fitted effects: each holds whatever the identified model says,
+and each is left out when the log cannot show it.
+
+- The pack's internal resistance: the voltage's fast swings against the current's (each
+  with its 30 s moving mean removed, so the slow drain does not count) [ohm].
+- Thrust per command as the pack drains: the mean specific thrust over the mean
+  ``sum(u_lag^2)`` in 10 s bins of airborne flight. The mean of the specific thrust over a
+  bin depends only on the vertical speed at its ends, so it stays exact where the specific
+  thrust comes from a noisy height differentiated twice. Compared between the first and the
+  last fifth of the airborne time, beside the voltage under load and what ``(V/V_0)^2``
+  predicts.
+- Vibration: the accelerometer's vibration level and its clipping, where the log has them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.ndimage import uniform_filter1d
+
+from quadgs.analyzer.identified import Samples
+from quadgs.importers.table import FlightTable
+
+#: Width [s] of the moving mean removed before the voltage is regressed on the current.
+DETREND_S = 30.0
+#: Least spread [A] of the detrended current for a resistance to be measured.
+CURRENT_SPREAD_A = 1.0
+#: Correlation of voltage and current (negative) at least this strong for the resistance.
+RESISTANCE_CORRELATION = 0.5
+#: Width [s] of the bins of thrust per command.
+BIN_S = 10.0
+#: Share of a bin's samples that must be airborne.
+BIN_AIRBORNE = 0.8
+#: Fewest bins (so fewest seconds of flight / BIN_S) for a trend.
+MIN_BINS = 5
+#: Mean speeds [m/s] of the first and last fifth further apart than this are said: forward
+#: flight lifts more per command (translational lift) and changes the trend.
+SPEED_APART_MPS = 1.0
+#: Mean tilts [deg] of the first and last fifth further apart than this are said (the
+#: sign of forward flight where the log has no velocity).
+TILT_APART_DEG = 5.0
+#: Below this height [m] the floor lifts too (ground effect).
+NEAR_FLOOR_M = 1.5
+#: ArduPilot's guide to its VIBE levels [m/s^2]: below the first acceptable, above the
+#: second nearly always a problem for altitude and position hold.
+VIBE_ACCEPTABLE_MPS2 = 30.0
+VIBE_PROBLEM_MPS2 = 60.0
+
+
+@dataclass(frozen=True)
+class BatteryEvidence:
+    """The battery and the thrust per command over a flight.
+
+    Attributes
+    ----------
+    resistance_ohm : float or None
+        Internal resistance of the pack and its wiring [ohm], or None when the log cannot
+        show it (no current, too little change in current, no clear relation).
+    correlation : float
+        Correlation of the detrended voltage and current (NaN without a current).
+    bin_t_s, bin_gain, bin_v, bin_speed_mps, bin_height_m, bin_tilt_deg : numpy.ndarray
+        Per 10 s bin: mid time [s], specific thrust per unit of ``sum(u_lag^2)`` [m/s^2],
+        mean voltage [V] (NaN without a voltage), horizontal speed [m/s] (0 without a
+        velocity), height [m] (NaN without one), tilt [deg].
+    height_source : str
+        Where the heights came from.
+    first, last : numpy.ndarray
+        bool per bin: the first and the last fifth of the bins.
+    """
+
+    resistance_ohm: float | None
+    correlation: float
+    bin_t_s: np.ndarray
+    bin_gain: np.ndarray
+    bin_v: np.ndarray
+    bin_speed_mps: np.ndarray
+    bin_height_m: np.ndarray
+    bin_tilt_deg: np.ndarray
+    height_source: str
+    first: np.ndarray
+    last: np.ndarray
+
+
+def battery_evidence(table: FlightTable, s: Samples, lagged: np.ndarray) -> BatteryEvidence:
+    """Measure the pack's resistance and the thrust per command's trend.
+
+    Parameters
+    ----------
+    table : FlightTable
+    s : Samples
+        The flight on the motor command's time base.
+    lagged : numpy.ndarray
+        ``(n, M)`` lagged squared motor commands of the identified model.
+
+    Returns
+    -------
+    BatteryEvidence
+    """
+    resistance, corr = _resistance(table)
+    dt = float(np.median(np.diff(s.t_s)))
+    per_bin = max(1, round(BIN_S / dt))
+    S = lagged.sum(axis=1)
+    rows: list[tuple[float, ...]] = []
+    for a in range(0, s.n - per_bin + 1, per_bin):
+        sl = slice(a, a + per_bin)
+        air = s.airborne[sl]
+        if air.mean() < BIN_AIRBORNE:
+            continue
+        gain = float(np.mean(s.thrust_mps2[sl][air]) / np.mean(S[sl][air]))
+        volt = float(np.mean(s.voltage_v[sl][air])) if s.voltage_v is not None else np.nan
+        height = s.height_m[sl][air]
+        rows.append(
+            (
+                float(np.mean(s.t_s[sl])),
+                gain,
+                volt,
+                float(np.mean(s.speed_mps[sl][air])),
+                float(np.nanmean(height)) if np.isfinite(height).any() else np.nan,
+                float(np.mean(s.tilt_deg[sl][air])),
+            )
+        )
+    cols = np.array(rows, float).reshape(-1, 6).T
+    n = cols.shape[1]
+    fifth = max(1, n // 5)
+    idx = np.arange(n)
+    return BatteryEvidence(
+        resistance,
+        corr,
+        *cols,
+        height_source=s.sources.get("height", "no height"),
+        first=idx < fifth,
+        last=idx >= n - fifth,
+    )
+
+
+def _resistance(table: FlightTable) -> tuple[float | None, float]:
+    if "battery_v" not in table or "battery_a" not in table:
+        return None, float("nan")
+    v, a = table["battery_v"], table["battery_a"]
+    t = v.t_s
+    volt = np.asarray(v.values, float)
+    amp = np.interp(t, a.t_s, np.asarray(a.values, float))
+    ok = np.isfinite(volt) & np.isfinite(amp) & (volt > 0) & (amp >= 0)
+    if ok.sum() < 20:
+        return None, float("nan")
+    t, volt, amp = t[ok], volt[ok], amp[ok]
+    width = max(3, round(DETREND_S * v.rate_hz)) if np.isfinite(v.rate_hz) else 3
+    dv = volt - uniform_filter1d(volt, width, mode="nearest")
+    di = amp - uniform_filter1d(amp, width, mode="nearest")
+    if np.std(di) < CURRENT_SPREAD_A:
+        return None, float("nan")
+    corr = float(np.corrcoef(dv, di)[0, 1])
+    slope = float(np.dot(dv, di) / np.dot(di, di))
+    if corr > -RESISTANCE_CORRELATION or slope >= 0:
+        return None, corr
+    return -slope, corr
+
+
+def battery_lines(ev: BatteryEvidence, has_voltage: bool) -> list[str]:
+    """The evidence in words: resistance, then the trend with its caveats."""
+    out = []
+    if ev.resistance_ohm is not None:
+        out.append(
+            f"Battery under load: the voltage drops {1000 * ev.resistance_ohm:.0f} mV per A "
+            f"drawn (internal resistance of the pack and wiring about "
+            f"{1000 * ev.resistance_ohm:.0f} mOhm; correlation {ev.correlation:.2f} of the "
+            f"voltage's and the current's swings about their {DETREND_S:g} s means)."
+        )
+    if len(ev.bin_gain) < MIN_BINS:
+        return out
+    g0, g1 = float(np.mean(ev.bin_gain[ev.first])), float(np.mean(ev.bin_gain[ev.last]))
+    change = 100 * (g1 / g0 - 1)
+    text = (
+        f"Thrust per command {'fell' if change < 0 else 'rose'} {abs(change):.1f} % from the "
+        f"first to the last fifth of the airborne time ({g0:.3g} to {g1:.3g} m/s^2 per unit of "
+        f"sum(u^2), {BIN_S:g} s means)"
+    )
+    if has_voltage and np.isfinite(ev.bin_v).all():
+        v0, v1 = float(np.mean(ev.bin_v[ev.first])), float(np.mean(ev.bin_v[ev.last]))
+        predicted = 100 * ((v1 / v0) ** 2 - 1)
+        text += (
+            f", while the voltage under load went from {v0:.2f} to {v1:.2f} V "
+            f"(thrust going with (V/V0)^2 would change {predicted:+.1f} %)"
+        )
+    caveats = []
+    s0, s1 = float(np.mean(ev.bin_speed_mps[ev.first])), float(np.mean(ev.bin_speed_mps[ev.last]))
+    if abs(s1 - s0) > SPEED_APART_MPS:
+        caveats.append(
+            f"the vehicle flew at {s0:.1f} m/s in the first fifth and {s1:.1f} m/s in the "
+            "last, and forward flight changes the thrust per command too"
+        )
+    a0, a1 = float(np.mean(ev.bin_tilt_deg[ev.first])), float(np.mean(ev.bin_tilt_deg[ev.last]))
+    if abs(a1 - a0) > TILT_APART_DEG:
+        caveats.append(
+            f"it flew tilted {a0:.0f} deg in the first fifth and {a1:.0f} deg in the last "
+            "(forward flight), which changes the thrust per command too"
+        )
+    h0, h1 = float(np.mean(ev.bin_height_m[ev.first])), float(np.mean(ev.bin_height_m[ev.last]))
+    if np.isfinite([h0, h1]).all() and min(h0, h1) < NEAR_FLOOR_M < max(h0, h1):
+        caveats.append(
+            f"it flew at {h0:.1f} m in the first fifth and {h1:.1f} m in the last (from "
+            f"{ev.height_source}), and the floor lifts more below about {NEAR_FLOOR_M:g} m"
+        )
+    out.append(text + (": but " + "; ".join(caveats) if caveats else "") + ".")
+    return out
+
+
+def vibration_lines(table: FlightTable, airborne_t_s: np.ndarray) -> list[str]:
+    """The accelerometer's vibration and clipping over the airborne samples' times."""
+    out = []
+    if airborne_t_s.size == 0:
+        return out
+    lo, hi = float(airborne_t_s[0]), float(airborne_t_s[-1])
+    if "vibration_mps2" in table:
+        s = table["vibration_mps2"]
+        vib = np.asarray(s.between(lo, hi), float)
+        vib = vib[np.isfinite(vib)]
+        if vib.size:
+            median, top = float(np.median(vib)), float(np.percentile(vib, 99))
+            text = (
+                f"Vibration (from {s.source}): median {median:.3g} m/s^2, "
+                f"{top:.3g} at the 99th percentile, while airborne"
+            )
+            if table.kind.startswith("ardupilot"):
+                # The typical level, as the guide's levels are read off a flight's plot.
+                verdict = (
+                    "acceptable"
+                    if median < VIBE_ACCEPTABLE_MPS2
+                    else "high enough to upset altitude and position hold"
+                    if median < VIBE_PROBLEM_MPS2
+                    else "nearly always a problem for altitude and position hold"
+                )
+                text += (
+                    f" (the median {verdict} by ArduPilot's guide: below "
+                    f"{VIBE_ACCEPTABLE_MPS2:g} m/s^2 acceptable, above {VIBE_PROBLEM_MPS2:g} "
+                    "nearly always a problem)"
+                )
+            out.append(text + ".")
+    if "accel_clip" in table:
+        s = table["accel_clip"]
+        counts = np.asarray(s.values, float)
+        inside = (s.t_s >= lo) & (s.t_s <= hi)
+        if inside.any():
+            before = counts[s.t_s < lo]
+            start = float(before[-1]) if before.size else float(counts[inside][0])
+            clipped = int(np.nanmax(counts[inside]) - start)
+            out.append(
+                f"The accelerometer clipped {clipped} times while airborne (from {s.source})"
+                + (
+                    ": it hit its range limit, so the specific force there is wrong and "
+                    "the estimator's height and attitude suffer."
+                    if clipped > 0
+                    else "."
+                )
+            )
+    return out
+
+
+def plot_battery(directory: Path, name: str, table: FlightTable, ev: BatteryEvidence) -> str | None:
+    """Write ``battery.png``: voltage and current, their swings, thrust per command per bin;
+    its path, or None when the log shows none of them."""
+    if len(ev.bin_gain) < MIN_BINS and "battery_v" not in table:
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    directory.mkdir(parents=True, exist_ok=True)
+    fig, axes = plt.subplots(3, 1, figsize=(9, 8))
+    ax = axes[0]
+    if "battery_v" in table:
+        v = table["battery_v"]
+        ax.plot(v.t_s, v.values, lw=0.8, color="tab:blue")
+        ax.set_ylabel("voltage [V]", color="tab:blue")
+        if "battery_a" in table:
+            a = table["battery_a"]
+            twin = ax.twinx()
+            twin.plot(a.t_s, a.values, lw=0.8, color="tab:red")
+            twin.set_ylabel("current [A]", color="tab:red")
+    ax.set_xlabel("time [s]")
+    ax.set_title(f"{name}: the battery and the thrust per command")
+    ax = axes[1]
+    if "battery_v" in table and "battery_a" in table:
+        v, a = table["battery_v"], table["battery_a"]
+        width = max(3, round(DETREND_S * v.rate_hz)) if np.isfinite(v.rate_hz) else 3
+        volt = np.asarray(v.values, float)
+        amp = np.interp(v.t_s, a.t_s, np.asarray(a.values, float))
+        dv = volt - uniform_filter1d(volt, width, mode="nearest")
+        di = amp - uniform_filter1d(amp, width, mode="nearest")
+        ax.plot(di, dv, ".", ms=3, alpha=0.5)
+        if ev.resistance_ohm is not None:
+            x = np.array([di.min(), di.max()])
+            ax.plot(
+                x,
+                -ev.resistance_ohm * x,
+                "k-",
+                lw=1.2,
+                label=f"{1000 * ev.resistance_ohm:.0f} mOhm",
+            )
+            ax.legend(fontsize=8)
+    ax.set_xlabel(f"current about its {DETREND_S:g} s mean [A]")
+    ax.set_ylabel("voltage about\nits mean [V]")
+    ax = axes[2]
+    if len(ev.bin_gain):
+        ax.plot(ev.bin_t_s, ev.bin_gain, "o-", ms=4, label=f"measured ({BIN_S:g} s means)")
+        if np.isfinite(ev.bin_v).all() and ev.first.any():
+            g0 = float(np.mean(ev.bin_gain[ev.first]))
+            v0 = float(np.mean(ev.bin_v[ev.first]))
+            ax.plot(ev.bin_t_s, g0 * (ev.bin_v / v0) ** 2, "k--", lw=1, label="going with (V/V0)^2")
+        ax.legend(fontsize=8)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("specific thrust per\nsum(u^2) [m/s^2]")
+    fig.tight_layout()
+    out = directory / "battery.png"
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return str(out)

@@ -1,0 +1,104 @@
+"""What the identified analysis measures beside its fit, on ArduCopter binary logs written
+here: the pack's internal resistance from the voltage's swings against the current's, the
+thrust per command falling as the pack drains (and the caveat when the vehicle flew
+differently at the end), and the accelerometer's vibration and clipping from VIBE."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from quadgs.analyzer.core import analyze
+from quadgs.importers.dataflash_encode import MessageFormat, encode_fmt, encode_message
+
+PARM = MessageFormat(64, "PARM", "QNf", ("TimeUS", "Name", "Value"))
+CTUN = MessageFormat(65, "CTUN", "Qfff", ("TimeUS", "ThI", "ThO", "BAlt"))
+RCOU = MessageFormat(66, "RCOU", "QHHHH", ("TimeUS", "C1", "C2", "C3", "C4"))
+ATT = MessageFormat(
+    67, "ATT", "Qcccccc", ("TimeUS", "DesRoll", "Roll", "DesPitch", "Pitch", "DesYaw", "Yaw")
+)
+BAT = MessageFormat(68, "BAT", "Qff", ("TimeUS", "Volt", "Curr"))
+VIBE = MessageFormat(69, "VIBE", "QfffI", ("TimeUS", "VibeX", "VibeY", "VibeZ", "Clip0"))
+RATE_HZ = 25.0
+SPAN_S = 140.0
+#: The made-up pack: internal resistance [ohm], and how much thrust per command it loses.
+R_OHM = 0.05
+LOSS = 0.12
+
+
+def _height(t: float) -> float:
+    return float(np.interp(t, [0, 5, 10, 130, 135, SPAN_S], [0, 0, 3, 3, 0, 0]))
+
+
+def _write(path, current: bool = True, vibe_z=lambda t: 12.0, clip_at_s=None, height=_height):
+    """A 140 s hover at 3 m: thrust per command falls linearly by LOSS over the hover, so the
+    command rises as 1/sqrt(1 - loss); the current swings 4 A with a 12 s period."""
+    out = [encode_fmt(f) for f in (PARM, CTUN, RCOU, ATT, BAT, VIBE)]
+    for name, value in (("FRAME_CLASS", 1), ("FRAME_TYPE", 1), ("MOT_PWM_MIN", 1000.0)):
+        out.append(encode_message(PARM, [0, name, value]))
+    out.append(encode_message(PARM, [0, "MOT_PWM_MAX", 2000.0]))
+    clips = 0
+    for t in np.arange(0.0, SPAN_S, 1.0 / RATE_HZ):
+        t_us = 1_000_000 + round(t * 1e6)
+        h = height(t)
+        loss = LOSS * np.clip((t - 10.0) / 120.0, 0.0, 1.0)
+        u = 0.5 / np.sqrt(1.0 - loss) if h > 0 else 0.1
+        out.append(encode_message(CTUN, [t_us, u, u, h]))
+        pwm = round(1000 + 1000 * u)
+        out.append(encode_message(RCOU, [t_us, pwm, pwm, pwm, pwm]))
+        roll = 2.0 * np.sin(0.7 * t) if h > 0 else 0.0
+        out.append(encode_message(ATT, [t_us, roll, roll, 0.0, 0.0, 10.0, 10.0]))
+        if round(t * RATE_HZ) % 5 == 0:
+            amp = (20.0 + 4.0 * np.sin(2 * np.pi * t / 12.0)) if h > 0 else 0.5
+            volt = 12.4 - 0.8 * t / SPAN_S - R_OHM * amp
+            out.append(encode_message(BAT, [t_us, volt, amp if current else 0.0]))
+            if clip_at_s is not None and abs(t - clip_at_s) < 0.1:
+                clips += 3
+            out.append(encode_message(VIBE, [t_us, 5.0, 6.0, vibe_z(t), clips]))
+    path.write_bytes(b"".join(out))
+    return path
+
+
+def _line(notes: list[str], start: str) -> str:
+    found = [n for n in notes if n.startswith(start)]
+    assert len(found) == 1, notes
+    return found[0]
+
+
+def test_resistance_and_thrust_per_command_as_the_pack_drains(tmp_path):
+    result = analyze(_write(tmp_path / "drain.bin"), report_dir=tmp_path / "report")
+    battery = _line(result.notes, "Battery under load")
+    resistance_mohm = float(battery.split("drops ")[1].split(" mV")[0])
+    assert resistance_mohm == pytest.approx(1000 * R_OHM, rel=0.1)
+    trend = _line(result.notes, "Thrust per command fell")
+    fell = float(trend.split("fell ")[1].split(" %")[0])
+    # Means of the first and last fifth of a linear loss of 12 %: about 2/3 of it apart.
+    assert 6.0 < fell < 11.0
+    assert "but" not in trend  # the same hover throughout: no caveat
+    assert "battery.png" in result.report_files
+    assert (tmp_path / "report" / "battery.png").stat().st_size > 10_000
+
+
+def test_no_resistance_without_current_and_a_caveat_for_a_change_of_height(tmp_path):
+    # The last fifth flown at 1 m, the first at 3 m: the floor's lift is named beside the
+    # trend; a log whose current reads 0 gives no resistance.
+    def low_late(t: float) -> float:
+        return float(np.interp(t, [0, 5, 10, 100, 105, 130, 135, SPAN_S], [0, 0, 3, 3, 1, 1, 0, 0]))
+
+    notes = analyze(_write(tmp_path / "low.bin", current=False, height=low_late)).notes
+    assert not any(n.startswith("Battery under load") for n in notes)
+    trend = _line(notes, "Thrust per command")
+    assert "but it flew at 3.0 m in the first fifth and 1.0 m in the last" in trend
+
+
+def test_vibration_and_clipping_from_vibe(tmp_path):
+    quiet = analyze(_write(tmp_path / "quiet.bin")).notes
+    assert "the median acceptable by ArduPilot's guide" in _line(quiet, "Vibration")
+    assert _line(quiet, "The accelerometer clipped").startswith("The accelerometer clipped 0 ")
+    shaky = analyze(
+        _write(tmp_path / "shaky.bin", vibe_z=lambda t: 45.0 + 20 * np.sin(t), clip_at_s=60.0)
+    ).notes
+    vibration = _line(shaky, "Vibration")
+    assert "high enough to upset altitude and position hold" in vibration
+    assert "median 45" in vibration
+    assert _line(shaky, "The accelerometer clipped").startswith("The accelerometer clipped 3 ")
