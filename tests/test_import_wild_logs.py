@@ -22,6 +22,7 @@ RCOU = MessageFormat(66, "RCOU", "QHHHH", ("TimeUS", "C1", "C2", "C3", "C4"))
 ATT = MessageFormat(
     67, "ATT", "Qcccccc", ("TimeUS", "DesRoll", "Roll", "DesPitch", "Pitch", "DesYaw", "Yaw")
 )
+GPS = MessageFormat(70, "GPS", "QBLLf", ("TimeUS", "Status", "Lat", "Lng", "RelAlt"))
 RATE_HZ = 50.0
 
 
@@ -88,19 +89,25 @@ def test_a_fixed_wing_and_a_simulated_flight_are_said(tmp_path):
     assert not any("simulation" in w for w in quad.warnings)
 
 
-def _bin_flight(path, params, pwm_us, n_s: float = 30.0):
-    """An ArduCopter binary log: a hop to 1.5 m from 5 to 24 s; ``pwm_us(t)`` gives the four
-    RCOU outputs [us]."""
-    out = [encode_fmt(f) for f in (PARM, CTUN, RCOU, ATT)]
+def _hop(t: float) -> float:
+    return float(np.interp(t, [0, 5, 8, 20, 24, 30], [0, 0, 1.5, 1.5, 0, 0]))
+
+
+def _bin_flight(path, params, pwm_us, n_s: float = 30.0, height=_hop, gps_alt=None):
+    """An ArduCopter binary log: by default a hop to 1.5 m from 5 to 24 s; ``pwm_us(t, h)``
+    gives the four RCOU outputs [us], ``gps_alt(t)`` a GPS altitude [m] at 5 Hz."""
+    out = [encode_fmt(f) for f in (PARM, CTUN, RCOU, ATT, GPS)]
     out += [encode_message(PARM, [0, name, value]) for name, value in params.items()]
-    for t in np.arange(0.0, n_s, 1.0 / RATE_HZ):
+    for k, t in enumerate(np.arange(0.0, n_s, 1.0 / RATE_HZ)):
         t_us = 2_000_000 + round(t * 1e6)
-        h = float(np.interp(t, [0, 5, 8, 20, 24, 30], [0, 0, 1.5, 1.5, 0, 0]))
+        h = height(t)
         throttle = 0.45 if h > 0 else 0.1
         out.append(encode_message(CTUN, [t_us, throttle, throttle, h]))
         out.append(encode_message(RCOU, [t_us, *pwm_us(t, h)]))
         roll = 3.0 * np.sin(t) if h > 0 else 0.0
         out.append(encode_message(ATT, [t_us, roll, roll, 0.0, 0.0, 45.0, 45.0]))
+        if gps_alt is not None and k % 10 == 0:
+            out.append(encode_message(GPS, [t_us, 3, 47.397742, 8.545594, gps_alt(t)]))
     path.write_bytes(b"".join(out))
     return path
 
@@ -150,3 +157,61 @@ def test_a_motor_pinned_at_mot_spin_max_runs_flat_out(tmp_path):
     flat = [n for n in analyze(tmp_path / "spin.bin").notes if "ran flat out" in n]
     assert len(flat) == 1 and "its top (0.95 of the output range: MOT_SPIN_MAX)" in flat[0]
     assert "(motor 1 6.0 s;" in flat[0]
+
+
+def test_a_gps_altitude_is_trusted_less_than_the_barometer(tmp_path):
+    # A bench test (the LogAnalyzer's nan.log): the motors run on the ground, the barometer
+    # stays within decimetres, the GPS altitude sinks 50 m. Not a flight.
+    def bench(t: float, h: float) -> list[int]:
+        return [1300 if 15 < t < 25 else 1100] * 4
+
+    path = _bin_flight(
+        tmp_path / "bench.bin",
+        {"FRAME_CLASS": 1, "FRAME_TYPE": 1},
+        bench,
+        height=lambda t: 0.1 * np.sin(3 * t),
+        gps_alt=lambda t: -50.0 * t / 30.0,
+    )
+    table = import_log(path)
+    assert table["position_ned_m"].source.startswith("GPS.")
+    result = analyze(path)
+    assert "Flight (from height_baro_m): never airborne." in result.context
+    assert result.airborne_s == 0 and not result.findings
+
+
+@pytest.mark.parametrize(
+    ("motors_at_end", "words"),
+    [
+        (True, "after the log ends (it stops 1.5 m up with the motors running"),
+        (False, "not seen in the height (it ends 1.5 m up by height_baro_m, but the motors stop"),
+    ],
+)
+def test_a_log_that_ends_up_high(tmp_path, motors_at_end, words):
+    # The LogAnalyzer's tradheli_brownout stops 3.8 m up with its rotor running; its
+    # underpowered log ends 5 m up by a drifting barometer after the motors stopped.
+    def pwm(t: float, h: float) -> list[int]:
+        return [1450] * 4 if t > 5 and (motors_at_end or t < 27) else [1100] * 4
+
+    def climb(t: float) -> float:
+        return float(np.interp(t, [0, 5, 8, 30], [0, 0, 1.5, 1.5]))
+
+    path = _bin_flight(tmp_path / "end.bin", {"FRAME_CLASS": 1}, pwm, height=climb)
+    flight = [line for line in analyze(path).context if line.startswith("Flight")]
+    assert words in flight[0]
+
+
+def test_a_lag_at_the_longest_tried_is_not_called_the_rotors(tmp_path):
+    # PX4's v1.9 log has its motor command at 9.6 Hz: the longest lag tried wins by
+    # smoothing, and says nothing of the rotors.
+    from dataclasses import replace
+
+    from quadgs.analyzer.identified import LAG_GRID_S, identify
+
+    s = samples_of(import_log(_bin_flight(tmp_path / "hop.bin", {"FRAME_CLASS": 1}, _hover_pwm)))
+    vehicle = identify(s, None, "a test")
+    coarse = replace(vehicle, lag_s=max(LAG_GRID_S), command_interval_s=0.104)
+    assert "rotor lag not resolved (the longest tried, 100 ms, fits best; the motor " in (
+        coarse.describe()
+    )
+    assert "logged every 104 ms" in coarse.describe()
+    assert "rotor lag 30 ms;" in replace(vehicle, lag_s=0.03).describe()

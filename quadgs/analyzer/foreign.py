@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from quadgs.analyzer.result import AnalysisResult
-from quadgs.importers.phases import Phases, locate_phases
+from quadgs.importers.phases import REST_COMMAND, Phases, locate_phases, motor_command
 from quadgs.importers.table import CHANNEL_SPECS, FlightTable
 
 #: Channels whose mean at each hover the summary reports: name, label, format.
@@ -76,7 +76,7 @@ class ImportedLog:
             takeoff = (
                 "before the log starts" if ph.takeoff_s is None else f"at {ph.takeoff_s:.1f} s"
             )
-            landing = "after the log ends" if ph.landing_s is None else f"at {ph.landing_s:.1f} s"
+            landing = f"at {ph.landing_s:.1f} s" if ph.landing_s is not None else self._log_end()
             lines.append(
                 f"Flight (from {ph.height_source}): take-off {takeoff}, landing {landing}, "
                 f"{ph.airborne_s:.0f} s airborne."
@@ -87,6 +87,23 @@ class ImportedLog:
         lines.append("Has: " + ", ".join(table.series))
         lines.append("Lacks: " + (", ".join(table.lacks) or "nothing"))
         return lines
+
+    def _log_end(self) -> str:
+        """Words for a log whose height never comes down: stopped in the air with the motors
+        running, or a height that drifted while the motors stopped."""
+        ph = self.phases
+        last_m = float(ph.height_m[-1])
+        command = motor_command(self.table)
+        if command is not None and command[1][-1] <= REST_COMMAND:
+            stopped = command[0][np.flatnonzero(command[1] > REST_COMMAND)[-1]]
+            return (
+                f"not seen in the height (it ends {last_m:.1f} m up by {ph.height_source}, but "
+                f"the motors stop at {stopped:.1f} s: the height drifted)"
+            )
+        return (
+            f"after the log ends (it stops {last_m:.1f} m up with the motors running: the "
+            "logger lost power or was stopped in flight)"
+        )
 
     def to_json(self) -> dict[str, object]:
         """``diagnostics["import"]``: the table's channels, the vehicle, the phases."""

@@ -20,7 +20,7 @@ import numpy as np
 from scipy.signal import lfilter
 
 from quadgs.analyzer.errors import AnalysisError
-from quadgs.importers.phases import REST_COMMAND, untrusted_range_finder
+from quadgs.importers.phases import REST_COMMAND, height_order, untrusted_range_finder
 from quadgs.importers.table import CHANNEL_SPECS, FlightTable
 from quadgs.simulator.multirotor import FRAME_OF_MOTORS, frame_geometry
 
@@ -290,7 +290,9 @@ def samples_of(table: FlightTable) -> Samples:
     bad_range = untrusted_range_finder(table)
     if bad_range:
         warnings.append(bad_range)
-    for name in ("height_range_m", "height_mocap_m", "position_ned_m", "height_baro_m"):
+    trust = height_order(table)
+    # The range finder first: near the floor, where the height matters most, it is exact.
+    for name in ["height_range_m", *(n for n in trust if n != "height_range_m")]:
         h = _on(table, name, t) if not (name == "height_range_m" and bad_range) else None
         if h is None:
             continue
@@ -462,6 +464,8 @@ class IdentifiedVehicle:
         Battery voltage at take-off [V] (``None`` without a voltage channel).
     source : str
         What it was identified from (this flight's training part, or a reference flight).
+    command_interval_s : float
+        Median interval [s] of the logged motor command.
     """
 
     motor_count: int
@@ -472,6 +476,7 @@ class IdentifiedVehicle:
     attitude_gain: np.ndarray
     start_voltage_v: float | None
     source: str
+    command_interval_s: float = 0.0
 
     kind = "identified from data"
     main_channels = ("thrust", "fx", "fy")
@@ -504,9 +509,18 @@ class IdentifiedVehicle:
                 "attitude response not identified (no rates, no motor positions, or rates "
                 "that do not follow the commanded moments)"
             )
+        lag = f"rotor lag {1000 * self.lag_s:.0f} ms"
+        if self.lag_s >= max(LAG_GRID_S):
+            # The longest lag smooths most: on a coarse or noisy log it wins by smoothing
+            # the noise, not by describing the rotors.
+            lag = (
+                f"rotor lag not resolved (the longest tried, {1000 * self.lag_s:.0f} ms, fits "
+                f"best; the motor command is logged every {1000 * self.command_interval_s:.0f}"
+                " ms)"
+            )
         return (
-            f"Nominal model identified from {self.source}: {motors}; rotor lag "
-            f"{1000 * self.lag_s:.0f} ms; hover at a mean command of {self.hover_command:.3f}; "
+            f"Nominal model identified from {self.source}: {motors}; {lag}; hover at a mean "
+            f"command of {self.hover_command:.3f}; "
             f"specific thrust {self.thrust_gain_mps2:.4g} m/s^2 per unit of sum(u^2); "
             f"{attitude}; every motor assumed equal."
         )
@@ -564,6 +578,7 @@ def identify(samples: Samples, geometry: Geometry | None, source: str) -> Identi
         attitude_gain=gain,
         start_voltage_v=v0,
         source=source,
+        command_interval_s=dt,
     )
 
 

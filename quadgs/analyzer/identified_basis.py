@@ -27,6 +27,7 @@ from scipy.ndimage import uniform_filter1d
 
 from quadgs.analyzer.flight import REGIMES
 from quadgs.analyzer.identified import (
+    CONTACT_MARGIN_S,
     LOST_CONTROL_DEG,
     IdentifiedVehicle,
     Samples,
@@ -176,8 +177,13 @@ class IdentifiedBasis:
             )
         elif geometry is not None and geometry.source.startswith("assumed"):
             warnings.append(f"motor positions {geometry.source}")
+        dt = float(np.median(np.diff(s.t_s)))
         self.vehicle: IdentifiedVehicle = identify(
-            s, geometry, "this flight (its airborne samples)"
+            s,
+            geometry,
+            # Fewer seconds than the located flight's: the contact margins are left out.
+            f"this flight ({s.airborne.sum() * dt:.0f} s of airborne samples, "
+            f"{CONTACT_MARGIN_S:g} s clear of each take-off and touch-down)",
         )
         self.reference_vehicle: IdentifiedVehicle | None = None
         if self.reference is not None:

@@ -146,8 +146,8 @@ def _flight_span_s(table: FlightTable) -> tuple[float, float]:
     return lo, hi
 
 
-def _command(table: FlightTable) -> tuple[np.ndarray, np.ndarray] | None:
-    """Times [s] and mean command [0-1] of the motors (or the collective)."""
+def motor_command(table: FlightTable) -> tuple[np.ndarray, np.ndarray] | None:
+    """Times [s] and mean command [0-1] of the motors (or the collective), or None."""
     for name in ("motor_cmd", "collective_cmd"):
         if name in table:
             series = table[name]
@@ -159,7 +159,7 @@ def _command(table: FlightTable) -> tuple[np.ndarray, np.ndarray] | None:
 def untrusted_range_finder(table: FlightTable) -> str:
     """Why the log's range finder cannot give the height ("" when it can): it reads higher
     with the motors at rest, on the ground, than under power, in the air."""
-    command = _command(table)
+    command = motor_command(table)
     if "height_range_m" not in table or command is None:
         return ""
     series = table["height_range_m"]
@@ -179,13 +179,27 @@ def untrusted_range_finder(table: FlightTable) -> str:
     )
 
 
+def height_order(table: FlightTable) -> list[str]:
+    """The height channels in order of trust for this log: :data:`HEIGHT_SOURCES`, with a
+    position that is a GPS receiver's own altitude (ArduPilot's GPS rows, no estimator
+    behind it) moved after the barometer: its altitude wanders by metres where the
+    barometer's wanders by decimetres (a bench test's GPS sank 55 m while its barometer
+    stayed within 0.2 m)."""
+    names = [name for name, _, _ in HEIGHT_SOURCES]
+    if "position_ned_m" in table and table["position_ned_m"].source.startswith("GPS."):
+        names.remove("position_ned_m")
+        names.append("position_ned_m")
+    return names
+
+
 def _height_source(table: FlightTable) -> tuple[tuple[str, float, float] | None, str]:
-    """The first of :data:`HEIGHT_SOURCES` the log has over the whole flight, or None and
-    why none is."""
+    """The first height of :func:`height_order` the log has over the whole flight, or None
+    and why none is."""
     lo, hi = _flight_span_s(table)
     short = []
     bad_range = untrusted_range_finder(table)
-    for name, sign, margin in HEIGHT_SOURCES:
+    by_name = {name: (name, sign, margin) for name, sign, margin in HEIGHT_SOURCES}
+    for name, sign, margin in (by_name[n] for n in height_order(table)):
         if name not in table or (name == "height_range_m" and bad_range):
             continue
         series = table[name]
