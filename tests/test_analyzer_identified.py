@@ -108,6 +108,13 @@ def test_the_px4_logs_unequally_loaded_motors_are_seen_but_not_called_a_fault():
     assert result.findings == []
     assert result.nominal.motor_count == 4
     assert result.nominal.hover_command == pytest.approx(0.54, abs=0.03)
+    # Not one weak motor but the two spin directions loaded apart: the commands squared and
+    # the ESCs' own speeds squared agree on about 10 % (a yaw trim).
+    balance = next(n for n in result.notes if n.startswith("From the motors' shares"))
+    assert "the counter-clockwise rotors make 10.6 % less thrust" in balance
+    assert "(the ESCs' speeds squared say 10.5 % less)" in balance and "a yaw trim" in balance
+    escs = next(n for n in result.notes if n.startswith("The ESCs measured"))
+    assert "speed [2245, 2393, 2382, 2519] rpm (motor 4 +5.6 % over the mean)" in escs
 
 
 @needs_reallogs

@@ -30,7 +30,14 @@ def _height(t: float) -> float:
     return float(np.interp(t, [0, 5, 10, 130, 135, SPAN_S], [0, 0, 3, 3, 0, 0]))
 
 
-def _write(path, current: bool = True, vibe_z=lambda t: 12.0, clip_at_s=None, height=_height):
+def _write(
+    path,
+    current: bool = True,
+    vibe_z=lambda t: 12.0,
+    clip_at_s=None,
+    height=_height,
+    spread=(1.0, 1.0, 1.0, 1.0),
+):
     """A 140 s hover at 3 m: thrust per command falls linearly by LOSS over the hover, so the
     command rises as 1/sqrt(1 - loss); the current swings 4 A with a 12 s period."""
     out = [encode_fmt(f) for f in (PARM, CTUN, RCOU, ATT, BAT, VIBE)]
@@ -44,8 +51,8 @@ def _write(path, current: bool = True, vibe_z=lambda t: 12.0, clip_at_s=None, he
         loss = LOSS * np.clip((t - 10.0) / 120.0, 0.0, 1.0)
         u = 0.5 / np.sqrt(1.0 - loss) if h > 0 else 0.1
         out.append(encode_message(CTUN, [t_us, u, u, h]))
-        pwm = round(1000 + 1000 * u)
-        out.append(encode_message(RCOU, [t_us, pwm, pwm, pwm, pwm]))
+        pwm = [round(1000 + 1000 * u * (m if h > 0 else 1.0)) for m in spread]
+        out.append(encode_message(RCOU, [t_us, *pwm]))
         roll = 2.0 * np.sin(0.7 * t) if h > 0 else 0.0
         out.append(encode_message(ATT, [t_us, roll, roll, 0.0, 0.0, 10.0, 10.0]))
         if round(t * RATE_HZ) % 5 == 0:
@@ -102,3 +109,18 @@ def test_vibration_and_clipping_from_vibe(tmp_path):
     assert "high enough to upset altitude and position hold" in vibration
     assert "median 45" in vibration
     assert _line(shaky, "The accelerometer clipped").startswith("The accelerometer clipped 3 ")
+
+
+def test_the_thrust_centre_and_a_yaw_trim_from_the_shares(tmp_path):
+    # ArduCopter's quad X: motors 1 and 2 turn counter-clockwise, 3 and 4 clockwise; 1 and 3
+    # are the front pair. Clockwise rotors 5 % harder: a yaw trim, the centre in the middle.
+    yaw = analyze(_write(tmp_path / "yaw.bin", spread=(1.0, 1.0, 1.05, 1.05))).notes
+    line = _line(yaw, "From the motors' shares")
+    assert "0.0 % of the arm behind and 0.0 % left" in line or "0.0 % of the arm ahead" in line
+    assert "counter-clockwise rotors make 9.3 % less thrust" in line and "a yaw trim" in line
+    # The front pair 5 % harder: the centre of mass 3.4 % of the arm ahead, no yaw trim.
+    front = _line(
+        analyze(_write(tmp_path / "nose.bin", spread=(1.05, 1.0, 1.05, 1.0))).notes,
+        "From the motors' shares",
+    )
+    assert "is 3.4 % of the arm ahead of" in front and "a yaw trim" not in front

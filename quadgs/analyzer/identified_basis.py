@@ -39,8 +39,10 @@ from quadgs.analyzer.identified import (
 )
 from quadgs.analyzer.identified_effects import MOMENT_AXES
 from quadgs.analyzer.identified_evidence import (
+    balance_lines,
     battery_evidence,
     battery_lines,
+    esc_lines,
     plot_battery,
     vibration_lines,
 )
@@ -467,6 +469,13 @@ class IdentifiedBasis:
         evidence = battery_evidence(table, s, self.lagged)
         out += battery_lines(evidence, s.voltage_v is not None)
         out += vibration_lines(table, s.t_s[air])
+        rpm = None
+        if "motor_rpm" in table and air.any():
+            speeds = np.asarray(table["motor_rpm"].between(s.t_s[air][0], s.t_s[air][-1]), float)
+            rpm = np.nanmean(speeds, axis=0) if speeds.ndim == 2 and speeds.size else None
+        tilt = float(np.mean(s.tilt_deg[air])) if air.any() else 0.0
+        out += balance_lines(self.vehicle.geometry, self.lagged, air, rpm, tilt)
+        out += esc_lines(table, s.t_s[air])
         if "thrust_cmd_n" in table and table.vehicle.mass_kg:
             cmd = np.interp(s.t_s, table["thrust_cmd_n"].t_s, table["thrust_cmd_n"].values)
             measured = table.vehicle.mass_kg * s.thrust_mps2[air]

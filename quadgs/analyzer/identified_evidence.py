@@ -1,4 +1,5 @@
-"""What a real vehicle's log shows of its battery and its vibration, stated beside the fit of
+"""What a real vehicle's log shows of its battery, its vibration and its motors' balance,
+stated beside the fit of
 :mod:`quadgs.analyzer.identified_basis` with its number and drawn as ``battery.png``.
 
 These are measurements, not fitted effects: each holds whatever the identified model says,
@@ -23,7 +24,7 @@ from pathlib import Path
 import numpy as np
 from scipy.ndimage import uniform_filter1d
 
-from quadgs.analyzer.identified import Samples
+from quadgs.analyzer.identified import Geometry, Samples
 from quadgs.importers.table import FlightTable
 
 #: Width [s] of the moving mean removed before the voltage is regressed on the current.
@@ -50,6 +51,12 @@ NEAR_FLOOR_M = 1.5
 #: second nearly always a problem for altitude and position hold.
 VIBE_ACCEPTABLE_MPS2 = 30.0
 VIBE_PROBLEM_MPS2 = 60.0
+
+
+#: Thrust share [-] between the two spin directions past which the summary names a yaw trim.
+TRIM_SHARE = 0.02
+#: Mean airborne tilt [deg] past which a flight counts as mostly forward flight.
+FORWARD_TILT_DEG = 10.0
 
 
 @dataclass(frozen=True)
@@ -321,3 +328,83 @@ def plot_battery(directory: Path, name: str, table: FlightTable, ev: BatteryEvid
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return str(out)
+
+
+def balance_lines(
+    geometry: Geometry | None,
+    lagged: np.ndarray,
+    airborne: np.ndarray,
+    rpm: np.ndarray | None = None,
+    mean_tilt_deg: float = 0.0,
+) -> list[str]:
+    """Where the motors' thrust shares put the thrust centre, and how the two spin
+    directions share the thrust: a centre of mass off the frame's centre, or a yaw trim,
+    rather than one weak motor.
+
+    The shares are each motor's mean ``u_lag^2`` over the mean of all (thrust goes with
+    the command squared), the positions those of ``geometry`` in arm units; ``rpm``, each
+    motor's mean measured speed [rpm], gives the same split from the speeds squared;
+    ``mean_tilt_deg`` [deg] past :data:`FORWARD_TILT_DEG` gets the forward-flight caveat.
+    """
+    if geometry is None or not airborne.any() or lagged.shape[1] < 3:
+        return []
+    f = lagged[airborne].mean(axis=0)
+    f = f / f.mean()
+    forward, right = geometry.xy.T @ f / f.sum()
+    ccw = geometry.yaw_sign > 0
+    yaw = f[ccw].mean() / f[~ccw].mean() - 1 if ccw.any() and (~ccw).any() else 0.0
+    place = (
+        f"{100 * abs(forward):.1f} % of the arm {'ahead of' if forward > 0 else 'behind'} and "
+        f"{100 * abs(right):.1f} % {'right' if right > 0 else 'left'} of the frame's centre"
+    )
+    text = (
+        f"From the motors' shares of the thrust (mean command squared): the thrust centre, "
+        f"where the centre of mass must sit, is {place}; the counter-clockwise rotors make "
+        f"{100 * abs(yaw):.1f} % {'more' if yaw > 0 else 'less'} thrust than the clockwise "
+        "ones"
+    )
+    if rpm is not None and len(rpm) == len(f) and np.isfinite(rpm).all():
+        w = np.asarray(rpm, float) ** 2
+        measured = w[ccw].mean() / w[~ccw].mean() - 1
+        text += f" (the ESCs' speeds squared say {100 * abs(measured):.1f} % "
+        text += f"{'more' if measured > 0 else 'less'})"
+    if geometry.source.startswith("assumed"):
+        text += f" (motor positions {geometry.source})"
+    if mean_tilt_deg > FORWARD_TILT_DEG:
+        text += (
+            f"; the flight's mean tilt of {mean_tilt_deg:.0f} deg is forward flight, where "
+            "the rotors' own aerodynamics shift the thrust centre too"
+        )
+    if abs(yaw) > TRIM_SHARE:
+        text += (
+            ": a yaw trim (motors mounted a little tilted, or a frame or payload that yaws "
+            "the vehicle), which the controller holds by loading one spin direction"
+        )
+    return [text + "."]
+
+
+def esc_lines(table: FlightTable, airborne_t_s: np.ndarray) -> list[str]:
+    """Each ESC's mean speed and current while airborne, where the log has them."""
+    if airborne_t_s.size == 0:
+        return []
+    lo, hi = float(airborne_t_s[0]), float(airborne_t_s[-1])
+    parts = []
+    for name, label, unit, fmt in (
+        ("motor_rpm", "speed", "rpm", "{:.0f}"),
+        ("motor_current_a", "current", "A", "{:.1f}"),
+    ):
+        if name not in table:
+            continue
+        values = np.asarray(table[name].between(lo, hi), float)
+        if values.ndim != 2 or not np.isfinite(values).any():
+            continue
+        mean = np.nanmean(values, axis=0)
+        top = int(np.nanargmax(mean))
+        listed = ", ".join(fmt.format(v) for v in mean)
+        parts.append(
+            f"{label} [{listed}] {unit} (motor {top + 1} "
+            f"{100 * (mean[top] / np.nanmean(mean) - 1):+.1f} % over the mean)"
+        )
+    if not parts:
+        return []
+    return ["The ESCs measured, while airborne, in the log's numbering: " + "; ".join(parts) + "."]
