@@ -5,6 +5,8 @@ differently at the end), and the accelerometer's vibration and clipping from VIB
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -124,3 +126,46 @@ def test_the_thrust_centre_and_a_yaw_trim_from_the_shares(tmp_path):
         "From the motors' shares",
     )
     assert "is 3.4 % of the arm ahead of" in front and "a yaw trim" not in front
+
+
+IMU = MessageFormat(71, "IMU", "Qfff", ("TimeUS", "AccX", "AccY", "AccZ"))
+
+
+def test_thrust_per_command_near_the_floor_against_free_air(tmp_path):
+    # Thrust per command 1 + 0.05 m / h: hovers at 0.4 m, 0.8 m and 3 m, the specific thrust
+    # from an accelerometer (which the bins need: a twice-differentiated height is too
+    # noisy sample by sample).
+    knots_t = [0, 5, 7, 17, 19, 29, 33, 60, 65, 70]
+    knots_h = [0, 0, 0.4, 0.4, 0.8, 0.8, 3, 3, 0, 0]
+
+    def h_of(t: float) -> float:
+        # Smooth steps between the knots: the vertical acceleration stays small.
+        k = int(np.clip(np.searchsorted(knots_t, t, side="right") - 1, 0, len(knots_t) - 2))
+        x = float(np.clip((t - knots_t[k]) / (knots_t[k + 1] - knots_t[k]), 0.0, 1.0))
+        return knots_h[k] + (knots_h[k + 1] - knots_h[k]) * (3 * x**2 - 2 * x**3)
+
+    out = [encode_fmt(f) for f in (PARM, CTUN, RCOU, ATT, IMU)]
+    out.append(encode_message(PARM, [0, "FRAME_CLASS", 1.0]))
+    dt = 1.0 / RATE_HZ
+    for t in np.arange(0.0, 70.0, dt):
+        t_us = 1_000_000 + round(t * 1e6)
+        h = h_of(t)
+        a_up = (h_of(t + dt) - 2 * h + h_of(t - dt)) / dt**2
+        thrust = 9.80665 + a_up
+        u = np.sqrt(thrust / (4 * 10.0 * (1 + 0.05 / max(h, 0.05)))) if h > 0 else 0.1
+        out.append(encode_message(CTUN, [t_us, u, u, h]))
+        out.append(encode_message(RCOU, [t_us, *[round(1000 + 1000 * u)] * 4]))
+        out.append(encode_message(ATT, [t_us, 0.0, 0.0, 0.0, 0.0, 10.0, 10.0]))
+        out.append(encode_message(IMU, [t_us, 0.0, 0.0, -thrust if h > 0 else -9.80665]))
+    path = tmp_path / "floor.bin"
+    path.write_bytes(b"".join(out))
+    result = analyze(path, report_dir=tmp_path / "report")
+    line = _line(result.notes, "Near the floor")
+    low, mid = (
+        float(re.search(rf"([+-][0-9.]+) % at {band} m", line).group(1))
+        for band in ("0.25-0.5", "0.5-1")
+    )
+    # The hovers: (1 + 0.05 / 0.4) / (1 + 0.05 / 3) - 1 = +10.7 %, at 0.8 m +4.5 %; each
+    # bin also holds the climbs through it, lower down (more) in the first.
+    assert 10.0 < low < 15.0 and 4.0 < mid < 6.5, line
+    assert "floor.png" in result.report_files

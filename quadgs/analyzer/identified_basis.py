@@ -43,7 +43,10 @@ from quadgs.analyzer.identified_evidence import (
     battery_evidence,
     battery_lines,
     esc_lines,
+    floor_evidence,
+    floor_lines,
     plot_battery,
+    plot_floor,
     vibration_lines,
 )
 from quadgs.analyzer.model import Channel
@@ -420,11 +423,16 @@ class IdentifiedBasis:
         return out
 
     def plots(self, directory: str | Path) -> list[str]:
-        """Write the measured evidence beside the fit (``battery.png``) into ``directory``;
-        the file names written."""
+        """Write the measured evidence beside the fit (``battery.png``, ``floor.png``) into
+        ``directory``; the file names written."""
         evidence = battery_evidence(self.table, self.samples, self.lagged)
         out = plot_battery(Path(directory), self.flight.name, self.table, evidence)
-        return [] if out is None else [Path(out).name]
+        files = [] if out is None else [Path(out).name]
+        floor = floor_evidence(self.samples, self.lagged)
+        if floor is not None:
+            path = plot_floor(Path(directory), self.flight.name, self.samples, self.lagged, floor)
+            files.append(Path(path).name)
+        return files
 
     def diagnostics(self) -> dict[str, object]:
         """The identification's numbers for the JSON (``diagnostics["identified"]``)."""
@@ -476,6 +484,7 @@ class IdentifiedBasis:
         tilt = float(np.mean(s.tilt_deg[air])) if air.any() else 0.0
         out += balance_lines(self.vehicle.geometry, self.lagged, air, rpm, tilt)
         out += esc_lines(table, s.t_s[air])
+        out += floor_lines(floor_evidence(s, self.lagged))
         if "thrust_cmd_n" in table and table.vehicle.mass_kg:
             cmd = np.interp(s.t_s, table["thrust_cmd_n"].t_s, table["thrust_cmd_n"].values)
             measured = table.vehicle.mass_kg * s.thrust_mps2[air]

@@ -19,6 +19,7 @@ and each is left out when the log cannot show it.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from itertools import pairwise
 from pathlib import Path
 
 import numpy as np
@@ -47,6 +48,11 @@ SPEED_APART_MPS = 1.0
 TILT_APART_DEG = 5.0
 #: Below this height [m] the floor lifts too (ground effect).
 NEAR_FLOOR_M = 1.5
+#: Height bins [m] of the near-floor comparison, and the least airborne seconds a bin needs.
+FLOOR_BINS_M = (0.0, 0.25, 0.5, 1.0, 1.5)
+MIN_BIN_S = 1.0
+#: Height [m] from which the floor no longer lifts (free air).
+FREE_AIR_M = 2.0
 #: ArduPilot's guide to its VIBE levels [m/s^2]: below the first acceptable, above the
 #: second nearly always a problem for altitude and position hold.
 VIBE_ACCEPTABLE_MPS2 = 30.0
@@ -408,3 +414,115 @@ def esc_lines(table: FlightTable, airborne_t_s: np.ndarray) -> list[str]:
     if not parts:
         return []
     return ["The ESCs measured, while airborne, in the log's numbering: " + "; ".join(parts) + "."]
+
+
+@dataclass(frozen=True)
+class FloorEvidence:
+    """Thrust per command by height near the floor.
+
+    Attributes
+    ----------
+    edges_m : numpy.ndarray
+        Bin edges [m] below :data:`NEAR_FLOOR_M`.
+    gain, seconds : numpy.ndarray
+        Per bin: specific thrust per unit of ``sum(u_lag^2)`` [m/s^2] (NaN for too few
+        samples) and its airborne seconds.
+    free_gain : float
+        The same at :data:`FREE_AIR_M` and up [m/s^2] (NaN for too few samples).
+    free_seconds : float
+    height_source : str
+    """
+
+    edges_m: np.ndarray
+    gain: np.ndarray
+    seconds: np.ndarray
+    free_gain: float
+    free_seconds: float
+    height_source: str
+
+
+def floor_evidence(s: Samples, lagged: np.ndarray) -> FloorEvidence | None:
+    """Thrust per command in height bins near the floor against free air, or None when the
+    flight has no height, never comes near the floor, or its specific thrust is the height
+    differentiated twice (too noisy sample by sample)."""
+    if not np.isfinite(s.height_m).any() or s.sources.get("specific force", "").startswith(
+        "height differentiated"
+    ):
+        return None
+    dt = float(np.median(np.diff(s.t_s)))
+    S = lagged.sum(axis=1)
+    air = s.airborne & np.isfinite(s.height_m)
+    h = np.where(air, s.height_m, np.nan)
+    edges = np.array(FLOOR_BINS_M)
+
+    def gain(mask: np.ndarray) -> tuple[float, float]:
+        seconds = float(mask.sum() * dt)
+        if seconds < MIN_BIN_S:
+            return np.nan, seconds
+        return float(np.mean(s.thrust_mps2[mask]) / np.mean(S[mask])), seconds
+
+    per_bin = [gain(air & (h >= a) & (h < b)) for a, b in pairwise(edges)]
+    free, free_s = gain(air & (h >= FREE_AIR_M))
+    if not np.isfinite([g for g, _ in per_bin]).any():
+        return None
+    return FloorEvidence(
+        edges,
+        np.array([g for g, _ in per_bin]),
+        np.array([x for _, x in per_bin]),
+        free,
+        free_s,
+        s.sources.get("height", "the height"),
+    )
+
+
+def floor_lines(ev: FloorEvidence | None) -> list[str]:
+    """Near-floor thrust per command against free air, in words."""
+    if ev is None:
+        return []
+    if not np.isfinite(ev.free_gain):
+        return [
+            f"Near the floor: the flight spends under {MIN_BIN_S:g} s at {FREE_AIR_M:g} m "
+            "and up, so there is no free-air thrust per command to compare with."
+        ]
+    parts = [
+        f"{100 * (g / ev.free_gain - 1):+.1f} % at {a:g}-{b:g} m ({x:.0f} s)"
+        for a, b, g, x in zip(ev.edges_m[:-1], ev.edges_m[1:], ev.gain, ev.seconds, strict=True)
+        if np.isfinite(g)
+    ]
+    return [
+        "Near the floor, thrust per command against free air (" + f"{FREE_AIR_M:g} m and up, "
+        f"{ev.free_seconds:.0f} s; heights from {ev.height_source}): " + ", ".join(parts) + ". "
+        "More lift per command low down is ground effect (a rotor one radius above the floor "
+        "lifts about 7 % more); take-offs and landings also carry vertical acceleration and "
+        "the controller's transients."
+    ]
+
+
+def plot_floor(
+    directory: Path, name: str, s: Samples, lagged: np.ndarray, ev: FloorEvidence
+) -> str:
+    """Write ``floor.png``: thrust per command against height, with the bins; its path."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    directory.mkdir(parents=True, exist_ok=True)
+    S = lagged.sum(axis=1)
+    air = s.airborne & np.isfinite(s.height_m) & (S > 0)
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    ax.plot(s.height_m[air], s.thrust_mps2[air] / S[air], ".", ms=2, alpha=0.25, color="0.5")
+    mids = 0.5 * (ev.edges_m[:-1] + ev.edges_m[1:])
+    ax.plot(mids, ev.gain, "o-", color="tab:blue", label="near-floor bins")
+    if np.isfinite(ev.free_gain):
+        ax.axhline(ev.free_gain, color="k", ls="--", lw=1, label=f"{FREE_AIR_M:g} m and up")
+    ax.set_ylim(*np.nanpercentile(s.thrust_mps2[air] / S[air], [2, 98]))
+    ax.set_xlabel(f"height [m] ({ev.height_source})")
+    ax.set_ylabel("specific thrust per\nsum(u^2) [m/s^2]")
+    ax.set_title(f"{name}: thrust per command against height")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    out = directory / "floor.png"
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return str(out)
