@@ -215,3 +215,28 @@ def test_a_lag_at_the_longest_tried_is_not_called_the_rotors(tmp_path):
     )
     assert "logged every 104 ms" in coarse.describe()
     assert "rotor lag 30 ms;" in replace(vehicle, lag_s=0.03).describe()
+
+
+def test_a_text_log_clock_ticks_on_steady_rows_not_debug_bursts(tmp_path):
+    # ArduCopter 3.1's mechanical_fail.log has 2845 DU32 rows in bursts against 1100 ATT at
+    # 10 Hz: counting DU32 gave ten ATT rows one time, 1 s apart, and the log 1259 s.
+    from test_import_errors import TEXT_LOG
+
+    lines = [TEXT_LOG, "FMT, 7, 8, DU32, BI, Id,Value\n", "MODE, STABILIZE, 0\n"]
+    for k in range(300):
+        lines.append(f"CTUN, 0, 0.00, {0.1 * k:.2f}, 0.0, 0, 0, 0, {k}, 0\n")
+        if k % 10 == 0:
+            lines += ["DU32, 7, 1\n"] * 40  # a burst, once a second
+        if k % 100 == 99:
+            lines.append("PM, 0, 0, 0, 3, 1000, 6000, 10, 0\n")
+        if k >= 100 and k % 2 == 0:
+            lines.append(f"GPS, 3, {500_000_000 + 100 * k}, 6, 1.0, 44.0, -77.0, 1.0, 9.0, 0, 0\n")
+    path = tmp_path / "bursts.log"
+    path.write_text("".join(lines))
+    table = import_log(path)
+    t = table["collective_cmd"].t_s
+    # Every row its own time, about 0.1 s apart (the PM rate before the GPS fix, the GPS
+    # from then on, a step where the two meet).
+    steps = np.diff(t)
+    assert np.median(steps) == pytest.approx(0.1, rel=0.02) and 0 < steps.min() < steps.max() < 0.25
+    assert table.span_s[1] - table.span_s[0] < 31.0

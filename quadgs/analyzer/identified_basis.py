@@ -414,11 +414,22 @@ class IdentifiedBasis:
             )
         if s.lost_control is not None:
             t_lost, worst = s.lost_control
+            # The motor that reached its top first in the 2 s before: the one the
+            # controller asked most of as the attitude went (the failed one's opposite, or
+            # the failed one itself when it still answers to its command).
+            near = (s.t_s >= t_lost - 2.0) & (s.t_s <= t_lost + 0.5)
+            top_then = flat_out(s.u, near, s.command_top)[0]
+            first = ""
+            if s.u.shape[1] > 1 and top_then.any():
+                row = int(np.argmax(top_then.any(axis=1)))
+                motors = [str(k + 1) for k in np.flatnonzero(top_then[row])]
+                first = f" (motor {', '.join(motors)} first, at {s.t_s[row]:.1f} s)"
             out.append(
                 f"Control was lost at {t_lost:.1f} s: the attitude went up to {worst:.0f} deg "
-                "from its setpoint while a motor ran flat out (a motor, propeller or ESC that "
-                "failed, or too little thrust). The samples from then on describe a falling or "
-                "tumbling vehicle, so the model above was identified from the flight before it."
+                f"from its setpoint while a motor ran flat out{first} (a motor, propeller or "
+                "ESC that failed, or too little thrust). The samples from then on describe a "
+                "falling or tumbling vehicle, so the model above was identified from the flight "
+                "before it."
             )
         return out
 

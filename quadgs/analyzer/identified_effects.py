@@ -27,6 +27,7 @@ import numpy as np
 from scipy import constants
 
 from quadgs.analyzer.effects import Candidate, Design
+from quadgs.analyzer.identified_evidence import FORWARD_TILT_DEG
 
 #: The moment-balance channels of :class:`~quadgs.analyzer.identified_basis.IdentifiedBasis`.
 MOMENT_AXES = ("moment_roll", "moment_pitch", "moment_yaw")
@@ -144,6 +145,15 @@ class WeakMotor(IdentifiedCandidate):
             "imbalance is along that motor's arm and of its spin direction, which a misplaced "
             "centre of mass or a yaw trim would not give."
         )
+        s = basis.samples
+        tilt = float(np.mean(s.tilt_deg[s.airborne])) if s.airborne.any() else 0.0
+        if tilt > FORWARD_TILT_DEG:
+            # A rotor in fast forward flight is loaded by its own aerodynamics too (the
+            # front and rear rotors see different inflow): that imbalance is no motor's.
+            text += (
+                f" The flight was mostly forward flight (mean tilt {tilt:.0f} deg), where the "
+                "rotors' aerodynamics load the motors unequally too: confirm it in a hover."
+            )
         if "_onset_s" in params:
             text += f" It became weak at about {params['_onset_s']:.0f} s."
         if "_saturated_s" in params:

@@ -233,6 +233,10 @@ def _chain_pm(
     return np.concatenate([pos, pm_pos[outside]]), np.concatenate([t, times[outside]])
 
 
+#: Message types logged in bursts rather than at a steady rate: never the clock's tick.
+BURST_TYPES = frozenset({"DU32", "D32", "PARM", "MSG", "CMD", "EV", "ERR", "MODE"})
+
+
 def _row_times(
     types: dict[str, _Type], path: object
 ) -> tuple[dict[str, np.ndarray], str, list[str]]:
@@ -250,7 +254,10 @@ def _row_times(
         warnings.append(f"{int((~keep).sum())} time anchors that ran backwards were left out")
     pos, t = pos[keep], t[keep]
     # The tick: how many rows of the most frequent type came before a row.
-    tick_type = max(types.values(), key=len)
+    # ArduCopter 3.1 logs its DU32 debug rows in bursts (2845 of them against 1100 ATT in
+    # mechanical_fail.log): counting them would give every row between two bursts one time.
+    steady = [ty for name, ty in types.items() if name not in BURST_TYPES] or list(types.values())
+    tick_type = max(steady, key=len)
     tick_pos = np.frombuffer(tick_type.positions, dtype=np.int64)
 
     def tick(p: np.ndarray) -> np.ndarray:
