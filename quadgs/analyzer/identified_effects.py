@@ -27,8 +27,9 @@ import numpy as np
 from scipy import constants
 
 from quadgs.analyzer.effects import Candidate, Design
-from quadgs.analyzer.identified_evidence import FORWARD_TILT_DEG
 
+#: Mean airborne tilt [deg] past which a flight counts as mostly forward flight.
+FORWARD_TILT_DEG = 10.0
 #: The moment-balance channels of :class:`~quadgs.analyzer.identified_basis.IdentifiedBasis`.
 MOMENT_AXES = ("moment_roll", "moment_pitch", "moment_yaw")
 #: What the candidates read of the flight: an

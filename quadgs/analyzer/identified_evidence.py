@@ -26,6 +26,7 @@ import numpy as np
 from scipy.ndimage import uniform_filter1d
 
 from quadgs.analyzer.identified import Geometry, Samples
+from quadgs.analyzer.identified_effects import FORWARD_TILT_DEG
 from quadgs.importers.table import FlightTable
 
 #: Width [s] of the moving mean removed before the voltage is regressed on the current.
@@ -61,8 +62,6 @@ VIBE_PROBLEM_MPS2 = 60.0
 
 #: Thrust share [-] between the two spin directions past which the summary names a yaw trim.
 TRIM_SHARE = 0.02
-#: Mean airborne tilt [deg] past which a flight counts as mostly forward flight.
-FORWARD_TILT_DEG = 10.0
 
 
 @dataclass(frozen=True)
