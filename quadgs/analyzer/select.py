@@ -77,6 +77,9 @@ class Scored:
     wald: float = 0.0
     cv_gains: np.ndarray = field(default_factory=lambda: np.zeros(CV_BLOCKS))
     reason: str = ""
+    #: Chi-square gain per stacked channel, set once the candidate is accepted (what the
+    #: floor of later candidates reads).
+    channel_gain: dict[str, float] = field(default_factory=dict)
 
     @property
     def accepted(self) -> bool:
@@ -434,24 +437,72 @@ def _backward(
         # A term whose held-out total still stands stays (the block vote alone is for
         # entering, where :func:`_better_of_kind` may already have waived it).
         failing = [(s.ic_gain, i) for i, s in retest if not s.accepted and not _held_out_only(s)]
-        if not failing:
+        # A term whose absence drives another to a size no vehicle shows stays: a weak motor
+        # that fails its robust Wald beside an inertia, with that inertia then fitted 99 %
+        # low to carry the motor's moment, is what the motor explains, not a stand-in.
+        before = set(_implausible_jointly(stack, basis, accepted)) if failing else set()
+        worst = next(
+            (
+                i
+                for _, i in sorted(failing)
+                if set(_implausible_jointly(stack, basis, accepted[:i] + accepted[i + 1 :]))
+                <= before
+            ),
+            None,
+        )
+        if worst is None:
             return removed
-        _, worst = min(failing)
         removed.append(accepted[worst].cand.label)
         del accepted[worst], scores[worst], ties[worst]
     return removed
 
 
+def _implausible_jointly(stack: Stack, basis: Basis, terms: Sequence[Term]) -> list[str]:
+    """The labels of ``terms`` whose physical check fails on their joint fit."""
+    X, off = combined(terms, stack.n)
+    fit = solve(stack.y - off, X, hac=False)
+    se = np.sqrt(np.maximum(np.diag(fit.cov), 0.0))
+    out = []
+    k = 0
+    for t in terms:
+        m = t.X.shape[1]
+        if t.cand.implausible(basis, t.theta, fit.beta[k : k + m], se[k : k + m]):
+            out.append(t.cand.label)
+        k += m
+    return out
+
+
 def _floor(cand: Candidate, scores: Sequence[Scored]) -> float:
     """The smallest gain a further candidate needs: :data:`SECONDARY_FRACTION` of the
-    strongest accepted effect that reads any of its channels (0 when none does).
+    largest gain an accepted effect made on the channels both read (0 when none does).
 
-    A strong effect's small shape error shows in its own channels; a candidate on other
-    channels (the heading at rest beside a motor's thrust) cannot be that error.
+    A strong effect's small shape error shows where it gained; a candidate on other
+    channels (the heading at rest beside a motor's thrust) cannot be that error, nor can
+    one that shares only a channel where the strong effect gained little (a weak motor's
+    chi-square of 38 000 is almost all in the height and the roll and pitch rates, not in
+    the compass a dipping field reads).
     """
     mine = _shows_in(cand.effect)
-    shared = [s.chi2_gain for s in scores if mine & _shows_in(s.term.cand.effect)]
-    return SECONDARY_FRACTION * max(shared) if shared else 0.0
+    return SECONDARY_FRACTION * max((_gain_on(s, mine) for s in scores), default=0.0)
+
+
+def _gain_on(s: Scored, channels: set[str]) -> float:
+    """What accepted ``s`` gained on those of ``channels`` its effect reads [chi-square]
+    (the yaw rate's gain counted with the heading, which integrates a yaw-rate error)."""
+    shared = channels & _shows_in(s.term.cand.effect)
+    if not shared:
+        return 0.0
+    if not s.channel_gain:
+        return s.chi2_gain
+    counted = shared | {"r"} if "heading" in shared else shared
+    return float(sum(max(0.0, s.channel_gain.get(c, 0.0)) for c in counted))
+
+
+def _channel_gains(stack: Stack, model: Base, term: Term) -> dict[str, float]:
+    """The chi-square ``term`` gains on each stacked channel on top of ``model``."""
+    e0 = model.fit.resid
+    e1 = _fit_on(model, term, hac=False).resid
+    return {name: float(e0[sl] @ e0[sl] - e1[sl] @ e1[sl]) for name, sl in stack.offsets.items()}
 
 
 def _shows_in(effect: str) -> set[str]:
@@ -616,8 +667,8 @@ def forward_select(
         rounds.append(scored)
         winner = None
         top: list[Scored] = []
-        for s in scored[: 2 * TESTED_PER_ROUND]:
-            if len(top) >= TESTED_PER_ROUND:
+        for s in scored:
+            if s.ic_gain < IC_MIN:
                 break
             test_candidate(stack, basis, s, model)
             floor = _floor(s.term.cand, scores)
@@ -634,7 +685,7 @@ def forward_select(
         if winner is not None:
             winner = _better_of_kind(basis, winner, top)
         elif accepted:
-            for s in top:
+            for s in top[:TESTED_PER_ROUND]:
                 floor = _floor(s.term.cand, scores)
                 found = _reprofiled(stack, basis, s, accepted, model, floor)
                 if found is not None:
@@ -655,6 +706,7 @@ def forward_select(
             and not s.term.cand.implausible(basis, s.term.theta, s.beta, s.se)
             and _shared_column_margin(scored, winner, s, margins) <= TIE_CHI2
         ]
+        winner.channel_gain = _channel_gains(stack, model, winner.term)
         accepted.append(winner.term)
         scores.append(winner)
         ties.append(tie)
@@ -665,7 +717,7 @@ def forward_select(
         for label in _backward(stack, basis, accepted, scores, ties):
             dropped[label] = dropped.get(label, 0) + 1
     if len(accepted) > 1:
-        accepted, scores = _joint_refit(stack, basis, accepted, scores)
+        accepted, scores, ties = _checked_refit(stack, basis, accepted, scores, ties)
     return Selection(accepted, scores, ties, rounds, failed)
 
 
@@ -704,11 +756,12 @@ def try_on_residual(
     if not passing:
         return None, tried
     best = max(passing, key=lambda s: s.ic_gain)
+    best.channel_gain = _channel_gains(stack, model, best.term)
     selection.terms.append(best.term)
     selection.scores.append(best)
     selection.ties.append([])
-    selection.terms[:], selection.scores[:] = _joint_refit(
-        stack, basis, selection.terms, selection.scores
+    selection.terms[:], selection.scores[:], selection.ties[:] = _checked_refit(
+        stack, basis, selection.terms, selection.scores, selection.ties
     )
     return best, tried
 
@@ -749,11 +802,40 @@ def _joint_refit(
         others = terms[:i] + terms[i + 1 :]
         s = fit_candidate(stack, basis, term.cand, others)
         s.wald, s.cv_gains = scores[i].wald, scores[i].cv_gains
+        s.channel_gain = scores[i].channel_gain
         # Only its numbers are read again (its tests are the ones it entered with).
         s.fit.drop_arrays()
         terms[i] = s.term
         new_scores[i] = s
     return terms, new_scores
+
+
+def _checked_refit(
+    stack: Stack, basis: Basis, terms: list[Term], scores: list[Scored], ties: list[list[str]]
+) -> tuple[list[Term], list[Scored], list[list[str]]]:
+    """The joint refit, with every term's physical check made again on its result.
+
+    Re-profiled given all the others, a term can run to a size no vehicle shows (an inertia
+    99.8 % low carrying a moment that another term had carried before the refit moved it):
+    the weakest such term leaves and the rest are refitted, until every one is physical.
+    """
+    terms, scores, ties = list(terms), list(scores), list(ties)
+    while True:
+        terms, scores = _joint_refit(stack, basis, terms, scores)
+        bad = [
+            i
+            for i, (t, s) in enumerate(zip(terms, scores, strict=True))
+            if t.cand.implausible(basis, t.theta, s.beta, _plain_se(s))
+        ]
+        if not bad or len(terms) == 1:
+            return terms, scores, ties
+        worst = min(bad, key=lambda i: scores[i].chi2_gain)
+        del terms[worst], scores[worst], ties[worst]
+
+
+def _plain_se(s: Scored) -> np.ndarray:
+    """Standard errors of ``s.beta`` from the plain covariance (a refit keeps no robust one)."""
+    return np.sqrt(np.maximum(np.diag(s.fit.cov)[s.first :], 0.0))
 
 
 def final_fit(stack: Stack, terms: Sequence[Term]) -> LinearFit:
