@@ -1,0 +1,65 @@
+"""The stepwise search on a short flight with a strong and a weak effect on different channels."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from quadgs.analyzer.core import analyze
+from quadgs.analyzer.fit import Stack
+from quadgs.analyzer.flight import load_flight
+from quadgs.analyzer.model import Basis
+from quadgs.analyzer.registry import library
+from quadgs.analyzer.scenarios import commands_for
+from quadgs.analyzer.select import _checked_refit, fit_candidate
+from quadgs.effects import parse_effects
+from quadgs.simulator.batch import simulate
+
+DURATION_S = 45.0
+
+
+def _schedule(t: float) -> tuple[float, float, float]:
+    """A 0.5 m hover with a roll and a pitch doublet every 8 s, landed from 36 s."""
+    if t < 2.0 or t >= 36.0:
+        return 0.0, 0.0, 0.0
+    phase = (t - 2.0) % 8.0
+    amp = np.radians(8.0)
+    roll = amp if 4 <= phase < 5 else (-amp if 5 <= phase < 6 else 0.0)
+    pitch = amp if 6 <= phase < 7 else (-amp if 7 <= phase < 8 else 0.0)
+    return float(roll), float(pitch), 0.5
+
+
+@pytest.fixture(scope="module")
+def weak_motor_flight(tmp_path_factory):
+    """A motor 8 % weak (a chi-square gain of about 20 000, in the height and the gyros) and
+    a field dipping 45 deg (about 100, in the compass)."""
+    path = tmp_path_factory.mktemp("search") / "flight.csv"
+    effects = ["motor_gain:motor=1,scale=0.92", "mag_inclination:deg=45"]
+    simulate(
+        commands_for(_schedule, DURATION_S), DURATION_S, seed=12, effects=parse_effects(effects)
+    ).write_recording(path)
+    return path
+
+
+def test_a_strong_effect_raises_the_floor_only_where_it_gained(weak_motor_flight):
+    # The weak motor's gain is almost all in the height and the roll and pitch rates. Its
+    # whole chi-square used to set the floor of every candidate sharing any channel with it
+    # (the compass, through the yaw rate), and the dip's 100 fell under 1 % of it.
+    result = analyze(weak_motor_flight, closed_loop=False)
+    assert sorted(result.verdict) == ["mag_inclination", "motor_gain"]
+
+
+def test_the_joint_refit_drops_a_term_it_drives_to_a_size_no_vehicle_shows(weak_motor_flight):
+    # Beside the dip, an inertia carries the weak motor's moment only at more than twice
+    # the nominal: refitted jointly it must be checked again and leave.
+    basis = Basis(load_flight(weak_motor_flight))
+    stack = Stack(basis.channels)
+    by_label = {c.label: c for c in library()}
+    terms, scores = [], []
+    for label in ("mag_inclination", "inertia"):
+        s = fit_candidate(stack, basis, by_label[label], terms)
+        terms.append(s.term)
+        scores.append(s)
+    kept, kept_scores, ties = _checked_refit(stack, basis, terms, scores, [[], []])
+    assert [t.cand.label for t in kept] == ["mag_inclination"]
+    assert len(kept_scores) == len(ties) == 1
