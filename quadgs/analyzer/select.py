@@ -239,18 +239,8 @@ def fit_candidate(
     # dozens of candidates per round hold no sample-sized arrays.
     fit.drop_arrays()
     fit.defer_robust(functools.partial(_robust_on, model, term))
-    m = term.design.tested
-    if m is not None and m < term.X.shape[1]:
-        # The gain of the candidate's own coefficients, its nuisance free in both models (as
-        # in the held-out test): a ground effect's moment column or a spline of blade
-        # flapping takes up whatever moment the model lacks (a weak motor's), which must
-        # not rank the candidate ahead of the effect that moment belongs to.
-        base_rss = solve(model.y, np.column_stack([X0, term.X[:, m:]]), hac=False).rss
-        k = m + term.cand.extra_dof(term.theta)
-    else:
-        base_rss = base.rss
-        k = max(1, term.X.shape[1]) + term.cand.extra_dof(term.theta)
-    chi2_gain = base_rss - fit.rss
+    k = max(1, term.X.shape[1]) + term.cand.extra_dof(term.theta)
+    chi2_gain = base.rss - fit.rss
     ic_gain = chi2_gain - k * np.log(stack.n) - (2 * np.log(n_grid) if n_grid > 1 else 0.0)
     nb = X0.shape[1]
     return Scored(term, float(chi2_gain), float(ic_gain), fit, fit.beta[nb:], nb)
