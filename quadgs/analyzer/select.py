@@ -88,8 +88,8 @@ class Scored:
 
     @property
     def se(self) -> np.ndarray:
-        """Robust standard errors of ``beta`` (computed on first use: most candidates of a
-        round are never tested)."""
+        """Robust standard errors of ``beta`` (computed on first use: a candidate whose
+        information criterion fails is never tested)."""
         return np.sqrt(np.maximum(np.diag(self.fit.cov_hac)[self.first :], 0.0))
 
 
