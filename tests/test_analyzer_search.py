@@ -11,7 +11,7 @@ from quadgs.analyzer.flight import load_flight
 from quadgs.analyzer.model import Basis
 from quadgs.analyzer.registry import library
 from quadgs.analyzer.scenarios import commands_for
-from quadgs.analyzer.select import _checked_refit, fit_candidate
+from quadgs.analyzer.select import _backward, _checked_refit, fit_candidate
 from quadgs.effects import parse_effects
 from quadgs.simulator.batch import simulate
 
@@ -63,3 +63,20 @@ def test_the_joint_refit_drops_a_term_it_drives_to_a_size_no_vehicle_shows(weak_
     kept, kept_scores, ties = _checked_refit(stack, basis, terms, scores, [[], []])
     assert [t.cand.label for t in kept] == ["mag_inclination"]
     assert len(kept_scores) == len(ties) == 1
+
+
+def test_stand_ins_that_fail_together_leave_together(weak_motor_flight):
+    # Beside the weak motor a centre-of-mass offset and an inertia gain nothing; each one
+    # alone is then too small to report. A term stays when its removal leaves another
+    # unphysical, but only another that stands on its own: these two leave, one by one.
+    basis = Basis(load_flight(weak_motor_flight))
+    stack = Stack(basis.channels)
+    by_label = {c.label: c for c in library()}
+    terms, scores = [], []
+    for label in ("motor_gain (motor 1)", "com_offset", "inertia", "mag_inclination"):
+        s = fit_candidate(stack, basis, by_label[label], terms)
+        terms.append(s.term)
+        scores.append(s)
+    removed = _backward(stack, basis, terms, scores, [[] for _ in terms])
+    assert sorted(removed) == ["com_offset", "inertia"]
+    assert [t.cand.label for t in terms] == ["motor_gain (motor 1)", "mag_inclination"]

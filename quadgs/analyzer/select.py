@@ -437,16 +437,22 @@ def _backward(
         # A term whose held-out total still stands stays (the block vote alone is for
         # entering, where :func:`_better_of_kind` may already have waived it).
         failing = [(s.ic_gain, i) for i, s in retest if not s.accepted and not _held_out_only(s)]
-        # A term whose absence drives another to a size no vehicle shows stays: a weak motor
-        # that fails its robust Wald beside an inertia, with that inertia then fitted 99 %
-        # low to carry the motor's moment, is what the motor explains, not a stand-in.
+        # A term whose absence drives a term that stands on its own to a size no vehicle
+        # shows stays: a weak motor that fails its robust Wald beside an inertia, with that
+        # inertia then fitted 99 % low to carry the motor's moment, is what the motor
+        # explains, not a stand-in. (A term that fails too may become unphysical, too small
+        # say, once its partner goes: it leaves next.)
+        standing = {t.cand.label for t in accepted} - {accepted[i].cand.label for _, i in failing}
         before = set(_implausible_jointly(stack, basis, accepted)) if failing else set()
         worst = next(
             (
                 i
                 for _, i in sorted(failing)
-                if set(_implausible_jointly(stack, basis, accepted[:i] + accepted[i + 1 :]))
-                <= before
+                if not (
+                    set(_implausible_jointly(stack, basis, accepted[:i] + accepted[i + 1 :]))
+                    - before
+                )
+                & standing
             ),
             None,
         )
