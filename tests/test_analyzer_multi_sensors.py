@@ -90,3 +90,21 @@ def test_the_level_at_rest_is_not_whitened_away(drift_flight):
         level = np.full(ch.n, ch.y.mean())
         kept = float(np.sum(prep.apply(level) ** 2))
         assert kept == pytest.approx(ch.n * (ch.y.mean() / prep.sigma) ** 2, rel=0.1), name
+
+
+def test_a_range_finder_reading_high_does_not_make_the_floor_look_like_flight(tmp_path):
+    # With an offset of 4 cm the vehicle on its feet, motors spinning up, read 0.098 m and
+    # counted as flying: the model's fall that the floor stops then swamped the height
+    # channel (a chi-square of a million) and crowded the offset out of the tested six.
+    def hover(t: float) -> tuple[float, float, float]:
+        return (0.0, 0.0, 0.5) if 2.0 <= t < 14.0 else (0.0, 0.0, 0.0)
+
+    take_off_s = []
+    for k, spec in enumerate(("rangefinder_bias:s=1,b=0", "rangefinder_bias:s=1,b=0.04")):
+        path = tmp_path / f"{k}.csv"
+        simulate(
+            commands_for(hover, 17.0), 17.0, seed=8, effects=parse_effects([spec])
+        ).write_recording(path)
+        flight = load_flight(path)
+        take_off_s.append(float(flight.t_s[np.argmax(flight.airborne)]))
+    assert take_off_s[1] == pytest.approx(take_off_s[0], abs=0.1)

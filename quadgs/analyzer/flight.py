@@ -116,6 +116,19 @@ class Flight:
         return REGIMES[int(np.bincount(labels, minlength=len(REGIMES)).argmax())]
 
 
+def rest_range_reading_m(params: VehicleParams) -> float:
+    """The height [m] the firmware reads at rest on the floor (MODEL.md: 0.066 m).
+
+    The range finder's count at the rest distance, clipped at the ADC's top, through the
+    firmware's conversion (A.4).
+    """
+    sens = params.sensors
+    distance_cm = 100.0 * params.rest_height_m
+    count = sens.range_numerator / (distance_cm + sens.range_offset_cm) - sens.range_count_offset
+    count = min(round(count), sens.adc_max_count)
+    return (sens.range_numerator / (count + sens.range_count_offset) - sens.range_offset_cm) / 100.0
+
+
 def load_flight(source: object, params: VehicleParams = NOMINAL) -> Flight:
     """Read and check a recording for analysis.
 
@@ -211,13 +224,21 @@ def load_flight(source: object, params: VehicleParams = NOMINAL) -> Flight:
     motors_on = pwm.max(axis=1) > 0
     armed = col["armed"] > 0.5
     z = col["z"]
+    # A range finder reading high (an offset above the nominal count's clip) lifts every
+    # reading: the vehicle sitting on its feet with the motors spinning up read 0.088 m for a
+    # 3 cm offset and counted as flying, where the model's fall the floor stops swamped the
+    # height channel. The floor is what the range read before the motors first started.
+    first_on = int(np.argmax(motors_on)) if motors_on.any() else n
+    floor_excess_m = 0.0
+    if first_on > 0:
+        floor_excess_m = max(0.0, float(np.median(z[:first_on])) - rest_range_reading_m(params))
     # Clear of the floor: the lowest foot (under a motor, d_feet out, h_feet below the centre
     # of mass) above it with a margin, so that a tilted low hover's touching foot is out too.
     ground = params.ground
-    height = z * np.cos(col["phi"]) * np.cos(col["theta"])
+    height = (z - floor_excess_m) * np.cos(col["phi"]) * np.cos(col["theta"])
     lean = np.maximum(np.abs(np.sin(col["phi"])), np.abs(np.sin(col["theta"])))
     lowest_foot = height - ground.feet_below_com_m - ground.feet_from_centre_m * lean
-    airborne = armed & motors_on & (z > AIRBORNE_ABOVE_M) & (lowest_foot > 0.02)
+    airborne = armed & motors_on & (z - floor_excess_m > AIRBORNE_ABOVE_M) & (lowest_foot > 0.02)
     airborne = _drop_short_runs(airborne, t_s, 0.5)
     airborne_s = _masked_duration_s(airborne, t_s)
     if airborne_s < 10.0:

@@ -32,7 +32,13 @@ import numpy as np
 from scipy.ndimage import median_filter
 from scipy.signal import butter, filtfilt, lfilter
 
-from quadgs.analyzer.flight import RANGE_HOLD_FROM_M, REST_BELOW_M, Flight, runs
+from quadgs.analyzer.flight import (
+    RANGE_HOLD_FROM_M,
+    REST_BELOW_M,
+    Flight,
+    rest_range_reading_m,
+    runs,
+)
 from quadgs.simulator.params import NOMINAL, VehicleParams
 
 GRID_S = 0.001  # the replay grid [s]: the simulator's own plant step and latency resolution
@@ -78,19 +84,6 @@ HEADING_TRUNCATION_DEG = 0.45
 
 #: The telemetry prints the height in millimetres (PROTOCOL.md's three decimals).
 RANGE_PRINT_STEP_M = 0.001
-
-
-def rest_range_reading_m(params: VehicleParams) -> float:
-    """The height [m] the firmware reads at rest on the floor (MODEL.md: 0.066 m).
-
-    The range finder's count at the rest distance, clipped at the ADC's top, through the
-    firmware's conversion (A.4).
-    """
-    sens = params.sensors
-    distance_cm = 100.0 * params.rest_height_m
-    count = sens.range_numerator / (distance_cm + sens.range_offset_cm) - sens.range_count_offset
-    count = min(round(count), sens.adc_max_count)
-    return (sens.range_numerator / (count + sens.range_count_offset) - sens.range_offset_cm) / 100.0
 
 
 @dataclass
