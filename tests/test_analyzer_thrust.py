@@ -8,6 +8,7 @@ import pytest
 from quadgs.analyzer.core import analyze
 from quadgs.analyzer.flight import load_flight, runs
 from quadgs.analyzer.model import Basis
+from quadgs.analyzer.registry import library
 from quadgs.analyzer.scenarios import commands_for
 from quadgs.analyzer.select import _same_residual
 from quadgs.effects import parse_effects
@@ -80,7 +81,10 @@ def test_a_tie_needs_a_residual_both_effects_explain():
     # Seen on the multi set: a range offset at rest "tied" with a slower motor, a
     # specific-force accelerometer with a ground effect, because their gains came within
     # the margin; neither can stand for the other, and the experiment named was useless.
-    assert not _same_residual("rangefinder_bias", "motor_lag")
+    offset, scale = (c for c in library() if c.effect == "rangefinder_bias")
+    (lag,) = (c for c in library() if c.label == "motor_lag (all motors)")
+    assert not _same_residual(offset, lag)
+    assert _same_residual(scale, lag)  # the scale is read in flight, as a lag is
     assert not _same_residual("accel_specific_force", "ground_effect")
     assert not _same_residual("mag_inclination", "mass")
     assert _same_residual("motor_gain", "com_offset")

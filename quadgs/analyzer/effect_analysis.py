@@ -75,6 +75,10 @@ class EffectAnalysis:
     minor_channels : tuple of str
         Channels of ``channels`` that carry a small part of the effect's gain: a later
         effect on them is not held to a fraction of this one's whole gain.
+    variant_channels : tuple of (str, tuple of str)
+        ``(variant, channels)`` for variants that read only part of ``channels`` (the range
+        finder's offset at rest, its scale in flight): the floor of later effects and the
+        ties of :mod:`quadgs.analyzer.select` then go by the variant's own channels.
     """
 
     id: str
@@ -87,6 +91,11 @@ class EffectAnalysis:
     not_observable: str = ""
     ties: tuple[Tie, ...] = ()
     minor_channels: tuple[str, ...] = ()
+    variant_channels: tuple[tuple[str, tuple[str, ...]], ...] = ()
+
+    def channels_of(self, variant: str) -> tuple[str, ...]:
+        """The channels the candidate ``variant`` reads (the effect's when not declared)."""
+        return dict(self.variant_channels).get(variant, self.channels)
 
 
 class RegistryError(RuntimeError):

@@ -449,20 +449,27 @@ def _floor(cand: Candidate, scores: Sequence[Scored]) -> float:
     A strong effect's small shape error shows in its own channels; a candidate on other
     channels (the heading at rest beside a motor's thrust) cannot be that error.
     """
-    mine = _shows_in(cand.effect)
-    shared = [s.chi2_gain for s in scores if mine & _shows_in(s.term.cand.effect)]
+    mine = _shows_in(cand)
+    shared = [s.chi2_gain for s in scores if mine & _shows_in(s.term.cand)]
     return SECONDARY_FRACTION * max(shared) if shared else 0.0
 
 
-def _shows_in(effect: str) -> set[str]:
-    """The channels an effect's fit reads, and the heading wherever it reads the yaw rate
+def _read_by(x: Candidate | str) -> set[str]:
+    """The channels a candidate reads (its variant's, where the effect declares them), or
+    an effect's (all its candidates')."""
+    if isinstance(x, str):
+        return set(BY_ID[x].channels)
+    return set(BY_ID[x.effect].channels_of(x.variant))
+
+
+def _shows_in(cand: Candidate) -> set[str]:
+    """The channels a candidate's fit reads, and the heading wherever it reads the yaw rate
     (the compass integrates what a yaw-rate error leaves)."""
-    analysis = BY_ID[effect]
-    channels = set(analysis.channels) - set(analysis.minor_channels)
+    channels = _read_by(cand) - set(BY_ID[cand.effect].minor_channels)
     return channels | {"heading"} if "r" in channels else channels
 
 
-def _same_residual(a: str, b: str) -> bool:
+def _same_residual(a: Candidate | str, b: Candidate | str) -> bool:
     """True if effects ``a`` and ``b`` read a channel in common (their minor ones included).
 
     Two candidates can stand for each other only where they explain the same residual: a
@@ -470,8 +477,8 @@ def _same_residual(a: str, b: str) -> bool:
     not a tie, and naming one as the other's would send the pilot to fly a useless test.
     A tie the registry declares (a compass offset at rest and soft iron) always counts.
     """
-    shared = set(BY_ID[a].channels) & set(BY_ID[b].channels)
-    return bool(shared) or tie_between(a, b) is not None
+    ea, eb = (x if isinstance(x, str) else x.effect for x in (a, b))
+    return bool(_read_by(a) & _read_by(b)) or tie_between(ea, eb) is not None
 
 
 def _held_out_only(s: Scored) -> bool:
@@ -651,7 +658,7 @@ def forward_select(
             if s is not winner
             and s.term.cand.effect != winner.term.cand.effect
             and s.chi2_gain >= winner.chi2_gain - TIE_CHI2
-            and _same_residual(s.term.cand.effect, winner.term.cand.effect)
+            and _same_residual(s.term.cand, winner.term.cand)
             and not s.term.cand.implausible(basis, s.term.theta, s.beta, s.se)
             and _shared_column_margin(scored, winner, s, margins) <= TIE_CHI2
         ]
@@ -692,7 +699,7 @@ def try_on_residual(
     for cand in candidates:
         if cand.label in selection.failed or _excluded(cand, accepted):
             continue
-        if not set(BY_ID[cand.effect].channels) & channels:
+        if not _read_by(cand) & channels:
             continue
         scored = test_candidate(stack, basis, fit_candidate(stack, basis, cand, model), model)
         floor = _floor(cand, selection.scores)
