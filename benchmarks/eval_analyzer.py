@@ -255,23 +255,34 @@ def flyable_effects(job: dict[str, object], script, heading_deg: float) -> tuple
     raise RuntimeError(f"no flyable draw in {MAX_REDRAWS} for flight {job['index']}")
 
 
-def hidden_reason(effect_id: str, params: dict[str, float], heading_deg: float) -> str:
+def hidden_reason(
+    effect_id: str,
+    params: dict[str, float],
+    heading_deg: float,
+    range_scale_se: float = float("inf"),
+) -> str:
     """Why a flight cannot reveal this effect ('' when it can), as the effect docs state.
 
     The v2 flight has no yaw command: its one heading change is the take-off turn to the
     estimated north. From a north start a soft-iron error shows only as its constant part
     (b + d), the same as a compass bias; away from north, a constant compass offset is one
-    more unknown beside the heading the vehicle was set down at. The range finder's scale,
-    and an offset that reads low, are not observable in this telemetry
-    (its module in ``quadgs.effects``).
+    more unknown beside the heading the vehicle was set down at. An offset that reads low
+    is not observable in this telemetry, and the range finder's scale only on a flight
+    whose height changes read it to ``RANGE_SCALE_SE_MAX`` (``range_scale_se``, the flight's
+    least-squares standard error of it; its module in ``quadgs.effects``).
     """
+    from quadgs.effects.rangefinder_bias import RANGE_SCALE_SE_MAX
+
     north = abs(heading_deg) < 1.0
     if effect_id == "compass_soft_iron" and north:
         return "soft iron from a north start without yaw (tied with compass_bias)"
     if effect_id == "compass_bias" and not north:
         return "a constant compass offset from a start away from north"
     if effect_id == "rangefinder_bias" and params.get("b", 0.0) <= 0.0:
-        return "a range-finder scale, or an offset that reads low"
+        if params.get("s", 1.0) == 1.0:
+            return "an offset that reads low"
+        if range_scale_se > RANGE_SCALE_SE_MAX:
+            return f"a range-finder scale on a flight that reads it to +-{range_scale_se:.3f}"
     return ""
 
 
@@ -419,6 +430,12 @@ def run_job(job: dict[str, object], out_dir: str) -> dict[str, object]:
         for f in result.findings
     ]
     out["unexplained"] = len(result.unexplained)
+    if any(str(e).startswith("rangefinder_bias") for e in job["effects"]):  # type: ignore[union-attr]
+        from quadgs.analyzer.flight import load_flight
+        from quadgs.analyzer.model import Basis
+        from quadgs.effects.rangefinder_bias import scale_se
+
+        out["range_scale_se"] = scale_se(Basis(load_flight(path)))
     return out
 
 
@@ -572,9 +589,9 @@ def score_multi(row: dict[str, object]) -> dict[str, object]:
     by its tie), its parameter error, and the wrong names of the verdict."""
     present = dict(_spec_values(str(spec)) for spec in row["effects"])  # type: ignore[union-attr]
     heading = _start(row)
-    hidden = {
-        e: hidden_reason(e, p, heading) for e, p in present.items() if hidden_reason(e, p, heading)
-    }
+    se = float(row.get("range_scale_se", float("inf")))  # type: ignore[arg-type]
+    hidden = {e: hidden_reason(e, p, heading, se) for e, p in present.items()}
+    hidden = {e: why for e, why in hidden.items() if why}
     findings = row["findings"]  # type: ignore[assignment]
     verdict = list(row["verdict"])  # type: ignore[call-overload]
     tied = {t for f in findings for t in f.get("indistinguishable_from") or []}  # type: ignore[union-attr]

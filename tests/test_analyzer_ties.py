@@ -78,3 +78,35 @@ def test_the_separating_experiment_names_the_right_effect(tmp_path, a, b, effect
         verdict = analyze(path, closed_loop=False, set_down_heading_deg=heading).verdict
         assert present in verdict, (spec, verdict)
         assert absent not in verdict, (spec, verdict)
+
+
+@pytest.mark.timeout(1800)
+def test_range_steps_tell_the_range_finders_scale_from_its_offset(tmp_path):
+    # A hover cannot read the scale: its offset reading high at rest is tied with a scale.
+    hover = _fly(tmp_path, commands_for(_hover, 43.0), 43.0, ["rangefinder_bias:s=1,b=0.03"], 5)
+    report = tmp_path / "report"
+    result = analyze(hover, report_dir=report, closed_loop=False)
+    (finding,) = [f for f in result.findings if f.effect == "rangefinder_bias"]
+    assert finding.variant == "offset"
+    assert finding.indistinguishable_from == ["rangefinder_bias (scale)"]
+    (exp,) = finding.experiments
+    assert exp["separates"] == ["rangefinder_bias (offset)", "rangefinder_bias (scale)"]
+    script = report / str(exp["script"])
+    assert script.name == "experiment_rangefinder_bias_offset_vs_rangefinder_bias_scale.csv"
+    # The vehicle with either effect flies that script and is named right, without the tie.
+    tie = tie_between("rangefinder_bias", "rangefinder_bias")
+    assert tie is not None
+    duration_s = tie.experiment().duration_s
+    commands = read_commands(script)
+    for k, (spec, variant, name, value, tol) in enumerate(
+        (
+            ("rangefinder_bias:s=1.08,b=0", "scale", "s", 1.08, 0.025),
+            ("rangefinder_bias:s=1,b=0.03", "offset", "b", 0.03, 0.005),
+        )
+    ):
+        path = _fly(tmp_path, commands, duration_s, [spec], 60 + k, name=f"{k}.csv")
+        result = analyze(path, closed_loop=False)
+        found = [f for f in result.findings if f.effect == "rangefinder_bias"]
+        assert [f.variant for f in found] == [variant], (spec, result.verdict)
+        assert found[0].parameters[name] == pytest.approx(value, abs=tol), spec
+        assert found[0].indistinguishable_from == [], spec

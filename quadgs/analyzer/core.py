@@ -430,7 +430,7 @@ def _findings(
         tie = [*tie, *(t for t in cand.unrevealed_ties(basis) if t not in tie)]
         # The registry's ties and their command scripts are the thesis twin's.
         tie = _with_unrevealed_ties(basis, cand.effect, tie) if twin else tie
-        experiments = _experiments(cand.effect, tie) if twin else []
+        experiments = _experiments(cand.label, tie) if twin else []
         if tie:
             text += f" From this flight it cannot be told apart from {', '.join(tie)}: {cand.hint}."
         for exp in experiments:
@@ -463,6 +463,11 @@ def _effect_of(label: str) -> str:
     return label.split(" (")[0]
 
 
+def _file_label(label: str) -> str:
+    """``effect (variant)`` -> ``effect_variant``, for a file name."""
+    return label.replace(" (", "_").replace(")", "").replace(" ", "_")
+
+
 def _with_unrevealed_ties(basis: Basis, effect: str, tie: list[str]) -> list[str]:
     """``tie`` plus the effects the registry says this flight cannot tell ``effect`` from."""
     out = list(tie)
@@ -472,8 +477,11 @@ def _with_unrevealed_ties(basis: Basis, effect: str, tie: list[str]) -> list[str
     return out
 
 
-def _experiments(effect: str, tie: list[str]) -> list[dict[str, object]]:
-    """The registry's separating experiment for each effect ``effect`` is tied with."""
+def _experiments(cand_label: str, tie: list[str]) -> list[dict[str, object]]:
+    """The registry's separating experiment for each effect the candidate is tied with
+    (two variants of one effect, such as the range finder's scale and offset, are named by
+    their labels)."""
+    effect = _effect_of(cand_label)
     out: list[dict[str, object]] = []
     seen = set()
     for label in tie:
@@ -483,9 +491,10 @@ def _experiments(effect: str, tie: list[str]) -> list[dict[str, object]]:
             continue
         seen.add(other)
         exp = t.experiment()
+        pair = [cand_label, label] if other == effect else [effect, other]
         out.append(
             {
-                "separates": [effect, other],
+                "separates": pair,
                 "name": exp.name,
                 "reason": exp.reason,
                 "set_down_heading_deg": exp.set_down_heading_deg,
@@ -502,9 +511,9 @@ def _write_experiments(report_dir: Path, findings: list[Finding]) -> list[str]:
     for f in findings:
         for exp in f.experiments:
             a, b = exp["separates"]  # type: ignore[misc]
-            t = tie_between(str(a), str(b))
+            t = tie_between(_effect_of(str(a)), _effect_of(str(b)))
             assert t is not None
-            name = f"experiment_{a}_vs_{b}.csv"
+            name = f"experiment_{_file_label(str(a))}_vs_{_file_label(str(b))}.csv"
             t.experiment().write(report_dir / name)
             exp["script"] = name
             names.append(name)

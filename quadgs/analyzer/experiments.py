@@ -142,19 +142,40 @@ def height_steps() -> Experiment:
     )
 
 
-def height_sweep() -> Experiment:
-    """Slow hovers from 0.2 m to 1 m (separates the range finder's scale from its offset)."""
+#: The range experiment's two heights [m], the time at each [s] and the number of steps.
+#: Low, because the range noise grows with the square of the distance (about 5 mm rms at
+#: 0.2 m, 22 mm at 0.5 m); not lower, because near the floor the v2 landing cut stops the
+#: motors (a step to 0.12 m did). Two seconds is the height channel's segment, each with a
+#: free start height and rate: a step inside one leaves its curvature to be read.
+RANGE_STEPS_M = (0.2, 0.5)
+RANGE_STEP_S = 2.0
+RANGE_STEPS = 40
+
+
+def range_steps() -> Experiment:
+    """Height steps between 0.2 m and 0.5 m every 2 s (separates the range finder's scale
+    from its offset).
+
+    A scale makes each step's height change read ``s`` times what the thrust moved the
+    vehicle by; an offset adds the same to every reading, which the free start height of
+    each segment takes, and shows only at rest on the floor when it reads high. With one
+    flight of 72 s of steps a scale is read to about +-0.006 (a 5 % scale gains a
+    chi-square of about 80 in the height channel); a hover leaves it unseen.
+    """
 
     def body(t: float) -> tuple[float, float, float]:
-        k = min(int(t // 8.0), 4)
-        return 0.0, 0.0, (0.2, 0.4, 0.6, 0.8, 1.0)[k]
+        k = int(t // RANGE_STEP_S)
+        return 0.0, 0.0, RANGE_STEPS_M[k % 2] if k < RANGE_STEPS else RANGE_STEPS_M[0]
 
+    flying_s = RANGE_STEPS * RANGE_STEP_S + 2.0
     return Experiment(
-        "height_sweep",
-        _flight(2.0, 44.0, body),
-        47.0,
-        "hovers at five heights: a scale error grows with the height, an offset does not "
-        "(it needs the heights measured by other means to be read)",
+        "range_steps",
+        _flight(2.0, 2.0 + flying_s, body),
+        flying_s + 5.0,
+        f"height steps between {RANGE_STEPS_M[0]:g} and {RANGE_STEPS_M[1]:g} m every "
+        f"{RANGE_STEP_S:g} s: a scale error makes each step's height change read s times "
+        "what the thrust moved the vehicle by, an offset leaves the changes alone and shows "
+        "only at rest on the floor",
     )
 
 

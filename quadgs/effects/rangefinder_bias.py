@@ -10,8 +10,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadgs.analyzer.effect_analysis import EffectAnalysis, Entry
+from quadgs.analyzer.effect_analysis import EffectAnalysis, Entry, Tie
 from quadgs.analyzer.effects import Candidate, Design
+from quadgs.analyzer.experiments import range_steps
+from quadgs.analyzer.fit import prepare_channel
 from quadgs.analyzer.model import Basis, rest_range_reading_m
 from quadgs.simulator import plant
 from quadgs.simulator.effect_defs import EffectDef, param
@@ -42,6 +44,10 @@ DEFINITION = EffectDef(
 RANGE_OFFSET_MIN_M = 0.005
 
 
+#: The scale candidate's label, as a tie names it.
+SCALE_LABEL = "rangefinder_bias (scale)"
+
+
 @dataclass
 class RangefinderOffset(Candidate):
     """The range finder reads ``b`` [m] high, seen at rest on the floor.
@@ -65,6 +71,11 @@ class RangefinderOffset(Candidate):
         b = float(beta[0]) + self._hidden_m(basis)
         return {"s": 1.0, "b": b}, {"s": float("nan"), "b": float(se[0])}
 
+    def unrevealed_ties(self, basis: Basis) -> list[str]:
+        # A reading high at rest is an offset or a scale above 1.14: the flight's height
+        # changes tell them apart only when they read the scale well enough.
+        return [SCALE_LABEL] if scale_se(basis) > RANGE_SCALE_SE_MAX else []
+
     def implausible(self, basis, theta, beta, se):
         if beta[0] < 0:
             return "below the clipped floor reading, which a range finder cannot read"
@@ -75,15 +86,87 @@ class RangefinderOffset(Candidate):
         )
 
 
-_RANGE_SCALE_NOT_OBSERVABLE = (
-    "its scale s (its offset is tested at rest, where a reading high lifts the count off "
-    "its clip): s shows only as the height channel's response against the modelled "
-    "vertical acceleration, and the per-segment start height and rate absorb most of a "
-    "height step: per flight s is known to about +-0.025 by least squares (whose t "
-    "statistic spreads 1.6 times too wide on no-effect flights) and +-0.04 with "
-    "instruments (biased by residual structure that even the setpoint alone picks up), "
-    "too little for the few per cent a range finder errs by; an offset that reads low "
-    "stays under the clip at rest and is absorbed by the free start heights in flight"
+#: Smallest range-finder scale error worth reporting (the realistic range starts at 5 %).
+RANGE_SCALE_MIN = 0.02
+#: Largest standard error of the scale [1] at which a flight can still read it: a 5 % error
+#: then stands five standard errors clear of none.
+RANGE_SCALE_SE_MAX = 0.01
+
+
+#: Height reading [m] under which a height segment does not read the scale: at take-off and
+#: landing the feet may still bear on the floor, where the model predicts a fall the floor
+#: stops (metres of column in a 2 s segment, against a step's centimetres).
+SCALE_ABOVE_M = 0.15
+
+
+def scale_column(basis: Basis) -> np.ndarray | None:
+    """The scale's height column: the nominal prediction, zero in segments that come near
+    the floor (None without a height channel)."""
+    ch = basis.channels.get("z")
+    col = basis.nominal_columns.get("z")
+    if ch is None or col is None:
+        return None
+    key = ("range_scale",)
+    if key not in basis.cache:
+        z = basis.flight.col["z"][ch.rows]
+        nseg = int(ch.seg.max()) + 1 if ch.n else 0
+        lowest = np.full(nseg, np.inf)
+        np.minimum.at(lowest, ch.seg[ch.seg >= 0], z[ch.seg >= 0])
+        near_floor = (ch.seg < 0) | (lowest[np.maximum(ch.seg, 0)] < SCALE_ABOVE_M)
+        basis.cache[key] = np.where(near_floor, 0.0, col)
+    return basis.cache[key]  # type: ignore[return-value]
+
+
+def scale_se(basis: Basis) -> float:
+    """The least-squares standard error [1] of the range scale this flight's height channel
+    gives (infinite without one): how much height change the flight made, against the range
+    noise at the heights it made it."""
+    key = ("range_scale_se",)
+    if key not in basis.cache:
+        ch = basis.channels.get("z")
+        col = scale_column(basis)
+        se = float("inf")
+        if ch is not None and col is not None and ch.n > 20:
+            info = float(np.sum(prepare_channel(ch).apply(col) ** 2))
+            se = 1.0 / np.sqrt(info) if info > 0 else se
+        basis.cache[key] = se
+    return basis.cache[key]  # type: ignore[return-value]
+
+
+@dataclass
+class RangefinderScale(Candidate):
+    """The range finder reads ``s`` times the distance, seen in flight against the thrust.
+
+    The height channel compares the range with the double integral of the modelled vertical
+    acceleration, per segment with a free start height and rate; a scale makes every height
+    change within a segment ``s`` times what the thrust moved the vehicle by, so the column
+    is the nominal prediction itself. A different thrust (a motor's gain, a mass) moves the
+    hover's balance as well, which is most of its column; the scale leaves the hover alone.
+    Height steps are what show it: a hover's excursions are millimetres.
+    """
+
+    def design(self, basis: Basis, theta: object) -> Design:
+        col = scale_column(basis)
+        return Design([{"z": col} if col is not None else {}])
+
+    def parameters(self, basis, theta, beta, se, theta_se):
+        return {"s": 1.0 + float(beta[0]), "b": 0.0}, {"s": float(se[0]), "b": float("nan")}
+
+    def implausible(self, basis, theta, beta, se):
+        if abs(beta[0]) > 0.5:
+            return f"a scale of {1.0 + beta[0]:.2f}, outside 0.5-1.5"
+        return (
+            f"a scale error under {100 * RANGE_SCALE_MIN:.0f} %"
+            if abs(beta[0]) < RANGE_SCALE_MIN
+            else ""
+        )
+
+
+_RANGE_LOW_OFFSET_NOT_OBSERVABLE = (
+    "an offset that reads low (it stays under the clip at rest, and in flight the free start "
+    "height of each segment takes any offset); its scale is fitted on every flight but read "
+    "only where the height changes pin it to +-0.01 or better (a hover's do not, and a finding "
+    "of an offset then says it cannot be told from a scale)"
 )
 
 
@@ -95,19 +178,36 @@ def _candidates() -> list[Candidate]:
             ("b",),
             "rest_z",
             "height",
-            "a hover at a height measured by other means would show the range finder's scale "
-            "and an offset that reads low; the floor shows only an offset that reads high",
+            "large height steps show the range finder's scale (range_steps); the floor "
+            "shows only an offset that reads high, and no flight an offset that reads low",
             "range",
-        )
+        ),
+        RangefinderScale(
+            "rangefinder_bias",
+            "scale",
+            ("s",),
+            "z",
+            "height",
+            "large height steps show a scale (each step's height change read s times what "
+            "the thrust moved the vehicle by); the floor at rest shows an offset that reads "
+            "high",
+            "range",
+        ),
     ]
 
 
 ANALYSIS = EffectAnalysis(
     "rangefinder_bias",
     _candidates,
-    ("rest_z",),
-    "the range at rest on the floor, when it reads high",
-    not_observable=_RANGE_SCALE_NOT_OBSERVABLE,
+    ("rest_z", "z"),
+    "the range at rest on the floor, when it reads high (the offset); the height steps' "
+    "size against the thrust that made them (the scale)",
+    not_observable=_RANGE_LOW_OFFSET_NOT_OBSERVABLE,
+    # The offset is read at rest, the scale in flight: a strong thrust effect's gain in the
+    # height channel is no floor for the offset, nor is a tie with one.
+    variant_channels=(("offset", ("rest_z",)), ("scale", ("z",))),
+    # The offset's tie with the scale, declared on the effect itself (two variants).
+    ties=(Tie("rangefinder_bias", range_steps),),
 )
 
 #: The registry's entry: both halves under one id.
