@@ -142,40 +142,47 @@ def height_steps() -> Experiment:
     )
 
 
-#: The range experiment's two heights [m], the time at each [s] and the number of steps.
-#: Low, because the range noise grows with the square of the distance (about 5 mm rms at
-#: 0.2 m, 22 mm at 0.5 m); not lower, because near the floor the v2 landing cut stops the
-#: motors (a step to 0.12 m did). Two seconds is the height channel's segment, each with a
-#: free start height and rate: a step inside one leaves its curvature to be read.
-RANGE_STEPS_M = (0.2, 0.5)
+#: The range experiment's two heights [m], the time at each [s], the descent's ramp [s] and
+#: the number of levels. Low, because the range noise grows with the square of the distance
+#: (about 7 mm rms at 0.25 m, 26 mm at 0.55 m); not lower, because the v2 landing cut stops
+#: the motors below 0.15 m, and a nominal vehicle stepped down from 0.5 m to 0.2 m undershot
+#: to 0.20 m (a heavier one into the cut); the descent is a ramp for the same reason. Two
+#: seconds is the height channel's segment, each with a free start height and rate: a step
+#: inside one leaves its curvature to be read.
+RANGE_STEPS_M = (0.25, 0.55)
 RANGE_STEP_S = 2.0
-RANGE_STEPS = 40
+RANGE_DESCENT_S = 1.0
+RANGE_STEPS = 48
 
 
 def range_steps() -> Experiment:
-    """Height steps between 0.2 m and 0.5 m every 2 s (separates the range finder's scale
+    """Height steps between 0.25 m and 0.55 m every 2 s (separates the range finder's scale
     from its offset).
 
     A scale makes each step's height change read ``s`` times what the thrust moved the
     vehicle by; an offset adds the same to every reading, which the free start height of
-    each segment takes, and shows only at rest on the floor when it reads high. With one
-    flight of 72 s of steps a scale is read to about +-0.006 (a 5 % scale gains a
-    chi-square of about 80 in the height channel); a hover leaves it unseen.
+    each segment takes, and shows only at rest on the floor when it reads high. One flight
+    reads a scale to about +-0.008 (least squares); a hover to about +-0.05.
     """
+    low, high = RANGE_STEPS_M
 
     def body(t: float) -> tuple[float, float, float]:
         k = int(t // RANGE_STEP_S)
-        return 0.0, 0.0, RANGE_STEPS_M[k % 2] if k < RANGE_STEPS else RANGE_STEPS_M[0]
+        if k >= RANGE_STEPS or k == 0:
+            return 0.0, 0.0, low
+        if k % 2:
+            return 0.0, 0.0, high
+        down = min((t - k * RANGE_STEP_S) / RANGE_DESCENT_S, 1.0)
+        return 0.0, 0.0, high - (high - low) * down
 
     flying_s = RANGE_STEPS * RANGE_STEP_S + 2.0
     return Experiment(
         "range_steps",
         _flight(2.0, 2.0 + flying_s, body),
         flying_s + 5.0,
-        f"height steps between {RANGE_STEPS_M[0]:g} and {RANGE_STEPS_M[1]:g} m every "
-        f"{RANGE_STEP_S:g} s: a scale error makes each step's height change read s times "
-        "what the thrust moved the vehicle by, an offset leaves the changes alone and shows "
-        "only at rest on the floor",
+        f"height steps between {low:g} and {high:g} m every {RANGE_STEP_S:g} s: a scale "
+        "error makes each step's height change read s times what the thrust moved the "
+        "vehicle by, an offset leaves the changes alone and shows only at rest on the floor",
     )
 
 

@@ -88,6 +88,8 @@ class RangefinderOffset(Candidate):
 
 #: Smallest range-finder scale error worth reporting (the realistic range starts at 5 %).
 RANGE_SCALE_MIN = 0.02
+#: Largest range-finder scale error reported (twice the realistic range's widest).
+RANGE_SCALE_MAX = 0.2
 #: Largest standard error of the scale [1] at which a flight can still read it: a 5 % error
 #: then stands five standard errors clear of none.
 RANGE_SCALE_SE_MAX = 0.01
@@ -153,8 +155,13 @@ class RangefinderScale(Candidate):
         return {"s": 1.0 + float(beta[0]), "b": 0.0}, {"s": float(se[0]), "b": float("nan")}
 
     def implausible(self, basis, theta, beta, se):
-        if abs(beta[0]) > 0.5:
-            return f"a scale of {1.0 + beta[0]:.2f}, outside 0.5-1.5"
+        if abs(beta[0]) > RANGE_SCALE_MAX:
+            # Seen on a multi-set flight: s = 0.66 standing in for a ground effect.
+            return (
+                f"a scale of {1.0 + beta[0]:.2f}: no range finder errs by "
+                f"{100 * abs(beta[0]):.0f} % (the realistic range is 0.95-1.1); a thrust "
+                "effect of the height is the likelier reading"
+            )
         return (
             f"a scale error under {100 * RANGE_SCALE_MIN:.0f} %"
             if abs(beta[0]) < RANGE_SCALE_MIN
