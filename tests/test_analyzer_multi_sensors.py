@@ -108,3 +108,17 @@ def test_a_range_finder_reading_high_does_not_make_the_floor_look_like_flight(tm
         flight = load_flight(path)
         take_off_s.append(float(flight.t_s[np.argmax(flight.airborne)]))
     assert take_off_s[1] == pytest.approx(take_off_s[0], abs=0.1)
+
+
+def test_a_specific_force_accelerometer_is_not_named_drag_beside_other_effects(tmp_path):
+    # The drag candidate's lag tau is a parameter the fit chooses; at tau = inf it is the
+    # specific-force accelerometer. Beside blade flapping and an accelerometer bias a drag
+    # at tau = 6.9 s gained 8 more than none and was named (c = 0.14) in its place.
+    path = tmp_path / "flight.csv"
+    effects = ["accel_specific_force", "blade_flapping:k_f=1.5e-05", "accel_bias:x=0.1,y=0.1,z=0"]
+    simulate(
+        commands_for(_schedule, 40.0), 40.0, seed=32, effects=parse_effects(effects)
+    ).write_recording(path)
+    verdict = analyze(path, closed_loop=False).verdict
+    assert "accel_specific_force" in verdict
+    assert "drag" not in verdict

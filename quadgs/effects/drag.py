@@ -48,6 +48,13 @@ class Drag(Candidate):
     def design(self, basis: Basis, theta: object) -> Design:
         return Design([], specific_force_offset(basis, float(theta)))  # type: ignore[arg-type]
 
+    def extra_dof(self, theta: object) -> int:
+        # The lag is a parameter the fit chose: at tau = inf the candidate is
+        # accel_specific_force's, which gained 6-12 less than a drag at tau = 13-16 s on
+        # specific-force flights with other effects (the profile still falling at its end),
+        # enough for drag to be named in its place.
+        return 1
+
     def parameters(self, basis, theta, beta, se, theta_se):
         m = basis.params.body.mass_kg
         tau = float(theta)  # type: ignore[arg-type]
