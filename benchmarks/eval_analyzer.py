@@ -264,18 +264,24 @@ def hidden_reason(
     """Why a flight cannot reveal this effect ('' when it can), as the effect docs state.
 
     The v2 flight has no yaw command: its one heading change is the take-off turn to the
-    estimated north. From a north start a soft-iron error shows only as its constant part
-    (b + d), the same as a compass bias; away from north, a constant compass offset is one
-    more unknown beside the heading the vehicle was set down at. An offset that reads low
+    estimated north. From a start within ``SOFT_IRON_MIN_SPAN_DEG`` (30 deg) of north the
+    turn is too short for a soft-iron error's harmonics, which then show only as a constant
+    near north, the same as a compass bias (the analyzer reports the pair tied); away from
+    north, a constant compass offset is one more unknown beside the heading the vehicle was
+    set down at. An offset that reads low
     is not observable in this telemetry, and the range finder's scale only on a flight
     whose height changes read it to ``RANGE_SCALE_SE_MAX`` (``range_scale_se``, the flight's
     least-squares standard error of it; its module in ``quadgs.effects``).
     """
+    from quadgs.effects.compass_soft_iron import SOFT_IRON_MIN_SPAN_DEG
     from quadgs.effects.rangefinder_bias import RANGE_SCALE_SE_MAX
 
     north = abs(heading_deg) < 1.0
-    if effect_id == "compass_soft_iron" and north:
-        return "soft iron from a north start without yaw (tied with compass_bias)"
+    if effect_id == "compass_soft_iron" and abs(heading_deg) < SOFT_IRON_MIN_SPAN_DEG:
+        return (
+            f"soft iron from a start {abs(heading_deg):.0f} deg from north without yaw "
+            "(tied with compass_bias)"
+        )
     if effect_id == "compass_bias" and not north:
         return "a constant compass offset from a start away from north"
     if effect_id == "rangefinder_bias" and params.get("b", 0.0) <= 0.0:
