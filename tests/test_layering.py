@@ -25,11 +25,13 @@ LAYERS: dict[str, int] = {
     "quadgs.reproduce": 4,
     # The analyzer's candidate machinery: what an effect module builds its candidates and its
     # analysis from (the Candidate base and shared columns, the analysis types, the flight, its
-    # residual bases and the experiments a tie names). Below quadgs.effects, which imports it.
+    # residual bases, the experiments a tie names, and the channels' fixed least-squares steps
+    # a candidate can weigh its own information with). Below quadgs.effects, which imports it.
     "quadgs.analyzer.errors": 4,
     "quadgs.analyzer.limits": 4,
     "quadgs.analyzer.flight": 4,
     "quadgs.analyzer.model": 4,
+    "quadgs.analyzer.fit": 4,
     "quadgs.analyzer.effects": 4,
     "quadgs.analyzer.effect_analysis": 4,
     "quadgs.analyzer.scenarios": 4,
