@@ -488,14 +488,14 @@ def _floor(cand: Candidate, scores: Sequence[Scored]) -> float:
     chi-square of 38 000 is almost all in the height and the roll and pitch rates, not in
     the compass a dipping field reads).
     """
-    mine = _shows_in(cand.effect)
+    mine = _shows_in(cand)
     return SECONDARY_FRACTION * max((_gain_on(s, mine) for s in scores), default=0.0)
 
 
 def _gain_on(s: Scored, channels: set[str]) -> float:
     """What accepted ``s`` gained on those of ``channels`` its effect reads [chi-square]
     (the yaw rate's gain counted with the heading, which integrates a yaw-rate error)."""
-    shared = channels & _shows_in(s.term.cand.effect)
+    shared = channels & _shows_in(s.term.cand)
     if not shared:
         return 0.0
     if not s.channel_gain:
@@ -511,15 +511,22 @@ def _channel_gains(stack: Stack, model: Base, term: Term) -> dict[str, float]:
     return {name: float(e0[sl] @ e0[sl] - e1[sl] @ e1[sl]) for name, sl in stack.offsets.items()}
 
 
-def _shows_in(effect: str) -> set[str]:
-    """The channels an effect's fit reads, and the heading wherever it reads the yaw rate
+def _read_by(x: Candidate | str) -> set[str]:
+    """The channels a candidate reads (its variant's, where the effect declares them), or
+    an effect's (all its candidates')."""
+    if isinstance(x, str):
+        return set(BY_ID[x].channels)
+    return set(BY_ID[x.effect].channels_of(x.variant))
+
+
+def _shows_in(cand: Candidate) -> set[str]:
+    """The channels a candidate's fit reads, and the heading wherever it reads the yaw rate
     (the compass integrates what a yaw-rate error leaves)."""
-    analysis = BY_ID[effect]
-    channels = set(analysis.channels) - set(analysis.minor_channels)
+    channels = _read_by(cand) - set(BY_ID[cand.effect].minor_channels)
     return channels | {"heading"} if "r" in channels else channels
 
 
-def _same_residual(a: str, b: str) -> bool:
+def _same_residual(a: Candidate | str, b: Candidate | str) -> bool:
     """True if effects ``a`` and ``b`` read a channel in common (their minor ones included).
 
     Two candidates can stand for each other only where they explain the same residual: a
@@ -527,8 +534,8 @@ def _same_residual(a: str, b: str) -> bool:
     not a tie, and naming one as the other's would send the pilot to fly a useless test.
     A tie the registry declares (a compass offset at rest and soft iron) always counts.
     """
-    shared = set(BY_ID[a].channels) & set(BY_ID[b].channels)
-    return bool(shared) or tie_between(a, b) is not None
+    ea, eb = (x if isinstance(x, str) else x.effect for x in (a, b))
+    return bool(_read_by(a) & _read_by(b)) or tie_between(ea, eb) is not None
 
 
 def _held_out_only(s: Scored) -> bool:
@@ -708,7 +715,7 @@ def forward_select(
             if s is not winner
             and s.term.cand.effect != winner.term.cand.effect
             and s.chi2_gain >= winner.chi2_gain - TIE_CHI2
-            and _same_residual(s.term.cand.effect, winner.term.cand.effect)
+            and _same_residual(s.term.cand, winner.term.cand)
             and not s.term.cand.implausible(basis, s.term.theta, s.beta, s.se)
             and _shared_column_margin(scored, winner, s, margins) <= TIE_CHI2
         ]
@@ -750,7 +757,7 @@ def try_on_residual(
     for cand in candidates:
         if cand.label in selection.failed or _excluded(cand, accepted):
             continue
-        if not set(BY_ID[cand.effect].channels) & channels:
+        if not _read_by(cand) & channels:
             continue
         scored = test_candidate(stack, basis, fit_candidate(stack, basis, cand, model), model)
         floor = _floor(cand, selection.scores)
