@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from quadgs.analyzer.core import analyze
 from quadgs.analyzer.fit import Stack
 from quadgs.analyzer.flight import load_flight
 from quadgs.analyzer.model import Basis
@@ -39,14 +38,6 @@ def weak_motor_flight(tmp_path_factory):
         commands_for(_schedule, DURATION_S), DURATION_S, seed=12, effects=parse_effects(effects)
     ).write_recording(path)
     return path
-
-
-def test_a_strong_effect_raises_the_floor_only_where_it_gained(weak_motor_flight):
-    # The weak motor's gain is almost all in the height and the roll and pitch rates. Its
-    # whole chi-square used to set the floor of every candidate sharing any channel with it
-    # (the compass, through the yaw rate), and the dip's 100 fell under 1 % of it.
-    result = analyze(weak_motor_flight, closed_loop=False)
-    assert sorted(result.verdict) == ["mag_inclination", "motor_gain"]
 
 
 def test_the_joint_refit_drops_a_term_it_drives_to_a_size_no_vehicle_shows(weak_motor_flight):

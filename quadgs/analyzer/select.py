@@ -77,9 +77,6 @@ class Scored:
     wald: float = 0.0
     cv_gains: np.ndarray = field(default_factory=lambda: np.zeros(CV_BLOCKS))
     reason: str = ""
-    #: Chi-square gain per stacked channel, set once the candidate is accepted (what the
-    #: floor of later candidates reads).
-    channel_gain: dict[str, float] = field(default_factory=dict)
 
     @property
     def accepted(self) -> bool:
@@ -480,35 +477,14 @@ def _implausible_jointly(stack: Stack, basis: Basis, terms: Sequence[Term]) -> l
 
 def _floor(cand: Candidate, scores: Sequence[Scored]) -> float:
     """The smallest gain a further candidate needs: :data:`SECONDARY_FRACTION` of the
-    largest gain an accepted effect made on the channels both read (0 when none does).
+    strongest accepted effect that reads any of its channels (0 when none does).
 
-    A strong effect's small shape error shows where it gained; a candidate on other
-    channels (the heading at rest beside a motor's thrust) cannot be that error, nor can
-    one that shares only a channel where the strong effect gained little (a weak motor's
-    chi-square of 38 000 is almost all in the height and the roll and pitch rates, not in
-    the compass a dipping field reads).
+    A strong effect's small shape error shows in its own channels; a candidate on other
+    channels (the heading at rest beside a motor's thrust) cannot be that error.
     """
     mine = _shows_in(cand.effect)
-    return SECONDARY_FRACTION * max((_gain_on(s, mine) for s in scores), default=0.0)
-
-
-def _gain_on(s: Scored, channels: set[str]) -> float:
-    """What accepted ``s`` gained on those of ``channels`` its effect reads [chi-square]
-    (the yaw rate's gain counted with the heading, which integrates a yaw-rate error)."""
-    shared = channels & _shows_in(s.term.cand.effect)
-    if not shared:
-        return 0.0
-    if not s.channel_gain:
-        return s.chi2_gain
-    counted = shared | {"r"} if "heading" in shared else shared
-    return float(sum(max(0.0, s.channel_gain.get(c, 0.0)) for c in counted))
-
-
-def _channel_gains(stack: Stack, model: Base, term: Term) -> dict[str, float]:
-    """The chi-square ``term`` gains on each stacked channel on top of ``model``."""
-    e0 = model.fit.resid
-    e1 = _fit_on(model, term, hac=False).resid
-    return {name: float(e0[sl] @ e0[sl] - e1[sl] @ e1[sl]) for name, sl in stack.offsets.items()}
+    shared = [s.chi2_gain for s in scores if mine & _shows_in(s.term.cand.effect)]
+    return SECONDARY_FRACTION * max(shared) if shared else 0.0
 
 
 def _shows_in(effect: str) -> set[str]:
@@ -712,7 +688,6 @@ def forward_select(
             and not s.term.cand.implausible(basis, s.term.theta, s.beta, s.se)
             and _shared_column_margin(scored, winner, s, margins) <= TIE_CHI2
         ]
-        winner.channel_gain = _channel_gains(stack, model, winner.term)
         accepted.append(winner.term)
         scores.append(winner)
         ties.append(tie)
@@ -762,7 +737,6 @@ def try_on_residual(
     if not passing:
         return None, tried
     best = max(passing, key=lambda s: s.ic_gain)
-    best.channel_gain = _channel_gains(stack, model, best.term)
     selection.terms.append(best.term)
     selection.scores.append(best)
     selection.ties.append([])
@@ -808,7 +782,6 @@ def _joint_refit(
         others = terms[:i] + terms[i + 1 :]
         s = fit_candidate(stack, basis, term.cand, others)
         s.wald, s.cv_gains = scores[i].wald, scores[i].cv_gains
-        s.channel_gain = scores[i].channel_gain
         # Only its numbers are read again (its tests are the ones it entered with).
         s.fit.drop_arrays()
         terms[i] = s.term
