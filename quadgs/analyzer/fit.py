@@ -195,9 +195,41 @@ def _robust_sigma(x: np.ndarray, floor: float = 0.0) -> float:
     return mad
 
 
+#: Degree of the per-segment polynomial taken out of the height channel's nominal residual
+#: before its AR(2) whitening filter is estimated.
+AR_DETREND_DEGREE = 2
+
+
+def _detrended(ch: Channel, e: np.ndarray) -> np.ndarray:
+    """``e`` less a polynomial of degree :data:`AR_DETREND_DEGREE` fitted per segment, for a
+    channel whose nuisance is a start value and rate (the height); others as they are.
+
+    The whitening filter is meant for the noise. In the height the thrust effects (a
+    payload, a sagging pack, the ground effect) are slow accelerations, a near-quadratic
+    per 2 s segment: estimated on the residual with them, the filter came out near a double
+    unit root (1.44, -0.47 on a 50 g payload; 0.0 on a nominal flight) and whitened their
+    evidence away. In the rate channels the same filter also absorbs the slow shape errors
+    of the moment candidates (the ground effect's tilt error), which a white residual there
+    read as a latency or an inertia beside a ground effect of k = 2.
+    """
+    out = e.copy()
+    if ch.order < 1 or ch.level_ratio > 0:
+        return out
+    for s in np.unique(ch.seg):
+        idx = np.flatnonzero(ch.seg == s)
+        if len(idx) <= 2 * (AR_DETREND_DEGREE + 1):
+            continue
+        tau = ch.t_s[idx] - ch.t_s[idx].mean()
+        tau = tau / max(float(np.abs(tau).max()), 1e-9)
+        V = np.vander(tau, AR_DETREND_DEGREE + 1)
+        coef, *_ = np.linalg.lstsq(V, e[idx], rcond=None)
+        out[idx] = e[idx] - V @ coef
+    return out
+
+
 def prepare_channel(ch: Channel) -> ChannelPrep:
     """Noise scale and AR(2) whitening from the channel's nominal residual."""
-    e = project(ch, ch.y) * ch.w
+    e = _detrended(ch, project(ch, ch.y) * ch.w)
     s = _robust_sigma(e, ch.sigma_floor)
     u = e / s
     ar = np.zeros(2)
@@ -208,7 +240,7 @@ def prepare_channel(ch: Channel) -> ChannelPrep:
         if r[0] > 0 and abs(np.linalg.det(toeplitz)) > 1e-9 * r[0] ** 2:
             ar = np.linalg.solve(toeplitz, r[1:3])
     prep = ChannelPrep(ch, 1.0, ar)
-    white = prep.apply(ch.y)
+    white = lfilter(np.concatenate([[1.0], -ar]), [1.0], e)
     prep.sigma = _robust_sigma(white, ch.sigma_floor)
     return prep
 
