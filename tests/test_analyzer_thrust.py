@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from quadgs.analyzer.core import analyze
+from quadgs.analyzer.fit import prepare_channel
 from quadgs.analyzer.flight import load_flight, runs
 from quadgs.analyzer.model import Basis
 from quadgs.analyzer.scenarios import commands_for
@@ -43,9 +44,11 @@ def test_the_ground_effect_explains_its_roll_and_pitch_moments_on_held_out_time(
     assert result.verdict == ["ground_effect"]
     (finding,) = result.findings
     assert finding.parameters["k"] == pytest.approx(2.0, rel=0.1)
-    # Measured: q 0.113 -> 0.091 rad/s^2 and p 0.082 -> 0.072 on held-out blocks.
+    # Measured: q 0.113 -> 0.097 rad/s^2 and p 0.082 -> 0.079 on held-out blocks. (Before
+    # the moments were tested with the height, 0.091 and 0.072: as a nuisance column they
+    # were refitted on each held-out block itself, now they are predicted from the others.)
     for axis in ("p", "q"):
-        assert finding.fit_after[axis] < 0.93 * finding.fit_before[axis], axis
+        assert finding.fit_after[axis] < 0.97 * finding.fit_before[axis], axis
     assert not [
         u for u in result.unexplained if u["channel"] in ("p", "q") and u["variable"] == "height"
     ]
@@ -87,3 +90,69 @@ def test_a_tie_needs_a_residual_both_effects_explain():
     assert _same_residual("inertia", "ground_effect")  # its moments: a minor channel
     # Declared in the registry: the compass at rest against its error at the turn.
     assert _same_residual("compass_bias", "compass_soft_iron")
+
+
+#: Take-off, roll then pitch doublets (5 deg, 1.2 s) at 0.45 m, landing: the height the
+#: multi-effect set's random flights mostly hover at.
+HOVER_DOUBLETS = Script(
+    44.0,
+    (
+        Segment("ground", 0.0, 2.5),
+        Segment("roll_doublets", 2.5, 20.0, (0.45,), float(np.radians(5.0)), 1.2),
+        Segment("pitch_doublets", 20.0, 36.0, (0.45,), float(np.radians(5.0)), 1.2),
+        Segment("ground", 36.0, 44.0),
+    ),
+)
+
+
+def _hover_doublets(tmp_path, effects: list[str], seed: int):
+    path = tmp_path / f"hover_doublets_{seed}_{'_'.join(e.split(':')[0] for e in effects)}.csv"
+    simulate(
+        list(HOVER_DOUBLETS.commands()),
+        HOVER_DOUBLETS.duration_s,
+        seed=seed,
+        effects=parse_effects(effects),
+    ).write_recording(path)
+    return path
+
+
+@pytest.mark.timeout(300)
+def test_the_ground_effect_at_hover_height_is_read_from_its_moments_too(tmp_path):
+    # At 0.45 m the gain is 0.3 % of the thrust at k = 0.6, a few grams of payload beside a
+    # 60 g lighter vehicle: the height column alone gained too little to pass, and only
+    # its moments (the lower rotor of a tilted vehicle lifting more) carried the evidence.
+    path = _hover_doublets(tmp_path, ["ground_effect:k=0.6", "mass:delta_kg=-0.06"], seed=3)
+    result = analyze(path, closed_loop=False)
+    assert sorted(result.verdict) == ["ground_effect", "mass"]
+    found = {f.effect: f.parameters for f in result.findings}
+    assert found["mass"]["delta_kg"] == pytest.approx(-0.06, abs=0.01)
+    assert 0.3 < found["ground_effect"]["k"] < 1.2
+
+
+@pytest.mark.timeout(300)
+def test_a_payload_leaves_the_height_evidence_of_a_sagging_pack(tmp_path):
+    # Three thrust effects at once: with the height's whitening filter estimated on a
+    # residual that was mostly the payload's and the pack's slow accelerations, the filter
+    # took most of their evidence; the payload took the 1.7 % the pack lost (0.050 kg read)
+    # and the pack was missed.
+    effects = [
+        "motor_gain:motor=2,scale=0.96",
+        "battery_sag:rate_per_s=0.0003",
+        "mass:delta_kg=0.04",
+    ]
+    result = analyze(_hover_doublets(tmp_path, effects, seed=5), closed_loop=False)
+    assert sorted(result.verdict) == ["battery_sag", "mass", "motor_gain"]
+    found = {f.effect: f.parameters for f in result.findings}
+    assert found["mass"]["delta_kg"] == pytest.approx(0.04, abs=0.01)
+
+
+def test_the_whitening_filter_is_the_noise_not_the_effect(tmp_path):
+    # The height channel's AR(2) filter was estimated from the nominal residual, which on a
+    # flight with a payload or a sagging pack is mostly their slow acceleration: the filter
+    # came out near a unit root (coefficients summing to 0.95 and 0.90 here, 0 on the
+    # nominal flight) and whitened their own evidence away. Estimated on the residual less
+    # a quadratic per segment, it is close to the noise's.
+    for effects in ([], ["mass:delta_kg=0.05"], ["battery_sag:rate_per_s=0.0005"]):
+        basis = Basis(load_flight(_hover_doublets(tmp_path, effects, seed=8), NOMINAL), NOMINAL)
+        ar = prepare_channel(basis.channels["z"]).ar
+        assert abs(ar.sum()) < (0.15 if not effects else 0.5), (effects, ar)

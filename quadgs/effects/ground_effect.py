@@ -40,6 +40,14 @@ def _rotor_layout(basis: Basis) -> np.ndarray:
     return np.array([[d, 0.0], [0.0, -d], [-d, 0.0], [0.0, d]])
 
 
+#: The range [ratio] the moments' coefficient may take against the height's strength k. Both
+#: are k in the model; the moments' is pulled by the tilt estimate's error at the rotors'
+#: arm (k = 2 read as 1.56 from the gyros), and a fit of the moments column far outside
+#: this range is some other moment near the floor (a weak motor's, a drift's tilt) that
+#: the column stood in for: -5.4 against k = 0.37 on multi-set flight 18.
+MOMENT_RATIO = (0.33, 3.0)
+
+
 @dataclass
 class GroundEffect(Candidate):
     """Thrust x 1 / (1 - k (R / 4 z_r)^2), z_r each rotor's height (Cheeseman-Bennett)."""
@@ -73,12 +81,12 @@ class GroundEffect(Candidate):
                 d_rotor[:, i] = thrust[:, i] * gain(
                     h + np.sin(theta) * x - np.cos(theta) * np.sin(phi) * y
                 )
-            # The gain's roll and pitch moments are one nuisance column, free beside the
-            # tested height column: near the floor every motor's share of the control moment
-            # grows with the gain, and the lower rotor lifts more. Left out, they were taken
-            # by an inertia 50-98 % low or a centre-of-mass offset. Their size hangs on the
-            # tilt estimate's error at the rotors' 0.29 m arm (fitted with the strength, the
-            # gyro channels pulled k = 2 to 1.56), so k is read from the height alone. The
+            # The gain's roll and pitch moments are one column with its own coefficient
+            # beside the height column: near the floor every motor's share of the control
+            # moment grows with the gain, and the lower rotor lifts more. Left out, they were
+            # taken by an inertia 50-98 % low or a centre-of-mass offset. Their size hangs on
+            # the tilt estimate's error at the rotors' 0.29 m arm (fitted with the strength,
+            # the gyro channels pulled k = 2 to 1.56), so k is read from the height alone. The
             # common gain and the tilt's differential are not split: the controller's
             # differential thrust answers the tilt, and the two columns' coefficients ran
             # to -18 and 0.7 on a k = 2 flight.
@@ -92,7 +100,10 @@ class GroundEffect(Candidate):
     def design(self, basis: Basis, theta: object) -> Design:
         k0 = 1.0 if theta is None else float(theta)  # type: ignore[arg-type]
         columns = [c for c in self._gain_columns(basis, k0) if c]
-        return Design(columns, tested=1)
+        # Both columns are tested: at the 0.3-0.5 m where a flight mostly hovers the height
+        # gain is under 1 % (a few grams of payload), and the moments are most of the
+        # evidence (multi-set flight 3: chi-square 10 in the height, 558 in the moments).
+        return Design(columns)
 
     def refine(self, theta, beta):
         return float(np.clip(beta[0], 0.0, 6.0))
@@ -105,6 +116,11 @@ class GroundEffect(Candidate):
             return "less thrust near the floor, not more"
         if beta[0] < 0.25:
             return "k under 0.25"
+        if len(beta) > 1 and not MOMENT_RATIO[0] <= beta[1] / beta[0] <= MOMENT_RATIO[1]:
+            return (
+                f"its roll and pitch moments read a strength of {beta[1]:.2f} against "
+                f"k = {beta[0]:.2f} in the height: another moment, not the floor's"
+            )
         return ""
 
 
@@ -118,8 +134,8 @@ ANALYSIS = EffectAnalysis(
     ("z", "p", "q"),
     "extra thrust below about 0.7 m in the height channel: needs time near the floor "
     "(take-off, landing, a low hover)",
-    # The roll and pitch moments of the gain are a nuisance column: the strength is read
-    # from the height, and its gain there is the floor of later height effects.
+    # The strength is read from the height, and its gain there is the floor of later height
+    # effects; the moments' coefficient is tested with it but only checked against k.
     minor_channels=("p", "q"),
 )
 
