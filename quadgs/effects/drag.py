@@ -48,6 +48,13 @@ class Drag(Candidate):
     def design(self, basis: Basis, theta: object) -> Design:
         return Design([], specific_force_offset(basis, float(theta)))  # type: ignore[arg-type]
 
+    def extra_dof(self, theta: object) -> int:
+        # The time constant is a parameter beyond the specific-force reading without drag
+        # (its limit tau -> infinity, accel_specific_force), which the information criterion
+        # charges one already: on multi-set flights carrying that one, a drag of
+        # c = 0.06-0.09 gained 10-11 more and took its name.
+        return 1
+
     def parameters(self, basis, theta, beta, se, theta_se):
         m = basis.params.body.mass_kg
         tau = float(theta)  # type: ignore[arg-type]
