@@ -42,10 +42,11 @@ def _rotor_layout(basis: Basis) -> np.ndarray:
 
 #: The range [ratio] the moments' coefficient may take against the height's strength k. Both
 #: are k in the model; the moments' is pulled by the tilt estimate's error at the rotors'
-#: arm (k = 2 read as 1.56 from the gyros), and a fit of the moments column far outside
-#: this range is some other moment near the floor (a weak motor's, a drift's tilt) that
-#: the column stood in for: -5.4 against k = 0.37 on multi-set flight 18.
-MOMENT_RATIO = (0.33, 3.0)
+#: arm (k = 2 read as 1.56 from the gyros) and by blade flapping's smooth moments beside it
+#: (0.22 against k = 0.92 on dev-set flight 507, true k = 0.87), and a fit of the moments
+#: column negative or far above k is some other moment near the floor (a weak motor's, a
+#: drift's tilt) that the column stood in for: -5.4 against k = 0.37 on multi-set flight 18.
+MOMENT_RATIO = (0.0, 3.0)
 
 
 @dataclass
