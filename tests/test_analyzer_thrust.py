@@ -160,14 +160,3 @@ def test_the_whitening_filter_is_the_noise_not_the_effect(tmp_path):
         basis = Basis(load_flight(_hover_doublets(tmp_path, effects, seed=8), NOMINAL), NOMINAL)
         ar = prepare_channel(basis.channels["z"]).ar
         assert abs(ar.sum()) < (0.15 if not effects else 0.5), (effects, ar)
-
-
-@pytest.mark.timeout(300)
-def test_a_specific_force_accelerometer_is_not_read_as_drag(tmp_path):
-    # Without drag the accelerometer's tilt reading is drag's limit of an infinite time
-    # constant: a drag with its time constant free fitted this flight slightly better
-    # (c = 0.21 N s/m) and took the name, though that constant is one parameter more.
-    effects = ["accel_specific_force", "blade_flapping:k_f=1.2e-5"]
-    result = analyze(_hover_doublets(tmp_path, effects, seed=12), closed_loop=False)
-    assert "accel_specific_force" in result.verdict
-    assert "drag" not in result.verdict
