@@ -156,6 +156,36 @@ def rate_column(basis: Basis, axis: str, thrust_only: bool = False) -> np.ndarra
     return basis.cache[key]
 
 
+def measured_rate_design(basis: Basis, axes: Sequence[str]) -> Design:
+    """The gyro channels' own readings as the column of a rate scale, with instruments.
+
+    A gyro scale error or an inertia scales the vehicle's true rate, which is the nominal
+    model's rate plus what every other moment contributes. Where another moment is large (a
+    trimmed weak motor, a blade-flapping moment the controller answers) the nominal rate is
+    far from the true one, so a column built from it reads that other moment and loses the
+    scale. The reading itself is the true rate times the gyro's scale; its own noise, which
+    it shares with the residual, is removed by two-stage least squares on the reading
+    :data:`IV_LAG_TICKS` ticks earlier, the nominal model's rate (built from the written
+    widths only) and a constant. One column set per axis of ``axes``.
+    """
+    key = ("measured_rate", tuple(axes))
+    if key not in basis.cache:
+        linear: list[Columns] = []
+        instruments: list[Columns] = []
+        for axis in axes:
+            rows = basis.channels[axis].rows
+            reading = basis.flight.col[axis]
+            lagged = np.maximum(rows - IV_LAG_TICKS, 0)
+            linear.append({axis: reading[rows]})
+            instruments += [
+                {axis: reading[lagged]},
+                {axis: rate_column(basis, axis)},
+                {axis: np.ones(len(rows))},
+            ]
+        basis.cache[key] = Design(linear, None, instruments)
+    return basis.cache[key]  # type: ignore[return-value]
+
+
 def yaw_design(basis: Basis) -> Design:
     """The yaw rate's response to the modelled thrust yaw moment, with its instruments.
 

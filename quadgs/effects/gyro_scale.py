@@ -22,7 +22,7 @@ from quadgs.analyzer.effects import (
     Candidate,
     Columns,
     Design,
-    rate_column,
+    measured_rate_design,
     yaw_design,
     yaw_scale_implausible,
 )
@@ -76,31 +76,40 @@ def _tilt_highpass(basis: Basis) -> Columns:
 class GyroScale(Candidate):
     """Measured rate = scale x rate, per axis.
 
-    In the rate channels the same column as an inertia error; the accelerometers separate
-    them: the gyro-integrated tilt is scale times the tilt that the (gravity-reading) x and
-    y accelerometers see, while with an inertia error the two agree.
+    In the rate channels the same column as an inertia error: the reading itself, which is
+    scale times the true rate (:func:`~quadgs.analyzer.effects.measured_rate_design`), so
+    that another moment in the model (a blade-flapping moment, a trimmed weak motor) does not
+    carry the column away. The accelerometers separate the two: the gyro-integrated tilt is
+    scale times the tilt that the (gravity-reading) x and y accelerometers see, while with
+    an inertia error the two agree.
     """
 
     def design(self, basis: Basis, theta: object) -> Design:
         tilt = _tilt_highpass(basis)
+        rates = measured_rate_design(basis, ("p", "q"))
         return Design(
             [
-                {"p": rate_column(basis, "p"), "ay": tilt["ay"]},
-                {"q": rate_column(basis, "q"), "ax": tilt["ax"]},
-            ]
+                {**rates.linear[0], "ay": tilt["ay"]},
+                {**rates.linear[1], "ax": tilt["ax"]},
+            ],
+            None,
+            rates.instruments,
         )
 
     def parameters(self, basis, theta, beta, se, theta_se):
+        # The reading is scale x the true rate, which the nominal model misses by the
+        # reading's (1 - 1 / scale): the coefficient.
         names = ("x", "y")
-        out = {n: float(1 + b) for n, b in zip(names, beta, strict=True)}
-        unc = {n: float(s) for n, s in zip(names, se, strict=True)}
+        out = {n: float(1 / (1 - b)) for n, b in zip(names, beta, strict=True)}
+        unc = {n: float(s / (1 - b) ** 2) for n, b, s in zip(names, beta, se, strict=True)}
         out["z"], unc["z"] = 1.0, float("nan")
         return out, unc
 
     def implausible(self, basis, theta, beta, se):
-        if np.max(np.abs(beta)) > 0.25:
+        error = np.abs(1 / (1 - np.minimum(beta, 0.9)) - 1)
+        if np.max(error) > 0.25:
             return "a scale error over 25 % is not a gyro's"
-        return "every axis within 2 %" if np.max(np.abs(beta)) < 0.02 else ""
+        return "every axis within 2 %" if np.max(error) < 0.02 else ""
 
 
 #: Heading span [deg] the take-off turn must cover for the compass to show a yaw gyro's scale

@@ -14,7 +14,7 @@ from quadgs.analyzer.effect_analysis import MOMENT_HINT, YAW_COLUMN, YAW_HINT, E
 from quadgs.analyzer.effects import (
     Candidate,
     Design,
-    rate_column,
+    measured_rate_design,
     yaw_design,
     yaw_scale_implausible,
 )
@@ -50,22 +50,28 @@ DEFINITION = EffectDef(
 # ----------------------------------------------------------------- the analyzer's half
 @dataclass
 class Inertia(Candidate):
-    """Ix, Iy, Iz differ (the angular response to a moment scales by I_nominal / I)."""
+    """Ix, Iy, Iz differ (the angular response to a moment scales by I_nominal / I).
+
+    The rate channels' column is the reading itself
+    (:func:`~quadgs.analyzer.effects.measured_rate_design`): every moment, the nominal ones
+    and those of other effects, turns the vehicle by I_nominal / I of what the nominal
+    model says, so the nominal model misses ``1 - I / I_nominal`` of the true rate.
+    """
 
     def design(self, basis: Basis, theta: object) -> Design:
-        return Design([{a: rate_column(basis, a)} for a in ("p", "q")])
+        return measured_rate_design(basis, ("p", "q"))
 
     def parameters(self, basis, theta, beta, se, theta_se):
         nominal = basis.params.body.inertia_kgm2
         out, unc = {}, {}
         for name, i0, b, s in zip(("ix", "iy"), nominal[:2], beta, se, strict=True):
-            out[name] = float(i0 / (1 + b))
-            unc[name] = float(i0 * s / (1 + b) ** 2)
+            out[name] = float(i0 * (1 - b))
+            unc[name] = float(i0 * s)
         out["iz"], unc["iz"] = float(nominal[2]), float("nan")
         return out, unc
 
     def implausible(self, basis, theta, beta, se):
-        if np.min(beta) < -0.5 or np.max(beta) > 1.0:
+        if np.max(beta) > 0.5 or np.min(beta) < -1.0:
             return "an inertia off by more than a factor 2"
         return "every axis within 2 %" if np.max(np.abs(beta)) < 0.02 else ""
 
