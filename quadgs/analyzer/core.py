@@ -205,8 +205,17 @@ def analyze(
     step("located")
 
     selection = forward_select(stack, basis, cands, lambda n: step("candidates", n))
-    done = len(cands) * 3 + 2
     fit = final_fit(stack, selection.terms)
+    refiltered = _refiltered(basis, stack, selection.terms, fit.beta)
+    if refiltered is not None:
+        # The noise model was read off a residual the accepted effects dominate: the search
+        # runs again with the one their fit leaves.
+        stack = refiltered
+        for key in [k for k in basis.cache if isinstance(k, tuple) and k[:1] == ("term",)]:
+            del basis.cache[key]
+        selection = forward_select(stack, basis, cands, lambda n: step("candidates", n))
+        fit = final_fit(stack, selection.terms)
+    done = len(cands) * 3 + 2
     after_raw = _fitted_raw(basis, selection.terms, fit.beta)
     after = _windows(basis, after_raw, main)
     unexplained = _unexplained(flight, after, variables)
@@ -279,6 +288,40 @@ def analyze(
         )
     step("report")
     return result
+
+
+#: A channel's noise model is re-read from the accepted model's residual when its noise
+#: scale drops under this fraction of the nominal residual's, or an AR coefficient moves by
+#: more than :data:`REFILTER_AR`.
+REFILTER_SIGMA = 0.8
+REFILTER_AR = 0.2
+
+
+def _refiltered(basis: Basis, stack: Stack, terms: list[Term], beta: np.ndarray) -> Stack | None:
+    """A stack whose noise scales and whitening come from the accepted model's residual,
+    or None when they hardly differ from the nominal residual's.
+
+    Each channel's AR(2) filter and noise scale are estimated from the nominal residual.
+    Where one effect dominates it (a blade-flapping moment in the rates is tens of times
+    the noise), they describe that effect, not the noise: the rate channels' filter becomes
+    nearly a first difference and the scale grows by half, which takes a gyro scale's or an
+    inertia's chi-square from hundreds to a few. Estimated again from what the accepted
+    effects leave (feasible generalised least squares), the noise model is the noise's.
+    """
+    if not terms:
+        return None
+    fitted = _fitted_raw(basis, terms, beta)
+    residuals = {
+        name: basis.channels[name].y - fitted[name] for name in stack.names if name in fitted
+    }
+    if not residuals:
+        return None
+    new = Stack(basis.channels, residuals)
+    for name in residuals:
+        old, now = stack.preps[name], new.preps[name]
+        if now.sigma < REFILTER_SIGMA * old.sigma or np.max(np.abs(now.ar - old.ar)) > REFILTER_AR:
+            return new
+    return None
 
 
 def _fitted_raw(basis: Basis, terms: list[Term], beta: np.ndarray) -> dict[str, np.ndarray]:

@@ -195,9 +195,10 @@ def _robust_sigma(x: np.ndarray, floor: float = 0.0) -> float:
     return mad
 
 
-def prepare_channel(ch: Channel) -> ChannelPrep:
-    """Noise scale and AR(2) whitening from the channel's nominal residual."""
-    e = project(ch, ch.y) * ch.w
+def prepare_channel(ch: Channel, residual: np.ndarray | None = None) -> ChannelPrep:
+    """Noise scale and AR(2) whitening from the channel's nominal residual, or from
+    ``residual`` (the same samples with a fitted model's part taken out) when given."""
+    e = project(ch, ch.y if residual is None else residual) * ch.w
     s = _robust_sigma(e, ch.sigma_floor)
     u = e / s
     ar = np.zeros(2)
@@ -208,7 +209,7 @@ def prepare_channel(ch: Channel) -> ChannelPrep:
         if r[0] > 0 and abs(np.linalg.det(toeplitz)) > 1e-9 * r[0] ** 2:
             ar = np.linalg.solve(toeplitz, r[1:3])
     prep = ChannelPrep(ch, 1.0, ar)
-    white = prep.apply(ch.y)
+    white = prep.apply(ch.y if residual is None else residual)
     prep.sigma = _robust_sigma(white, ch.sigma_floor)
     return prep
 
@@ -220,10 +221,22 @@ class Stack:
     ----------
     channels : mapping of str to Channel
         The channels to use.
+    residuals : mapping of str to array, optional
+        Per channel, the samples with a fitted model's part taken out: the noise scale and
+        whitening are estimated from these instead of the nominal residual.
     """
 
-    def __init__(self, channels: Mapping[str, Channel]) -> None:
-        self.preps = {name: prepare_channel(ch) for name, ch in channels.items() if ch.n > 20}
+    def __init__(
+        self,
+        channels: Mapping[str, Channel],
+        residuals: Mapping[str, np.ndarray] | None = None,
+    ) -> None:
+        residuals = residuals or {}
+        self.preps = {
+            name: prepare_channel(ch, residuals.get(name))
+            for name, ch in channels.items()
+            if ch.n > 20
+        }
         self.names = list(self.preps)
         self.offsets: dict[str, slice] = {}
         start = 0
