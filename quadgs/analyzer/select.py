@@ -442,16 +442,38 @@ def _backward(
     return removed
 
 
-def _floor(cand: Candidate, scores: Sequence[Scored]) -> float:
+def _floor(term: Term, scores: Sequence[Scored]) -> float:
     """The smallest gain a further candidate needs: :data:`SECONDARY_FRACTION` of the
-    strongest accepted effect that reads any of its channels (0 when none does).
+    strongest accepted effect that reads any of its channels, times how much of the
+    candidate's regressors lies in that effect's (0 when none reads its channels).
 
-    A strong effect's small shape error shows in its own channels; a candidate on other
-    channels (the heading at rest beside a motor's thrust) cannot be that error.
+    A strong effect's small shape error shows in its own channels, and a candidate can take
+    it only as far as it resembles that effect: a weak motor's trimmed moment (a chi-square
+    of a million) must not hide a gyro scale or a delay whose columns it hardly shares. A
+    candidate on other channels (the heading at rest beside a motor's thrust) cannot be
+    that error at all.
     """
-    mine = _shows_in(cand.effect)
-    shared = [s.chi2_gain for s in scores if mine & _shows_in(s.term.cand.effect)]
-    return SECONDARY_FRACTION * max(shared) if shared else 0.0
+    mine = _shows_in(term.cand.effect)
+    shared = [s for s in scores if mine & _shows_in(s.term.cand.effect)]
+    if not shared:
+        return 0.0
+    strongest = max(shared, key=lambda s: s.chi2_gain)
+    return SECONDARY_FRACTION * strongest.chi2_gain * _resemblance(term, strongest.term)
+
+
+def _resemblance(term: Term, other: Term) -> float:
+    """The largest share [0-1] of one of ``term``'s tested columns (or of its offset, for a
+    candidate that moves only an offset) that ``other``'s tested columns explain."""
+    m = term.design.tested or term.X.shape[1]
+    own = term.X[:, :m] if m else term.offset[:, None]
+    k = other.design.tested or other.X.shape[1]
+    theirs = other.X[:, :k] if k else other.offset[:, None]
+    norms = np.einsum("ij,ij->j", own, own)
+    if not np.any(norms > 0) or not np.any(theirs):
+        return 1.0
+    coef, *_ = np.linalg.lstsq(theirs, own, rcond=None)
+    explained = np.einsum("ij,ij->j", theirs @ coef, own)
+    return float(np.clip(np.max(explained[norms > 0] / norms[norms > 0]), 0.0, 1.0))
 
 
 def _shows_in(effect: str) -> set[str]:
@@ -620,9 +642,9 @@ def forward_select(
             if len(top) >= TESTED_PER_ROUND:
                 break
             test_candidate(stack, basis, s, model)
-            floor = _floor(s.term.cand, scores)
+            floor = _floor(s.term, scores)
             if s.accepted and s.ic_gain < floor:
-                s.reason = f"gain {s.ic_gain:.0f} under 1 % of a stronger effect's on its channels"
+                s.reason = f"gain {s.ic_gain:.0f} under the floor {floor:.0f} of a stronger effect"
             if s.accepted:
                 winner = s
                 top.append(s)
@@ -635,7 +657,7 @@ def forward_select(
             winner = _better_of_kind(basis, winner, top)
         elif accepted:
             for s in top:
-                floor = _floor(s.term.cand, scores)
+                floor = _floor(s.term, scores)
                 found = _reprofiled(stack, basis, s, accepted, model, floor)
                 if found is not None:
                     winner, accepted = found[0], found[1]
@@ -695,9 +717,11 @@ def try_on_residual(
         if not set(BY_ID[cand.effect].channels) & channels:
             continue
         scored = test_candidate(stack, basis, fit_candidate(stack, basis, cand, model), model)
-        floor = _floor(cand, selection.scores)
+        floor = _floor(scored.term, selection.scores)
         if scored.accepted and scored.ic_gain < floor:
-            scored.reason = f"gain {scored.ic_gain:.0f} under 1 % of a stronger effect's"
+            scored.reason = (
+                f"gain {scored.ic_gain:.0f} under the floor {floor:.0f} of a stronger effect"
+            )
         tried[cand.label] = scored.reason or "passes"
         if scored.accepted:
             passing.append(scored)
