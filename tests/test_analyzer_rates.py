@@ -1,0 +1,76 @@
+"""The rate side of the joint search beside a strong moment (docs/analyzer.md, "Rates beside
+a strong moment"): the gyro readings as a rate scale's column, the noise model read again
+from what the accepted effects leave, and the floor a strong effect sets."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from quadgs.analyzer import core
+from quadgs.analyzer.fit import Stack
+from quadgs.analyzer.flight import load_flight
+from quadgs.analyzer.nominal import ThesisTwin
+from quadgs.analyzer.scenarios import commands_for
+from quadgs.analyzer.select import final_fit, fit_candidate
+from quadgs.effects import parse_effects
+from quadgs.simulator.batch import simulate
+from quadgs.simulator.params import NOMINAL
+
+DURATION_S = 40.0
+DOUBLET_RAD = math.radians(6.0)
+
+
+def _doublets(t: float) -> tuple[float, float, float]:
+    """Hover at 0.5 m with alternating roll and pitch doublets (0.5 s half period)."""
+    if t < 2.0 or t >= DURATION_S - 2.0:
+        return 0.0, 0.0, 0.0
+    if 5.0 <= t < DURATION_S - 5.0:
+        k = int((t - 5.0) // 0.5)
+        value = DOUBLET_RAD if k % 2 == 0 else -DOUBLET_RAD
+        return (value, 0.0, 0.5) if (k // 4) % 2 == 0 else (0.0, value, 0.5)
+    return 0.0, 0.0, 0.5
+
+
+def _fly(path, *effects: str) -> None:
+    commands = commands_for(_doublets, DURATION_S)
+    simulate(commands, DURATION_S, seed=7, effects=parse_effects(effects)).write_recording(path)
+
+
+def test_a_gyro_scale_beside_blade_flapping_is_read_once_the_noise_model_is_the_noise(
+    tmp_path,
+):
+    path = tmp_path / "flapping.csv"
+    _fly(path, "blade_flapping:k_f=1.5e-5", "gyro_scale:x=1.08,y=1.08,z=1.08")
+    twin = ThesisTwin(NOMINAL)
+    basis = twin.basis(load_flight(path, NOMINAL))
+    cands = {c.label: c for c in twin.candidates(basis)}
+    stack = Stack(basis.channels)
+    flap = fit_candidate(stack, basis, cands["blade_flapping"], [])
+    # The nominal residual is the flapping moment: the roll rate's filter nearly a difference.
+    assert stack.preps["p"].ar[0] > 0.5
+    refiltered = core._refiltered(basis, stack, [flap.term], final_fit(stack, [flap.term]).beta)
+    assert refiltered is not None
+    assert abs(refiltered.preps["p"].ar[0]) < 0.3
+    for key in [k for k in basis.cache if isinstance(k, tuple) and k[:1] == ("term",)]:
+        del basis.cache[key]
+    flap = fit_candidate(refiltered, basis, cands["blade_flapping"], [])
+    scale = fit_candidate(refiltered, basis, cands["gyro_scale"], [flap.term])
+    found, _ = scale.term.cand.parameters(basis, None, scale.beta, scale.beta, 0.0)
+    # Built from the nominal model's rate, the column follows the flapping moment that the
+    # controller answers, and the pitch scale read 1.054; from the readings it is the scale.
+    assert found["x"] == pytest.approx(1.08, abs=0.02)
+    assert found["y"] == pytest.approx(1.08, abs=0.02)
+
+
+def test_a_delay_beside_a_weak_motor_is_not_held_under_the_motors_floor(tmp_path):
+    path = tmp_path / "weak_motor.csv"
+    _fly(path, "motor_gain:motor=1,scale=0.95", "latency:s=0.015")
+    result = core.analyze(path, closed_loop=False)
+    found = {f.effect: f.parameters for f in result.findings}
+    assert found["motor_gain"]["scale"] == pytest.approx(0.95, abs=0.01)
+    # The weak motor's trimmed moment gains about a million; the delay's columns share
+    # little of it, so 1 % of it is not the delay's floor.
+    assert found["latency"]["s"] == pytest.approx(0.015, abs=0.004)
+    assert set(found) == {"motor_gain", "latency"}
