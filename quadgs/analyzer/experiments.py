@@ -142,19 +142,47 @@ def height_steps() -> Experiment:
     )
 
 
-def height_sweep() -> Experiment:
-    """Slow hovers from 0.2 m to 1 m (separates the range finder's scale from its offset)."""
+#: The range experiment's two heights [m], the time at each [s], the descent's ramp [s] and
+#: the number of levels. Low, because the range noise grows with the square of the distance
+#: (about 7 mm rms at 0.25 m, 26 mm at 0.55 m); not lower, because the v2 landing cut stops
+#: the motors below 0.15 m, and a nominal vehicle stepped down from 0.5 m to 0.2 m undershot
+#: to 0.20 m (a heavier one into the cut); the descent is a ramp for the same reason. Two
+#: seconds is the height channel's segment, each with a free start height and rate: a step
+#: inside one leaves its curvature to be read.
+RANGE_STEPS_M = (0.25, 0.55)
+RANGE_STEP_S = 2.0
+RANGE_DESCENT_S = 1.0
+RANGE_STEPS = 48
+
+
+def range_steps() -> Experiment:
+    """Height steps between 0.25 m and 0.55 m every 2 s (separates the range finder's scale
+    from its offset).
+
+    A scale makes each step's height change read ``s`` times what the thrust moved the
+    vehicle by; an offset adds the same to every reading, which the free start height of
+    each segment takes, and shows only at rest on the floor when it reads high. One flight
+    reads a scale to about +-0.008 (least squares); a hover to about +-0.05.
+    """
+    low, high = RANGE_STEPS_M
 
     def body(t: float) -> tuple[float, float, float]:
-        k = min(int(t // 8.0), 4)
-        return 0.0, 0.0, (0.2, 0.4, 0.6, 0.8, 1.0)[k]
+        k = int(t // RANGE_STEP_S)
+        if k >= RANGE_STEPS or k == 0:
+            return 0.0, 0.0, low
+        if k % 2:
+            return 0.0, 0.0, high
+        down = min((t - k * RANGE_STEP_S) / RANGE_DESCENT_S, 1.0)
+        return 0.0, 0.0, high - (high - low) * down
 
+    flying_s = RANGE_STEPS * RANGE_STEP_S + 2.0
     return Experiment(
-        "height_sweep",
-        _flight(2.0, 44.0, body),
-        47.0,
-        "hovers at five heights: a scale error grows with the height, an offset does not "
-        "(it needs the heights measured by other means to be read)",
+        "range_steps",
+        _flight(2.0, 2.0 + flying_s, body),
+        flying_s + 5.0,
+        f"height steps between {low:g} and {high:g} m every {RANGE_STEP_S:g} s: a scale "
+        "error makes each step's height change read s times what the thrust moved the "
+        "vehicle by, an offset leaves the changes alone and shows only at rest on the floor",
     )
 
 

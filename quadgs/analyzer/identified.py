@@ -20,7 +20,7 @@ import numpy as np
 from scipy.signal import lfilter
 
 from quadgs.analyzer.errors import AnalysisError
-from quadgs.importers.phases import REST_COMMAND, untrusted_range_finder
+from quadgs.importers.phases import REST_COMMAND, height_order, untrusted_range_finder
 from quadgs.importers.table import CHANNEL_SPECS, FlightTable
 from quadgs.simulator.multirotor import FRAME_OF_MOTORS, frame_geometry
 
@@ -107,6 +107,8 @@ class Samples:
     lost_control : tuple of float, optional
         When control was lost [s] and the largest attitude error from then on [deg]; the
         samples from that time are not ``airborne`` (they are no healthy flight).
+    command_top : float, optional
+        The stack's highest motor command [0-1] where the log says (:func:`flat_out`).
     """
 
     t_s: np.ndarray
@@ -124,6 +126,7 @@ class Samples:
     sources: dict[str, str]
     warnings: list[str]
     lost_control: tuple[float, float] | None = None
+    command_top: float | None = None
 
     @property
     def n(self) -> int:
@@ -184,13 +187,36 @@ def _smooth_derivative(t_s: np.ndarray, x: np.ndarray, width_s: float) -> np.nda
     return d
 
 
-def flat_out(u: np.ndarray, airborne: np.ndarray) -> tuple[np.ndarray, float]:
-    """Samples where a motor ran at the top of the log's command range, and that top [0-1]
-    (all False when no motor came within reach of full command)."""
-    top = float(np.max(u[airborne])) if airborne.any() else 0.0
-    if top < TOP_AT_LEAST:
-        return np.zeros(len(u), bool), top
-    return airborne & (u.max(axis=1) >= AT_TOP_FRACTION * top), top
+def flat_out(
+    u: np.ndarray, airborne: np.ndarray, command_top: float | None = None
+) -> tuple[np.ndarray, float]:
+    """Samples where a motor ran at the top of its command range, and that top [0-1].
+
+    Parameters
+    ----------
+    u : numpy.ndarray
+        ``(n, M)`` motor commands [0-1].
+    airborne : numpy.ndarray
+        ``(n,)`` bool: the samples judged.
+    command_top : float, optional
+        The stack's own top [0-1] (ArduCopter's MOT_SPIN_MAX), when the log says: a motor
+        pinned there is flat out however far below 1 that is. Else the highest command of
+        the log, when it comes within reach of full command (:data:`TOP_AT_LEAST`).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(n, M)`` bool per sample and motor (all False when no motor reached the top).
+    float
+        The top [0-1].
+    """
+    if command_top is not None:
+        top = float(command_top)
+    else:
+        top = float(np.max(u[airborne])) if airborne.any() else 0.0
+        if top < TOP_AT_LEAST:
+            return np.zeros(u.shape, bool), top
+    return airborne[:, None] & (u >= AT_TOP_FRACTION * top), top
 
 
 def _rates_from_attitude(t_s: np.ndarray, euler_rad: np.ndarray) -> np.ndarray:
@@ -223,6 +249,11 @@ def samples_of(table: FlightTable) -> Samples:
     AnalysisError
         When the log has no per-motor command or no attitude.
     """
+    if table.vehicle.not_multirotor is not None:
+        raise AnalysisError(
+            f"the log is of {table.vehicle.not_multirotor}, not a multirotor: the identified "
+            "model (thrust from each motor's command, moments from the frame) does not apply"
+        )
     warnings: list[str] = []
     if "motor_cmd" in table:
         cmd = table["motor_cmd"]
@@ -259,7 +290,9 @@ def samples_of(table: FlightTable) -> Samples:
     bad_range = untrusted_range_finder(table)
     if bad_range:
         warnings.append(bad_range)
-    for name in ("height_range_m", "height_mocap_m", "position_ned_m", "height_baro_m"):
+    trust = height_order(table)
+    # The range finder first: near the floor, where the height matters most, it is exact.
+    for name in ["height_range_m", *(n for n in trust if n != "height_range_m")]:
         h = _on(table, name, t) if not (name == "height_range_m" and bad_range) else None
         if h is None:
             continue
@@ -335,7 +368,7 @@ def samples_of(table: FlightTable) -> Samples:
         att_err = np.degrees(np.arccos(cosang))
     # Judged while the motors run, not on the trimmed airborne samples: a tumble ends in
     # the floor within a second, inside the margin trimmed before a touch-down.
-    lost = _lost_control(t, u, on, att_err, tilt)
+    lost = _lost_control(t, u, on, att_err, tilt, table.vehicle.command_top)
     if lost is not None:
         airborne = airborne & (t < lost[0])
     rates = _on(table, "rates_radps", t)
@@ -359,6 +392,7 @@ def samples_of(table: FlightTable) -> Samples:
         sources=sources,
         warnings=warnings,
         lost_control=lost,
+        command_top=table.vehicle.command_top,
     )
 
 
@@ -430,6 +464,8 @@ class IdentifiedVehicle:
         Battery voltage at take-off [V] (``None`` without a voltage channel).
     source : str
         What it was identified from (this flight's training part, or a reference flight).
+    command_interval_s : float
+        Median interval [s] of the logged motor command.
     """
 
     motor_count: int
@@ -440,6 +476,7 @@ class IdentifiedVehicle:
     attitude_gain: np.ndarray
     start_voltage_v: float | None
     source: str
+    command_interval_s: float = 0.0
 
     kind = "identified from data"
     main_channels = ("thrust", "fx", "fy")
@@ -472,9 +509,18 @@ class IdentifiedVehicle:
                 "attitude response not identified (no rates, no motor positions, or rates "
                 "that do not follow the commanded moments)"
             )
+        lag = f"rotor lag {1000 * self.lag_s:.0f} ms"
+        if self.lag_s >= max(LAG_GRID_S):
+            # The longest lag smooths most: on a coarse or noisy log it wins by smoothing
+            # the noise, not by describing the rotors.
+            lag = (
+                f"rotor lag not resolved (the longest tried, {1000 * self.lag_s:.0f} ms, fits "
+                f"best; the motor command is logged every {1000 * self.command_interval_s:.0f}"
+                " ms)"
+            )
         return (
-            f"Nominal model identified from {self.source}: {motors}; rotor lag "
-            f"{1000 * self.lag_s:.0f} ms; hover at a mean command of {self.hover_command:.3f}; "
+            f"Nominal model identified from {self.source}: {motors}; {lag}; hover at a mean "
+            f"command of {self.hover_command:.3f}; "
             f"specific thrust {self.thrust_gain_mps2:.4g} m/s^2 per unit of sum(u^2); "
             f"{attitude}; every motor assumed equal."
         )
@@ -532,6 +578,7 @@ def identify(samples: Samples, geometry: Geometry | None, source: str) -> Identi
         attitude_gain=gain,
         start_voltage_v=v0,
         source=source,
+        command_interval_s=dt,
     )
 
 
@@ -561,6 +608,7 @@ def _lost_control(
     running: np.ndarray,
     attitude_error_deg: np.ndarray,
     tilt_deg: np.ndarray,
+    command_top: float | None,
 ) -> tuple[float, float] | None:
     """When (time [s]) the attitude first stayed :data:`LOST_CONTROL_DEG` from its setpoint
     (or from level, without a setpoint) for :data:`LOST_CONTROL_S`, the motors ``running``
@@ -572,7 +620,7 @@ def _lost_control(
         if np.isfinite(attitude_error_deg).any()
         else np.where(tilt_deg > 2 * LOST_CONTROL_DEG, tilt_deg, 0.0)
     )
-    at_top, _ = flat_out(u, running)
+    at_top = flat_out(u, running, command_top)[0].any(axis=1)
     dt = float(np.median(np.diff(t_s)))
     off = running & (error > LOST_CONTROL_DEG)
     edges = np.flatnonzero(np.diff(np.concatenate([[0], off.astype(np.int8), [0]])))

@@ -27,6 +27,7 @@ from scipy.ndimage import uniform_filter1d
 
 from quadgs.analyzer.flight import REGIMES
 from quadgs.analyzer.identified import (
+    CONTACT_MARGIN_S,
     LOST_CONTROL_DEG,
     IdentifiedVehicle,
     Samples,
@@ -37,6 +38,17 @@ from quadgs.analyzer.identified import (
     samples_of,
 )
 from quadgs.analyzer.identified_effects import MOMENT_AXES
+from quadgs.analyzer.identified_evidence import (
+    balance_lines,
+    battery_evidence,
+    battery_lines,
+    esc_lines,
+    floor_evidence,
+    floor_lines,
+    plot_battery,
+    plot_floor,
+    vibration_lines,
+)
 from quadgs.analyzer.model import Channel
 from quadgs.importers.table import FlightTable
 
@@ -64,8 +76,6 @@ FORWARD_FLIGHT_MPS = 1.0
 LOW_HOVER_BELOW_M = 1.0
 #: Time [s] after take-off and before touch-down labelled take-off and landing.
 TRANSITION_S = 2.0
-#: A motor command at or above this is saturated [-].
-SATURATED = 0.98
 #: Mean hover command [0-1] above which the summary says there is little margin: a healthy
 #: multirotor hovers near half of its full command.
 LITTLE_MARGIN_COMMAND = 0.7
@@ -172,8 +182,13 @@ class IdentifiedBasis:
             )
         elif geometry is not None and geometry.source.startswith("assumed"):
             warnings.append(f"motor positions {geometry.source}")
+        dt = float(np.median(np.diff(s.t_s)))
         self.vehicle: IdentifiedVehicle = identify(
-            s, geometry, "this flight (its airborne samples)"
+            s,
+            geometry,
+            # Fewer seconds than the located flight's: the contact margins are left out.
+            f"this flight ({s.airborne.sum() * dt:.0f} s of airborne samples, "
+            f"{CONTACT_MARGIN_S:g} s clear of each take-off and touch-down)",
         )
         self.reference_vehicle: IdentifiedVehicle | None = None
         if self.reference is not None:
@@ -348,7 +363,7 @@ class IdentifiedBasis:
         """Seconds motor ``motor`` (1-based) ran at full command from ``from_s`` [s], and when
         control was lost while it did (the attitude far from its setpoint), or None."""
         s = self.samples
-        sat = s.u[:, motor - 1] >= SATURATED
+        sat = flat_out(s.u, np.ones(s.n, bool), s.command_top)[0][:, motor - 1]
         dt = float(np.median(np.diff(s.t_s)))
         seconds = float(np.sum(sat & s.airborne & (s.t_s >= from_s)) * dt)
         if np.isfinite(s.attitude_error_deg).any():
@@ -370,24 +385,65 @@ class IdentifiedBasis:
                 "to correct (a healthy multirotor hovers near half): the vehicle is underpowered "
                 "for its weight, or its battery or motors are weak."
             )
-        at_top, top = flat_out(s.u, air)
+        at_top, top = flat_out(s.u, air, s.command_top)
         dt = float(np.median(np.diff(s.t_s)))
-        if at_top.sum() * dt >= 1.0:
-            first = float(s.t_s[np.argmax(at_top)])
+        any_top = at_top.any(axis=1)
+        if any_top.sum() * dt >= 1.0:
+            first = float(s.t_s[np.argmax(any_top)])
+            where = (
+                f"its top ({top:.2f} of the output range: MOT_SPIN_MAX)"
+                if s.command_top is not None
+                else f"the highest command the log shows ({top:.2f})"
+            )
+            per_motor = at_top.sum(axis=0) * dt
+            which = ", ".join(
+                f"motor {k + 1} {per_motor[k]:.1f} s"
+                for k in np.argsort(-per_motor)
+                if per_motor[k] > 0
+            )
+            # One column is the collective standing in for every motor (no per-motor log).
+            what = (
+                "The collective command"
+                if s.u.shape[1] == 1
+                else f"A motor ({which}; the log's numbering)"
+            )
             out.append(
-                f"A motor ran at the highest command the log shows ({top:.2f}) for "
-                f"{at_top.sum() * dt:.1f} s, first at {first:.1f} s: there the vehicle had no "
-                "thrust left to control with, and the model fitted here does not hold."
+                f"{what} ran flat out at {where} for {any_top.sum() * dt:.1f} s, first at "
+                f"{first:.1f} s: there the vehicle had no thrust left to control with, and the "
+                "model fitted here does not hold."
             )
         if s.lost_control is not None:
             t_lost, worst = s.lost_control
+            # The motor that reached its top first in the 2 s before: the one the
+            # controller asked most of as the attitude went (the failed one's opposite, or
+            # the failed one itself when it still answers to its command).
+            near = (s.t_s >= t_lost - 2.0) & (s.t_s <= t_lost + 0.5)
+            top_then = flat_out(s.u, near, s.command_top)[0]
+            first = ""
+            if s.u.shape[1] > 1 and top_then.any():
+                row = int(np.argmax(top_then.any(axis=1)))
+                motors = [str(k + 1) for k in np.flatnonzero(top_then[row])]
+                first = f" (motor {', '.join(motors)} first, at {s.t_s[row]:.1f} s)"
             out.append(
                 f"Control was lost at {t_lost:.1f} s: the attitude went up to {worst:.0f} deg "
-                "from its setpoint while a motor ran flat out (a motor, propeller or ESC that "
-                "failed, or too little thrust). The samples from then on describe a falling or "
-                "tumbling vehicle, so the model above was identified from the flight before it."
+                f"from its setpoint while a motor ran flat out{first} (a motor, propeller or "
+                "ESC that failed, or too little thrust). The samples from then on describe a "
+                "falling or tumbling vehicle, so the model above was identified from the flight "
+                "before it."
             )
         return out
+
+    def plots(self, directory: str | Path) -> list[str]:
+        """Write the measured evidence beside the fit (``battery.png``, ``floor.png``) into
+        ``directory``; the file names written."""
+        evidence = battery_evidence(self.table, self.samples, self.lagged)
+        out = plot_battery(Path(directory), self.flight.name, self.table, evidence)
+        files = [] if out is None else [Path(out).name]
+        floor = floor_evidence(self.samples, self.lagged)
+        if floor is not None:
+            path = plot_floor(Path(directory), self.flight.name, self.samples, self.lagged, floor)
+            files.append(Path(path).name)
+        return files
 
     def diagnostics(self) -> dict[str, object]:
         """The identification's numbers for the JSON (``diagnostics["identified"]``)."""
@@ -429,6 +485,17 @@ class IdentifiedBasis:
                 f"log's numbering): {shares}; {ranking}."
             )
         out += self._margin_notes()
+        evidence = battery_evidence(table, s, self.lagged)
+        out += battery_lines(evidence, s.voltage_v is not None)
+        out += vibration_lines(table, s.t_s[air])
+        rpm = None
+        if "motor_rpm" in table and air.any():
+            speeds = np.asarray(table["motor_rpm"].between(s.t_s[air][0], s.t_s[air][-1]), float)
+            rpm = np.nanmean(speeds, axis=0) if speeds.ndim == 2 and speeds.size else None
+        tilt = float(np.mean(s.tilt_deg[air])) if air.any() else 0.0
+        out += balance_lines(self.vehicle.geometry, self.lagged, air, rpm, tilt)
+        out += esc_lines(table, s.t_s[air])
+        out += floor_lines(floor_evidence(s, self.lagged))
         if "thrust_cmd_n" in table and table.vehicle.mass_kg:
             cmd = np.interp(s.t_s, table["thrust_cmd_n"].t_s, table["thrust_cmd_n"].values)
             measured = table.vehicle.mass_kg * s.thrust_mps2[air]
