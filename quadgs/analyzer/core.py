@@ -296,6 +296,12 @@ def analyze(
 #: more than :data:`REFILTER_AR`.
 REFILTER_SIGMA = 0.8
 REFILTER_AR = 0.2
+#: The channels whose noise model is re-read: the gyros, where a moment the controller answers
+#: dominates the nominal residual. The accelerometers' noise is their vibration, which no
+#: effect's column changes much; re-read there, the noise model left by an accepted
+#: specific-force accelerometer let a drag with a fitted lag gain more than it (a 40 s
+#: flight beside blade flapping, tests/test_analyzer_multi_sensors.py).
+REFILTER_CHANNELS = ("p", "q", "r")
 
 
 def _refiltered(basis: Basis, stack: Stack, terms: list[Term], beta: np.ndarray) -> Stack | None:
@@ -313,7 +319,9 @@ def _refiltered(basis: Basis, stack: Stack, terms: list[Term], beta: np.ndarray)
         return None
     fitted = _fitted_raw(basis, terms, beta)
     residuals = {
-        name: basis.channels[name].y - fitted[name] for name in stack.names if name in fitted
+        name: basis.channels[name].y - fitted[name]
+        for name in REFILTER_CHANNELS
+        if name in fitted and name in stack.preps
     }
     if not residuals:
         return None
