@@ -227,9 +227,10 @@ def _detrended(ch: Channel, e: np.ndarray) -> np.ndarray:
     return out
 
 
-def prepare_channel(ch: Channel) -> ChannelPrep:
-    """Noise scale and AR(2) whitening from the channel's nominal residual."""
-    e = _detrended(ch, project(ch, ch.y) * ch.w)
+def prepare_channel(ch: Channel, residual: np.ndarray | None = None) -> ChannelPrep:
+    """Noise scale and AR(2) whitening from the channel's nominal residual, or from
+    ``residual`` (the same samples with a fitted model's part taken out) when given."""
+    e = _detrended(ch, project(ch, ch.y if residual is None else residual) * ch.w)
     s = _robust_sigma(e, ch.sigma_floor)
     u = e / s
     ar = np.zeros(2)
@@ -252,10 +253,22 @@ class Stack:
     ----------
     channels : mapping of str to Channel
         The channels to use.
+    residuals : mapping of str to array, optional
+        Per channel, the samples with a fitted model's part taken out: the noise scale and
+        whitening are estimated from these instead of the nominal residual.
     """
 
-    def __init__(self, channels: Mapping[str, Channel]) -> None:
-        self.preps = {name: prepare_channel(ch) for name, ch in channels.items() if ch.n > 20}
+    def __init__(
+        self,
+        channels: Mapping[str, Channel],
+        residuals: Mapping[str, np.ndarray] | None = None,
+    ) -> None:
+        residuals = residuals or {}
+        self.preps = {
+            name: prepare_channel(ch, residuals.get(name))
+            for name, ch in channels.items()
+            if ch.n > 20
+        }
         self.names = list(self.preps)
         self.offsets: dict[str, slice] = {}
         start = 0
