@@ -210,13 +210,15 @@ def test_switching_releases_the_old_vehicle_and_follows_the_new_one(router, vehi
         a.start()
         assert link.wait_for_state(LinkState.UP, 10.0)
         a.pilot_present(True)
-        assert wait_until(lambda: vehicle.control.holder == "A", 3.0) is not None
+        # Through two routers the fresh link can drop once before its telemetry settles
+        # ("link down: v0" in CI's log); the present pilot claims again when it is back up.
+        assert wait_until(lambda: vehicle.control.holder == "A", 10.0) is not None
         recorder.start()
         assert wait_until(lambda: recorder.active_name is not None, 3.0) is not None
         first_file = recorder.active_name
 
         a.switch_vehicle("v1", "v2")
-        assert wait_until(lambda: other.control.holder == "A", 3.0) is not None
+        assert wait_until(lambda: other.control.holder == "A", 10.0) is not None
         assert vehicle.control.holder is None  # released: its failsafe or another takes over
         sent = other.uplink_bytes
         assert wait_until(lambda: other.uplink_bytes > sent + 30, 3.0) is not None
