@@ -54,8 +54,11 @@ from quadgs.simulator.vehicle import SimulatedVehicle
 LATENESS_WINDOW = 3000
 #: Behind by more than this [s]: re-base the clock rather than catch up.
 MAX_BACKLOG_S = 1.0
-#: The session's lease [ms]: peers see the token vanish this soon after a freeze.
-LEASE_MS = 1000
+#: The session's lease [ms]: peers see the token vanish this soon after a freeze. Not 1 s
+#: as stations and routers: a vehicle service shares its process with a 50 Hz simulation,
+#: and with 1 s its token was declared gone while it still flew, for good, in about one run
+#: of four of tests/test_fleet_control.py on this 2-core machine (none in 8 runs at 3 s).
+LEASE_MS = 3000
 
 
 class ServiceError(QuadgsError, ValueError):
