@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from quadgs.cli import main
 from quadgs.importers.dataflash_encode import MessageFormat, encode_fmt, encode_message
 
 PARM = MessageFormat(64, "PARM", "QNf", ("TimeUS", "Name", "Value"))
@@ -50,3 +51,13 @@ def write_bin_flight(path: Path) -> Path:
         out.append(encode_message(ATT, [t_us, roll, roll, 0.0, 0.0, 45.0, 45.0]))
     path.write_bytes(b"".join(out))
     return path
+
+
+def cli_error(args: list[str], capsys) -> str:
+    """Run the CLI on ``args``: exit 2 with one line on stderr and no traceback; the line."""
+    assert main(args) == 2
+    captured = capsys.readouterr()
+    err = captured.err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert "Traceback" not in captured.err + captured.out
+    return err

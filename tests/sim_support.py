@@ -113,3 +113,14 @@ def payload_hover(t: float) -> tuple[float, float, float]:
     if 14.0 <= t < 16.0:
         return 0.1, 0.0, 0.45
     return 0.0, 0.0, 0.4
+
+
+def doublet_hover(t: float) -> tuple[float, float, float]:
+    """A 0.5 m hover with a roll and a pitch doublet every 8 s, landed from 36 s."""
+    if t < 2.0 or t >= 36.0:
+        return 0.0, 0.0, 0.0
+    phase = (t - 2.0) % 8.0
+    amp = np.radians(8.0)
+    roll = amp if 4 <= phase < 5 else (-amp if 5 <= phase < 6 else 0.0)
+    pitch = amp if 6 <= phase < 7 else (-amp if 7 <= phase < 8 else 0.0)
+    return float(roll), float(pitch), 0.5

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from sim_support import doublet_hover
 
 from quadgs.analyzer.core import analyze
 from quadgs.analyzer.fit import Stack
@@ -21,17 +22,6 @@ DURATION_S = 45.0
 HEADING_DEG = 100.0
 
 
-def _schedule(t: float) -> tuple[float, float, float]:
-    """A 0.5 m hover with a roll and a pitch doublet every 8 s, landed from 36 s."""
-    if t < 2.0 or t >= 36.0:
-        return 0.0, 0.0, 0.0
-    phase = (t - 2.0) % 8.0
-    amp = np.radians(8.0)
-    roll = amp if 4 <= phase < 5 else (-amp if 5 <= phase < 6 else 0.0)
-    pitch = amp if 6 <= phase < 7 else (-amp if 7 <= phase < 8 else 0.0)
-    return float(roll), float(pitch), 0.5
-
-
 @pytest.fixture(scope="module")
 def drift_flight(tmp_path_factory):
     """A drifting gyro (all three axes), a biased accelerometer and a dipping field, set down
@@ -42,7 +32,7 @@ def drift_flight(tmp_path_factory):
         "accel_bias:x=0.12,y=-0.1,z=0.2",
         "mag_inclination:deg=45",
     ]
-    commands = commands_for(_schedule, DURATION_S)
+    commands = commands_for(doublet_hover, DURATION_S)
     simulate(
         commands, DURATION_S, seed=7, effects=parse_effects(effects), heading_deg=HEADING_DEG
     ).write_recording(path)
@@ -117,7 +107,7 @@ def test_a_specific_force_accelerometer_is_not_named_drag_beside_other_effects(t
     path = tmp_path / "flight.csv"
     effects = ["accel_specific_force", "blade_flapping:k_f=1.5e-05", "accel_bias:x=0.1,y=0.1,z=0"]
     simulate(
-        commands_for(_schedule, 40.0), 40.0, seed=32, effects=parse_effects(effects)
+        commands_for(doublet_hover, 40.0), 40.0, seed=32, effects=parse_effects(effects)
     ).write_recording(path)
     verdict = analyze(path, closed_loop=False).verdict
     assert "accel_specific_force" in verdict

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
+from sim_support import doublet_hover
 
 from quadgs.analyzer.fit import Stack
 from quadgs.analyzer.flight import load_flight
@@ -17,17 +17,6 @@ from quadgs.simulator.batch import simulate
 DURATION_S = 45.0
 
 
-def _schedule(t: float) -> tuple[float, float, float]:
-    """A 0.5 m hover with a roll and a pitch doublet every 8 s, landed from 36 s."""
-    if t < 2.0 or t >= 36.0:
-        return 0.0, 0.0, 0.0
-    phase = (t - 2.0) % 8.0
-    amp = np.radians(8.0)
-    roll = amp if 4 <= phase < 5 else (-amp if 5 <= phase < 6 else 0.0)
-    pitch = amp if 6 <= phase < 7 else (-amp if 7 <= phase < 8 else 0.0)
-    return float(roll), float(pitch), 0.5
-
-
 @pytest.fixture(scope="module")
 def weak_motor_flight(tmp_path_factory):
     """A motor 8 % weak (a chi-square gain of about 20 000, in the height and the gyros) and
@@ -35,7 +24,7 @@ def weak_motor_flight(tmp_path_factory):
     path = tmp_path_factory.mktemp("search") / "flight.csv"
     effects = ["motor_gain:motor=1,scale=0.92", "mag_inclination:deg=45"]
     simulate(
-        commands_for(_schedule, DURATION_S), DURATION_S, seed=12, effects=parse_effects(effects)
+        commands_for(doublet_hover, DURATION_S), DURATION_S, seed=12, effects=parse_effects(effects)
     ).write_recording(path)
     return path
 

@@ -8,9 +8,9 @@ import gzip
 
 import numpy as np
 import pytest
+from import_support import cli_error
 from reallogs_support import REALLOGS
 
-from quadgs.cli import main
 from quadgs.importers.bracket import read_bracket_tables
 from quadgs.importers.dataflash_encode import MessageFormat, encode_fmt, encode_message
 from quadgs.importers.detect import import_log
@@ -37,15 +37,6 @@ def _bin_log(n: int = 200) -> bytes:
         out += encode_message(RCOU, [t_us, 1100 + i, 1200, 1300, 1400])
         out += encode_message(ATT, [t_us, 1.0, 2.0, -3.0, -4.0, 90.0, 91.5])
     return out
-
-
-def _cli_error(args: list[str], capsys) -> str:
-    assert main(args) == 2
-    captured = capsys.readouterr()
-    err = captured.err.strip()
-    assert len(err.splitlines()) == 1, err
-    assert "Traceback" not in captured.err + captured.out
-    return err
 
 
 def test_dataflash_binary_round_trip(tmp_path):
@@ -80,10 +71,10 @@ def test_dataflash_binary_cut(tmp_path):
 def test_dataflash_binary_broken_fmt(tmp_path, capsys):
     path = tmp_path / "broken.bin"
     path.write_bytes(encode_fmt(CTUN, length=30) + _bin_log()[CTUN.length + 3 + 86 :])
-    err = _cli_error(["analyze", str(path)], capsys)
+    err = cli_error(["analyze", str(path)], capsys)
     assert str(path) in err and "broken FMT for CTUN" in err and "30" in err
     path.write_bytes(_bin_log().replace(b"Qfff", b"QffX", 1))
-    err = _cli_error(["import", str(path)], capsys)
+    err = cli_error(["import", str(path)], capsys)
     assert str(path) in err and "'X'" in err
 
 
@@ -136,7 +127,7 @@ def test_dataflash_text_clock_from_gps_and_pm(tmp_path):
 def test_dataflash_text_broken_fmt(tmp_path, capsys, old, new, message):
     path = tmp_path / "broken.log"
     path.write_text(_text_log().replace(old, new, 1))
-    err = _cli_error(["analyze", str(path)], capsys)
+    err = cli_error(["analyze", str(path)], capsys)
     assert f"{path} line 3: broken FMT for CTUN" in err and message in err
 
 
@@ -151,7 +142,7 @@ def test_truncated_ulog(tmp_path, capsys, keep):
     data = _ulog_bytes()
     path = tmp_path / "cut.ulg"
     path.write_bytes(data[: int(len(data) * keep)])
-    err = _cli_error(["analyze", str(path)], capsys)
+    err = cli_error(["analyze", str(path)], capsys)
     assert str(path) in err and "cut" in err
 
 
@@ -159,7 +150,7 @@ def test_truncated_gzip_and_garbled_ulog(tmp_path, capsys):
     data = _ulog_bytes()
     path = tmp_path / "cut.ulg.gz"
     path.write_bytes(gzip.compress(data)[:100_000])
-    err = _cli_error(["import", str(path)], capsys)
+    err = cli_error(["import", str(path)], capsys)
     assert str(path) in err and "cut or damaged" in err
     for offset, error in ((500, "damaged in its definitions"), (20_000, None)):
         garbled = bytearray(data)
@@ -167,7 +158,7 @@ def test_truncated_gzip_and_garbled_ulog(tmp_path, capsys):
         path = tmp_path / f"garbled{offset}.ulg"
         path.write_bytes(bytes(garbled))
         if error:
-            assert error in _cli_error(["analyze", str(path)], capsys)
+            assert error in cli_error(["analyze", str(path)], capsys)
         else:  # pyulog resyncs past damaged data; the import says so
             table = import_log(path)
             assert any("corrupt" in w for w in table.warnings)
@@ -176,12 +167,12 @@ def test_truncated_gzip_and_garbled_ulog(tmp_path, capsys):
 def test_unknown_empty_and_missing(tmp_path, capsys):
     path = tmp_path / "noise.bin"
     path.write_bytes(np.random.default_rng(1).bytes(5000))
-    err = _cli_error(["analyze", str(path)], capsys)
+    err = cli_error(["analyze", str(path)], capsys)
     assert str(path) in err and "not a log format quadgs reads" in err
     empty = tmp_path / "empty.ulg"
     empty.write_bytes(b"")
-    assert "empty" in _cli_error(["import", str(empty)], capsys)
-    assert "no such file" in _cli_error(["import", str(tmp_path / "nothere.ulg")], capsys)
+    assert "empty" in cli_error(["import", str(empty)], capsys)
+    assert "no such file" in cli_error(["import", str(tmp_path / "nothere.ulg")], capsys)
 
 
 BRACKET = (
@@ -220,7 +211,7 @@ def test_bracket_generic_reader(tmp_path):
 def test_bracket_without_header(tmp_path, capsys):
     path = tmp_path / "nohead.log"
     path.write_text("[x] [0x2] [FlightTag] [0x9] [3] 0.1, 0, 0\n")
-    err = _cli_error(["analyze", str(path)], capsys)
+    err = cli_error(["analyze", str(path)], capsys)
     assert f"{path} line 1" in err and "header row" in err
 
 

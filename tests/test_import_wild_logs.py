@@ -8,10 +8,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from import_support import cli_error
 
 from quadgs.analyzer.core import analyze
 from quadgs.analyzer.identified import flat_out, samples_of
-from quadgs.cli import main
 from quadgs.importers.dataflash_encode import MessageFormat, encode_fmt, encode_message
 from quadgs.importers.detect import import_log
 from quadgs.importers.ulog_encode import ULogWriter
@@ -26,27 +26,18 @@ GPS = MessageFormat(70, "GPS", "QBLLf", ("TimeUS", "Status", "Lat", "Lng", "RelA
 RATE_HZ = 50.0
 
 
-def _cli_error(args: list[str], capsys) -> str:
-    assert main(args) == 2
-    captured = capsys.readouterr()
-    err = captured.err.strip()
-    assert len(err.splitlines()) == 1, err
-    assert "Traceback" not in captured.err + captured.out
-    return err
-
-
 @pytest.mark.parametrize("command", ["analyze", "import"])
 def test_text_under_a_binary_logs_name_is_no_log(tmp_path, capsys, command):
     # A git error saved instead of the log: named as no known log, not as a recording that
     # lacks the thesis vehicle's columns.
     page = tmp_path / "2024-08-05 18-48-54.bin"
     page.write_text("fatal: bad object HEAD:vehicle_templates/flight.bin\n")
-    err = _cli_error([command, str(page)], capsys)
+    err = cli_error([command, str(page)], capsys)
     assert "not a log format quadgs reads" in err and "fatal: bad object" in err
     assert "t_ms" not in err
     pointer = tmp_path / "flight.ulg"
     pointer.write_text("version https://git-lfs.github.com/spec/v1\noid sha256:00\nsize 9\n")
-    assert "Git LFS pointer" in _cli_error([command, str(pointer)], capsys)
+    assert "Git LFS pointer" in cli_error([command, str(pointer)], capsys)
 
 
 def _ulog(path, mav_type: int, hardware: str, esc_count: int):
