@@ -9,16 +9,11 @@ import re
 
 import numpy as np
 import pytest
+from import_support import ATT, CTUN, PARM, RCOU
 
 from quadgs.analyzer.core import analyze
 from quadgs.importers.dataflash_encode import MessageFormat, encode_fmt, encode_message
 
-PARM = MessageFormat(64, "PARM", "QNf", ("TimeUS", "Name", "Value"))
-CTUN = MessageFormat(65, "CTUN", "Qfff", ("TimeUS", "ThI", "ThO", "BAlt"))
-RCOU = MessageFormat(66, "RCOU", "QHHHH", ("TimeUS", "C1", "C2", "C3", "C4"))
-ATT = MessageFormat(
-    67, "ATT", "Qcccccc", ("TimeUS", "DesRoll", "Roll", "DesPitch", "Pitch", "DesYaw", "Yaw")
-)
 BAT = MessageFormat(68, "BAT", "Qff", ("TimeUS", "Volt", "Curr"))
 VIBE = MessageFormat(69, "VIBE", "QfffI", ("TimeUS", "VibeX", "VibeY", "VibeZ", "Clip0"))
 RATE_HZ = 25.0

@@ -210,8 +210,8 @@ def test_switching_releases_the_old_vehicle_and_follows_the_new_one(router, vehi
         a.start()
         assert link.wait_for_state(LinkState.UP, 10.0)
         a.pilot_present(True)
-        # Through two routers the fresh link can drop once before its telemetry settles
-        # ("link down: v0" in CI's log); the present pilot claims again when it is back up.
+        # Generous: the first claim crosses two routers, one of them over TLS, on a shared
+        # machine (the link drop CI met here was the vehicle's 1 s lease, now 3 s).
         assert wait_until(lambda: vehicle.control.holder == "A", 10.0) is not None
         recorder.start()
         assert wait_until(lambda: recorder.active_name is not None, 3.0) is not None
