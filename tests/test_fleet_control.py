@@ -31,6 +31,7 @@ from quadgs.protocol.links.zenoh_trust import load_trust
 from quadgs.protocol.uplink import Var, encode, height_ref_to_value
 from quadgs.simulator.service import VehicleService
 from tests.conftest import free_tcp_port
+from tests.net_support import StallingProxy
 
 ROOT = Path(__file__).resolve().parents[1]
 SUPPORT = str(ROOT / "tests" / "fleet_support.py")
@@ -230,6 +231,34 @@ def test_switching_releases_the_old_vehicle_and_follows_the_new_one(router, vehi
     finally:
         a.close()
         other.stop()
+
+
+@pytest.mark.timeout(60)
+def test_a_pilot_cut_off_from_the_vehicle_holds_it_again_when_the_link_returns(router):
+    """The vehicle's link to its router starves past its lease: the vehicle drops the
+    station's claim and says so while nobody can hear it. Back, the station must not take
+    its old word for holding the vehicle: it claims it again (CI met the held-forever case:
+    a pilot streaming to a vehicle that named no holder, any station's setpoints passing)."""
+    proxy = StallingProxy(int(router[0].rsplit(":", 1)[1]))
+    service = VehicleService(VEHICLE, listen=None, connect=proxy.endpoint).start()
+    a = station(router, "A")
+    try:
+        a.pilot_present(True)
+        assert wait_until(lambda: service.control.holder == "A", 10.0) is not None
+        with proxy.hold():
+            assert wait_until(lambda: a.link.state == LinkState.DOWN, 10.0) is not None
+        assert wait_until(lambda: a.link.state == LinkState.UP, 10.0) is not None
+        assert proxy.connections == 2  # the vehicle reconnected: its lease had run out
+
+        def both_name_a() -> bool:
+            return service.control.holder == a.link.control_holder == "A"
+
+        assert wait_until(both_name_a, 5.0) is not None, "the station never claimed it again"
+        assert a.in_control()
+    finally:
+        a.close()
+        service.stop()
+        proxy.close()
 
 
 def test_a_station_and_a_vehicle_on_one_router_reach_each_other(router):

@@ -221,6 +221,19 @@ class ControlClaim:
         if changed and self._on_holder is not None:
             self._on_holder(holder)
 
+    def forget(self) -> None:
+        """The vehicle went out of reach: its last word on who holds it no longer stands.
+
+        Cut off, the vehicle drops a holder whose token it stops seeing, and says so on a
+        path that is down: kept, that word would have this station think it still holds the
+        vehicle when the link comes back, and never claim it again.
+        """
+        with self._lock:
+            changed = self._holder is not None
+            self._holder = None
+        if changed and self._on_holder is not None:
+            self._on_holder(None)
+
     def _on_state(self, sample: zenoh.Sample) -> None:
         try:
             holder = json.loads(sample.payload.to_bytes()).get("holder")

@@ -177,8 +177,11 @@ class ZenohLink(Link):
             return
         if sample.kind == zenoh.SampleKind.PUT:
             self._set_state(LinkState.UP)
-        else:
-            self._set_state(LinkState.DOWN)
+            return
+        claim = self._claim
+        if claim is not None:
+            claim.forget()  # before DOWN: a pilot waiting for the vehicle claims it at UP
+        self._set_state(LinkState.DOWN)
 
     def _write(self, data: bytes) -> bool:
         publisher = self._publisher
