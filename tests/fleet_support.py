@@ -33,7 +33,19 @@ from quadgs.simulator import firmware as fw
 from quadgs.simulator.service import VehicleService
 
 PERIOD_S = 0.1
+#: How long ``fly`` waits for the vehicle's uplink subscriber before the ARM [s].
+MATCH_TIMEOUT_S = 3.0
 HOLD = encode(Var.HEIGHT, height_ref_to_value(0.5))
+
+
+def _wait_matching(publisher: zenoh.Publisher, timeout_s: float) -> bool:
+    """Whether a subscriber matched ``publisher`` within ``timeout_s`` [s]."""
+    deadline = time.monotonic() + timeout_s
+    while not publisher.matching_status.matching:
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.01)
+    return True
 
 
 def _emit(record: dict) -> None:
@@ -73,6 +85,9 @@ def run_stations(router: str, count: int) -> None:
             if words and words[0] == "fly":
                 publishers = [sessions[0].declare_publisher(uplink_key(v)) for v in words[1:]]
                 for publisher in publishers:
+                    # The ARM goes once: a put before the route to the vehicle's subscriber
+                    # is known is lost (about half the time), and the vehicle never arms.
+                    _wait_matching(publisher, MATCH_TIMEOUT_S)
                     publisher.put(encode(Var.HEIGHT, 254) + encode(Var.MOTORS, 1) + HOLD)
                 with lock:
                     flying.extend(publishers)

@@ -108,7 +108,9 @@ def test_one_station_flies_the_other_only_kills_until_it_takes_over(
         listener = zenoh_sessions(connect=router[1], mode="client", role="station")
         watcher = ControlClaim(listener, VEHICLE, "watcher", heard.append)
         a.pilot_present(True)
-        assert wait_until(lambda: vehicle.control.holder == "A", 3.0) is not None
+        # Generous: on a loaded machine the vehicle's token may drop once here and come back
+        # (its lease, then a reconnection), and A claims it again when it does.
+        assert wait_until(lambda: vehicle.control.holder == "A", 10.0) is not None
         fly_at(a, 0.5)
         assert wait_until(lambda: latest(a, "z_ref") == pytest.approx(0.5, abs=0.01), 3.0)
         # A Fleet list that starts now asks who holds the vehicle (announcements tell changes).
@@ -212,7 +214,7 @@ def test_switching_releases_the_old_vehicle_and_follows_the_new_one(router, vehi
         assert link.wait_for_state(LinkState.UP, 10.0)
         a.pilot_present(True)
         # Generous: the first claim crosses two routers, one of them over TLS, on a shared
-        # machine (the link drop CI met here was the vehicle's 1 s lease, now 3 s).
+        # machine, and a link that drops here once is claimed again when it returns.
         assert wait_until(lambda: vehicle.control.holder == "A", 10.0) is not None
         recorder.start()
         assert wait_until(lambda: recorder.active_name is not None, 3.0) is not None
