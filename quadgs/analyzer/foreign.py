@@ -81,6 +81,8 @@ class ImportedLog:
                 f"Flight (from {ph.height_source}): take-off {takeoff}, landing {landing}, "
                 f"{ph.airborne_s:.0f} s airborne."
             )
+            if ph.height_note:
+                lines.append(f"Height: {ph.height_note}.")
             for h in self.hover:
                 means = "; ".join(str(x) for x in h["means_text"])  # type: ignore[union-attr]
                 lines.append(f"{h['kind']} {h['t_start']:.1f}-{h['t_end']:.1f} s: {means or '-'}.")
@@ -201,6 +203,7 @@ def _import_json(table: FlightTable, ph: Phases, hover: list[dict[str, object]])
         "phases": {
             "height_source": ph.height_source,
             "no_height_reason": ph.no_height_reason,
+            "height_note": ph.height_note,
             "takeoff_s": ph.takeoff_s,
             "landing_s": ph.landing_s,
             "airborne_s": ph.airborne_s,

@@ -20,7 +20,14 @@ import numpy as np
 from scipy.signal import lfilter
 
 from quadgs.analyzer.errors import AnalysisError
-from quadgs.importers.phases import REST_COMMAND, height_order, untrusted_range_finder
+from quadgs.importers.phases import (
+    BARO_STEP_M,
+    REST_COMMAND,
+    baro_disturbed,
+    baro_height,
+    height_order,
+    untrusted_range_finder,
+)
 from quadgs.importers.table import CHANNEL_SPECS, FlightTable
 from quadgs.simulator.multirotor import FRAME_OF_MOTORS, frame_geometry
 
@@ -287,6 +294,7 @@ def samples_of(table: FlightTable) -> Samples:
     tilt = np.degrees(np.arccos(np.clip(R[:, 2, 2], -1.0, 1.0)))
 
     height = None
+    baro_steps = np.zeros(len(t), bool)
     bad_range = untrusted_range_finder(table)
     if bad_range:
         warnings.append(bad_range)
@@ -296,6 +304,24 @@ def samples_of(table: FlightTable) -> Samples:
         h = _on(table, name, t) if not (name == "height_range_m" and bad_range) else None
         if h is None:
             continue
+        if name == "height_baro_m":
+            baro, drift = baro_height(table)  # type: ignore[misc]
+            ok = np.isfinite(baro.values)
+            h = np.interp(t, baro.t_s[ok], np.asarray(baro.values, float)[ok])
+            if drift:
+                warnings.append(drift)
+                stepped = baro_disturbed(table, t)
+                if stepped.any():
+                    baro_steps = stepped
+                    warnings.append(
+                        f"{baro.source} steps away from the range finder by more than "
+                        f"{BARO_STEP_M:g} m (prop wash near the floor) for "
+                        f"{float(np.sum(np.diff(t, append=t[-1])[stepped])):.0f} s: those "
+                        "samples are left out"
+                    )
+            sources["height"] = baro.source
+            height = h
+            break
         if name == "position_ned_m":
             h = -h[:, 2]
         if name == "height_range_m":
@@ -353,7 +379,7 @@ def samples_of(table: FlightTable) -> Samples:
         warnings.append(
             "the log has no battery voltage: battery sag is tested against the energy drawn"
         )
-    airborne = on & np.isfinite(thrust)
+    airborne = on & np.isfinite(thrust) & ~baro_steps
     landed = _on(table, "landed", t)
     if landed is not None:
         airborne &= ~(landed > 0.5)

@@ -20,6 +20,7 @@ Channels (the nominal model's prediction subtracted; airborne samples only):
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -39,6 +40,7 @@ from quadgs.analyzer.identified import (
 )
 from quadgs.analyzer.identified_effects import MOMENT_AXES
 from quadgs.analyzer.identified_evidence import (
+    BatteryEvidence,
     balance_lines,
     battery_evidence,
     battery_lines,
@@ -267,6 +269,11 @@ class IdentifiedBasis:
         # Against a reference flight the level is absolute (a mass change is an offset).
         self._pooled_channel("thrust", rows, y, -1 if self.reference_vehicle is not None else 0)
 
+    @cached_property
+    def battery(self) -> BatteryEvidence:
+        """The battery and the thrust per command as the log measures them."""
+        return battery_evidence(self.table, self.samples, self.lagged)
+
     def nominal_thrust(self) -> np.ndarray:
         """The nominal model's specific thrust [m/s^2] at each airborne sample."""
         return self.thrust_gain_mps2 * self.lagged.sum(axis=1)[self.air_rows]
@@ -436,7 +443,7 @@ class IdentifiedBasis:
     def plots(self, directory: str | Path) -> list[str]:
         """Write the measured evidence beside the fit (``battery.png``, ``floor.png``) into
         ``directory``; the file names written."""
-        evidence = battery_evidence(self.table, self.samples, self.lagged)
+        evidence = self.battery
         out = plot_battery(Path(directory), self.flight.name, self.table, evidence)
         files = [] if out is None else [Path(out).name]
         floor = floor_evidence(self.samples, self.lagged)
@@ -485,7 +492,7 @@ class IdentifiedBasis:
                 f"log's numbering): {shares}; {ranking}."
             )
         out += self._margin_notes()
-        evidence = battery_evidence(table, s, self.lagged)
+        evidence = self.battery
         out += battery_lines(evidence, s.voltage_v is not None)
         out += vibration_lines(table, s.t_s[air])
         rpm = None

@@ -42,6 +42,10 @@ IdentifiedBasis = Any
 #: change [fractions] and drag [m/s^2 per m/s].
 MATERIAL_WEAK_MOTOR = 0.08
 MATERIAL_SAG = 0.02
+#: A fitted battery sag must agree with the log's own change of thrust per command over the
+#: same time to within this [-] (10 points), or this share of the measured change.
+SAG_AGREE = 0.10
+SAG_AGREE_SHARE = 0.3
 MATERIAL_GROUND_EFFECT = 0.015
 MATERIAL_MASS_CHANGE = 0.03
 MATERIAL_DRAG = 0.05
@@ -177,19 +181,48 @@ class BatterySag(IdentifiedCandidate):
         scale = 1.0 if self.variant == "voltage" else -2.0
         return Design([{"thrust": basis.pool("thrust", scale * x * basis.nominal_thrust())}])
 
-    def _loss_at_end(self, basis: IdentifiedBasis, b: float) -> float:
+    @staticmethod
+    def _end_state(basis: IdentifiedBasis) -> float:
+        """The battery's state at the end of the flight: its last 2 % of samples."""
         x = basis.sag_variable
-        end = float(np.median(x[-max(10, len(x) // 50) :]))
+        return float(np.median(x[-max(10, len(x) // 50) :]))
+
+    def _loss_at_end(self, basis: IdentifiedBasis, b: float) -> float:
+        end = self._end_state(basis)
         if self.variant == "voltage":
             return -b * end
         return 1.0 - (1.0 - b * end) ** 2
 
+    def _fifths_change(self, basis: IdentifiedBasis, b: float) -> float | None:
+        """The fitted model's change [-] of the thrust per command between the spans of the
+        measured first and last fifth (:class:`BatteryEvidence`), so the two numbers say
+        the same thing; None where the log has too few bins to measure it."""
+        ev = basis.battery
+        if ev.gain_change is None:
+            return None
+        x = basis.sag_variable
+        if self.variant != "voltage":
+            x = -2.0 * x
+        t = basis.samples.t_s[basis.air_rows]
+        S = basis.lagged.sum(axis=1)[basis.air_rows]
+        gains = []
+        for lo, hi in ev.fifth_spans_s():
+            sel = (t >= lo) & (t <= hi)
+            if not sel.any():
+                return None
+            gains.append(float(np.sum(S[sel] * (1.0 + b * x[sel])) / np.sum(S[sel])))
+        return gains[1] / gains[0] - 1.0
+
     def parameters(self, basis, theta, beta, se, theta_se):  # type: ignore[override]
-        loss = self._loss_at_end(basis, float(beta[0]))
-        return (
-            {"thrust_loss_at_end": loss, "_per_state": float(beta[0])},
-            {"thrust_loss_at_end": abs(loss) * float(se[0]) / max(abs(float(beta[0])), 1e-12)},
-        )
+        b = float(beta[0])
+        loss = self._loss_at_end(basis, b)
+        values = {"thrust_loss_at_end": loss, "_per_state": b}
+        errors = {"thrust_loss_at_end": abs(loss) * float(se[0]) / max(abs(b), 1e-12)}
+        fifths = self._fifths_change(basis, b)
+        if fifths is not None:
+            values["change_first_to_last_fifth"] = fifths
+            values["measured_change_first_to_last_fifth"] = basis.battery.gain_change
+        return values, errors
 
     def implausible(self, basis, theta, beta, se):  # type: ignore[override]
         loss = self._loss_at_end(basis, float(beta[0]))
@@ -197,13 +230,34 @@ class BatterySag(IdentifiedCandidate):
             return "the thrust per command grows, a battery's does not"
         if loss < MATERIAL_SAG:
             return f"{100 * loss:.1f} % thrust lost by the end is under 2 %"
+        fitted = self._fifths_change(basis, float(beta[0]))
+        measured = basis.battery.gain_change
+        if (
+            fitted is not None
+            and measured is not None
+            and abs(fitted - measured) > max(SAG_AGREE, SAG_AGREE_SHARE * abs(measured))
+        ):
+            return (
+                f"the fit changes the thrust per command {100 * fitted:+.1f} % from the "
+                f"first to the last fifth of the flight where the log measures "
+                f"{100 * measured:+.1f} %: it follows something else in the thrust"
+            )
         return ""
 
     def remarks(self, basis: IdentifiedBasis, params: dict[str, float]) -> str:
-        """How much by the end."""
+        """How much by the end, beside what the log measures over the same time."""
+        if "change_first_to_last_fifth" not in params:
+            return (
+                f" The thrust per command fell {basis.sag_words}: by the end of the flight "
+                f"about {100 * params['thrust_loss_at_end']:.1f} % less."
+            )
         return (
-            f" The thrust per command fell {basis.sag_words}: by the end of the flight about "
-            f"{100 * params['thrust_loss_at_end']:.1f} % less."
+            f" The thrust per command fell {basis.sag_words}: from the first to the last fifth "
+            f"of the airborne time {100 * params['change_first_to_last_fifth']:+.1f} % by the "
+            f"fit and {100 * params['measured_change_first_to_last_fifth']:+.1f} % by the log's "
+            f"own thrust per command; the fitted law gives "
+            f"{100 * params['thrust_loss_at_end']:.1f} % less at the flight's last voltage "
+            f"({100 * np.sqrt(1 + self._end_state(basis)):.0f} % of the first, under load)."
         )
 
 

@@ -97,6 +97,22 @@ class BatteryEvidence:
     first: np.ndarray
     last: np.ndarray
 
+    @property
+    def gain_change(self) -> float | None:
+        """Measured change [-] of the thrust per command from the first to the last fifth
+        (``-0.3`` for 30 % less), or None with fewer than :data:`MIN_BINS` bins."""
+        if len(self.bin_gain) < MIN_BINS:
+            return None
+        return float(np.mean(self.bin_gain[self.last]) / np.mean(self.bin_gain[self.first]) - 1)
+
+    def fifth_spans_s(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        """The time spans [s] of the first and of the last fifth's bins."""
+        half = BIN_S / 2
+        return (
+            (float(self.bin_t_s[self.first][0] - half), float(self.bin_t_s[self.first][-1] + half)),
+            (float(self.bin_t_s[self.last][0] - half), float(self.bin_t_s[self.last][-1] + half)),
+        )
+
 
 def battery_evidence(table: FlightTable, s: Samples, lagged: np.ndarray) -> BatteryEvidence:
     """Measure the pack's resistance and the thrust per command's trend.

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadgs.importers.table import FlightTable
+from quadgs.importers.table import FlightTable, Series
 
 #: Height sources in order of preference: channel, sign, margin [m] above ground to count as
 #: airborne (a barometer drifts by decimetres, motion capture by millimetres).
@@ -46,6 +46,29 @@ REST_COMMAND = 0.15
 #: A range finder that reads more than this [m] higher at rest than under power is out of
 #: its range on the ground (a sonar too close to the floor reads its maximum).
 RANGE_INVERTED_M = 0.5
+#: Span [s] of the running median of the barometer's offset from the range finder: its drift
+#: is slow (temperature, weather), a prop-wash step or a range finder's glitch is not.
+DRIFT_SPAN_S = 30.0
+#: Narrowest half span [s] of that running median, at the ends of the readings.
+DRIFT_END_S = 2.0
+#: Fewest in-range range-finder readings that can measure the barometer's drift.
+DRIFT_MIN_SAMPLES = 50
+#: Readings within this [m] of a range finder's shortest are at its minimum range.
+RANGE_FLOOR_M = 0.05
+#: A barometer further than this [m] from the range finder, past its drift, is off by a step.
+BARO_STEP_M = 1.0
+#: Samples this close [s] to a barometer's step are not trusted either (it is smoothed and
+#: differentiated over about a second).
+BARO_STEP_WIDEN_S = 1.0
+#: A range finder at its minimum range for longer than this [s] is on the floor.
+FLOOR_STILL_S = 3.0
+#: A sample is in the range finder's view when one of its readings is this close [s].
+RANGE_GAP_S = 0.15
+#: Shortest run [s] of in-range readings that counts: a hop or a take-off attempt gives a
+#: sonar a few seconds of echoes off the vehicle's own legs and the prop wash.
+DRIFT_RUN_S = 10.0
+#: A barometer that drifts less than this [m] over the flight is left as it is.
+DRIFT_SAID_M = 0.5
 
 
 @dataclass(frozen=True)
@@ -77,6 +100,8 @@ class Phases:
     no_height_reason : str
         Why no height source was used (``""`` when one was): none in the log, or which
         heights there are and how little of the flight they cover.
+    height_note : str
+        What was done to the height before use (a barometer's drift taken off), or ``""``.
     """
 
     height_source: str
@@ -89,6 +114,7 @@ class Phases:
     hovers: tuple[tuple[float, float], ...]
     ground_m: tuple[float, float]
     no_height_reason: str = ""
+    height_note: str = ""
 
     @property
     def airborne_s(self) -> float:
@@ -179,6 +205,124 @@ def untrusted_range_finder(table: FlightTable) -> str:
     )
 
 
+def _running_median(t_s: np.ndarray, x: np.ndarray, span_s: float) -> np.ndarray:
+    """Median of ``x`` over ``span_s`` [s] centred on each sample, the span narrowed near
+    the ends so it stays centred (a one-sided window lags a trend by half its span), and
+    samples thinned to at most one in ten per window (fast on long logs)."""
+    half = np.clip(np.minimum(t_s - t_s[0], t_s[-1] - t_s), DRIFT_END_S, span_s / 2)
+    lo = np.searchsorted(t_s, t_s - half, side="left")
+    hi = np.searchsorted(t_s, t_s + half, side="right")
+    return np.array(
+        [np.median(x[a : b : max(1, (b - a) // 10)]) for a, b in zip(lo, hi, strict=True)]
+    )
+
+
+def range_in_range(
+    table: FlightTable, with_floor: bool = False
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """Times [s] and readings [m] of a range finder that :func:`untrusted_range_finder` sets
+    aside, where it reads in its range: under power and clearly below what it reads at rest
+    (in the air it measures; on the floor it reads its maximum), in runs of at least
+    :data:`DRIFT_RUN_S`; readings at its minimum range only ``with_floor``, and then only
+    between two longer readings less than :data:`FLOOR_STILL_S` apart from it. None when the
+    log has no such range finder."""
+    command = motor_command(table)
+    if command is None or not untrusted_range_finder(table):
+        return None
+    series = table["height_range_m"]
+    t, h = series.t_s, np.asarray(series.values, float)
+    powered = np.interp(t, *command) > REST_COMMAND
+    at_rest = float(np.nanmedian(h[~powered]))
+    ok = powered & np.isfinite(h) & (h < at_rest - RANGE_INVERTED_M)
+    if not ok.any():
+        return None
+    # At its shortest reading a range finder is at or inside its minimum range (a sonar's
+    # 20 cm): the vehicle may sit on the floor under power there, where prop wash moves the
+    # barometer by metres.
+    above = h > float(np.min(h[ok])) + RANGE_FLOOR_M
+    if with_floor:
+        # A hover at the sonar's minimum range reads its minimum now and then; a vehicle on
+        # the floor reads it for seconds on end.
+        lifted = t[ok & above]
+        if lifted.size:
+            k = np.searchsorted(lifted, t)
+            before = t - lifted[np.maximum(k - 1, 0)]
+            after = lifted[np.minimum(k, lifted.size - 1)] - t
+            ok &= above | ((before >= 0) & (before < FLOOR_STILL_S) & (after < FLOOR_STILL_S))
+        else:
+            ok &= above
+    else:
+        ok &= above
+    for a, b in _runs(ok):
+        if t[b - 1] - t[a] < DRIFT_RUN_S:
+            ok[a:b] = False
+    if ok.sum() < DRIFT_MIN_SAMPLES:
+        return None
+    return t[ok], h[ok]
+
+
+def baro_height(table: FlightTable) -> tuple[Series, str] | None:
+    """The barometric height less its drift, where the log's range finder measures it, and
+    the words for it; None without a barometer.
+
+    A barometer wanders by metres over a long flight (an ArduCopter 3.0 log's climbed 5 m
+    while its sonar held the vehicle within 1.5 m of the floor). Where a range finder is set
+    aside as the height only because it reads out of range on the floor, its in-air readings
+    still measure the barometer's offset; the offset's running median over
+    :data:`DRIFT_SPAN_S` is the drift (held at its first and last value outside the readings)
+    and is taken off. The floor is assumed level.
+    """
+    if "height_baro_m" not in table:
+        return None
+    baro = table["height_baro_m"]
+    readings = range_in_range(table)
+    if readings is None:
+        return baro, ""
+    t_r, h_r = readings
+    values = np.asarray(baro.values, float)
+    ok = np.isfinite(values)
+    offset = np.interp(t_r, baro.t_s[ok], values[ok]) - h_r
+    drift = _running_median(t_r, offset, DRIFT_SPAN_S)
+    correction = np.interp(baro.t_s, t_r, drift) - drift[0]
+    change = float(np.ptp(drift))
+    if change < DRIFT_SAID_M:
+        return baro, ""
+    rangefinder = table["height_range_m"].source
+    words = f"{baro.source} less its drift against {rangefinder}"
+    series = Series(baro.t_s, values - correction, words)
+    return series, (
+        f"{baro.source} drifts {change:.1f} m against {rangefinder}'s "
+        f"in-air readings over the flight ({t_r[0]:.0f}-{t_r[-1]:.0f} s): the barometric "
+        "height is taken less that drift"
+    )
+
+
+def baro_disturbed(table: FlightTable, t_s: np.ndarray) -> np.ndarray:
+    """bool per time ``t_s`` [s]: the barometer is off by a step there, not by its drift:
+    within :data:`BARO_STEP_WIDEN_S` of where its drift-corrected height (:func:`baro_height`)
+    and the range finder's in-range reading differ by more than :data:`BARO_STEP_M` (the
+    prop wash of a vehicle close to the floor moves a barometer by metres). All False where
+    the log has no such range finder to tell."""
+    out = np.zeros(len(t_s), bool)
+    corrected = baro_height(table)
+    readings = range_in_range(table, with_floor=True)
+    if corrected is None or readings is None or not corrected[1]:
+        return out
+    baro = corrected[0]
+    t_r, h_r = readings
+    values = np.asarray(baro.values, float)
+    ok = np.isfinite(values)
+    gap = np.abs(np.interp(t_r, baro.t_s[ok], values[ok]) - h_r)
+    # The offset left after the drift is the floor's distance to the range finder's zero.
+    step = gap - np.median(gap) > BARO_STEP_M
+    steps = t_r[step]
+    if steps.size == 0:
+        return out
+    k = np.clip(np.searchsorted(steps, t_s), 1, max(1, len(steps) - 1))
+    near = np.minimum(np.abs(steps[k] - t_s), np.abs(steps[k - 1] - t_s))
+    return near <= BARO_STEP_WIDEN_S
+
+
 def height_order(table: FlightTable) -> list[str]:
     """The height channels in order of trust for this log: :data:`HEIGHT_SOURCES`, with a
     position that is a GPS receiver's own altitude (ArduPilot's GPS rows, no estimator
@@ -240,13 +384,27 @@ def locate_phases(table: FlightTable) -> Phases:
         return Phases("", empty, empty, np.zeros(0, bool), None, None, (), (), (0.0, 0.0), reason)
     name, sign, margin = source
     series = table[name]
+    drift_note = ""
+    if name == "height_baro_m":
+        series, drift_note = baro_height(table)  # type: ignore[misc]
     values = series.values[:, 2] if series.values.ndim == 2 else series.values
     ok = np.isfinite(values)
     t = series.t_s[ok]
     h = sign * values[ok].astype(float)
-    ground = _ground(t, h, margin)
+    command = motor_command(table)
+    rest = None
+    if drift_note and command is not None:
+        rest = np.interp(t, *command) <= REST_COMMAND
+    ground = _ground(t, h, margin, rest)
     height = h - ground
     airborne = _smooth(t, height, SMOOTH_S) > margin
+    readings = range_in_range(table, with_floor=True) if drift_note else None
+    if readings is not None:
+        # Off the floor wherever the range finder reads in its range: a barometer's noise
+        # hides a hover at half a metre.
+        k = np.clip(np.searchsorted(readings[0], t), 1, len(readings[0]) - 1)
+        gap = np.minimum(np.abs(readings[0][k] - t), np.abs(readings[0][k - 1] - t))
+        airborne |= gap < RANGE_GAP_S
     for a, b in _runs(airborne):
         if t[b - 1] - t[a] < MIN_AIRBORNE_S:
             airborne[a:b] = False
@@ -275,6 +433,7 @@ def locate_phases(table: FlightTable) -> Phases:
         levels=_windows(t, level),
         hovers=_windows(t, still),
         ground_m=(float(ground[0]), float(ground[-1])),
+        height_note=drift_note,
     )
 
 
@@ -284,13 +443,25 @@ def _windows(t: np.ndarray, mask: np.ndarray) -> tuple[tuple[float, float], ...]
     )
 
 
-def _ground(t: np.ndarray, h: np.ndarray, margin: float) -> np.ndarray:
-    """Ground level [m] per sample: the level of each end of the log that is on the ground
-    (near the lowest heights), interpolated in time between them."""
+def _ground(
+    t: np.ndarray, h: np.ndarray, margin: float, rest: np.ndarray | None = None
+) -> np.ndarray:
+    """Ground level [m] per sample: the level of each end of the log that is on the ground,
+    interpolated in time between them. An end is on the ground where it is near the lowest
+    heights or, given ``rest`` (for a height whose drift is taken off), where the motors
+    rest there, before the first or after the last powered sample: a barometer under prop
+    wash on the floor reads metres low, so the lowest heights alone mislead."""
     low, high = np.percentile(h, [2, 98])
     on_ground_below = low + max(margin, 0.2 * (high - low))
-    ends = []
-    for sel in (t <= t[0] + END_S, t >= t[-1] - END_S):
+    powered = np.flatnonzero(~rest) if rest is not None else np.zeros(0, int)
+    ends: list[float | None] = []
+    for end, sel in enumerate((t <= t[0] + END_S, t >= t[-1] - END_S)):
+        idle = np.zeros(len(t), bool)
+        if powered.size:
+            idle = np.arange(len(t)) < powered[0] if end == 0 else np.arange(len(t)) > powered[-1]
+        if idle.sum() >= 3:
+            ends.append(float(np.median(h[idle])))
+            continue
         level = float(np.median(h[sel]))
         ends.append(level if level < on_ground_below else None)
     start, end = ends

@@ -1,0 +1,116 @@
+"""A barometer that drifts and steps, and a battery that sags, as the LogAnalyzer's
+underpowered.log showed them (ArduCopter 3.0: BarAlt climbed 5 m while the sonar held the
+vehicle within 1.5 m of the floor, dipped metres under prop wash at each touch, and the
+sonar read its maximum on the floor). Reproduced with the project's DataFlash writer: the
+flight is located from the range finder's in-air readings, the barometer's drift is taken
+off, its steps are left out, and the battery sag the fit states agrees with the thrust per
+command the log itself shows."""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+
+from quadgs.analyzer.core import analyze
+from quadgs.importers.dataflash_encode import MessageFormat, encode_fmt, encode_message
+from quadgs.importers.detect import import_log
+from quadgs.importers.phases import locate_phases
+
+PARM = MessageFormat(64, "PARM", "QNf", ("TimeUS", "Name", "Value"))
+CTUN = MessageFormat(65, "CTUN", "Qffff", ("TimeUS", "ThI", "ThO", "BAlt", "SAlt"))
+RCOU = MessageFormat(66, "RCOU", "QHHHH", ("TimeUS", "C1", "C2", "C3", "C4"))
+ATT = MessageFormat(
+    67, "ATT", "Qcccccc", ("TimeUS", "DesRoll", "Roll", "DesPitch", "Pitch", "DesYaw", "Yaw")
+)
+BAT = MessageFormat(68, "BAT", "Qff", ("TimeUS", "Volt", "Curr"))
+RATE_HZ = 25.0
+TAKEOFF_S, LANDING_S, END_S = 10.0, 190.0, 200.0
+DRIFT_M = 4.0
+V0, V1 = 12.4, 10.8
+#: Where the barometer dips under prop wash while the sonar reads the vehicle steady [s].
+DIP_S = (100.0, 102.0)
+
+
+def _height(t: np.ndarray) -> np.ndarray:
+    """The true height [m]: up to 0.7 m, a slow wander, down again."""
+    wander = 0.15 * np.sin(2 * np.pi * t / 23.0)
+    up = np.interp(
+        t, [0, TAKEOFF_S, TAKEOFF_S + 2, LANDING_S - 2, LANDING_S, END_S], [0, 0, 1, 1, 0, 0]
+    )
+    return up * (0.7 + wander)
+
+
+def _voltage(t: np.ndarray) -> np.ndarray:
+    return np.interp(t, [0, END_S], [V0, V1])
+
+
+def write_flight(path, dip: bool = True):
+    """The flight as an ArduCopter binary log: four motors holding the height, their
+    command rising as the voltage falls (thrust per command going with (V/V0)^2)."""
+    rng = np.random.default_rng(3)
+    t = np.arange(0.0, END_S, 1.0 / RATE_HZ)
+    h = _height(t)
+    air = h > 0.01
+    # Thrust = k (V/V0)^2 sum(u^2) = g at hover: u = u0 V0 / V.
+    u = np.where(air, 0.5 * V0 / _voltage(t), 0.08)
+    # It wanders up and part of the way back (warming, then the weather): no straight line
+    # between the ends of the log.
+    baro = (
+        h + np.interp(t, [0, 120, END_S], [0, DRIFT_M, DRIFT_M / 2]) + rng.normal(0, 0.05, len(t))
+    )
+    if dip:
+        baro[(t >= DIP_S[0]) & (t < DIP_S[1])] -= 3.0
+    # A sonar under 0.3 m of the floor reads its maximum.
+    sonar = np.where(h > 0.3, h, 7.0)
+    roll = np.where(air, 2.0 * np.sin(t), 0.0)
+    out = [encode_fmt(f) for f in (PARM, CTUN, RCOU, ATT, BAT)]
+    params = {"FRAME_CLASS": 1, "FRAME_TYPE": 1, "MOT_PWM_MIN": 1000, "MOT_PWM_MAX": 2000}
+    out += [encode_message(PARM, [0, name, value]) for name, value in params.items()]
+    for k, tk in enumerate(t):
+        t_us = 1_000_000 + round(tk * 1e6)
+        out.append(encode_message(CTUN, [t_us, u[k], u[k], baro[k], sonar[k]]))
+        out.append(encode_message(RCOU, [t_us, *[round(1000 + 1000 * u[k])] * 4]))
+        out.append(encode_message(ATT, [t_us, roll[k], roll[k], 0.0, 0.0, 0.0, 0.0]))
+        if k % 5 == 0:
+            current = 20.0 if air[k] else 1.0
+            out.append(encode_message(BAT, [t_us, _voltage(np.array(tk)), current]))
+    path.write_bytes(b"".join(out))
+    return path
+
+
+@pytest.fixture(scope="module")
+def flight(tmp_path_factory):
+    return write_flight(tmp_path_factory.mktemp("drift") / "drift.bin")
+
+
+def test_the_flight_is_located_past_the_barometers_drift(flight):
+    phases = locate_phases(import_log(flight))
+    assert phases.height_source == "height_baro_m"
+    said = re.search(r"CTUN.BAlt drifts ([0-9.]+) m against CTUN.SAlt", phases.height_note)
+    # Up 4 m by 120 s, of which the sonar sees 110 s in the air, smoothed over 30 s.
+    assert said and 3.0 < float(said.group(1)) < 4.0, phases.height_note
+    assert phases.takeoff_s == pytest.approx(TAKEOFF_S, abs=2.0)
+    assert phases.landing_s == pytest.approx(LANDING_S, abs=2.0)
+    # The drift is gone: the height holds near 0.7 m to the end of the flight.
+    late = (phases.t_s > 150) & (phases.t_s < 180)
+    assert np.median(phases.height_m[late]) == pytest.approx(0.7, abs=0.25)
+
+
+def test_the_battery_sag_stated_agrees_with_the_logs_own_thrust_per_command(flight):
+    result = analyze(flight)
+    text = "\n".join([*result.context, *result.read_warnings])
+    assert "steps away from the range finder" in text
+    # No caveat of a height change the vehicle never made.
+    assert "the floor lifts more" not in text
+    sag = [f for f in result.findings if f.effect == "battery_sag"]
+    assert sag, [f.effect for f in result.findings]
+    p = sag[0].parameters
+    measured, fitted = p["measured_change_first_to_last_fifth"], p["change_first_to_last_fifth"]
+    # The truth over the fifths: (V/V0)^2 between fifths of 180 s airborne.
+    air_t = np.linspace(TAKEOFF_S + 1, LANDING_S - 1, 500)
+    v = _voltage(air_t)
+    truth = (np.mean(v[-100:]) / np.mean(v[:100])) ** 2 - 1
+    assert measured == pytest.approx(truth, abs=0.04)
+    assert fitted == pytest.approx(measured, abs=0.05)
