@@ -1,8 +1,8 @@
 """``quadgs analyze REC.csv --json OUT.json [--report DIR]`` (RECORDING.md).
 
 ``REC.csv`` may also be a hardware log of another flight stack (PX4 ULog, ArduPilot
-DataFlash binary or text, bracket-prefixed tables; plain or gzip), chosen by its content:
-docs/flight-table.md.
+DataFlash binary or text, a MAVLink telemetry log, bracket-prefixed tables; plain or gzip),
+chosen by its content: docs/flight-table.md.
 """
 
 from __future__ import annotations

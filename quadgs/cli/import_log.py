@@ -14,8 +14,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The importer's flags."""
     parser.add_argument(
         "log",
-        help="PX4 ULog, ArduPilot DataFlash (.bin, text .log) or a "
-        "bracket-prefixed table log; plain or gzip",
+        help="PX4 ULog, ArduPilot DataFlash (.bin, text .log), MAVLink telemetry (.tlog) "
+        "or a bracket-prefixed table log; plain or gzip",
     )
     parser.add_argument("--out", metavar="TABLE.csv", help="write the flight table as CSV here")
 

@@ -1,8 +1,9 @@
 """Choose a log's reader by its content, looking through gzip, and import it.
 
-The first bytes decide: ULog's magic, DataFlash's binary message header, DataFlash text's
-``FMT,`` lines, a bracket-prefixed table's ``[..] [..] [..] [..] [..]`` prefix, or a
-quadrec/1 recording (which is not imported: the analyzer reads it as it is).
+The first bytes decide: ULog's magic, DataFlash's binary message header, a MAVLink
+telemetry log's receive time and frame magic, DataFlash text's ``FMT,`` lines, a
+bracket-prefixed table's ``[..] [..] [..] [..] [..]`` prefix, or a quadrec/1 recording
+(which is not imported: the analyzer reads it as it is).
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from pathlib import Path
 from quadgs.importers.errors import LogImportError
 from quadgs.importers.files import Progress, open_binary
 from quadgs.importers.table import FlightTable
+from quadgs.importers.tlog import is_tlog
 
 #: ULog's file magic ("ULog" then 0x01 0x12 0x35).
 ULOG_MAGIC = b"ULog\x01\x12\x35"
@@ -22,14 +24,14 @@ ULOG_MAGIC = b"ULog\x01\x12\x35"
 DATAFLASH_HEAD = b"\xa3\x95\x80"
 #: Names of binary log formats (ULog, DataFlash binary; also gzip-compressed): text under
 #: such a name is refused as no known log, not read as a recording.
-BINARY_LOG_SUFFIXES = (".ulg", ".bin", ".ulg.gz", ".bin.gz")
+BINARY_LOG_SUFFIXES = (".ulg", ".bin", ".tlog", ".ulg.gz", ".bin.gz", ".tlog.gz")
 #: Bytes looked at to decide.
 SNIFF_BYTES = 8192
 
 _BRACKET = re.compile(rb"^\[[^\]]*\] \[[^\]]*\] \[[^\]]*\] \[[^\]]*\] \[[^\]]*\] ")
 
 #: The formats :func:`sniff` tells apart; "quadrec" is the project's own recording.
-KINDS = ("px4-ulog", "ardupilot-bin", "ardupilot-text", "bracket-table", "quadrec")
+KINDS = ("px4-ulog", "ardupilot-bin", "ardupilot-text", "mavlink-tlog", "bracket-table", "quadrec")
 
 
 def sniff(path: str | os.PathLike) -> str:
@@ -55,6 +57,8 @@ def sniff(path: str | os.PathLike) -> str:
         return "px4-ulog"
     if head.startswith(DATAFLASH_HEAD):
         return "ardupilot-bin"
+    if is_tlog(head):
+        return "mavlink-tlog"
     text = head.decode("utf-8", errors="replace").lstrip("\ufeff")
     lines = [line.strip() for line in text.splitlines()[:-1] or text.splitlines()]
     if any(line.startswith("FMT,") for line in lines[:80]):
@@ -139,6 +143,10 @@ def import_log(path: str | os.PathLike, progress: Progress | None = None) -> Fli
         from quadgs.importers.dataflash_text import read_dataflash_text
 
         return read_dataflash_text(path, progress)
+    if kind == "mavlink-tlog":
+        from quadgs.importers.tlog import read_tlog
+
+        return read_tlog(path, progress)
     if kind == "bracket-table":
         from quadgs.importers.research import read_bracket_log
 
