@@ -286,6 +286,27 @@ def vibration_lines(table: FlightTable, airborne_t_s: np.ndarray) -> list[str]:
                     else "."
                 )
             )
+    levels = []
+    for channel, what, unit in (
+        ("gyro_vibration_radps", "gyro vibration", "rad/s"),
+        (
+            "vibe_delta_velocity_mps",
+            "the estimator's high-frequency delta-velocity vibration",
+            "m/s",
+        ),
+        ("vibe_delta_angle_rad", "its high-frequency delta-angle vibration", "rad"),
+    ):
+        if channel in table:
+            s = table[channel]
+            vib = np.asarray(s.between(lo, hi), float)
+            vib = vib[np.isfinite(vib)]
+            if vib.size:
+                levels.append(
+                    f"{what} (from {s.source}) median {np.median(vib):.3g} {unit}, "
+                    f"{np.percentile(vib, 99):.3g} at the 99th percentile"
+                )
+    if levels:
+        out.append("While airborne: " + "; ".join(levels) + ".")
     return out
 
 

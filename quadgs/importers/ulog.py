@@ -45,6 +45,7 @@ TOPICS = (
     "vehicle_status",
     "vtol_vehicle_status",
     "vehicle_imu_status",
+    "estimator_status",
 )
 #: PX4's vehicle_status.nav_state values (msg/vehicle_status.msg).
 NAV_STATES: Mapping[int, str] = {
@@ -333,6 +334,11 @@ def read_ulog(path: str | os.PathLike, progress: Progress | None = None) -> Flig
 
     imu_status = _first(log, "vehicle_imu_status")
     b.add("vibration_mps2", imu_status, "vehicle_imu_status", _vec("accel_vibration_metric"))
+    b.add("gyro_vibration_radps", imu_status, "vehicle_imu_status", _vec("gyro_vibration_metric"))
+    # Before 1.11 the estimator's own metrics were the only ones (PX4 v1.9's esc_status log).
+    ekf = _first(log, "estimator_status")
+    b.add("vibe_delta_velocity_mps", ekf, "estimator_status", _vec("vibe[2]"))
+    b.add("vibe_delta_angle_rad", ekf, "estimator_status", _vec("vibe[1]"))
     if imu_status is not None and "accel_clipping[0]" in imu_status:
         clip = sum(imu_status[f"accel_clipping[{i}]"].astype(float) for i in range(3))
         b.series["accel_clip"] = Series(
