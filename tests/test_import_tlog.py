@@ -6,6 +6,8 @@ a vehicle that is no multirotor is described, not judged."""
 from __future__ import annotations
 
 import struct
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -86,3 +88,17 @@ def test_cli_imports_and_refuses_in_one_line(tlog, tmp_path, capsys):
     )
     line = cli_error(["import", str(station_only)], capsys)
     assert "gcs.tlog: no vehicle's HEARTBEAT" in line
+
+
+def test_a_reader_that_goes_away_is_no_internal_error(tlog):
+    # `quadgs import LOG | head -1`: the pipe is closed before the table is written.
+    code = "import sys; from quadgs.cli import main; sys.exit(main(sys.argv[1:]))"
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code, "import", str(tlog)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    proc.stdout.close()
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 0, err
+    assert "internal error" not in err and "Traceback" not in err

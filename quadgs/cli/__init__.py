@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 import traceback
 from dataclasses import dataclass
@@ -41,7 +42,7 @@ SUBCOMMANDS: dict[str, Form] = {
     ),
     "export": Form("quadgs.cli.export", "write a recording as MCAP (Foxglove, PlotJuggler)"),
     "import": Form(
-        "quadgs.cli.import_log", "a PX4, ArduPilot or research-stack log as a flight table"
+        "quadgs.cli.import_log", "a PX4, ArduPilot, MAVLink or research-stack log as a table"
     ),
     "design": Form("quadgs.cli.design", "trim, linearization and LQR beside the thesis"),
     "effects": Form("quadgs.cli.effects", "the injectable effects, their parameters and ranges"),
@@ -106,6 +107,11 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"{prog}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # The reader went away (`quadgs import LOG | head`): nothing is wrong, and Python's
+        # own flush at exit must not write to the closed pipe again.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except Exception as error:  # the last line of defence: one line, never a bare traceback
         if args.debug:
             traceback.print_exc()
