@@ -114,3 +114,29 @@ def test_the_battery_sag_stated_agrees_with_the_logs_own_thrust_per_command(flig
     truth = (np.mean(v[-100:]) / np.mean(v[:100])) ** 2 - 1
     assert measured == pytest.approx(truth, abs=0.04)
     assert fitted == pytest.approx(measured, abs=0.05)
+
+
+CTUN_BARO = MessageFormat(65, "CTUN", "Qfff", ("TimeUS", "ThI", "ThO", "BAlt"))
+
+
+def test_a_take_off_is_placed_where_the_climb_starts_not_at_the_margin(tmp_path):
+    # A barometer alone needs a 1 m margin; climbing at 0.4 m/s from 5 s it crosses that
+    # 2.5 s after leaving the floor (ArduCopter 3.1's mechanical_fail.log: 3 s late).
+    rng = np.random.default_rng(5)
+    t = np.arange(0.0, 40.0, 1.0 / RATE_HZ)
+    h = np.interp(t, [0, 5, 12.5, 30, 37.5, 40], [0, 0, 3, 3, 0, 0])
+    baro = h + rng.normal(0, 0.05, len(t))
+    u = np.where((t > 4.5) & (t < 38), 0.5, 0.05)
+    out = [encode_fmt(f) for f in (PARM, CTUN_BARO, RCOU, ATT)]
+    for name, value in {"FRAME_CLASS": 1, "MOT_PWM_MIN": 1000, "MOT_PWM_MAX": 2000}.items():
+        out.append(encode_message(PARM, [0, name, value]))
+    for k, tk in enumerate(t):
+        t_us = 1_000_000 + round(tk * 1e6)
+        out.append(encode_message(CTUN_BARO, [t_us, u[k], u[k], baro[k]]))
+        out.append(encode_message(RCOU, [t_us, *[round(1000 + 1000 * u[k])] * 4]))
+        out.append(encode_message(ATT, [t_us, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]))
+    path = tmp_path / "climb.bin"
+    path.write_bytes(b"".join(out))
+    phases = locate_phases(import_log(path))
+    assert phases.height_source == "height_baro_m"
+    assert phases.takeoff_s == pytest.approx(5.0, abs=1.0)

@@ -40,6 +40,9 @@ MIN_AIRBORNE_S = 1.0
 END_S = 2.0
 #: The heights are smoothed over this span [s] before differentiating.
 SMOOTH_S = 1.0
+#: Share of the airborne margin at which a take-off or a landing is placed, once the margin
+#: has shown the vehicle in the air.
+EDGE_SHARE = 0.25
 #: Mean motor (or collective) command [0-1] below which the motors count as idle or stopped
 #: (the flight locator and the identified vehicle use the same line).
 REST_COMMAND = 0.15
@@ -397,7 +400,10 @@ def locate_phases(table: FlightTable) -> Phases:
         rest = np.interp(t, *command) <= REST_COMMAND
     ground = _ground(t, h, margin, rest)
     height = h - ground
-    airborne = _smooth(t, height, SMOOTH_S) > margin
+    smooth = _smooth(t, height, SMOOTH_S)
+    airborne = smooth > margin
+    powered = None if command is None else np.interp(t, *command) > REST_COMMAND
+    airborne = _widen(airborne, smooth > EDGE_SHARE * margin, powered)
     readings = range_in_range(table, with_floor=True) if drift_note else None
     if readings is not None:
         # Off the floor wherever the range finder reads in its range: a barometer's noise
@@ -435,6 +441,22 @@ def locate_phases(table: FlightTable) -> Phases:
         ground_m=(float(ground[0]), float(ground[-1])),
         height_note=drift_note,
     )
+
+
+def _widen(airborne: np.ndarray, off_floor: np.ndarray, powered: np.ndarray | None) -> np.ndarray:
+    """Each airborne run stretched back to where the height last left the floor
+    (``off_floor``: past a quarter of the margin) while the motors ran: the margin a
+    barometer needs puts its crossing seconds into a climb (ArduCopter 3.1's
+    mechanical_fail.log crossed 1 m 3 s after the attitude showed it free of the floor).
+    Not on to the landing: the floor there can sit centimetres off the level the log
+    started on, where a research stack keeps its motors commanded after touching down."""
+    out = airborne.copy()
+    ok = off_floor if powered is None else off_floor & powered
+    for a, _ in _runs(airborne):
+        while a > 0 and ok[a - 1] and not out[a - 1]:
+            a -= 1
+            out[a] = True
+    return out
 
 
 def _windows(t: np.ndarray, mask: np.ndarray) -> tuple[tuple[float, float], ...]:
