@@ -41,6 +41,7 @@ from quadgs.analyzer.identified import (
 from quadgs.analyzer.identified_effects import MOMENT_AXES
 from quadgs.analyzer.identified_evidence import (
     BatteryEvidence,
+    FloorEvidence,
     balance_lines,
     battery_evidence,
     battery_lines,
@@ -274,6 +275,12 @@ class IdentifiedBasis:
         """The battery and the thrust per command as the log measures them."""
         return battery_evidence(self.table, self.samples, self.lagged)
 
+    @cached_property
+    def floor(self) -> FloorEvidence | None:
+        """Thrust per command near the floor as the log measures it, or None where it
+        cannot (see :func:`floor_evidence`)."""
+        return floor_evidence(self.samples, self.lagged)
+
     def nominal_thrust(self) -> np.ndarray:
         """The nominal model's specific thrust [m/s^2] at each airborne sample."""
         return self.thrust_gain_mps2 * self.lagged.sum(axis=1)[self.air_rows]
@@ -446,7 +453,7 @@ class IdentifiedBasis:
         evidence = self.battery
         out = plot_battery(Path(directory), self.flight.name, self.table, evidence)
         files = [] if out is None else [Path(out).name]
-        floor = floor_evidence(self.samples, self.lagged)
+        floor = self.floor
         if floor is not None:
             path = plot_floor(Path(directory), self.flight.name, self.samples, self.lagged, floor)
             files.append(Path(path).name)
@@ -502,7 +509,7 @@ class IdentifiedBasis:
         tilt = float(np.mean(s.tilt_deg[air])) if air.any() else 0.0
         out += balance_lines(self.vehicle.geometry, self.lagged, air, rpm, tilt)
         out += esc_lines(table, s.t_s[air])
-        out += floor_lines(floor_evidence(s, self.lagged))
+        out += floor_lines(self.floor)
         if "thrust_cmd_n" in table and table.vehicle.mass_kg:
             cmd = np.interp(s.t_s, table["thrust_cmd_n"].t_s, table["thrust_cmd_n"].values)
             measured = table.vehicle.mass_kg * s.thrust_mps2[air]

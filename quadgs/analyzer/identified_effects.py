@@ -261,6 +261,36 @@ class BatterySag(IdentifiedCandidate):
         )
 
 
+def _floor_check(basis: IdentifiedBasis, a_m2: float) -> str:
+    """The fitted ground effect beside the log's own thrust per command in the lowest
+    height bin against free air, or why the log cannot show it."""
+    ev = basis.floor
+    if ev is None:
+        return (
+            " The log cannot check this sample by sample (its specific thrust is the "
+            "height differentiated twice)."
+        )
+    if not np.isfinite(ev.free_gain):
+        return " The log cannot check this: the flight has too little time in free air."
+    s = basis.samples
+    S = basis.lagged.sum(axis=1)
+    for k in np.flatnonzero(np.isfinite(ev.gain)):
+        lo, hi = float(ev.edges_m[k]), float(ev.edges_m[k + 1])
+        h = np.nan_to_num(s.height_m, nan=-1.0)
+        sel = s.airborne & (h >= lo) & (h < hi)
+        if not sel.any():
+            continue
+        # The fit over the same samples the bin measures, weighted as its mean is.
+        lift = 1.0 / (1.0 - np.minimum(a_m2 / np.maximum(h[sel], 1e-3) ** 2, 0.9))
+        fitted = float(np.sum(S[sel] * lift) / np.sum(S[sel]) - 1.0)
+        measured = float(ev.gain[k] / ev.free_gain - 1.0)
+        return (
+            f" At {lo:g}-{hi:g} m the fit gives {100 * fitted:+.1f} % and the log's own thrust "
+            f"per command {100 * measured:+.1f} % against free air."
+        )
+    return ""
+
+
 @dataclass
 class GroundEffect(IdentifiedCandidate):
     """Ground effect: near the floor the rotors push against their own downwash, so the
@@ -312,11 +342,12 @@ class GroundEffect(IdentifiedCandidate):
     def remarks(self, basis: IdentifiedBasis, params: dict[str, float]) -> str:
         """How much at the lowest height, and down to where."""
         a = params["a_m2"]
-        return (
+        text = (
             f" {100 * params['_thrust_gain_at_lowest']:.1f} % more thrust at "
             f"{params['_lowest_height_m']:.2f} m, fading with the square of the height "
             f"(1 / (1 - a / h^2), a = {a:.3g} m^2): below about {2 * np.sqrt(a / 0.02):.1f} m."
         )
+        return text + _floor_check(basis, a)
 
 
 @dataclass
