@@ -249,7 +249,8 @@ class BatterySag(IdentifiedCandidate):
         if "change_first_to_last_fifth" not in params:
             return (
                 f" The thrust per command fell {basis.sag_words}: by the end of the flight "
-                f"about {100 * params['thrust_loss_at_end']:.1f} % less."
+                f"about {100 * params['thrust_loss_at_end']:.1f} % less (the flight is too "
+                "short for the log's own thrust per command to be measured over its fifths)."
             )
         return (
             f" The thrust per command fell {basis.sag_words}: from the first to the last fifth "
