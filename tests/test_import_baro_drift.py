@@ -14,6 +14,8 @@ import numpy as np
 import pytest
 
 from quadgs.analyzer.core import analyze
+from quadgs.analyzer.identified_basis import IdentifiedBasis
+from quadgs.analyzer.identified_effects import identified_candidates
 from quadgs.importers.dataflash_encode import MessageFormat, encode_fmt, encode_message
 from quadgs.importers.detect import import_log
 from quadgs.importers.phases import locate_phases
@@ -140,3 +142,14 @@ def test_a_take_off_is_placed_where_the_climb_starts_not_at_the_margin(tmp_path)
     phases = locate_phases(import_log(path))
     assert phases.height_source == "height_baro_m"
     assert phases.takeoff_s == pytest.approx(5.0, abs=1.0)
+
+
+def test_a_battery_sag_that_disagrees_with_the_log_is_refused(flight):
+    # The rule on the flight's own basis: the fitted law at its fitted strength agrees with
+    # the log's thrust per command; three times as strong it does not, and is refused.
+    basis = IdentifiedBasis(import_log(flight))
+    sag = next(c for c in identified_candidates(basis) if c.effect == "battery_sag")
+    se = np.array([0.01])
+    assert sag.implausible(basis, None, np.array([1.0]), se) == ""
+    refused = sag.implausible(basis, None, np.array([3.0]), se)
+    assert "where the log measures" in refused and "follows something else" in refused
