@@ -127,8 +127,10 @@ def test_a_take_off_is_placed_where_the_climb_starts_not_at_the_margin(tmp_path)
     rng = np.random.default_rng(5)
     t = np.arange(0.0, 40.0, 1.0 / RATE_HZ)
     h = np.interp(t, [0, 5, 12.5, 30, 37.5, 40], [0, 0, 3, 3, 0, 0])
-    baro = h + rng.normal(0, 0.05, len(t))
-    u = np.where((t > 4.5) & (t < 38), 0.5, 0.05)
+    # The motors spool up from 2 s and their wash lifts the barometer 0.4 m on the floor,
+    # fading as the vehicle climbs away.
+    baro = h + rng.normal(0, 0.05, len(t)) + np.interp(t, [0, 2, 2.5, 5, 7], [0, 0, 0.4, 0.4, 0])
+    u = np.where((t > 2) & (t < 38), 0.5, 0.05)
     out = [encode_fmt(f) for f in (PARM, CTUN_BARO, RCOU, ATT)]
     for name, value in {"FRAME_CLASS": 1, "MOT_PWM_MIN": 1000, "MOT_PWM_MAX": 2000}.items():
         out.append(encode_message(PARM, [0, name, value]))

@@ -43,6 +43,9 @@ SMOOTH_S = 1.0
 #: Share of the airborne margin at which a take-off or a landing is placed, once the margin
 #: has shown the vehicle in the air.
 EDGE_SHARE = 0.25
+#: Vertical speed [m/s] of a climb that a take-off is traced back along (a height that sits
+#: a few centimetres off the floor while the motors spool up does not rise).
+CLIMB_MPS = 0.1
 #: Mean motor (or collective) command [0-1] below which the motors count as idle or stopped
 #: (the flight locator and the identified vehicle use the same line).
 REST_COMMAND = 0.15
@@ -403,7 +406,8 @@ def locate_phases(table: FlightTable) -> Phases:
     smooth = _smooth(t, height, SMOOTH_S)
     airborne = smooth > margin
     powered = None if command is None else np.interp(t, *command) > REST_COMMAND
-    airborne = _widen(airborne, smooth > EDGE_SHARE * margin, powered)
+    climbing = _rate(t, height, SMOOTH_S) > CLIMB_MPS
+    airborne = _widen(airborne, (smooth > EDGE_SHARE * margin) & climbing, powered)
     readings = range_in_range(table, with_floor=True) if drift_note else None
     if readings is not None:
         # Off the floor wherever the range finder reads in its range: a barometer's noise
@@ -444,8 +448,8 @@ def locate_phases(table: FlightTable) -> Phases:
 
 
 def _widen(airborne: np.ndarray, off_floor: np.ndarray, powered: np.ndarray | None) -> np.ndarray:
-    """Each airborne run stretched back to where the height last left the floor
-    (``off_floor``: past a quarter of the margin) while the motors ran: the margin a
+    """Each airborne run stretched back over the climb that led to it (``off_floor``: past
+    a quarter of the margin and rising) while the motors ran: the margin a
     barometer needs puts its crossing seconds into a climb (ArduCopter 3.1's
     mechanical_fail.log crossed 1 m 3 s after the attitude showed it free of the floor).
     Not on to the landing: the floor there can sit centimetres off the level the log
