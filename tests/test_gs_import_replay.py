@@ -61,8 +61,9 @@ def test_analyze_panel_verdict_for_an_imported_log(tmp_path):
     text = verdict_markdown(Snapshot(state="done", recording=str(path), result=data))
     assert "Verdict against the vehicle identified from the log" in text
     phases = data["diagnostics"]["import"]["phases"]
-    # The barometer counts as airborne 1 m above the floor: 7 s climbing, 21.3 s descending.
-    assert phases["takeoff_s"] == pytest.approx(7.0, abs=0.2)
+    # The barometer counts as airborne 1 m above the floor (21.3 s descending); the take-off
+    # is traced back along the climb, which leaves the floor at 5 s.
+    assert 5.0 <= phases["takeoff_s"] < 6.0
     assert phases["landing_s"] == pytest.approx(21.33, abs=0.2)
     assert f"Take-off at {phases['takeoff_s']:.1f} s" in text
     # The page says the analysis's own verdict (this synthetic flight's motors share the work

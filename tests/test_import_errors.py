@@ -226,10 +226,11 @@ def test_phases_of_a_known_flight():
         time_origin="0",
     )
     ph = locate_phases(table)
-    assert ph.takeoff_s == pytest.approx(5.45, abs=0.2)  # 0.15 m above the floor
+    # Past the 0.15 m margin, traced back along the climb to where it left the floor.
+    assert ph.takeoff_s == pytest.approx(5.0, abs=0.2)
     assert ph.landing_s == pytest.approx(32.78, abs=0.1)
     assert [round(a) for a, _ in ph.hovers] == [8, 22]
-    assert ph.airborne_s == pytest.approx(27.2, abs=0.4)
+    assert ph.airborne_s == pytest.approx(27.8, abs=0.2)  # 5.0 s up to 32.8 s down
 
 
 def test_phases_follow_a_drifting_barometer():
@@ -246,5 +247,5 @@ def test_phases_follow_a_drifting_barometer():
     )
     ph = locate_phases(table)
     assert ph.ground_m == pytest.approx((0.0, -1.5), abs=0.05)
-    assert ph.takeoff_s == pytest.approx(11.0, abs=0.3)  # 1 m above the floor
+    assert ph.takeoff_s == pytest.approx(10.0, abs=0.3)  # the climb's start, not 1 m up
     assert ph.landing_s == pytest.approx(109.0, abs=0.3)
