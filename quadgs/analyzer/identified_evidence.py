@@ -97,6 +97,22 @@ class BatteryEvidence:
     first: np.ndarray
     last: np.ndarray
 
+    @property
+    def gain_change(self) -> float | None:
+        """Measured change [-] of the thrust per command from the first to the last fifth
+        (``-0.3`` for 30 % less), or None with fewer than :data:`MIN_BINS` bins."""
+        if len(self.bin_gain) < MIN_BINS:
+            return None
+        return float(np.mean(self.bin_gain[self.last]) / np.mean(self.bin_gain[self.first]) - 1)
+
+    def fifth_spans_s(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        """The time spans [s] of the first and of the last fifth's bins."""
+        half = BIN_S / 2
+        return (
+            (float(self.bin_t_s[self.first][0] - half), float(self.bin_t_s[self.first][-1] + half)),
+            (float(self.bin_t_s[self.last][0] - half), float(self.bin_t_s[self.last][-1] + half)),
+        )
+
 
 def battery_evidence(table: FlightTable, s: Samples, lagged: np.ndarray) -> BatteryEvidence:
     """Measure the pack's resistance and the thrust per command's trend.
@@ -270,6 +286,27 @@ def vibration_lines(table: FlightTable, airborne_t_s: np.ndarray) -> list[str]:
                     else "."
                 )
             )
+    levels = []
+    for channel, what, unit in (
+        ("gyro_vibration_radps", "gyro vibration", "rad/s"),
+        (
+            "vibe_delta_velocity_mps",
+            "the estimator's high-frequency delta-velocity vibration",
+            "m/s",
+        ),
+        ("vibe_delta_angle_rad", "its high-frequency delta-angle vibration", "rad"),
+    ):
+        if channel in table:
+            s = table[channel]
+            vib = np.asarray(s.between(lo, hi), float)
+            vib = vib[np.isfinite(vib)]
+            if vib.size:
+                levels.append(
+                    f"{what} (from {s.source}) median {np.median(vib):.3g} {unit}, "
+                    f"{np.percentile(vib, 99):.3g} at the 99th percentile"
+                )
+    if levels:
+        out.append("While airborne: " + "; ".join(levels) + ".")
     return out
 
 
