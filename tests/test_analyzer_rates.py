@@ -74,3 +74,16 @@ def test_a_delay_beside_a_weak_motor_is_not_held_under_the_motors_floor(tmp_path
     # little of it, so 1 % of it is not the delay's floor.
     assert found["latency"]["s"] == pytest.approx(0.015, abs=0.004)
     assert set(found) == {"motor_gain", "latency"}
+
+
+def test_the_held_out_improvement_of_flapping_is_its_coefficient_not_its_spline(tmp_path):
+    # Blade flapping brings a spline of the slow moments as nuisance (one column per 4 s and
+    # axis), set on each held-out block by the block's own data. Against the bare nominal
+    # model that in-sample fit counted as held-out improvement: the roll rate's RMS read
+    # 0.52 -> 0.068 rad/s, of which the spline alone gives 0.52 -> 0.076.
+    path = tmp_path / "flapping.csv"
+    _fly(path, "blade_flapping:k_f=1.5e-5", "gyro_scale:x=1.08,y=1.08,z=1.08")
+    result = core.analyze(path, closed_loop=False)
+    flap = next(f for f in result.findings if f.effect == "blade_flapping")
+    for axis in ("p", "q"):
+        assert flap.fit_after[axis] < flap.fit_before[axis] < 1.5 * flap.fit_after[axis], axis

@@ -427,8 +427,13 @@ def _findings(
 ) -> list[Finding]:
     flight = basis.flight
     X_all, off_all = combined(selection.terms, stack.n)
-    after_rms = heldout_rms(stack, X_all, off_all, nuisance_mask(selection.terms))
-    nominal_rms = heldout_rms(stack, np.zeros((stack.n, 0)))
+    nuisance = nuisance_mask(selection.terms)
+    after_rms = heldout_rms(stack, X_all, off_all, nuisance)
+    # The nominal model gets the same nuisance, set on each held-out block by its own data
+    # as the accepted model's is: compared with the bare nominal model, blade flapping's
+    # spline of the slow moments (one column per 4 s of flight and axis, a fifth of them
+    # fitted to the block itself) counted its in-sample fit as held-out improvement.
+    nominal_rms = heldout_rms(stack, X_all[:, nuisance], None, np.ones(int(nuisance.sum()), bool))
     findings = []
     k = 0
     # The joint fit of the accepted terms, as the caller made it (its robust covariance is
