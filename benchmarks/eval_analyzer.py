@@ -373,7 +373,6 @@ def run_task(task: tuple[dict[str, object], str]) -> dict[str, object]:
 
 def run_job(job: dict[str, object], out_dir: str) -> dict[str, object]:
     """Simulate, write, analyze one flight; returns the verdict and the main finding."""
-    from quadgs.analyzer.core import analyze
     from quadgs.analyzer.scenarios import commands_for, scenarios
     from quadgs.effects import parse_effects
     from quadgs.simulator.batch import simulate
@@ -407,12 +406,25 @@ def run_job(job: dict[str, object], out_dir: str) -> dict[str, object]:
         effects=parse_effects(job["effects"]),
         heading_deg=heading,
     ).write_recording(path)
-    from quadgs.errors import QuadgsError
-
     out = dict(job)
     out["file"] = name
     out["duration_s"] = duration_s
     out["simulate_s"] = time.perf_counter() - t0
+    return analyze_row(out, path)
+
+
+def reanalyze_task(task: tuple[dict[str, object], str]) -> dict[str, object]:
+    """A row of an earlier run analysed again from its saved recording in directory
+    ``task[1]`` (the same flights for two versions of the analyzer, no simulation)."""
+    row, directory = task
+    return analyze_row(dict(row), Path(directory) / str(row["file"]))
+
+
+def analyze_row(out: dict[str, object], path: Path) -> dict[str, object]:
+    """Analyse the recording at ``path`` and put the verdict and findings into ``out``."""
+    from quadgs.analyzer.core import analyze
+    from quadgs.errors import QuadgsError
+
     t0 = time.perf_counter()
     try:
         result = analyze(path, closed_loop=False)
@@ -436,7 +448,7 @@ def run_job(job: dict[str, object], out_dir: str) -> dict[str, object]:
         for f in result.findings
     ]
     out["unexplained"] = len(result.unexplained)
-    if any(str(e).startswith("rangefinder_bias") for e in job["effects"]):  # type: ignore[union-attr]
+    if any(str(e).startswith("rangefinder_bias") for e in out["effects"]):  # type: ignore[union-attr]
         from quadgs.analyzer.flight import load_flight
         from quadgs.analyzer.model import Basis
         from quadgs.effects.rangefinder_bias import scale_se
@@ -739,6 +751,12 @@ def main(argv: list[str] | None = None) -> int:
         "--only", help="comma-separated effect ids to evaluate (add 'combo' for the combinations)"
     )
     parser.add_argument("--nominal", type=int, help="number of no-effect flights (default 30)")
+    parser.add_argument(
+        "--reanalyze",
+        metavar="DIR",
+        help="analyse again the recordings of an earlier run's DIR/results.json (the same "
+        "flights, no simulation; --sets and --only still choose among them)",
+    )
     args = parser.parse_args(argv)
     sets = set(args.sets.split(","))
     if not sets <= set(SETS):
@@ -757,6 +775,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     from tqdm import tqdm
 
+    if args.reanalyze:
+        return _reanalyze(Path(args.reanalyze), out, sets, only, args)
     jobs = [
         j
         for j in plan(args.quick, args.reps, only, args.nominal)
@@ -785,6 +805,46 @@ def main(argv: list[str] | None = None) -> int:
     print(_tables(rows))
     if failed:
         print(f"\n{len(failed)} flights failed and are not in the tables:\n" + "\n".join(failed))
+    return 0
+
+
+def _set_of(row: dict[str, object]) -> str:
+    return {"none": "none", "combo": "combo", "multi": "multi"}.get(str(row["kind"]), "single")
+
+
+def _reanalyze(
+    source: Path, out: Path, sets: set[str], only: set[str] | None, args: argparse.Namespace
+) -> int:
+    """Analyse an earlier run's recordings again (:func:`reanalyze_task`); same tables."""
+    from tqdm import tqdm
+
+    from quadgs.runner.executor import run_tasks
+
+    try:
+        earlier = json.loads((source / "results.json").read_text())
+    except (OSError, ValueError) as error:
+        print(f"{source / 'results.json'}: cannot read the earlier run ({error})", file=sys.stderr)
+        return 2
+    chosen = [
+        r
+        for r in earlier
+        if _set_of(r) in sets and (only is None or _set_of(r) == "multi" or r["kind"] in only)
+    ]
+    rows: list[dict[str, object]] = []
+    bar = tqdm(total=len(chosen), desc="reanalysis", unit="flight", file=sys.stderr)
+    tasks = [(r, str(source)) for r in chosen]
+    for outcome in run_tasks(reanalyze_task, tasks, cluster=args.cluster, processes=args.workers):
+        bar.update()
+        if outcome.ok:
+            rows.append(outcome.result)
+            (out / "results.json").write_text(json.dumps(rows, indent=1, default=_jsonable))
+        else:
+            bar.write(f"flight {outcome.task[0]['file']}: {outcome.error}", file=sys.stderr)
+    bar.close()
+    # The earlier run's order, so that two reanalyses' flight tables line up.
+    order = {str(r["file"]): i for i, r in enumerate(earlier)}
+    rows.sort(key=lambda r: order[str(r["file"])])
+    print(_tables(rows))
     return 0
 
 
