@@ -134,19 +134,15 @@ def test_the_ground_effect_at_hover_height_is_read_from_its_moments_too(tmp_path
 
 
 @pytest.mark.timeout(300)
-@pytest.mark.xfail(
-    strict=True,
-    reason=(
-        "with the gyros' noise model re-read from the accepted model's residual, the weak "
-        "motor's chi-square grows to 7.5e6 and the 1 % floor (times the sag's resemblance to "
-        "it, 0.25) rises to 18 800 over the sag's gain of 386: the pack is missed again"
-    ),
-)
 def test_a_payload_leaves_the_height_evidence_of_a_sagging_pack(tmp_path):
     # Three thrust effects at once: with the height's whitening filter estimated on a
     # residual that was mostly the payload's and the pack's slow accelerations, the filter
     # took most of their evidence; the payload took the 1.7 % the pack lost (0.050 kg read)
-    # and the pack was missed.
+    # and the pack was missed. Then, with the gyros' noise model re-read from the accepted
+    # model's residual, the weak motor's chi-square grew to 7.5e6 and a floor of 1 % of it
+    # (times the sag's resemblance, 0.25) to 18 800 over the sag's gain of 386; the floor
+    # now compares signals in the channels' own time course, where the sag is 6.9 % of the
+    # motor along its ramp.
     effects = [
         "motor_gain:motor=2,scale=0.96",
         "battery_sag:rate_per_s=0.0003",

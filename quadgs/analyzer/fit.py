@@ -306,6 +306,24 @@ class Stack:
                 out[self.offsets[name]] = self.preps[name].apply(np.asarray(v, dtype=float))
         return out
 
+    def unwhitened(self, columns: Mapping[str, np.ndarray]) -> np.ndarray:
+        """Stack per-channel raw columns with the nuisance removed and each channel in units
+        of its noise scale, but not prewhitened: a shape in the channel's own time course.
+
+        The AR(2) filter decides how much evidence a slow shape carries, and it is
+        re-estimated from the accepted model's residual; a comparison of two effects' sizes
+        made here does not move with it.
+        """
+        out = np.zeros(self.n)
+        for name, v in columns.items():
+            if name in self.preps:
+                prep = self.preps[name]
+                ch = prep.channel
+                out[self.offsets[name]] = (
+                    project(ch, np.asarray(v, dtype=float)) * ch.w / prep.sigma
+                )
+        return out
+
     def instrument_vector(self, columns: Mapping[str, np.ndarray]) -> np.ndarray:
         """Stack per-channel instruments (values at each sample built from earlier data)
         through :func:`forward_deviation_adjoint` and the fixed steps."""

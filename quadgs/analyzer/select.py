@@ -42,10 +42,12 @@ TIE_CHI2 = 10.0
 MAX_EFFECTS = 8
 #: Rounds of the stepwise search (a round may also drop a term accepted earlier).
 MAX_ROUNDS = 12
-#: A later effect must also gain this fraction of the chi-square of the strongest accepted
-#: effect on its channels: a strong effect's small shape error (or a side effect the library
-#: models differently) must not be read as a second effect.
-SECONDARY_FRACTION = 0.01
+#: A later effect's signal must carry at least this fraction of the power that each accepted
+#: effect on its channels puts along its columns (:func:`_under_floor`; 0.0025: 5 % of the
+#: amplitude): a strong effect's small shape error (or a side effect the library models
+#: differently) must not be read as a second effect. A sagging pack beside a weak motor and a
+#: payload is 6.9 % of the motor along its ramp.
+SECONDARY_FRACTION = 0.0025
 #: How the reason of a fit that passed the statistics but not the physical check begins.
 NOT_PHYSICAL = "not physical or too small: "
 
@@ -61,6 +63,8 @@ class Term:
     offset: np.ndarray
     theta_se: float = 0.0
     profile: list[tuple[float, float]] = field(default_factory=list)
+    #: The tested columns as :meth:`Stack.unwhitened` gives them (computed on first use).
+    unwhitened: np.ndarray | None = field(default=None, repr=False)
 
 
 @dataclass
@@ -475,38 +479,64 @@ def _implausible_jointly(stack: Stack, basis: Basis, terms: Sequence[Term]) -> l
     return out
 
 
-def _floor(term: Term, scores: Sequence[Scored]) -> float:
-    """The smallest gain a further candidate needs: :data:`SECONDARY_FRACTION` of the
-    strongest accepted effect that reads any of its channels, times how much of the
-    candidate's regressors lies in that effect's (0 when none reads its channels).
+def _signal_columns(stack: Stack, term: Term) -> np.ndarray:
+    """``term``'s tested columns (its offset, for a candidate that moves only an offset) in
+    :meth:`Stack.unwhitened` form, kept on the term."""
+    if term.unwhitened is None:
+        m = term.design.tested or term.X.shape[1]
+        cols = term.design.linear[:m] if m else [term.design.offset or {}]
+        term.unwhitened = np.column_stack([stack.unwhitened(c) for c in cols])
+    return term.unwhitened
 
-    A strong effect's small shape error shows in its own channels; a candidate on other
-    channels (the heading at rest beside a motor's thrust) cannot be that error. And a
-    candidate can take that error only as far as it resembles the effect: a weak motor's
-    trimmed moment (a chi-square of a million once the noise model is the noise's) must not
-    hide a gyro scale or a delay whose columns it hardly shares.
+
+def _signals(stack: Stack, s: Scored, scores: Sequence[Scored]) -> list[np.ndarray]:
+    """What ``s``'s tested coefficients (or its offset) add to the model, unwhitened, and
+    then what each accepted effect of ``scores`` adds beside it (their coefficients of
+    ``s``'s fit: fitted before ``s`` was in, a weak motor had also taken part of a
+    payload's thrust)."""
+    out = []
+    k = 0
+    for term, beta in [(t.term, None) for t in scores] + [(s.term, s.beta)]:
+        U = _signal_columns(stack, term)
+        m = term.design.tested or term.X.shape[1]
+        b = s.fit.beta[k : k + m] if beta is None else beta[:m]
+        k += m if beta is None else 0
+        out.append(U @ b if m else U[:, 0])
+    return [out[-1], *out[:-1]]
+
+
+def _under_floor(stack: Stack, s: Scored, scores: Sequence[Scored]) -> str:
+    """Why ``s`` is too small beside an accepted effect to be told from its shape error, or
+    '' when it is not.
+
+    A strong effect's small shape error (or a side effect the library models differently)
+    shows in its own channels, along the columns of candidates that resemble it. ``s``
+    must therefore add at least :data:`SECONDARY_FRACTION` of the power that each accepted
+    effect reading its channels puts along ``s``'s own columns. Both are compared in the
+    channels' own time course (:meth:`Stack.unwhitened`), not in chi-square: the
+    whitening filter weighs slow and fast shapes differently and is re-read from the
+    accepted model's residual, which once took a weak motor's chi-square from 3e4 to 7.5e6
+    and with it a chi-square floor over a sagging pack's gain. A candidate on other channels
+    (the heading at rest beside a motor's thrust), or one whose columns the effect's signal
+    does not enter, meets no floor from it.
     """
-    mine = _shows_in(term.cand)
-    shared = [s for s in scores if mine & _shows_in(s.term.cand)]
-    if not shared:
-        return 0.0
-    strongest = max(shared, key=lambda s: s.chi2_gain)
-    return SECONDARY_FRACTION * strongest.chi2_gain * _resemblance(term, strongest.term)
-
-
-def _resemblance(term: Term, other: Term) -> float:
-    """The largest share [0-1] of one of ``term``'s tested columns (or of its offset, for a
-    candidate that moves only an offset) that ``other``'s tested columns explain."""
-    m = term.design.tested or term.X.shape[1]
-    own = term.X[:, :m] if m else term.offset[:, None]
-    k = other.design.tested or other.X.shape[1]
-    theirs = other.X[:, :k] if k else other.offset[:, None]
-    norms = np.einsum("ij,ij->j", own, own)
-    if not np.any(norms > 0) or not np.any(theirs):
-        return 1.0
-    coef, *_ = np.linalg.lstsq(theirs, own, rcond=None)
-    explained = np.einsum("ij,ij->j", theirs @ coef, own)
-    return float(np.clip(np.max(explained[norms > 0] / norms[norms > 0]), 0.0, 1.0))
+    mine = _shows_in(s.term.cand)
+    own = _signal_columns(stack, s.term)
+    mine_signal, *signals = _signals(stack, s, scores)
+    power = float(mine_signal @ mine_signal)
+    for other, theirs in zip(scores, signals, strict=True):
+        if not mine & _shows_in(other.term.cand):
+            continue
+        coef, *_ = np.linalg.lstsq(own, theirs, rcond=None)
+        along = own @ coef
+        reach = float(along @ along)
+        if power < SECONDARY_FRACTION * reach:
+            return (
+                f"its signal is {np.sqrt(power / reach):.1%} of {other.term.cand.label}'s along "
+                f"its columns (under {np.sqrt(SECONDARY_FRACTION):.0%}: that effect's shape "
+                "error)"
+            )
+    return ""
 
 
 def _read_by(x: Candidate | str) -> set[str]:
@@ -567,7 +597,12 @@ def _better_of_kind(basis: Basis, winner: Scored, tested: Sequence[Scored]) -> S
 
 
 def _reprofiled(
-    stack: Stack, basis: Basis, s: Scored, accepted: list[Term], model: Base, floor: float
+    stack: Stack,
+    basis: Basis,
+    s: Scored,
+    accepted: list[Term],
+    model: Base,
+    scores: Sequence[Scored],
 ) -> tuple[Scored, list[Term]] | None:
     """``s`` tested with the accepted terms' nonlinear parameters free to move.
 
@@ -611,8 +646,8 @@ def _reprofiled(
     nb = X0.shape[1]
     trial = Scored(compound, float(chi2), float(ic), fit, fit.beta[nb:], nb)
     test_candidate(stack, basis, trial, model)
-    if trial.accepted and trial.ic_gain < floor:
-        trial.reason = "under the floor"
+    if trial.accepted:
+        trial.reason = _under_floor(stack, trial, scores)
     if not trial.accepted:
         return None
     return trial, moved
@@ -682,9 +717,8 @@ def forward_select(
             if s.ic_gain < IC_MIN:
                 break
             test_candidate(stack, basis, s, model)
-            floor = _floor(s.term, scores)
-            if s.accepted and s.ic_gain < floor:
-                s.reason = f"gain {s.ic_gain:.0f} under the floor {floor:.0f} of a stronger effect"
+            if s.accepted:
+                s.reason = _under_floor(stack, s, scores)
             if s.accepted:
                 winner = s
                 top.append(s)
@@ -697,8 +731,7 @@ def forward_select(
             winner = _better_of_kind(basis, winner, top)
         elif accepted:
             for s in top[:TESTED_PER_ROUND]:
-                floor = _floor(s.term, scores)
-                found = _reprofiled(stack, basis, s, accepted, model, floor)
+                found = _reprofiled(stack, basis, s, accepted, model, scores)
                 if found is not None:
                     winner, accepted = found[0], found[1]
                     winner.term = build_term(stack, basis, winner.term.cand, winner.term.theta)
@@ -743,7 +776,7 @@ def try_on_residual(
     The residual tests flag structure the accepted model leaves on some channels. Before it
     is called unexplained, each candidate of the library that touches those channels (not
     only the few best of a round) is fitted on top of the accepted terms and put through
-    the four tests and the per-channel floor of :func:`_floor`. The best one that passes
+    the four tests and the floor of :func:`_under_floor`. The best one that passes
     joins the selection (which is refitted jointly). Returns it (or None) and each tried
     candidate's reason.
     """
@@ -757,11 +790,8 @@ def try_on_residual(
         if not _read_by(cand) & channels:
             continue
         scored = test_candidate(stack, basis, fit_candidate(stack, basis, cand, model), model)
-        floor = _floor(scored.term, selection.scores)
-        if scored.accepted and scored.ic_gain < floor:
-            scored.reason = (
-                f"gain {scored.ic_gain:.0f} under the floor {floor:.0f} of a stronger effect"
-            )
+        if scored.accepted:
+            scored.reason = _under_floor(stack, scored, selection.scores)
         tried[cand.label] = scored.reason or "passes"
         if scored.accepted:
             passing.append(scored)
