@@ -112,3 +112,31 @@ def test_a_specific_force_accelerometer_is_not_named_drag_beside_other_effects(t
     verdict = analyze(path, closed_loop=False).verdict
     assert "accel_specific_force" in verdict
     assert "drag" not in verdict
+
+
+@pytest.mark.parametrize("dip_deg", [0.0, 30.0])
+def test_a_steady_pitch_is_not_read_as_a_dipping_field(tmp_path, dip_deg):
+    # A weak motor pitches the vehicle by about 12 deg. The 2-axis compass in the frame's
+    # plane reads even a level field's tilted projection, an error of about -phi theta,
+    # which under that pitch is first order in the roll: left out of the nominal heading it
+    # was accepted as a field dipping by -12 deg, and it pulled a true 30 deg dip to 16 deg.
+    from quadgs.analyzer.select import IC_MIN, fit_candidate, test_candidate
+    from quadgs.effects.mag_inclination import ANALYSIS
+
+    effects = ["motor_gain:motor=1,scale=0.95"]
+    if dip_deg:
+        effects.append(f"mag_inclination:deg={dip_deg:g}")
+    path = tmp_path / "flight.csv"
+    simulate(
+        commands_for(doublet_hover, DURATION_S), DURATION_S, seed=7, effects=parse_effects(effects)
+    ).write_recording(path)
+    basis = Basis(load_flight(path))
+    stack = Stack(basis.channels)
+    (dip,) = ANALYSIS.candidates()
+    scored = test_candidate(stack, basis, fit_candidate(stack, basis, dip, []), [])
+    found_deg = float(np.degrees(np.arctan(scored.beta[0])))
+    if dip_deg:
+        assert scored.accepted, scored.reason
+        assert found_deg == pytest.approx(dip_deg, abs=3.0)
+    else:
+        assert scored.ic_gain < IC_MIN, (found_deg, scored.chi2_gain)

@@ -138,6 +138,21 @@ class Replay:
     thrust_N: np.ndarray
 
 
+def compass_reading_deg(
+    phi: np.ndarray, theta: np.ndarray, psi: np.ndarray, incl_rad: float
+) -> np.ndarray:
+    """The 2-axis compass reading [deg] (``-psi`` when level) of a field dipping by
+    ``incl_rad``, at roll, pitch and yaw [rad]."""
+    bx_n, bz_n = np.cos(incl_rad), np.sin(incl_rad)
+    # R^T b with R = Rz(psi) Ry(theta) Rx(phi), body to NED.
+    v1, v2, v3 = np.cos(psi) * bx_n, -np.sin(psi) * bx_n, bz_n
+    w1 = np.cos(theta) * v1 - np.sin(theta) * v3
+    w2 = v2
+    w3 = np.sin(theta) * v1 + np.cos(theta) * v3
+    by = np.cos(phi) * w2 + np.sin(phi) * w3
+    return np.degrees(np.arctan2(by, w1))
+
+
 class Basis:
     """The flight on the replay grid: inputs, the nominal replay and the measured channels.
 
@@ -513,7 +528,7 @@ class Basis:
         # and drift per segment (the gyro's calibration residual).
         psi_gyro = self.psi_gyro_deg
         heading = np.degrees(np.unwrap(np.radians(col["heading"])))
-        y = np.degrees(np.unwrap(np.radians(heading + psi_gyro)))
+        y = np.degrees(np.unwrap(np.radians(heading + psi_gyro))) - self._level_field_error_deg()
         channels["heading"] = self._make("heading", "deg", rows, y[rows], np.ones(len(rows)), 1)
         channels.update(self._take_off_channels(y, unsaturated))
 
@@ -592,6 +607,20 @@ class Basis:
                 own_cv_blocks=True,
             )
         return channels
+
+    def _level_field_error_deg(self) -> np.ndarray:
+        """What the nominal 2-axis compass reads [deg] beyond ``-psi`` in a level field, per row.
+
+        The compass lies in the frame's plane, so even a field without dip is read as its
+        tilted projection: an error of about ``-phi theta``, second order at hover but first
+        order in the roll under a steady pitch (a weak motor's pitched the vehicle by 12 deg
+        on a multi-set flight, and the error, 0.34 deg rms, was fitted as a field dipping by
+        -10 deg). The tilt is :meth:`smoothed_attitude`'s, which never reads the compass.
+        """
+        phi, theta = self.smoothed_attitude()
+        psi = self.psi_prior
+        reading = compass_reading_deg(phi, theta, psi, 0.0)
+        return (reading + np.degrees(psi) + 180.0) % 360.0 - 180.0
 
     def _take_off_channels(self, y_deg: np.ndarray, unsaturated: np.ndarray) -> dict[str, Channel]:
         """The compass against the gyro's yaw around the take-off, in one piece.

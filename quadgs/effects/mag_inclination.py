@@ -13,7 +13,7 @@ import numpy as np
 
 from quadgs.analyzer.effect_analysis import EffectAnalysis, Entry
 from quadgs.analyzer.effects import Candidate, Design
-from quadgs.analyzer.model import Basis
+from quadgs.analyzer.model import Basis, compass_reading_deg
 from quadgs.simulator import plant
 from quadgs.simulator.effect_defs import EffectDef, param
 from quadgs.simulator.params import VehicleParams
@@ -35,20 +35,6 @@ DEFINITION = EffectDef(
 
 
 # ----------------------------------------------------------------- the analyzer's half
-def _compass_reading_deg(
-    phi: np.ndarray, theta: np.ndarray, psi: np.ndarray, incl_rad: float
-) -> np.ndarray:
-    """The 2-axis compass reading [deg] (= -psi level) of a field dipping by ``incl_rad``."""
-    bx_n, bz_n = np.cos(incl_rad), np.sin(incl_rad)
-    # R^T b with R = Rz(psi) Ry(theta) Rx(phi), body to NED.
-    v1, v2, v3 = np.cos(psi) * bx_n, -np.sin(psi) * bx_n, bz_n
-    w1 = np.cos(theta) * v1 - np.sin(theta) * v3
-    w2 = v2
-    w3 = np.sin(theta) * v1 + np.cos(theta) * v3
-    by = np.cos(phi) * w2 + np.sin(phi) * w3
-    return np.degrees(np.arctan2(by, w1))
-
-
 @dataclass
 class MagInclination(Candidate):
     """The field dips by ``deg``; a 2-axis compass in the craft's plane errs when tilted."""
@@ -58,8 +44,8 @@ class MagInclination(Candidate):
         if key not in basis.cache:
             phi, theta = basis.smoothed_attitude()
             psi = basis.psi_prior
-            nominal = _compass_reading_deg(phi, theta, psi, 0.0)
-            tilted = _compass_reading_deg(phi, theta, psi, np.radians(incl_deg))
+            nominal = compass_reading_deg(phi, theta, psi, 0.0)
+            tilted = compass_reading_deg(phi, theta, psi, np.radians(incl_deg))
             diff = (tilted - nominal + 180.0) % 360.0 - 180.0
             basis.cache[key] = basis.at_rows("heading", diff / np.tan(np.radians(incl_deg)))
         return basis.cache[key]
