@@ -140,3 +140,33 @@ def test_a_steady_pitch_is_not_read_as_a_dipping_field(tmp_path, dip_deg):
         assert found_deg == pytest.approx(dip_deg, abs=3.0)
     else:
         assert scored.ic_gain < IC_MIN, (found_deg, scored.chi2_gain)
+
+
+@pytest.mark.parametrize("specific_force", [False, True])
+def test_a_specific_force_reading_must_show_on_z_as_well(tmp_path, specific_force):
+    # Beside blade flapping and a drifting gyro the x and y accelerometer channels gain from
+    # the specific-force offset at a factor near 1 (4 wrong names on the standard set); the
+    # z channel, where a specific-force accelerometer reads thrust over mass, gives it a
+    # factor near 0. Each part must show it.
+    from quadgs.analyzer.registry import library
+    from quadgs.analyzer.select import fit_candidate, test_candidate
+
+    effects = ["blade_flapping:k_f=1.5e-05", "gyro_bias_drift:x=-0.3,y=0.3,z=-0.5"]
+    if specific_force:
+        effects.append("accel_specific_force")
+    path = tmp_path / "flight.csv"
+    simulate(
+        commands_for(doublet_hover, DURATION_S), DURATION_S, seed=7, effects=parse_effects(effects)
+    ).write_recording(path)
+    basis = Basis(load_flight(path))
+    stack = Stack(basis.channels)
+    by_label = {c.label: c for c in library()}
+    terms = []
+    for label in ("gyro_bias_drift", "blade_flapping"):
+        terms.append(fit_candidate(stack, basis, by_label[label], terms).term)
+    scored = fit_candidate(stack, basis, by_label["accel_specific_force"], terms)
+    scored = test_candidate(stack, basis, scored, terms)
+    if specific_force:
+        assert scored.accepted, scored.reason
+    else:
+        assert scored.reason.startswith("its az part needs a factor"), scored.reason

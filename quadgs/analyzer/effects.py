@@ -82,6 +82,9 @@ class Candidate:
     shared_column: str = ""
     #: Effect ids that, once accepted, leave this candidate nothing of its own to explain.
     excluded_by: tuple[str, ...] = ()
+    #: For a fixed offset (no free coefficients): channel groups that must each show it, with
+    #: a factor of their own near 1 (``select.OFFSET_FACTOR``); empty: tested as a whole.
+    offset_parts: tuple[tuple[str, ...], ...] = ()
 
     @property
     def label(self) -> str:

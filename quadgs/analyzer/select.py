@@ -46,6 +46,12 @@ MAX_ROUNDS = 12
 #: effect on its channels: a strong effect's small shape error (or a side effect the library
 #: models differently) must not be read as a second effect.
 SECONDARY_FRACTION = 0.01
+#: Range of the factor a fixed offset (a candidate without free coefficients) may need on
+#: top of the accepted model: about 1, or the offset is not what the residual holds.
+OFFSET_FACTOR = (0.5, 1.6)
+#: Robust standard errors by which one of an offset's channel groups must miss
+#: :data:`OFFSET_FACTOR` to refuse it.
+OFFSET_PART_SE = 3.0
 #: How the reason of a fit that passed the statistics but not the physical check begins.
 NOT_PHYSICAL = "not physical or too small: "
 
@@ -276,8 +282,13 @@ def test_candidate(
         fit = solve(y0, np.column_stack([X0, term.offset]))
         b, s = fit.beta[-1], np.sqrt(max(fit.cov_hac[-1, -1], 1e-300))
         scored.wald = float((b / s) ** 2)
-        if not 0.5 <= b <= 1.6:
+        low, high = OFFSET_FACTOR
+        if not low <= b <= high:
             scored.reason = f"the profiled model needs a factor {b:.2f}, not about 1"
+            return scored
+        part = _offset_part_refused(stack, model, term)
+        if part:
+            scored.reason = part
             return scored
     if scored.wald < WALD_MIN:
         scored.reason = f"robust Wald statistic {scored.wald:.1f} < {WALD_MIN:.0f}"
@@ -295,6 +306,28 @@ def test_candidate(
     if reason:
         scored.reason = NOT_PHYSICAL + reason
     return scored
+
+
+def _offset_part_refused(stack: Stack, model: Base, term: Term) -> str:
+    """Why a fixed offset's channel groups (``Candidate.offset_parts``) refuse it ('' if none).
+
+    Each group gets a factor of its own beside the others; one whose factor lies outside
+    :data:`OFFSET_FACTOR` by more than :data:`OFFSET_PART_SE` robust standard errors does
+    not show the effect, whatever the other groups gained.
+    """
+    groups = term.cand.offset_parts
+    offset = term.design.offset
+    if len(groups) < 2 or not offset:
+        return ""
+    cols = [stack.vector({k: offset[k] for k in g if k in offset}) for g in groups]
+    fit = solve(model.y, np.column_stack([model.X, *cols]))
+    k = len(groups)
+    se = np.sqrt(np.maximum(np.diag(fit.cov_hac)[-k:], 0.0))
+    low, high = OFFSET_FACTOR
+    for g, b, e in zip(groups, fit.beta[-k:], se, strict=True):
+        if b + OFFSET_PART_SE * e < low or b - OFFSET_PART_SE * e > high:
+            return f"its {' '.join(g)} part needs a factor {b:.2f} +- {e:.2f}, not about 1"
+    return ""
 
 
 def nuisance_mask(terms: Sequence[Term]) -> np.ndarray:

@@ -40,7 +40,13 @@ class AccelSpecificForce(Candidate):
     on x and y, instead of gravity in body axes (eq 4.13).
 
     The x and y channels compare the reading with the gyro-integrated tilt, which the
-    accelerometer does not fool (the EKF's attitude it does)."""
+    accelerometer does not fool (the EKF's attitude it does).
+
+    The reading is one sensor's on all three axes, so x and y and z must each show it
+    (``offset_parts``). Beside blade flapping and a drifting gyro the x and y channels alone
+    gained 200 to 400 from the offset at a factor near 1 (standard-set flights 7, 12, 15,
+    24, none with this effect), while z gave it a factor of 0.09 to 0.23 (+- 0.05); a
+    specific-force accelerometer gives z 1.04 +- 0.05 (flight 10)."""
 
     def design(self, basis: Basis, theta: object) -> Design:
         return Design([], specific_force_offset(basis, float("inf")))
@@ -62,6 +68,7 @@ def _candidates() -> list[Candidate]:
             "throttle",
             "height steps make the thrust, and a specific-force reading, change",
             "accel",
+            offset_parts=(("ax", "ay"), ("az",)),
         )
     ]
 

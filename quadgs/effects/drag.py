@@ -43,7 +43,11 @@ DEFINITION = EffectDef(
 @dataclass
 class Drag(Candidate):
     """Translational drag ``F = -c (u, v)`` [N s/m], seen by the specific-force accelerometer
-    it comes with (MODEL.md): x and y read the tilt low-passed with tau = m / c, profiled."""
+    it comes with (MODEL.md): x and y read the tilt low-passed with tau = m / c, profiled.
+
+    Like ``accel_specific_force`` (its limit), each of x and y and z must show the reading:
+    refused there on z, blade flapping's and a drifting gyro's x and y residual was named a
+    drag instead (standard-set flight 7)."""
 
     def design(self, basis: Basis, theta: object) -> Design:
         return Design([], specific_force_offset(basis, float(theta)))  # type: ignore[arg-type]
@@ -81,6 +85,7 @@ def _candidates() -> list[Candidate]:
             "reading follows the gyros' (m / c); hovers cannot tell drag from none",
             "accel",
             grid_values=[1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.5, 8.0, 10.0, 13.0, 16.0],
+            offset_parts=(("ax", "ay"), ("az",)),
         )
     ]
 
