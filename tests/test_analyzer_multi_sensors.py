@@ -170,3 +170,26 @@ def test_a_specific_force_reading_must_show_on_z_as_well(tmp_path, specific_forc
         assert scored.accepted, scored.reason
     else:
         assert scored.reason.startswith("its az part needs a factor"), scored.reason
+
+
+def test_a_small_range_offset_is_read_at_rest(tmp_path):
+    # 10 mm high, the rest reading sits a few mm above the clipped floor value. Prewhitened,
+    # the rest level looked like a unit root to the AR(2) filter, which kept a chi-square of
+    # about 15 of thousands. (The noisy reading's clip lifts the mean: 13 mm is read.)
+    from quadgs.analyzer.select import fit_candidate, test_candidate
+    from quadgs.effects.rangefinder_bias import RangefinderOffset, _candidates
+
+    path = tmp_path / "flight.csv"
+    simulate(
+        commands_for(doublet_hover, DURATION_S),
+        DURATION_S,
+        seed=7,
+        effects=parse_effects(["rangefinder_bias:b=0.010"]),
+    ).write_recording(path)
+    basis = Basis(load_flight(path))
+    stack = Stack(basis.channels)
+    (offset,) = [c for c in _candidates() if isinstance(c, RangefinderOffset)]
+    scored = test_candidate(stack, basis, fit_candidate(stack, basis, offset, []), [])
+    assert scored.accepted, scored.reason
+    params, _ = offset.parameters(basis, None, scored.beta, scored.se, 0.0)
+    assert params["b"] == pytest.approx(0.010, abs=0.004)

@@ -605,6 +605,10 @@ class Basis:
                 -1,
                 RANGE_PRINT_STEP_M / np.sqrt(12.0),
                 own_cv_blocks=True,
+                # Not prewhitened, like the other rest channels: fitted to an offset's level
+                # the AR(2) filter took it for a unit root (AR 0.98 on a 13 mm offset, 4.5 mm
+                # above the clip) and kept 22 of its chi-square of about 9000.
+                whiten=False,
             )
         return channels
 

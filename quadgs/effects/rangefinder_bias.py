@@ -40,8 +40,11 @@ DEFINITION = EffectDef(
 
 
 # ----------------------------------------------------------------- the analyzer's half
-#: Smallest range-finder offset [m] worth reporting (five times the printed resolution).
-RANGE_OFFSET_MIN_M = 0.005
+#: Smallest reading [m] above the clipped floor value worth reporting as an offset: two
+#: printed steps. The rest rows (hundreds) read their level to about 0.05 mm, and a nominal
+#: vehicle's sit on the clip exactly; at five steps a 13 mm offset, 5.0 mm above the clip,
+#: was refused (standard-set flight 33).
+RANGE_OFFSET_MIN_M = 0.002
 
 
 #: The scale candidate's label, as a tie names it.
