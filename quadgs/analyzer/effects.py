@@ -77,14 +77,14 @@ class Candidate:
     hint: str = ""
     family: str = ""
     grid_values: Sequence[object] = field(default_factory=lambda: [None])
+    #: For a fixed offset (no free coefficients): channel groups that must each show it, with
+    #: a factor of their own near 1 (``select.OFFSET_FACTOR``); empty: tested as a whole.
+    offset_parts: tuple[tuple[str, ...], ...] = ()
     #: Candidates naming the same ``shared_column`` explain one and the same regressor: at
     #: most one of them is accepted, and they are offered after the others.
     shared_column: str = ""
     #: Effect ids that, once accepted, leave this candidate nothing of its own to explain.
     excluded_by: tuple[str, ...] = ()
-    #: For a fixed offset (no free coefficients): channel groups that must each show it, with
-    #: a factor of their own near 1 (``select.OFFSET_FACTOR``); empty: tested as a whole.
-    offset_parts: tuple[tuple[str, ...], ...] = ()
 
     @property
     def label(self) -> str:

@@ -46,12 +46,6 @@ MAX_ROUNDS = 12
 #: effect on its channels: a strong effect's small shape error (or a side effect the library
 #: models differently) must not be read as a second effect.
 SECONDARY_FRACTION = 0.01
-#: Range of the factor a fixed offset (a candidate without free coefficients) may need on
-#: top of the accepted model: about 1, or the offset is not what the residual holds.
-OFFSET_FACTOR = (0.5, 1.6)
-#: Robust standard errors by which one of an offset's channel groups must miss
-#: :data:`OFFSET_FACTOR` to refuse it.
-OFFSET_PART_SE = 3.0
 #: How the reason of a fit that passed the statistics but not the physical check begins.
 NOT_PHYSICAL = "not physical or too small: "
 
@@ -306,6 +300,14 @@ def test_candidate(
     if reason:
         scored.reason = NOT_PHYSICAL + reason
     return scored
+
+
+#: Range of the factor a fixed offset (a candidate without free coefficients) may need on
+#: top of the accepted model: about 1, or the offset is not what the residual holds.
+OFFSET_FACTOR = (0.5, 1.6)
+#: Robust standard errors by which one of an offset's channel groups must miss
+#: :data:`OFFSET_FACTOR` to refuse it.
+OFFSET_PART_SE = 3.0
 
 
 def _offset_part_refused(stack: Stack, model: Base, term: Term) -> str:
