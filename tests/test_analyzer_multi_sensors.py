@@ -112,3 +112,84 @@ def test_a_specific_force_accelerometer_is_not_named_drag_beside_other_effects(t
     verdict = analyze(path, closed_loop=False).verdict
     assert "accel_specific_force" in verdict
     assert "drag" not in verdict
+
+
+@pytest.mark.parametrize("dip_deg", [0.0, 30.0])
+def test_a_steady_pitch_is_not_read_as_a_dipping_field(tmp_path, dip_deg):
+    # A weak motor pitches the vehicle by about 12 deg. The 2-axis compass in the frame's
+    # plane reads even a level field's tilted projection, an error of about -phi theta,
+    # which under that pitch is first order in the roll: left out of the nominal heading it
+    # was accepted as a field dipping by -12 deg, and it pulled a true 30 deg dip to 16 deg.
+    from quadgs.analyzer.select import IC_MIN, fit_candidate, test_candidate
+    from quadgs.effects.mag_inclination import ANALYSIS
+
+    effects = ["motor_gain:motor=1,scale=0.95"]
+    if dip_deg:
+        effects.append(f"mag_inclination:deg={dip_deg:g}")
+    path = tmp_path / "flight.csv"
+    simulate(
+        commands_for(doublet_hover, DURATION_S), DURATION_S, seed=7, effects=parse_effects(effects)
+    ).write_recording(path)
+    basis = Basis(load_flight(path))
+    stack = Stack(basis.channels)
+    (dip,) = ANALYSIS.candidates()
+    scored = test_candidate(stack, basis, fit_candidate(stack, basis, dip, []), [])
+    found_deg = float(np.degrees(np.arctan(scored.beta[0])))
+    if dip_deg:
+        assert scored.accepted, scored.reason
+        assert found_deg == pytest.approx(dip_deg, abs=3.0)
+    else:
+        assert scored.ic_gain < IC_MIN, (found_deg, scored.chi2_gain)
+
+
+@pytest.mark.parametrize("specific_force", [False, True])
+def test_a_specific_force_reading_must_show_on_z_as_well(tmp_path, specific_force):
+    # Beside blade flapping and a drifting gyro the x and y accelerometer channels gain from
+    # the specific-force offset at a factor near 1 (4 wrong names on the standard set); the
+    # z channel, where a specific-force accelerometer reads thrust over mass, gives it a
+    # factor near 0. Each part must show it.
+    from quadgs.analyzer.registry import library
+    from quadgs.analyzer.select import fit_candidate, test_candidate
+
+    effects = ["blade_flapping:k_f=1.5e-05", "gyro_bias_drift:x=-0.3,y=0.3,z=-0.5"]
+    if specific_force:
+        effects.append("accel_specific_force")
+    path = tmp_path / "flight.csv"
+    simulate(
+        commands_for(doublet_hover, DURATION_S), DURATION_S, seed=7, effects=parse_effects(effects)
+    ).write_recording(path)
+    basis = Basis(load_flight(path))
+    stack = Stack(basis.channels)
+    by_label = {c.label: c for c in library()}
+    terms = []
+    for label in ("gyro_bias_drift", "blade_flapping"):
+        terms.append(fit_candidate(stack, basis, by_label[label], terms).term)
+    scored = fit_candidate(stack, basis, by_label["accel_specific_force"], terms)
+    scored = test_candidate(stack, basis, scored, terms)
+    if specific_force:
+        assert scored.accepted, scored.reason
+    else:
+        assert scored.reason.startswith("its az part needs a factor"), scored.reason
+
+
+def test_a_small_range_offset_is_read_at_rest(tmp_path):
+    # 10 mm high, the rest reading sits a few mm above the clipped floor value. Prewhitened,
+    # the rest level looked like a unit root to the AR(2) filter, which kept a chi-square of
+    # about 15 of thousands. (The noisy reading's clip lifts the mean: 13 mm is read.)
+    from quadgs.analyzer.select import fit_candidate, test_candidate
+    from quadgs.effects.rangefinder_bias import RangefinderOffset, _candidates
+
+    path = tmp_path / "flight.csv"
+    simulate(
+        commands_for(doublet_hover, DURATION_S),
+        DURATION_S,
+        seed=7,
+        effects=parse_effects(["rangefinder_bias:b=0.010"]),
+    ).write_recording(path)
+    basis = Basis(load_flight(path))
+    stack = Stack(basis.channels)
+    (offset,) = [c for c in _candidates() if isinstance(c, RangefinderOffset)]
+    scored = test_candidate(stack, basis, fit_candidate(stack, basis, offset, []), [])
+    assert scored.accepted, scored.reason
+    params, _ = offset.parameters(basis, None, scored.beta, scored.se, 0.0)
+    assert params["b"] == pytest.approx(0.010, abs=0.004)
