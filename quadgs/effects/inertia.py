@@ -94,60 +94,12 @@ class InertiaZ(Candidate):
         return [f"inertia:scale=1,iz={params['iz']:.6g}"]
 
 
-@dataclass
-class InertiaAll(Candidate):
-    """Every moment of inertia is ``k`` times nominal: one factor on all three axes.
-
-    The roll and pitch columns of :class:`Inertia` (coefficient ``1 - k``) and the yaw
-    column of :class:`InertiaZ` (``1 / k - 1``, linearised at ``theta``, refined to the
-    fitted factor) with one coefficient ``1 - k``. Fitted per axis, the evidence is split
-    and a slower motor, whose closed-loop rate error is nearly the reading again, took it.
-    """
-
-    def design(self, basis: Basis, theta: object) -> Design:
-        k0 = 1.0 if theta is None else float(theta)  # type: ignore[arg-type]
-        roll_pitch = measured_rate_design(basis, ("p", "q"))
-        yaw = yaw_design(basis)
-        # 1/k - 1 = (1 - k) / k0^2 - (1 - k0)^2 / k0^2 to first order at k0.
-        column = {**roll_pitch.linear[0], **roll_pitch.linear[1]}
-        column.update({name: v / k0**2 for name, v in yaw.linear[0].items()})
-        offset = {name: -v * (1.0 - k0) ** 2 / k0**2 for name, v in yaw.linear[0].items()}
-        return Design(
-            [column], offset if k0 != 1.0 else None, roll_pitch.instruments + yaw.instruments
-        )
-
-    def refine(self, theta, beta):
-        return float(np.clip(1.0 - beta[0], 0.5, 2.0))
-
-    def parameters(self, basis, theta, beta, se, theta_se):
-        nominal = basis.params.body.inertia_kgm2
-        k = float(1.0 - beta[0])
-        out = {n: float(i0 * k) for n, i0 in zip(("ix", "iy", "iz"), nominal, strict=True)}
-        unc = {n: float(i0 * se[0]) for n, i0 in zip(("ix", "iy", "iz"), nominal, strict=True)}
-        return out, unc
-
-    def implausible(self, basis, theta, beta, se):
-        if not -1.0 <= beta[0] <= 0.5:
-            return "an inertia off by more than a factor 2"
-        return "within 2 %" if abs(beta[0]) < 0.02 else ""
-
-
 _GYRO = ("p", "q", "r")
 
 
 def _candidates() -> list[Candidate]:
     return [
         Inertia("inertia", "", ("ix", "iy", "iz"), "p", "tilt", MOMENT_HINT, "moment"),
-        InertiaAll(
-            "inertia",
-            "all axes",
-            ("ix", "iy", "iz"),
-            "p",
-            "tilt",
-            MOMENT_HINT,
-            "moment",
-            every_axis=True,
-        ),
         InertiaZ(
             "inertia", "z", ("iz",), "r", "throttle", YAW_HINT, "moment", shared_column=YAW_COLUMN
         ),
