@@ -168,3 +168,12 @@ def test_the_whitening_filter_is_the_noise_not_the_effect(tmp_path):
         basis = Basis(load_flight(_hover_doublets(tmp_path, effects, seed=8), NOMINAL), NOMINAL)
         ar = prepare_channel(basis.channels["z"]).ar
         assert abs(ar.sum()) < (0.15 if not effects else 0.5), (effects, ar)
+
+
+@pytest.mark.timeout(300)
+def test_a_payload_is_read_as_its_mass_not_the_linearised_coefficient(tmp_path):
+    # The mass column is the acceleration's derivative at the nominal mass; its coefficient
+    # is m dm / (m + dm), which read as dm itself was 9 % short of a 100 g payload.
+    result = analyze(_hover_doublets(tmp_path, ["mass:delta_kg=0.1"], seed=6), closed_loop=False)
+    assert result.verdict == ["mass"]
+    assert result.findings[0].parameters["delta_kg"] == pytest.approx(0.1, abs=0.003)

@@ -45,6 +45,18 @@ DEFINITION = EffectDef(
 MASS_MAX_FRACTION = 0.25
 
 
+def delta_kg(coefficient_kg: float, mass_kg: float) -> float:
+    """The mass change [kg] that the mass column's coefficient [kg] stands for.
+
+    The column is the nominal vertical acceleration's derivative at the nominal mass,
+    ``-a / m`` per kg, while a vehicle of mass ``m + dm`` accelerates by
+    ``a m / (m + dm)``: its change ``-a dm / (m + dm)`` is exactly the column times
+    ``b = m dm / (m + dm)``, so ``dm = b m / (m - b)``. Read as ``dm`` itself, ``b``
+    came out 6 % short of a 76 g lighter vehicle and 9 % short of a 100 g payload.
+    """
+    return coefficient_kg * mass_kg / (mass_kg - coefficient_kg)
+
+
 @dataclass
 class Mass(Candidate):
     """The mass differs by delta_kg, from the start or from a take-off after a landing."""
@@ -74,21 +86,26 @@ class Mass(Candidate):
         return 0 if theta is None else 1
 
     def parameters(self, basis, theta, beta, se, theta_se):
-        out = {"delta_kg": float(beta[0])}
-        unc = {"delta_kg": float(se[0])}
+        m = basis.params.body.mass_kg
+        b = float(beta[0])
+        out = {"delta_kg": delta_kg(b, m)}
+        unc = {"delta_kg": float(se[0]) * m**2 / (m - b) ** 2}
         if theta is not None:
             out["_change_time_s"] = float(theta)  # type: ignore[arg-type]
             unc["_change_time_s"] = float(theta_se)
         return out, unc
 
     def implausible(self, basis, theta, beta, se):
-        limit_kg = MASS_MAX_FRACTION * basis.params.body.mass_kg
-        if abs(beta[0]) > limit_kg:
+        m = basis.params.body.mass_kg
+        limit_kg = MASS_MAX_FRACTION * m
+        # A coefficient of m or more is no finite mass (its change would be unbounded).
+        dm = delta_kg(float(beta[0]), m) if beta[0] < m else np.inf
+        if abs(dm) > limit_kg:
             return (
-                f"{1000 * beta[0]:+.0f} g is more than {100 * MASS_MAX_FRACTION:.0f} % of the "
+                f"{1000 * dm:+.0f} g is more than {100 * MASS_MAX_FRACTION:.0f} % of the "
                 "vehicle: not a payload it carries or drops"
             )
-        return "under 10 g" if abs(beta[0]) < 0.010 else ""
+        return "under 10 g" if abs(dm) < 0.010 else ""
 
     def sim_spec(self, params):
         return [f"mass:delta_kg={params['delta_kg']:.6g}"]
