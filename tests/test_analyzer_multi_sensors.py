@@ -114,6 +114,16 @@ def test_a_specific_force_accelerometer_is_not_named_drag_beside_other_effects(t
     assert "drag" not in verdict
 
 
+def _doublets(tmp_path, effects: list[str]) -> tuple[Basis, Stack]:
+    """The regressors and stacked system of a doublet hover flown with ``effects``."""
+    path = tmp_path / "flight.csv"
+    simulate(
+        commands_for(doublet_hover, DURATION_S), DURATION_S, seed=7, effects=parse_effects(effects)
+    ).write_recording(path)
+    basis = Basis(load_flight(path))
+    return basis, Stack(basis.channels)
+
+
 @pytest.mark.parametrize("dip_deg", [0.0, 30.0])
 def test_a_steady_pitch_is_not_read_as_a_dipping_field(tmp_path, dip_deg):
     # A weak motor pitches the vehicle by about 12 deg. The 2-axis compass in the frame's
@@ -126,12 +136,7 @@ def test_a_steady_pitch_is_not_read_as_a_dipping_field(tmp_path, dip_deg):
     effects = ["motor_gain:motor=1,scale=0.95"]
     if dip_deg:
         effects.append(f"mag_inclination:deg={dip_deg:g}")
-    path = tmp_path / "flight.csv"
-    simulate(
-        commands_for(doublet_hover, DURATION_S), DURATION_S, seed=7, effects=parse_effects(effects)
-    ).write_recording(path)
-    basis = Basis(load_flight(path))
-    stack = Stack(basis.channels)
+    basis, stack = _doublets(tmp_path, effects)
     (dip,) = ANALYSIS.candidates()
     scored = test_candidate(stack, basis, fit_candidate(stack, basis, dip, []), [])
     found_deg = float(np.degrees(np.arctan(scored.beta[0])))
@@ -154,12 +159,7 @@ def test_a_specific_force_reading_must_show_on_z_as_well(tmp_path, specific_forc
     effects = ["blade_flapping:k_f=1.5e-05", "gyro_bias_drift:x=-0.3,y=0.3,z=-0.5"]
     if specific_force:
         effects.append("accel_specific_force")
-    path = tmp_path / "flight.csv"
-    simulate(
-        commands_for(doublet_hover, DURATION_S), DURATION_S, seed=7, effects=parse_effects(effects)
-    ).write_recording(path)
-    basis = Basis(load_flight(path))
-    stack = Stack(basis.channels)
+    basis, stack = _doublets(tmp_path, effects)
     by_label = {c.label: c for c in library()}
     terms = []
     for label in ("gyro_bias_drift", "blade_flapping"):
