@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 import pytest
 
 from quadgs.analyzer import core
@@ -16,7 +15,6 @@ from quadgs.analyzer.nominal import ThesisTwin
 from quadgs.analyzer.scenarios import commands_for
 from quadgs.analyzer.select import final_fit, fit_candidate
 from quadgs.effects import parse_effects
-from quadgs.effects.accel_bias import AccelBias
 from quadgs.simulator.batch import simulate
 from quadgs.simulator.params import NOMINAL
 
@@ -35,11 +33,9 @@ def _doublets(t: float) -> tuple[float, float, float]:
     return 0.0, 0.0, 0.5
 
 
-def _fly(path, *effects: str, heading_deg: float = 0.0) -> None:
+def _fly(path, *effects: str) -> None:
     commands = commands_for(_doublets, DURATION_S)
-    simulate(
-        commands, DURATION_S, seed=7, effects=parse_effects(effects), heading_deg=heading_deg
-    ).write_recording(path)
+    simulate(commands, DURATION_S, seed=7, effects=parse_effects(effects)).write_recording(path)
 
 
 def test_a_gyro_scale_beside_blade_flapping_is_read_once_the_noise_model_is_the_noise(
@@ -91,27 +87,3 @@ def test_the_held_out_improvement_of_flapping_is_its_coefficient_not_its_spline(
     flap = next(f for f in result.findings if f.effect == "blade_flapping")
     for axis in ("p", "q"):
         assert flap.fit_after[axis] < flap.fit_before[axis] < 1.5 * flap.fit_after[axis], axis
-
-
-def test_a_gyro_scale_on_every_axis_is_read_once_and_leaves_the_yaw_torque_its_own(tmp_path):
-    # Set down facing east, the take-off turn shows the yaw gyro's scale. Fitted per axis,
-    # the yaw rate's column went to an inertia's z axis (the gyro's z scale and the yaw
-    # torque share it), the x and y scale followed as an inertia, and the yaw torque, barred
-    # beside an x and y scale, was missed. One scale on all three axes reads the rates and
-    # the turn together; what it leaves of the yaw rate's scale is the torque's.
-    path = tmp_path / "scale_and_torque.csv"
-    _fly(path, "gyro_scale:x=1.06,y=1.06,z=1.06", "yaw_torque:k=0.021", heading_deg=90.0)
-    result = core.analyze(path, closed_loop=False)
-    found = {f.effect: f.parameters for f in result.findings}
-    assert set(found) == {"gyro_scale", "yaw_torque"}
-    for axis in ("x", "y", "z"):
-        assert found["gyro_scale"][axis] == pytest.approx(1.06, abs=0.01)
-    assert found["yaw_torque"]["k"] == pytest.approx(0.021, abs=0.0015)
-
-
-def test_an_accelerometer_bias_no_part_shows_is_refused_as_not_physical():
-    # The constant z column in flight takes whatever thrust error is left (-5.2 m/s^2 on
-    # the standard multi set); the realistic range is +-0.5 m/s^2 per axis.
-    bias = AccelBias("accel_bias", "", ("x", "y", "z"), "az")
-    assert "5.20 m/s^2" in bias.implausible(None, None, np.array([0.1, 0.0, -5.2]), None)
-    assert bias.implausible(None, None, np.array([0.1, -0.2, 0.45]), None) == ""

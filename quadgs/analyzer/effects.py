@@ -85,10 +85,6 @@ class Candidate:
     shared_column: str = ""
     #: Effect ids that, once accepted, leave this candidate nothing of its own to explain.
     excluded_by: tuple[str, ...] = ()
-    #: One coefficient for every axis of the effect: never accepted beside another of the
-    #: effect's variants (its per-axis ones), and it leaves what ``excluded_by`` would read
-    #: as its axis (a yaw torque beside a gyro scale fitted on all three axes) to them.
-    every_axis: bool = False
 
     @property
     def label(self) -> str:

@@ -97,15 +97,10 @@ def conflicts(cand: Candidate, accepted: Candidate) -> bool:
     """True if ``cand`` may not join a model that already holds ``accepted``."""
     if cand.shared_column and cand.shared_column == accepted.shared_column:
         return True
-    if accepted.effect in cand.excluded_by and not accepted.every_axis:
+    if accepted.effect in cand.excluded_by:
         return True
     if accepted.effect == cand.effect:
-        return (
-            accepted.variant == cand.variant
-            or BY_ID[cand.effect].variants_exclusive
-            or accepted.every_axis
-            or cand.every_axis
-        )
+        return accepted.variant == cand.variant or BY_ID[cand.effect].variants_exclusive
     return (
         accepted.effect in BY_ID[cand.effect].excludes
         or cand.effect in BY_ID[accepted.effect].excludes

@@ -391,11 +391,8 @@ def _shared_column_margin(
     in the take-off turn). The difference of those variants' gains is then evidence the
     tied pair lacks. Once the shared column is taken (a yaw torque accepted first), those
     variants are no longer fitted: the margin of the last round that fitted both stands
-    (``memo``, by effect pair); 0 when no round has. A variant fitted on every axis at once
-    carries its shared column's evidence itself: 0 when either is one.
+    (``memo``, by effect pair); 0 when no round has.
     """
-    if a.term.cand.every_axis or b.term.cand.every_axis:
-        return 0.0
 
     def shared(of: Scored) -> dict[str, float]:
         return {

@@ -19,8 +19,6 @@ from quadgs.simulator.params import VehicleParams
 
 # ---------------------------------------------------------------- the simulator's half
 _ACC = (-0.5, 0.5)
-#: Largest bias [m/s^2] the analyzer reports: twice the realistic range of ``_ACC``.
-BIAS_MAX_MPS2 = 2 * _ACC[1]
 
 
 def _apply(m: np.ndarray, e: dict[str, float], params: VehicleParams) -> None:
@@ -68,12 +66,7 @@ class AccelBias(Candidate):
         )
 
     def implausible(self, basis, theta, beta, se):
-        size = float(np.max(np.abs(beta)))
-        if size > BIAS_MAX_MPS2:
-            # The constant column on z in flight takes any thrust error left over (a fit of
-            # -5.2 m/s^2 on the standard multi set): no calibrated MEMS part drifts that far.
-            return f"a bias of {size:.2f} m/s^2 (over {BIAS_MAX_MPS2:g}) is not an accelerometer's"
-        return "under 0.04 m/s^2" if size < 0.04 else ""
+        return "under 0.04 m/s^2" if np.max(np.abs(beta)) < 0.04 else ""
 
 
 def _candidates() -> list[Candidate]:

@@ -156,61 +156,9 @@ class GyroScaleZ(Candidate):
         return [f"gyro_scale:x=1,y=1,z={params['z']:.6g}"]
 
 
-@dataclass
-class GyroScaleAll(Candidate):
-    """One scale factor on all three gyros (a wrong full-scale setting): measured = s x rate.
-
-    The roll and pitch columns of :class:`GyroScale` and the yaw and take-off turn columns of
-    :class:`GyroScaleZ` with one coefficient, ``s - 1``, linearised at ``theta`` (refined to
-    the fitted scale) where the roll and pitch rates miss ``1 - 1 / s`` of the reading. Fitted
-    per axis, the scale's evidence is split: a slower motor (whose closed-loop rate error is
-    the controller's rate feedback, so nearly the reading again) gained more than the roll
-    and pitch part alone and then took all of it (multi-set flight 23, s = 0.908).
-    """
-
-    def design(self, basis: Basis, theta: object) -> Design:
-        s0 = 1.0 if theta is None else float(theta)  # type: ignore[arg-type]
-        roll_pitch = GyroScale.design(self, basis, None)
-        yaw = GyroScaleZ.design(self, basis, s0)
-        # 1 - 1/s = (s - 1) / s0^2 + (s0 - 1)^2 / s0^2 to first order at s0.
-        column: Columns = {}
-        offset: Columns = {}
-        for part in roll_pitch.linear:
-            for name, v in part.items():
-                column[name] = v / s0**2
-                offset[name] = v * (s0 - 1.0) ** 2 / s0**2
-        column.update(yaw.linear[0])
-        offset.update(yaw.offset or {})
-        return Design(
-            [column], offset if s0 != 1.0 else None, roll_pitch.instruments + yaw.instruments
-        )
-
-    def refine(self, theta, beta):
-        return float(np.clip(1.0 + beta[0], 0.5, 2.0))
-
-    def parameters(self, basis, theta, beta, se, theta_se):
-        scale, unc = float(1 + beta[0]), float(se[0])
-        return {"x": scale, "y": scale, "z": scale}, {"x": unc, "y": unc, "z": unc}
-
-    def implausible(self, basis, theta, beta, se):
-        if abs(beta[0]) > 0.25:
-            return "a scale error over 25 % is not a gyro's"
-        return "within 2 %" if abs(beta[0]) < 0.02 else ""
-
-
 def _candidates() -> list[Candidate]:
     return [
         GyroScale("gyro_scale", "", ("x", "y", "z"), "p", "tilt", MOMENT_HINT, "moment"),
-        GyroScaleAll(
-            "gyro_scale",
-            "all axes",
-            ("x", "y", "z"),
-            "p",
-            "tilt",
-            MOMENT_HINT,
-            "moment",
-            every_axis=True,
-        ),
         GyroScaleZ(
             "gyro_scale", "z", ("z",), "r", "throttle", YAW_HINT, "moment", shared_column=YAW_COLUMN
         ),
