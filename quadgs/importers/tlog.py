@@ -28,6 +28,7 @@ from pymavlink.dialects.v20 import all as mavlink
 from quadgs.importers.ardupilot_frames import frame_geometry
 from quadgs.importers.errors import LogImportError
 from quadgs.importers.files import Progress, open_binary
+from quadgs.importers.mav_types import MULTIROTOR_TYPES
 from quadgs.importers.rotations import euler_to_quat
 from quadgs.importers.table import Event, FlightTable, Series, VehicleFacts
 
@@ -39,15 +40,6 @@ SIGNED = 0x01
 G_MPS2 = 9.80665
 #: MAV_MODE_FLAG_SAFETY_ARMED in HEARTBEAT.base_mode.
 ARMED_FLAG = 128
-#: MAV_TYPEs of multirotors and their motor counts.
-MULTIROTORS: Mapping[int, tuple[int, str]] = {
-    2: (4, "quadcopter"),
-    3: (4, "coaxial helicopter"),
-    13: (6, "hexacopter"),
-    14: (8, "octocopter"),
-    15: (3, "tricopter"),
-    29: (12, "dodecacopter"),
-}
 #: MAV_TYPEs of no vehicle at all (a ground station, a gimbal, a camera, ...).
 NOT_VEHICLES = frozenset({5, 6, 18, 26, 27, 30, 31, 32, 33, 34, 36, 37, 38, 39, 40, 41, 42})
 #: MAV_AUTOPILOT_INVALID: a component that is no flight controller.
@@ -299,8 +291,8 @@ def _to_table(
     type_words = mavlink.enums["MAV_TYPE"][mav_type].description.rstrip(".")
     not_multirotor = None
     motor_count, frame = None, None
-    if mav_type in MULTIROTORS:
-        motor_count, frame = MULTIROTORS[mav_type]
+    if mav_type in MULTIROTOR_TYPES:
+        motor_count, frame = MULTIROTOR_TYPES[mav_type]
     else:
         lift = ""
         if params.get("Q_ENABLE", 0) > 0:

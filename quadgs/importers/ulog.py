@@ -19,6 +19,7 @@ import numpy as np
 
 from quadgs.importers.errors import LogImportError
 from quadgs.importers.files import Progress, open_binary
+from quadgs.importers.mav_types import MULTIROTOR_TYPES
 from quadgs.importers.rotations import quat_to_euler_rad
 from quadgs.importers.table import Event, FlightTable, Series, VehicleFacts
 
@@ -78,13 +79,6 @@ OTHER_TYPES: Mapping[int, str] = {
 SITL_HARDWARE = ("SITL", "PX4_SITL")
 #: vehicle_status.arming_state of an armed vehicle (the same from v1.9 to v1.15).
 ARMING_STATE_ARMED = 2
-#: MAV_TYPE of multirotors: motor count and frame in words.
-MAV_TYPES: Mapping[int, tuple[int, str]] = {
-    2: (4, "quadrotor"),
-    13: (6, "hexarotor"),
-    14: (8, "octorotor"),
-    15: (3, "tricopter"),
-}
 #: MAV_TYPE of VTOLs: the frame in words. Their hover rotors are a multirotor; which outputs
 #: drive them is in VT_MOT_ID (older PX4) or in the control-allocation rotors.
 VTOL_TYPES: Mapping[int, str] = {
@@ -263,8 +257,8 @@ def read_ulog(path: str | os.PathLike, progress: Progress | None = None) -> Flig
     # Vehicle: motor count from the frame parameters, or else the ESCs.
     motor_count, frame = None, None
     mav_type = int(params.get("MAV_TYPE", -1))
-    if mav_type in MAV_TYPES:
-        motor_count, frame = MAV_TYPES[mav_type]
+    if mav_type in MULTIROTOR_TYPES:
+        motor_count, frame = MULTIROTOR_TYPES[mav_type]
         facts_from.append(f"{motor_count} motors, {frame}: MAV_TYPE {mav_type}")
     not_multirotor = None
     if mav_type in OTHER_TYPES:
