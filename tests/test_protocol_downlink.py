@@ -238,6 +238,42 @@ def sent_stream(lines: list[list[float]]) -> tuple[bytes, list[dict[str, float]]
     return b"".join(out), expected
 
 
+def may_come_out(lines: list[list[float]]) -> list[dict[str, float]]:
+    """What a corrupted stream of ``lines`` may yield: each line, and each remainder of a
+    line that lost a first part the XOR checksum cannot see (docs/protocol.md)."""
+    _, expected = sent_stream(lines)
+    for values in lines:
+        expected += xor_blind_remainders(format_full(values))
+    return expected
+
+
+def xor_blind_remainders(line: bytes) -> list[dict[str, float]]:
+    """What the parser accepts of ``line`` less a prefix within its first field whose bytes
+    XOR to zero (so the checksum still holds)."""
+    first = line.index(b",")
+    out = []
+    for k in range(2, first):
+        if checksum(line[:k]) == 0:
+            parsed = TelemetryParser().parse(line[k:].rstrip(b"\r\n"))
+            if isinstance(parsed, FullTelemetry):
+                out.append(parsed.values)
+    return out
+
+
+def test_a_line_that_lost_bytes_the_checksum_cannot_see_is_refused_by_its_leading_zero():
+    # Found by the property test below: "5500,..." split after "55" left "00,...", whose
+    # checksum still held ('5' XOR '5' is 0), and it decoded as t_ms = 0.
+    line = format_full([5500.0] + [0.0] * 19 + [1.0])
+    lost = line[2:].rstrip(b"\r\n")
+    assert lost.startswith(b"00,") and checksum(lost.split(b"*")[0]) == checksum(
+        line.split(b"*")[0]
+    )
+    assert TelemetryParser().parse(lost).reason == "not_a_number"
+    assert xor_blind_remainders(line) == []
+    # What the checksum and the parser cannot tell: "12305" less "1230" reads 5.
+    assert [v["t_ms"] for v in xor_blind_remainders(format_full([12305.0] + [0.0] * 20))] == [5]
+
+
 def assert_only_sent_data(items: list, expected: list[dict[str, float]]) -> None:
     for item in items:
         assert not isinstance(item, BasicTelemetry), item
@@ -280,13 +316,13 @@ def test_one_changed_inserted_or_deleted_byte_per_line_never_yields_unsent_data(
         else:
             del line[pos]
         corrupted.append(bytes(line))
-    _, expected = sent_stream(lines)
-    assert_only_sent_data(split_lines(b"".join(corrupted), []), expected)
+    assert_only_sent_data(split_lines(b"".join(corrupted), []), may_come_out(lines))
 
 
 @given(st.lists(full_values, min_size=2, max_size=5), st.data())
 def test_truncated_merged_and_split_lines_never_yield_unsent_data(lines, data):
-    stream, expected = sent_stream(lines)
+    """Nothing but what was sent, or a remainder the checksum cannot see (see above)."""
+    stream, _ = sent_stream(lines)
     pieces = stream.split(b"\r\n")
     out = []
     for piece in pieces:
@@ -298,7 +334,7 @@ def test_truncated_merged_and_split_lines_never_yield_unsent_data(lines, data):
             piece = piece[:k] + b"\r\n" + piece[k:]
         out.append(piece + (b"" if what == "merge" else b"\r\n"))
     items = split_lines(b"".join(out), [])
-    assert_only_sent_data(items, expected)
+    assert_only_sent_data(items, may_come_out(lines))
 
 
 @given(

@@ -142,7 +142,9 @@ _F32 = np.float32
 _LONG_LIMIT = 2.0**31  # lroundf returns a 32-bit long on the AVR
 _ARDUINO_OVF = 4294967040.0
 _BASIC_NUMBER = re.compile(r"-?[0-9]+\.[0-9]{2}")
-_FULL_NUMBER = re.compile(r"-?[0-9]+(?:\.[0-9]+)?")
+# No leading zeros: Arduino's print never writes one, and a line that lost its first bytes
+# to a split (the XOR checksum cannot see a lost "55", whose bytes cancel) starts with one.
+_FULL_NUMBER = re.compile(r"-?(?:0|[1-9][0-9]*)(?:\.[0-9]+)?")
 _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 _HEX2 = re.compile(r"[0-9A-Fa-f]{2}")
 _PRINTABLE = frozenset(range(0x20, 0x7F)) | {0x09}
