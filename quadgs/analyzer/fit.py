@@ -21,7 +21,7 @@ the processed noise.
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Hashable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -294,6 +294,8 @@ class Stack:
                 # Contiguous pieces of the channel's own span (a replication within it).
                 piece = np.arange(ch.n) * CV_BLOCKS // ch.n
                 self.block[self.offsets[name]] = piece
+        #: The column blocks' products, kept for every fit of this stack.
+        self.products = Products(self.block)
         self.channel_index = np.concatenate(
             [np.full(self.preps[n].channel.n, i) for i, n in enumerate(self.names)]
         )
@@ -341,7 +343,8 @@ class LinearFit:
 
     The robust (Newey-West) covariance ``cov_hac`` is computed on first use: the selection
     fits every candidate over its grid each round and reads it for a few of them only.
-    ``robust`` computes it (None: the plain covariance serves).
+    ``robust`` computes it (None: the plain covariance serves). It may cover only the
+    coefficients from ``robust_first`` on (a candidate's own, beside the accepted terms').
     """
 
     def __init__(
@@ -358,10 +361,13 @@ class LinearFit:
         self.cov = cov
         self._robust = robust
         self._cov_hac: np.ndarray | None = None if robust is not None else cov
+        #: Index of the first coefficient ``cov_hac`` covers.
+        self.robust_first = 0
 
     @property
     def cov_hac(self) -> np.ndarray:
-        """The robust covariance of ``beta`` (the plain one for a fit made without it)."""
+        """The robust covariance of ``beta[robust_first:]`` (the plain one for a fit made
+        without it)."""
         if self._cov_hac is None:
             if self._robust is None:
                 raise RuntimeError("the fit's arrays were dropped before its robust covariance")
@@ -369,10 +375,11 @@ class LinearFit:
             self._robust = None
         return self._cov_hac
 
-    def defer_robust(self, robust: Callable[[], np.ndarray]) -> None:
-        """Compute the robust covariance with ``robust`` when it is asked for (a refit from
-        columns the caller keeps anyway, so this fit holds no sample-sized array for it)."""
-        self._robust, self._cov_hac = robust, None
+    def defer_robust(self, robust: Callable[[], np.ndarray], first: int = 0) -> None:
+        """Compute the robust covariance of ``beta[first:]`` with ``robust`` when it is asked
+        for (a refit from columns the caller keeps anyway, so this fit holds no sample-sized
+        array for it)."""
+        self._robust, self._cov_hac, self.robust_first = robust, None, first
 
     def drop_arrays(self) -> None:
         """Let go of the sample-sized arrays (the residual; what the robust covariance would
@@ -381,52 +388,216 @@ class LinearFit:
         self._robust = None
 
 
+@dataclass(frozen=True)
+class Block:
+    """Columns of the stacked system, named so that their products can be kept.
+
+    ``key`` names what the columns are (a candidate at one nonlinear value, say), the same
+    key always the same columns of one :class:`Stack`; None: columns made for one fit,
+    whose products are not kept.
+    """
+
+    key: Hashable | None
+    X: np.ndarray
+
+
+#: Rows of the stacked system: None (all), ``("train", b)`` (all but time block b) or
+#: ``("test", b)`` (block b alone).
+Rows = tuple[str, int] | None
+
+
+class Products:
+    """The cross products of named column blocks on each set of rows, computed once.
+
+    A search fits the same few hundred blocks (the candidates at their grid values, the
+    accepted terms) in many combinations: each round's candidates on top of the accepted
+    terms, the backward step's and the swap step's refits, the held-out fits per time
+    block. The normal matrix of a combination is assembled from its blocks' pairwise
+    products, so each pair is multiplied once over the samples; a fit then costs a pass
+    over its columns, not over their outer products.
+
+    Parameters
+    ----------
+    block : numpy.ndarray
+        The time block of each row (:attr:`Stack.block`).
+    """
+
+    def __init__(self, block: np.ndarray) -> None:
+        self._block = block
+        self._masks: dict[Rows, np.ndarray] = {}
+        self._kept: dict[tuple[Hashable, Hashable, Rows], np.ndarray] = {}
+
+    def mask(self, rows: Rows) -> np.ndarray | None:
+        """The boolean row mask of ``rows`` (None: all rows)."""
+        if rows is None:
+            return None
+        if rows not in self._masks:
+            kind, b = rows
+            self._masks[rows] = self._block != b if kind == "train" else self._block == b
+        return self._masks[rows]
+
+    def of(self, a: Block, b: Block, rows: Rows, mask: np.ndarray | None) -> np.ndarray:
+        """``a.X' b.X`` over ``rows`` (whose mask is ``mask``), kept when both are named."""
+        if a.key is not None and b.key is not None:
+            if (a.key, b.key, rows) in self._kept:
+                return self._kept[(a.key, b.key, rows)]
+            if (b.key, a.key, rows) in self._kept:
+                return self._kept[(b.key, a.key, rows)].T
+        if mask is None:
+            p = a.X.T @ b.X
+        elif a.X.shape[1] >= b.X.shape[1]:
+            # Only the narrower block is copied onto the rows (a spline nuisance is wide).
+            p = a.X.T @ (b.X * mask[:, None])
+        else:
+            p = (a.X * mask[:, None]).T @ b.X
+        if a.key is not None and b.key is not None:
+            self._kept[(a.key, b.key, rows)] = p
+        return p
+
+
 class Normal:
     """The part of :func:`solve` that depends on the columns alone, kept for many data.
 
     The selection fits the same columns to many data vectors: a delay or a motor time
     constant profiled over its grid changes only a fixed offset, and every candidate of a
-    round is fitted on top of the same accepted columns. The column scales, the scaled
-    columns and the inverse normal matrix are the same for all of them; :meth:`fit` does
-    what :func:`solve` does with them, so its results are the same to the bit.
+    round is fitted on top of the same accepted columns. The column scales and the inverse
+    normal matrix are the same for all of them; :meth:`fit` does what :func:`solve` does
+    with them, so its results are the same to the bit. The columns may come as named blocks
+    whose products ``products`` keeps (:class:`Products`); :meth:`extend` adds columns to
+    a normal matrix without multiplying the ones it has again.
 
     Parameters
     ----------
-    X : numpy.ndarray
-        ``(n, k)`` the columns.
+    X : numpy.ndarray or sequence of Block
+        ``(n, k)`` the columns, or the blocks they are made of, side by side.
     mask : numpy.ndarray, optional
-        The rows to use.
+        The rows to use (with ``products``: ``rows`` says which).
+    products : Products, optional
+        Where the blocks' products are kept.
+    rows : Rows, optional
+        With ``products``: the rows to use.
     """
 
-    def __init__(self, X: np.ndarray, mask: np.ndarray | None = None) -> None:
-        self.k = X.shape[1]
-        self.mask = mask
+    def __init__(
+        self,
+        X: np.ndarray | Sequence[Block],
+        mask: np.ndarray | None = None,
+        products: Products | None = None,
+        rows: Rows = None,
+    ) -> None:
+        blocks = [Block(None, X)] if isinstance(X, np.ndarray) else list(X)
+        self.blocks = [b for b in blocks if b.X.shape[1]]
+        # Without a shared store the products live as long as this matrix and its
+        # extensions, which all use the same rows.
+        self.products = products if products is not None else Products(np.zeros(0, int))
+        self.rows = rows
+        self.mask = mask if products is None else products.mask(rows)
+        widths = [b.X.shape[1] for b in self.blocks]
+        self.k = int(sum(widths))
+        self._edges = np.concatenate([[0], np.cumsum(widths)]).astype(int)
         if self.k == 0:
             return
-        if mask is not None:
-            X = X[mask]
-        self.X = X
-        xtx = X.T @ X
-        self.scale = np.sqrt(np.maximum(np.diag(xtx), 1e-300))
-        self.xs = X / self.scale
-        self.inv = np.linalg.pinv(self.xs.T @ self.xs)
+        self.gram = self._assembled()
+        self.scale = np.sqrt(np.maximum(np.diag(self.gram), 1e-300))
+        self.inv = np.linalg.pinv(self.gram / np.outer(self.scale, self.scale))
 
-    def fit(self, y: np.ndarray, hac: bool = True) -> LinearFit:
-        """Least squares of ``y`` (all rows; the mask is applied here) on the columns."""
+    def _assembled(self, known: np.ndarray | None = None) -> np.ndarray:
+        """The normal matrix from the blocks' products (its leading ``known`` part given)."""
+        k0 = 0 if known is None else known.shape[0]
+        gram = np.empty((self.k, self.k))
+        if known is not None:
+            gram[:k0, :k0] = known
+        e = self._edges
+        for i, a in enumerate(self.blocks):
+            for j in range(i, len(self.blocks)):
+                if e[j + 1] <= k0:
+                    continue
+                p = self.products.of(a, self.blocks[j], self.rows, self.mask)
+                gram[e[i] : e[i + 1], e[j] : e[j + 1]] = p
+                gram[e[j] : e[j + 1], e[i] : e[i + 1]] = p.T
+        return gram
+
+    def extend(self, blocks: Sequence[Block]) -> Normal:
+        """This normal matrix with ``blocks`` after its columns (same rows and products)."""
+        new = [b for b in blocks if b.X.shape[1]]
+        if not new:
+            return self
+        out = Normal.__new__(Normal)
+        out.blocks = self.blocks + new
+        out.products, out.rows, out.mask = self.products, self.rows, self.mask
+        widths = [b.X.shape[1] for b in out.blocks]
+        out.k = int(sum(widths))
+        out._edges = np.concatenate([[0], np.cumsum(widths)]).astype(int)
+        out.gram = out._assembled(self.gram if self.k else None)
+        out.scale = np.sqrt(np.maximum(np.diag(out.gram), 1e-300))
+        out.inv = np.linalg.pinv(out.gram / np.outer(out.scale, out.scale))
+        return out
+
+    def predict(self, beta: np.ndarray) -> np.ndarray:
+        """The columns times ``beta``, on all rows."""
+        e = self._edges
+        out = self.blocks[0].X @ beta[: e[1]]
+        for i, b in enumerate(self.blocks[1:], 1):
+            out += b.X @ beta[e[i] : e[i + 1]]
+        return out
+
+    def columns_on(self, which: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """The columns flagged in ``which`` (boolean, one per column) on the rows ``rows``."""
+        e = self._edges
+        parts = [b.X[rows][:, which[e[i] : e[i + 1]]] for i, b in enumerate(self.blocks)]
+        return np.column_stack(parts)
+
+    def coefficients(self, y: np.ndarray) -> np.ndarray:
+        """The least-squares coefficients of ``y`` (all rows; the mask is applied here)."""
         if self.k == 0:
-            return LinearFit(np.zeros(0), float(y @ y), y.copy(), np.zeros((0, 0)))
+            return np.zeros(0)
+        ym = y if self.mask is None else np.where(self.mask, y, 0.0)
+        xty = np.concatenate([b.X.T @ ym for b in self.blocks])
+        return (self.inv @ (xty / self.scale)) / self.scale
+
+    def fit(self, y: np.ndarray, hac: bool = True, robust_first: int = 0) -> LinearFit:
+        """Least squares of ``y`` (all rows; the mask is applied here) on the columns; the
+        robust covariance (of the coefficients from ``robust_first`` on) when ``hac``."""
+        if self.k == 0:
+            ym = y if self.mask is None else y[self.mask]
+            return LinearFit(np.zeros(0), float(ym @ ym), ym.copy(), np.zeros((0, 0)))
+        beta = self.coefficients(y)
+        resid = y - self.predict(beta)
         if self.mask is not None:
-            y = y[self.mask]
-        scale, xs, inv = self.scale, self.xs, self.inv
-        beta = (inv @ (xs.T @ y)) / scale
-        resid = y - self.X @ beta
+            resid = resid[self.mask]
         rss = float(resid @ resid)
         # A column all but zero on these rows and nearly collinear with another (a window the
         # flight barely entered) carries no information: its variance is rightly infinite.
         with np.errstate(over="ignore"):
-            cov = inv / np.outer(scale, scale)
-        robust = functools.partial(_robust_cov, xs, resid, inv, scale) if hac else None
-        return LinearFit(beta, rss, resid, cov, robust)
+            cov = self.inv / np.outer(self.scale, self.scale)
+        fit = LinearFit(beta, rss, resid, cov)
+        if hac:
+            fit.defer_robust(functools.partial(self.robust, resid, robust_first), robust_first)
+        return fit
+
+    def robust(self, resid: np.ndarray, first: int = 0) -> np.ndarray:
+        """The Newey-West covariance of the coefficients from ``first`` on, given the fit's
+        residual on the rows used.
+
+        Only the rows of the inverse normal matrix for those coefficients enter: the
+        Bartlett-weighted sum runs over their scores alone, so a candidate's covariance
+        beside a hundred accepted nuisance columns costs a pass over those columns, not
+        their outer products.
+        """
+        rows_inv = self.inv[first:] / self.scale[None, :]
+        v = self.predict_many(rows_inv.T)
+        if self.mask is not None:
+            v = v[self.mask]
+        with np.errstate(over="ignore"):
+            return _hac(v * resid[:, None]) / np.outer(self.scale[first:], self.scale[first:])
+
+    def predict_many(self, B: np.ndarray) -> np.ndarray:
+        """The columns times each column of ``B`` (``(k, m)``), on all rows."""
+        e = self._edges
+        out = np.zeros((len(self.blocks[0].X), B.shape[1]))
+        for i, b in enumerate(self.blocks):
+            out += b.X @ B[e[i] : e[i + 1]]
+        return out
 
 
 def solve(
@@ -437,26 +608,21 @@ def solve(
     return Normal(X, mask).fit(y, hac)
 
 
-def _robust_cov(xs: np.ndarray, e: np.ndarray, inv: np.ndarray, scale: np.ndarray) -> np.ndarray:
-    with np.errstate(over="ignore"):
-        return _hac(xs, e, inv) / np.outer(scale, scale)
-
-
-def _hac(xs: np.ndarray, e: np.ndarray, inv: np.ndarray) -> np.ndarray:
-    u = xs * e[:, None]
-    # The Bartlett-weighted sum of the lagged products u[t + l] u[t]' over |l| <= HAC_LAG,
-    # as one product with u smoothed by the weights (zero beyond the ends): one pass over
-    # the columns' outer products instead of one per lag (it matters with many columns).
+def _hac(v: np.ndarray) -> np.ndarray:
+    """The Bartlett-weighted sum of the lagged products of the scores ``v`` (one row per
+    sample), symmetrised."""
+    # The sum of v[t + l] v[t]' over |l| <= HAC_LAG as one product with v smoothed by the
+    # weights (zero beyond the ends): one pass over the columns' outer products instead of
+    # one per lag (it matters with many columns).
     lags = np.arange(-HAC_LAG, HAC_LAG + 1)
     weights = 1.0 - np.abs(lags) / (HAC_LAG + 1.0)
-    s = convolve1d(u, weights, axis=0, mode="constant").T @ u
-    s = 0.5 * (s + s.T)
-    return inv @ s @ inv
+    s = convolve1d(v, weights, axis=0, mode="constant").T @ v
+    return 0.5 * (s + s.T)
 
 
 def heldout_predict(
     y: np.ndarray,
-    X: np.ndarray,
+    X: np.ndarray | None,
     train: np.ndarray,
     nuisance: np.ndarray | None = None,
     normal: Normal | None = None,
@@ -466,17 +632,36 @@ def heldout_predict(
     Columns flagged in ``nuisance`` (free per-flight nuisance such as a smooth drift, which
     a block's own data must set) are fitted on the training rows along with the rest but
     not extrapolated: they are refitted on the held-out rows to what the others leave.
-    ``normal``: ``Normal(X, train)`` when the caller has it already.
+    ``normal``: ``Normal(X, train)`` when the caller has it already (``X`` may then be None).
     """
+    if normal is None:
+        assert X is not None
+        normal = Normal(X, train)
+    e = extrapolated(y, train, nuisance, normal)
+    if nuisance is None or not nuisance.any() or normal.k == 0:
+        return e
+    return nuisance_refitted(e[:, None], normal.columns_on(nuisance, ~train))[:, 0]
+
+
+def extrapolated(
+    y: np.ndarray, train: np.ndarray, nuisance: np.ndarray | None, normal: Normal
+) -> np.ndarray:
+    """``y`` on the rows outside ``train`` less what the fit on ``train`` (``normal``'s
+    rows) predicts there without its ``nuisance`` columns (:func:`heldout_predict` before
+    the nuisance is refitted)."""
     test = ~train
-    fit = (normal or Normal(X, train)).fit(y, hac=False)
-    if nuisance is None or not nuisance.any():
-        return y[test] - (X[test] @ fit.beta if X.shape[1] else 0.0)
-    keep = ~nuisance
-    held = X[test]
-    e = y[test] - held[:, keep] @ fit.beta[keep]
-    N = held[:, nuisance]
-    return e - N @ np.linalg.lstsq(N, e, rcond=None)[0]
+    if normal.k == 0:
+        return y[test].copy()
+    beta = normal.coefficients(y)
+    if nuisance is not None and nuisance.any():
+        beta = np.where(nuisance, 0.0, beta)
+    return y[test] - normal.predict(beta)[test]
+
+
+def nuisance_refitted(E: np.ndarray, N: np.ndarray) -> np.ndarray:
+    """Each column of ``E`` less its least-squares fit on the nuisance columns ``N`` (the
+    held-out rows'): one decomposition of ``N`` for all of them."""
+    return E - N @ np.linalg.lstsq(N, E, rcond=None)[0]
 
 
 def heldout_rms(

@@ -17,7 +17,7 @@ Candidates whose gain comes within :data:`TIE_CHI2` of the winner's are reported
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Hashable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -25,11 +25,13 @@ import numpy as np
 from quadgs.analyzer.effects import Candidate, Design
 from quadgs.analyzer.fit import (
     CV_BLOCKS,
+    Block,
     LinearFit,
     Normal,
     Stack,
+    extrapolated,
     heldout_predict,
-    solve,
+    nuisance_refitted,
     two_stage,
 )
 from quadgs.analyzer.model import Basis
@@ -65,6 +67,13 @@ class Term:
     profile: list[tuple[float, float]] = field(default_factory=list)
     #: The tested columns as :meth:`Stack.unwhitened` gives them (computed on first use).
     unwhitened: np.ndarray | None = field(default=None, repr=False)
+    #: What names ``X`` among the stack's column blocks (None: columns made for one fit).
+    key: Hashable | None = None
+
+    @property
+    def block(self) -> Block:
+        """``X`` as a named block (its products with other blocks are kept)."""
+        return Block(self.key, self.X)
 
 
 @dataclass
@@ -88,10 +97,16 @@ class Scored:
         return not self.reason
 
     @property
-    def se(self) -> np.ndarray:
-        """Robust standard errors of ``beta`` (computed on first use: a candidate whose
+    def cov_hac(self) -> np.ndarray:
+        """Robust covariance of ``beta`` (computed on first use: a candidate whose
         information criterion fails is never tested)."""
-        return np.sqrt(np.maximum(np.diag(self.fit.cov_hac)[self.first :], 0.0))
+        skip = self.first - self.fit.robust_first
+        return self.fit.cov_hac[skip:, skip:]
+
+    @property
+    def se(self) -> np.ndarray:
+        """Robust standard errors of ``beta``."""
+        return np.sqrt(np.maximum(np.diag(self.cov_hac), 0.0))
 
 
 def _stack_term(stack: Stack, design: Design) -> tuple[np.ndarray, np.ndarray]:
@@ -122,17 +137,27 @@ def build_term(stack: Stack, basis: Basis, cand: Candidate, theta: object) -> Te
         X, off = _stack_term(stack, design)
         basis.cache[key] = (design, X, off)
     design, X, off = basis.cache[key]  # type: ignore[misc]
-    return Term(cand, theta, design, X, off)
+    return Term(cand, theta, design, X, off, key=key)
 
 
 def combined(terms: Sequence[Term], n: int) -> tuple[np.ndarray, np.ndarray]:
     """All terms' linear columns side by side and their offsets summed."""
     cols = [t.X for t in terms if t.X.shape[1]]
     X = np.column_stack(cols) if cols else np.zeros((n, 0))
+    return X, _offsets(terms, n)
+
+
+def _offsets(terms: Sequence[Term], n: int) -> np.ndarray:
+    """The terms' offsets summed."""
     off = np.zeros(n)
     for t in terms:
         off = off + t.offset
-    return X, off
+    return off
+
+
+def _normal(stack: Stack, terms: Sequence[Term], rows: tuple[str, int] | None = None) -> Normal:
+    """The terms' columns as one normal matrix, from the stack's kept products."""
+    return Normal([t.block for t in terms], products=stack.products, rows=rows)
 
 
 class Base:
@@ -153,21 +178,30 @@ class Base:
 
     def __init__(self, stack: Stack, terms: Sequence[Term]) -> None:
         self.terms = tuple(terms)
-        self.X, self.offset = combined(self.terms, stack.n)
+        self.n = stack.n
+        self.offset = _offsets(self.terms, stack.n)
         #: The data less the accepted offsets.
         self.y = stack.y - self.offset
         #: The accepted columns' normal matrix: every candidate that only moves an offset
-        #: (a delay, a motor time constant) is fitted with it.
-        self.normal = Normal(self.X)
+        #: (a delay, a motor time constant) is fitted with it, and every other one extends it.
+        self.normal = _normal(stack, self.terms)
         self.fit = self.normal.fit(self.y, hac=False)
         self.nuisance = nuisance_mask(self.terms)
         self._cv_rss: np.ndarray | None = None
         self._block_normals: dict[int, Normal] = {}
+        self._X: np.ndarray | None = None
+
+    @property
+    def X(self) -> np.ndarray:
+        """The accepted columns side by side (made on first use; the fits use the blocks)."""
+        if self._X is None:
+            self._X = combined(self.terms, self.n)[0]
+        return self._X
 
     def block_normal(self, stack: Stack, block: int) -> Normal:
         """The accepted columns' normal matrix without time block ``block``."""
         if block not in self._block_normals:
-            self._block_normals[block] = Normal(self.X, stack.block != block)
+            self._block_normals[block] = _normal(stack, self.terms, ("train", block))
         return self._block_normals[block]
 
     def cv_rss(self, stack: Stack) -> np.ndarray:
@@ -176,7 +210,7 @@ class Base:
             rss = np.zeros(CV_BLOCKS)
             for b in range(CV_BLOCKS):
                 e = heldout_predict(
-                    self.y, self.X, stack.block != b, self.nuisance, self.block_normal(stack, b)
+                    self.y, None, stack.block != b, self.nuisance, self.block_normal(stack, b)
                 )
                 rss[b] = float(e @ e)
             self._cv_rss = rss
@@ -206,7 +240,7 @@ def fit_candidate(
 ) -> Scored:
     """Profile and refine a candidate on top of ``accepted``; returns its best fit."""
     model = _as_base(stack, accepted)
-    X0, base = model.X, model.fit
+    nb, base = model.normal.k, model.fit
     grid = list(cand.grid(basis))
     best: tuple[float, Term, LinearFit] | None = None
     rss_curve: list[float] = []
@@ -214,7 +248,7 @@ def fit_candidate(
         term = build_term(stack, basis, cand, theta)
         for _ in range(4):
             fit = _fit_on(model, term, hac=False)
-            new = cand.refine(term.theta, fit.beta[X0.shape[1] :])
+            new = cand.refine(term.theta, fit.beta[nb:])
             if new is None or abs(float(new) - float(term.theta or 0.0)) < 1e-3:  # type: ignore[arg-type]
                 break
             term = build_term(stack, basis, cand, new)
@@ -239,21 +273,19 @@ def fit_candidate(
     # covariance: refitted from the columns the round and the basis keep anyway, so that
     # dozens of candidates per round hold no sample-sized arrays.
     fit.drop_arrays()
-    fit.defer_robust(functools.partial(_robust_on, model, term))
+    fit.defer_robust(functools.partial(_robust_on, model, term), nb)
     k = max(1, term.X.shape[1]) + term.cand.extra_dof(term.theta)
     chi2_gain = base.rss - fit.rss
     ic_gain = chi2_gain - k * np.log(stack.n) - (2 * np.log(n_grid) if n_grid > 1 else 0.0)
-    nb = X0.shape[1]
     return Scored(term, float(chi2_gain), float(ic_gain), fit, fit.beta[nb:], nb)
 
 
 def _fit_on(model: Base, term: Term, hac: bool) -> LinearFit:
-    """``term`` fitted on top of ``model``'s columns."""
+    """``term`` fitted on top of ``model``'s columns (the robust covariance, when ``hac``,
+    of the term's coefficients alone)."""
     y = model.y - term.offset
-    if term.X.shape[1]:
-        return solve(y, np.column_stack([model.X, term.X]), hac=hac)
-    # Only the offset moves: the accepted columns' normal matrix serves.
-    return model.normal.fit(y, hac=hac)
+    # Only the offset moves: the accepted columns' normal matrix serves as it is.
+    return model.normal.extend([term.block]).fit(y, hac=hac, robust_first=model.normal.k)
 
 
 def _robust_on(model: Base, term: Term) -> np.ndarray:
@@ -266,18 +298,19 @@ def test_candidate(
     """Run the four acceptance tests; sets ``scored.reason`` ('' when accepted)."""
     term = scored.term
     model = _as_base(stack, accepted)
-    X0, y0 = model.X, model.y
+    y0 = model.y
     if scored.ic_gain < IC_MIN:
         scored.reason = f"information-criterion gain {scored.ic_gain:.0f} < {IC_MIN:.0f}"
         return scored
     # Robust Wald statistic; a fixed offset is tested as a free coefficient on itself.
     if term.X.shape[1]:
         m = term.design.tested or term.X.shape[1]
-        cov = scored.fit.cov_hac[X0.shape[1] : X0.shape[1] + m, X0.shape[1] : X0.shape[1] + m]
+        cov = scored.cov_hac[:m, :m]
         beta = scored.beta[:m]
         scored.wald = float(beta @ np.linalg.pinv(cov) @ beta)
     else:
-        fit = solve(y0, np.column_stack([X0, term.offset]))
+        k0 = model.normal.k
+        fit = model.normal.extend([Block(None, term.offset[:, None])]).fit(y0, robust_first=k0)
         b, s = fit.beta[-1], np.sqrt(max(fit.cov_hac[-1, -1], 1e-300))
         scored.wald = float((b / s) ** 2)
         low, high = OFFSET_FACTOR
@@ -326,7 +359,8 @@ def _offset_part_refused(stack: Stack, model: Base, term: Term) -> str:
     if len(groups) < 2 or not offset:
         return ""
     cols = [stack.vector({k: offset[k] for k in g if k in offset}) for g in groups]
-    fit = solve(model.y, np.column_stack([model.X, *cols]))
+    k0 = model.normal.k
+    fit = model.normal.extend([Block(None, np.column_stack(cols))]).fit(model.y, robust_first=k0)
     k = len(groups)
     se = np.sqrt(np.maximum(np.diag(fit.cov_hac)[-k:], 0.0))
     low, high = OFFSET_FACTOR
@@ -352,27 +386,34 @@ def _cv(stack: Stack, model: Base, term: Term) -> np.ndarray:
     # Both models get every nuisance column (the candidate's too), refitted on the held-out
     # block: the gain is the tested coefficients' alone. Without nuisance of its own the
     # candidate's base model is the accepted terms alone, the same for every candidate of
-    # a round. One wide matrix at a time: a spline nuisance makes each hundreds of columns.
-    if nuis_t.any():
-        Xb = np.column_stack([model.X, term.X[:, nuis_t]])
-        nb = np.concatenate([model.nuisance, np.ones(int(nuis_t.sum()), bool)])
-        rss0 = np.zeros(CV_BLOCKS)
-        for b in range(CV_BLOCKS):
-            e0 = heldout_predict(model.y, Xb, stack.block != b, nb)
-            rss0[b] = float(e0 @ e0)
-        del Xb
-    else:
-        rss0 = model.cv_rss(stack)
+    # a round. Each block's fits extend the accepted columns' normal matrix on its training
+    # rows (a spline nuisance's hundred columns are multiplied once per flight, not per fit).
     y1 = model.y - term.offset
-    own = term.X.shape[1] > 0
-    X1 = np.column_stack([model.X, term.X]) if own else model.X
     n1 = np.concatenate([model.nuisance, nuis_t])
     gains = np.zeros(CV_BLOCKS)
+    if not nuis_t.any():
+        rss0 = model.cv_rss(stack)
+        for b in range(CV_BLOCKS):
+            # A candidate of an offset alone is fitted on the accepted columns only.
+            normal = model.block_normal(stack, b).extend([term.block])
+            e1 = heldout_predict(y1, None, stack.block != b, n1, normal)
+            gains[b] = rss0[b] - float(e1 @ e1)
+        return gains
+    nuisance = Block(None if term.key is None else (term.key, "nuisance"), term.X[:, nuis_t])
+    nb = np.concatenate([model.nuisance, np.ones(int(nuis_t.sum()), bool)])
     for b in range(CV_BLOCKS):
-        # A candidate of an offset alone is fitted on the accepted columns only.
-        normal = None if own else model.block_normal(stack, b)
-        e1 = heldout_predict(y1, X1, stack.block != b, n1, normal)
-        gains[b] = rss0[b] - float(e1 @ e1)
+        train = stack.block != b
+        without = model.block_normal(stack, b).extend([nuisance])
+        with_term = model.block_normal(stack, b).extend([term.block])
+        e = np.column_stack(
+            [
+                extrapolated(model.y, train, nb, without),
+                extrapolated(y1, train, n1, with_term),
+            ]
+        )
+        # The same nuisance columns in both models: refitted on the block in one go.
+        e = nuisance_refitted(e, without.columns_on(nb, ~train))
+        gains[b] = float(e[:, 0] @ e[:, 0]) - float(e[:, 1] @ e[:, 1])
     return gains
 
 
@@ -501,8 +542,7 @@ def _backward(
 
 def _implausible_jointly(stack: Stack, basis: Basis, terms: Sequence[Term]) -> list[str]:
     """The labels of ``terms`` whose physical check fails on their joint fit."""
-    X, off = combined(terms, stack.n)
-    fit = solve(stack.y - off, X, hac=False)
+    fit = _normal(stack, terms).fit(stack.y - _offsets(terms, stack.n), hac=False)
     se = np.sqrt(np.maximum(np.diag(fit.cov), 0.0))
     out = []
     k = 0
@@ -673,12 +713,11 @@ def _reprofiled(
     X = np.column_stack([own, s.term.X[:, m:], *extra])
     design = Design(s.term.design.linear, s.term.design.offset, s.term.design.instruments, m)
     compound = Term(s.term.cand, s.term.theta, design, X, s.term.offset)
-    X0, base = model.X, model.fit
-    fit = solve(model.y - compound.offset, np.column_stack([X0, X]))
+    nb, base = model.normal.k, model.fit
+    fit = model.normal.extend([compound.block]).fit(model.y - compound.offset, robust_first=nb)
     chi2 = base.rss - fit.rss
     k = X.shape[1] + sum(int(n.theta != o.theta) for n, o in zip(moved, accepted, strict=True))
     ic = chi2 - k * np.log(stack.n)
-    nb = X0.shape[1]
     trial = Scored(compound, float(chi2), float(ic), fit, fit.beta[nb:], nb)
     test_candidate(stack, basis, trial, model)
     if trial.accepted:
@@ -1009,8 +1048,7 @@ def _nuisance_fixed(stack: Stack, terms: list[Term]) -> list[Term]:
     """
     if all(t.design.tested is None for t in terms):
         return terms
-    X, off = combined(terms, stack.n)
-    beta = solve(stack.y - off, X, hac=False).beta
+    beta = _normal(stack, terms).coefficients(stack.y - _offsets(terms, stack.n))
     out = []
     k = 0
     for t in terms:
@@ -1022,7 +1060,10 @@ def _nuisance_fixed(stack: Stack, terms: list[Term]) -> list[Term]:
             out.append(t)
             continue
         offset = t.offset + t.X[:, n:] @ b[n:]
-        out.append(Term(t.cand, t.theta, t.design, t.X[:, :n], offset, t.theta_se, t.profile))
+        key = None if t.key is None else (t.key, "tested")
+        out.append(
+            Term(t.cand, t.theta, t.design, t.X[:, :n], offset, t.theta_se, t.profile, key=key)
+        )
     return out
 
 
@@ -1072,5 +1113,4 @@ def _plain_se(s: Scored) -> np.ndarray:
 
 def final_fit(stack: Stack, terms: Sequence[Term]) -> LinearFit:
     """The joint least-squares fit of all accepted terms."""
-    X, off = combined(terms, stack.n)
-    return solve(stack.y - off, X)
+    return _normal(stack, terms).fit(stack.y - _offsets(terms, stack.n))
