@@ -112,6 +112,7 @@ def analyze(
     candidates: list[Candidate] | None = None,
     reference: str | os.PathLike[str] | None = None,
     set_down_heading_deg: float | None = None,
+    trace: Callable[[str], object] | None = None,
 ) -> AnalysisResult:
     """Compare a recording with the nominal model and explain the differences.
 
@@ -141,6 +142,10 @@ def analyze(
         The heading [deg from north] the vehicle was set down at, when the pilot knows it
         (a tie experiment asks for one): the compass at rest is read against it instead of
         against north.
+    trace : callable, optional
+        Called with each line of the search's trace (``quadgs analyze --trace``): per round
+        the candidates tested with their gain, robust Wald, held-out gain and verdict, and
+        what entered, left or was swapped and why.
 
     Returns
     -------
@@ -204,16 +209,18 @@ def analyze(
     mismatches.sort(key=lambda m: (float(m["t_start"]), str(m["channel"])))
     step("located")
 
-    selection = forward_select(stack, basis, cands, lambda n: step("candidates", n))
+    selection = forward_select(stack, basis, cands, lambda n: step("candidates", n), trace)
     fit = final_fit(stack, selection.terms)
     refiltered = _refiltered(basis, stack, selection.terms, fit.beta)
     if refiltered is not None:
         # The noise model was read off a residual the accepted effects dominate: the search
         # runs again with the one their fit leaves.
+        if trace:
+            trace("the rate channels' noise model is re-read from that residual; search again")
         stack = refiltered
         for key in [k for k in basis.cache if isinstance(k, tuple) and k[:1] == ("term",)]:
             del basis.cache[key]
-        selection = forward_select(stack, basis, cands, lambda n: step("candidates", n))
+        selection = forward_select(stack, basis, cands, lambda n: step("candidates", n), trace)
         fit = final_fit(stack, selection.terms)
     done = len(cands) * 3 + 2
     after_raw = _fitted_raw(basis, selection.terms, fit.beta)
@@ -225,7 +232,7 @@ def analyze(
             break
         # The known effects first: structure is unexplained only if none of them explains it.
         flagged = {str(u["channel"]) for u in unexplained}
-        added, tried = try_on_residual(stack, basis, cands, selection, flagged)
+        added, tried = try_on_residual(stack, basis, cands, selection, flagged, trace)
         if added is None:
             break
         fit = final_fit(stack, selection.terms)

@@ -497,6 +497,7 @@ def _backward(
     accepted: list[Term],
     scores: list[Scored],
     ties: list[list[str]],
+    trace: Trace = None,
 ) -> list[str]:
     """Drop accepted terms that no longer pass their tests given all the others.
 
@@ -536,6 +537,11 @@ def _backward(
         if worst is None:
             return removed
         removed.append(accepted[worst].cand.label)
+        if trace:
+            why = next(s for i, s in retest if i == worst)
+            trace(
+                f"  backward: {accepted[worst].cand.label} leaves; on the others {described(why)}"
+            )
         del accepted[worst], scores[worst], ties[worst]
     return removed
 
@@ -727,11 +733,32 @@ def _reprofiled(
     return trial, moved
 
 
+#: Where the search says what it does, one line at a time (``quadgs analyze --trace``).
+Trace = Callable[[str], object] | None
+
+
+def described(s: Scored) -> str:
+    """A candidate's fit and tests as a trace shows them."""
+    parts = [f"chi2 {s.chi2_gain:.0f}", f"ic {s.ic_gain:.0f}"]
+    if s.wald:
+        parts.append(f"Wald {s.wald:.1f}")
+    if s.cv_gains.any():
+        informative = np.abs(s.cv_gains) > 1.0
+        wins = int(np.sum(s.cv_gains[informative] > 0))
+        parts.append(f"held-out {float(s.cv_gains.sum()):.1f} ({wins}/{int(informative.sum())})")
+    return f"{s.term.cand.label} [{', '.join(parts)}]: {s.reason or 'passes'}"
+
+
+def _names(terms: Sequence[Term]) -> str:
+    return ", ".join(t.cand.label for t in terms) or "nothing"
+
+
 def forward_select(
     stack: Stack,
     basis: Basis,
     candidates: Sequence[Candidate],
     progress: Callable[[int], object] | None = None,
+    trace: Trace = None,
 ) -> Selection:
     """Stepwise selection with the four tests, judged jointly, then a joint refit.
 
@@ -751,6 +778,9 @@ def forward_select(
         The library.
     progress : callable, optional
         Called with 1 after each candidate evaluation.
+    trace : callable, optional
+        Called with one line per round (each tested candidate's numbers and verdict, what
+        entered) and per step that changes the accepted set (backward, swap, refit).
 
     Returns
     -------
@@ -790,10 +820,12 @@ def forward_select(
         rounds.append(scored)
         winner = None
         top: list[Scored] = []
+        tested: list[Scored] = []
         for s in scored:
             if s.ic_gain < IC_MIN:
                 break
             test_candidate(stack, basis, s, model)
+            tested.append(s)
             if s.accepted:
                 s.reason = _under_floor(stack, s, scores)
             if s.accepted:
@@ -804,26 +836,45 @@ def forward_select(
             # factor 2 standing in for an unmodelled moment) leaves its place to the next.
             if not s.reason.startswith(NOT_PHYSICAL):
                 top.append(s)
+        if trace:
+            trace(
+                f"round {len(rounds)} on {_names(accepted)}: {len(scored)} fitted, "
+                f"{len(tested)} over the information criterion tested: "
+                + ("; ".join(described(s) for s in tested) or "none")
+            )
         if winner is not None:
+            first = winner
             winner = _better_of_kind(basis, winner, top)
+            if trace and winner is not first:
+                trace(
+                    f"  better of its kind: {winner.term.cand.label} instead of "
+                    f"{first.term.cand.label} (more in-sample and held-out gain)"
+                )
         elif accepted:
             for s in top[:TESTED_PER_ROUND]:
                 found = _reprofiled(stack, basis, s, accepted, model, scores)
                 if found is not None:
                     winner, accepted = found[0], found[1]
                     winner.term = build_term(stack, basis, winner.term.cand, winner.term.theta)
+                    if trace:
+                        trace(
+                            f"  re-profiled: {described(winner)}, with the accepted terms' "
+                            "profiled values moved"
+                        )
                     break
         if winner is None:
             for s in scored:
                 s.fit.drop_arrays()
             now = {s.term.cand.label: s.ic_gain for s in scored}
             swap = _swapped(
-                stack, basis, accepted, scores, ties, _rivals(rounds, entered), now, held
+                stack, basis, accepted, scores, ties, _rivals(rounds, entered), now, held, trace
             )
             if swap is None:
+                if trace:
+                    trace("  nothing enters and no swap is taken: the search ends")
                 break
             accepted, scores, ties = swap
-            for label in _backward(stack, basis, accepted, scores, ties):
+            for label in _backward(stack, basis, accepted, scores, ties, trace):
                 dropped[label] = dropped.get(label, 0) + 1
             held.add(_labels(accepted))
             continue
@@ -842,20 +893,29 @@ def forward_select(
         scores.append(winner)
         ties.append(tie)
         entered[winner.term.cand.label] = len(rounds) - 1
+        if trace:
+            trace(
+                f"  entered: {winner.term.cand.label}"
+                + (f" (cannot be told apart from {', '.join(tie)})" if tie else "")
+            )
         # The round's fits are kept for their numbers only (the candidate table, the
         # accepted terms' tests): what they were computed from would hold the round.
         for s in [*scored, winner]:
             s.fit.drop_arrays()
-        for label in _backward(stack, basis, accepted, scores, ties):
+        for label in _backward(stack, basis, accepted, scores, ties, trace):
             dropped[label] = dropped.get(label, 0) + 1
         if _labels(accepted) in held:
             # Back to a set held before (a term in, another out, and back): the search
             # would cycle through it until the rounds run out.
             accepted, scores, ties = before
+            if trace:
+                trace(f"  back to a set held before: the search ends on {_names(accepted)}")
             break
         held.add(_labels(accepted))
     if len(accepted) > 1:
-        accepted, scores, ties = _checked_refit(stack, basis, accepted, scores, ties)
+        accepted, scores, ties = _checked_refit(stack, basis, accepted, scores, ties, trace)
+    if trace:
+        trace(f"accepted: {_names(accepted)}")
     return Selection(accepted, scores, ties, rounds, failed)
 
 
@@ -915,6 +975,7 @@ def _swapped(
     rivals: dict[str, list[Candidate]],
     now: dict[str, float],
     held: set[frozenset[str]],
+    trace: Trace = None,
 ) -> tuple[list[Term], list[Scored], list[list[str]]] | None:
     """The accepted set with one term replaced by one or two of its rivals, or None.
 
@@ -964,6 +1025,7 @@ def _swapped(
                 second = _entering(stack, basis, c, on_first, [*rest, first])
                 if second.accepted:
                     options.append([first, second])
+        said = []
         for new in options:
             # A second candidate is credited only with what it gains beyond its gain on the
             # set as it is: a range-finder scale that would enter beside the incumbent too
@@ -972,6 +1034,10 @@ def _swapped(
             margin -= sum(max(now.get(s.term.cand.label, 0.0), 0.0) for s in new[1:])
             gain = sum(float(s.cv_gains.sum()) for s in new)
             after = _labels(others) | {s.term.cand.label for s in new}
+            said.append(
+                f"{' + '.join(s.term.cand.label for s in new)} margin {margin:.0f}, "
+                f"held-out {gain:.0f}" + (" (a set held before)" if after in held else "")
+            )
             if (
                 margin >= SWAP_MARGIN
                 and gain > held_out
@@ -979,9 +1045,23 @@ def _swapped(
                 and (best is None or margin > best[0])
             ):
                 best = (margin, i, new, singles)
+        if trace:
+            refused = [described(s) for s in singles if not s.accepted]
+            trace(
+                f"  swap for {term.cand.label} [ic {incumbent.ic_gain:.0f}, held-out "
+                f"{held_out:.0f}] on the others: "
+                + ("; ".join(said) or "no rival passes alone")
+                + (f"; refused alone: {'; '.join(refused)}" if refused else "")
+            )
     if best is None:
         return None
-    _, i, new, singles = best
+    margin, i, new, singles = best
+    if trace:
+        trace(
+            f"  swapped: {accepted[i].cand.label} -> "
+            f"{' + '.join(s.term.cand.label for s in new)} (margin {margin:.0f} >= "
+            f"{SWAP_MARGIN:.0f})"
+        )
     terms = accepted[:i] + accepted[i + 1 :] + [s.term for s in new]
     tie = [
         s.term.cand.label
@@ -1001,6 +1081,7 @@ def try_on_residual(
     candidates: Sequence[Candidate],
     selection: Selection,
     channels: set[str],
+    trace: Trace = None,
 ) -> tuple[Scored | None, dict[str, str]]:
     """Test every candidate that reads one of ``channels`` on what the selection leaves.
 
@@ -1026,14 +1107,21 @@ def try_on_residual(
         tried[cand.label] = scored.reason or "passes"
         if scored.accepted:
             passing.append(scored)
+    if trace:
+        trace(
+            f"residual structure in {', '.join(sorted(channels))}: tried "
+            + ("; ".join(f"{k}: {v}" for k, v in tried.items()) or "nothing")
+        )
     if not passing:
         return None, tried
     best = max(passing, key=lambda s: s.ic_gain)
+    if trace:
+        trace(f"  entered on the residual: {best.term.cand.label}")
     selection.terms.append(best.term)
     selection.scores.append(best)
     selection.ties.append([])
     selection.terms[:], selection.scores[:], selection.ties[:] = _checked_refit(
-        stack, basis, selection.terms, selection.scores, selection.ties
+        stack, basis, selection.terms, selection.scores, selection.ties, trace
     )
     return best, tried
 
@@ -1084,7 +1172,12 @@ def _joint_refit(
 
 
 def _checked_refit(
-    stack: Stack, basis: Basis, terms: list[Term], scores: list[Scored], ties: list[list[str]]
+    stack: Stack,
+    basis: Basis,
+    terms: list[Term],
+    scores: list[Scored],
+    ties: list[list[str]],
+    trace: Trace = None,
 ) -> tuple[list[Term], list[Scored], list[list[str]]]:
     """The joint refit, with every term's physical check made again on its result.
 
@@ -1103,6 +1196,8 @@ def _checked_refit(
         if not bad or len(terms) == 1:
             return terms, scores, ties
         worst = min(bad, key=lambda i: scores[i].chi2_gain)
+        if trace:
+            trace(f"  joint refit: {terms[worst].cand.label} leaves, not physical on the joint fit")
         del terms[worst], scores[worst], ties[worst]
 
 

@@ -47,6 +47,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="skip the closed-loop replay in the simulator (faster)",
     )
+    parser.add_argument(
+        "--trace",
+        metavar="FILE",
+        nargs="?",
+        const="-",
+        help="write the model search's trace (one line per round: each tested candidate's "
+        "gain, robust Wald, held-out gain and verdict; what entered, left or was swapped and "
+        "why) to FILE, or to stderr without one (docs/analyzer.md)",
+    )
 
 
 def _heading_deg(text: str) -> float:
@@ -70,7 +79,9 @@ def _writable_parent(flag: str, path: Path) -> None:
         raise OutputPathError(f"{flag} {path}: no permission to write in {parent}")
 
 
-def check_outputs(json_path: str | None, report_dir: str | None) -> None:
+def check_outputs(
+    json_path: str | None, report_dir: str | None, trace_path: str | None = None
+) -> None:
     """Refuse output paths that cannot be written, before the analysis runs.
 
     Raises
@@ -96,6 +107,13 @@ def check_outputs(json_path: str | None, report_dir: str | None) -> None:
                 raise OutputPathError(f"--report {path}: no permission to write in it")
         else:
             _writable_parent("--report", path)
+    if trace_path is not None and trace_path != "-":
+        path = Path(trace_path)
+        if path.is_dir():
+            raise OutputPathError(f"--trace {path}: is a directory; give a file name")
+        if path.exists() and not os.access(path, os.W_OK):
+            raise OutputPathError(f"--trace {path}: the file exists and cannot be written")
+        _writable_parent("--trace", path)
     same = json_path is not None and report_dir is not None
     if same and Path(json_path).resolve() == Path(report_dir).resolve():
         raise OutputPathError(f"--json and --report both name {json_path}")
@@ -103,7 +121,7 @@ def check_outputs(json_path: str | None, report_dir: str | None) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Analyze, print the plain-language summary, write JSON and plots."""
-    check_outputs(args.json, args.report)
+    check_outputs(args.json, args.report, args.trace)
     from tqdm import tqdm
 
     from quadgs.analyzer.limits import RowChecks
@@ -129,6 +147,24 @@ def run(args: argparse.Namespace) -> int:
         bar.n = done
         bar.refresh()
 
+    trace_file = None
+    if args.trace == "-":
+
+        def trace(line: str) -> None:
+            bar.write(line, file=sys.stderr)
+    elif args.trace is not None:
+        try:
+            trace_file = open(args.trace, "w", encoding="utf-8")  # noqa: SIM115 (closed below)
+        except OSError as error:
+            raise OutputPathError(
+                f"--trace {args.trace}: cannot write ({error.strerror})"
+            ) from None
+
+        def trace(line: str) -> None:
+            trace_file.write(line + "\n")
+            trace_file.flush()
+    else:
+        trace = None
     try:
         result = analyze(
             recording,
@@ -137,9 +173,12 @@ def run(args: argparse.Namespace) -> int:
             closed_loop=not args.no_replay,
             reference=args.reference,
             set_down_heading_deg=args.set_down_heading,
+            trace=trace,
         )
     finally:
         bar.close()
+        if trace_file is not None:
+            trace_file.close()
     if args.json:
         # What a recording of ours was made against, for --calibration (simulator.calibration);
         # an imported log's analysis says its own vehicle.
