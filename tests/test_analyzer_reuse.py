@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from quadgs.analyzer.fit import CV_BLOCKS, Normal, Stack, heldout_predict, solve
+from quadgs.analyzer.fit import CV_BLOCKS, Block, Normal, Products, Stack, heldout_predict, solve
 from quadgs.analyzer.flight import load_flight
 from quadgs.analyzer.model import Basis
 from quadgs.analyzer.registry import library
@@ -125,3 +125,36 @@ def test_a_fit_that_let_go_of_its_arrays_refuses_its_robust_covariance(system):
         _ = dropped.cov_hac
     kept.drop_arrays()
     np.testing.assert_array_equal(kept.cov_hac, first)
+
+
+def test_kept_block_products_give_the_fit_of_the_stacked_columns(system):
+    # Products are kept by block name and row set: a block seen with other partners and on
+    # other rows first must still give, extended, what the columns side by side give.
+    _, stack, _ = system
+    rng = np.random.default_rng(5)
+    a, b, c = (
+        Block(name, rng.standard_normal((stack.n, k))) for name, k in (("a", 3), ("b", 2), ("c", 4))
+    )
+    y = rng.standard_normal(stack.n)
+    products = Products(stack.block)
+    for rows in (None, ("train", 1), ("test", 1), ("train", 3)):
+        mask = products.mask(rows)
+        Normal([a, c], products=products, rows=rows).fit(y)
+        got = Normal([a], products=products, rows=rows).extend([b, c]).fit(y, robust_first=3)
+        want = solve(y, np.column_stack([a.X, b.X, c.X]), mask)
+        assert got.rss == pytest.approx(want.rss, rel=1e-12), rows
+        np.testing.assert_allclose(got.beta, want.beta, rtol=1e-9, atol=1e-12)
+        # The robust covariance of the extension's own coefficients is that block of the
+        # whole one.
+        np.testing.assert_allclose(got.cov_hac, want.cov_hac[3:, 3:], rtol=1e-9, atol=1e-15)
+
+
+def test_a_candidates_robust_covariance_is_its_block_of_the_full_fit(system):
+    basis, stack, cands = system
+    model = Base(stack, [build_term(stack, basis, cands["mass"], None)])
+    scored = fit_candidate(stack, basis, cands["battery_sag (time)"], model)
+    term = scored.term
+    full = solve(model.y - term.offset, np.column_stack([model.X, term.X]))
+    nb = model.X.shape[1]
+    np.testing.assert_allclose(scored.cov_hac, full.cov_hac[nb:, nb:], rtol=1e-9)
+    np.testing.assert_allclose(scored.beta, full.beta[nb:], rtol=1e-9)
