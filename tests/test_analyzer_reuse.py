@@ -12,7 +12,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from quadgs.analyzer.fit import CV_BLOCKS, Block, Normal, Products, Stack, heldout_predict, solve
+from quadgs.analyzer.fit import (
+    CV_BLOCKS,
+    HAC_LAG,
+    Block,
+    Normal,
+    Products,
+    Stack,
+    heldout_predict,
+    solve,
+)
 from quadgs.analyzer.flight import load_flight
 from quadgs.analyzer.model import Basis
 from quadgs.analyzer.registry import library
@@ -127,6 +136,18 @@ def test_a_fit_that_let_go_of_its_arrays_refuses_its_robust_covariance(system):
     np.testing.assert_array_equal(kept.cov_hac, first)
 
 
+def _newey_west(X: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Least squares and its Newey-West covariance, lag by lag from their definition."""
+    beta = _lstsq(X, y)
+    u = X * (y - X @ beta)[:, None]
+    s = u.T @ u
+    for lag in range(1, HAC_LAG + 1):
+        g = u[lag:].T @ u[:-lag]
+        s += (1.0 - lag / (HAC_LAG + 1.0)) * (g + g.T)
+    inv = np.linalg.inv(X.T @ X)
+    return beta, y - X @ beta, inv @ s @ inv
+
+
 def test_kept_block_products_give_the_fit_of_the_stacked_columns(system):
     # Products are kept by block name and row set: a block seen with other partners and on
     # other rows first must still give, extended, what the columns side by side give.
@@ -135,18 +156,21 @@ def test_kept_block_products_give_the_fit_of_the_stacked_columns(system):
     a, b, c = (
         Block(name, rng.standard_normal((stack.n, k))) for name, k in (("a", 3), ("b", 2), ("c", 4))
     )
-    y = rng.standard_normal(stack.n)
+    y = rng.standard_normal(stack.n) + a.X[:, 0] - 0.5 * c.X[:, 1]
     products = Products(stack.block)
     for rows in (None, ("train", 1), ("test", 1), ("train", 3)):
         mask = products.mask(rows)
         Normal([a, c], products=products, rows=rows).fit(y)
         got = Normal([a], products=products, rows=rows).extend([b, c]).fit(y, robust_first=3)
-        want = solve(y, np.column_stack([a.X, b.X, c.X]), mask)
-        assert got.rss == pytest.approx(want.rss, rel=1e-12), rows
-        np.testing.assert_allclose(got.beta, want.beta, rtol=1e-9, atol=1e-12)
+        X = np.column_stack([a.X, b.X, c.X])
+        beta, resid, cov = _newey_west(
+            X if mask is None else X[mask], y if mask is None else y[mask]
+        )
+        assert got.rss == pytest.approx(float(resid @ resid), rel=1e-12), rows
+        np.testing.assert_allclose(got.beta, beta, rtol=1e-9, atol=1e-12)
         # The robust covariance of the extension's own coefficients is that block of the
         # whole one.
-        np.testing.assert_allclose(got.cov_hac, want.cov_hac[3:, 3:], rtol=1e-9, atol=1e-15)
+        np.testing.assert_allclose(got.cov_hac, cov[3:, 3:], rtol=1e-9, atol=1e-15)
 
 
 def test_a_candidates_robust_covariance_is_its_block_of_the_full_fit(system):
@@ -154,7 +178,7 @@ def test_a_candidates_robust_covariance_is_its_block_of_the_full_fit(system):
     model = Base(stack, [build_term(stack, basis, cands["mass"], None)])
     scored = fit_candidate(stack, basis, cands["battery_sag (time)"], model)
     term = scored.term
-    full = solve(model.y - term.offset, np.column_stack([model.X, term.X]))
+    beta, _, cov = _newey_west(np.column_stack([model.X, term.X]), model.y - term.offset)
     nb = model.X.shape[1]
-    np.testing.assert_allclose(scored.cov_hac, full.cov_hac[nb:, nb:], rtol=1e-9)
-    np.testing.assert_allclose(scored.beta, full.beta[nb:], rtol=1e-9)
+    np.testing.assert_allclose(scored.beta, beta[nb:], rtol=1e-9)
+    np.testing.assert_allclose(scored.cov_hac, cov[nb:, nb:], rtol=1e-9)
