@@ -351,13 +351,11 @@ class LinearFit:
         self,
         beta: np.ndarray,
         rss: float,
-        resid: np.ndarray,
         cov: np.ndarray,
         robust: Callable[[], np.ndarray] | None = None,
     ) -> None:
         self.beta = beta
         self.rss = rss
-        self.resid = resid
         self.cov = cov
         self._robust = robust
         self._cov_hac: np.ndarray | None = None if robust is not None else cov
@@ -382,9 +380,8 @@ class LinearFit:
         self._robust, self._cov_hac, self.robust_first = robust, None, first
 
     def drop_arrays(self) -> None:
-        """Let go of the sample-sized arrays (the residual; what the robust covariance would
-        be computed from, if it never was) once only the fit's numbers are read again."""
-        self.resid = np.zeros(0)
+        """Let go of the sample-sized arrays (what the robust covariance would be computed
+        from, if it never was) once only the fit's numbers are read again."""
         self._robust = None
 
 
@@ -425,7 +422,20 @@ class Products:
     def __init__(self, block: np.ndarray) -> None:
         self._block = block
         self._masks: dict[Rows, np.ndarray] = {}
+        self._runs: dict[Rows, list[slice]] = {}
         self._kept: dict[tuple[Hashable, Hashable, Rows], np.ndarray] = {}
+
+    def runs(self, rows: Rows) -> list[slice]:
+        """``rows`` as runs of consecutive rows, in order (a time block is one run per
+        channel): columns are read on them as views, not copies."""
+        if rows not in self._runs:
+            mask = self.mask(rows)
+            assert mask is not None
+            edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(np.int8), [0]])))
+            self._runs[rows] = [
+                slice(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2], strict=True)
+            ]
+        return self._runs[rows]
 
     def mask(self, rows: Rows) -> np.ndarray | None:
         """The boolean row mask of ``rows`` (None: all rows)."""
@@ -533,13 +543,21 @@ class Normal:
         out.inv = np.linalg.pinv(out.gram / np.outer(out.scale, out.scale))
         return out
 
-    def predict(self, beta: np.ndarray) -> np.ndarray:
-        """The columns times ``beta``, on all rows."""
+    def predict(self, beta: np.ndarray, rows: slice = slice(None)) -> np.ndarray:
+        """The columns times ``beta``, on all rows (or the run ``rows``)."""
         e = self._edges
-        out = self.blocks[0].X @ beta[: e[1]]
+        out = self.blocks[0].X[rows] @ beta[: e[1]]
         for i, b in enumerate(self.blocks[1:], 1):
-            out += b.X @ beta[e[i] : e[i + 1]]
+            out += b.X[rows] @ beta[e[i] : e[i + 1]]
         return out
+
+    def held_out_prediction(self, beta: np.ndarray) -> np.ndarray | None:
+        """The columns times ``beta`` on the time block a ``("train", b)`` matrix leaves
+        out, read on its runs (None for other rows)."""
+        if self.rows is None or self.rows[0] != "train":
+            return None
+        runs = self.products.runs(("test", self.rows[1]))
+        return np.concatenate([self.predict(beta, r) for r in runs])
 
     def columns_on(self, which: np.ndarray, rows: np.ndarray) -> np.ndarray:
         """The columns flagged in ``which`` (boolean, one per column) on the rows ``rows``."""
@@ -549,45 +567,63 @@ class Normal:
 
     def coefficients(self, y: np.ndarray) -> np.ndarray:
         """The least-squares coefficients of ``y`` (all rows; the mask is applied here)."""
+        return self._solved(y)[0]
+
+    def _solved(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The coefficients of ``y`` and the columns' products with it (scaled)."""
         if self.k == 0:
-            return np.zeros(0)
+            return np.zeros(0), np.zeros(0)
         ym = y if self.mask is None else np.where(self.mask, y, 0.0)
-        xty = np.concatenate([b.X.T @ ym for b in self.blocks])
-        return (self.inv @ (xty / self.scale)) / self.scale
+        xty = np.concatenate([b.X.T @ ym for b in self.blocks]) / self.scale
+        return (self.inv @ xty) / self.scale, xty
 
     def fit(self, y: np.ndarray, hac: bool = True, robust_first: int = 0) -> LinearFit:
         """Least squares of ``y`` (all rows; the mask is applied here) on the columns; the
         robust covariance (of the coefficients from ``robust_first`` on) when ``hac``."""
+        ym = y if self.mask is None else y[self.mask]
+        yy = float(ym @ ym)
         if self.k == 0:
-            ym = y if self.mask is None else y[self.mask]
-            return LinearFit(np.zeros(0), float(ym @ ym), ym.copy(), np.zeros((0, 0)))
-        beta = self.coefficients(y)
-        resid = y - self.predict(beta)
-        if self.mask is not None:
-            resid = resid[self.mask]
-        rss = float(resid @ resid)
+            return LinearFit(np.zeros(0), yy, np.zeros((0, 0)))
+        beta, xty = self._solved(y)
+        # The residual's sum of squares from the normal matrix: y'y - 2 b'X'y + b'X'X b,
+        # without a pass over the columns. Where its terms are large against the result
+        # (nearly collinear columns with large coefficients of opposite sign), their rounding
+        # would show in a chi-square: the residual is formed instead.
+        b = beta * self.scale
+        gram = self.gram / np.outer(self.scale, self.scale)
+        quad, cross = float(b @ gram @ b), float(b @ xty)
+        rss = yy - 2.0 * cross + quad
+        size = (
+            yy + 2.0 * float(np.abs(b) @ np.abs(xty)) + float(np.abs(b) @ np.abs(gram) @ np.abs(b))
+        )
+        if rss <= 0.0 or size * self.k * 1e-16 > 1e-11 * rss:
+            resid = ym - (
+                self.predict(beta) if self.mask is None else self.predict(beta)[self.mask]
+            )
+            rss = float(resid @ resid)
         # A column all but zero on these rows and nearly collinear with another (a window the
         # flight barely entered) carries no information: its variance is rightly infinite.
         with np.errstate(over="ignore"):
             cov = self.inv / np.outer(self.scale, self.scale)
-        fit = LinearFit(beta, rss, resid, cov)
+        fit = LinearFit(beta, rss, cov)
         if hac:
-            fit.defer_robust(functools.partial(self.robust, resid, robust_first), robust_first)
+            fit.defer_robust(functools.partial(self.robust, y, beta, robust_first), robust_first)
         return fit
 
-    def robust(self, resid: np.ndarray, first: int = 0) -> np.ndarray:
-        """The Newey-West covariance of the coefficients from ``first`` on, given the fit's
-        residual on the rows used.
+    def robust(self, y: np.ndarray, beta: np.ndarray, first: int = 0) -> np.ndarray:
+        """The Newey-West covariance of the coefficients from ``first`` on, of the fit of
+        ``y`` with coefficients ``beta``.
 
         Only the rows of the inverse normal matrix for those coefficients enter: the
         Bartlett-weighted sum runs over their scores alone, so a candidate's covariance
         beside a hundred accepted nuisance columns costs a pass over those columns, not
         their outer products.
         """
+        resid = y - self.predict(beta)
         rows_inv = self.inv[first:] / self.scale[None, :]
         v = self.predict_many(rows_inv.T)
         if self.mask is not None:
-            v = v[self.mask]
+            v, resid = v[self.mask], resid[self.mask]
         with np.errstate(over="ignore"):
             return _hac(v * resid[:, None]) / np.outer(self.scale[first:], self.scale[first:])
 
@@ -655,7 +691,11 @@ def extrapolated(
     beta = normal.coefficients(y)
     if nuisance is not None and nuisance.any():
         beta = np.where(nuisance, 0.0, beta)
-    return y[test] - normal.predict(beta)[test]
+    on_runs = normal.held_out_prediction(beta)
+    if on_runs is None:
+        return y[test] - normal.predict(beta)[test]
+    assert len(on_runs) == int(test.sum()), "the training rows are not the matrix's"
+    return y[test] - on_runs
 
 
 def nuisance_refitted(E: np.ndarray, N: np.ndarray) -> np.ndarray:
