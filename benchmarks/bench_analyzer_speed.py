@@ -14,6 +14,10 @@ wall and CPU time per 200 s of flight, peak memory, and whether the two results 
     .venv/bin/python benchmarks/bench_analyzer_speed.py [--replay]
     .venv/bin/python benchmarks/bench_analyzer_speed.py --multi 12 --multi-seed 500 \\
         [--against /tmp/quadgs_main]
+
+With ``--recordings FILE...`` the given recordings are analysed instead of simulated ones
+(the evaluation's saved flights, say: the same files for both versions, the times scaled by
+each recording's length as the analysis reports it).
 """
 
 from __future__ import annotations
@@ -137,23 +141,31 @@ def _largest_difference(a: object, b: object) -> float:
     return 0.0 if a == b else float("inf")
 
 
-def _multi(n: int, seed: int, against: str | None) -> int:
+def _multi(n: int, seed: int, against: str | None, recordings: list[str] | None = None) -> int:
     versions = [("this", "-")] + ([("against", against)] if against else [])
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        flights = _flights(n, seed, Path(tmp))
-        for path, duration_s, count in tqdm(flights, desc="analysing", unit="flight"):
-            row: dict[str, object] = {"flight": path.stem, "s": duration_s, "effects": count}
+        if recordings:
+            flights: list[tuple[Path, float | None, object]] = [
+                (Path(r), None, "?") for r in recordings
+            ]
+        else:
+            flights = list(_flights(n, seed, Path(tmp)))
+        for path, length_s, count in tqdm(flights, desc="analysing", unit="flight"):
+            row: dict[str, object] = {"flight": path.stem, "s": length_s, "effects": count}
             results = {}
             for name, root in versions:
                 out = Path(tmp) / f"{path.stem}_{name}.json"
                 wall, cpu, peak, results[name] = _run(root, path, out)
+                duration_s = length_s or float(results[name]["duration_s"])
+                row["s"] = duration_s
                 row[name] = (wall * PER_S / duration_s, cpu * PER_S / duration_s, peak)
             if against:
                 row["diff"] = _largest_difference(results["this"], results["against"])
             rows.append(row)
             tqdm.write(_line(row, bool(against)))
-    print(f"\nper {PER_S:.0f} s of flight (wall, CPU), peak memory; {n} multi flights, seed {seed}")
+    what = f"{len(rows)} recordings" if recordings else f"{n} multi flights, seed {seed}"
+    print(f"\nper {PER_S:.0f} s of flight (wall, CPU), peak memory; {what}")
     for name, _ in versions:
         walls = [r[name][0] for r in rows]  # type: ignore[index]
         cpus = [r[name][1] for r in rows]  # type: ignore[index]
@@ -192,7 +204,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--multi", type=int, help="flights of the multi-effect set")
     parser.add_argument("--multi-seed", type=int, default=500, help="first flight's seed")
     parser.add_argument("--against", help="source tree of the version to compare with")
+    parser.add_argument(
+        "--recordings", nargs="+", metavar="FILE", help="analyse these recordings instead"
+    )
     args = parser.parse_args(argv)
+    if args.recordings:
+        missing = [r for r in args.recordings if not Path(r).is_file()]
+        if missing:
+            parser.error(f"--recordings: no such file: {missing[0]}")
+        return _multi(0, args.multi_seed, args.against, args.recordings)
     if args.multi:
         return _multi(args.multi, args.multi_seed, args.against)
     return _single(args.replay)
