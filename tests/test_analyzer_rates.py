@@ -89,6 +89,21 @@ def test_the_held_out_improvement_of_flapping_is_its_coefficient_not_its_spline(
         assert flap.fit_after[axis] < flap.fit_before[axis] < 1.5 * flap.fit_after[axis], axis
 
 
+def test_an_inertia_on_every_axis_is_read_with_the_yaw_rate_not_as_a_gyro_scale(tmp_path):
+    # A larger airframe turns slower on every axis, the yaw too. Fitted on roll and pitch
+    # only, the inertia tied with a gyro scale, which the registry prefers, and read
+    # gyro_scale x, y = 0.87 with a yaw gyro scale of 0.70 for the yaw rate's share.
+    path = tmp_path / "inertia.csv"
+    _fly(path, "inertia:scale=1.14", "yaw_torque:k=0.021")
+    result = core.analyze(path, closed_loop=False)
+    found = {f.effect: f for f in result.findings}
+    assert "inertia" in found
+    assert set(found) <= {"inertia", "yaw_torque"}
+    params = found["inertia"].parameters
+    for axis, nominal in zip(("ix", "iy", "iz"), NOMINAL.body.inertia_kgm2, strict=True):
+        assert params[axis] == pytest.approx(1.14 * nominal, rel=0.04)
+
+
 def _slow_doublets(t: float) -> tuple[float, float, float]:
     """Hover at 0.5 m with 5 deg roll and pitch doublets of 1.5 s half period: speeds of
     about a metre per second, which a drag's time constant of a few seconds shapes."""
