@@ -104,6 +104,36 @@ def test_an_inertia_on_every_axis_is_read_with_the_yaw_rate_not_as_a_gyro_scale(
         assert params[axis] == pytest.approx(1.14 * nominal, rel=0.04)
 
 
+def _attitude_doublets(t: float) -> tuple[float, float, float]:
+    """The separating experiment's doublets (8 deg, 1.5 s half period, roll then pitch every
+    12 s), cut to a 35 s flight."""
+    if t < 2.0 or t >= 32.0:
+        return 0.0, 0.0, 0.0
+    t -= 2.0
+    if t < 3.0:
+        return 0.0, 0.0, 0.5
+    phase = (t % 6.0) / 1.5
+    value = math.radians(8.0) * (1.0 if phase < 1 else (-1.0 if phase < 2 else 0.0))
+    return (value, 0.0, 0.5) if int(t // 12.0) % 2 == 0 else (0.0, value, 0.5)
+
+
+def test_a_gyro_scale_keeps_its_preference_when_the_every_axis_inertia_is_refused(tmp_path):
+    # Set down facing east: the take-off turn reads the yaw gyro's scale, so the every-axis
+    # inertia (the round's best gain, 275) is refused as not physical. The roll and pitch
+    # inertia (224) and the gyro scale (223) are then tied, and the registry prefers the
+    # gyro scale; compared with the refused variant alone the preference lapsed, and the
+    # flight was named inertia, soft iron and a yaw torque.
+    path = tmp_path / "east.csv"
+    commands = commands_for(_attitude_doublets, 35.0)
+    effects = parse_effects(["gyro_scale:x=1.08,y=1.08,z=1.08"])
+    simulate(commands, 35.0, seed=40, effects=effects, heading_deg=90.0).write_recording(path)
+    result = core.analyze(path, closed_loop=False, set_down_heading_deg=90.0)
+    assert result.verdict == ["gyro_scale"]
+    for finding in result.findings:
+        for value in finding.parameters.values():
+            assert value == pytest.approx(1.0, abs=1e-9) or value == pytest.approx(1.08, abs=0.02)
+
+
 def _slow_doublets(t: float) -> tuple[float, float, float]:
     """Hover at 0.5 m with 5 deg roll and pitch doublets of 1.5 s half period: speeds of
     about a metre per second, which a drag's time constant of a few seconds shapes."""

@@ -410,19 +410,40 @@ def _shared_column_margin(
     return memo.get(pair, 0.0)
 
 
-def _prefer_listed_first(scored: list[Scored], memo: dict[tuple[str, str], float]) -> None:
+def _best_plausible(basis: Basis, scored: Sequence[Scored], effect: str) -> Scored | None:
+    """``effect``'s best-ranked variant above :data:`IC_MIN` whose fit is physical, or None.
+
+    The variant the round would accept of that effect: a variant refused as not physical
+    leaves its place to the next one of the same effect (an every-axis inertia at 2.1 times
+    nominal, then the roll and pitch inertia).
+    """
+    for s in scored:
+        if s.term.cand.effect != effect or s.ic_gain < IC_MIN:
+            continue
+        if not s.term.cand.implausible(basis, s.term.theta, s.beta, s.se):
+            return s
+    return None
+
+
+def _prefer_listed_first(
+    basis: Basis, scored: list[Scored], memo: dict[tuple[str, str], float]
+) -> None:
     """Move the leader of a registry preference pair ahead of the other on a tie.
 
     The listed leader, unless the pair's variants on a shared column separate them
-    (:func:`_shared_column_margin` beyond :data:`TIE_CHI2`): then the one they favour.
+    (:func:`_shared_column_margin` beyond :data:`TIE_CHI2`): then the one they favour. Each
+    effect is represented by its best physical variant (:func:`_best_plausible`): compared
+    with the other's top-ranked variant alone, a leader lost to the other's next variant
+    whenever the top one was refused as not physical. The leader goes ahead of every
+    variant of the other effect.
     """
     for first, second in preferences():
-        pos = {s.term.cand.effect: i for i, s in reversed(list(enumerate(scored)))}
-        if first not in pos or second not in pos:
+        a, b = (_best_plausible(basis, scored, e) for e in (first, second))
+        if a is None or b is None:
             continue
-        a, b = scored[pos[first]], scored[pos[second]]
         lead, other = (b, a) if _shared_column_margin(scored, b, a, memo) > TIE_CHI2 else (a, b)
-        i, j = (next(k for k, s in enumerate(scored) if s is x) for x in (lead, other))
+        i = next(k for k, s in enumerate(scored) if s is lead)
+        j = next(k for k, s in enumerate(scored) if s.term.cand.effect == other.term.cand.effect)
         if j < i and lead.chi2_gain >= other.chi2_gain - TIE_CHI2:
             scored.insert(j, scored.pop(i))
 
@@ -747,7 +768,7 @@ def forward_select(
             if progress:
                 progress(1)
         scored.sort(key=lambda s: -s.ic_gain)
-        _prefer_listed_first(scored, margins)
+        _prefer_listed_first(basis, scored, margins)
         rounds.append(scored)
         winner = None
         top: list[Scored] = []
