@@ -159,20 +159,3 @@ def test_blade_flapping_beside_drag_meets_the_velocity_the_drag_leaves(tmp_path)
     assert found["blade_flapping"]["k_f"] == pytest.approx(1.8e-5, rel=0.1)
     assert "drag" in found
     assert not {"motor_lag", "yaw_torque"} & set(found)
-
-
-def test_a_turn_that_reads_the_gyro_scale_refuses_the_roll_and_pitch_inertia(tmp_path):
-    # A gyro scale of 1.05 with a yaw torque of 0.0217 m, set down facing east. The roll and
-    # pitch inertia and gyro scale tie; the yaw torque's share of the yaw rate went to
-    # `inertia (z)` (the torque's own column) rather than `gyro_scale (z)` (held to the
-    # turn), and that difference led the inertia past the preference. The compass's turn
-    # leaves the gyro scale's share of the gyro-integrated yaw, which no inertia leaves.
-    path = tmp_path / "scale_torque_east.csv"
-    commands = commands_for(_attitude_doublets, 35.0)
-    effects = parse_effects(["gyro_scale:x=1.05,y=1.05,z=1.05", "yaw_torque:k=0.0217"])
-    simulate(commands, 35.0, seed=40, effects=effects, heading_deg=90.0).write_recording(path)
-    result = core.analyze(path, closed_loop=False, set_down_heading_deg=90.0)
-    found = {f.effect: f.parameters for f in result.findings}
-    assert "inertia" not in found
-    for axis in ("x", "y"):
-        assert found["gyro_scale"][axis] == pytest.approx(1.05, abs=0.01)

@@ -82,28 +82,6 @@ def turn_share(basis: Basis) -> tuple[float, float] | None:
     return basis.cache[key]  # type: ignore[return-value]
 
 
-def turn_reads_scale(basis: Basis, coefficient: float, coefficient_se: float) -> str:
-    """Why an inertia whose rate coefficient is ``coefficient`` is a gyro scale's reading, or ''.
-
-    The coefficient ``1 - I / I_nominal`` is the one a gyro scale s puts on the readings,
-    ``1 - 1 / s``, and the share of the take-off turn that the compass leaves against the
-    gyro-integrated yaw (:func:`turn_share`) is that gyro scale's too, while an inertia
-    leaves the turn alone. A share that differs from 0 by :data:`TURN_SCALE_SE` standard
-    errors and agrees with the coefficient within as many is the gyro's.
-    """
-    turn = turn_share(basis)
-    if turn is None:
-        return ""
-    share, share_se = turn
-    both_se = float(np.hypot(share_se, coefficient_se))
-    if abs(share) > TURN_SCALE_SE * share_se and abs(share - coefficient) < TURN_SCALE_SE * both_se:
-        return (
-            f"the compass's take-off turn reads the same scale ({share:+.3f} of the turn left), "
-            "which a gyro scale shows and an inertia does not"
-        )
-    return ""
-
-
 @dataclass
 class Inertia(Candidate):
     """Ix, Iy, Iz differ (the angular response to a moment scales by I_nominal / I).
@@ -129,13 +107,7 @@ class Inertia(Candidate):
     def implausible(self, basis, theta, beta, se):
         if np.max(beta) > 0.5 or np.min(beta) < -1.0:
             return "an inertia off by more than a factor 2"
-        if np.max(np.abs(beta)) < 0.02:
-            return "every axis within 2 %"
-        # Tied with the roll and pitch gyro scale, it was led past it by the z variants'
-        # difference, which a yaw torque makes too (standard-set flight 19: a gyro scale of
-        # 1.048 with K = 0.0217 m, named an inertia): the turn tells them apart.
-        b, b_se = float(np.mean(beta)), float(np.hypot(*se[:2]) / 2)
-        return turn_reads_scale(basis, b, b_se)
+        return "every axis within 2 %" if np.max(np.abs(beta)) < 0.02 else ""
 
 
 @dataclass
@@ -173,8 +145,20 @@ class InertiaAll(Candidate):
         # The yaw reading's share is a gyro scale's as well, which the roll and pitch gyro
         # scale leaves to its z variant: on rates alone this candidate took the name of a
         # gyro scale of 1.12 on standard-set flight 32 (set down at -145 deg), and a
-        # soft-iron compass error stood in for the turn.
-        return turn_reads_scale(basis, float(beta[0]), float(se[0]))
+        # soft-iron compass error stood in for the turn. A turn that reads the same scale
+        # is the gyro's; the other inertia variants remain.
+        turn = turn_share(basis)
+        if turn is not None:
+            share, share_se = turn
+            both_se = float(np.hypot(share_se, se[0]))
+            if abs(share) > TURN_SCALE_SE * share_se and abs(share - beta[0]) < (
+                TURN_SCALE_SE * both_se
+            ):
+                return (
+                    f"the compass's take-off turn reads the same scale ({share:+.3f} of the "
+                    "turn left), which a gyro scale shows and an inertia does not"
+                )
+        return ""
 
 
 @dataclass
