@@ -5,12 +5,16 @@ from what the accepted effects leave, and the floor a strong effect sets."""
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
+import numpy as np
 import pytest
 
-from quadgs.analyzer import core
-from quadgs.analyzer.fit import Stack
+from quadgs.analyzer import core, registry
+from quadgs.analyzer.effects import Candidate, Design, measured_rate_design
+from quadgs.analyzer.fit import Stack, prepare_channel
 from quadgs.analyzer.flight import load_flight
+from quadgs.analyzer.model import Basis
 from quadgs.analyzer.nominal import ThesisTwin
 from quadgs.analyzer.scenarios import commands_for
 from quadgs.analyzer.select import final_fit, fit_candidate
@@ -89,21 +93,6 @@ def test_the_held_out_improvement_of_flapping_is_its_coefficient_not_its_spline(
         assert flap.fit_after[axis] < flap.fit_before[axis] < 1.5 * flap.fit_after[axis], axis
 
 
-def test_an_inertia_on_every_axis_is_read_with_the_yaw_rate_not_as_a_gyro_scale(tmp_path):
-    # A larger airframe turns slower on every axis, the yaw too. Fitted on roll and pitch
-    # only, the inertia tied with a gyro scale, which the registry prefers, and read
-    # gyro_scale x, y = 0.87 with a yaw gyro scale of 0.70 for the yaw rate's share.
-    path = tmp_path / "inertia.csv"
-    _fly(path, "inertia:scale=1.14", "yaw_torque:k=0.021")
-    result = core.analyze(path, closed_loop=False)
-    found = {f.effect: f for f in result.findings}
-    assert "inertia" in found
-    assert set(found) <= {"inertia", "yaw_torque"}
-    params = found["inertia"].parameters
-    for axis, nominal in zip(("ix", "iy", "iz"), NOMINAL.body.inertia_kgm2, strict=True):
-        assert params[axis] == pytest.approx(1.14 * nominal, rel=0.04)
-
-
 def _attitude_doublets(t: float) -> tuple[float, float, float]:
     """The separating experiment's doublets (8 deg, 1.5 s half period, roll then pitch every
     12 s), cut to a 35 s flight."""
@@ -117,7 +106,29 @@ def _attitude_doublets(t: float) -> tuple[float, float, float]:
     return (value, 0.0, 0.5) if int(t // 12.0) % 2 == 0 else (0.0, value, 0.5)
 
 
-def test_a_gyro_scale_keeps_its_preference_when_the_every_axis_inertia_is_refused(tmp_path):
+@dataclass
+class _EveryAxisInertia(Candidate):
+    """One inertia scale on the roll, pitch and yaw readings, refused where the take-off
+    turn reads the same share (a gyro scale's mark): the variant tried on the standard set
+    (docs/analyzer.md), whose refusal let the roll and pitch inertia past the preference."""
+
+    def design(self, basis: Basis, theta: object) -> Design:
+        rates = measured_rate_design(basis, ("p", "q", "r"))
+        column = {name: v for part in rates.linear for name, v in part.items()}
+        return Design([column], None, rates.instruments)
+
+    def implausible(self, basis, theta, beta, se):
+        turn = basis.channels["heading_turn"]
+        prep = prepare_channel(turn)
+        x, y = prep.apply(basis.psi_gyro_deg[turn.rows]), prep.apply(turn.y)
+        share = float(x @ y / (x @ x))
+        share_se = float(np.sqrt(np.sum((y - share * x) ** 2) / (len(y) - 1) / (x @ x)))
+        if abs(share) > 3 * share_se and abs(share - beta[0]) < 3 * np.hypot(share_se, se[0]):
+            return "the take-off turn reads the same scale"
+        return ""
+
+
+def test_a_gyro_scale_keeps_its_preference_when_another_inertia_variant_is_refused(tmp_path):
     # Set down facing east: the take-off turn reads the yaw gyro's scale, so the every-axis
     # inertia (the round's best gain, 275) is refused as not physical. The roll and pitch
     # inertia (224) and the gyro scale (223) are then tied, and the registry prefers the
@@ -127,7 +138,9 @@ def test_a_gyro_scale_keeps_its_preference_when_the_every_axis_inertia_is_refuse
     commands = commands_for(_attitude_doublets, 35.0)
     effects = parse_effects(["gyro_scale:x=1.08,y=1.08,z=1.08"])
     simulate(commands, 35.0, seed=40, effects=effects, heading_deg=90.0).write_recording(path)
-    result = core.analyze(path, closed_loop=False, set_down_heading_deg=90.0)
+    every = _EveryAxisInertia("inertia", "all axes", ("ix", "iy", "iz"), "p", "tilt", "", "moment")
+    library = [every, *registry.library()]
+    result = core.analyze(path, closed_loop=False, set_down_heading_deg=90.0, candidates=library)
     assert result.verdict == ["gyro_scale"]
     for finding in result.findings:
         for value in finding.parameters.values():

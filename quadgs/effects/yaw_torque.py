@@ -61,11 +61,9 @@ def _candidates() -> list[Candidate]:
             YAW_HINT,
             "moment",
             shared_column=YAW_COLUMN,
-            # With a gyro scale error found on x and y, the yaw rate's scale is read as its z
-            # axis. An inertia leaves the yaw torque its own: fitted on every axis it has
-            # taken the yaw rate's share of its scale, and on x and y alone the yaw column
-            # goes to whichever of its z variant and the torque explains it better.
-            excluded_by=("gyro_scale",),
+            # With a gyro scale or inertia error found on x and y, the yaw rate's scale is
+            # read as that effect's z axis.
+            excluded_by=("gyro_scale", "inertia"),
         )
     ]
 
