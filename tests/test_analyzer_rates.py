@@ -5,12 +5,16 @@ from what the accepted effects leave, and the floor a strong effect sets."""
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
+import numpy as np
 import pytest
 
-from quadgs.analyzer import core
-from quadgs.analyzer.fit import Stack
+from quadgs.analyzer import core, registry
+from quadgs.analyzer.effects import Candidate, Design, measured_rate_design
+from quadgs.analyzer.fit import Stack, prepare_channel
 from quadgs.analyzer.flight import load_flight
+from quadgs.analyzer.model import Basis
 from quadgs.analyzer.nominal import ThesisTwin
 from quadgs.analyzer.scenarios import commands_for
 from quadgs.analyzer.select import final_fit, fit_candidate
@@ -87,6 +91,60 @@ def test_the_held_out_improvement_of_flapping_is_its_coefficient_not_its_spline(
     flap = next(f for f in result.findings if f.effect == "blade_flapping")
     for axis in ("p", "q"):
         assert flap.fit_after[axis] < flap.fit_before[axis] < 1.5 * flap.fit_after[axis], axis
+
+
+def _attitude_doublets(t: float) -> tuple[float, float, float]:
+    """The separating experiment's doublets (8 deg, 1.5 s half period, roll then pitch every
+    12 s), cut to a 35 s flight."""
+    if t < 2.0 or t >= 32.0:
+        return 0.0, 0.0, 0.0
+    t -= 2.0
+    if t < 3.0:
+        return 0.0, 0.0, 0.5
+    phase = (t % 6.0) / 1.5
+    value = math.radians(8.0) * (1.0 if phase < 1 else (-1.0 if phase < 2 else 0.0))
+    return (value, 0.0, 0.5) if int(t // 12.0) % 2 == 0 else (0.0, value, 0.5)
+
+
+@dataclass
+class _EveryAxisInertia(Candidate):
+    """One inertia scale on the roll, pitch and yaw readings, refused where the take-off
+    turn reads the same share (a gyro scale's mark): the variant tried on the standard set
+    (docs/analyzer.md), whose refusal let the roll and pitch inertia past the preference."""
+
+    def design(self, basis: Basis, theta: object) -> Design:
+        rates = measured_rate_design(basis, ("p", "q", "r"))
+        column = {name: v for part in rates.linear for name, v in part.items()}
+        return Design([column], None, rates.instruments)
+
+    def implausible(self, basis, theta, beta, se):
+        turn = basis.channels["heading_turn"]
+        prep = prepare_channel(turn)
+        x, y = prep.apply(basis.psi_gyro_deg[turn.rows]), prep.apply(turn.y)
+        share = float(x @ y / (x @ x))
+        share_se = float(np.sqrt(np.sum((y - share * x) ** 2) / (len(y) - 1) / (x @ x)))
+        if abs(share) > 3 * share_se and abs(share - beta[0]) < 3 * np.hypot(share_se, se[0]):
+            return "the take-off turn reads the same scale"
+        return ""
+
+
+def test_a_gyro_scale_keeps_its_preference_when_another_inertia_variant_is_refused(tmp_path):
+    # Set down facing east: the take-off turn reads the yaw gyro's scale, so the every-axis
+    # inertia (the round's best gain, 275) is refused as not physical. The roll and pitch
+    # inertia (224) and the gyro scale (223) are then tied, and the registry prefers the
+    # gyro scale; compared with the refused variant alone the preference lapsed, and the
+    # flight was named inertia, soft iron and a yaw torque.
+    path = tmp_path / "east.csv"
+    commands = commands_for(_attitude_doublets, 35.0)
+    effects = parse_effects(["gyro_scale:x=1.08,y=1.08,z=1.08"])
+    simulate(commands, 35.0, seed=40, effects=effects, heading_deg=90.0).write_recording(path)
+    every = _EveryAxisInertia("inertia", "all axes", ("ix", "iy", "iz"), "p", "tilt", "", "moment")
+    library = [every, *registry.library()]
+    result = core.analyze(path, closed_loop=False, set_down_heading_deg=90.0, candidates=library)
+    assert result.verdict == ["gyro_scale"]
+    for finding in result.findings:
+        for value in finding.parameters.values():
+            assert value == pytest.approx(1.0, abs=1e-9) or value == pytest.approx(1.08, abs=0.02)
 
 
 def _slow_doublets(t: float) -> tuple[float, float, float]:
