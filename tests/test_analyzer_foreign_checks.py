@@ -20,9 +20,11 @@ from quadgs.simulator.multirotor import (
 )
 
 CHECK = re.compile(
-    r"At 0-0.25 m the fit gives ([+-][0-9.]+) % and the log's own thrust per command "
-    r"([+-][0-9.]+) % against free air"
+    r"At [0-9.]+-[0-9.]+ m the fit gives ([+-][0-9.]+) % and the log's own thrust per "
+    r"command ([+-][0-9.]+) % against free air"
 )
+#: The simulated ground effect's a = k (R / 4)^2 [m^2] of the fixture's k = 3, R = 0.15 m.
+A_TRUE_M2 = 3.0 * (0.15 / 4) ** 2
 
 
 @pytest.fixture(scope="module")
@@ -46,3 +48,6 @@ def test_a_ground_effect_is_stated_beside_the_logs_own_lift_near_the_floor(low_f
     fitted, measured = float(said.group(1)), float(said.group(2))
     assert measured > 3.0  # the floor lifts in the log itself
     assert fitted == pytest.approx(measured, abs=3.0)
+    # Fitted on the flight alone: the last seconds, a few centimetres up with the motors
+    # near hover (on a real vehicle: on the floor under power), are not flight.
+    assert found[0].parameters["a_m2"] == pytest.approx(A_TRUE_M2, rel=0.1)

@@ -114,7 +114,9 @@ def test_the_px4_logs_unequally_loaded_motors_are_seen_but_not_called_a_fault():
     assert "the counter-clockwise rotors make 10.6 % less thrust" in balance
     assert "(the ESCs' speeds squared say 10.5 % less)" in balance and "a yaw trim" in balance
     escs = next(n for n in result.notes if n.startswith("The ESCs measured"))
-    assert "speed [2245, 2393, 2382, 2519] rpm (motor 4 +5.6 % over the mean)" in escs
+    # Over the located flight's airborne time (its README, from the whole log while airborne:
+    # 2247, 2388, 2386, 2518).
+    assert "speed [2247, 2385, 2388, 2519] rpm (motor 4 +5.6 % over the mean)" in escs
 
 
 @needs_reallogs

@@ -109,7 +109,7 @@ def test_vibration_and_clipping_from_vibe(tmp_path):
     assert "median 45" in vibration
     # When and which axis: VibeZ swings over 30 all the time it flies, 5 and 6 on x and y.
     assert "above 30 for " in vibration
-    assert "most on z (down): medians x 5, y 6, z 45.5 m/s^2" in vibration
+    assert "most on z (down): medians x 5, y 6, z 45.4 m/s^2" in vibration
     assert _line(shaky, "The accelerometer clipped").startswith("The accelerometer clipped 3 ")
 
 

@@ -61,10 +61,11 @@ def test_analyze_panel_verdict_for_an_imported_log(tmp_path):
     text = verdict_markdown(Snapshot(state="done", recording=str(path), result=data))
     assert "Verdict against the vehicle identified from the log" in text
     phases = data["diagnostics"]["import"]["phases"]
-    # The barometer counts as airborne 1 m above the floor (21.3 s descending); the take-off
-    # is traced back along the climb, which leaves the floor at 5 s.
+    # The barometer counts as airborne 1 m above the floor, and on down to 0.5 m while the
+    # motors run (22.7 s descending; it touches down at 24 s); the take-off is traced back
+    # along the climb, which leaves the floor at 5 s.
     assert 5.0 <= phases["takeoff_s"] < 6.0
-    assert phases["landing_s"] == pytest.approx(21.33, abs=0.2)
+    assert phases["landing_s"] == pytest.approx(22.67, abs=0.2)
     assert f"Take-off at {phases['takeoff_s']:.1f} s" in text
     # The page says the analysis's own verdict (this synthetic flight's motors share the work
     # unevenly, constant and noise-free, without rates: not enough for a finding).

@@ -249,3 +249,34 @@ def test_phases_follow_a_drifting_barometer():
     assert ph.ground_m == pytest.approx((0.0, -1.5), abs=0.05)
     assert ph.takeoff_s == pytest.approx(10.0, abs=0.3)  # the climb's start, not 1 m up
     assert ph.landing_s == pytest.approx(109.0, abs=0.3)
+
+
+def _position_flight(heights_m: list[float], command: list[float]) -> FlightTable:
+    """A made-up log with a position estimate (0.3 m margin) and a motor command, both
+    interpolated over the knots at 0, 5, 8, 20, 23, 33, 35 and 40 s."""
+    knots = [0, 5, 8, 20, 23, 33, 35, 40]
+    t = np.arange(0.0, 40.0, 0.02)
+    z = -np.interp(t, knots, heights_m)
+    u = np.interp(t, knots, command)
+    return FlightTable(
+        path="made-up",
+        kind="px4-ulog",
+        series={
+            "position_ned_m": Series(t, np.column_stack([0 * t, 0 * t, z]), "test"),
+            "motor_cmd": Series(t, np.column_stack([u] * 4), "test"),
+        },
+        vehicle=VehicleFacts(),
+        time_origin="0",
+    )
+
+
+def test_a_low_hover_before_the_landing_is_flight():
+    # Up to 2 m, down to a 10 s hover at 0.2 m (under the position estimate's 0.3 m
+    # margin), on the floor at 35 s with the motors still at hover for a second.
+    table = _position_flight([0, 0, 2, 2, 0.2, 0.2, 0, 0], [0, 0.5, 0.5, 0.5, 0.5, 0.5, 0.5, 0])
+    ph = locate_phases(table)
+    assert ph.landing_s == pytest.approx(33.5, abs=0.3)  # past 0.15 m until 33.5 s
+    # A research stack's motors commanded near hover on the floor after it touched down, 4 cm
+    # up by its estimate: not flight.
+    table = _position_flight([0, 0, 2, 2, 0.04, 0.04, 0.04, 0.04], [0, 0.5, 0.5, 0.5] + [0.48] * 4)
+    assert locate_phases(table).landing_s == pytest.approx(22.9, abs=0.3)

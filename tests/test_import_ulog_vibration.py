@@ -11,6 +11,7 @@ import numpy as np
 
 from quadgs.analyzer.identified_evidence import vibration_lines
 from quadgs.importers.detect import import_log
+from quadgs.importers.phases import Phases
 from quadgs.importers.ulog_encode import ULogWriter
 
 START_US = 1_000_000
@@ -50,7 +51,15 @@ def _write(path, kind: str, release: int | None = None):
     return path
 
 
-AIRBORNE = np.linspace(5.0, 9.9, 50)
+def _phases() -> Phases:
+    """The located flight the lines are read against: on the floor to 5 s, airborne after."""
+    t = np.arange(0.0, 10.05, 0.1)
+    return Phases(
+        "height_baro_m", t, np.where(t >= 5.0, 2.0, 0.0), t >= 5.0, 5.0, None, (), (), (0.0, 0.0)
+    )
+
+
+AIRBORNE = _phases()
 
 
 def test_the_estimators_metric_against_flight_reviews_levels(tmp_path):

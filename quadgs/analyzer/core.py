@@ -78,7 +78,7 @@ def _imported(
     ref_table = import_log(reference) if reference is not None else None
     log = locate_import(table)
     try:
-        basis = IdentifiedBasis(table, ref_table)
+        basis = IdentifiedBasis(table, ref_table, log.phases)
     except AnalysisError as exc:
         return unidentified(path, log, str(exc), report_dir)
     return basis.vehicle, basis, log
@@ -259,6 +259,12 @@ def analyze(
             ),
         ],
     )
+    if imported is not None:
+        # One airborne time: the located flight's, which its Flight line states; the
+        # analysed samples are a part of it, said as such.
+        lo, hi = imported.table.span_s
+        result.duration_s, result.airborne_s = hi - lo, imported.phases.airborne_s
+        result.analysed_s, result.analysed_words = basis.analysed_s, basis.analysed_words()
     sims = None
     if closed_loop and twin:
         from quadgs.analyzer.replay import closed_loop_replay

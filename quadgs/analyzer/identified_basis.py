@@ -53,6 +53,7 @@ from quadgs.analyzer.identified_evidence import (
     vibration_lines,
 )
 from quadgs.analyzer.model import Channel
+from quadgs.importers.phases import Phases, locate_phases
 from quadgs.importers.table import FlightTable
 
 #: Rate [Hz] of the thrust and horizontal channels (samples averaged in groups).
@@ -156,6 +157,10 @@ class IdentifiedBasis:
     reference : FlightTable, optional
         A flight of the same vehicle: the nominal thrust per command is its, and a mass
         change is tested against it.
+    phases : Phases, optional
+        The located flight (:func:`quadgs.importers.phases.locate_phases` of ``table``, made
+        here when not given): its airborne time is the one the notes state and read the
+        vibration and the ESCs over; the model is fitted to :attr:`analysed_s` of it.
 
     Raises
     ------
@@ -164,12 +169,18 @@ class IdentifiedBasis:
         airborne time).
     """
 
-    def __init__(self, table: FlightTable, reference: FlightTable | None = None) -> None:
+    def __init__(
+        self,
+        table: FlightTable,
+        reference: FlightTable | None = None,
+        phases: Phases | None = None,
+    ) -> None:
         self.table = table
         self.reference = reference
+        self.phases = locate_phases(table) if phases is None else phases
         #: Designs of candidates, as :func:`analyzer.select.build_term` keeps them.
         self.cache: dict[tuple, object] = {}
-        s = samples_of(table)
+        s = samples_of(table, self.phases)
         self.samples = s
         warnings = [*table.warnings]
         warnings.append(
@@ -189,9 +200,7 @@ class IdentifiedBasis:
         self.vehicle: IdentifiedVehicle = identify(
             s,
             geometry,
-            # Fewer seconds than the located flight's: the contact margins are left out.
-            f"this flight ({s.airborne.sum() * dt:.0f} s of airborne samples, "
-            f"{CONTACT_MARGIN_S:g} s clear of each take-off and touch-down)",
+            f"this flight's {s.airborne.sum() * dt:.0f} s of analysed samples",
         )
         self.reference_vehicle: IdentifiedVehicle | None = None
         if self.reference is not None:
@@ -472,6 +481,36 @@ class IdentifiedBasis:
             out["reference"] = self.reference_vehicle.describe()
         return out
 
+    @property
+    def analysed_s(self) -> float:
+        """Seconds [s] of samples the model is fitted to and judged on."""
+        return self.flight.airborne_s
+
+    def analysed_words(self) -> str:
+        """What makes a sample one of the analysed: why they are fewer seconds than the
+        located flight's airborne time."""
+        s = self.samples
+        parts = [
+            "motors running, clear of the floor",
+            f"{CONTACT_MARGIN_S:g} s from each take-off and touch-down",
+        ]
+        if "landed" in self.table:
+            parts.append("not landed by the stack's land detector")
+        if any("steps away from the range finder" in w for w in s.warnings):
+            parts.append("away from the barometer's steps")
+        if s.lost_control is not None:
+            parts.append(f"before control was lost at {s.lost_control[0]:.1f} s")
+        ph = self.phases
+        if ph.height_source and not ph.bounds_samples:
+            outside = s.airborne & ~ph.airborne_at(s.t_s)
+            seconds = float(outside.sum() * np.median(np.diff(s.t_s)))
+            if seconds >= 0.5:
+                parts.append(
+                    f"{seconds:.0f} s of them outside the located flight, whose "
+                    f"{ph.height_source} needs {ph.margin_m:g} m to count airborne"
+                )
+        return ", ".join(parts)
+
     def notes(self) -> list[str]:
         """Plain facts beside the findings: the nominal model, how the motors share the work,
         how the stack's own thrust command compares with the thrust the motion shows."""
@@ -501,14 +540,14 @@ class IdentifiedBasis:
         out += self._margin_notes()
         evidence = self.battery
         out += battery_lines(evidence, s.voltage_v is not None)
-        out += vibration_lines(table, s.t_s[air])
+        out += vibration_lines(table, self.phases)
         rpm = None
         if "motor_rpm" in table and air.any():
             speeds = np.asarray(table["motor_rpm"].between(s.t_s[air][0], s.t_s[air][-1]), float)
             rpm = np.nanmean(speeds, axis=0) if speeds.ndim == 2 and speeds.size else None
         tilt = float(np.mean(s.tilt_deg[air])) if air.any() else 0.0
         out += balance_lines(self.vehicle.geometry, self.lagged, air, rpm, tilt)
-        out += esc_lines(table, s.t_s[air])
+        out += esc_lines(table, self.phases)
         out += floor_lines(self.floor)
         if "thrust_cmd_n" in table and table.vehicle.mass_kg:
             cmd = np.interp(s.t_s, table["thrust_cmd_n"].t_s, table["thrust_cmd_n"].values)

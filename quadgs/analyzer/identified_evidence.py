@@ -28,6 +28,7 @@ from scipy.ndimage import uniform_filter1d
 from quadgs.analyzer.flight import runs
 from quadgs.analyzer.identified import Geometry, Samples
 from quadgs.analyzer.identified_effects import FORWARD_TILT_DEG
+from quadgs.importers.phases import Phases
 from quadgs.importers.table import FlightTable
 
 #: Width [s] of the moving mean removed before the voltage is regressed on the current.
@@ -292,20 +293,25 @@ PX4_DELTA_VELOCITY_VIBE = VibrationGuide(
 AXES = ("x (forward)", "y (right)", "z (down)")
 
 
-def _when_above(s_t: np.ndarray, values: np.ndarray, limit: float, span_s: float) -> str:
-    """When ``values`` sampled at ``s_t`` [s] were above ``limit``: their seconds of the
-    ``span_s`` [s] airborne, the longest run and the highest value's time."""
-    dt = np.diff(s_t, append=s_t[-1])
-    over = values > limit
-    peak = int(np.argmax(values))
+def _when_above(s_t: np.ndarray, values: np.ndarray, phases: Phases, limit: float) -> str:
+    """When ``values`` sampled at ``s_t`` [s] were above ``limit`` while airborne: their
+    seconds of the flight's airborne time, the longest run and the highest value's time."""
+    # A sample stands for the airborne time to the next one: a sparse channel's gaps are
+    # counted in the air, a touch-down between two of its samples is not.
+    until = phases.airborne_until(s_t)
+    dt = np.diff(until, append=phases.airborne_until(np.array([s_t[-1] + 1e-9]))[0])
+    in_air = phases.airborne_at(s_t)
+    over = (values > limit) & in_air
+    peak = int(np.argmax(np.where(in_air, values, -np.inf)))
     highest = f"the highest, {values[peak]:.3g}, at {s_t[peak]:.1f} s"
     if not over.any():
         return f"never above {limit:g} while airborne ({highest})"
-    spans = [(s_t[a], s_t[b - 1] + dt[b - 1]) for a, b in runs(over)]
+    ends = np.append(s_t[1:], s_t[-1])
+    spans = [(s_t[a], ends[b - 1]) for a, b in runs(over)]
     a, b = max(spans, key=lambda r: r[1] - r[0])
     return (
-        f"above {limit:g} for {float(np.sum(dt[over])):.0f} s of the {span_s:.0f} s airborne "
-        f"(longest {a:.1f}-{b:.1f} s; {highest})"
+        f"above {limit:g} for {float(np.sum(dt[over])):.0f} s of the {phases.airborne_s:.0f} s "
+        f"airborne (longest {a:.1f}-{b:.1f} s; {highest})"
     )
 
 
@@ -324,12 +330,12 @@ def _guide(table: FlightTable, channel: str, source: str) -> VibrationGuide | No
     return None
 
 
-def _axis_words(table: FlightTable, lo: float, hi: float) -> str:
+def _axis_words(table: FlightTable, phases: Phases) -> str:
     """Which body axis vibrates most, from the per-axis spread, or that the log cannot say."""
     if "accel_spread_mps2" not in table:
         return "the metric is one number for the three axes, and the log has no per-axis spread"
     s = table["accel_spread_mps2"]
-    per = np.asarray(s.between(lo, hi), float)
+    per = np.asarray(s.values, float)[phases.airborne_at(s.t_s)]
     per = per[np.isfinite(per).all(axis=1)] if per.ndim == 2 else per[:0]
     if not len(per):
         return "the log's per-axis spread has no airborne samples"
@@ -339,14 +345,14 @@ def _axis_words(table: FlightTable, lo: float, hi: float) -> str:
     return f"most on {AXES[k]}: medians {listed} m/s^2 ({s.source})"
 
 
-def vibration_lines(table: FlightTable, airborne_t_s: np.ndarray) -> list[str]:
-    """The vibration levels and clipping over the airborne samples' times, each against its
-    flight stack's own published levels where it has any (named with their source), with
-    when it was above them and, where the log has a per-axis spread, which axis."""
-    out = []
-    if airborne_t_s.size == 0:
+def vibration_lines(table: FlightTable, phases: Phases) -> list[str]:
+    """The vibration levels and clipping while airborne (the located flight's
+    :meth:`~quadgs.importers.phases.Phases.airborne_at`), each against its flight stack's own
+    published levels where it has any (named with their source), with when it was above
+    them and, where the log has a per-axis spread, which axis."""
+    out: list[str] = []
+    if not phases.airborne.any():
         return out
-    lo, hi = float(airborne_t_s[0]), float(airborne_t_s[-1])
     metrics = (
         ("vibration_mps2", "Vibration", "m/s^2"),
         (
@@ -360,10 +366,12 @@ def vibration_lines(table: FlightTable, airborne_t_s: np.ndarray) -> list[str]:
         if channel not in table:
             continue
         s = table[channel]
-        inside = (s.t_s >= lo) & (s.t_s <= hi) & np.isfinite(np.asarray(s.values, float))
-        if not inside.any():
+        finite = np.isfinite(np.asarray(s.values, float))
+        t_ok, all_vib = s.t_s[finite], np.asarray(s.values, float)[finite]
+        in_air = phases.airborne_at(t_ok)
+        if not in_air.any():
             continue
-        t_in, vib = s.t_s[inside], np.asarray(s.values, float)[inside]
+        vib = all_vib[in_air]
         median, top = float(np.median(vib)), float(np.percentile(vib, 99))
         text = (
             f"{what} (from {s.source}): median {median:.3g} {unit}, {top:.3g} at the 99th "
@@ -373,20 +381,21 @@ def vibration_lines(table: FlightTable, airborne_t_s: np.ndarray) -> list[str]:
         if guide is not None:
             text += (
                 f"; {guide.source}: {guide.bands()} {unit}; the median is {guide.band(median)}, "
-                + _when_above(t_in, vib, guide.levels[0], hi - lo)
+                + _when_above(t_ok, all_vib, phases, guide.levels[0])
             )
         if not axis_said:
-            text += "; " + _axis_words(table, lo, hi)
+            text += "; " + _axis_words(table, phases)
             axis_said = True
         out.append(text + ".")
     if "accel_clip" in table:
         s = table["accel_clip"]
         counts = np.asarray(s.values, float)
-        inside = (s.t_s >= lo) & (s.t_s <= hi)
+        inside = phases.airborne_at(s.t_s)
         if inside.any():
-            before = counts[s.t_s < lo]
-            start = float(before[-1]) if before.size else float(counts[inside][0])
-            clipped = int(np.nanmax(counts[inside]) - start)
+            # A running count: what it gained over each airborne stretch, from the count
+            # last logged before it.
+            rise = np.diff(counts, prepend=counts[0])
+            clipped = int(np.nansum(np.maximum(rise, 0.0)[inside]))
             out.append(
                 f"The accelerometer clipped {clipped} times while airborne (from {s.source})"
                 + (
@@ -403,7 +412,7 @@ def vibration_lines(table: FlightTable, airborne_t_s: np.ndarray) -> list[str]:
     ):
         if channel in table:
             s = table[channel]
-            vib = np.asarray(s.between(lo, hi), float)
+            vib = np.asarray(s.values, float)[phases.airborne_at(s.t_s)]
             vib = vib[np.isfinite(vib)]
             if vib.size:
                 levels.append(
@@ -530,11 +539,9 @@ def balance_lines(
     return [text + "."]
 
 
-def esc_lines(table: FlightTable, airborne_t_s: np.ndarray) -> list[str]:
-    """Each ESC's mean speed and current while airborne, where the log has them."""
-    if airborne_t_s.size == 0:
-        return []
-    lo, hi = float(airborne_t_s[0]), float(airborne_t_s[-1])
+def esc_lines(table: FlightTable, phases: Phases) -> list[str]:
+    """Each ESC's mean speed and current while airborne (the located flight's), where the
+    log has them."""
     parts = []
     for name, label, unit, fmt in (
         ("motor_rpm", "speed", "rpm", "{:.0f}"),
@@ -542,7 +549,8 @@ def esc_lines(table: FlightTable, airborne_t_s: np.ndarray) -> list[str]:
     ):
         if name not in table:
             continue
-        values = np.asarray(table[name].between(lo, hi), float)
+        s = table[name]
+        values = np.asarray(s.values, float)[phases.airborne_at(s.t_s)]
         if values.ndim != 2 or not np.isfinite(values).any():
             continue
         mean = np.nanmean(values, axis=0)

@@ -69,6 +69,11 @@ class AnalysisResult:
     ----------
     recording : str
         The recording's file name.
+    duration_s, airborne_s : float
+        The recording's length and its time in the air [s]; for a log of another flight
+        stack both are the located flight's (:mod:`quadgs.analyzer.foreign`: its span, and
+        the time its height is past the source's margin), the one airborne time every line
+        of the summary uses.
     mismatches : list of dict
         Channel, time window [s], regime and size of each significant disagreement with the
         nominal model.
@@ -106,6 +111,11 @@ class AnalysisResult:
     #: Why no nominal model could be had (a log too short or too still to identify its
     #: vehicle from): then nothing was compared and there is no verdict. "" otherwise.
     no_model_reason: str = ""
+    #: For a log of another flight stack, the seconds of samples the identified model was
+    #: fitted to and judged on, and what left the rest out: a part of the airborne time
+    #: (``airborne_s``, the located flight's), never called airborne itself.
+    analysed_s: float | None = None
+    analysed_words: str = ""
 
     @property
     def verdict(self) -> list[str]:
@@ -134,6 +144,7 @@ class AnalysisResult:
             "warnings": self.read_warnings,
             "report_files": self.report_files,
             **({"no_model_reason": self.no_model_reason} if self.no_model_reason else {}),
+            **({"analysed_s": round(self.analysed_s, 2)} if self.analysed_s is not None else {}),
         }
 
     def write_json(
@@ -146,8 +157,11 @@ class AnalysisResult:
 
     def summary(self) -> str:
         """Plain-language summary: one paragraph per finding, then what remains."""
+        head = f"{self.recording}: {self.airborne_s:.0f} s airborne of {self.duration_s:.0f} s"
+        if self.analysed_s is not None:
+            head += f"; {self.analysed_s:.0f} s of samples analysed ({self.analysed_words})"
         lines = [
-            f"{self.recording}: {self.airborne_s:.0f} s airborne of {self.duration_s:.0f} s.",
+            head + ".",
             *self.context,
             *(f"Note: {w}" for w in self.read_warnings),
         ]

@@ -30,6 +30,10 @@ HEIGHT_SOURCES: tuple[tuple[str, float, float], ...] = (
 MIN_COVER = 0.95
 #: Shortest hover [s] worth naming.
 MIN_HOVER_S = 3.0
+#: Largest margin [m] of a height fine enough to bound the identified model's samples (not a
+#: barometer's 1 m: a hover at 0.4 m on a clean barometer is flown, but where prop wash
+#: lifts it on the floor the two read alike, so the located flight cannot count it).
+FINE_MARGIN_M = 0.3
 #: Vertical speed [m/s] below which the vehicle is holding height.
 HOVER_VZ_MPS = 0.25
 #: Horizontal speed [m/s] below which the vehicle is holding position.
@@ -43,6 +47,11 @@ SMOOTH_S = 1.0
 #: Share of the airborne margin at which a take-off or a landing is placed, once the margin
 #: has shown the vehicle in the air.
 EDGE_SHARE = 0.25
+#: Share of the airborne margin that a powered run stays airborne above until it lands: a
+#: hover at 0.25 m on a position estimate (0.3 m margin) or at 0.8 m on a barometer (1 m) is
+#: flown, while a research stack's motors, commanded near hover on the floor after touching
+#: down, leave its motion capture a few centimetres up, not half its 0.15 m.
+LOW_HOVER_SHARE = 0.5
 #: Vertical speed [m/s] of a climb that a take-off is traced back along (a height that sits
 #: a few centimetres off the floor while the motors spool up does not rise).
 CLIMB_MPS = 0.1
@@ -108,6 +117,9 @@ class Phases:
         heights there are and how little of the flight they cover.
     height_note : str
         What was done to the height before use (a barometer's drift taken off), or ``""``.
+    margin_m : float
+        The height [m] above the ground past which the source counts as airborne (see
+        :data:`HEIGHT_SOURCES`); 0 without a height.
     """
 
     height_source: str
@@ -121,6 +133,13 @@ class Phases:
     ground_m: tuple[float, float]
     no_height_reason: str = ""
     height_note: str = ""
+    margin_m: float = 0.0
+
+    @property
+    def bounds_samples(self) -> bool:
+        """Whether the height is fine enough (:data:`FINE_MARGIN_M`) that a sample it does
+        not count airborne is not flight."""
+        return bool(self.height_source) and self.margin_m <= FINE_MARGIN_M
 
     @property
     def airborne_s(self) -> float:
@@ -129,6 +148,38 @@ class Phases:
             return 0.0
         step = np.diff(self.t_s, append=self.t_s[-1])
         return float(np.sum(step[self.airborne]))
+
+    def airborne_at(self, t_s: np.ndarray) -> np.ndarray:
+        """Whether the vehicle is in the air at each of ``t_s`` [s], by the height sample at
+        or last before it (the first one before the height starts): the one airborne
+        definition every other channel is read against. All False without a height.
+
+        Parameters
+        ----------
+        t_s : numpy.ndarray
+            Times [s] on the log's clock.
+
+        Returns
+        -------
+        numpy.ndarray
+            bool, one per time.
+        """
+        t_s = np.asarray(t_s, float)
+        if not len(self.t_s):
+            return np.zeros(t_s.shape, bool)
+        k = np.clip(np.searchsorted(self.t_s, t_s, side="right") - 1, 0, len(self.t_s) - 1)
+        return self.airborne[k]
+
+    def airborne_until(self, t_s: np.ndarray) -> np.ndarray:
+        """Seconds [s] in the air from the start of the log up to each of ``t_s`` [s]: the
+        difference of two is the airborne time between them (of the same definition as
+        :attr:`airborne_s`, whatever gap a sparse channel leaves between its samples)."""
+        t_s = np.asarray(t_s, float)
+        if len(self.t_s) < 2:
+            return np.zeros(t_s.shape)
+        step = np.diff(self.t_s)
+        done = np.concatenate([[0.0], np.cumsum(np.where(self.airborne[:-1], step, 0.0))])
+        return np.interp(t_s, self.t_s, done)
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -408,6 +459,8 @@ def locate_phases(table: FlightTable) -> Phases:
     powered = None if command is None else np.interp(t, *command) > REST_COMMAND
     climbing = _rate(t, height, SMOOTH_S) > CLIMB_MPS
     airborne = _widen(airborne, (smooth > EDGE_SHARE * margin) & climbing, powered)
+    if powered is not None:
+        airborne = _extend(airborne, (smooth > LOW_HOVER_SHARE * margin) & powered)
     readings = range_in_range(table, with_floor=True) if drift_note else None
     if readings is not None:
         # Off the floor wherever the range finder reads in its range: a barometer's noise
@@ -456,6 +509,7 @@ def locate_phases(table: FlightTable) -> Phases:
         hovers=_windows(t, still),
         ground_m=(float(ground[0]), float(ground[-1])),
         height_note=drift_note,
+        margin_m=margin,
     )
 
 
@@ -472,6 +526,21 @@ def _widen(airborne: np.ndarray, off_floor: np.ndarray, powered: np.ndarray | No
         while a > 0 and ok[a - 1] and not out[a - 1]:
             a -= 1
             out[a] = True
+    return out
+
+
+def _extend(airborne: np.ndarray, held: np.ndarray) -> np.ndarray:
+    """Each airborne run stretched on over the samples after it that are ``held`` (powered,
+    past a lower line): a low hover before a landing is still flight. Not back before a
+    take-off: a position estimate creeps up centimetres while the motors spool up on the
+    floor (PX4's events sample rose from 0.13 to 0.18 m before it left the floor at 19.1 s)
+    and prop wash can lift a barometer there, while the climb that leaves the floor is
+    traced by :func:`_widen`."""
+    out = airborne.copy()
+    for _, b in _runs(airborne):
+        while b < len(out) and held[b] and not out[b]:
+            out[b] = True
+            b += 1
     return out
 
 

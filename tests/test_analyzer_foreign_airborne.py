@@ -1,0 +1,61 @@
+"""One airborne time for a log of another flight stack: the located flight's (its height past
+the source's margin, the Flight line's), stated in the summary's head, in the JSON, and in
+every line that reads a channel "while airborne"; the identified model's samples are a part
+of it and are called analysed, with what left the rest out. Before, PX4's esc_status log said
+"34 s airborne of 40 s" in its head (the analysed samples) and "37 s airborne" in its Flight
+line, and its vibration line "of the 36 s airborne" (the analysed samples' first to last)."""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+from import_support import write_bin_flight
+from reallogs_support import needs_reallogs, reallog
+
+from quadgs.analyzer.core import analyze
+
+HEAD = re.compile(r"^\S+: (\d+) s airborne of (\d+) s; (\d+) s of samples analysed \((.+)\)\.$")
+#: Every airborne total a line states: "37 s airborne" and "of the 37 s airborne".
+TOTALS = re.compile(r"(?:of the |, )(\d+) s airborne")
+
+
+def _check_one_airborne_time(result) -> tuple[int, int, str]:
+    lines = result.summary().splitlines()
+    head = HEAD.match(lines[0])
+    assert head, lines[0]
+    airborne, analysed = int(head.group(1)), int(head.group(3))
+    flight = next(x for x in lines if x.startswith("Flight (from"))
+    assert f", {airborne} s airborne." in flight, (lines[0], flight)
+    stated = {int(n) for line in lines for n in TOTALS.findall(line)}
+    assert stated == {airborne}, [x for x in lines if "airborne" in x]
+    data = result.to_json()
+    phases = data["diagnostics"]["import"]["phases"]
+    assert data["airborne_s"] == pytest.approx(phases["airborne_s"], abs=0.01)
+    if "outside the located flight" not in lines[0]:
+        assert data["analysed_s"] <= data["airborne_s"]
+    assert f"this flight's {analysed} s of analysed samples" in result.summary()
+    assert "of airborne samples" not in result.summary()
+    return airborne, analysed, head.group(4)
+
+
+def test_a_dataflash_flight_states_one_airborne_time(tmp_path):
+    result = analyze(write_bin_flight(tmp_path / "hover.bin"), closed_loop=False)
+    airborne, _, why = _check_one_airborne_time(result)
+    # Flown 5-24 s; by the barometer's margin (1 m up, 0.5 m down, the climb traced back)
+    # 5.5-22.7 s. The samples analysed reach lower, which the head says with their seconds.
+    assert 15 <= airborne <= 18 and "0.5 s from each take-off and touch-down" in why
+    assert re.search(
+        r"\d+ s of them outside the located flight, whose height_baro_m needs 1 m", why
+    )
+
+
+@needs_reallogs
+def test_px4s_esc_status_log_states_one_airborne_time():
+    result = analyze(reallog("px4/esc_status_log.ulg"), closed_loop=False)
+    airborne, analysed, why = _check_one_airborne_time(result)
+    # In the air when the log starts (t = 4.0 s), landed at about 41 s (its README: 42 s).
+    assert airborne == 37 and analysed == 34
+    assert "not landed by the stack's land detector" in why
+    vibration = next(x for x in result.summary().splitlines() if "vibe[2]" in x)
+    assert "of the 37 s airborne" in vibration
