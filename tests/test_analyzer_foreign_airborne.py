@@ -1,9 +1,10 @@
 """One airborne time for a log of another flight stack: the located flight's (its height past
 the source's margin, the Flight line's), stated in the summary's head, in the JSON, and in
-every line that reads a channel "while airborne"; the identified model's samples are a part
-of it and are called analysed, with what left the rest out. Before, PX4's esc_status log said
-"34 s airborne of 40 s" in its head (the analysed samples) and "37 s airborne" in its Flight
-line, and its vibration line "of the 36 s airborne" (the analysed samples' first to last)."""
+every line that reads a channel "while airborne"; the identified model's samples are called
+analysed, with what makes one and their seconds outside the located flight. Before, PX4's
+esc_status log said "34 s airborne of 40 s" in its head (the analysed samples) and "37 s
+airborne" in its Flight line, and its vibration line "of the 36 s airborne" (the analysed
+samples' first to last)."""
 
 from __future__ import annotations
 
@@ -46,7 +47,7 @@ def test_a_dataflash_flight_states_one_airborne_time(tmp_path):
     # 5.5-22.7 s. The samples analysed reach lower, which the head says with their seconds.
     assert 15 <= airborne <= 18 and "0.5 s from each take-off and touch-down" in why
     assert re.search(
-        r"\d+ s of them outside the located flight, whose height_baro_m needs 1 m", why
+        r"\d+ s of them outside the located flight, lower than the 1 m of height_baro_m", why
     )
 
 

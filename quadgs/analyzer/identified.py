@@ -23,11 +23,9 @@ from quadgs.analyzer.errors import AnalysisError
 from quadgs.importers.phases import (
     BARO_STEP_M,
     REST_COMMAND,
-    Phases,
     baro_disturbed,
     baro_height,
     height_order,
-    locate_phases,
     untrusted_range_finder,
 )
 from quadgs.importers.table import CHANNEL_SPECS, FlightTable
@@ -241,18 +239,13 @@ def _rates_from_attitude(t_s: np.ndarray, euler_rad: np.ndarray) -> np.ndarray:
     return np.column_stack([p, q, r])
 
 
-def samples_of(table: FlightTable, phases: Phases | None = None) -> Samples:
+def samples_of(table: FlightTable) -> Samples:
     """Put an imported flight on the motor command's time base and derive what the analysis
     needs.
 
     Parameters
     ----------
     table : FlightTable
-    phases : Phases, optional
-        The located flight (:func:`quadgs.importers.phases.locate_phases`, made here when
-        not given): on a height fine enough to say (``phases.bounds_samples``), a sample is
-        analysed only where it is airborne, so the analysed time is a part of the airborne
-        time the summary states.
 
     Returns
     -------
@@ -398,9 +391,6 @@ def samples_of(table: FlightTable, phases: Phases | None = None) -> Samples:
             "the log has no battery voltage: battery sag is tested against the energy drawn"
         )
     airborne = on & np.isfinite(thrust) & ~baro_steps
-    phases = locate_phases(table) if phases is None else phases
-    if phases.bounds_samples:
-        airborne &= phases.airborne_at(t)
     landed = _on(table, "landed", t)
     if landed is not None:
         airborne &= ~(landed > 0.5)

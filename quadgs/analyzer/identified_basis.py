@@ -28,6 +28,7 @@ from scipy.ndimage import uniform_filter1d
 
 from quadgs.analyzer.flight import REGIMES
 from quadgs.analyzer.identified import (
+    AIRBORNE_ABOVE_M,
     CONTACT_MARGIN_S,
     LOST_CONTROL_DEG,
     IdentifiedVehicle,
@@ -160,7 +161,8 @@ class IdentifiedBasis:
     phases : Phases, optional
         The located flight (:func:`quadgs.importers.phases.locate_phases` of ``table``, made
         here when not given): its airborne time is the one the notes state and read the
-        vibration and the ESCs over; the model is fitted to :attr:`analysed_s` of it.
+        vibration and the ESCs over; the model is fitted to the analysed samples
+        (:attr:`analysed_s`, :meth:`analysed_words` says how they differ from it).
 
     Raises
     ------
@@ -180,7 +182,7 @@ class IdentifiedBasis:
         self.phases = locate_phases(table) if phases is None else phases
         #: Designs of candidates, as :func:`analyzer.select.build_term` keeps them.
         self.cache: dict[tuple, object] = {}
-        s = samples_of(table, self.phases)
+        s = samples_of(table)
         self.samples = s
         warnings = [*table.warnings]
         warnings.append(
@@ -490,10 +492,10 @@ class IdentifiedBasis:
         """What makes a sample one of the analysed: why they are fewer seconds than the
         located flight's airborne time."""
         s = self.samples
-        parts = [
-            "motors running, clear of the floor",
-            f"{CONTACT_MARGIN_S:g} s from each take-off and touch-down",
-        ]
+        parts = ["motors above rest"]
+        if np.isfinite(s.height_m).any():
+            parts.append(f"{100 * AIRBORNE_ABOVE_M:.0f} cm over the height's resting level")
+        parts.append(f"{CONTACT_MARGIN_S:g} s from each take-off and touch-down")
         if "landed" in self.table:
             parts.append("not landed by the stack's land detector")
         if any("steps away from the range finder" in w for w in s.warnings):
@@ -501,13 +503,16 @@ class IdentifiedBasis:
         if s.lost_control is not None:
             parts.append(f"before control was lost at {s.lost_control[0]:.1f} s")
         ph = self.phases
-        if ph.height_source and not ph.bounds_samples:
+        if ph.height_source:
+            # The samples' own line (motors above rest, the height 8 cm over its resting
+            # level) reaches lower than the located flight's margin: a low hover a
+            # barometer cannot see, or a landing whose last centimetres the motors hold.
             outside = s.airborne & ~ph.airborne_at(s.t_s)
             seconds = float(outside.sum() * np.median(np.diff(s.t_s)))
             if seconds >= 0.5:
                 parts.append(
-                    f"{seconds:.0f} s of them outside the located flight, whose "
-                    f"{ph.height_source} needs {ph.margin_m:g} m to count airborne"
+                    f"{seconds:.0f} s of them outside the located flight, lower than the "
+                    f"{ph.margin_m:g} m of {ph.height_source} it needs to count airborne"
                 )
         return ", ".join(parts)
 

@@ -30,10 +30,6 @@ HEIGHT_SOURCES: tuple[tuple[str, float, float], ...] = (
 MIN_COVER = 0.95
 #: Shortest hover [s] worth naming.
 MIN_HOVER_S = 3.0
-#: Largest margin [m] of a height fine enough to bound the identified model's samples (not a
-#: barometer's 1 m: a hover at 0.4 m on a clean barometer is flown, but where prop wash
-#: lifts it on the floor the two read alike, so the located flight cannot count it).
-FINE_MARGIN_M = 0.3
 #: Vertical speed [m/s] below which the vehicle is holding height.
 HOVER_VZ_MPS = 0.25
 #: Horizontal speed [m/s] below which the vehicle is holding position.
@@ -134,12 +130,6 @@ class Phases:
     no_height_reason: str = ""
     height_note: str = ""
     margin_m: float = 0.0
-
-    @property
-    def bounds_samples(self) -> bool:
-        """Whether the height is fine enough (:data:`FINE_MARGIN_M`) that a sample it does
-        not count airborne is not flight."""
-        return bool(self.height_source) and self.margin_m <= FINE_MARGIN_M
 
     @property
     def airborne_s(self) -> float:
