@@ -60,3 +60,5 @@ def test_px4s_esc_status_log_states_one_airborne_time():
     assert "not landed by the stack's land detector" in why
     vibration = next(x for x in result.summary().splitlines() if "vibe[2]" in x)
     assert "of the 37 s airborne" in vibration
+    # Its moment channels are per block, not windowed: the windows are named.
+    assert "No 1 s window of thrust, fx, fy differs significantly" in result.summary()

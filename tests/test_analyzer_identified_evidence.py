@@ -79,6 +79,8 @@ def test_resistance_and_thrust_per_command_as_the_pack_drains(tmp_path):
     # Means of the first and last fifth of a linear loss of 12 %: about 2/3 of it apart.
     assert 6.0 < fell < 11.0
     assert "but" not in trend  # the same hover throughout: no caveat
+    # Its fifths are of the analysed samples, not of the airborne time the head states.
+    assert "from the first to the last fifth of the analysed time" in trend
     assert "battery.png" in result.report_files
     assert (tmp_path / "report" / "battery.png").stat().st_size > 10_000
 
@@ -120,6 +122,8 @@ def test_the_thrust_centre_and_a_yaw_trim_from_the_shares(tmp_path):
     line = _line(yaw, "From the motors' shares")
     assert "0.0 % of the arm behind and 0.0 % left" in line or "0.0 % of the arm ahead" in line
     assert "counter-clockwise rotors make 9.3 % less thrust" in line and "a yaw trim" in line
+    # The shares cannot tell a trim from one weak motor of the harder-working direction.
+    assert "or a weak clockwise motor (a weak_motor finding names it" in line
     # The front pair 5 % harder: the centre of mass 3.4 % of the arm ahead, no yaw trim.
     front = _line(
         analyze(_write(tmp_path / "nose.bin", spread=(1.05, 1.0, 1.05, 1.0))).notes,

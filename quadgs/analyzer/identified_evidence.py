@@ -11,7 +11,7 @@ and each is left out when the log cannot show it.
   ``sum(u_lag^2)`` in 10 s bins of airborne flight. The mean of the specific thrust over a
   bin depends only on the vertical speed at its ends, so it stays exact where the specific
   thrust comes from a noisy height differentiated twice. Compared between the first and the
-  last fifth of the airborne time, beside the voltage under load and what ``(V/V_0)^2``
+  last fifth of the analysed time, beside the voltage under load and what ``(V/V_0)^2``
   predicts.
 - Vibration: the accelerometer's vibration level and its clipping, where the log has them.
 """
@@ -207,7 +207,7 @@ def battery_lines(ev: BatteryEvidence, has_voltage: bool) -> list[str]:
     change = 100 * (g1 / g0 - 1)
     text = (
         f"Thrust per command {'fell' if change < 0 else 'rose'} {abs(change):.1f} % from the "
-        f"first to the last fifth of the airborne time ({g0:.3g} to {g1:.3g} m/s^2 per unit of "
+        f"first to the last fifth of the analysed time ({g0:.3g} to {g1:.3g} m/s^2 per unit of "
         f"sum(u^2), {BIN_S:g} s means)"
     )
     if has_voltage and np.isfinite(ev.bin_v).all():
@@ -532,9 +532,12 @@ def balance_lines(
             "the rotors' own aerodynamics shift the thrust centre too"
         )
     if abs(yaw) > TRIM_SHARE:
+        harder = "counter-clockwise" if yaw > 0 else "clockwise"
+        # The shares alone cannot tell a trim from one weak motor: both load a direction.
         text += (
             ": a yaw trim (motors mounted a little tilted, or a frame or payload that yaws "
-            "the vehicle), which the controller holds by loading one spin direction"
+            "the vehicle), which the controller holds by loading one spin direction, or a "
+            f"weak {harder} motor (a weak_motor finding names it where the log shows one)"
         )
     return [text + "."]
 

@@ -185,7 +185,11 @@ class AnalysisResult:
                 + (f"; and {more} more windows." if more > 0 else ".")
             )
         else:
-            lines.append(f"No time window differs significantly from {model}.")
+            windowed = getattr(self.nominal, "main_channels", ())
+            # The identified model's moment channels are per block, not windowed: a finding
+            # can still show there.
+            which = f"1 s window of {', '.join(windowed)}" if model != "the nominal model" else ""
+            lines.append(f"No {which or 'time window'} differs significantly from {model}.")
         if not self.findings:
             lines.append(
                 f"Verdict: nothing significant is missing from {model}"
