@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 
+import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 from reallogs_support import needs_reallogs, reallog
@@ -54,6 +55,11 @@ def test_a_concealed_weak_motor_is_named_in_the_logs_numbering(tmp_path):
     files = set(result.report_files)
     assert {"flight.png", "residual_vs_time.png", "evidence1_weak_motor_moment_roll.png"} <= files
     assert all((tmp_path / "report" / f).stat().st_size > 10_000 for f in files)
+    # Its title is read whole: no ink at the image's left or right edge in the title band
+    # (on one line it ran off both sides of the one-panel figure).
+    image = plt.imread(tmp_path / "report" / "evidence1_weak_motor_moment_roll.png")
+    band = image[: image.shape[0] // 8, :, :3].mean(axis=2)
+    assert (band < 0.5).any() and not (band[:, :3] < 0.5).any() and not (band[:, -3:] < 0.5).any()
     assert weak[0].fit_after["moment_roll"] < 0.2 * weak[0].fit_before["moment_roll"]
 
 

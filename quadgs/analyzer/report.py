@@ -164,7 +164,18 @@ def _evidence_plot(
     ax.set_xlabel("time [s]")
     handles, labels = ax.get_legend_handles_labels()
     keep = [j for j, lab in enumerate(labels) if lab not in REGIMES]
-    ax.legend([handles[j] for j in keep], [labels[j] for j in keep], fontsize=7)
+    shade = [j for j, lab in enumerate(labels) if lab in REGIMES]
+    ax.add_artist(ax.legend([handles[j] for j in keep], [labels[j] for j in keep], fontsize=7))
+    # The shading is the flight's regimes: named under the plot, so it is not guessed at.
+    ax.legend(
+        [handles[j] for j in shade],
+        [labels[j] for j in shade],
+        fontsize=7,
+        ncol=len(shade) or 1,
+        loc="upper center",
+        bbox_to_anchor=(0.5, -0.14),
+        frameon=False,
+    )
     if by_var:
         for wins, (label, colour) in zip((ev.windows_before, ev.windows_after), pairs, strict=True):
             x, m, s = binned(wins, variables[var])  # type: ignore[arg-type]
@@ -173,9 +184,11 @@ def _evidence_plot(
         axes[1].set_xlabel(f"{var} [{VARIABLE_UNITS[var]}]")
         axes[1].set_title(f"against {var}, binned", fontsize=9)
     effect = f"{finding.effect} {finding.variant}".strip()
+    # On two lines where there is one panel: one line is wider than the figure.
+    sep = " " if by_var else "\n"
     fig.suptitle(
-        f"finding {k + 1}, {effect}: the {ev.channel} residual it removes on held-out time "
-        f"(RMS {rms_before:.3g} -> {rms_after:.3g} {rms_unit})",
+        f"finding {k + 1}, {effect}:{sep}the {ev.channel} residual it removes on held-out "
+        f"time (RMS {rms_before:.3g} -> {rms_after:.3g} {rms_unit})",
         fontsize=10,
     )
     fig.tight_layout()
