@@ -137,6 +137,8 @@ def test_the_x8_against_its_other_flight_and_its_stacks_thrust_model():
     # U1 = 26.3 N hover for m g = 18.8 N.
     assert ratio == pytest.approx(1.4, abs=0.06)
     assert any("weak-motor test is not run" in w for w in result.read_warnings)
+    # It has body rates: what it lacks for the attitude response is said, not guessed at.
+    assert "attitude response not identified (the motor positions are unknown)" in result.notes[0]
 
 
 def test_a_motor_that_fails_mid_flight_is_located_in_time(tmp_path):

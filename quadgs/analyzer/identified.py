@@ -541,10 +541,18 @@ class IdentifiedVehicle:
         if np.isfinite(self.attitude_gain).all():
             gains = ", ".join(f"{g:.3g}" for g in self.attitude_gain)
             attitude = f"attitude response (roll, pitch, yaw) {gains} rad/s^2 per unit moment"
+        elif self.geometry is None:
+            attitude = "attitude response not identified (the motor positions are unknown)"
         else:
+            missing = ", ".join(
+                axis
+                for axis, g in zip(("roll", "pitch", "yaw"), self.attitude_gain, strict=True)
+                if not np.isfinite(g)
+            )
             attitude = (
-                "attitude response not identified (no rates, no motor positions, or rates "
-                "that do not follow the commanded moments)"
+                f"attitude response not identified in {missing} (no body rates, or rates that "
+                "do not follow the commanded moments: too coarse, or a motor numbering that "
+                "is not the log's)"
             )
         lag = f"rotor lag {1000 * self.lag_s:.0f} ms"
         if self.lag_s >= max(LAG_GRID_S):
