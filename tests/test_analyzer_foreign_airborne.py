@@ -10,11 +10,13 @@ from __future__ import annotations
 
 import re
 
+import numpy as np
 import pytest
 from import_support import write_bin_flight
 from reallogs_support import needs_reallogs, reallog
 
 from quadgs.analyzer.core import analyze
+from quadgs.analyzer.identified_basis import sample_seconds
 
 HEAD = re.compile(r"^\S+: (\d+) s airborne of (\d+) s; (\d+) s of samples analysed \((.+)\)\.$")
 #: Every airborne total a line states: "37 s airborne" and "of the 37 s airborne".
@@ -46,9 +48,7 @@ def test_a_dataflash_flight_states_one_airborne_time(tmp_path):
     # Flown 5-24 s; by the barometer's margin (1 m up, 0.5 m down, the climb traced back)
     # 5.5-22.7 s. The samples analysed reach lower, which the head says with their seconds.
     assert 15 <= airborne <= 18 and "0.5 s from each take-off and touch-down" in why
-    assert re.search(
-        r"\d+ s of them outside the located flight, lower than the 1 m of height_baro_m", why
-    )
+    assert re.search(r"\d+ s of them outside the located flight", why)
 
 
 @needs_reallogs
@@ -56,9 +56,24 @@ def test_px4s_esc_status_log_states_one_airborne_time():
     result = analyze(reallog("px4/esc_status_log.ulg"), closed_loop=False)
     airborne, analysed, why = _check_one_airborne_time(result)
     # In the air when the log starts (t = 4.0 s), landed at about 41 s (its README: 42 s).
-    assert airborne == 37 and analysed == 34
+    # Its rows come every 104 ms, a few 208 ms apart: the analysed seconds are the steps.
+    assert airborne == 37 and analysed == 36
     assert "not landed by the stack's land detector" in why
     vibration = next(x for x in result.summary().splitlines() if "vibe[2]" in x)
     assert "of the 37 s airborne" in vibration
     # Its moment channels are per block, not windowed: the windows are named.
     assert "No 1 s window of thrust, fx, fy differs significantly" in result.summary()
+
+
+def test_analysed_seconds_on_an_uneven_time_base():
+    # ArduCopter 3.0's text log (robert_lefebvre_octo_PM.log): rows every 0.1 s, one in six
+    # 0.2 s after the last (a row not logged), and a 10 s pause in the logging.
+    steps = np.tile([0.1, 0.1, 0.1, 0.1, 0.1, 0.2], 100)
+    steps[300] = 10.0
+    t = np.concatenate([[0.0], np.cumsum(steps)])
+    mask = np.ones(len(t), bool)
+    # Each sample stands for its step to the next, the pause for three typical steps: 70 s
+    # of rows, where a count times the median step says 60 s.
+    assert sample_seconds(t, mask) == pytest.approx(70.0 - 0.1 + 0.3, abs=1e-6)
+    mask[:301] = False
+    assert sample_seconds(t, mask) == pytest.approx(35.0 - 0.1, abs=1e-6)

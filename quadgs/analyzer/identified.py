@@ -595,7 +595,8 @@ def identify(samples: Samples, geometry: Geometry | None, source: str) -> Identi
     dt = float(np.median(np.diff(samples.t_s)))
     if air.sum() * dt < 5.0:
         raise AnalysisError(
-            f"only {air.sum() * dt:.1f} s of the flight are airborne: too little to identify "
+            f"only {air.sum() * dt:.1f} s of the flight can be analysed (the motors above rest, "
+            "clear of the floor and of each take-off and touch-down): too little to identify "
             "the vehicle"
         )
     y = samples.thrust_mps2[air]

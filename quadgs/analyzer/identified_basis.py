@@ -86,6 +86,21 @@ TRANSITION_S = 2.0
 LITTLE_MARGIN_COMMAND = 0.7
 
 
+#: A sample stands for at most this many typical sample steps of time.
+GAP_STEPS = 3.0
+
+
+def sample_seconds(t_s: np.ndarray, mask: np.ndarray) -> float:
+    """Seconds [s] the samples of ``mask`` stand for: each the step to the next sample, up to
+    :data:`GAP_STEPS` typical steps. On an uneven time base (an old text log's rows, whose
+    times are rebuilt in bursts) a count times the median step says less than the flight."""
+    if len(t_s) < 2:
+        return 0.0
+    step = np.diff(t_s, append=t_s[-1])
+    step = np.minimum(step, GAP_STEPS * float(np.median(step[:-1])))
+    return float(np.sum(step[mask]))
+
+
 @dataclass(frozen=True)
 class ImportedFlight:
     """What the windows, the regimes and the report need of an imported flight.
@@ -122,8 +137,9 @@ class ImportedFlight:
 
     @property
     def airborne_s(self) -> float:
-        """Time [s] in the air."""
-        return float(self.airborne.sum() * np.median(np.diff(self.t_s)))
+        """Time [s] of the analysed samples (``airborne``): each stands for the step to the
+        next, up to :data:`GAP_STEPS` typical steps (a log's pause is no flight)."""
+        return sample_seconds(self.t_s, self.airborne)
 
     def regime_name(self, mask: np.ndarray) -> str:
         """The most common regime among the samples of ``mask``."""
@@ -198,11 +214,10 @@ class IdentifiedBasis:
             )
         elif geometry is not None and geometry.source.startswith("assumed"):
             warnings.append(f"motor positions {geometry.source}")
-        dt = float(np.median(np.diff(s.t_s)))
         self.vehicle: IdentifiedVehicle = identify(
             s,
             geometry,
-            f"this flight's {s.airborne.sum() * dt:.0f} s of analysed samples",
+            f"this flight's {sample_seconds(s.t_s, s.airborne):.0f} s of analysed samples",
         )
         self.reference_vehicle: IdentifiedVehicle | None = None
         if self.reference is not None:
@@ -507,13 +522,9 @@ class IdentifiedBasis:
             # The samples' own line (motors above rest, the height 8 cm over its resting
             # level) reaches lower than the located flight's margin: a low hover a
             # barometer cannot see, or a landing whose last centimetres the motors hold.
-            outside = s.airborne & ~ph.airborne_at(s.t_s)
-            seconds = float(outside.sum() * np.median(np.diff(s.t_s)))
+            seconds = sample_seconds(s.t_s, s.airborne & ~ph.airborne_at(s.t_s))
             if seconds >= 0.5:
-                parts.append(
-                    f"{seconds:.0f} s of them outside the located flight, lower than the "
-                    f"{ph.margin_m:g} m of {ph.height_source} it needs to count airborne"
-                )
+                parts.append(f"{seconds:.0f} s of them outside the located flight")
         return ", ".join(parts)
 
     def notes(self) -> list[str]:
