@@ -12,11 +12,14 @@ import re
 
 import numpy as np
 import pytest
-from import_support import write_bin_flight
+from import_support import ATT, PARM, RCOU, write_bin_flight
 from reallogs_support import needs_reallogs, reallog
 
 from quadgs.analyzer.core import analyze
+from quadgs.analyzer.foreign import locate_import
 from quadgs.analyzer.identified_basis import sample_seconds
+from quadgs.importers.dataflash_encode import MessageFormat, encode_fmt, encode_message
+from quadgs.importers.detect import import_log
 
 HEAD = re.compile(r"^\S+: (\d+) s airborne of (\d+) s; (\d+) s of samples analysed \((.+)\)\.$")
 #: Every airborne total a line states: "37 s airborne" and "of the 37 s airborne".
@@ -77,3 +80,35 @@ def test_analysed_seconds_on_an_uneven_time_base():
     assert sample_seconds(t, mask) == pytest.approx(70.0 - 0.1 + 0.3, abs=1e-6)
     mask[:301] = False
     assert sample_seconds(t, mask) == pytest.approx(35.0 - 0.1, abs=1e-6)
+
+
+CTUN_SONAR = MessageFormat(65, "CTUN", "Qffff", ("TimeUS", "ThI", "ThO", "BAlt", "SAlt"))
+
+
+def test_two_flights_and_a_log_that_ends_out_of_the_range_finders_reach(tmp_path):
+    # Up to 3 m for 20-60 s, landed with the motors stopped to 100 s, then up to 40 m where
+    # the log stops (a brown-out): the sonar reaches 5 m, and reads 4 m beyond it.
+    t = np.arange(0.0, 140.0, 0.1)
+    knots = [0, 20, 25, 55, 60, 100, 105, 140]
+    height = np.interp(t, knots, [0, 0, 3, 3, 0, 0, 10, 40])
+    sonar = np.where(height > 5.0, 4.0, height)
+    command = np.where(height > 0, 0.5, 0.0)
+    out = [encode_fmt(f) for f in (PARM, CTUN_SONAR, RCOU, ATT)]
+    for name, value in {"FRAME_CLASS": 1, "MOT_PWM_MIN": 1000, "MOT_PWM_MAX": 2000}.items():
+        out.append(encode_message(PARM, [0, name, value]))
+    for tk, h, s, u in zip(t, height, sonar, command, strict=True):
+        t_us = 1_000_000 + round(tk * 1e6)
+        out.append(encode_message(CTUN_SONAR, [t_us, u, u, h, s]))
+        out.append(encode_message(RCOU, [t_us, *[round(1000 + 1000 * u)] * 4]))
+        out.append(encode_message(ATT, [t_us, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]))
+    path = tmp_path / "two.bin"
+    path.write_bytes(b"".join(out))
+    flight = next(x for x in locate_import(import_log(path)).lines() if x.startswith("Flight"))
+    assert flight.startswith("Flight (from height_range_m): 2 flights: take-off at 2"), flight
+    assert re.search(
+        r"landing at 59\.\d s; take-off at 10[01]\.\d s, landing after the log", flight
+    )
+    assert (
+        "it stops 40 m up by CTUN.BAlt (the range finder, out of its reach, says 4.0 m) with"
+        in flight
+    )

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from quadgs.analyzer.result import AnalysisResult
-from quadgs.importers.phases import REST_COMMAND, Phases, locate_phases, motor_command
+from quadgs.importers.phases import END_S, REST_COMMAND, Phases, locate_phases, motor_command
 from quadgs.importers.table import CHANNEL_SPECS, FlightTable
 
 #: Channels whose mean at each hover the summary reports: name, label, format.
@@ -26,6 +26,9 @@ HOVER_MEANS: tuple[tuple[str, str, str], ...] = (
     ("battery_v", "battery", "{:.2f} V"),
     ("motor_rpm", "mean ESC speed", "{:.0f} rpm"),
 )
+#: A barometer this much [m] higher than the range finder at the log's end says the range
+#: finder is out of its reach (more than a barometer drifts over a flight).
+OUT_OF_REACH_M = 5.0
 #: Data starting this late [s] on the log's clock get their time span said beside the
 #: length, so that a landing "at 41.0 s" of a "40.0 s" log reads right.
 SPAN_SAID_FROM_S = 0.5
@@ -85,9 +88,17 @@ class ImportedLog:
                 "before the log starts" if ph.takeoff_s is None else f"at {ph.takeoff_s:.1f} s"
             )
             landing = f"at {ph.landing_s:.1f} s" if ph.landing_s is not None else self._log_end()
+            flights = f"take-off {takeoff}, landing {landing}"
+            if len(ph.flights) > 1:
+                # Each flight its own take-off and landing: the first take-off and the last
+                # landing alone hide the landings between (a helicopter landed for 85 s).
+                parts = [f"take-off {takeoff}"]
+                for (_, down), (up, _) in zip(ph.flights, ph.flights[1:], strict=False):
+                    parts.append(f"landing at {down:.1f} s; take-off at {up:.1f} s")
+                parts.append(f"landing {landing}")
+                flights = f"{len(ph.flights)} flights: " + ", ".join(parts)
             lines.append(
-                f"Flight (from {ph.height_source}): take-off {takeoff}, landing {landing}, "
-                f"{ph.airborne_s:.0f} s airborne."
+                f"Flight (from {ph.height_source}): {flights}, {ph.airborne_s:.0f} s airborne."
             )
             if ph.height_note:
                 lines.append(f"Height: {ph.height_note}.")
@@ -110,9 +121,25 @@ class ImportedLog:
                 f"not seen in the height (it ends {last_m:.1f} m up by {ph.height_source}, but "
                 f"the motors stop at {stopped:.1f} s: the height drifted)"
             )
+        where = f"it stops {last_m:.1f} m up"
+        table = self.table
+        if ph.height_source == "height_range_m" and "height_baro_m" in table:
+            # A range finder reads no further than its reach: high up it says less than
+            # the barometer (a helicopter's sonar 3.8 m, its barometer 53 m, as it browned
+            # out).
+            baro = table["height_baro_m"]
+            ok = np.isfinite(np.asarray(baro.values, float))
+            t, h = baro.t_s[ok], np.asarray(baro.values, float)[ok]
+            if len(h):
+                above = float(h[-1] - np.median(h[t <= t[0] + END_S]))
+                if above > last_m + OUT_OF_REACH_M:
+                    where = (
+                        f"it stops {above:.0f} m up by {baro.source} (the range finder, out "
+                        f"of its reach, says {last_m:.1f} m)"
+                    )
         return (
-            f"after the log ends (it stops {last_m:.1f} m up with the motors running: the "
-            "logger lost power or was stopped in flight)"
+            f"after the log ends ({where} with the motors running: the logger lost power or "
+            "was stopped in flight)"
         )
 
     def to_json(self) -> dict[str, object]:

@@ -36,6 +36,9 @@ HOVER_VZ_MPS = 0.25
 HOVER_VXY_MPS = 0.5
 #: Airborne stretches shorter than this [s] are a hop or noise.
 MIN_AIRBORNE_S = 1.0
+#: A landing shorter than this [s] between two airborne stretches is a bounce, not two
+#: flights (ArduCopter's octo text log: 0.8 s on the floor with the throttle cut at 158.7 s).
+BOUNCE_S = 2.0
 #: The span [s] at each end of the log whose median is that end's height.
 END_S = 2.0
 #: The heights are smoothed over this span [s] before differentiating.
@@ -116,6 +119,10 @@ class Phases:
     margin_m : float
         The height [m] above the ground past which the source counts as airborne (see
         :data:`HEIGHT_SOURCES`); 0 without a height.
+    flights : tuple of (float, float)
+        Take-off and landing [s] of each flight: the airborne stretches, those the motors
+        never came to rest between (a dip under the margin is no landing) or less than
+        :data:`BOUNCE_S` apart taken as one.
     """
 
     height_source: str
@@ -130,6 +137,7 @@ class Phases:
     no_height_reason: str = ""
     height_note: str = ""
     margin_m: float = 0.0
+    flights: tuple[tuple[float, float], ...] = ()
 
     @property
     def airborne_s(self) -> float:
@@ -474,6 +482,13 @@ def locate_phases(table: FlightTable) -> Phases:
         if t[b - 1] - t[a] < MIN_AIRBORNE_S or unpowered:
             airborne[a:b] = False
     runs = _runs(airborne)
+    flights: list[list[int]] = []
+    for a, b in runs:
+        gap = slice(flights[-1][1], a) if flights else slice(0, 0)
+        if flights and (powered is None or powered[gap].all() or t[a] - t[gap][0] < BOUNCE_S):
+            flights[-1][1] = b
+        else:
+            flights.append([a, b])
     takeoff = landing = None
     if runs:
         takeoff = None if runs[0][0] == 0 else float(t[runs[0][0]])
@@ -500,6 +515,7 @@ def locate_phases(table: FlightTable) -> Phases:
         ground_m=(float(ground[0]), float(ground[-1])),
         height_note=drift_note,
         margin_m=margin,
+        flights=tuple((float(t[a]), float(t[b - 1])) for a, b in flights),
     )
 
 
