@@ -125,6 +125,8 @@ def test_the_battery_sag_stated_agrees_with_the_logs_own_thrust_per_command(flig
     assert first == pytest.approx(np.mean(v[:100]), abs=0.05)
     assert last == pytest.approx(np.mean(v[-100:]), abs=0.05)
     assert "stated over that range only" in words and "last voltage" not in words
+    # Fifths of the analysed samples, which the head counts apart from the airborne time.
+    assert re.search(r"to the last fifth \([0-9]+-[0-9]+ s\) of the analysed time", words)
     assert "thrust_loss_at_end" not in sag[0].to_json()["parameters"]
     assert 0 < sag[0].to_json()["derived"]["loss_at_last_voltage"] < 0.5
 

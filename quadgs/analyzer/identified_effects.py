@@ -289,7 +289,7 @@ class BatterySag(IdentifiedCandidate):
         (a0, a1), (b0, b1) = ev.fifth_spans_s()
         text = (
             f" The thrust per command fell {basis.sag_words}: from the first ({a0:.0f}-{a1:.0f} s) "
-            f"to the last fifth ({b0:.0f}-{b1:.0f} s) of the airborne time "
+            f"to the last fifth ({b0:.0f}-{b1:.0f} s) of the analysed time "
             f"{100 * params['change_first_to_last_fifth']:+.1f} % by the fit and "
             f"{100 * params['measured_change_first_to_last_fifth']:+.1f} % by the log's own thrust "
             "per command"
