@@ -12,7 +12,7 @@ import re
 
 import numpy as np
 import pytest
-from import_support import ATT, PARM, RCOU, write_bin_flight
+from import_support import ATT, CTUN, PARM, RCOU, write_bin_flight
 from reallogs_support import needs_reallogs, reallog
 
 from quadgs.analyzer.core import analyze
@@ -112,3 +112,21 @@ def test_two_flights_and_a_log_that_ends_out_of_the_range_finders_reach(tmp_path
         "it stops 40 m up by CTUN.BAlt (the range finder, out of its reach, says 4.0 m) with"
         in flight
     )
+
+
+def test_a_collective_only_log_says_why_it_has_no_attitude_response(tmp_path):
+    # ArduCopter 3.0's text logs have no per-motor rows: the collective stands for them all.
+    out = [encode_fmt(f) for f in (PARM, CTUN, ATT)]
+    out.append(encode_message(PARM, [0, "FRAME_CLASS", 1]))
+    for tk in np.arange(0.0, 40.0, 0.1):
+        h = float(np.interp(tk, [0, 5, 8, 32, 35, 40], [0, 0, 2, 2, 0, 0]))
+        u = 0.5 if h > 0 else 0.05
+        roll = 2.0 * np.sin(tk) if h > 0 else 0.0
+        t_us = 1_000_000 + round(tk * 1e6)
+        out.append(encode_message(CTUN, [t_us, u, u, h]))
+        out.append(encode_message(ATT, [t_us, roll, roll, 0.0, 0.0, 0.0, 0.0]))
+    path = tmp_path / "collective.bin"
+    path.write_bytes(b"".join(out))
+    result = analyze(path, closed_loop=False)
+    assert "the collective command for every motor" in result.notes[0], result.summary()
+    assert "attitude response not identified (no per-motor command)" in result.notes[0]

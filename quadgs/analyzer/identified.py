@@ -541,6 +541,8 @@ class IdentifiedVehicle:
         if np.isfinite(self.attitude_gain).all():
             gains = ", ".join(f"{g:.3g}" for g in self.attitude_gain)
             attitude = f"attitude response (roll, pitch, yaw) {gains} rad/s^2 per unit moment"
+        elif self.motor_count == 1:
+            attitude = "attitude response not identified (no per-motor command)"
         elif self.geometry is None:
             attitude = "attitude response not identified (the motor positions are unknown)"
         else:
