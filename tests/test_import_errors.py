@@ -280,3 +280,23 @@ def test_a_low_hover_before_the_landing_is_flight():
     # up by its estimate: not flight.
     table = _position_flight([0, 0, 2, 2, 0.04, 0.04, 0.04, 0.04], [0, 0.5, 0.5, 0.5] + [0.48] * 4)
     assert locate_phases(table).landing_s == pytest.approx(22.9, abs=0.3)
+
+
+def test_a_range_finder_at_its_top_is_no_height_hold():
+    # Climbing to 6 m and back under a sonar that reads no higher than 4 m: flat at 4 m for
+    # about 14 s while the vehicle climbs on (ArduPilot's helicopter log: 6.4 m for 13 s).
+    t = np.arange(0.0, 30.0, 0.05)
+    height = np.minimum(np.interp(t, [0, 5, 10, 20, 25, 30], [0, 0, 6, 6, 0, 0]), 4.0)
+    table = FlightTable(
+        path="made-up",
+        kind="ardupilot-text",
+        series={
+            "height_range_m": Series(t, height, "CTUN.SonAlt"),
+            "motor_cmd": Series(t, np.column_stack([np.where(height > 0, 0.5, 0.0)] * 4), "t"),
+        },
+        vehicle=VehicleFacts(),
+        time_origin="0",
+    )
+    ph = locate_phases(table)
+    assert ph.levels == () and ph.hovers == ()
+    assert ph.height_note.startswith("CTUN.SonAlt reads its top, 4.0 m, for 14 s")

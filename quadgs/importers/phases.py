@@ -76,6 +76,10 @@ BARO_STEP_M = 1.0
 BARO_STEP_WIDEN_S = 1.0
 #: A range finder at its minimum range for longer than this [s] is on the floor.
 FLOOR_STILL_S = 3.0
+#: Readings within this [m] of a range finder's highest are at its top, out of its reach.
+RANGE_TOP_M = 0.1
+#: A range finder at its top for this long [s] is out of its reach there (not one echo).
+RANGE_TOP_S = 1.0
 #: A sample is in the range finder's view when one of its readings is this close [s].
 RANGE_GAP_S = 0.15
 #: Shortest run [s] of in-range readings that counts: a hop or a take-off attempt gives a
@@ -503,6 +507,19 @@ def locate_phases(table: FlightTable) -> Phases:
             vy = _rate(p.t_s[good], p.values[good, 1].astype(float), SMOOTH_S)
             still &= np.interp(t, p.t_s[good], np.hypot(vx, vy)) < HOVER_VXY_MPS
     level = airborne & (np.abs(vz) < HOVER_VZ_MPS)
+    if name == "height_range_m":
+        # A range finder at its top reads no further: flat there while the vehicle climbs
+        # on (ArduPilot's helicopter log: 6.4 m for 12 s while its barometer rose to 10 m),
+        # which is no height hold.
+        at_top = h >= float(np.max(h)) - RANGE_TOP_M
+        top_s = float(np.sum(np.diff(t, append=t[-1])[at_top]))
+        if top_s >= RANGE_TOP_S:
+            level &= ~at_top
+            still &= ~at_top
+            drift_note = (
+                f"{series.source} reads its top, {float(np.max(h)):.1f} m, for {top_s:.0f} s: "
+                "out of its reach, so no height hold is placed at its top"
+            )
     return Phases(
         height_source=name,
         t_s=t,
