@@ -271,6 +271,22 @@ def _plot(directory: Path, table: FlightTable, ph: Phases) -> str:
             ax.axvspan(a, b, color="tab:green", alpha=0.12)
         for a, b in ph.hovers:
             ax.axvspan(a, b, color="tab:green", alpha=0.25)
+    # Each flight's take-off and landing, as the summary's Flight line gives them (none where
+    # the log starts or ends in the air).
+    lo, hi = (ph.t_s[0], ph.t_s[-1]) if len(ph.t_s) else (0.0, 0.0)
+    for up, down in ph.flights:
+        for x, label in ((up, "take-off"), (down, "landing")):
+            if lo < x < hi:
+                for ax in axes:
+                    ax.axvline(x, color="k", ls="--", lw=0.8)
+                axes[0].annotate(
+                    f"{label} {x:.1f} s",
+                    (x, 1.0),
+                    xycoords=("data", "axes fraction"),
+                    xytext=(3, -12),
+                    textcoords="offset points",
+                    fontsize=7,
+                )
     if "collective_cmd" in table:
         s = table["collective_cmd"]
         axes[1].plot(s.t_s, s.values, lw=1.2, color="k", label="collective")
