@@ -42,6 +42,8 @@ def _check_one_airborne_time(result) -> tuple[int, int, str]:
         assert data["analysed_s"] <= data["airborne_s"]
     assert f"this flight's {analysed} s of analysed samples" in result.summary()
     assert "of airborne samples" not in result.summary()
+    # What the log lacks, said once (its Lacks line), not again as a note.
+    assert result.summary().count("Lacks: ") == 1 and "the log lacks" not in result.summary()
     return airborne, analysed, head.group(4)
 
 

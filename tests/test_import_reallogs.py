@@ -178,7 +178,9 @@ def test_analyze_and_import_cli(tmp_path, capsys):
     phases = data["diagnostics"]["import"]["phases"]
     assert phases["takeoff_s"] is None and 40.0 < phases["landing_s"] < 43.0
     assert data["diagnostics"]["import"]["channels"]["motor_rpm"]["samples"] == 127
-    assert any("lacks" in w for w in data["warnings"])
+    # What it lacks is in the import's diagnostics (and the summary's Lacks line), once.
+    assert "motor_thrust_cmd_n" in data["diagnostics"]["import"]["lacks"]
+    assert not any("lacks" in w for w in data["warnings"])
     csv_path = tmp_path / "t.csv"
     assert main(["import", str(reallog(PX4)), "--out", str(csv_path)]) == 0
     lines = csv_path.read_text().splitlines()

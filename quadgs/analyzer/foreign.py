@@ -197,9 +197,6 @@ def unidentified(
     flight, no mismatch windows and no findings, the reason in the warnings."""
     table = log.table
     warnings = [*table.warnings]
-    warnings.append(
-        "the log lacks " + ", ".join(table.lacks) if table.lacks else "the log lacks nothing"
-    )
     warnings.append(f"the vehicle could not be identified: {reason}")
     result = AnalysisResult(
         recording=Path(path).name,

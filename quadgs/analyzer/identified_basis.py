@@ -201,9 +201,6 @@ class IdentifiedBasis:
         s = samples_of(table)
         self.samples = s
         warnings = [*table.warnings]
-        warnings.append(
-            "the log lacks " + ", ".join(table.lacks) if table.lacks else "the log lacks nothing"
-        )
         warnings += s.warnings
         M = s.u.shape[1]
         geometry = geometry_of(table, M) if M > 1 else None
