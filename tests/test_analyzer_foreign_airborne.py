@@ -105,7 +105,10 @@ def test_two_flights_and_a_log_that_ends_out_of_the_range_finders_reach(tmp_path
         out.append(encode_message(ATT, [t_us, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]))
     path = tmp_path / "two.bin"
     path.write_bytes(b"".join(out))
-    flight = next(x for x in locate_import(import_log(path)).lines() if x.startswith("Flight"))
+    log = locate_import(import_log(path))
+    flights = log.to_json()["phases"]["flights"]
+    assert len(flights) == 2 and flights[1][1] == pytest.approx(139.9, abs=0.2)
+    flight = next(x for x in log.lines() if x.startswith("Flight"))
     assert flight.startswith("Flight (from height_range_m): 2 flights: take-off at 2"), flight
     assert re.search(
         r"landing at 59\.\d s; take-off at 10[01]\.\d s, landing after the log", flight

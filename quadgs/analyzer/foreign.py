@@ -247,6 +247,7 @@ def _import_json(table: FlightTable, ph: Phases, hover: list[dict[str, object]])
             "takeoff_s": ph.takeoff_s,
             "landing_s": ph.landing_s,
             "airborne_s": ph.airborne_s,
+            "flights": [list(f) for f in ph.flights],
             "hovers": [{k: h[k] for k in ("kind", "t_start", "t_end", "means")} for h in hover],
         },
         "events": [{"t_s": e.t_s, "text": e.text} for e in table.events],
