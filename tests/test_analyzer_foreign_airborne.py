@@ -18,6 +18,7 @@ from reallogs_support import needs_reallogs, reallog
 from quadgs.analyzer.core import analyze
 from quadgs.analyzer.foreign import locate_import
 from quadgs.analyzer.identified_basis import sample_seconds
+from quadgs.analyzer.report import evidence_title
 from quadgs.importers.dataflash_encode import MessageFormat, encode_fmt, encode_message
 from quadgs.importers.detect import import_log
 
@@ -135,3 +136,20 @@ def test_a_collective_only_log_says_why_it_has_no_attitude_response(tmp_path):
     result = analyze(path, closed_loop=False)
     assert "the collective command for every motor" in result.notes[0], result.summary()
     assert "attitude response not identified (no per-motor command)" in result.notes[0]
+
+
+def test_the_evidence_title_says_what_its_rms_is_of():
+    # The X8's drag: the text gives the held-out samples' RMS (0.3155 to 0.2287 m/s^2), the
+    # figure its 1 s windows' (0.278 to 0.15): each says which it is.
+    title = evidence_title(0, "drag", "fx", (0.278, 0.15), "m/s^2", True, True)
+    assert title == (
+        "finding 1, drag: the fx residual it removes on held-out time "
+        "(RMS of its 1 s windows 0.278 -> 0.15 m/s^2)"
+    )
+    one_panel = evidence_title(
+        0, "weak_motor motor 2", "moment_roll", (0.125, 0.04), "-", False, False
+    )
+    assert (
+        one_panel.splitlines()[1].startswith("the moment_roll residual")
+        and "windows" not in one_panel
+    )

@@ -125,6 +125,27 @@ def write_report(
     return files
 
 
+def evidence_title(
+    k: int,
+    effect: str,
+    channel: str,
+    rms: tuple[float, float],
+    unit: str,
+    windows: bool,
+    two_panels: bool,
+) -> str:
+    """The title of finding ``k``'s evidence figure: what it removes, with the RMS before
+    and after [``unit``] of what is drawn, said as such (of the 1 s windows, where drawn,
+    which is not the samples' RMS the finding's text gives). On two lines for one panel:
+    one line is wider than the figure."""
+    of = "of its 1 s windows " if windows else ""
+    sep = " " if two_panels else "\n"
+    return (
+        f"finding {k + 1}, {effect}:{sep}the {channel} residual it removes on held-out time "
+        f"(RMS {of}{rms[0]:.3g} -> {rms[1]:.3g} {unit})"
+    )
+
+
 def _evidence_plot(
     out_dir: Path,
     k: int,
@@ -184,11 +205,10 @@ def _evidence_plot(
         axes[1].set_xlabel(f"{var} [{VARIABLE_UNITS[var]}]")
         axes[1].set_title(f"against {var}, binned", fontsize=9)
     effect = f"{finding.effect} {finding.variant}".strip()
-    # On two lines where there is one panel: one line is wider than the figure.
-    sep = " " if by_var else "\n"
     fig.suptitle(
-        f"finding {k + 1}, {effect}:{sep}the {ev.channel} residual it removes on held-out "
-        f"time (RMS {rms_before:.3g} -> {rms_after:.3g} {rms_unit})",
+        evidence_title(
+            k, effect, ev.channel, (rms_before, rms_after), rms_unit, ev.has_windows, by_var
+        ),
         fontsize=10,
     )
     fig.tight_layout()
