@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 
+import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 from reallogs_support import needs_reallogs, reallog
@@ -54,6 +55,11 @@ def test_a_concealed_weak_motor_is_named_in_the_logs_numbering(tmp_path):
     files = set(result.report_files)
     assert {"flight.png", "residual_vs_time.png", "evidence1_weak_motor_moment_roll.png"} <= files
     assert all((tmp_path / "report" / f).stat().st_size > 10_000 for f in files)
+    # Its title is read whole: no ink at the image's left or right edge in the title band
+    # (on one line it ran off both sides of the one-panel figure).
+    image = plt.imread(tmp_path / "report" / "evidence1_weak_motor_moment_roll.png")
+    band = image[: image.shape[0] // 8, :, :3].mean(axis=2)
+    assert (band < 0.5).any() and not (band[:, :3] < 0.5).any() and not (band[:, -3:] < 0.5).any()
     assert weak[0].fit_after["moment_roll"] < 0.2 * weak[0].fit_before["moment_roll"]
 
 
@@ -114,7 +120,9 @@ def test_the_px4_logs_unequally_loaded_motors_are_seen_but_not_called_a_fault():
     assert "the counter-clockwise rotors make 10.6 % less thrust" in balance
     assert "(the ESCs' speeds squared say 10.5 % less)" in balance and "a yaw trim" in balance
     escs = next(n for n in result.notes if n.startswith("The ESCs measured"))
-    assert "speed [2245, 2393, 2382, 2519] rpm (motor 4 +5.6 % over the mean)" in escs
+    # Over the located flight's airborne time (its README, from the whole log while airborne:
+    # 2247, 2388, 2386, 2518).
+    assert "speed [2247, 2385, 2388, 2519] rpm (motor 4 +5.6 % over the mean)" in escs
 
 
 @needs_reallogs
@@ -129,6 +137,8 @@ def test_the_x8_against_its_other_flight_and_its_stacks_thrust_model():
     # U1 = 26.3 N hover for m g = 18.8 N.
     assert ratio == pytest.approx(1.4, abs=0.06)
     assert any("weak-motor test is not run" in w for w in result.read_warnings)
+    # It has body rates: what it lacks for the attitude response is said, not guessed at.
+    assert "attitude response not identified (the motor positions are unknown)" in result.notes[0]
 
 
 def test_a_motor_that_fails_mid_flight_is_located_in_time(tmp_path):

@@ -28,6 +28,7 @@ from scipy.ndimage import uniform_filter1d
 
 from quadgs.analyzer.flight import REGIMES
 from quadgs.analyzer.identified import (
+    AIRBORNE_ABOVE_M,
     CONTACT_MARGIN_S,
     LOST_CONTROL_DEG,
     IdentifiedVehicle,
@@ -53,6 +54,7 @@ from quadgs.analyzer.identified_evidence import (
     vibration_lines,
 )
 from quadgs.analyzer.model import Channel
+from quadgs.importers.phases import Phases, locate_phases
 from quadgs.importers.table import FlightTable
 
 #: Rate [Hz] of the thrust and horizontal channels (samples averaged in groups).
@@ -82,6 +84,21 @@ TRANSITION_S = 2.0
 #: Mean hover command [0-1] above which the summary says there is little margin: a healthy
 #: multirotor hovers near half of its full command.
 LITTLE_MARGIN_COMMAND = 0.7
+
+
+#: A sample stands for at most this many typical sample steps of time.
+GAP_STEPS = 3.0
+
+
+def sample_seconds(t_s: np.ndarray, mask: np.ndarray) -> float:
+    """Seconds [s] the samples of ``mask`` stand for: each the step to the next sample, up to
+    :data:`GAP_STEPS` typical steps. On an uneven time base (an old text log's rows, whose
+    times are rebuilt in bursts) a count times the median step says less than the flight."""
+    if len(t_s) < 2:
+        return 0.0
+    step = np.diff(t_s, append=t_s[-1])
+    step = np.minimum(step, GAP_STEPS * float(np.median(step[:-1])))
+    return float(np.sum(step[mask]))
 
 
 @dataclass(frozen=True)
@@ -120,8 +137,9 @@ class ImportedFlight:
 
     @property
     def airborne_s(self) -> float:
-        """Time [s] in the air."""
-        return float(self.airborne.sum() * np.median(np.diff(self.t_s)))
+        """Time [s] of the analysed samples (``airborne``): each stands for the step to the
+        next, up to :data:`GAP_STEPS` typical steps (a log's pause is no flight)."""
+        return sample_seconds(self.t_s, self.airborne)
 
     def regime_name(self, mask: np.ndarray) -> str:
         """The most common regime among the samples of ``mask``."""
@@ -156,6 +174,11 @@ class IdentifiedBasis:
     reference : FlightTable, optional
         A flight of the same vehicle: the nominal thrust per command is its, and a mass
         change is tested against it.
+    phases : Phases, optional
+        The located flight (:func:`quadgs.importers.phases.locate_phases` of ``table``, made
+        here when not given): its airborne time is the one the notes state and read the
+        vibration and the ESCs over; the model is fitted to the analysed samples
+        (:attr:`analysed_s`, :meth:`analysed_words` says how they differ from it).
 
     Raises
     ------
@@ -164,17 +187,20 @@ class IdentifiedBasis:
         airborne time).
     """
 
-    def __init__(self, table: FlightTable, reference: FlightTable | None = None) -> None:
+    def __init__(
+        self,
+        table: FlightTable,
+        reference: FlightTable | None = None,
+        phases: Phases | None = None,
+    ) -> None:
         self.table = table
         self.reference = reference
+        self.phases = locate_phases(table) if phases is None else phases
         #: Designs of candidates, as :func:`analyzer.select.build_term` keeps them.
         self.cache: dict[tuple, object] = {}
         s = samples_of(table)
         self.samples = s
         warnings = [*table.warnings]
-        warnings.append(
-            "the log lacks " + ", ".join(table.lacks) if table.lacks else "the log lacks nothing"
-        )
         warnings += s.warnings
         M = s.u.shape[1]
         geometry = geometry_of(table, M) if M > 1 else None
@@ -185,13 +211,10 @@ class IdentifiedBasis:
             )
         elif geometry is not None and geometry.source.startswith("assumed"):
             warnings.append(f"motor positions {geometry.source}")
-        dt = float(np.median(np.diff(s.t_s)))
         self.vehicle: IdentifiedVehicle = identify(
             s,
             geometry,
-            # Fewer seconds than the located flight's: the contact margins are left out.
-            f"this flight ({s.airborne.sum() * dt:.0f} s of airborne samples, "
-            f"{CONTACT_MARGIN_S:g} s clear of each take-off and touch-down)",
+            f"this flight's {sample_seconds(s.t_s, s.airborne):.0f} s of analysed samples",
         )
         self.reference_vehicle: IdentifiedVehicle | None = None
         if self.reference is not None:
@@ -472,6 +495,35 @@ class IdentifiedBasis:
             out["reference"] = self.reference_vehicle.describe()
         return out
 
+    @property
+    def analysed_s(self) -> float:
+        """Seconds [s] of samples the model is fitted to and judged on."""
+        return self.flight.airborne_s
+
+    def analysed_words(self) -> str:
+        """What makes a sample one of the analysed: why they are fewer seconds than the
+        located flight's airborne time."""
+        s = self.samples
+        parts = ["motors above rest"]
+        if np.isfinite(s.height_m).any():
+            parts.append(f"{100 * AIRBORNE_ABOVE_M:.0f} cm over the height's resting level")
+        parts.append(f"{CONTACT_MARGIN_S:g} s from each take-off and touch-down")
+        if "landed" in self.table:
+            parts.append("not landed by the stack's land detector")
+        if any("steps away from the range finder" in w for w in s.warnings):
+            parts.append("away from the barometer's steps")
+        if s.lost_control is not None:
+            parts.append(f"before control was lost at {s.lost_control[0]:.1f} s")
+        ph = self.phases
+        if ph.height_source:
+            # The samples' own line (motors above rest, the height 8 cm over its resting
+            # level) reaches lower than the located flight's margin: a low hover a
+            # barometer cannot see, or a landing whose last centimetres the motors hold.
+            seconds = sample_seconds(s.t_s, s.airborne & ~ph.airborne_at(s.t_s))
+            if seconds >= 0.5:
+                parts.append(f"{seconds:.0f} s of them outside the located flight")
+        return ", ".join(parts)
+
     def notes(self) -> list[str]:
         """Plain facts beside the findings: the nominal model, how the motors share the work,
         how the stack's own thrust command compares with the thrust the motion shows."""
@@ -501,14 +553,14 @@ class IdentifiedBasis:
         out += self._margin_notes()
         evidence = self.battery
         out += battery_lines(evidence, s.voltage_v is not None)
-        out += vibration_lines(table, s.t_s[air])
+        out += vibration_lines(table, self.phases)
         rpm = None
         if "motor_rpm" in table and air.any():
             speeds = np.asarray(table["motor_rpm"].between(s.t_s[air][0], s.t_s[air][-1]), float)
             rpm = np.nanmean(speeds, axis=0) if speeds.ndim == 2 and speeds.size else None
         tilt = float(np.mean(s.tilt_deg[air])) if air.any() else 0.0
         out += balance_lines(self.vehicle.geometry, self.lagged, air, rpm, tilt)
-        out += esc_lines(table, s.t_s[air])
+        out += esc_lines(table, self.phases)
         out += floor_lines(self.floor)
         if "thrust_cmd_n" in table and table.vehicle.mass_kg:
             cmd = np.interp(s.t_s, table["thrust_cmd_n"].t_s, table["thrust_cmd_n"].values)

@@ -125,6 +125,27 @@ def write_report(
     return files
 
 
+def evidence_title(
+    k: int,
+    effect: str,
+    channel: str,
+    rms: tuple[float, float],
+    unit: str,
+    windows: bool,
+    two_panels: bool,
+) -> str:
+    """The title of finding ``k``'s evidence figure: what it removes, with the RMS before
+    and after [``unit``] of what is drawn, said as such (of the 1 s windows, where drawn,
+    which is not the samples' RMS the finding's text gives). On two lines for one panel:
+    one line is wider than the figure."""
+    of = "of its 1 s windows " if windows else ""
+    sep = " " if two_panels else "\n"
+    return (
+        f"finding {k + 1}, {effect}:{sep}the {channel} residual it removes on held-out time "
+        f"(RMS {of}{rms[0]:.3g} -> {rms[1]:.3g} {unit})"
+    )
+
+
 def _evidence_plot(
     out_dir: Path,
     k: int,
@@ -164,7 +185,18 @@ def _evidence_plot(
     ax.set_xlabel("time [s]")
     handles, labels = ax.get_legend_handles_labels()
     keep = [j for j, lab in enumerate(labels) if lab not in REGIMES]
-    ax.legend([handles[j] for j in keep], [labels[j] for j in keep], fontsize=7)
+    shade = [j for j, lab in enumerate(labels) if lab in REGIMES]
+    ax.add_artist(ax.legend([handles[j] for j in keep], [labels[j] for j in keep], fontsize=7))
+    # The shading is the flight's regimes: named under the plot, so it is not guessed at.
+    ax.legend(
+        [handles[j] for j in shade],
+        [labels[j] for j in shade],
+        fontsize=7,
+        ncol=len(shade) or 1,
+        loc="upper center",
+        bbox_to_anchor=(0.5, -0.14),
+        frameon=False,
+    )
     if by_var:
         for wins, (label, colour) in zip((ev.windows_before, ev.windows_after), pairs, strict=True):
             x, m, s = binned(wins, variables[var])  # type: ignore[arg-type]
@@ -174,8 +206,9 @@ def _evidence_plot(
         axes[1].set_title(f"against {var}, binned", fontsize=9)
     effect = f"{finding.effect} {finding.variant}".strip()
     fig.suptitle(
-        f"finding {k + 1}, {effect}: the {ev.channel} residual it removes on held-out time "
-        f"(RMS {rms_before:.3g} -> {rms_after:.3g} {rms_unit})",
+        evidence_title(
+            k, effect, ev.channel, (rms_before, rms_after), rms_unit, ev.has_windows, by_var
+        ),
         fontsize=10,
     )
     fig.tight_layout()

@@ -36,6 +36,9 @@ HOVER_VZ_MPS = 0.25
 HOVER_VXY_MPS = 0.5
 #: Airborne stretches shorter than this [s] are a hop or noise.
 MIN_AIRBORNE_S = 1.0
+#: A landing shorter than this [s] between two airborne stretches is a bounce, not two
+#: flights (ArduCopter's octo text log: 0.8 s on the floor with the throttle cut at 158.7 s).
+BOUNCE_S = 2.0
 #: The span [s] at each end of the log whose median is that end's height.
 END_S = 2.0
 #: The heights are smoothed over this span [s] before differentiating.
@@ -43,6 +46,11 @@ SMOOTH_S = 1.0
 #: Share of the airborne margin at which a take-off or a landing is placed, once the margin
 #: has shown the vehicle in the air.
 EDGE_SHARE = 0.25
+#: Share of the airborne margin that a powered run stays airborne above until it lands: a
+#: hover at 0.25 m on a position estimate (0.3 m margin) or at 0.8 m on a barometer (1 m) is
+#: flown, while a research stack's motors, commanded near hover on the floor after touching
+#: down, leave its motion capture a few centimetres up, not half its 0.15 m.
+LOW_HOVER_SHARE = 0.5
 #: Vertical speed [m/s] of a climb that a take-off is traced back along (a height that sits
 #: a few centimetres off the floor while the motors spool up does not rise).
 CLIMB_MPS = 0.1
@@ -68,6 +76,10 @@ BARO_STEP_M = 1.0
 BARO_STEP_WIDEN_S = 1.0
 #: A range finder at its minimum range for longer than this [s] is on the floor.
 FLOOR_STILL_S = 3.0
+#: Readings within this [m] of a range finder's highest are at its top, out of its reach.
+RANGE_TOP_M = 0.1
+#: A range finder at its top for this long [s] is out of its reach there (not one echo).
+RANGE_TOP_S = 1.0
 #: A sample is in the range finder's view when one of its readings is this close [s].
 RANGE_GAP_S = 0.15
 #: Shortest run [s] of in-range readings that counts: a hop or a take-off attempt gives a
@@ -108,6 +120,13 @@ class Phases:
         heights there are and how little of the flight they cover.
     height_note : str
         What was done to the height before use (a barometer's drift taken off), or ``""``.
+    margin_m : float
+        The height [m] above the ground past which the source counts as airborne (see
+        :data:`HEIGHT_SOURCES`); 0 without a height.
+    flights : tuple of (float, float)
+        Take-off and landing [s] of each flight: the airborne stretches, those the motors
+        never came to rest between (a dip under the margin is no landing) or less than
+        :data:`BOUNCE_S` apart taken as one.
     """
 
     height_source: str
@@ -121,6 +140,8 @@ class Phases:
     ground_m: tuple[float, float]
     no_height_reason: str = ""
     height_note: str = ""
+    margin_m: float = 0.0
+    flights: tuple[tuple[float, float], ...] = ()
 
     @property
     def airborne_s(self) -> float:
@@ -129,6 +150,38 @@ class Phases:
             return 0.0
         step = np.diff(self.t_s, append=self.t_s[-1])
         return float(np.sum(step[self.airborne]))
+
+    def airborne_at(self, t_s: np.ndarray) -> np.ndarray:
+        """Whether the vehicle is in the air at each of ``t_s`` [s], by the height sample at
+        or last before it (the first one before the height starts): the one airborne
+        definition every other channel is read against. All False without a height.
+
+        Parameters
+        ----------
+        t_s : numpy.ndarray
+            Times [s] on the log's clock.
+
+        Returns
+        -------
+        numpy.ndarray
+            bool, one per time.
+        """
+        t_s = np.asarray(t_s, float)
+        if not len(self.t_s):
+            return np.zeros(t_s.shape, bool)
+        k = np.clip(np.searchsorted(self.t_s, t_s, side="right") - 1, 0, len(self.t_s) - 1)
+        return self.airborne[k]
+
+    def airborne_until(self, t_s: np.ndarray) -> np.ndarray:
+        """Seconds [s] in the air from the start of the log up to each of ``t_s`` [s]: the
+        difference of two is the airborne time between them (of the same definition as
+        :attr:`airborne_s`, whatever gap a sparse channel leaves between its samples)."""
+        t_s = np.asarray(t_s, float)
+        if len(self.t_s) < 2:
+            return np.zeros(t_s.shape)
+        step = np.diff(self.t_s)
+        done = np.concatenate([[0.0], np.cumsum(np.where(self.airborne[:-1], step, 0.0))])
+        return np.interp(t_s, self.t_s, done)
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -408,6 +461,8 @@ def locate_phases(table: FlightTable) -> Phases:
     powered = None if command is None else np.interp(t, *command) > REST_COMMAND
     climbing = _rate(t, height, SMOOTH_S) > CLIMB_MPS
     airborne = _widen(airborne, (smooth > EDGE_SHARE * margin) & climbing, powered)
+    if powered is not None:
+        airborne = _extend(airborne, (smooth > LOW_HOVER_SHARE * margin) & powered)
     readings = range_in_range(table, with_floor=True) if drift_note else None
     if readings is not None:
         # Off the floor wherever the range finder reads in its range: a barometer's noise
@@ -431,6 +486,13 @@ def locate_phases(table: FlightTable) -> Phases:
         if t[b - 1] - t[a] < MIN_AIRBORNE_S or unpowered:
             airborne[a:b] = False
     runs = _runs(airborne)
+    flights: list[list[int]] = []
+    for a, b in runs:
+        gap = slice(flights[-1][1], a) if flights else slice(0, 0)
+        if flights and (powered is None or powered[gap].all() or t[a] - t[gap][0] < BOUNCE_S):
+            flights[-1][1] = b
+        else:
+            flights.append([a, b])
     takeoff = landing = None
     if runs:
         takeoff = None if runs[0][0] == 0 else float(t[runs[0][0]])
@@ -445,6 +507,19 @@ def locate_phases(table: FlightTable) -> Phases:
             vy = _rate(p.t_s[good], p.values[good, 1].astype(float), SMOOTH_S)
             still &= np.interp(t, p.t_s[good], np.hypot(vx, vy)) < HOVER_VXY_MPS
     level = airborne & (np.abs(vz) < HOVER_VZ_MPS)
+    if name == "height_range_m":
+        # A range finder at its top reads no further: flat there while the vehicle climbs
+        # on (ArduPilot's helicopter log: 6.4 m for 12 s while its barometer rose to 10 m),
+        # which is no height hold.
+        at_top = h >= float(np.max(h)) - RANGE_TOP_M
+        top_s = float(np.sum(np.diff(t, append=t[-1])[at_top]))
+        if top_s >= RANGE_TOP_S:
+            level &= ~at_top
+            still &= ~at_top
+            drift_note = (
+                f"{series.source} reads its top, {float(np.max(h)):.1f} m, for {top_s:.0f} s: "
+                "out of its reach, so no height hold is placed at its top"
+            )
     return Phases(
         height_source=name,
         t_s=t,
@@ -456,6 +531,8 @@ def locate_phases(table: FlightTable) -> Phases:
         hovers=_windows(t, still),
         ground_m=(float(ground[0]), float(ground[-1])),
         height_note=drift_note,
+        margin_m=margin,
+        flights=tuple((float(t[a]), float(t[b - 1])) for a, b in flights),
     )
 
 
@@ -472,6 +549,21 @@ def _widen(airborne: np.ndarray, off_floor: np.ndarray, powered: np.ndarray | No
         while a > 0 and ok[a - 1] and not out[a - 1]:
             a -= 1
             out[a] = True
+    return out
+
+
+def _extend(airborne: np.ndarray, held: np.ndarray) -> np.ndarray:
+    """Each airborne run stretched on over the samples after it that are ``held`` (powered,
+    past a lower line): a low hover before a landing is still flight. Not back before a
+    take-off: a position estimate creeps up centimetres while the motors spool up on the
+    floor (PX4's events sample rose from 0.13 to 0.18 m before it left the floor at 19.1 s)
+    and prop wash can lift a barometer there, while the climb that leaves the floor is
+    traced by :func:`_widen`."""
+    out = airborne.copy()
+    for _, b in _runs(airborne):
+        while b < len(out) and held[b] and not out[b]:
+            out[b] = True
+            b += 1
     return out
 
 
