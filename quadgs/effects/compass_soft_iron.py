@@ -59,14 +59,15 @@ SOFT_IRON_FULL_SPAN_DEG = 300.0
 def heading_rad(basis: Basis, name: str) -> np.ndarray:
     """The heading psi [rad] at a compass channel's samples.
 
-    In flight the EKF's prior; over the take-off window the gyro's yaw, placed on the
-    prior's mean over the window's airborne part: before take-off the estimate may still
-    be converging from its start value (the v2 EKF starts at 0 and takes about half a
-    second to reach a start facing away from north), while the vehicle has not moved.
+    In flight the gyro's yaw placed on the EKF's prior (:func:`_flight_heading_rad`); over
+    the take-off window the gyro's yaw, placed on the prior's mean over the window's
+    airborne part: before take-off the estimate may still be converging from its start
+    value (the v2 EKF starts at 0 and takes about half a second to reach a start facing
+    away from north), while the vehicle has not moved.
     """
     ch = basis.channels[name]
     if name != "heading_turn":
-        return basis.psi_prior[ch.rows]
+        return _flight_heading_rad(basis)
     key = ("turn_heading",)
     if key not in basis.cache:
         gyro = np.radians(basis.psi_gyro_deg[ch.rows])
@@ -74,6 +75,34 @@ def heading_rad(basis: Basis, name: str) -> np.ndarray:
         diff = basis.psi_prior[ch.rows][air] - gyro[air]
         anchor = np.arctan2(np.mean(np.sin(diff)), np.mean(np.cos(diff))) if air.any() else 0.0
         basis.cache[key] = gyro + anchor
+    return basis.cache[key]  # type: ignore[return-value]
+
+
+def _flight_heading_rad(basis: Basis) -> np.ndarray:
+    """The heading psi [rad] at the flight's heading samples, free of the compass's noise.
+
+    The EKF's prior heading has fused every earlier compass reading, so at harmonics of it
+    the compass's own error reads itself: beside a dipping field, the harmonics of the prior
+    gained a chi-square of 188 at a = -28 deg on the flight's heading of standard-set flight
+    1 (no compass error; the harmonics of its posterior, 1054), those of the gyro's yaw 2.
+    The gyro's yaw is therefore placed on the prior by a line per heading segment (the
+    channel's own free offset and drift): that follows a drifting yaw gyro and averages the
+    compass noise over the segment's hundreds of samples.
+    """
+    key = ("flight_heading",)
+    if key not in basis.cache:
+        ch = basis.channels["heading"]
+        gyro = np.radians(basis.psi_gyro_deg[ch.rows])
+        gap = np.unwrap(basis.psi_prior[ch.rows] - gyro)
+        psi = gyro.copy()
+        for seg in np.unique(ch.seg):
+            i = ch.seg == seg
+            if i.sum() < 3:
+                psi[i] += np.mean(gap[i])
+                continue
+            line = np.polyfit(ch.t_s[i] - ch.t_s[i][0], gap[i], 1)
+            psi[i] += np.polyval(line, ch.t_s[i] - ch.t_s[i][0])
+        basis.cache[key] = psi
     return basis.cache[key]  # type: ignore[return-value]
 
 
