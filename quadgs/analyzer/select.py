@@ -215,7 +215,7 @@ def fit_candidate(
         for _ in range(4):
             fit = _fit_on(model, term, hac=False)
             new = cand.refine(term.theta, fit.beta[X0.shape[1] :])
-            if new is None or abs(float(new) - float(term.theta or 0.0)) < 1e-3:  # type: ignore[arg-type]
+            if new is None or _moved(new, term.theta) < 1e-3:
                 break
             term = build_term(stack, basis, cand, new)
         rss_curve.append(fit.rss)
@@ -245,6 +245,12 @@ def fit_candidate(
     ic_gain = chi2_gain - k * np.log(stack.n) - (2 * np.log(n_grid) if n_grid > 1 else 0.0)
     nb = X0.shape[1]
     return Scored(term, float(chi2_gain), float(ic_gain), fit, fit.beta[nb:], nb)
+
+
+def _moved(new: object, old: object) -> float:
+    """How far a refined nonlinear parameter (a number or a tuple of them) moved."""
+    before = np.asarray(0.0 if old is None else old, dtype=float)
+    return float(np.max(np.abs(np.asarray(new, dtype=float) - before)))
 
 
 def _fit_on(model: Base, term: Term, hac: bool) -> LinearFit:
