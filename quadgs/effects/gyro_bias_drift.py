@@ -81,6 +81,12 @@ class GyroBiasDrift(Candidate):
     rate channel in flight is driven by noise through the controller (see yaw_torque) and a
     landed vehicle often still turns on the floor: its ramp is read from the compass, which
     the gyro-integrated yaw leaves behind by the ramp's integral, t^2 / 2.
+
+    The roll and pitch ramps carry a height column too (:meth:`_height`): the controller
+    levels the lagging estimate, so the vehicle flies tilted by the lag and lifts less than
+    the nominal model, which projects the thrust with the estimate, predicts. That loss is
+    second order in the ramp, so the column is linearised at the ramps of the fit before
+    (:meth:`refine`); it shares their coefficients and cannot stand alone.
     """
 
     def _tilt_error(self, basis: Basis) -> np.ndarray:
@@ -94,11 +100,53 @@ class GyroBiasDrift(Candidate):
             basis.cache[("drift_tilt",)] = gyro - basis.level_lowpass(gyro - prior)
         return basis.cache[("drift_tilt",)]  # type: ignore[return-value]
 
+    def _lag_s(self, basis: Basis) -> np.ndarray:
+        """The firmware's tilt estimate's lag [rad] per unit ramp [rad/s^2] on the grid.
+
+        Each roll and pitch filter predicts with the gyro and corrects by its steady gain
+        K, so its error e follows ``e' = (1 - K g) (e + T b t)`` per tick: behind a ramp
+        it settles at ``T (1 - K g) / (K g) b (t - T / (K g))``, within 0.4 s.
+        """
+        kg = steady_ekf_gain(basis) * basis.params.body.gravity_mps2
+        T = basis.params.firmware.period_s
+        return T * (1.0 - kg) / kg * np.maximum(basis.grid_t_s - T / kg, 0.0)
+
+    def _height(self, basis: Basis, theta: object) -> tuple[list[np.ndarray], np.ndarray]:
+        """The height channel's columns per roll and pitch ramp [m per rad/s^2] and its
+        offset [m], linearised at the ramps ``theta`` [deg/s per s].
+
+        The controller levels the estimate, so the vehicle flies tilted by the estimate's
+        lag while the nominal model projects the thrust with the estimated tilt: it lifts
+        ``cos(phi - d_phi) cos(theta - d_theta)`` of the thrust, not ``cos phi cos theta``
+        (about ``1 - d^2 / 2``, a loss growing as t^2). The range finder's reading is turned
+        into a height with the estimated tilt as well, which reads the same factor high.
+        """
+        b0 = np.radians(theta if theta is not None else (0.0, 0.0))
+        rog = basis.row_of_grid
+        col = basis.flight.col
+        lag = self._lag_s(basis)
+        phi, tht = col["phi"][rog], col["theta"][rog]
+        d_phi, d_tht = phi - lag * b0[0], tht - lag * b0[1]
+        true = np.cos(d_phi) * np.cos(d_tht)
+        slopes = (lag * np.sin(d_phi) * np.cos(d_tht), lag * np.cos(d_phi) * np.sin(d_tht))
+        # The tilt factor's change at b, linearised: slopes . b + rest.
+        rest = true - basis.cos_tilt_grid - slopes[0] * b0[0] - slopes[1] * b0[1]
+        lift = basis.nominal.thrust_N.sum(axis=1) / basis.params.body.mass_kg
+        rows = basis.channels["z"].rows
+        reading = col["z"][rows]
+
+        def column(factor: np.ndarray) -> np.ndarray:
+            lifted = basis.dynamic_columns({"z": lift * factor})["z"]
+            return lifted - reading * factor[basis.tick[rows]]
+
+        return [column(s) for s in slopes], column(rest)
+
     def design(self, basis: Basis, theta: object) -> Design:
         g = basis.params.body.gravity_mps2
         err = self._tilt_error(basis)
+        height = self._height(basis, theta) if "z" in basis.channels else None
         cols = []
-        for axis, acc, sign in (("p", "ay", -g), ("q", "ax", g)):
+        for i, (axis, acc, sign) in enumerate((("p", "ay", -g), ("q", "ax", g))):
             c: Columns = {}
             rest = f"rest_{axis}"
             if rest in basis.channels:
@@ -107,9 +155,16 @@ class GyroBiasDrift(Candidate):
                 c[rest] = basis.channels[rest].t_s
             elif acc in basis.channels:
                 c[acc] = sign * basis.at_rows(acc, err)
+            if height is not None:
+                c["z"] = height[0][i]
             cols.append(c)
         cols.append(_yaw_drift_columns(basis))
-        return Design(cols)
+        offset = {"z": height[1]} if height is not None and theta is not None else None
+        return Design(cols, offset)
+
+    def refine(self, theta, beta):
+        ramps = tuple(round(float(np.degrees(b)), 4) for b in beta[:2])
+        return None if max(abs(r) for r in ramps) < 0.01 else ramps
 
     def parameters(self, basis, theta, beta, se, theta_se):
         names = ("x", "y", "z")
@@ -138,10 +193,11 @@ def _candidates() -> list[Candidate]:
 ANALYSIS = EffectAnalysis(
     "gyro_bias_drift",
     _candidates,
-    ("ax", "ay", "rest_p", "rest_q", "heading", "heading_turn"),
+    ("ax", "ay", "rest_p", "rest_q", "z", "heading", "heading_turn"),
     "the landed gyros' reading after the flight, or the tilt drift the accelerometers "
     "see in flight; the yaw axis from the compass, which the gyro-integrated yaw leaves "
-    "behind by the ramp's integral",
+    "behind by the ramp's integral; the height loses the lift of the tilt the firmware's "
+    "estimate lags by",
     # The floor of a later effect is 1 % of an accepted one's whole gain on shared
     # channels, and this gain is mostly the landed gyros' (a drift of 0.2 deg/s per s
     # gains ~10^4 there, its bend in the heading a few hundred), which would bar a
