@@ -49,9 +49,68 @@ def _rotor_layout(basis: Basis) -> np.ndarray:
 MOMENT_RATIO = (0.0, 3.0)
 
 
+def _range_offset_m(basis: Basis) -> float:
+    """What the range finder reads above the clipped floor reading at rest [m] (0 if none).
+
+    The gain grows as 1 / z^2, and a reading 13 mm high at a 0.15 m landing makes the gain
+    there 20 % too small, which the strength then makes up (k = 1.2 for 1.03).
+    """
+    ch = basis.channels.get("rest_z")
+    return max(0.0, float(np.median(ch.y))) if ch is not None and ch.n else 0.0
+
+
+#: Span [s] over which a thrust error is taken as constant (the height column's share it
+#: explains is left to the untested nuisance).
+SHARE_WINDOW_S = 6.0
+
+
+def _window_thrust_share(basis: Basis, height_col: np.ndarray) -> np.ndarray:
+    """The part of the height column that a thrust error constant over each window explains.
+
+    Per window, the column's weighted projection (after each segment's free start value and
+    rate) on the thrust's own height column, T cos / m: what a payload, a sagging pack or a
+    tilt error of that window would give as well.
+    """
+    ch = basis.channels["z"]
+    thrust = basis.nominal.thrust_N.sum(axis=1) * basis.cos_tilt_grid / basis.params.body.mass_kg
+    tm = basis.dynamic_columns({"z": thrust})["z"]
+
+    def detrended(v: np.ndarray) -> np.ndarray:
+        out = np.zeros(ch.n)
+        for s in np.unique(ch.seg):
+            idx = np.flatnonzero(ch.seg == s)
+            t = ch.t_s[idx]
+            A = np.vander(t - t.mean(), 2) * ch.w[idx, None]
+            b = v[idx] * ch.w[idx]
+            out[idx] = b - A @ np.linalg.lstsq(A, b, rcond=None)[0]
+        return out
+
+    g, u = detrended(height_col), detrended(tm)
+    # Whole segments per window (by their middle), so that no segment's free start height and
+    # rate meet two coefficients.
+    nseg = int(ch.seg.max()) + 1
+    mid = np.bincount(ch.seg, ch.t_s, nseg) / np.maximum(np.bincount(ch.seg, None, nseg), 1)
+    win = np.floor(mid[ch.seg] / SHARE_WINDOW_S).astype(np.int64)
+    out = np.zeros(ch.n)
+    for w in np.unique(win):
+        idx = np.flatnonzero(win == w)
+        uu = float(u[idx] @ u[idx])
+        if uu > 0:
+            out[idx] = tm[idx] * float(g[idx] @ u[idx]) / uu
+    return out
+
+
 @dataclass
 class GroundEffect(Candidate):
-    """Thrust x 1 / (1 - k (R / 4 z_r)^2), z_r each rotor's height (Cheeseman-Bennett)."""
+    """Thrust x 1 / (1 - k (R / 4 z_r)^2), z_r each rotor's height (Cheeseman-Bennett).
+
+    With ``hover_free`` the height column's share that a thrust error constant over each
+    :data:`SHARE_WINDOW_S` window explains (:func:`_window_thrust_share`) is an untested
+    nuisance with a coefficient of its own: k is then read from how the gain changes with
+    the height within a window (take-offs, landings, height steps), not from its level.
+    """
+
+    hover_free: bool = False
 
     def _gain_columns(self, basis: Basis, k0: float) -> list[Columns]:
         key = ("ground", round(k0, 3))
@@ -65,7 +124,7 @@ class GroundEffect(Candidate):
             # the last 40 ms before a sample see that sample's reading, a negligible weight
             # in the double integral the column enters.
             upd = np.flatnonzero(f.range_update)
-            h = np.interp(basis.grid_t_s, f.t_s[upd], h_row[upd])
+            h = np.interp(basis.grid_t_s, f.t_s[upd], h_row[upd] - _range_offset_m(basis))
             phi_s, theta_s = basis.smoothed_attitude()
             phi, theta = phi_s[rog], theta_s[rog]
             radius = basis.params.rotor.radius_m
@@ -98,13 +157,22 @@ class GroundEffect(Candidate):
             ]
         return basis.cache[key]  # type: ignore[return-value]
 
+    def _share_column(self, basis: Basis, k0: float, height: Columns) -> Columns:
+        key = ("ground_share", round(k0, 3))
+        if key not in basis.cache:
+            basis.cache[key] = {"z": _window_thrust_share(basis, height["z"])}
+        return basis.cache[key]  # type: ignore[return-value]
+
     def design(self, basis: Basis, theta: object) -> Design:
         k0 = 1.0 if theta is None else float(theta)  # type: ignore[arg-type]
-        columns = [c for c in self._gain_columns(basis, k0) if c]
+        height, moments = self._gain_columns(basis, k0)
+        columns = [c for c in (height, moments) if c]
         # Both columns are tested: at the 0.3-0.5 m where a flight mostly hovers the height
         # gain is under 1 % (a few grams of payload), and the moments are most of the
         # evidence (multi-set flight 3: chi-square 10 in the height, 558 in the moments).
-        return Design(columns)
+        if not self.hover_free or not height:
+            return Design(columns)
+        return Design([*columns, self._share_column(basis, k0, height)], tested=len(columns))
 
     def refine(self, theta, beta):
         return float(np.clip(beta[0], 0.0, 6.0))
@@ -117,7 +185,8 @@ class GroundEffect(Candidate):
             return "less thrust near the floor, not more"
         if beta[0] < 0.25:
             return "k under 0.25"
-        if len(beta) > 1 and not MOMENT_RATIO[0] <= beta[1] / beta[0] <= MOMENT_RATIO[1]:
+        moments = len(self._gain_columns(basis, float(theta or 1.0))[1]) > 0  # type: ignore[arg-type]
+        if moments and not MOMENT_RATIO[0] <= beta[1] / beta[0] <= MOMENT_RATIO[1]:
             return (
                 f"its roll and pitch moments read a strength of {beta[1]:.2f} against "
                 f"k = {beta[0]:.2f} in the height: another moment, not the floor's"
@@ -126,7 +195,19 @@ class GroundEffect(Candidate):
 
 
 def _candidates() -> list[Candidate]:
-    return [GroundEffect("ground_effect", "", ("k",), "z", "height", THRUST_HINT, "thrust")]
+    return [
+        GroundEffect("ground_effect", "", ("k",), "z", "height", THRUST_HINT, "thrust"),
+        GroundEffect(
+            "ground_effect",
+            "height changes",
+            ("k",),
+            "z",
+            "height",
+            THRUST_HINT,
+            "thrust",
+            hover_free=True,
+        ),
+    ]
 
 
 ANALYSIS = EffectAnalysis(
@@ -138,6 +219,8 @@ ANALYSIS = EffectAnalysis(
     # The strength is read from the height, and its gain there is the floor of later height
     # effects; the moments' coefficient is tested with it but only checked against k.
     minor_channels=("p", "q"),
+    # One strength per flight: the two variants read the same gain.
+    variants_exclusive=True,
 )
 
 #: The registry's entry: both halves under one id.
