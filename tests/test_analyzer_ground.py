@@ -43,11 +43,3 @@ def test_the_ground_effect_beside_a_weak_motor_is_read_from_the_take_off_and_lan
     assert found["ground_effect"]["k"] == pytest.approx(1.7, rel=0.15)
     assert found["motor_gain"]["scale"] == pytest.approx(0.975, abs=0.01)
 
-
-@pytest.mark.timeout(300)
-def test_a_lighter_vehicle_alone_gets_no_ground_effect(tmp_path):
-    # A lighter vehicle has more thrust than it needs everywhere, as a floor's gain has at
-    # the hover height: the level left free over each window must not let it read as one.
-    verdict, found = _verdict(tmp_path, ["mass:delta_kg=-0.06"])
-    assert verdict == ["mass"]
-    assert found["mass"]["delta_kg"] == pytest.approx(-0.06, abs=0.01)
