@@ -42,4 +42,3 @@ def test_the_ground_effect_beside_a_weak_motor_is_read_from_the_take_off_and_lan
     assert sorted(verdict) == ["ground_effect", "motor_gain"]
     assert found["ground_effect"]["k"] == pytest.approx(1.7, rel=0.15)
     assert found["motor_gain"]["scale"] == pytest.approx(0.975, abs=0.01)
-
