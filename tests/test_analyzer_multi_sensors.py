@@ -193,3 +193,37 @@ def test_a_small_range_offset_is_read_at_rest(tmp_path):
     assert scored.accepted, scored.reason
     params, _ = offset.parameters(basis, None, scored.beta, scored.se, 0.0)
     assert params["b"] == pytest.approx(0.010, abs=0.004)
+
+
+def _lying_tilted(src, dst, after_s: float, tilt_deg: float) -> None:
+    """Copy a recording with the accelerometers at rest after ``after_s`` turned by
+    ``tilt_deg`` about the body's y axis, as a craft lying with one side on a step reads."""
+    c, s = np.cos(np.radians(tilt_deg)), np.sin(np.radians(tilt_deg))
+    lines = src.read_text().splitlines()
+    head = next(k for k, line in enumerate(lines) if not line.startswith("#"))
+    names = lines[head].split(",")
+    t, ax, az, pwm = (names.index(n) for n in ("t_ms", "ax", "az", "pwm1"))
+    out = lines[: head + 1]
+    for line in lines[head + 1 :]:
+        row = line.split(",")
+        if float(row[t]) > 1000.0 * after_s and float(row[pwm]) == 0.0:
+            x, z = float(row[ax]), float(row[az])
+            row[ax], row[az] = f"{c * x - s * z:.2f}", f"{s * x + c * z:.2f}"
+        out.append(",".join(row))
+    dst.write_text("\n".join(out) + "\n")
+
+
+def test_a_craft_lying_tilted_after_landing_reads_no_accelerometer_bias(tmp_path):
+    # Standard-set flight 33 tipped at its landing and lay 33 deg tilted for the rest of
+    # the recording: its rest read gravity's horizontal part, -4.96 and 3.47 m/s^2, which
+    # was reported as an accelerometer bias (true 0.15, 0.18).
+    def hover(t: float) -> tuple[float, float, float]:
+        return (0.0, 0.0, 0.5) if 2.0 <= t < 14.0 else (0.0, 0.0, 0.0)
+
+    level = tmp_path / "level.csv"
+    simulate(commands_for(hover, 32.0), 32.0, seed=8).write_recording(level)
+    tilted = tmp_path / "tilted.csv"
+    _lying_tilted(level, tilted, after_s=18.0, tilt_deg=30.0)
+    assert "rest_ax" in Basis(load_flight(level)).channels
+    assert "rest_ax" not in Basis(load_flight(tilted)).channels
+    assert "accel_bias" not in analyze(tilted, closed_loop=False).verdict

@@ -70,6 +70,11 @@ LOST_CONTROL_DEG = 30.0
 LOST_CONTROL_LEAD_S = 1.0
 #: Time [s] after the motors stop before the craft counts as at rest.
 SETTLE_AFTER_STOP_S = 2.0
+#: Horizontal specific force [m/s^2] at rest beyond the largest accelerometer bias the
+#: effect allows (2 m/s^2 on x and y, docs/effects.md; a tilt of about 12 deg): the craft
+#: lies tilted (a foot off the floor, tipped at landing), and its rest reads gravity, not a
+#: calibration error.
+LEVEL_REST_MAX_MPS2 = 2.0
 #: Shortest segment [s] kept.
 MIN_SEGMENT_S = 0.3
 #: The take-off window [s] around the first airborne sample: the rest before it and the
@@ -571,7 +576,9 @@ class Basis:
                     own_cv_blocks=True,
                     whiten=False,
                 )
-            for name in ("ax", "ay", "az"):
+            horizontal_mps2 = float(np.median(np.hypot(col["ax"][rest], col["ay"][rest])))
+            accel_at_rest = ("ax", "ay", "az") if horizontal_mps2 <= LEVEL_REST_MAX_MPS2 else ()
+            for name in accel_at_rest:
                 channels[f"rest_{name}"] = Channel(
                     f"rest_{name}",
                     "m/s^2",
