@@ -214,9 +214,10 @@ def _lying_tilted(src, dst, after_s: float, tilt_deg: float) -> None:
 
 
 def test_a_craft_lying_tilted_after_landing_reads_no_accelerometer_bias(tmp_path):
-    # Standard-set flight 33 tipped at its landing and lay 33 deg tilted for the rest of
-    # the recording: its rest read gravity's horizontal part, -4.96 and 3.47 m/s^2, which
-    # was reported as an accelerometer bias (true 0.15, 0.18).
+    # A craft lying tilted reads gravity's horizontal part at rest, one sliding on the
+    # floor its friction. Standard-set flight 33 touched down at 44 m/s and slid for 10 s,
+    # and its "rest" was reported as an accelerometer bias of -4.96 and 3.47 m/s^2 (true
+    # 0.15, 0.18).
     def hover(t: float) -> tuple[float, float, float]:
         return (0.0, 0.0, 0.5) if 2.0 <= t < 14.0 else (0.0, 0.0, 0.0)
 

@@ -71,9 +71,9 @@ LOST_CONTROL_LEAD_S = 1.0
 #: Time [s] after the motors stop before the craft counts as at rest.
 SETTLE_AFTER_STOP_S = 2.0
 #: Horizontal specific force [m/s^2] at rest beyond the largest accelerometer bias the
-#: effect allows (2 m/s^2 on x and y, docs/effects.md; a tilt of about 12 deg): the craft
-#: lies tilted (a foot off the floor, tipped at landing), and its rest reads gravity, not a
-#: calibration error.
+#: effect allows (2 m/s^2 on x and y, docs/effects.md): the craft is not standing level
+#: and still. It slides on the floor (friction reads up to 0.6 g) or lies tilted (more
+#: than about 12 deg), and its rest reads that force, not a calibration error.
 LEVEL_REST_MAX_MPS2 = 2.0
 #: Shortest segment [s] kept.
 MIN_SEGMENT_S = 0.3
