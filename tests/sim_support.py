@@ -9,6 +9,7 @@ from quadgs.protocol.uplink import Var
 from quadgs.simulator import plant
 from quadgs.simulator.commands import Command
 from quadgs.simulator.effects import build_model
+from quadgs.simulator.scripts import Script, Segment
 
 STICK_DOWN = 254  # VAR 3 VALUE for h_ref = 0 (D = +10)
 STICK_MID = 127  # h_ref = 0.5 m
@@ -124,3 +125,16 @@ def doublet_hover(t: float) -> tuple[float, float, float]:
     roll = amp if 4 <= phase < 5 else (-amp if 5 <= phase < 6 else 0.0)
     pitch = amp if 6 <= phase < 7 else (-amp if 7 <= phase < 8 else 0.0)
     return float(roll), float(pitch), 0.5
+
+
+#: Take-off, roll then pitch doublets (5 deg, 1.2 s) at 0.45 m, landing: the height the
+#: multi-effect set's random flights mostly hover at.
+HOVER_DOUBLETS = Script(
+    44.0,
+    (
+        Segment("ground", 0.0, 2.5),
+        Segment("roll_doublets", 2.5, 20.0, (0.45,), float(np.radians(5.0)), 1.2),
+        Segment("pitch_doublets", 20.0, 36.0, (0.45,), float(np.radians(5.0)), 1.2),
+        Segment("ground", 36.0, 44.0),
+    ),
+)

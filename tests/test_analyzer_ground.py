@@ -2,30 +2,21 @@
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
+from sim_support import HOVER_DOUBLETS
 
 from quadgs.analyzer.core import analyze
 from quadgs.effects import parse_effects
 from quadgs.simulator.batch import simulate
-from quadgs.simulator.scripts import Script, Segment
-
-#: Take-off, roll then pitch doublets (5 deg, 1.2 s) at 0.45 m, landing.
-DOUBLETS = Script(
-    44.0,
-    (
-        Segment("ground", 0.0, 2.5),
-        Segment("roll_doublets", 2.5, 20.0, (0.45,), float(np.radians(5.0)), 1.2),
-        Segment("pitch_doublets", 20.0, 36.0, (0.45,), float(np.radians(5.0)), 1.2),
-        Segment("ground", 36.0, 44.0),
-    ),
-)
 
 
 def _verdict(tmp_path, effects: list[str]):
     path = tmp_path / "flight.csv"
     simulate(
-        list(DOUBLETS.commands()), DOUBLETS.duration_s, seed=7, effects=parse_effects(effects)
+        list(HOVER_DOUBLETS.commands()),
+        HOVER_DOUBLETS.duration_s,
+        seed=7,
+        effects=parse_effects(effects),
     ).write_recording(path)
     result = analyze(path, closed_loop=False)
     return result.verdict, {f.effect: f.parameters for f in result.findings}

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from sim_support import HOVER_DOUBLETS
 
 from quadgs.analyzer.core import analyze
 from quadgs.analyzer.fit import prepare_channel
@@ -94,19 +95,6 @@ def test_a_tie_needs_a_residual_both_effects_explain():
     assert _same_residual("inertia", "ground_effect")  # its moments: a minor channel
     # Declared in the registry: the compass at rest against its error at the turn.
     assert _same_residual("compass_bias", "compass_soft_iron")
-
-
-#: Take-off, roll then pitch doublets (5 deg, 1.2 s) at 0.45 m, landing: the height the
-#: multi-effect set's random flights mostly hover at.
-HOVER_DOUBLETS = Script(
-    44.0,
-    (
-        Segment("ground", 0.0, 2.5),
-        Segment("roll_doublets", 2.5, 20.0, (0.45,), float(np.radians(5.0)), 1.2),
-        Segment("pitch_doublets", 20.0, 36.0, (0.45,), float(np.radians(5.0)), 1.2),
-        Segment("ground", 36.0, 44.0),
-    ),
-)
 
 
 def _hover_doublets(tmp_path, effects: list[str], seed: int):

@@ -79,6 +79,14 @@ def _writable_parent(flag: str, path: Path) -> None:
         raise OutputPathError(f"{flag} {path}: no permission to write in {parent}")
 
 
+def _writable_file(flag: str, path: Path, example: str = "") -> None:
+    if path.is_dir():
+        raise OutputPathError(f"{flag} {path}: is a directory; give a file name{example}")
+    if path.exists() and not os.access(path, os.W_OK):
+        raise OutputPathError(f"{flag} {path}: the file exists and cannot be written")
+    _writable_parent(flag, path)
+
+
 def check_outputs(
     json_path: str | None, report_dir: str | None, trace_path: str | None = None
 ) -> None:
@@ -92,12 +100,7 @@ def check_outputs(
         directory whose parent is missing or not writable.
     """
     if json_path is not None:
-        path = Path(json_path)
-        if path.is_dir():
-            raise OutputPathError(f"--json {path}: is a directory; give a file name (OUT.json)")
-        if path.exists() and not os.access(path, os.W_OK):
-            raise OutputPathError(f"--json {path}: the file exists and cannot be written")
-        _writable_parent("--json", path)
+        _writable_file("--json", Path(json_path), " (OUT.json)")
     if report_dir is not None:
         path = Path(report_dir)
         if path.exists() and not path.is_dir():
@@ -108,12 +111,7 @@ def check_outputs(
         else:
             _writable_parent("--report", path)
     if trace_path is not None and trace_path != "-":
-        path = Path(trace_path)
-        if path.is_dir():
-            raise OutputPathError(f"--trace {path}: is a directory; give a file name")
-        if path.exists() and not os.access(path, os.W_OK):
-            raise OutputPathError(f"--trace {path}: the file exists and cannot be written")
-        _writable_parent("--trace", path)
+        _writable_file("--trace", Path(trace_path))
     same = json_path is not None and report_dir is not None
     if same and Path(json_path).resolve() == Path(report_dir).resolve():
         raise OutputPathError(f"--json and --report both name {json_path}")
