@@ -213,18 +213,19 @@ def _lying_tilted(src, dst, after_s: float, tilt_deg: float) -> None:
     dst.write_text("\n".join(out) + "\n")
 
 
-def test_a_craft_lying_tilted_after_landing_reads_no_accelerometer_bias(tmp_path):
+@pytest.mark.parametrize("tilt_deg", [30.0, 180.0])
+def test_a_craft_lying_tilted_after_landing_reads_no_accelerometer_bias(tmp_path, tilt_deg):
     # A craft lying tilted reads gravity's horizontal part at rest, one sliding on the
-    # floor its friction. Standard-set flight 33 touched down at 44 m/s and slid for 10 s,
-    # and its "rest" was reported as an accelerometer bias of -4.96 and 3.47 m/s^2 (true
-    # 0.15, 0.18).
+    # floor its friction, one upside down -g. Standard-set flight 33 touched down at 44 m/s
+    # and slid for 10 s, and its "rest" was reported as an accelerometer bias of -4.96 and
+    # 3.47 m/s^2 (true 0.15, 0.18); single-set flights that flipped read a z bias of -19.6.
     def hover(t: float) -> tuple[float, float, float]:
         return (0.0, 0.0, 0.5) if 2.0 <= t < 14.0 else (0.0, 0.0, 0.0)
 
     level = tmp_path / "level.csv"
     simulate(commands_for(hover, 32.0), 32.0, seed=8).write_recording(level)
     tilted = tmp_path / "tilted.csv"
-    _lying_tilted(level, tilted, after_s=18.0, tilt_deg=30.0)
+    _lying_tilted(level, tilted, after_s=18.0, tilt_deg=tilt_deg)
     assert "rest_ax" in Basis(load_flight(level)).channels
     assert "rest_ax" not in Basis(load_flight(tilted)).channels
     assert "accel_bias" not in analyze(tilted, closed_loop=False).verdict

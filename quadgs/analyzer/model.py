@@ -70,10 +70,11 @@ LOST_CONTROL_DEG = 30.0
 LOST_CONTROL_LEAD_S = 1.0
 #: Time [s] after the motors stop before the craft counts as at rest.
 SETTLE_AFTER_STOP_S = 2.0
-#: Horizontal specific force [m/s^2] at rest beyond the largest accelerometer bias the
-#: effect allows (2 m/s^2 on x and y, docs/effects.md): the craft is not standing level
-#: and still. It slides on the floor (friction reads up to 0.6 g) or lies tilted (more
-#: than about 12 deg), and its rest reads that force, not a calibration error.
+#: Specific force [m/s^2] at rest off its calibrated value by more than the largest
+#: accelerometer bias the effect allows (2 m/s^2 per axis, docs/effects.md): the craft is
+#: not standing level and still. It slides on the floor (friction reads up to 0.6 g), lies
+#: tilted (more than about 12 deg) or upside down, and its rest reads that force, not a
+#: calibration error.
 LEVEL_REST_MAX_MPS2 = 2.0
 #: Shortest segment [s] kept.
 MIN_SEGMENT_S = 0.3
@@ -576,8 +577,11 @@ class Basis:
                     own_cv_blocks=True,
                     whiten=False,
                 )
-            horizontal_mps2 = float(np.median(np.hypot(col["ax"][rest], col["ay"][rest])))
-            accel_at_rest = ("ax", "ay", "az") if horizontal_mps2 <= LEVEL_REST_MAX_MPS2 else ()
+            off_level_mps2 = np.hypot(
+                np.hypot(col["ax"][rest], col["ay"][rest]), col["az"][rest] - rest_value["az"]
+            )
+            level = float(np.median(off_level_mps2)) <= LEVEL_REST_MAX_MPS2
+            accel_at_rest = ("ax", "ay", "az") if level else ()
             for name in accel_at_rest:
                 channels[f"rest_{name}"] = Channel(
                     f"rest_{name}",
