@@ -183,9 +183,13 @@ def test_a_weak_motor_whose_thrust_deficit_the_floor_balances_is_read_from_its_m
     # A ground effect adds about as much thrust at the hover height as a motor at 0.977
     # lacks: the full motor candidate predicted a height deficit the height does not show,
     # and a centre-of-mass offset, which explains the moment alone, was named instead
-    # (multi-set flight 18). The moments and the yaw still read the motor.
+    # (multi-set flight 18). The moments and the yaw still read the motor. Read from its
+    # level there, k took the motor's deficit and the held-out take-off and landing
+    # blocks refused it; its change with height within a few seconds is the floor's alone.
     effects = ["ground_effect:k=1.7", "motor_gain:motor=1,scale=0.975"]
     result = analyze(_hover_doublets(tmp_path, effects, seed=7), closed_loop=False)
     assert "com_offset" not in result.verdict
+    assert sorted(result.verdict) == ["ground_effect", "motor_gain"]
     found = {f.effect: f.parameters for f in result.findings}
     assert found["motor_gain"]["scale"] == pytest.approx(0.975, abs=0.01)
+    assert found["ground_effect"]["k"] == pytest.approx(1.7, rel=0.15)
