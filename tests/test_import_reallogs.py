@@ -199,3 +199,20 @@ def test_csv_round_trip(px4, tmp_path):
     got = np.array([[float(r[0]), float(r[k])] for r in rows if r[k] != ""])
     np.testing.assert_allclose(got[:, 0], px4["battery_v"].t_s, atol=1e-6)
     np.testing.assert_allclose(got[:, 1], px4["battery_v"].values, rtol=1e-8)
+
+
+def test_a_verdict_beside_unexplained_windows_says_what_was_ruled_out():
+    from quadgs.analyzer import analyze
+
+    # The stadium flight differs from its identified model in a few manoeuvre windows that
+    # no effect and no flight condition explains: "nothing missing" alone would contradict them.
+    from quadgs.groundstation.analyze_panel import Snapshot, verdict_markdown
+
+    result = analyze(reallog(ACSL_STADIUM))
+    summary = result.summary()
+    assert "Where the recording and the identified model differ: " in summary
+    verdict = next(line for line in summary.splitlines() if line.startswith("Verdict:"))
+    assert "no effect it tests explains the windows above" in verdict, summary
+    assert "depends on none of the flight's conditions" in verdict
+    page = verdict_markdown(Snapshot(state="done", recording=ACSL_STADIUM, result=result.to_json()))
+    assert "differ, but no effect it tests explains them" in page, page

@@ -191,10 +191,20 @@ class AnalysisResult:
             which = f"1 s window of {', '.join(windowed)}" if model != "the nominal model" else ""
             lines.append(f"No {which or 'time window'} differs significantly from {model}.")
         if not self.findings:
-            lines.append(
-                f"Verdict: nothing significant is missing from {model}"
-                + (" (but see the unexplained structure below)." if self.unexplained else ".")
-            )
+            verdict = f"Verdict: nothing significant is missing from {model}"
+            if self.unexplained:
+                verdict += " (but see the unexplained structure below)."
+            elif self.mismatches:
+                # The windows are significant, so "nothing missing" alone would contradict
+                # the line above: say what was ruled out in them.
+                verdict += (
+                    " that the analyzer can name: no effect it tests explains the windows "
+                    "above, and what is left in them depends on none of the flight's "
+                    "conditions (height, time, energy drawn, speed, throttle, tilt, heading)."
+                )
+            else:
+                verdict += "."
+            lines.append(verdict)
         for f in self.findings:
             lines.append("")
             lines.append(f.explanation)

@@ -380,6 +380,13 @@ def import_markdown(imported: dict[str, object], data: dict[str, object] | None 
             "**Verdict against the vehicle identified from the log: nothing significant is "
             "missing**"
         )
+        windows = len(data.get("mismatches") or [])  # type: ignore[arg-type]
+        if windows:
+            what = what[:-2] + (
+                f" that the analyzer can name: {windows} window{'s' if windows > 1 else ''} "
+                "differ, but no effect it tests explains them and no flight condition "
+                "orders them**"
+            )
     lines = [
         f"{what} (imported "
         f"{imported.get('kind')} log; {', '.join(f for f in facts if f) or 'vehicle not stated'}).",
