@@ -10,7 +10,15 @@ import pytest
 from quadgs.analyzer import effects_doc
 from quadgs.analyzer.flight import load_flight
 from quadgs.analyzer.model import Basis
-from quadgs.analyzer.registry import ANALYSES, BY_ID, RegistryError, check, entries, library
+from quadgs.analyzer.registry import (
+    ANALYSES,
+    BY_ID,
+    RegistryError,
+    check,
+    conflicts,
+    entries,
+    library,
+)
 from quadgs.analyzer.scenarios import commands_for
 from quadgs.cli import main
 from quadgs.effects import EFFECT_IDS, REGISTRY, parse_effect
@@ -99,3 +107,17 @@ def test_declared_channels_are_the_ones_the_candidates_read(tmp_path):
         assert read, analysis.id
         assert read <= set(analysis.channels), (analysis.id, read)
         assert set(analysis.channels) <= set(basis.channels), analysis.id
+
+
+def test_a_lag_on_a_motor_of_the_accepted_spin_pair_may_not_join_it():
+    # The spin pair's reading of a weak motor leaves out the motor's roll or pitch moment; a
+    # lag on one of the pair's motors read that moment again (multi-set flight 28).
+    lib = {c.label: c for c in library()}
+    pair = lib["motor_gain (motor 1 or 3, thrust and yaw)"]
+    for motor in (1, 3):
+        assert conflicts(lib[f"motor_lag (motor {motor})"], pair)
+        assert conflicts(pair, lib[f"motor_lag (motor {motor})"])
+    assert not conflicts(lib["motor_lag (motor 2)"], pair)
+    assert not conflicts(lib["motor_lag (all motors)"], pair)
+    # A weak motor read from its moment leaves a lag on it free.
+    assert not conflicts(lib["motor_lag (motor 3)"], lib["motor_gain (motor 3)"])

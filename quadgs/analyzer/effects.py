@@ -121,6 +121,11 @@ class Candidate:
         """Plain words the finding adds after its fit (what a pilot would notice; '' none)."""
         return ""
 
+    def conflicts_with(self, accepted: Candidate) -> bool:
+        """True if this candidate may not join a model that holds ``accepted`` for a reason
+        of the two variants (the registry's effect-level rules aside)."""
+        return False
+
     def unrevealed_ties(self, basis: Basis) -> list[str]:
         """Effect ids this flight cannot tell the effect from, whatever the fit gains."""
         return []

@@ -99,6 +99,8 @@ def conflicts(cand: Candidate, accepted: Candidate) -> bool:
         return True
     if accepted.effect in cand.excluded_by:
         return True
+    if cand.conflicts_with(accepted) or accepted.conflicts_with(cand):
+        return True
     if accepted.effect == cand.effect:
         return accepted.variant == cand.variant or BY_ID[cand.effect].variants_exclusive
     return (

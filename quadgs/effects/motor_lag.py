@@ -13,6 +13,7 @@ import numpy as np
 from quadgs.analyzer.effect_analysis import LAG_HINT, THRUST_CHANNELS, EffectAnalysis, Entry
 from quadgs.analyzer.effects import Candidate, Design, replay_offset
 from quadgs.analyzer.model import Basis
+from quadgs.effects.motor_gain import PairThrustYaw
 from quadgs.simulator import plant
 from quadgs.simulator.effect_defs import EffectDef, motor_param, param
 from quadgs.simulator.params import VehicleParams
@@ -65,6 +66,13 @@ class MotorLag(Candidate):
     def implausible(self, basis, theta, beta, se):
         nominal = basis.params.motor.time_constant_s
         return "within 0.02 s of 0.162 s" if abs(float(theta) - nominal) < 0.02 else ""  # type: ignore[arg-type]
+
+    def conflicts_with(self, accepted: Candidate) -> bool:
+        # The spin pair's reading of a weak motor leaves out that motor's roll or pitch
+        # moment (blade flapping cancels it at a steady speed, not in a manoeuvre): a lag on
+        # one of the pair's motors is then that moment read again (multi-set flight 28:
+        # motor 3 at 0.91 read as the pair, its moment as a 0.19 s lag on motor 3).
+        return isinstance(accepted, PairThrustYaw) and self.motor in accepted.motors
 
     def sim_spec(self, params):
         return [f"motor_lag:tau={params['tau']:.6g},motor={self.motor}"]
