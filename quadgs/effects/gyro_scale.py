@@ -23,10 +23,12 @@ from quadgs.analyzer.effects import (
     Columns,
     Design,
     measured_rate_design,
+    specific_force_offset,
     yaw_design,
     yaw_scale_implausible,
 )
 from quadgs.analyzer.experiments import attitude_doublets
+from quadgs.analyzer.fit import prepare_channel
 from quadgs.analyzer.model import Basis
 from quadgs.simulator import plant
 from quadgs.simulator.effect_defs import EffectDef, param
@@ -55,6 +57,63 @@ DEFINITION = EffectDef(
 
 
 # ----------------------------------------------------------------- the analyzer's half
+#: The z accelerometer reads specific force when the specific-force reading's factor on it
+#: (0: gravity's reading, 1: specific force's) reaches this and ...
+SPECIFIC_FORCE_MIN_FACTOR = 0.5
+#: ... that many standard errors.
+SPECIFIC_FORCE_MIN_SE = 3.0
+
+
+def gravity_reference(basis: Basis) -> bool:
+    """True when the accelerometers read gravity in body axes (eq 4.13), the firmware's
+    assumption, rather than specific force (eq 4.11).
+
+    A specific-force accelerometer reads the drag force on x and y (the tilt low-passed
+    with m / c, several seconds) or, without drag, nothing of the tilt: the one sensor that
+    sees the tilt without the gyros then does not, and a gyro scale and an inertia give the
+    same telemetry in roll and pitch. The z accelerometer tells the two readings apart: it
+    reads thrust over mass instead of gravity's component, with or without drag (on x and
+    y a drifting gyro or blade flapping can pass for a drag's low-passed tilt). The
+    specific-force z reading's factor on the prepared (whitened) channel is 0.63-1.13 on the
+    13 standard-set flights that carry one and at most 0.23 on the other 27; it must reach
+    :data:`SPECIFIC_FORCE_MIN_FACTOR` and :data:`SPECIFIC_FORCE_MIN_SE` standard errors (a
+    hover's z reading hardly differs between the two).
+    """
+    key = ("gravity_reference",)
+    if key not in basis.cache:
+        ch = basis.channels.get("az")
+        reads_gravity = True
+        if ch is not None and ch.n > 20:
+            prep = prepare_channel(ch)
+            y = prep.apply(ch.y)
+            off = prep.apply(specific_force_offset(basis, float("inf"))["az"])
+            info = float(off @ off)
+            if info > 0:
+                factor = float(y @ off) / info
+                reads_gravity = not (
+                    factor >= SPECIFIC_FORCE_MIN_FACTOR
+                    and factor * np.sqrt(info) >= SPECIFIC_FORCE_MIN_SE
+                )
+        basis.cache[key] = reads_gravity
+    return bool(basis.cache[key])
+
+
+def _no_turn(basis: Basis) -> bool:
+    """True when the take-off turn spans under :data:`TURN_MIN_SPAN_DEG` (or there is none)."""
+    turn = basis.channels.get("heading_turn")
+    if turn is None or turn.n == 0:
+        return True
+    psi = basis.psi_gyro_deg[turn.rows]
+    return bool(np.ptp(np.percentile(psi, [2, 98])) < TURN_MIN_SPAN_DEG)
+
+
+def rates_only(basis: Basis) -> bool:
+    """True when this flight cannot tell a gyro scale from an inertia at all: no gravity
+    reference (:func:`gravity_reference`) for the roll and pitch tilt and no take-off turn
+    for the compass to read the yaw gyro's scale by."""
+    return not gravity_reference(basis) and _no_turn(basis)
+
+
 def _tilt_highpass(basis: Basis) -> Columns:
     """The gyro-integrated tilt above the reference's level time constant, as the x and y
     accelerometer channels see a fractional error of it [m/s^2 per unit fraction]."""
@@ -85,8 +144,15 @@ class GyroScale(Candidate):
     """
 
     def design(self, basis: Basis, theta: object) -> Design:
-        tilt = _tilt_highpass(basis)
         rates = measured_rate_design(basis, ("p", "q"))
+        if not gravity_reference(basis):
+            # A specific-force accelerometer reads no tilt to hold the gyro integral
+            # against (a drag's force is the tilt low-passed with m / c: on 40 s of doublets
+            # beside a drag of c = 0.25 that low-passed column read the scale to +-0.2 to
+            # +-0.5), and the gravity column fits what the drag model leaves (+0.18 on both
+            # a gyro scale of 1.1 and an inertia of 1.15).
+            return rates
+        tilt = _tilt_highpass(basis)
         return Design(
             [
                 {**rates.linear[0], "ay": tilt["ay"]},
@@ -131,12 +197,11 @@ class GyroScaleZ(Candidate):
 
     def design(self, basis: Basis, theta: object) -> Design:
         yaw = yaw_design(basis)
-        turn = basis.channels.get("heading_turn")
-        psi = basis.psi_gyro_deg[turn.rows] if turn is not None else np.zeros(0)
         # Without a turn (a north start) the column is the yaw's small wobble, which shows
         # no scale but lets the compass's own errors (its whole-degree reading) pass for one.
-        if len(psi) == 0 or np.ptp(np.percentile(psi, [2, 98])) < TURN_MIN_SPAN_DEG:
+        if _no_turn(basis):
             return yaw
+        psi = basis.psi_gyro_deg[basis.channels["heading_turn"].rows]
         s0 = 1.0 if theta is None else float(theta)  # type: ignore[arg-type]
         # 1 - 1/s = (1 - 1/s0) + (s - s0) / s0^2 to first order; its coefficient is s - 1.
         linear = [{**yaw.linear[0], "heading_turn": psi / s0**2}]
@@ -174,7 +239,7 @@ ANALYSIS = EffectAnalysis(
     "from north) the gyro-integrated yaw gets wrong by the scale",
     excludes=("inertia",),
     preferred_over=("inertia",),
-    ties=(Tie("inertia", attitude_doublets),),
+    ties=(Tie("inertia", attitude_doublets, unrevealed=rates_only),),
 )
 
 #: The registry's entry: both halves under one id.

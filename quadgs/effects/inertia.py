@@ -10,7 +10,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadgs.analyzer.effect_analysis import MOMENT_HINT, YAW_COLUMN, YAW_HINT, EffectAnalysis, Entry
+from quadgs.analyzer.effect_analysis import (
+    MOMENT_HINT,
+    YAW_COLUMN,
+    YAW_HINT,
+    EffectAnalysis,
+    Entry,
+    Tie,
+)
 from quadgs.analyzer.effects import (
     Candidate,
     Design,
@@ -18,7 +25,9 @@ from quadgs.analyzer.effects import (
     yaw_design,
     yaw_scale_implausible,
 )
+from quadgs.analyzer.experiments import attitude_doublets
 from quadgs.analyzer.model import Basis
+from quadgs.effects.gyro_scale import rates_only
 from quadgs.simulator import plant
 from quadgs.simulator.effect_defs import EffectDef, param
 from quadgs.simulator.params import VehicleParams
@@ -112,6 +121,7 @@ ANALYSIS = EffectAnalysis(
     _GYRO,
     "the angular response to the motors' moments: needs roll or pitch motion",
     excludes=("gyro_scale",),
+    ties=(Tie("gyro_scale", attitude_doublets, unrevealed=rates_only),),
 )
 
 #: The registry's entry: both halves under one id.
