@@ -260,6 +260,7 @@ def hidden_reason(
     params: dict[str, float],
     heading_deg: float,
     range_scale_se: float = float("inf"),
+    present: dict[str, dict[str, float]] | None = None,
 ) -> str:
     """Why a flight cannot reveal this effect ('' when it can), as the effect docs state.
 
@@ -271,9 +272,13 @@ def hidden_reason(
     set down at. An offset that reads low
     is not observable in this telemetry, and the range finder's scale only on a flight
     whose height changes read it to ``RANGE_SCALE_SE_MAX`` (``range_scale_se``, the flight's
-    least-squares standard error of it; its module in ``quadgs.effects``).
+    least-squares standard error of it; its module in ``quadgs.effects``). A gyro scale and
+    an inertia give the same telemetry where the accelerometer reads specific force (no
+    gravity reference for the tilt; ``present``: every effect of the flight) and the start
+    is within ``TURN_MIN_SPAN_DEG`` of north (no take-off turn for the compass).
     """
     from quadgs.effects.compass_soft_iron import SOFT_IRON_MIN_SPAN_DEG
+    from quadgs.effects.gyro_scale import TURN_MIN_SPAN_DEG
     from quadgs.effects.rangefinder_bias import RANGE_SCALE_SE_MAX
 
     north = abs(heading_deg) < 1.0
@@ -281,6 +286,16 @@ def hidden_reason(
         return (
             f"soft iron from a start {abs(heading_deg):.0f} deg from north without yaw "
             "(tied with compass_bias)"
+        )
+    others = present or {}
+    specific_force = "accel_specific_force" in others or bool(
+        others.get("drag", {}).get("specific_force", 0.0)
+    )
+    rate_scale = {"gyro_scale": "inertia", "inertia": "gyro_scale"}
+    if effect_id in rate_scale and specific_force and abs(heading_deg) < TURN_MIN_SPAN_DEG:
+        return (
+            f"a rate scale beside a specific-force accelerometer from a start "
+            f"{abs(heading_deg):.0f} deg from north (tied with {rate_scale[effect_id]})"
         )
     if effect_id == "compass_bias" and not north:
         return "a constant compass offset from a start away from north"
@@ -608,7 +623,7 @@ def score_multi(row: dict[str, object]) -> dict[str, object]:
     present = dict(_spec_values(str(spec)) for spec in row["effects"])  # type: ignore[union-attr]
     heading = _start(row)
     se = float(row.get("range_scale_se", float("inf")))  # type: ignore[arg-type]
-    hidden = {e: hidden_reason(e, p, heading, se) for e, p in present.items()}
+    hidden = {e: hidden_reason(e, p, heading, se, present) for e, p in present.items()}
     hidden = {e: why for e, why in hidden.items() if why}
     findings = row["findings"]  # type: ignore[assignment]
     verdict = list(row["verdict"])  # type: ignore[call-overload]
