@@ -19,6 +19,7 @@ from quadgs.analyzer.nominal import ThesisTwin
 from quadgs.analyzer.scenarios import commands_for
 from quadgs.analyzer.select import final_fit, fit_candidate
 from quadgs.effects import parse_effects
+from quadgs.effects.gyro_scale import gravity_reference
 from quadgs.simulator.batch import simulate
 from quadgs.simulator.params import NOMINAL
 
@@ -172,3 +173,20 @@ def test_blade_flapping_beside_drag_meets_the_velocity_the_drag_leaves(tmp_path)
     assert found["blade_flapping"]["k_f"] == pytest.approx(1.8e-5, rel=0.1)
     assert "drag" in found
     assert not {"motor_lag", "yaw_torque"} & set(found)
+
+
+def test_a_specific_force_accelerometer_leaves_a_rate_scale_tied_with_an_inertia(tmp_path):
+    # The x and y accelerometers of a drag that reads as specific force see the tilt only
+    # low-passed with m / c: no gravity reference to hold the gyro integral against. The
+    # gyro scale's tilt column then fitted what the drag model leaves, and the flight was
+    # named an inertia with no tie, as if the accelerometers had told the two apart.
+    plain, dragged = tmp_path / "plain.csv", tmp_path / "drag.csv"
+    _fly(plain, "inertia:scale=1.15")
+    _fly(dragged, "drag:c=0.25,specific_force=1", "inertia:scale=1.15")
+    assert gravity_reference(ThesisTwin(NOMINAL).basis(load_flight(plain, NOMINAL)))
+    assert not gravity_reference(ThesisTwin(NOMINAL).basis(load_flight(dragged, NOMINAL)))
+    result = core.analyze(dragged, closed_loop=False)
+    scales = [f for f in result.findings if f.effect in ("gyro_scale", "inertia")]
+    assert len(scales) == 1, result.verdict
+    other = {"gyro_scale": "inertia", "inertia": "gyro_scale"}[scales[0].effect]
+    assert other in scales[0].indistinguishable_from
