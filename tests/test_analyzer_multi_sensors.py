@@ -229,3 +229,46 @@ def test_a_craft_lying_tilted_after_landing_reads_no_accelerometer_bias(tmp_path
     assert "rest_ax" in Basis(load_flight(level)).channels
     assert "rest_ax" not in Basis(load_flight(tilted)).channels
     assert "accel_bias" not in analyze(tilted, closed_loop=False).verdict
+
+
+def test_a_craft_sliding_after_landing_still_reads_its_z_bias(tmp_path):
+    # A craft sliding on the floor reads friction on x and y but still its weight on z:
+    # standard-set flight 33 slid for 10 s after touching down at 44 m/s (6 m/s^2 on x and
+    # y), and its z bias of -0.48 m/s^2, seen nowhere else, was missed with the x and y rest.
+    from quadgs.analyzer.select import fit_candidate, test_candidate
+    from quadgs.effects.accel_bias import AccelBias
+
+    def hover(t: float) -> tuple[float, float, float]:
+        return (0.0, 0.0, 0.5) if 2.0 <= t < 14.0 else (0.0, 0.0, 0.0)
+
+    level = tmp_path / "level.csv"
+    simulate(
+        commands_for(hover, 32.0),
+        32.0,
+        seed=8,
+        effects=parse_effects(["accel_bias:x=0.15,y=0.18,z=-0.45"]),
+    ).write_recording(level)
+    lines = level.read_text().splitlines()
+    head = next(k for k, line in enumerate(lines) if not line.startswith("#"))
+    names = lines[head].split(",")
+    t, ax, ay, pwm = (names.index(n) for n in ("t_ms", "ax", "ay", "pwm1"))
+    out = lines[: head + 1]
+    for line in lines[head + 1 :]:
+        row = line.split(",")
+        if float(row[t]) > 18000.0 and float(row[pwm]) == 0.0:
+            row[ax] = f"{float(row[ax]) - 5.4:.2f}"
+            row[ay] = f"{float(row[ay]) + 6.4:.2f}"
+        out.append(",".join(row))
+    sliding = tmp_path / "sliding.csv"
+    sliding.write_text("\n".join(out) + "\n")
+
+    basis = Basis(load_flight(sliding))
+    assert "rest_az" in basis.channels
+    assert "rest_ax" not in basis.channels and "rest_ay" not in basis.channels
+    stack = Stack(basis.channels)
+    bias = AccelBias("accel_bias", "", ("x", "y", "z"), "az", "time", "", "accel")
+    scored = test_candidate(stack, basis, fit_candidate(stack, basis, bias, []), [])
+    assert scored.accepted, scored.reason
+    params, _ = bias.parameters(basis, None, scored.beta, scored.se, 0.0)
+    assert set(params) == {"z"}
+    assert params["z"] == pytest.approx(-0.45, abs=0.03)

@@ -159,6 +159,36 @@ def compass_reading_deg(
     return np.degrees(np.arctan2(by, w1))
 
 
+def sliding_level(
+    ax_mps2: np.ndarray, ay_mps2: np.ndarray, az_mps2: np.ndarray, level_az_mps2: float
+) -> bool:
+    """Whether accelerometer readings at rest are a craft sliding on a level floor.
+
+    A sliding craft reads the floor's friction horizontally and still the level rest on z
+    (the floor's normal force is its weight). A craft lying tilted reads the same magnitude
+    as at level rest, its z short by the horizontal part it gained. The readings are a slide
+    when z lies within the largest allowed bias of the level rest and above what the tilt
+    that gives their horizontal part leaves on z by more than that bias, so that no tilt
+    with an allowed bias reads them.
+
+    Parameters
+    ----------
+    ax_mps2, ay_mps2, az_mps2 : numpy.ndarray
+        The accelerometer readings at rest [m/s^2].
+    level_az_mps2 : float
+        The calibrated z reading of a craft standing level [m/s^2].
+
+    Returns
+    -------
+    bool
+        True when the z readings are still a calibration of the z accelerometer.
+    """
+    horizontal_mps2 = float(np.median(np.hypot(ax_mps2, ay_mps2)))
+    dz_mps2 = float(np.median(az_mps2)) - level_az_mps2
+    tilted_dz_mps2 = np.sqrt(max(level_az_mps2**2 - horizontal_mps2**2, 0.0)) - level_az_mps2
+    return abs(dz_mps2) <= LEVEL_REST_MAX_MPS2 and dz_mps2 - tilted_dz_mps2 > LEVEL_REST_MAX_MPS2
+
+
 class Basis:
     """The flight on the replay grid: inputs, the nominal replay and the measured channels.
 
@@ -582,6 +612,10 @@ class Basis:
             )
             level = float(np.median(off_level_mps2)) <= LEVEL_REST_MAX_MPS2
             accel_at_rest = ("ax", "ay", "az") if level else ()
+            if not level and sliding_level(
+                col["ax"][rest], col["ay"][rest], col["az"][rest], rest_value["az"]
+            ):
+                accel_at_rest = ("az",)
             for name in accel_at_rest:
                 channels[f"rest_{name}"] = Channel(
                     f"rest_{name}",

@@ -59,11 +59,14 @@ class AccelBias(Candidate):
         return Design(cols)
 
     def parameters(self, basis, theta, beta, se, theta_se):
-        names = ("x", "y", "z")
-        return (
-            {n: float(b) for n, b in zip(names, beta, strict=True)},
-            {n: float(s) for n, s in zip(names, se, strict=True)},
-        )
+        # An axis with no rest (x and y when the craft slid after landing) was not fitted:
+        # it is not reported, rather than reported as a bias of 0.
+        seen = [
+            (n, float(b), float(s))
+            for n, axis, b, s in zip(("x", "y", "z"), ("ax", "ay", "az"), beta, se, strict=True)
+            if axis == "az" or f"rest_{axis}" in basis.channels
+        ]
+        return {n: b for n, b, _ in seen}, {n: s for n, _, s in seen}
 
     def implausible(self, basis, theta, beta, se):
         return "under 0.04 m/s^2" if np.max(np.abs(beta)) < 0.04 else ""
