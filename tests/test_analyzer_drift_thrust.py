@@ -5,9 +5,16 @@ from __future__ import annotations
 import math
 
 import pytest
+from sim_support import doublet_hover
 
 from quadgs.analyzer.core import analyze
+from quadgs.analyzer.fit import Stack
+from quadgs.analyzer.flight import load_flight
+from quadgs.analyzer.model import Basis
+from quadgs.analyzer.scenarios import commands_for
+from quadgs.analyzer.select import fit_candidate
 from quadgs.effects import parse_effects
+from quadgs.effects.gyro_bias_drift import _candidates
 from quadgs.simulator.batch import simulate
 from quadgs.simulator.scripts import Script, Segment
 
@@ -54,3 +61,21 @@ def test_a_sagging_pack_is_still_named_beside_a_drifting_gyro(tmp_path):
     sag = next(f for f in result.findings if f.effect == "battery_sag")
     # 3.1 % of the thrust lost by the 51 s landing (0.0003 per second of rotor speed).
     assert sag.parameters["_thrust_loss_at_end"] == pytest.approx(0.031, rel=0.25)
+
+
+def test_a_drifting_gyro_on_a_vehicle_with_drag_lifts_it_and_is_read_at_its_ramps(tmp_path):
+    # Drag acts along the tilted body: a vehicle the drift tilts is driven until the drag
+    # balances the thrust's horizontal part, and the drag then lifts it (1 / cos of the
+    # tilt, not cos). Read as a loss, the drift's height column pulled its ramps 2-4 % low
+    # and left a "thrust grows" residual a payload stood in for (standard-set flight 24:
+    # a -27 g mass). Profiled over the drag rate, the ramps come out within 1 %.
+    path = tmp_path / "flight.csv"
+    effects = parse_effects(["gyro_bias_drift:x=0.5,y=-0.4,z=0", "drag:c=0.3"])
+    simulate(commands_for(doublet_hover, 45.0), 45.0, seed=7, effects=effects).write_recording(path)
+    basis = Basis(load_flight(path))
+    stack = Stack(basis.channels)
+    (drift,) = _candidates()
+    scored = fit_candidate(stack, basis, drift, [])
+    params, _ = drift.parameters(basis, scored.term.theta, scored.beta, scored.se, 0.0)
+    assert params["x"] == pytest.approx(0.5, rel=0.01)
+    assert params["y"] == pytest.approx(-0.4, rel=0.01)

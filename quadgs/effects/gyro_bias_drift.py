@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.signal import lfilter
 
 from quadgs.analyzer.effect_analysis import EffectAnalysis, Entry
 from quadgs.analyzer.effects import Candidate, Columns, Design
@@ -41,6 +42,22 @@ DEFINITION = EffectDef(
 
 
 # ----------------------------------------------------------------- the analyzer's half
+#: Drag rates c / m [1/s] the drift's height is read with besides none (drag time
+#: constants of 1.5-12 s: the realistic drag coefficients on the 0.98 kg vehicle).
+DRAG_PER_S_GRID = (0.0, 1.0 / 12.0, 1.0 / 6.0, 1.0 / 3.0, 1.0 / 1.5)
+
+
+def _split(theta: object) -> tuple[float, tuple[float, float] | None]:
+    """The drag rate [1/s] and the ramps [deg/s per s] a drift's fit is linearised at:
+    ``theta`` is None (no drag, no ramps yet), a grid's ``(rate,)`` or ``(rate, x, y)``.
+    (A tuple, not a number: the search would refine a number's profile by a parabola and
+    rebuild the term there, without the ramps it was linearised at.)"""
+    if theta is None:
+        return 0.0, None
+    rate, *ramps = theta  # type: ignore[misc]
+    return float(rate), (float(ramps[0]), float(ramps[1])) if ramps else None
+
+
 def _yaw_drift_columns(basis: Basis) -> Columns:
     """The compass channels' view of a yaw gyro ramping at 1 rad/s^2 since power-on [deg].
 
@@ -111,40 +128,72 @@ class GyroBiasDrift(Candidate):
         T = basis.params.firmware.period_s
         return T * (1.0 - kg) / kg * np.maximum(basis.grid_t_s - T / kg, 0.0)
 
-    def _height(self, basis: Basis, theta: object) -> tuple[list[np.ndarray], np.ndarray]:
+    def _height(
+        self, basis: Basis, ramps: tuple[float, float] | None, drag_per_s: float
+    ) -> tuple[list[np.ndarray], np.ndarray]:
         """The height channel's columns per roll and pitch ramp [m per rad/s^2] and its
-        offset [m], linearised at the ramps ``theta`` [deg/s per s].
+        offset [m], linearised at ``ramps`` [deg/s per s], with a drag rate c / m
+        ``drag_per_s`` [1/s] (0: no drag).
 
         The controller levels the estimate, so the vehicle flies tilted by the estimate's
         lag while the nominal model projects the thrust with the estimated tilt: it lifts
         ``cos(phi - d_phi) cos(theta - d_theta)`` of the thrust, not ``cos phi cos theta``
         (about ``1 - d^2 / 2``, a loss growing as t^2). The range finder's reading is turned
         into a height with the estimated tilt as well, which reads the same factor high.
+        Drag on the body's x and y axes turns that loss round: the tilt drives the vehicle
+        until the drag balances the thrust's horizontal part, and the drag, along the
+        tilted body, then lifts ``x sin(tilt)`` of the thrust, x the tilt low-passed with
+        m / c (small angles; steady, the lift is ``1 / cos(tilt)``, a gain as t^2).
         """
-        b0 = np.radians(theta if theta is not None else (0.0, 0.0))
+        b0 = np.radians(ramps if ramps is not None else (0.0, 0.0))
         rog = basis.row_of_grid
         col = basis.flight.col
         lag = self._lag_s(basis)
         phi, tht = col["phi"][rog], col["theta"][rog]
+        a = float(np.exp(-basis.params.firmware.period_s * drag_per_s))
+
+        def low(x: np.ndarray) -> np.ndarray:
+            if drag_per_s <= 0.0:
+                return np.zeros_like(x)
+            return lfilter([1.0 - a], [1.0, -a], x, zi=[a * x[0]])[0]
+
         d_phi, d_tht = phi - lag * b0[0], tht - lag * b0[1]
-        true = np.cos(d_phi) * np.cos(d_tht)
-        slopes = (lag * np.sin(d_phi) * np.cos(d_tht), lag * np.cos(d_phi) * np.sin(d_tht))
-        # The tilt factor's change at b, linearised: slopes . b + rest.
-        rest = true - basis.cos_tilt_grid - slopes[0] * b0[0] - slopes[1] * b0[1]
+        x_phi, x_tht, x_lag = low(d_phi), low(d_tht), low(lag)
+        # The geometric factor (the range finder's reading) and the lift's; each linearised
+        # at b0 as slopes . b + rest, less the same vehicle's without the drift (the drag's
+        # own lift is not the drift's).
+        geom = np.cos(d_phi) * np.cos(d_tht)
+        geom_slopes = (lag * np.sin(d_phi) * np.cos(d_tht), lag * np.cos(d_phi) * np.sin(d_tht))
+        lift_f = geom + x_phi * np.sin(d_phi) + x_tht * np.sin(d_tht)
+        lift_slopes = (
+            geom_slopes[0] - x_lag * np.sin(d_phi) - lag * x_phi * np.cos(d_phi),
+            geom_slopes[1] - x_lag * np.sin(d_tht) - lag * x_tht * np.cos(d_tht),
+        )
+        drag_lift = low(phi) * np.sin(phi) + low(tht) * np.sin(tht)
+        geom_rest = geom - basis.cos_tilt_grid - geom_slopes[0] * b0[0] - geom_slopes[1] * b0[1]
+        lift_rest = (
+            lift_f
+            - basis.cos_tilt_grid
+            - drag_lift
+            - lift_slopes[0] * b0[0]
+            - lift_slopes[1] * b0[1]
+        )
         lift = basis.nominal.thrust_N.sum(axis=1) / basis.params.body.mass_kg
         rows = basis.channels["z"].rows
         reading = col["z"][rows]
 
-        def column(factor: np.ndarray) -> np.ndarray:
-            lifted = basis.dynamic_columns({"z": lift * factor})["z"]
-            return lifted - reading * factor[basis.tick[rows]]
+        def column(lift_factor: np.ndarray, geom_factor: np.ndarray) -> np.ndarray:
+            lifted_m = basis.dynamic_columns({"z": lift * lift_factor})["z"]
+            return lifted_m - reading * geom_factor[basis.tick[rows]]
 
-        return [column(s) for s in slopes], column(rest)
+        cols = [column(ls, gs) for ls, gs in zip(lift_slopes, geom_slopes, strict=True)]
+        return cols, column(lift_rest, geom_rest)
 
     def design(self, basis: Basis, theta: object) -> Design:
         g = basis.params.body.gravity_mps2
         err = self._tilt_error(basis)
-        height = self._height(basis, theta) if "z" in basis.channels else None
+        drag_per_s, ramps = _split(theta)
+        height = self._height(basis, ramps, drag_per_s) if "z" in basis.channels else None
         cols = []
         for i, (axis, acc, sign) in enumerate((("p", "ay", -g), ("q", "ax", g))):
             c: Columns = {}
@@ -159,12 +208,18 @@ class GyroBiasDrift(Candidate):
                 c["z"] = height[0][i]
             cols.append(c)
         cols.append(_yaw_drift_columns(basis))
-        offset = {"z": height[1]} if height is not None and theta is not None else None
+        offset = {"z": height[1]} if height is not None and ramps is not None else None
         return Design(cols, offset)
 
     def refine(self, theta, beta):
         ramps = tuple(round(float(np.degrees(b)), 4) for b in beta[:2])
-        return None if max(abs(r) for r in ramps) < 0.01 else ramps
+        if max(abs(r) for r in ramps) < 0.01:
+            return None
+        return (_split(theta)[0], *ramps)
+
+    def extra_dof(self, theta):
+        # The drag rate is a parameter the fit chose.
+        return 1 if _split(theta)[0] > 0.0 else 0
 
     def parameters(self, basis, theta, beta, se, theta_se):
         names = ("x", "y", "z")
@@ -186,6 +241,7 @@ def _candidates() -> list[Candidate]:
             "time",
             "rest on the floor before and after the flight pins a gyro drift",
             "gyro",
+            grid_values=[(rate,) for rate in DRAG_PER_S_GRID],
         )
     ]
 
