@@ -272,3 +272,35 @@ def test_a_craft_sliding_after_landing_still_reads_its_z_bias(tmp_path):
     params, _ = bias.parameters(basis, None, scored.beta, scored.se, 0.0)
     assert set(params) == {"z"}
     assert params["z"] == pytest.approx(-0.45, abs=0.03)
+
+
+def test_a_tilt_over_the_limit_that_the_vehicle_comes_back_from_is_no_crash(tmp_path):
+    # An offset centre of mass or a weak motor holds the vehicle near 20 deg and a doublet
+    # takes it over 30 for a moment (standard-set flights 30 and 39 at 14 and 38 s): the
+    # whole rest of the flight and the landed rest were left out as a crash, and flight
+    # 30's gyro drift and accelerometer bias, read at that rest, were missed.
+    level = tmp_path / "level.csv"
+    simulate(
+        commands_for(doublet_hover, DURATION_S),
+        DURATION_S,
+        seed=7,
+        effects=parse_effects(["gyro_bias_drift:x=0.2,y=-0.15,z=0"]),
+    ).write_recording(level)
+    lines = level.read_text().splitlines()
+    head = next(k for k, line in enumerate(lines) if not line.startswith("#"))
+    names = lines[head].split(",")
+    t, phi = names.index("t_ms"), names.index("phi")
+    out = lines[: head + 1]
+    for line in lines[head + 1 :]:
+        row = line.split(",")
+        if 12000.0 <= float(row[t]) < 12200.0:
+            row[phi] = "0.56"
+        out.append(",".join(row))
+    over = tmp_path / "over.csv"
+    over.write_text("\n".join(out) + "\n")
+
+    channels = Basis(load_flight(over)).channels
+    assert {"rest_p", "rest_q", "rest_az"} <= set(channels)
+    t_z = channels["z"].t_s
+    assert not np.any((t_z > 11.0) & (t_z < 15.2))
+    assert np.any(t_z > 30.0)

@@ -68,6 +68,9 @@ LOST_CONTROL_DEG = 30.0
 #: Time [s] before the first such tilt from which the stretch is left out (the divergence
 #: that leads to it).
 LOST_CONTROL_LEAD_S = 1.0
+#: Time [s] under that tilt after which a vehicle that went over it is back under control
+#: (a doublet or a gust recovered from: several closed-loop time constants).
+LOST_CONTROL_RECOVERY_S = 3.0
 #: Time [s] after the motors stop before the craft counts as at rest.
 SETTLE_AFTER_STOP_S = 2.0
 #: Specific force [m/s^2] at rest off its calibrated value by more than the largest
@@ -569,8 +572,12 @@ class Basis:
         channels.update(self._take_off_channels(y, unsaturated))
 
         # At rest on the floor (motors stopped): sensors against their calibrated rest values.
-        # After a crash the craft need not lie level: its rest readings are no calibration.
-        crashed = np.cumsum(lost) > 0
+        # After a crash (an airborne stretch that ended out of control) the craft need not
+        # lie level: its rest readings are no calibration.
+        ended_lost = np.zeros(flight.n, bool)
+        for _, b in runs(flight.airborne):
+            ended_lost[b - 1] = lost[b - 1]
+        crashed = np.cumsum(ended_lost) > 0
         # For a while after the motors stop the craft still moves (the rotors spin down and
         # their reaction torque yaws it): not yet rest.
         motors_on = flight.pwm_us.max(axis=1) > 0
@@ -725,16 +732,23 @@ class Basis:
         return out
 
     def _lost_control(self) -> np.ndarray:
-        """Rows from shortly before a tilt beyond LOST_CONTROL_DEG to the end of that airborne
-        stretch: a tumble or a crash is ground contact, which the model leaves out."""
+        """Rows from shortly before a tilt beyond LOST_CONTROL_DEG until the tilt has stayed
+        under it for LOST_CONTROL_RECOVERY_S, or to the end of that airborne stretch: a
+        tumble or a crash is ground contact, which the model leaves out. A vehicle that
+        comes back (a weak motor or an offset centre of mass holds it near the limit, and a
+        doublet takes it over for a moment) flies on under control, and is kept."""
         flight = self.flight
+        t = flight.t_s
         tilt = np.degrees(np.maximum(np.abs(flight.col["phi"]), np.abs(flight.col["theta"])))
         lost = np.zeros(flight.n, bool)
         for a, b in runs(flight.airborne):
-            over = np.flatnonzero(tilt[a:b] > LOST_CONTROL_DEG)
-            if len(over):
-                first = flight.t_s[a + over[0]] - LOST_CONTROL_LEAD_S
-                lost[a:b] = flight.t_s[a:b] >= first
+            for k in np.flatnonzero(tilt[a:b] > LOST_CONTROL_DEG) + a:
+                lost[a:b] |= (t[a:b] >= t[k] - LOST_CONTROL_LEAD_S) & (
+                    t[a:b] <= t[k] + LOST_CONTROL_RECOVERY_S
+                )
+            # Lost when the stretch ends: it ended in the tumble, on the floor.
+            if lost[b - 1]:
+                lost[a:b] |= t[a:b] >= t[a + int(np.argmax(lost[a:b]))]
         return lost
 
     def _make(
