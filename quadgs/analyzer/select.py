@@ -1224,7 +1224,9 @@ def _checked_refit(
             return terms, scores, ties
         worst = min(bad, key=lambda i: scores[i].chi2_gain)
         if trace:
-            trace(f"  joint refit: {terms[worst].cand.label} leaves, not physical on the joint fit")
+            t, s = terms[worst], scores[worst]
+            why = t.cand.implausible(basis, t.theta, s.beta, _plain_se(s))
+            trace(f"  joint refit: {t.cand.label} leaves, not physical on the joint fit: {why}")
         del terms[worst], scores[worst], ties[worst]
 
 
