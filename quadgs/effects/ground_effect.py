@@ -47,6 +47,11 @@ def _rotor_layout(basis: Basis) -> np.ndarray:
 #: column negative or far above k is some other moment near the floor (a weak motor's, a
 #: drift's tilt) that the column stood in for: -5.4 against k = 0.37 on multi-set flight 18.
 MOMENT_RATIO = (0.0, 3.0)
+#: Standard errors of the moments' coefficient by which it must miss :data:`MOMENT_RATIO`
+#: to refuse the fit: a moments column that reads nothing beside blade flapping's free
+#: nuisance (-0.00 against k = 1.78 in the joint refit of standard-set flight 15, true
+#: k = 1.80) measures no other moment, only none.
+MOMENT_SE = 3.0
 
 
 def _range_offset_m(basis: Basis) -> float:
@@ -186,7 +191,9 @@ class GroundEffect(Candidate):
         if beta[0] < 0.25:
             return "k under 0.25"
         moments = len(self._gain_columns(basis, float(theta or 1.0))[1]) > 0  # type: ignore[arg-type]
-        if moments and not MOMENT_RATIO[0] <= beta[1] / beta[0] <= MOMENT_RATIO[1]:
+        low, high = (r * beta[0] for r in MOMENT_RATIO)
+        tol = MOMENT_SE * float(se[1]) if moments and len(se) > 1 and np.isfinite(se[1]) else 0.0
+        if moments and not low - tol <= beta[1] <= high + tol:
             return (
                 f"its roll and pitch moments read a strength of {beta[1]:.2f} against "
                 f"k = {beta[0]:.2f} in the height: another moment, not the floor's"
