@@ -7,12 +7,12 @@ import pytest
 from sim_support import HOVER_DOUBLETS
 
 from quadgs.analyzer.core import analyze
-from quadgs.analyzer.fit import prepare_channel
+from quadgs.analyzer.fit import Stack, prepare_channel
 from quadgs.analyzer.flight import load_flight, runs
 from quadgs.analyzer.model import Basis
 from quadgs.analyzer.registry import library
 from quadgs.analyzer.scenarios import commands_for
-from quadgs.analyzer.select import _same_residual
+from quadgs.analyzer.select import Base, _same_residual, fit_candidate
 from quadgs.effects import parse_effects
 from quadgs.effects.mass import Mass
 from quadgs.simulator.batch import simulate
@@ -193,3 +193,23 @@ def test_a_weak_motor_whose_thrust_deficit_the_floor_balances_is_read_from_its_m
     found = {f.effect: f.parameters for f in result.findings}
     assert found["motor_gain"]["scale"] == pytest.approx(0.975, abs=0.01)
     assert found["ground_effect"]["k"] == pytest.approx(1.7, rel=0.15)
+
+
+def test_a_ground_effect_whose_moments_read_nothing_is_not_refused_as_another_moment(tmp_path):
+    # Beside blade flapping's free nuisance the moments column can read nothing at all: in
+    # the joint refit of standard-set flight 15 the moments read -0.00 against k = 1.78 in
+    # the height (true 1.80), and the lower bound of 0 on the ratio sent the ground effect
+    # out. A reading within its errors of the range measures no other moment; one well
+    # below it still does.
+    path = _hover_doublets(tmp_path, ["ground_effect:k=1.5"], seed=4)
+    basis = Basis(load_flight(path))
+    stack = Stack(basis.channels)
+    ground = next(c for c in library() if c.label == "ground_effect")
+    fit = fit_candidate(stack, basis, ground, Base(stack, []))
+    k, se = float(fit.beta[0]), fit.se
+    assert 1.0 < k < 2.0
+    assert ground.implausible(basis, fit.term.theta, fit.beta, se) == ""
+    nothing = np.array([k, -se[1]])
+    assert ground.implausible(basis, fit.term.theta, nothing, se) == ""
+    other = np.array([k, -5.0 * se[1] - 0.1 * k])
+    assert "another moment" in ground.implausible(basis, fit.term.theta, other, se)
