@@ -21,7 +21,10 @@ and the held-out improvement; the false-positive rate on the no-effect flights; 
 magnitude detected at least half the time; for the multi set, per effect id the recall, the
 median parameter error and the wrong names, and per flight whether the verdict is fully right.
 An effect the flight cannot reveal (:func:`hidden_reason`) counts as named only when the
-verdict names the tie it sits in; such draws are scored, never dropped.
+result names the tie it sits in (:func:`hidden_label` in a finding's
+``indistinguishable_from`` or in the result's ``ties`` of what the flight cannot measure);
+such draws are scored, never dropped. A tie excuses no wrong name: a name not present is
+wrong unless its own finding is tied with a hidden effect present.
 
     .venv/bin/python benchmarks/eval_analyzer.py --out /tmp/eval [--sets multi --multi 6]
 
@@ -292,6 +295,16 @@ def hidden_reason(
     return ""
 
 
+def hidden_label(effect_id: str, params: dict[str, float]) -> str:
+    """The candidate label a tie must carry to name a hidden effect: the range finder's
+    hidden part is its scale (its offset reading low is named by nothing), every other
+    effect is named by its id."""
+    if effect_id == "rangefinder_bias":
+        scale = params.get("s", 1.0) != 1.0
+        return f"rangefinder_bias ({'scale' if scale else 'offset'})"
+    return effect_id
+
+
 def plan(
     quick: bool, reps: int, only: set[str] | None = None, n_nominal: int | None = None
 ) -> list[dict[str, object]]:
@@ -447,6 +460,7 @@ def analyze_row(out: dict[str, object], path: Path) -> dict[str, object]:
         }
         for f in result.findings
     ]
+    out["ties"] = [list(t["effects"]) for t in result.ties]  # type: ignore[call-overload]
     out["unexplained"] = len(result.unexplained)
     if any(str(e).startswith("rangefinder_bias") for e in out["effects"]):  # type: ignore[union-attr]
         from quadgs.analyzer.flight import load_flight
@@ -612,8 +626,13 @@ def score_multi(row: dict[str, object]) -> dict[str, object]:
     hidden = {e: why for e, why in hidden.items() if why}
     findings = row["findings"]  # type: ignore[assignment]
     verdict = list(row["verdict"])  # type: ignore[call-overload]
+    # A hidden effect is named by a tie that names it: a finding's, or one of what the
+    # flight could not measure (the result's ties). Neither excuses a wrong name below.
     tied = {t for f in findings for t in f.get("indistinguishable_from") or []}  # type: ignore[union-attr]
-    named = {e: e in verdict or (e in hidden and e in tied) for e in present}
+    tied |= {str(t[0]) for t in row.get("ties") or []}  # type: ignore[union-attr]
+    named = {
+        e: e in verdict or (e in hidden and hidden_label(e, present[e]) in tied) for e in present
+    }
     wrong = [
         v
         for v in verdict

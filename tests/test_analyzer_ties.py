@@ -4,13 +4,16 @@ the separating command script; a vehicle with either effect flying that script i
 from __future__ import annotations
 
 import json
+import re
 
 import pytest
 
 from quadgs.analyzer.core import analyze
+from quadgs.analyzer.experiments import north_set_down
 from quadgs.analyzer.registry import tie_between
 from quadgs.analyzer.scenarios import commands_for
 from quadgs.effects import parse_effects
+from quadgs.groundstation.analyze_panel import ties_markdown
 from quadgs.simulator.batch import simulate
 from quadgs.simulator.commands import read_commands
 
@@ -34,7 +37,15 @@ def test_a_north_start_ties_compass_bias_with_soft_iron_and_writes_the_turn(tmp_
     result = analyze(path, report_dir=report, closed_loop=False)
     finding = next(f for f in result.findings if f.effect == "compass_bias")
     assert "compass_soft_iron" in finding.indistinguishable_from
-    (exp,) = finding.experiments
+    exp, north = finding.experiments
+    # Read on an assumed north set-down: the finding says the set-down heading reads the same.
+    assert north["separates"] == ["compass_bias", "the set-down heading"]
+    assert north["set_down_heading_deg"] == 0.0
+    assert "cannot tell it from the set-down heading" in finding.explanation
+    (tie,) = [t for t in result.ties if t["effects"][0] == "compass_bias"]
+    assert tie["finding"] == "compass_bias"
+    assert tie["script"] == north["script"]
+    assert (report / str(north["script"])).exists()
     assert exp["separates"] == ["compass_bias", "compass_soft_iron"]
     assert exp["set_down_heading_deg"] == 90.0
     script = report / str(exp["script"])
@@ -47,6 +58,57 @@ def test_a_north_start_ties_compass_bias_with_soft_iron_and_writes_the_turn(tmp_
     saved = json.loads((tmp_path / "analysis.json").read_text())
     names = [e["script"] for f in saved["findings"] for e in f["experiments"]]
     assert script.name in names
+
+
+def _rest_reading_deg(reason: str) -> float:
+    found = re.search(r"the compass reads (-?\d+) deg at rest", reason)
+    assert found is not None, reason
+    return float(found.group(1))
+
+
+@pytest.mark.timeout(900)
+def test_a_start_away_from_north_ties_the_compass_offset_with_the_set_down_heading(tmp_path):
+    # Set down at 60 deg with a 6 deg offset, undeclared: the compass reads 66 deg at rest,
+    # a vehicle set down there with a true compass or at 60 deg with the offset. No finding
+    # can read it (beyond 30 deg an offset is refused); the result's ties say so.
+    spec = ["compass_bias:deg=6"]
+    path = _fly(tmp_path, commands_for(_hover, 43.0), 43.0, spec, 22, heading_deg=60.0)
+    report = tmp_path / "report"
+    result = analyze(path, report_dir=report, closed_loop=False)
+    assert "compass_bias" not in result.verdict
+    (tie,) = [t for t in result.ties if t["effects"][0] == "compass_bias"]
+    assert tie["effects"] == ["compass_bias", "the set-down heading"]
+    assert tie["finding"] is None
+    assert _rest_reading_deg(str(tie["reason"])) == pytest.approx(66.0, abs=1.0)
+    assert "Not measured by this flight: compass_bias, tied with the set-down heading" in (
+        result.summary()
+    )
+    script = report / str(tie["script"])
+    assert script.name in result.report_files
+    assert "--set-down-heading 0" in script.read_text()
+    result.write_json(tmp_path / "analysis.json")
+    saved = json.loads((tmp_path / "analysis.json").read_text())
+    assert [t["script"] for t in saved["ties"] if t["effects"][0] == "compass_bias"] == [
+        script.name
+    ]
+    # The dashboard's Analyze tab lists it from that JSON.
+    tab = ties_markdown(saved["ties"])
+    assert "- compass_bias, tied with the set-down heading: the compass reads" in tab
+    assert f"Experiment: `{script.name}`" in tab
+    # Declared, the same flight reads the offset, and the tie is gone.
+    declared = analyze(path, closed_loop=False, set_down_heading_deg=60.0)
+    (offset,) = [f for f in declared.findings if f.effect == "compass_bias"]
+    assert offset.parameters["deg"] == pytest.approx(6.0, abs=1.0)
+    assert not [t for t in declared.ties if t["effects"][0] == "compass_bias"]
+    # The written experiment, flown with the same offset from a north set-down, reads it.
+    heading = tie["set_down_heading_deg"]
+    assert heading == 0.0
+    duration_s = north_set_down().duration_s
+    flown = _fly(tmp_path, read_commands(script), duration_s, spec, 23, 0.0, "north.csv")
+    again = analyze(flown, closed_loop=False, set_down_heading_deg=heading)
+    (offset,) = [f for f in again.findings if f.effect == "compass_bias"]
+    assert offset.parameters["deg"] == pytest.approx(6.0, abs=1.0)
+    assert not [t for t in again.ties if t["effects"][0] == "compass_bias"]
 
 
 @pytest.mark.parametrize(
@@ -82,7 +144,19 @@ def test_the_separating_experiment_names_the_right_effect(tmp_path, a, b, effect
 
 @pytest.mark.timeout(1800)
 def test_range_steps_tell_the_range_finders_scale_from_its_offset(tmp_path):
-    # A hover cannot read the scale: its offset reading high at rest is tied with a scale.
+    # A hover cannot read the scale: a scale alone is named by nothing, and the result says
+    # the flight did not measure it, with the height sweep that would.
+    spec = ["rangefinder_bias:s=1.08,b=0"]
+    scaled = _fly(tmp_path, commands_for(_hover, 43.0), 43.0, spec, 6, name="scaled.csv")
+    report = tmp_path / "scaled"
+    result = analyze(scaled, report_dir=report, closed_loop=False)
+    assert "rangefinder_bias" not in result.verdict
+    (tie,) = [t for t in result.ties if t["effects"][0] == "rangefinder_bias (scale)"]
+    assert tie["finding"] is None and tie["name"] == "range_steps"
+    assert "read the range finder's scale only to +-0.0" in str(tie["reason"])
+    assert "Not measured by this flight: rangefinder_bias (scale)" in result.summary()
+    sweep = (report / str(tie["script"])).read_text()
+    # Its offset reading high at rest is tied with a scale, and the finding says it.
     hover = _fly(tmp_path, commands_for(_hover, 43.0), 43.0, ["rangefinder_bias:s=1,b=0.03"], 5)
     report = tmp_path / "report"
     result = analyze(hover, report_dir=report, closed_loop=False)
@@ -93,6 +167,10 @@ def test_range_steps_tell_the_range_finders_scale_from_its_offset(tmp_path):
     assert exp["separates"] == ["rangefinder_bias (offset)", "rangefinder_bias (scale)"]
     script = report / str(exp["script"])
     assert script.name == "experiment_rangefinder_bias_offset_vs_rangefinder_bias_scale.csv"
+    # One sweep for both, which the finding's tie names; flown with s = 1.08 below.
+    (tie,) = [t for t in result.ties if t["effects"][0] == "rangefinder_bias (scale)"]
+    assert tie["finding"] == "rangefinder_bias (offset)" and tie["script"] == script.name
+    assert script.read_text() == sweep
     # The vehicle with either effect flies that script and is named right, without the tie.
     tie = tie_between("rangefinder_bias", "rangefinder_bias")
     assert tie is not None

@@ -20,6 +20,7 @@ from threadpoolctl import threadpool_limits
 
 from quadgs.analyzer.effects import Candidate
 from quadgs.analyzer.errors import AnalysisError
+from quadgs.analyzer.experiments import Experiment
 from quadgs.analyzer.fit import LinearFit, Stack, heldout_rms, project
 from quadgs.analyzer.flight import Flight, load_flight
 from quadgs.analyzer.locate import (
@@ -36,7 +37,7 @@ from quadgs.analyzer.locate import (
 )
 from quadgs.analyzer.model import Basis
 from quadgs.analyzer.nominal import IDENTIFIED, THESIS_TWIN, ThesisTwin, nominal_kind
-from quadgs.analyzer.registry import BY_ID, not_observable, tie_between
+from quadgs.analyzer.registry import BY_ID, THESIS_BY_ID, not_observable, tie_between
 from quadgs.analyzer.result import AnalysisResult, Finding
 from quadgs.analyzer.select import (
     Selection,
@@ -245,6 +246,8 @@ def analyze(
             u["tried"] = tried
             u["description"] = str(u["description"]) + f" Tried on it: {listed}."
     findings = _findings(basis, stack, selection, fit, before, after, twin)
+    # What this flight cannot measure, said as ties (the thesis twin's effects).
+    unmeasured = _unmeasured_ties(basis, findings) if twin else []
     step("explained")
     result = AnalysisResult(
         recording=flight.name,
@@ -258,6 +261,7 @@ def analyze(
         notes=notes,
         context=context,
         nominal=nominal,
+        ties=[entry for entry, _, _ in unmeasured],
         read_warnings=[
             *flight.warnings,
             *(
@@ -284,7 +288,7 @@ def analyze(
         from quadgs.analyzer.report import write_report
 
         evidence = finding_evidence(stack, selection.terms, [f.channel for f in findings])
-        experiment_files = _write_experiments(Path(report_dir), findings)
+        experiment_files = _write_experiments(Path(report_dir), findings, unmeasured)
         if imported is not None:
             experiment_files.append(Path(imported.plot(report_dir)).name)
             experiment_files += basis.plots(report_dir)
@@ -574,19 +578,88 @@ def _experiments(cand_label: str, tie: list[str]) -> list[dict[str, object]]:
     return out
 
 
-def _write_experiments(report_dir: Path, findings: list[Finding]) -> list[str]:
-    """Write each finding's separating experiments as CMDS.csv files; returns their names."""
+#: A tie of what the flight cannot measure: the result's ``ties`` entry, the experiment
+#: that would measure it, and the finding experiments (dicts) that share its script.
+UnmeasuredTie = tuple[dict[str, object], Experiment, list[dict[str, object]]]
+
+
+def _unmeasured_ties(basis: Basis, findings: list[Finding]) -> list[UnmeasuredTie]:
+    """Each effect's :class:`~quadgs.analyzer.effect_analysis.Unmeasured` on this flight.
+
+    A finding of the very candidate (a compass offset read on an assumed north set-down)
+    carries the tie too, in its text and experiments; a finding already tied with it (a
+    range offset tied with the scale) names the tie itself, and the entry points to it.
+    """
+    out: list[UnmeasuredTie] = []
+    for analysis in THESIS_BY_ID.values():
+        found = analysis.unmeasured(basis) if analysis.unmeasured is not None else None
+        if found is None:
+            continue
+        label, other = found.effects
+        labels = [f"{f.effect} ({f.variant})" if f.variant else f.effect for f in findings]
+        if not found.beside_finding and label in labels:
+            continue
+        exp = found.experiment()
+        entry: dict[str, object] = {
+            "effects": [label, other],
+            "reason": found.reason,
+            "name": exp.name,
+            "set_down_heading_deg": exp.set_down_heading_deg,
+            "script": None,
+            "finding": None,
+        }
+        shared: list[dict[str, object]] = []
+        for f, f_label in zip(findings, labels, strict=True):
+            if f_label == label:
+                entry["finding"] = f_label
+                f.explanation += f" This flight cannot tell it from {other}: {found.reason}."
+                shared.append(
+                    {
+                        "separates": [label, other],
+                        "name": exp.name,
+                        "reason": found.reason,
+                        "set_down_heading_deg": exp.set_down_heading_deg,
+                        "script": None,
+                    }
+                )
+                f.experiments.append(shared[-1])
+            elif label in f.indistinguishable_from and entry["finding"] is None:
+                entry["finding"] = f_label
+        out.append((entry, exp, shared))
+    return out
+
+
+def _write_experiments(
+    report_dir: Path, findings: list[Finding], unmeasured: list[UnmeasuredTie]
+) -> list[str]:
+    """Write each finding's separating experiments and each unmeasured tie's experiment as
+    CMDS.csv files (one file per experiment and effect); returns their names."""
     report_dir.mkdir(parents=True, exist_ok=True)
     names = []
+    written: dict[tuple[str, str], str] = {}
     for f in findings:
         for exp in f.experiments:
             a, b = exp["separates"]  # type: ignore[misc]
             t = tie_between(_effect_of(str(a)), _effect_of(str(b)))
-            assert t is not None
+            if t is None:
+                # An unmeasured tie's (the set-down heading is no effect): written below.
+                continue
             name = f"experiment_{_file_label(str(a))}_vs_{_file_label(str(b))}.csv"
-            t.experiment().write(report_dir / name)
+            experiment = t.experiment()
+            experiment.write(report_dir / name)
             exp["script"] = name
             names.append(name)
+            for label in (str(a), str(b)):
+                written[(label, experiment.name)] = name
+    for entry, experiment, shared in unmeasured:
+        label = str(entry["effects"][0])  # type: ignore[index]
+        name = written.get((label, experiment.name))
+        if name is None:
+            name = f"experiment_{_file_label(label)}_{experiment.name}.csv"
+            experiment.write(report_dir / name)
+            names.append(name)
+        for d in (entry, *shared):
+            d["script"] = name
     return names
 
 

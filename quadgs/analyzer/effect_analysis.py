@@ -47,6 +47,30 @@ class Tie:
 
 
 @dataclass(frozen=True)
+class Unmeasured:
+    """A part of an effect one flight cannot measure, said as a tie.
+
+    Attributes
+    ----------
+    effects : tuple of (str, str)
+        The effect's candidate label and the other explanation the flight reads the same
+        (another effect, or a fact of the flight such as the set-down heading).
+    reason : str
+        One sentence, with this flight's numbers: what reads the same and what would read it.
+    experiment : callable
+        Builds the :class:`~quadgs.analyzer.experiments.Experiment` that would measure it.
+    beside_finding : bool
+        Whether a finding of the candidate still leaves the tie (a compass offset read on an
+        assumed set-down heading does); False: a finding means the flight measured it.
+    """
+
+    effects: tuple[str, str]
+    reason: str
+    experiment: Callable[[], Experiment]
+    beside_finding: bool = True
+
+
+@dataclass(frozen=True)
 class EffectAnalysis:
     """What the analyzer knows about one effect id.
 
@@ -79,6 +103,12 @@ class EffectAnalysis:
         ``(variant, channels)`` for variants that read only part of ``channels`` (the range
         finder's offset at rest, its scale in flight): the floor of later effects and the
         ties of :mod:`quadgs.analyzer.select` then go by the variant's own channels.
+    unmeasured : callable, optional
+        ``unmeasured(basis) -> Unmeasured | None``: what of the effect this flight cannot
+        measure whatever the fit (a compass offset beside an undeclared set-down heading),
+        stated in the result's ``ties`` with the experiment that would read it.
+    unmeasured_when : str
+        When ``unmeasured`` states it, in words for docs/effects.md.
     """
 
     id: str
@@ -92,6 +122,8 @@ class EffectAnalysis:
     ties: tuple[Tie, ...] = ()
     minor_channels: tuple[str, ...] = ()
     variant_channels: tuple[tuple[str, tuple[str, ...]], ...] = ()
+    unmeasured: Callable[[Basis], Unmeasured | None] | None = None
+    unmeasured_when: str = ""
 
     def channels_of(self, variant: str) -> tuple[str, ...]:
         """The channels the candidate ``variant`` reads (the effect's when not declared)."""

@@ -59,6 +59,8 @@ def _analysis_lines(e: Entry) -> list[str]:
         lines.append(f"- Leads on a tie with: {', '.join(a.preferred_over)}.")
     if a.not_observable:
         lines.append(f"- Not observable: {a.not_observable}.")
+    if a.unmeasured_when:
+        lines.append(f"- Stated as not measured (the analysis's `ties`): {a.unmeasured_when}.")
     return lines
 
 

@@ -201,3 +201,17 @@ def take_off_turn() -> Experiment:
         "soft-iron error changes along the turn, a constant (hard-iron) offset does not",
         set_down_heading_deg=TURN_START_DEG,
     )
+
+
+def north_set_down() -> Experiment:
+    """A hover after a set-down facing north (separates a constant compass offset from the
+    heading the vehicle was set down at)."""
+    return Experiment(
+        "north_set_down",
+        _flight(2.0, 40.0, lambda t: (0.0, 0.0, 0.5)),
+        43.0,
+        "set down facing north (or at a heading measured on the ground and declared with "
+        "--set-down-heading), the compass's reading at rest before take-off is its offset "
+        "alone",
+        set_down_heading_deg=0.0,
+    )

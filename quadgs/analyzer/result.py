@@ -116,6 +116,13 @@ class AnalysisResult:
     #: (``airborne_s``, the located flight's), never called airborne itself.
     analysed_s: float | None = None
     analysed_words: str = ""
+    #: What this flight cannot measure, said as ties: ``effects`` (the effect's candidate
+    #: label and what reads the same: another effect, the set-down heading, a true scale),
+    #: ``reason`` (with the flight's numbers), ``name`` and ``set_down_heading_deg`` of the
+    #: experiment that would measure it, ``script`` (its CMDS.csv in the report directory,
+    #: None without one) and ``finding`` (the label of the finding that states it too, or
+    #: None when only this entry does).
+    ties: list[dict[str, object]] = field(default_factory=list)
 
     @property
     def verdict(self) -> list[str]:
@@ -143,6 +150,7 @@ class AnalysisResult:
             "notes": self.notes,
             "warnings": self.read_warnings,
             "report_files": self.report_files,
+            "ties": self.ties,
             **({"no_model_reason": self.no_model_reason} if self.no_model_reason else {}),
             **({"analysed_s": round(self.analysed_s, 2)} if self.analysed_s is not None else {}),
         }
@@ -201,6 +209,15 @@ class AnalysisResult:
         for u in self.unexplained:
             lines.append("")
             lines.append(str(u["description"]))
+        for tie in self.ties:
+            if tie.get("finding"):
+                continue  # its finding's paragraph says it
+            label, other = tie["effects"]  # type: ignore[misc]
+            script = f" (script: {tie['script']})" if tie.get("script") else ""
+            lines.append("")
+            lines.append(
+                f"Not measured by this flight: {label}, tied with {other}: {tie['reason']}{script}."
+            )
         cl = self.closed_loop
         if "nominal" in cl:
             nominal = cl["nominal"]

@@ -11,9 +11,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadgs.analyzer.effect_analysis import EffectAnalysis, Entry, Tie
+from quadgs.analyzer.effect_analysis import EffectAnalysis, Entry, Tie, Unmeasured
 from quadgs.analyzer.effects import Candidate, Design
-from quadgs.analyzer.experiments import take_off_turn
+from quadgs.analyzer.experiments import north_set_down, take_off_turn
 from quadgs.analyzer.model import Basis
 from quadgs.effects.compass_soft_iron import SOFT_IRON_MIN_SPAN_DEG, heading_span_deg
 from quadgs.simulator import plant
@@ -77,6 +77,41 @@ def _no_turn(basis: Basis) -> bool:
     return heading_span_deg(basis) < SOFT_IRON_MIN_SPAN_DEG
 
 
+#: What the tie with the set-down heading names besides the offset.
+SET_DOWN_HEADING = "the set-down heading"
+
+
+def rest_heading_deg(basis: Basis) -> float | None:
+    """The heading [deg from north, as ``quadgs simulate --heading``] the compass reads at
+    rest before take-off, against the declared set-down heading if any (None without the
+    rest rows): the compass offset on a north start, minus the offset's sign convention."""
+    ch = basis.channels.get("heading_rest")
+    return None if ch is None else -float(np.mean(ch.y))
+
+
+def _unmeasured(basis: Basis) -> Unmeasured | None:
+    """The offset against the set-down heading, when the pilot declared none.
+
+    Without a declared heading the rest heading is one equation in two unknowns: every
+    reading from 2 deg on is stated (under, it is the truncation and the gyro's walk). Up to
+    30 deg the finding reads it as an offset on a north start and says so; beyond, the
+    offset is refused and the tie is all the flight says of it.
+    """
+    heading = rest_heading_deg(basis)
+    if basis.flight.set_down_heading_deg is not None or heading is None:
+        return None
+    if abs(heading) < COMPASS_BIAS_RANGE_DEG[0]:
+        return None
+    return Unmeasured(
+        ("compass_bias", SET_DOWN_HEADING),
+        f"the compass reads {heading:.0f} deg at rest before take-off: a vehicle set down at "
+        f"{heading:.0f} deg with a true compass, or at {heading:.0f} - b deg with an offset b, "
+        "reads so; set it down facing north (or declare its heading with --set-down-heading) "
+        "to read the offset",
+        north_set_down,
+    )
+
+
 def _candidates() -> list[Candidate]:
     return [
         CompassBias(
@@ -100,6 +135,12 @@ ANALYSIS = EffectAnalysis(
     "the heading at rest before take-off, against north or the heading the pilot declares "
     "with quadgs analyze --set-down-heading",
     ties=(Tie("compass_soft_iron", take_off_turn, _no_turn),),
+    unmeasured=_unmeasured,
+    unmeasured_when="when no set-down heading is declared and the compass reads 2 deg or more "
+    "from north at rest: the offset and the set-down heading are one unknown (up to 30 deg "
+    "a compass_bias finding reads the offset on an assumed north set-down and says so; "
+    "beyond, no finding reads it), and `north_set_down` (a hover after a set-down facing "
+    "north, or a declared heading) reads it",
 )
 
 #: The registry's entry: both halves under one id.

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadgs.analyzer.effect_analysis import EffectAnalysis, Entry, Tie
+from quadgs.analyzer.effect_analysis import EffectAnalysis, Entry, Tie, Unmeasured
 from quadgs.analyzer.effects import Candidate, Design
 from quadgs.analyzer.experiments import range_steps
 from quadgs.analyzer.fit import prepare_channel
@@ -180,6 +180,30 @@ _RANGE_LOW_OFFSET_NOT_OBSERVABLE = (
 )
 
 
+#: What the scale's tie names besides it: the range finder reading true distances.
+TRUE_SCALE = "a true scale (s = 1)"
+
+
+def _unmeasured(basis: Basis) -> Unmeasured | None:
+    """The scale, when this flight's height changes read it worse than RANGE_SCALE_SE_MAX."""
+    se = scale_se(basis)
+    if se <= RANGE_SCALE_SE_MAX:
+        return None
+    read = (
+        f"this flight's height changes read the range finder's scale only to +-{se:.3f}"
+        if np.isfinite(se)
+        else "this flight has no height change away from the floor to read the range "
+        "finder's scale from"
+    )
+    return Unmeasured(
+        (SCALE_LABEL, TRUE_SCALE),
+        f"{read} (a scale is read from +-{RANGE_SCALE_SE_MAX:g}): a scale error of up to "
+        f"{100 * min(2 * se, 1.0):.0f} % reads as none; a height sweep (range_steps) reads it",
+        range_steps,
+        beside_finding=False,
+    )
+
+
 def _candidates() -> list[Candidate]:
     return [
         RangefinderOffset(
@@ -218,6 +242,10 @@ ANALYSIS = EffectAnalysis(
     variant_channels=(("offset", ("rest_z",)), ("scale", ("z",))),
     # The offset's tie with the scale, declared on the effect itself (two variants).
     ties=(Tie("rangefinder_bias", range_steps),),
+    unmeasured=_unmeasured,
+    unmeasured_when="the scale, when the flight's height changes read it worse than +-0.01 "
+    "(`scale_se`; a hover reads it to about +-0.05) and no scale is named: a scale error of "
+    "up to twice that reads as none, and `range_steps` (a height sweep) reads it",
 )
 
 #: The registry's entry: both halves under one id.

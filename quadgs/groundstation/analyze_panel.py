@@ -426,6 +426,20 @@ def finding_markdown(index: int, finding: dict[str, object]) -> str:
     return "\n".join(lines)
 
 
+def ties_markdown(ties: list[dict[str, object]]) -> str:
+    """What the flight could not measure: the analysis's ties that no finding states ('' if
+    none), each with the experiment script that would measure it."""
+    own = [t for t in ties if not t.get("finding")]
+    if not own:
+        return ""
+    lines = ["**Not measured by this flight:**", ""]
+    for tie in own:
+        label, other = tie.get("effects") or ("?", "?")  # type: ignore[misc]
+        script = f" Experiment: `{tie['script']}`." if tie.get("script") else ""
+        lines.append(f"- {label}, tied with {other}: {tie.get('reason', '')}.{script}")
+    return "\n".join(lines)
+
+
 def mismatches_markdown(mismatches: list[dict[str, object]]) -> str:
     """Where the recording and the nominal model differ."""
     if not mismatches:
@@ -620,6 +634,8 @@ class AnalyzePanel:
                 add(self.gui.add_markdown(finding_markdown(k, finding)))
                 for path in evidence[k - 1]:
                     self._add_image(path)
+            if ties := ties_markdown(data.get("ties", [])):
+                add(self.gui.add_markdown(ties))
             add(self.gui.add_markdown(mismatches_markdown(data.get("mismatches", []))))
             add(self.gui.add_markdown(unexplained_markdown(data.get("unexplained", []))))
             for path in others:
