@@ -142,6 +142,25 @@ def test_the_separating_experiment_names_the_right_effect(tmp_path, a, b, effect
         assert absent not in verdict, (spec, verdict)
 
 
+def _steps(t: float) -> tuple[float, float, float]:
+    if t < 2.0 or t >= 40.0:
+        return 0.0, 0.0, 0.0
+    return 0.0, 0.0, (0.25, 0.5)[int((t - 2.0) // 2.0) % 2]
+
+
+@pytest.mark.timeout(900)
+def test_a_flight_that_reads_the_scale_to_under_six_standard_errors_says_so(tmp_path):
+    # Steps every 2 s read the scale to +-0.0096: a 5 % error stands 5.2 standard errors
+    # clear of none, short of the information criterion's 6 (chi-square 25 + ln n), and is
+    # named by nothing; the flight says it cannot read it (standard-set flight 31, +-0.0091).
+    path = _fly(tmp_path, commands_for(_steps, 43.0), 43.0, ["rangefinder_bias:s=0.95,b=0"], 7)
+    result = analyze(path, closed_loop=False)
+    assert "rangefinder_bias" not in result.verdict
+    (tie,) = [t for t in result.ties if t["effects"][0] == "rangefinder_bias (scale)"]
+    found = re.search(r"scale only to \+-(0\.\d+)", str(tie["reason"]))
+    assert found is not None and 0.0083 < float(found.group(1)) < 0.01
+
+
 @pytest.mark.timeout(1800)
 def test_range_steps_tell_the_range_finders_scale_from_its_offset(tmp_path):
     # A hover cannot read the scale: a scale alone is named by nothing, and the result says

@@ -93,9 +93,15 @@ class RangefinderOffset(Candidate):
 RANGE_SCALE_MIN = 0.02
 #: Largest range-finder scale error reported (twice the realistic range's widest).
 RANGE_SCALE_MAX = 0.2
-#: Largest standard error of the scale [1] at which a flight can still read it: a 5 % error
-#: then stands five standard errors clear of none.
-RANGE_SCALE_SE_MAX = 0.01
+#: Standard errors by which a one-coefficient fit must stand clear of none to be named: the
+#: information criterion asks a chi-square gain of 25 plus ln n for its coefficient, 34-37
+#: for the 10^4-10^5 rows of a flight, and the square root of that is about 6.
+RANGE_SCALE_NAMED_SE = 6.0
+#: Largest standard error of the scale [1] at which a flight can still read it: a 5 % error,
+#: the realistic range's smallest, then stands :data:`RANGE_SCALE_NAMED_SE` standard errors
+#: clear of none. At 0.01 (five) it could not pass: standard-set flight 31, read to +-0.0091,
+#: fitted its 0.938 as 0.951 (chi-square gain 25, information-criterion gain 15).
+RANGE_SCALE_SE_MAX = 0.05 / RANGE_SCALE_NAMED_SE
 
 
 #: Height reading [m] under which a height segment does not read the scale: at take-off and
@@ -175,7 +181,7 @@ class RangefinderScale(Candidate):
 _RANGE_LOW_OFFSET_NOT_OBSERVABLE = (
     "an offset that reads low (it stays under the clip at rest, and in flight the free start "
     "height of each segment takes any offset); its scale is fitted on every flight but read "
-    "only where the height changes pin it to +-0.01 or better (a hover's do not, and a finding "
+    "only where the height changes pin it to +-0.0083 or better (a hover's do not, and a finding "
     "of an offset then says it cannot be told from a scale)"
 )
 
@@ -190,15 +196,16 @@ def _unmeasured(basis: Basis) -> Unmeasured | None:
     if se <= RANGE_SCALE_SE_MAX:
         return None
     read = (
-        f"this flight's height changes read the range finder's scale only to +-{se:.3f}"
+        f"this flight's height changes read the range finder's scale only to +-{se:.4f}"
         if np.isfinite(se)
         else "this flight has no height change away from the floor to read the range "
         "finder's scale from"
     )
     return Unmeasured(
         (SCALE_LABEL, TRUE_SCALE),
-        f"{read} (a scale is read from +-{RANGE_SCALE_SE_MAX:g}): a scale error of up to "
-        f"{100 * min(2 * se, 1.0):.0f} % reads as none; a height sweep (range_steps) reads it",
+        f"{read} (a scale is read from +-{RANGE_SCALE_SE_MAX:.4f}): a scale error of up to "
+        f"{100 * min(RANGE_SCALE_NAMED_SE * se, 1.0):.0f} % names nothing; a height sweep "
+        "(range_steps) reads it",
         range_steps,
         beside_finding=False,
     )
@@ -243,9 +250,9 @@ ANALYSIS = EffectAnalysis(
     # The offset's tie with the scale, declared on the effect itself (two variants).
     ties=(Tie("rangefinder_bias", range_steps),),
     unmeasured=_unmeasured,
-    unmeasured_when="the scale, when the flight's height changes read it worse than +-0.01 "
+    unmeasured_when="the scale, when the flight's height changes read it worse than +-0.0083 "
     "(`scale_se`; a hover reads it to about +-0.05) and no scale is named: a scale error of "
-    "up to twice that reads as none, and `range_steps` (a height sweep) reads it",
+    "up to six times that names nothing, and `range_steps` (a height sweep) reads it",
 )
 
 #: The registry's entry: both halves under one id.
