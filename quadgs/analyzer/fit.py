@@ -373,6 +373,11 @@ class LinearFit:
             self._robust = None
         return self._cov_hac
 
+    @property
+    def robust_available(self) -> bool:
+        """Whether ``cov_hac`` can still be read (computed, or computable: not dropped)."""
+        return self._cov_hac is not None or self._robust is not None
+
     def defer_robust(self, robust: Callable[[], np.ndarray], first: int = 0) -> None:
         """Compute the robust covariance of ``beta[first:]`` with ``robust`` when it is asked
         for (a refit from columns the caller keeps anyway, so this fit holds no sample-sized

@@ -105,8 +105,13 @@ class Scored:
 
     @property
     def se(self) -> np.ndarray:
-        """Robust standard errors of ``beta``."""
-        return np.sqrt(np.maximum(np.diag(self.cov_hac), 0.0))
+        """Robust standard errors of ``beta``, or the plain ones once the fit's arrays were
+        dropped before the robust covariance was asked for (a round's fits are kept for
+        their numbers: the plausibility checks of a tie or a preference read them later,
+        and a size check is served by either; the Wald test reads ``cov_hac`` itself)."""
+        if self.fit.robust_available:
+            return np.sqrt(np.maximum(np.diag(self.cov_hac), 0.0))
+        return np.sqrt(np.maximum(np.diag(self.fit.cov)[self.first :], 0.0))
 
 
 def _stack_term(stack: Stack, design: Design) -> tuple[np.ndarray, np.ndarray]:
