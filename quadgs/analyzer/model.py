@@ -200,14 +200,37 @@ class Basis:
         #: The pitch gyro enters through the roll angle, debiased (a drifting pitch gyro
         #: would yaw a tilted vehicle's integral); the yaw gyro as measured (its drift is
         #: gyro_bias_drift's z).
+        phi, theta = self._euler_tilt()
         self.psi_rate_radps = (
-            self.rates_debiased[:, 1] * np.sin(col["phi"]) + col["r"] * np.cos(col["phi"])
-        ) / np.cos(col["theta"])
+            self.rates_debiased[:, 1] * np.sin(phi) + col["r"] * np.cos(phi)
+        ) / np.cos(theta)
         #: Yaw [deg] integrated from the gyros (Euler rate), per row.
         self.psi_gyro_deg = np.degrees(self.integrate_once(self.psi_rate_radps[self.row_of_grid]))
         self.channels = self._channels()
         #: The nominal prediction's level-form columns (height and gyro channels).
         self.nominal_columns = self.dynamic_columns(self.nominal_accelerations())
+
+    def _euler_tilt(self) -> tuple[np.ndarray, np.ndarray]:
+        """Roll and pitch [rad] per row that turn the gyros into the yaw's Euler rate.
+
+        In flight :meth:`smoothed_attitude`'s: the firmware's estimate lags a drifting roll
+        or pitch gyro by ``T b t / (K g)``, and the pitch gyro times that lag in the Euler
+        rate put the doublets into the gyro's yaw, where the compass against it read a
+        field dipping by 10.8 deg (standard-set flight 7: roll and pitch ramps of 0.35 and
+        0.26 deg/s per s, no dip; 0.9 deg with the smoothed tilt). Over the take-off window
+        the firmware's: it follows the lift-off causally, where the smoothed attitude,
+        missing the yaw rate's coupling into the tilt and smoothing over seconds, errs by
+        1-2 deg in a turn of up to 200 deg/s (and a drift has had little time to lag).
+        """
+        col = self.flight.col
+        phi_s, theta_s = self.smoothed_attitude()
+        air = np.flatnonzero(self.flight.airborne)
+        if len(air) == 0:
+            return col["phi"], col["theta"]
+        t = self.flight.t_s
+        lo, hi = TAKE_OFF_WINDOW_S
+        window = (t >= t[air[0]] + lo) & (t <= t[air[0]] + hi)
+        return np.where(window, col["phi"], phi_s), np.where(window, col["theta"], theta_s)
 
     def _debiased_rates(self) -> np.ndarray:
         """``(n, 3)`` gyro rates [rad/s] minus their running median over :data:`GYRO_LEVEL_S`.
