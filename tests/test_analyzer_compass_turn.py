@@ -35,3 +35,32 @@ def test_soft_iron_in_flight_is_read_at_the_gyros_yaw_not_the_compass_fused_head
     dip = fit_candidate(stack, basis, by_label["mag_inclination"], [])
     scored = fit_candidate(stack, basis, by_label["compass_soft_iron"], [dip.term])
     assert scored.ic_gain < IC_MIN, (scored.chi2_gain, scored.beta)
+
+
+def test_a_drifting_roll_gyro_under_blade_flapping_is_not_read_as_a_dipping_field(tmp_path):
+    # Standard-set flight 7's script and start (72 deg), its roll, pitch and yaw gyro ramps
+    # and its blade flapping, no dip. The firmware's tilt lags a drifting roll or pitch gyro;
+    # turned into the yaw's Euler rate with that tilt, the pitch gyro put the manoeuvres into
+    # the gyro's yaw, and the compass against it read a field dipping by 9.0 deg (chi-square
+    # 257 beside the drift; 10.8 deg on the flight itself). With the smoothed tilt: 8.
+    import numpy as np
+
+    from quadgs.analyzer.select import IC_MIN, fit_candidate
+    from quadgs.simulator.scripts import random_script
+
+    script = random_script(np.random.default_rng(19007))
+    path = tmp_path / "flight.csv"
+    effects = ["gyro_bias_drift:x=-0.3463,y=0.2607,z=-0.5027", "blade_flapping:k_f=1.523e-05"]
+    simulate(
+        script.commands(),
+        script.duration_s,
+        seed=307,
+        effects=parse_effects(effects),
+        heading_deg=72.0,
+    ).write_recording(path)
+    basis = Basis(load_flight(path))
+    stack = Stack(basis.channels)
+    by_label = {c.label: c for c in library()}
+    drift = fit_candidate(stack, basis, by_label["gyro_bias_drift"], [])
+    dip = fit_candidate(stack, basis, by_label["mag_inclination"], [drift.term])
+    assert dip.ic_gain < IC_MIN, (dip.chi2_gain, np.degrees(np.arctan(dip.beta[0])))
