@@ -214,8 +214,9 @@ def test_switching_releases_the_old_vehicle_and_follows_the_new_one(router, vehi
         assert link.wait_for_state(LinkState.UP, 10.0)
         a.pilot_present(True)
         # Generous: the first claim crosses two routers, one of them over TLS, on a shared
-        # machine, and a link that drops here once is claimed again when it returns.
-        assert wait_until(lambda: vehicle.control.holder == "A", 10.0) is not None
+        # machine (the suite runs two files at once), and a link that drops here once is
+        # claimed again when it returns: CI saw it drop and not return within 10 s.
+        assert wait_until(lambda: vehicle.control.holder == "A", 25.0) is not None
         recorder.start()
         assert wait_until(lambda: recorder.active_name is not None, 3.0) is not None
         first_file = recorder.active_name
