@@ -138,3 +138,19 @@ HOVER_DOUBLETS = Script(
         Segment("ground", 36.0, 44.0),
     ),
 )
+
+
+def fly_pilot(path, pilot, duration_s: float, seed: int, effects=()):
+    """Simulate the v2 vehicle flown by ``pilot`` (``t -> (roll_ref_rad, pitch_ref_rad,
+    height_ref_m)``) for ``duration_s`` [s] with the effect specs ``effects``, set down facing
+    north, and write the recording to ``path``; returns ``path``."""
+    from quadgs.analyzer.scenarios import commands_for
+    from quadgs.simulator.batch import simulate
+
+    simulate(
+        commands_for(pilot, duration_s),
+        duration_s,
+        seed=seed,
+        effects=parse_effects(list(effects)),
+    ).write_recording(path)
+    return path

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-from sim_support import doublet_hover
+from sim_support import doublet_hover, fly_pilot
 
 from quadgs.analyzer.fit import Stack
 from quadgs.analyzer.flight import load_flight
 from quadgs.analyzer.model import Basis
 from quadgs.analyzer.registry import library
-from quadgs.analyzer.scenarios import commands_for
 from quadgs.effects import parse_effects
 from quadgs.simulator.batch import simulate
 
@@ -23,12 +22,7 @@ def test_soft_iron_in_flight_is_read_at_the_gyros_yaw_not_the_compass_fused_head
     from quadgs.analyzer.select import IC_MIN, fit_candidate
 
     path = tmp_path / "flight.csv"
-    simulate(
-        commands_for(doublet_hover, 60.0),
-        60.0,
-        seed=3,
-        effects=parse_effects(["mag_inclination:deg=45"]),
-    ).write_recording(path)
+    fly_pilot(path, doublet_hover, 60.0, seed=3, effects=["mag_inclination:deg=45"])
     basis = Basis(load_flight(path))
     stack = Stack(basis.channels)
     by_label = {c.label: c for c in library()}

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from sim_support import doublet_hover
+from sim_support import doublet_hover, fly_pilot
 
 from quadgs.analyzer.core import analyze
 from quadgs.analyzer.fit import Stack
@@ -180,12 +180,7 @@ def test_a_small_range_offset_is_read_at_rest(tmp_path):
     from quadgs.effects.rangefinder_bias import RangefinderOffset, _candidates
 
     path = tmp_path / "flight.csv"
-    simulate(
-        commands_for(doublet_hover, DURATION_S),
-        DURATION_S,
-        seed=7,
-        effects=parse_effects(["rangefinder_bias:b=0.010"]),
-    ).write_recording(path)
+    fly_pilot(path, doublet_hover, DURATION_S, seed=7, effects=["rangefinder_bias:b=0.010"])
     basis = Basis(load_flight(path))
     stack = Stack(basis.channels)
     (offset,) = [c for c in _candidates() if isinstance(c, RangefinderOffset)]
@@ -195,22 +190,38 @@ def test_a_small_range_offset_is_read_at_rest(tmp_path):
     assert params["b"] == pytest.approx(0.010, abs=0.004)
 
 
+def _rewrite(src, dst, change) -> None:
+    """Copy a recording, passing each data row through ``change(row, column)`` (``row`` a
+    list of strings, ``column`` the index of a column's name)."""
+    lines = src.read_text().splitlines()
+    head = next(k for k, line in enumerate(lines) if not line.startswith("#"))
+    names = lines[head].split(",")
+    out = lines[: head + 1]
+    for line in lines[head + 1 :]:
+        row = line.split(",")
+        change(row, names.index)
+        out.append(",".join(row))
+    dst.write_text("\n".join(out) + "\n")
+
+
+def _landed_after(row, column, after_s: float) -> bool:
+    """Whether a row is after ``after_s`` [s] with the motors off."""
+    return float(row[column("t_ms")]) > 1000.0 * after_s and float(row[column("pwm1")]) == 0.0
+
+
 def _lying_tilted(src, dst, after_s: float, tilt_deg: float) -> None:
     """Copy a recording with the accelerometers at rest after ``after_s`` turned by
     ``tilt_deg`` about the body's y axis, as a craft lying with one side on a step reads."""
     c, s = np.cos(np.radians(tilt_deg)), np.sin(np.radians(tilt_deg))
-    lines = src.read_text().splitlines()
-    head = next(k for k, line in enumerate(lines) if not line.startswith("#"))
-    names = lines[head].split(",")
-    t, ax, az, pwm = (names.index(n) for n in ("t_ms", "ax", "az", "pwm1"))
-    out = lines[: head + 1]
-    for line in lines[head + 1 :]:
-        row = line.split(",")
-        if float(row[t]) > 1000.0 * after_s and float(row[pwm]) == 0.0:
-            x, z = float(row[ax]), float(row[az])
-            row[ax], row[az] = f"{c * x - s * z:.2f}", f"{s * x + c * z:.2f}"
-        out.append(",".join(row))
-    dst.write_text("\n".join(out) + "\n")
+
+    def turn(row, column) -> None:
+        if not _landed_after(row, column, after_s):
+            return
+        ax, az = column("ax"), column("az")
+        x, z = float(row[ax]), float(row[az])
+        row[ax], row[az] = f"{c * x - s * z:.2f}", f"{s * x + c * z:.2f}"
+
+    _rewrite(src, dst, turn)
 
 
 @pytest.mark.parametrize("tilt_deg", [30.0, 180.0])
@@ -242,25 +253,17 @@ def test_a_craft_sliding_after_landing_still_reads_its_z_bias(tmp_path):
         return (0.0, 0.0, 0.5) if 2.0 <= t < 14.0 else (0.0, 0.0, 0.0)
 
     level = tmp_path / "level.csv"
-    simulate(
-        commands_for(hover, 32.0),
-        32.0,
-        seed=8,
-        effects=parse_effects(["accel_bias:x=0.15,y=0.18,z=-0.45"]),
-    ).write_recording(level)
-    lines = level.read_text().splitlines()
-    head = next(k for k, line in enumerate(lines) if not line.startswith("#"))
-    names = lines[head].split(",")
-    t, ax, ay, pwm = (names.index(n) for n in ("t_ms", "ax", "ay", "pwm1"))
-    out = lines[: head + 1]
-    for line in lines[head + 1 :]:
-        row = line.split(",")
-        if float(row[t]) > 18000.0 and float(row[pwm]) == 0.0:
-            row[ax] = f"{float(row[ax]) - 5.4:.2f}"
-            row[ay] = f"{float(row[ay]) + 6.4:.2f}"
-        out.append(",".join(row))
+    fly_pilot(level, hover, 32.0, seed=8, effects=["accel_bias:x=0.15,y=0.18,z=-0.45"])
+
+    def slide(row, column) -> None:
+        if not _landed_after(row, column, 18.0):
+            return
+        ax, ay = column("ax"), column("ay")
+        row[ax] = f"{float(row[ax]) - 5.4:.2f}"
+        row[ay] = f"{float(row[ay]) + 6.4:.2f}"
+
     sliding = tmp_path / "sliding.csv"
-    sliding.write_text("\n".join(out) + "\n")
+    _rewrite(level, sliding, slide)
 
     basis = Basis(load_flight(sliding))
     assert "rest_az" in basis.channels
@@ -280,24 +283,16 @@ def test_a_tilt_over_the_limit_that_the_vehicle_comes_back_from_is_no_crash(tmp_
     # whole rest of the flight and the landed rest were left out as a crash, and flight
     # 30's gyro drift and accelerometer bias, read at that rest, were missed.
     level = tmp_path / "level.csv"
-    simulate(
-        commands_for(doublet_hover, DURATION_S),
-        DURATION_S,
-        seed=7,
-        effects=parse_effects(["gyro_bias_drift:x=0.2,y=-0.15,z=0"]),
-    ).write_recording(level)
-    lines = level.read_text().splitlines()
-    head = next(k for k, line in enumerate(lines) if not line.startswith("#"))
-    names = lines[head].split(",")
-    t, phi = names.index("t_ms"), names.index("phi")
-    out = lines[: head + 1]
-    for line in lines[head + 1 :]:
-        row = line.split(",")
-        if 12000.0 <= float(row[t]) < 12200.0:
-            row[phi] = "0.56"
-        out.append(",".join(row))
+    fly_pilot(
+        level, doublet_hover, DURATION_S, seed=7, effects=["gyro_bias_drift:x=0.2,y=-0.15,z=0"]
+    )
+
+    def tip_over(row, column) -> None:
+        if 12000.0 <= float(row[column("t_ms")]) < 12200.0:
+            row[column("phi")] = "0.56"
+
     over = tmp_path / "over.csv"
-    over.write_text("\n".join(out) + "\n")
+    _rewrite(level, over, tip_over)
 
     channels = Basis(load_flight(over)).channels
     assert {"rest_p", "rest_q", "rest_az"} <= set(channels)

@@ -3,16 +3,13 @@
 from __future__ import annotations
 
 import pytest
-from sim_support import doublet_hover
+from sim_support import doublet_hover, fly_pilot
 
 from quadgs.analyzer.fit import Stack
 from quadgs.analyzer.flight import load_flight
 from quadgs.analyzer.model import Basis
 from quadgs.analyzer.registry import library
-from quadgs.analyzer.scenarios import commands_for
 from quadgs.analyzer.select import Base, _entering, _labels, _swapped, fit_candidate
-from quadgs.effects import parse_effects
-from quadgs.simulator.batch import simulate
 
 DURATION_S = 45.0
 LAG = "motor_lag (all motors)"
@@ -22,12 +19,7 @@ LAG = "motor_lag (all motors)"
 def latency_flight(tmp_path_factory):
     """A 12 ms delay alone: a slower motor on all four arms gains a fifth of what it does."""
     path = tmp_path_factory.mktemp("swap") / "flight.csv"
-    simulate(
-        commands_for(doublet_hover, DURATION_S),
-        DURATION_S,
-        seed=9,
-        effects=parse_effects(["latency:s=0.012"]),
-    ).write_recording(path)
+    fly_pilot(path, doublet_hover, DURATION_S, seed=9, effects=["latency:s=0.012"])
     basis = Basis(load_flight(path))
     return basis, Stack(basis.channels)
 
