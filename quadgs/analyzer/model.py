@@ -765,9 +765,10 @@ class Basis:
         tilt = np.degrees(np.maximum(np.abs(flight.col["phi"]), np.abs(flight.col["theta"])))
         lost = np.zeros(flight.n, bool)
         for a, b in runs(flight.airborne):
-            for k in np.flatnonzero(tilt[a:b] > LOST_CONTROL_DEG) + a:
-                lost[a:b] |= (t[a:b] >= t[k] - LOST_CONTROL_LEAD_S) & (
-                    t[a:b] <= t[k] + LOST_CONTROL_RECOVERY_S
+            # Per stretch over the limit, from its first row's lead to its last row's recovery.
+            for i, j in runs(tilt[a:b] > LOST_CONTROL_DEG):
+                lost[a:b] |= (t[a:b] >= t[a + i] - LOST_CONTROL_LEAD_S) & (
+                    t[a:b] <= t[a + j - 1] + LOST_CONTROL_RECOVERY_S
                 )
             # Lost when the stretch ends: it ended in the tumble, on the floor.
             if lost[b - 1]:

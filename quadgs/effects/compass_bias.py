@@ -136,8 +136,9 @@ ANALYSIS = EffectAnalysis(
     "with quadgs analyze --set-down-heading",
     ties=(Tie("compass_soft_iron", take_off_turn, _no_turn),),
     unmeasured=_unmeasured,
-    unmeasured_when="when no set-down heading is declared and the compass reads 2 deg or more "
-    "from north at rest: the offset and the set-down heading are one unknown (up to 30 deg "
+    unmeasured_when="when no set-down heading is declared and the compass reads "
+    f"{COMPASS_BIAS_RANGE_DEG[0]:g} deg or more from north at rest: the offset and the "
+    f"set-down heading are one unknown (up to {COMPASS_BIAS_RANGE_DEG[1]:g} deg "
     "a compass_bias finding reads the offset on an assumed north set-down and says so; "
     "beyond, no finding reads it), and `north_set_down` (a hover after a set-down facing "
     "north, or a declared heading) reads it",

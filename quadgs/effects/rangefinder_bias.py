@@ -181,8 +181,8 @@ class RangefinderScale(Candidate):
 _RANGE_LOW_OFFSET_NOT_OBSERVABLE = (
     "an offset that reads low (it stays under the clip at rest, and in flight the free start "
     "height of each segment takes any offset); its scale is fitted on every flight but read "
-    "only where the height changes pin it to +-0.0083 or better (a hover's do not, and a finding "
-    "of an offset then says it cannot be told from a scale)"
+    f"only where the height changes pin it to +-{RANGE_SCALE_SE_MAX:.4f} or better (a hover's "
+    "do not, and a finding of an offset then says it cannot be told from a scale)"
 )
 
 
@@ -250,8 +250,9 @@ ANALYSIS = EffectAnalysis(
     # The offset's tie with the scale, declared on the effect itself (two variants).
     ties=(Tie("rangefinder_bias", range_steps),),
     unmeasured=_unmeasured,
-    unmeasured_when="the scale, when the flight's height changes read it worse than +-0.0083 "
-    "(`scale_se`; a hover reads it to about +-0.05) and no scale is named: a scale error of "
+    unmeasured_when="the scale, when the flight's height changes read it worse than "
+    f"+-{RANGE_SCALE_SE_MAX:.4f} (`scale_se`; a hover reads it to about +-0.05) and no scale "
+    "is named: a scale error of "
     "up to six times that names nothing, and `range_steps` (a height sweep) reads it",
 )
 
