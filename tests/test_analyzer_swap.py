@@ -52,3 +52,16 @@ def test_a_swap_never_returns_to_a_set_held_before(latency_flight):
     assert (
         _swapped(stack, basis, terms, scores, ties, {LAG: [by_label["latency"]]}, {}, held) is None
     )
+
+
+def test_the_trace_says_why_a_pair_was_refused(latency_flight):
+    # A pair is tried only when its first candidate passes alone; the second's refusal on
+    # top of it is what tells a pair that could not form (standard-set flight 15's pack and
+    # ground effect) from one that was never tried.
+    basis, stack = latency_flight
+    by_label, terms, scores, ties = _locked_in(basis, stack)
+    rivals = {LAG: [by_label["latency"], by_label["gyro_scale"]]}
+    lines: list[str] = []
+    _swapped(stack, basis, terms, scores, ties, rivals, {}, {_labels(terms)}, lines.append)
+    (line,) = [x for x in lines if x.lstrip().startswith(f"swap for {LAG}")]
+    assert "refused in pairs: gyro_scale on latency: " in line

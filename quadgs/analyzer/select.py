@@ -1041,6 +1041,8 @@ def _swapped(
         held_out = float(_cv(stack, model, incumbent.term).sum())
         singles = [_entering(stack, basis, c, model, rest) for c in pool]
         options = [[s] for s in singles if s.accepted]
+        # Why each pair tried failed: its second's test on the first (the trace says it).
+        paired: list[str] = []
         for a, first in enumerate(singles):
             if not first.accepted:
                 continue
@@ -1057,6 +1059,8 @@ def _swapped(
                 second = _entering(stack, basis, c, on_first, [*rest, first])
                 if second.accepted:
                     options.append([first, second])
+                else:
+                    paired.append(f"{c.label} on {first.term.cand.label}: {second.reason}")
         said = []
         for new in options:
             # A second candidate is credited only with what it gains beyond its gain on the
@@ -1084,6 +1088,7 @@ def _swapped(
                 f"{held_out:.0f}] on the others: "
                 + ("; ".join(said) or "no rival passes alone")
                 + (f"; refused alone: {'; '.join(refused)}" if refused else "")
+                + (f"; refused in pairs: {'; '.join(paired)}" if paired else "")
             )
     if best is None:
         return None
