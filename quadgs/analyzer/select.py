@@ -339,7 +339,8 @@ def test_candidate(
     total = float(scored.cv_gains.sum())
     informative = np.abs(scored.cv_gains) > 1.0
     wins = int(np.sum(scored.cv_gains[informative] > 0))
-    if total < CV_MIN or wins < max(1, int(np.ceil(0.6 * informative.sum()))):
+    most = wins >= max(1, int(np.ceil(0.6 * informative.sum())))
+    if total < CV_MIN or not (most or _held_where_shown(stack, scored, informative)):
         scored.reason = (
             f"held-out gain {total:.1f} ({wins} of {int(informative.sum())} blocks better)"
         )
@@ -348,6 +349,34 @@ def test_candidate(
     if reason:
         scored.reason = NOT_PHYSICAL + reason
     return scored
+
+
+#: Share of the candidate's fitted signal that the held-out blocks it improves must hold
+#: when fewer than most informative blocks improve (:func:`_held_where_shown`).
+CV_SIGNAL_SHARE = 0.6
+
+
+def _held_where_shown(stack: Stack, scored: Scored, informative: np.ndarray) -> bool:
+    """True when the informative blocks the candidate predicts better hold at least
+    :data:`CV_SIGNAL_SHARE` of its fitted signal's power in the informative blocks.
+
+    An effect shown by one manoeuvre (the yaw response in a take-off turn, with no yaw
+    command after it) has its evidence in one time block; the others carry a few units of
+    chi-square either way, from noise and from the small moves of a strong accepted term's
+    coefficient it shares a channel with, and outvoted the block that shows the effect.
+    Each block is weighed instead by how much of the effect it holds; the block that holds
+    it is still predicted from the others only.
+    """
+    term = scored.term
+    if term.X.shape[1]:
+        m = term.design.tested or term.X.shape[1]
+        signal = term.X[:, :m] @ scored.beta[:m]
+    else:
+        signal = term.offset
+    power = np.bincount(stack.block, weights=signal**2, minlength=CV_BLOCKS)
+    held = float(power[informative].sum())
+    won = float(power[informative & (scored.cv_gains > 0)].sum())
+    return held > 0 and won >= CV_SIGNAL_SHARE * held
 
 
 #: Range of the factor a fixed offset (a candidate without free coefficients) may need on
