@@ -11,7 +11,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from quadgs.analyzer.effect_analysis import YAW_COLUMN, YAW_HINT, EffectAnalysis, Entry
-from quadgs.analyzer.effects import Candidate, Design, yaw_design, yaw_scale_implausible
+from quadgs.analyzer.effects import (
+    IV_LAG_TICKS,
+    Candidate,
+    Design,
+    yaw_design,
+    yaw_scale_implausible,
+)
 from quadgs.analyzer.model import Basis
 from quadgs.simulator import plant
 from quadgs.simulator.effect_defs import EffectDef, param
@@ -33,6 +39,25 @@ DEFINITION = EffectDef(
 
 
 # ----------------------------------------------------------------- the analyzer's half
+def yaw_reading_design(basis: Basis) -> Design:
+    """The yaw gyro's reading as the column of a yaw-response scale, with its instruments.
+
+    Like :func:`~quadgs.analyzer.effects.measured_rate_design` on ``r``, but instrumented by
+    the reading :data:`~quadgs.analyzer.effects.IV_LAG_TICKS` ticks earlier and a constant
+    only: beside a weak motor the nominal yaw rate is the trim the controller cancels, and
+    as an instrument it put a share of the motor's own yaw column into this one.
+    """
+    key = ("yaw_reading",)
+    if key not in basis.cache:
+        rows = basis.channels["r"].rows
+        reading = basis.flight.col["r"]
+        lagged = np.maximum(rows - IV_LAG_TICKS, 0)
+        basis.cache[key] = Design(
+            [{"r": reading[rows]}], None, [{"r": reading[lagged]}, {"r": np.ones(len(rows))}]
+        )
+    return basis.cache[key]  # type: ignore[return-value]
+
+
 @dataclass
 class YawTorque(Candidate):
     """The rotors' reaction torque per newton of thrust, K = K_M / K_T, differs from 0.026 m:
@@ -47,6 +72,23 @@ class YawTorque(Candidate):
 
     def implausible(self, basis, theta, beta, se):
         return yaw_scale_implausible(beta[0])
+
+
+@dataclass
+class YawTorqueReading(YawTorque):
+    """K differs, read on the yaw gyro's own reading: every yaw moment, the trim the
+    controller holds against another effect's included, turns the vehicle by K / K_nominal
+    of what the nominal model says, so the model misses ``1 - K_nominal / K`` of the rate."""
+
+    def design(self, basis: Basis, theta: object) -> Design:
+        return yaw_reading_design(basis)
+
+    def parameters(self, basis, theta, beta, se, theta_se):
+        k0 = basis.params.rotor.yaw_arm_m
+        return {"k": float(k0 / (1 - beta[0]))}, {"k": float(k0 * se[0] / (1 - beta[0]) ** 2)}
+
+    def implausible(self, basis, theta, beta, se):
+        return yaw_scale_implausible(beta[0] / (1 - beta[0]))
 
 
 def _candidates() -> list[Candidate]:
@@ -64,7 +106,18 @@ def _candidates() -> list[Candidate]:
             # With a gyro scale or inertia error found on x and y, the yaw rate's scale is
             # read as that effect's z axis.
             excluded_by=("gyro_scale", "inertia"),
-        )
+        ),
+        YawTorqueReading(
+            "yaw_torque",
+            "reading",
+            ("k",),
+            "r",
+            "throttle",
+            YAW_HINT,
+            "moment",
+            shared_column=YAW_COLUMN,
+            excluded_by=("gyro_scale", "inertia"),
+        ),
     ]
 
 
