@@ -104,8 +104,10 @@ def _candidates() -> list[Candidate]:
             "moment",
             shared_column=YAW_COLUMN,
             # With a gyro scale or inertia error found on x and y, the yaw rate's scale is
-            # read as that effect's z axis.
-            excluded_by=("gyro_scale", "inertia"),
+            # read as that effect's z axis. Beside a weak motor this column is the trim the
+            # controller cancels, which it reads instead of K (multi-set flight 39: K 8 %
+            # low for a nominal one, beside motor 2 at 0.92): the reading variant stands in.
+            excluded_by=("gyro_scale", "inertia", "motor_gain"),
         ),
         YawTorqueReading(
             "yaw_torque",
