@@ -128,7 +128,8 @@ ANALYSIS = EffectAnalysis(
     _candidates,
     ("r",),
     "the yaw rate's answer to the motors' yaw moment, found by instrumental variables "
-    "(no yaw command exists)",
+    "(no yaw command exists); beside a weak motor, whose trim the nominal yaw moment then "
+    "carries, on the yaw gyro's own reading, mostly from the take-off turn",
 )
 
 #: The registry's entry: both halves under one id.
