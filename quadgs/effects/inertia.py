@@ -110,7 +110,16 @@ def _candidates() -> list[Candidate]:
     return [
         Inertia("inertia", "", ("ix", "iy", "iz"), "p", "tilt", MOMENT_HINT, "moment"),
         InertiaZ(
-            "inertia", "z", ("iz",), "r", "throttle", YAW_HINT, "moment", shared_column=YAW_COLUMN
+            "inertia",
+            "z",
+            ("iz",),
+            "r",
+            "throttle",
+            YAW_HINT,
+            "moment",
+            shared_column=YAW_COLUMN,
+            # Beside a weak motor the nominal yaw column is the trim the controller cancels.
+            excluded_by=("motor_gain",),
         ),
     ]
 
