@@ -57,6 +57,9 @@ DEFINITION = EffectDef(
 
 
 # ----------------------------------------------------------------- the analyzer's half
+#: The largest fractional scale error [1] a gyro is read with (the realistic range is
+#: 0.95-1.15): beyond it the column carries another effect's shape.
+GYRO_SCALE_MAX_ERROR = 0.25
 #: The z accelerometer reads specific force when the specific-force reading's factor on it
 #: (0: gravity's reading, 1: specific force's) reaches this and ...
 SPECIFIC_FORCE_MIN_FACTOR = 0.5
@@ -173,7 +176,7 @@ class GyroScale(Candidate):
 
     def implausible(self, basis, theta, beta, se):
         error = np.abs(1 / (1 - np.minimum(beta, 0.9)) - 1)
-        if np.max(error) > 0.25:
+        if np.max(error) > GYRO_SCALE_MAX_ERROR:
             return "a scale error over 25 % is not a gyro's"
         return "every axis within 2 %" if np.max(error) < 0.02 else ""
 
@@ -215,6 +218,8 @@ class GyroScaleZ(Candidate):
         return {"z": float(1 + beta[0])}, {"z": float(se[0])}
 
     def implausible(self, basis, theta, beta, se):
+        if abs(beta[0]) > GYRO_SCALE_MAX_ERROR:
+            return f"a yaw gyro scale of {1 + beta[0]:.2f}: a scale error over 25 % is not a gyro's"
         return yaw_scale_implausible(beta[0])
 
     def sim_spec(self, params):
