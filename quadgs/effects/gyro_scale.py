@@ -117,6 +117,12 @@ def rates_only(basis: Basis) -> bool:
     return not gravity_reference(basis) and _no_turn(basis)
 
 
+def _turn_column(basis: Basis) -> np.ndarray:
+    """The gyro-integrated yaw over the take-off turn [deg]: what the compass leaves of it,
+    against the gyro's yaw, is ``(1 - 1 / scale)`` times it for a yaw gyro's scale."""
+    return basis.psi_gyro_deg[basis.channels["heading_turn"].rows]
+
+
 def _tilt_highpass(basis: Basis) -> Columns:
     """The gyro-integrated tilt above the reference's level time constant, as the x and y
     accelerometer channels see a fractional error of it [m/s^2 per unit fraction]."""
@@ -141,29 +147,34 @@ class GyroScale(Candidate):
     In the rate channels the same column as an inertia error: the reading itself, which is
     scale times the true rate (:func:`~quadgs.analyzer.effects.measured_rate_design`), so
     that another moment in the model (a blade-flapping moment, a trimmed weak motor) does not
-    carry the column away. The accelerometers separate the two: the gyro-integrated tilt is
-    scale times the tilt that the (gravity-reading) x and y accelerometers see, while with
-    an inertia error the two agree.
+    carry the column away. Two readings separate the two: the gyro-integrated tilt is scale
+    times the tilt that the (gravity-reading) x and y accelerometers see, and where the
+    vehicle turns at take-off (:data:`TURN_MIN_SPAN_DEG`) the gyro-integrated yaw is the yaw
+    gyro's scale times the compass's turn, read here at the mean of the roll and pitch
+    scales (z); with an inertia error both agree.
     """
 
     def design(self, basis: Basis, theta: object) -> Design:
         rates = measured_rate_design(basis, ("p", "q"))
-        if not gravity_reference(basis):
-            # A specific-force accelerometer reads no tilt to hold the gyro integral
-            # against (a drag's force is the tilt low-passed with m / c: on 40 s of doublets
-            # beside a drag of c = 0.25 that low-passed column read the scale to +-0.2 to
-            # +-0.5), and the gravity column fits what the drag model leaves (+0.18 on both
-            # a gyro scale of 1.1 and an inertia of 1.15).
-            return rates
-        tilt = _tilt_highpass(basis)
-        return Design(
-            [
-                {**rates.linear[0], "ay": tilt["ay"]},
-                {**rates.linear[1], "ax": tilt["ax"]},
-            ],
-            None,
-            rates.instruments,
-        )
+        x_axis, y_axis = dict(rates.linear[0]), dict(rates.linear[1])
+        if not _no_turn(basis):
+            # The yaw gyro's share of the turn at the roll and pitch gyros' mean scale: an
+            # inertia turns the vehicle differently but the compass and the gyro alike. In
+            # the rates the two are one column and the accelerometers read the tilt's share
+            # only to +-0.02-0.11 on the standard set; a 70 deg turn reads it to +-0.01.
+            half = 0.5 * _turn_column(basis)
+            x_axis["heading_turn"] = half
+            y_axis["heading_turn"] = half
+        if gravity_reference(basis):
+            # Only a gravity-reading accelerometer holds the gyro integral: a specific-force
+            # one reads no tilt (a drag's force is the tilt low-passed with m / c: on 40 s
+            # of doublets beside a drag of c = 0.25 that low-passed column read the scale to
+            # +-0.2 to +-0.5), and the gravity column fitted what the drag model leaves
+            # (+0.18 on both a gyro scale of 1.1 and an inertia of 1.15).
+            tilt = _tilt_highpass(basis)
+            x_axis["ay"] = tilt["ay"]
+            y_axis["ax"] = tilt["ax"]
+        return Design([x_axis, y_axis], None, rates.instruments)
 
     def parameters(self, basis, theta, beta, se, theta_se):
         # The reading is scale x the true rate, which the nominal model misses by the
@@ -171,7 +182,12 @@ class GyroScale(Candidate):
         names = ("x", "y")
         out = {n: float(1 / (1 - b)) for n, b in zip(names, beta, strict=True)}
         unc = {n: float(s / (1 - b) ** 2) for n, b, s in zip(names, beta, se, strict=True)}
-        out["z"], unc["z"] = 1.0, float("nan")
+        if _no_turn(basis):
+            out["z"], unc["z"] = 1.0, float("nan")
+        else:
+            # The turn read the yaw gyro at the mean of the other two.
+            mean = float(np.mean(beta))
+            out["z"], unc["z"] = float(1 / (1 - mean)), float("nan")
         return out, unc
 
     def implausible(self, basis, theta, beta, se):
@@ -240,8 +256,10 @@ ANALYSIS = EffectAnalysis(
     _candidates,
     ("p", "q", "r", "ax", "ay", "heading_turn"),
     "the gyro-integrated tilt against the accelerometers' view of it: needs roll or pitch "
-    "motion; the yaw axis also from the compass, whose take-off turn (from a start facing away "
-    "from north) the gyro-integrated yaw gets wrong by the scale",
+    "motion; and the yaw gyro against the compass, whose take-off turn (from a start facing "
+    "away from north) the gyro-integrated yaw gets wrong by the scale: the every-axis "
+    "candidate reads it at the roll and pitch gyros' mean scale, which is what tells it from "
+    "an inertia",
     excludes=("inertia",),
     preferred_over=("inertia",),
     ties=(Tie("inertia", attitude_doublets, unrevealed=rates_only),),

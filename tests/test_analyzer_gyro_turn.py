@@ -1,0 +1,69 @@
+"""A gyro scale against an inertia where the take-off turn reads the yaw gyro
+(docs/analyzer.md, "The take-off turn tells a gyro scale from an inertia")."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from quadgs.analyzer.fit import Stack
+from quadgs.analyzer.flight import load_flight
+from quadgs.analyzer.nominal import ThesisTwin
+from quadgs.analyzer.scenarios import commands_for
+from quadgs.analyzer.select import TIE_CHI2, fit_candidate
+from quadgs.effects import parse_effects
+from quadgs.simulator.batch import simulate
+from quadgs.simulator.params import NOMINAL
+
+DURATION_S = 35.0
+#: Set down facing east: the controller turns the vehicle 90 deg to north at take-off.
+HEADING_DEG = 90.0
+
+
+def _attitude_doublets(t: float) -> tuple[float, float, float]:
+    """8 deg doublets of 1.5 s half period, roll then pitch every 12 s, at 0.5 m."""
+    if t < 2.0 or t >= DURATION_S - 3.0:
+        return 0.0, 0.0, 0.0
+    t -= 2.0
+    if t < 3.0:
+        return 0.0, 0.0, 0.5
+    phase = (t % 6.0) / 1.5
+    value = math.radians(8.0) * (1.0 if phase < 1 else (-1.0 if phase < 2 else 0.0))
+    return (value, 0.0, 0.5) if int(t // 12.0) % 2 == 0 else (0.0, value, 0.5)
+
+
+def _margin(path, spec: str) -> tuple[float, dict[str, float]]:
+    """Chi-square gain of the every-axis gyro scale less the inertia's, on the nominal model,
+    and the gyro scale's parameters."""
+    commands = commands_for(_attitude_doublets, DURATION_S)
+    effects = parse_effects([spec])
+    simulate(
+        commands, DURATION_S, seed=40, effects=effects, heading_deg=HEADING_DEG
+    ).write_recording(path)
+    twin = ThesisTwin(NOMINAL)
+    basis = twin.basis(load_flight(path, NOMINAL))
+    cands = {c.label: c for c in twin.candidates(basis)}
+    stack = Stack(basis.channels)
+    gyro = fit_candidate(stack, basis, cands["gyro_scale"], [])
+    inertia = fit_candidate(stack, basis, cands["inertia"], [])
+    params, _ = gyro.term.cand.parameters(basis, gyro.term.theta, gyro.beta, gyro.se, 0.0)
+    return gyro.chi2_gain - inertia.chi2_gain, params
+
+
+@pytest.mark.parametrize(
+    ("spec", "gyro_leads"),
+    [("inertia:scale=1.12", False), ("gyro_scale:x=1.08,y=1.08,z=1.08", True)],
+)
+def test_the_take_off_turn_separates_a_gyro_scale_from_an_inertia(tmp_path, spec, gyro_leads):
+    # In the roll and pitch rates the two are one column, and the accelerometers' view of
+    # the tilt read the difference only to a few chi-square (-6.6 on the inertia's flight,
+    # -0.4 on the gyro scale's): inside the tie margin, where the registry's preference
+    # named the gyro scale. The yaw gyro, read against the compass over the 90 deg turn,
+    # shows a gyro scale and not an inertia.
+    margin, params = _margin(tmp_path / "east.csv", spec)
+    if gyro_leads:
+        assert margin > 10 * TIE_CHI2
+        assert params["z"] == pytest.approx(1.08, abs=0.02)
+    else:
+        assert margin < -5 * TIE_CHI2
