@@ -5,8 +5,10 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
+from quadgs.analyzer import registry
 from quadgs.analyzer.fit import Stack
 from quadgs.analyzer.flight import load_flight
 from quadgs.analyzer.nominal import ThesisTwin
@@ -67,3 +69,12 @@ def test_the_take_off_turn_separates_a_gyro_scale_from_an_inertia(tmp_path, spec
         assert params["z"] == pytest.approx(1.08, abs=0.02)
     else:
         assert margin < -5 * TIE_CHI2
+
+
+def test_a_yaw_gyro_scale_beyond_a_gyros_errors_is_refused():
+    # Standard-set flight 30 (no gyro scale) named a yaw gyro scale of 0.63 from the
+    # heading error of its 57 deg take-off turn; the every-axis candidate refuses a scale
+    # error over 25 %, and the yaw variant now does too (its size test reads no flight).
+    yaw = next(c for c in registry.library() if c.label == "gyro_scale (z)")
+    assert "not a gyro's" in yaw.implausible(None, 1.0, np.array([-0.37]), np.array([0.01]))
+    assert not yaw.implausible(None, 1.0, np.array([0.12]), np.array([0.01]))
