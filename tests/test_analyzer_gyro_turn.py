@@ -59,10 +59,10 @@ def _margin(path, spec: str) -> tuple[float, dict[str, float]]:
 )
 def test_the_take_off_turn_separates_a_gyro_scale_from_an_inertia(tmp_path, spec, gyro_leads):
     # In the roll and pitch rates the two are one column, and the accelerometers' view of
-    # the tilt read the difference only to a few chi-square (-6.6 on the inertia's flight,
+    # the tilt read the difference only to a few chi-square (+1.7 on the inertia's flight,
     # -0.4 on the gyro scale's): inside the tie margin, where the registry's preference
     # named the gyro scale. The yaw gyro, read against the compass over the 90 deg turn,
-    # shows a gyro scale and not an inertia.
+    # shows a gyro scale and not an inertia (-240 and +155).
     margin, params = _margin(tmp_path / "east.csv", spec)
     if gyro_leads:
         assert margin > 10 * TIE_CHI2
