@@ -58,3 +58,31 @@ def test_a_drifting_roll_gyro_under_blade_flapping_is_not_read_as_a_dipping_fiel
     drift = fit_candidate(stack, basis, by_label["gyro_bias_drift"], [])
     dip = fit_candidate(stack, basis, by_label["mag_inclination"], [drift.term])
     assert dip.ic_gain < IC_MIN, (dip.chi2_gain, np.degrees(np.arctan(dip.beta[0])))
+
+
+def test_a_steep_dip_in_the_take_off_turn_is_the_dips_not_soft_iron(tmp_path):
+    # Standard-set flight 35: a field dipping by 64 deg, set down facing -172 deg, no soft
+    # iron. The lift-off tilts the vehicle by a few degrees while the take-off turn sweeps
+    # the heading through 172 deg, and a steep field turns that tilt into a heading error
+    # that changes with the heading. Without the dip's column over the take-off window, read
+    # at the turn's heading and the gyros' tilt from the rest, soft iron took it (chi-square
+    # gain 47 here beside the dip, a = -1.5 deg, b = -1.4 deg; 226 on the flight). With it:
+    # 3, and the dip reads 63.6 deg.
+    from sim_support import HOVER_DOUBLETS
+
+    from quadgs.analyzer.select import IC_MIN, fit_candidate
+
+    path = tmp_path / "flight.csv"
+    simulate(
+        HOVER_DOUBLETS.commands(),
+        HOVER_DOUBLETS.duration_s,
+        seed=335,
+        effects=parse_effects(["mag_inclination:deg=64"]),
+        heading_deg=-172.0,
+    ).write_recording(path)
+    basis = Basis(load_flight(path))
+    stack = Stack(basis.channels)
+    by_label = {c.label: c for c in library()}
+    dip = fit_candidate(stack, basis, by_label["mag_inclination"], [])
+    scored = fit_candidate(stack, basis, by_label["compass_soft_iron"], [dip.term])
+    assert scored.ic_gain < IC_MIN, (scored.chi2_gain, scored.beta)
