@@ -24,7 +24,9 @@ An effect the flight cannot reveal (:func:`hidden_reason`) counts as named only 
 result names the tie it sits in (:func:`hidden_label` in a finding's
 ``indistinguishable_from`` or in the result's ``ties`` of what the flight cannot measure);
 such draws are scored, never dropped. A tie excuses no wrong name: a name not present is
-wrong unless its own finding is tied with a hidden effect present.
+wrong unless its own finding is tied with a hidden effect present, or it is a compass offset
+that states its tie with the set-down heading and reads the start plus the drawn offset
+(:func:`reads_set_down`; the flight cannot tell the two apart).
 
     .venv/bin/python benchmarks/eval_analyzer.py --out /tmp/eval [--sets multi --multi 6]
 
@@ -469,6 +471,7 @@ def analyze_row(out: dict[str, object], path: Path) -> dict[str, object]:
         {
             "effect": f.effect,
             "parameters": f.parameters,
+            "uncertainty": f.uncertainty,
             "fit_before": f.fit_before.get(f.channel),
             "fit_after": f.fit_after.get(f.channel),
             "indistinguishable_from": list(f.indistinguishable_from),
@@ -631,6 +634,36 @@ def multi_error(effect_id: str, true: dict[str, float], found: dict[str, float])
     return float(np.linalg.norm(f - t) / np.linalg.norm(t - n))
 
 
+#: A compass offset read against the set-down heading names that tie when it reads the
+#: start heading plus the drawn offset within this many standard errors ...
+SET_DOWN_SE = 3.0
+#: ... or this many degrees [deg] (the finding's whole-degree compass and its error).
+SET_DOWN_DEG = 2.0
+#: The tie a compass offset found from a start away from north states (core's ties).
+SET_DOWN_TIE = ["compass_bias", "the set-down heading"]
+
+
+def reads_set_down(row: dict[str, object], finding: dict[str, object], offset_deg: float) -> bool:
+    """True when ``finding`` is a compass offset that names its tie with the set-down heading:
+    the result states that tie, and the offset reads the start heading plus
+    ``offset_deg`` (the drawn compass offset, 0 when none is drawn) within
+    :data:`SET_DOWN_SE` standard errors or :data:`SET_DOWN_DEG`.
+
+    The v2 flight starts its estimate at north and turns to the compass's north at
+    take-off, so a vehicle set down at ``h`` with a true compass and one set down at north
+    with an offset ``h`` give the same telemetry: the offset read is the pair's sum, and
+    with the tie stated it is the tie named, in either direction (a drawn offset that the
+    start hides, or a start read as an offset), never a name for something else.
+    """
+    if finding.get("effect") != "compass_bias" or SET_DOWN_TIE not in (row.get("ties") or []):
+        return False
+    value = float(finding["parameters"]["deg"])  # type: ignore[index]
+    se = float((finding.get("uncertainty") or {}).get("deg", 0.0))  # type: ignore[union-attr]
+    se = se if math.isfinite(se) else 0.0
+    error = abs((value - _start(row) - offset_deg + 180.0) % 360.0 - 180.0)
+    return error <= max(SET_DOWN_SE * se, SET_DOWN_DEG)
+
+
 def score_multi(row: dict[str, object]) -> dict[str, object]:
     """One multi flight scored: per effect present whether it is named (an unrevealable one
     by its tie), its parameter error, and the wrong names of the verdict."""
@@ -648,10 +681,16 @@ def score_multi(row: dict[str, object]) -> dict[str, object]:
     named = {
         e: e in verdict or (e in hidden and hidden_label(e, present[e]) in tied) for e in present
     }
+    offset = present.get("compass_bias", {}).get("deg", 0.0)
+    set_down = any(reads_set_down(row, f, offset) for f in findings)  # type: ignore[union-attr, arg-type]
+    if "compass_bias" in hidden and "compass_bias" in verdict:
+        # Hidden by the start, named with a value: the value must read the pair's sum.
+        named["compass_bias"] = set_down
     wrong = [
         v
         for v in verdict
         if v not in present
+        and not (v == "compass_bias" and set_down)
         and not any(
             f["effect"] == v and set(f.get("indistinguishable_from") or []) & set(hidden)
             for f in findings  # type: ignore[union-attr]
