@@ -14,7 +14,7 @@ import numpy as np
 from quadgs.analyzer.effect_analysis import EffectAnalysis, Entry
 from quadgs.analyzer.effects import Candidate, Design
 from quadgs.analyzer.model import Basis, compass_reading_deg
-from quadgs.effects.compass_soft_iron import heading_rad
+from quadgs.effects.compass_soft_iron import SOFT_IRON_MIN_SPAN_DEG, heading_rad
 from quadgs.simulator import plant
 from quadgs.simulator.effect_defs import EffectDef, param
 from quadgs.simulator.params import VehicleParams
@@ -36,47 +36,75 @@ DEFINITION = EffectDef(
 
 
 # ----------------------------------------------------------------- the analyzer's half
-#: Fewest rows at rest before the take-off to read the gyros' offsets and the floor's tilt from.
+#: Fewest rows before the motors start to read the gyros' offsets from.
 REST_MIN_ROWS = 25
+#: Time after the lift-off [s] over which the gyro integral's drift is read against the
+#: smoothed attitude: past the lift-off's transient, which the smoothed attitude spreads.
+DRIFT_FIT_S = (2.0, 10.0)
 
 
 def take_off_tilt_rad(basis: Basis) -> tuple[np.ndarray, np.ndarray]:
     """Roll and pitch [rad] at the ``heading_turn`` channel's samples.
 
-    The gyros' Euler rates integrated from the rest before the take-off, where the floor's
-    tilt is the accelerometers' and the gyros' offsets their median: over the window's few
-    seconds the integral is exact to the gyros' scale. The smoothed attitude misses the
-    yaw rate's coupling into the tilt and spreads the lift-off over seconds, and the
-    firmware's estimate lags it by its 0.4 s correction: beside a field dipping by 64 deg
-    (standard-set flight 35, a take-off turn of 172 deg) the dip's column at either left a
-    first harmonic of 6-9 deg that soft iron took (chi-square gain 145 and 129; on this
-    tilt, 1).
+    The gyros' Euler rates, less their mean before the motors start, integrated from a level
+    attitude at the window's first row (the vehicle stands on the floor): over the window's
+    few seconds the integral is exact to the gyros' scale, and it reads no accelerometer,
+    which a bias would tilt. The smoothed attitude misses the yaw rate's coupling into the
+    tilt (3 deg of tilt turn 200 deg/s of yaw into 10 deg/s of roll) and spreads the
+    lift-off over seconds, and the firmware's estimate lags it by its 0.4 s correction:
+    beside a field dipping by 64 deg (standard-set flight 35, a take-off turn of 172 deg)
+    the dip's column at either left a first harmonic of 6-9 deg that soft iron took
+    (chi-square gain 145 and 129; on this tilt, 11). Not a median: the quantised gyro's
+    median at rest is a whole count (about 1 deg/s), nor every standing row: the vehicle
+    starts the turn on its feet as the motors spin up.
+
+    A drifting gyro's offset ramps on after the rest, and its integral bends away by the
+    ramp's square: that bend (one coefficient per axis, nil at the first row) is read
+    against the smoothed attitude over :data:`DRIFT_FIT_S` after the lift-off. Without it a
+    drift of 0.2 deg/s per s tilted the integral by degrees within the window, and beside a
+    45 deg dip the compass's yaw drift read 0.30 for 0.6 deg/s per s (with it, 0.56).
     """
     key = ("take_off_tilt",)
     if key not in basis.cache:
         rows = basis.channels["heading_turn"].rows
         flight = basis.flight
         col = flight.col
-        a, b = int(rows[0]), int(rows[-1]) + 1
+        t = flight.t_s
+        t_air = t[int(np.argmax(flight.airborne))]
+        a = int(rows[0])
+        b = max(int(rows[-1]) + 1, int(np.searchsorted(t, t_air + DRIFT_FIT_S[1])))
         rates = np.stack([col["p"], col["q"], col["r"]], axis=1)[a:b]
-        rest = ~flight.airborne[a:b]
-        rest &= np.cumsum(~rest) == 0
-        g = basis.params.body.gravity_mps2
+        still = np.cumsum(flight.pwm_us[a:b].max(axis=1) > 0) == 0
+        if still.sum() >= REST_MIN_ROWS:
+            rates = rates - rates[still].mean(axis=0)
         phi, theta = np.zeros(b - a), np.zeros(b - a)
-        if rest.sum() >= REST_MIN_ROWS:
-            # Medians: the motors' spin-up and the turn's start reach into the rest's end.
-            rates = rates - np.median(rates[rest], axis=0)
-            phi[0] = np.median(np.arcsin(np.clip(col["ay"][a:b][rest] / g, -0.5, 0.5)))
-            theta[0] = np.median(np.arcsin(np.clip(-col["ax"][a:b][rest] / g, -0.5, 0.5)))
-        dt = np.diff(flight.t_s[a:b])
+        dt = np.diff(t[a:b])
         for k in range(1, b - a):
             # The sample at k covers the step to k.
             p, q, r = rates[k]
             f, th = phi[k - 1], theta[k - 1]
             phi[k] = f + dt[k - 1] * (p + (q * np.sin(f) + r * np.cos(f)) * np.tan(th))
             theta[k] = th + dt[k - 1] * (q * np.cos(f) - r * np.sin(f))
+        bend = (t[a:b] - t[a]) ** 2
+        late = t[a:b] >= t_air + DRIFT_FIT_S[0]
+        if late.any():
+            for est, smooth in zip((phi, theta), basis.smoothed_attitude(), strict=True):
+                gap = smooth[a:b][late] - est[late]
+                est += bend * float(gap @ bend[late]) / float(bend[late] @ bend[late])
         basis.cache[key] = (phi[rows - a], theta[rows - a])
     return basis.cache[key]  # type: ignore[return-value]
+
+
+def _turns(basis: Basis) -> bool:
+    """True when the take-off turn spans :data:`SOFT_IRON_MIN_SPAN_DEG` or more (the span from
+    which a heading-dependent error is looked for there: below it the turn's dip error is
+    the flight's heading channel's, from the same tilt, and a north start keeps the dip read
+    there alone)."""
+    turn = basis.channels.get("heading_turn")
+    if turn is None or turn.n == 0:
+        return False
+    psi = basis.psi_gyro_deg[turn.rows]
+    return bool(np.ptp(np.percentile(psi, [2, 98])) >= SOFT_IRON_MIN_SPAN_DEG)
 
 
 @dataclass
@@ -112,7 +140,7 @@ class MagInclination(Candidate):
     def design(self, basis: Basis, theta: object) -> Design:
         incl = 45.0 if theta is None else float(theta)  # type: ignore[arg-type]
         cols = {"heading": self._column(basis, incl)}
-        if "heading_turn" in basis.channels:
+        if _turns(basis):
             cols["heading_turn"] = self._turn_column(basis, incl)
         return Design([cols])
 
