@@ -95,16 +95,33 @@ def take_off_tilt_rad(basis: Basis) -> tuple[np.ndarray, np.ndarray]:
     return basis.cache[key]  # type: ignore[return-value]
 
 
+#: Largest RMS difference [deg] between the take-off tilt and the firmware's over the window
+#: at which the turn's heading is read: the gyro's yaw there is integrated with the
+#: firmware's tilt in the Euler rate, and a larger difference puts it degrees off.
+TURN_TILT_AGREE_DEG = 10.0
+
+
 def _turns(basis: Basis) -> bool:
-    """True when the take-off turn spans :data:`SOFT_IRON_MIN_SPAN_DEG` or more (the span from
-    which a heading-dependent error is looked for there: below it the turn's dip error is
-    the flight's heading channel's, from the same tilt, and a north start keeps the dip read
-    there alone)."""
+    """True when the dip is read in the take-off turn too.
+
+    From a turn of :data:`SOFT_IRON_MIN_SPAN_DEG` or more (the span from which a
+    heading-dependent error is looked for there: below it a north start keeps the dip read
+    on the flight's heading alone), and where the take-off tilt and the firmware's agree to
+    :data:`TURN_TILT_AGREE_DEG`: on standard-set flight 16 (a lift-off that tips the vehicle
+    by some 30 deg) they differ by 17 deg rms, the turn's heading is 5-10 deg off, and read
+    there the dip's column left a yaw drift of -0.63 deg/s per s that the flight does not
+    carry; on the other 26 flights of the set with a turn, 1.8-5.4 deg rms.
+    """
     turn = basis.channels.get("heading_turn")
     if turn is None or turn.n == 0:
         return False
     psi = basis.psi_gyro_deg[turn.rows]
-    return bool(np.ptp(np.percentile(psi, [2, 98])) >= SOFT_IRON_MIN_SPAN_DEG)
+    if np.ptp(np.percentile(psi, [2, 98])) < SOFT_IRON_MIN_SPAN_DEG:
+        return False
+    phi, theta = take_off_tilt_rad(basis)
+    col = basis.flight.col
+    gap = np.hypot(phi - col["phi"][turn.rows], theta - col["theta"][turn.rows])
+    return bool(np.degrees(np.sqrt(np.mean(gap**2))) <= TURN_TILT_AGREE_DEG)
 
 
 @dataclass
