@@ -86,3 +86,42 @@ def test_a_steep_dip_in_the_take_off_turn_is_the_dips_not_soft_iron(tmp_path):
     dip = fit_candidate(stack, basis, by_label["mag_inclination"], [])
     scored = fit_candidate(stack, basis, by_label["compass_soft_iron"], [dip.term])
     assert scored.ic_gain < IC_MIN, (scored.chi2_gain, scored.beta)
+
+
+def test_a_lift_off_that_tips_the_vehicle_keeps_the_dip_off_the_turn(tmp_path):
+    # Standard-set flight 16: a centre-of-mass offset tips the lift-off by some 30 deg, where
+    # the firmware's tilt is 17 deg rms off the gyros' (1.8-5.4 on the set's other turns) and
+    # the turn's heading, integrated with it, 5-10 deg off. Read there, the dip's column left
+    # the compass a yaw drift the flight does not carry (chi-square gain 135, z = -0.63 deg/s
+    # per s, named); kept to the flight's heading, 22.
+    import numpy as np
+
+    from quadgs.analyzer.select import IC_MIN, fit_candidate
+    from quadgs.simulator.scripts import random_script
+
+    script = random_script(np.random.default_rng(19016))
+    path = tmp_path / "flight.csv"
+    effects = [
+        "latency:s=0.01049",
+        "compass_bias:deg=6.551",
+        "drag:c=0.2136,specific_force=1",
+        "blade_flapping:k_f=1.811e-05",
+        "ground_effect:k=1.255",
+        "com_offset:x=0.0141,y=0.0183",
+        "mag_inclination:deg=42.05",
+    ]
+    simulate(
+        script.commands(),
+        script.duration_s,
+        seed=316,
+        effects=parse_effects(effects),
+        heading_deg=-37.0,
+    ).write_recording(path)
+    basis = Basis(load_flight(path))
+    stack = Stack(basis.channels)
+    by_label = {c.label: c for c in library()}
+    accepted = []
+    for label in ("blade_flapping", "mag_inclination", "drag", "latency"):
+        accepted.append(fit_candidate(stack, basis, by_label[label], accepted).term)
+    drift = fit_candidate(stack, basis, by_label["gyro_bias_drift"], accepted)
+    assert drift.ic_gain < IC_MIN, (drift.chi2_gain, drift.beta)
