@@ -155,8 +155,14 @@ class GyroScale(Candidate):
     """
 
     def design(self, basis: Basis, theta: object) -> Design:
-        rates = measured_rate_design(basis, ("p", "q"))
+        rates = measured_rate_design(basis, ("p", "q", "r"))
         x_axis, y_axis = dict(rates.linear[0]), dict(rates.linear[1])
+        # The yaw gyro at the roll and pitch gyros' mean scale reads the yaw rate too: left
+        # out, a yaw torque beside the scale took the yaw gyro's share (flight 19: K read
+        # 0.0230 for 0.0217 under a scale of 1.048; flight 12 a false K 8 % high).
+        half_r = 0.5 * rates.linear[2]["r"]
+        x_axis["r"] = half_r
+        y_axis["r"] = half_r
         if not _no_turn(basis):
             # The yaw gyro's share of the turn at the roll and pitch gyros' mean scale: an
             # inertia turns the vehicle differently but the compass and the gyro alike. In
@@ -182,12 +188,10 @@ class GyroScale(Candidate):
         names = ("x", "y")
         out = {n: float(1 / (1 - b)) for n, b in zip(names, beta, strict=True)}
         unc = {n: float(s / (1 - b) ** 2) for n, b, s in zip(names, beta, se, strict=True)}
-        if _no_turn(basis):
-            out["z"], unc["z"] = 1.0, float("nan")
-        else:
-            # The turn read the yaw gyro at the mean of the other two.
-            mean = float(np.mean(beta))
-            out["z"], unc["z"] = float(1 / (1 - mean)), float("nan")
+        # The yaw rate and, where the vehicle turns, the turn read the yaw gyro at the mean
+        # of the other two.
+        mean = float(np.mean(beta))
+        out["z"], unc["z"] = float(1 / (1 - mean)), float("nan")
         return out, unc
 
     def implausible(self, basis, theta, beta, se):

@@ -68,7 +68,13 @@ class Inertia(Candidate):
     """
 
     def design(self, basis: Basis, theta: object) -> Design:
-        return measured_rate_design(basis, ("p", "q"))
+        rates = measured_rate_design(basis, ("p", "q", "r"))
+        # Iz at the mean of Ix's and Iy's scales, as the gyro scale's yaw gyro is read: the
+        # yaw reading then weighs the two alike and a yaw torque is judged beside the scale.
+        half_r = 0.5 * rates.linear[2]["r"]
+        x_axis = {**rates.linear[0], "r": half_r}
+        y_axis = {**rates.linear[1], "r": half_r}
+        return Design([x_axis, y_axis], None, rates.instruments)
 
     def parameters(self, basis, theta, beta, se, theta_se):
         nominal = basis.params.body.inertia_kgm2
@@ -76,7 +82,7 @@ class Inertia(Candidate):
         for name, i0, b, s in zip(("ix", "iy"), nominal[:2], beta, se, strict=True):
             out[name] = float(i0 * (1 - b))
             unc[name] = float(i0 * s)
-        out["iz"], unc["iz"] = float(nominal[2]), float("nan")
+        out["iz"], unc["iz"] = float(nominal[2] * (1 - np.mean(beta))), float("nan")
         return out, unc
 
     def implausible(self, basis, theta, beta, se):

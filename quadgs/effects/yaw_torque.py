@@ -103,11 +103,12 @@ def _candidates() -> list[Candidate]:
             YAW_HINT,
             "moment",
             shared_column=YAW_COLUMN,
-            # With a gyro scale or inertia error found on x and y, the yaw rate's scale is
-            # read as that effect's z axis. Beside a weak motor this column is the trim the
+            # An inertia found on every axis reads Iz at the mean of Ix's and Iy's scales,
+            # and the yaw rate only K / Iz: the two are one ratio. A gyro scale reads its
+            # yaw gyro at that mean too, which leaves K to this column. Beside a weak motor this column is the trim the
             # controller cancels, which it reads instead of K (multi-set flight 39: K 8 %
             # low for a nominal one, beside motor 2 at 0.92): the reading variant stands in.
-            excluded_by=("gyro_scale", "inertia", "motor_gain"),
+            excluded_by=("inertia", "motor_gain"),
         ),
         YawTorqueReading(
             "yaw_torque",
@@ -118,7 +119,7 @@ def _candidates() -> list[Candidate]:
             YAW_HINT,
             "moment",
             shared_column=YAW_COLUMN,
-            excluded_by=("gyro_scale", "inertia"),
+            excluded_by=("inertia",),
         ),
     ]
 
