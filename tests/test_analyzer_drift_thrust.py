@@ -4,17 +4,18 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 from sim_support import doublet_hover
 
 from quadgs.analyzer.core import analyze
 from quadgs.analyzer.fit import Stack
 from quadgs.analyzer.flight import load_flight
-from quadgs.analyzer.model import Basis
+from quadgs.analyzer.model import GRID_S, Basis
 from quadgs.analyzer.scenarios import commands_for
 from quadgs.analyzer.select import fit_candidate
 from quadgs.effects import parse_effects
-from quadgs.effects.gyro_bias_drift import _candidates
+from quadgs.effects.gyro_bias_drift import _candidates, drag_lowpass
 from quadgs.simulator.batch import simulate
 from quadgs.simulator.scripts import Script, Segment
 
@@ -79,3 +80,15 @@ def test_a_drifting_gyro_on_a_vehicle_with_drag_lifts_it_and_is_read_at_its_ramp
     params, _ = drift.parameters(basis, scored.term.theta, scored.beta, scored.se, 0.0)
     assert params["x"] == pytest.approx(0.5, rel=0.01)
     assert params["y"] == pytest.approx(-0.4, rel=0.01)
+
+
+def test_the_drifts_drag_lowpass_runs_in_seconds_on_the_replay_grid():
+    # The drift's height column follows the tilt with the drag's time constant m / c; the
+    # filter runs on the 1 ms replay grid (it had used the 20 ms control tick, so every drag
+    # rate of the profile acted 20 times too fast).
+    step = np.ones(round(6.0 / GRID_S))
+    step[0] = 0.0
+    low = drag_lowpass(step, 1.0 / 3.0)
+    at_3_s = low[round(3.0 / GRID_S)]
+    assert at_3_s == pytest.approx(1.0 - math.exp(-1.0), abs=0.01)
+    assert not drag_lowpass(step, 0.0).any()

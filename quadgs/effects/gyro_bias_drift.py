@@ -13,7 +13,7 @@ from scipy.signal import lfilter
 
 from quadgs.analyzer.effect_analysis import EffectAnalysis, Entry
 from quadgs.analyzer.effects import Candidate, Columns, Design
-from quadgs.analyzer.model import Basis
+from quadgs.analyzer.model import GRID_S, Basis
 from quadgs.simulator import plant
 from quadgs.simulator.effect_defs import EffectDef, param
 from quadgs.simulator.params import VehicleParams
@@ -45,6 +45,16 @@ DEFINITION = EffectDef(
 #: Drag rates c / m [1/s] the drift's height is read with besides none (drag time
 #: constants of 1.5-12 s: the realistic drag coefficients on the 0.98 kg vehicle).
 DRAG_PER_S_GRID = (0.0, 1.0 / 12.0, 1.0 / 6.0, 1.0 / 3.0, 1.0 / 1.5)
+
+
+def drag_lowpass(x_grid: np.ndarray, drag_per_s: float) -> np.ndarray:
+    """``x_grid`` (one row per replay step, GRID_S) low-passed with the time constant
+    m / c = 1 / ``drag_per_s`` [1/s]: the tilt the drag's speed follows; zeros without drag.
+    """
+    if drag_per_s <= 0.0:
+        return np.zeros_like(x_grid)
+    a = float(np.exp(-GRID_S * drag_per_s))
+    return lfilter([1.0 - a], [1.0, -a], x_grid, zi=[a * x_grid[0]])[0]
 
 
 def _split(theta: object) -> tuple[float, tuple[float, float] | None]:
@@ -150,12 +160,9 @@ class GyroBiasDrift(Candidate):
         col = basis.flight.col
         lag = self._lag_s(basis)
         phi, tht = col["phi"][rog], col["theta"][rog]
-        a = float(np.exp(-basis.params.firmware.period_s * drag_per_s))
 
         def low(x: np.ndarray) -> np.ndarray:
-            if drag_per_s <= 0.0:
-                return np.zeros_like(x)
-            return lfilter([1.0 - a], [1.0, -a], x, zi=[a * x[0]])[0]
+            return drag_lowpass(x, drag_per_s)
 
         d_phi, d_tht = phi - lag * b0[0], tht - lag * b0[1]
         x_phi, x_tht, x_lag = low(d_phi), low(d_tht), low(lag)
