@@ -56,3 +56,13 @@ def test_the_weak_motor_alone_names_no_yaw_torque(tmp_path):
     # The same flight with the nominal K: the weighed vote lets no yaw torque in.
     found = _found(tmp_path / "motor.csv", WEAK_MOTOR)
     assert set(found) == {"motor_gain"}
+
+
+def test_a_yaw_torque_is_read_beside_a_gyro_scale(tmp_path):
+    # Standard-set flight 19's gyro scale and K. The gyro scale reads its yaw gyro at the
+    # mean of the roll and pitch scales, in the take-off turn and in the yaw rate, so the
+    # yaw torque is judged beside it; it had been excluded by an accepted gyro scale (19
+    # missed it), and where allowed without the yaw rate in the scale it read K x scale.
+    found = _found(tmp_path / "scale.csv", "gyro_scale:x=1.05,y=1.05,z=1.05", "yaw_torque:k=0.0217")
+    assert found["gyro_scale"]["z"] == pytest.approx(1.05, abs=0.02)
+    assert found["yaw_torque"]["k"] == pytest.approx(0.0217, abs=0.0008)
