@@ -105,9 +105,10 @@ def _candidates() -> list[Candidate]:
             shared_column=YAW_COLUMN,
             # An inertia found on every axis reads Iz at the mean of Ix's and Iy's scales,
             # and the yaw rate only K / Iz: the two are one ratio. A gyro scale reads its
-            # yaw gyro at that mean too, which leaves K to this column. Beside a weak motor this column is the trim the
-            # controller cancels, which it reads instead of K (multi-set flight 39: K 8 %
-            # low for a nominal one, beside motor 2 at 0.92): the reading variant stands in.
+            # yaw gyro at that mean too, which leaves K to this column. Beside a weak motor
+            # this column is the trim the controller cancels, which it reads instead of K
+            # (multi-set flight 39: K 8 % low for a nominal one, beside motor 2 at 0.92):
+            # the reading variant stands in.
             excluded_by=("inertia", "motor_gain"),
         ),
         YawTorqueReading(
