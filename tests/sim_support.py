@@ -127,6 +127,19 @@ def doublet_hover(t: float) -> tuple[float, float, float]:
     return float(roll), float(pitch), 0.5
 
 
+def attitude_doublets_35s(t: float) -> tuple[float, float, float]:
+    """The gyro-scale/inertia experiment's doublets (8 deg, 1.5 s half period, roll then
+    pitch every 12 s) at 0.5 m, cut to a 35 s flight landed from 32 s."""
+    if t < 2.0 or t >= 32.0:
+        return 0.0, 0.0, 0.0
+    t -= 2.0
+    if t < 3.0:
+        return 0.0, 0.0, 0.5
+    phase = (t % 6.0) / 1.5
+    value = np.radians(8.0) * (1.0 if phase < 1 else (-1.0 if phase < 2 else 0.0))
+    return (float(value), 0.0, 0.5) if int(t // 12.0) % 2 == 0 else (0.0, float(value), 0.5)
+
+
 #: Take-off, roll then pitch doublets (5 deg, 1.2 s) at 0.45 m, landing: the height the
 #: multi-effect set's random flights mostly hover at.
 HOVER_DOUBLETS = Script(

@@ -12,6 +12,17 @@ from quadgs.effects import parse_effects
 from quadgs.simulator.batch import simulate
 
 
+def _soft_iron_beside_the_dip(path):
+    """Soft iron's fit on the flight at ``path`` with the dip accepted before it."""
+    from quadgs.analyzer.select import fit_candidate
+
+    basis = Basis(load_flight(path))
+    stack = Stack(basis.channels)
+    by_label = {c.label: c for c in library()}
+    dip = fit_candidate(stack, basis, by_label["mag_inclination"], [])
+    return fit_candidate(stack, basis, by_label["compass_soft_iron"], [dip.term])
+
+
 def test_soft_iron_in_flight_is_read_at_the_gyros_yaw_not_the_compass_fused_heading(tmp_path):
     # In flight the v2 LQR holds north and the harmonics are an offset and a line in the few
     # degrees the heading wobbles by. Read at the EKF's prior heading, which has fused every
@@ -19,15 +30,11 @@ def test_soft_iron_in_flight_is_read_at_the_gyros_yaw_not_the_compass_fused_head
     # north start (no turn, nothing else) they gained a chi-square of 98 at a = -42 deg
     # (refused only because the heading spans 10 deg; on standard-set flight 1, beside a
     # start at 114 deg, 188 at a = -28 deg). Read at the gyro's yaw they gain 12.
-    from quadgs.analyzer.select import IC_MIN, fit_candidate
+    from quadgs.analyzer.select import IC_MIN
 
     path = tmp_path / "flight.csv"
     fly_pilot(path, doublet_hover, 60.0, seed=3, effects=["mag_inclination:deg=45"])
-    basis = Basis(load_flight(path))
-    stack = Stack(basis.channels)
-    by_label = {c.label: c for c in library()}
-    dip = fit_candidate(stack, basis, by_label["mag_inclination"], [])
-    scored = fit_candidate(stack, basis, by_label["compass_soft_iron"], [dip.term])
+    scored = _soft_iron_beside_the_dip(path)
     assert scored.ic_gain < IC_MIN, (scored.chi2_gain, scored.beta)
 
 
@@ -70,7 +77,7 @@ def test_a_steep_dip_in_the_take_off_turn_is_the_dips_not_soft_iron(tmp_path):
     # 3, and the dip reads 63.6 deg.
     from sim_support import HOVER_DOUBLETS
 
-    from quadgs.analyzer.select import IC_MIN, fit_candidate
+    from quadgs.analyzer.select import IC_MIN
 
     path = tmp_path / "flight.csv"
     simulate(
@@ -80,11 +87,7 @@ def test_a_steep_dip_in_the_take_off_turn_is_the_dips_not_soft_iron(tmp_path):
         effects=parse_effects(["mag_inclination:deg=64"]),
         heading_deg=-172.0,
     ).write_recording(path)
-    basis = Basis(load_flight(path))
-    stack = Stack(basis.channels)
-    by_label = {c.label: c for c in library()}
-    dip = fit_candidate(stack, basis, by_label["mag_inclination"], [])
-    scored = fit_candidate(stack, basis, by_label["compass_soft_iron"], [dip.term])
+    scored = _soft_iron_beside_the_dip(path)
     assert scored.ic_gain < IC_MIN, (scored.chi2_gain, scored.beta)
 
 

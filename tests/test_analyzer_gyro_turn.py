@@ -3,10 +3,9 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
+from sim_support import attitude_doublets_35s
 
 from quadgs.analyzer import registry
 from quadgs.analyzer.fit import Stack
@@ -23,22 +22,10 @@ DURATION_S = 35.0
 HEADING_DEG = 90.0
 
 
-def _attitude_doublets(t: float) -> tuple[float, float, float]:
-    """8 deg doublets of 1.5 s half period, roll then pitch every 12 s, at 0.5 m."""
-    if t < 2.0 or t >= DURATION_S - 3.0:
-        return 0.0, 0.0, 0.0
-    t -= 2.0
-    if t < 3.0:
-        return 0.0, 0.0, 0.5
-    phase = (t % 6.0) / 1.5
-    value = math.radians(8.0) * (1.0 if phase < 1 else (-1.0 if phase < 2 else 0.0))
-    return (value, 0.0, 0.5) if int(t // 12.0) % 2 == 0 else (0.0, value, 0.5)
-
-
 def _margin(path, spec: str) -> tuple[float, dict[str, float]]:
     """Chi-square gain of the every-axis gyro scale less the inertia's, on the nominal model,
     and the gyro scale's parameters."""
-    commands = commands_for(_attitude_doublets, DURATION_S)
+    commands = commands_for(attitude_doublets_35s, DURATION_S)
     effects = parse_effects([spec])
     simulate(
         commands, DURATION_S, seed=40, effects=effects, heading_deg=HEADING_DEG

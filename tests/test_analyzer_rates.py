@@ -9,6 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
+from sim_support import attitude_doublets_35s
 
 from quadgs.analyzer import core, registry
 from quadgs.analyzer.effects import Candidate, Design, measured_rate_design
@@ -94,19 +95,6 @@ def test_the_held_out_improvement_of_flapping_is_its_coefficient_not_its_spline(
         assert flap.fit_after[axis] < flap.fit_before[axis] < 1.5 * flap.fit_after[axis], axis
 
 
-def _attitude_doublets(t: float) -> tuple[float, float, float]:
-    """The separating experiment's doublets (8 deg, 1.5 s half period, roll then pitch every
-    12 s), cut to a 35 s flight."""
-    if t < 2.0 or t >= 32.0:
-        return 0.0, 0.0, 0.0
-    t -= 2.0
-    if t < 3.0:
-        return 0.0, 0.0, 0.5
-    phase = (t % 6.0) / 1.5
-    value = math.radians(8.0) * (1.0 if phase < 1 else (-1.0 if phase < 2 else 0.0))
-    return (value, 0.0, 0.5) if int(t // 12.0) % 2 == 0 else (0.0, value, 0.5)
-
-
 @dataclass
 class _EveryAxisInertia(Candidate):
     """One inertia scale on the roll, pitch and yaw readings, refused where the take-off
@@ -136,7 +124,7 @@ def test_a_gyro_scale_keeps_its_preference_when_another_inertia_variant_is_refus
     # gyro scale; compared with the refused variant alone the preference lapsed, and the
     # flight was named inertia, soft iron and a yaw torque.
     path = tmp_path / "east.csv"
-    commands = commands_for(_attitude_doublets, 35.0)
+    commands = commands_for(attitude_doublets_35s, 35.0)
     effects = parse_effects(["gyro_scale:x=1.08,y=1.08,z=1.08"])
     simulate(commands, 35.0, seed=40, effects=effects, heading_deg=90.0).write_recording(path)
     every = _EveryAxisInertia("inertia", "all axes", ("ix", "iy", "iz"), "p", "tilt", "", "moment")
