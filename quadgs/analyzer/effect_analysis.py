@@ -178,8 +178,9 @@ LAG_HINT = (
 #: The yaw column's three readings and what would separate them.
 YAW_HINT = (
     "in the yaw rate a different K = K_M / K_T, a yaw gyro scale and a different Iz are "
-    "one column; the heading (a gyro scale also tilts the gyro-integrated yaw against the "
-    "compass) or a yaw command would separate them"
+    "one column; the heading separates the gyro scale (it also turns the gyro-integrated "
+    "yaw against the compass), while K and Iz stay one ratio K / Iz in any yaw manoeuvre: "
+    "a bench measurement of either splits them"
 )
 #: The ``shared_column`` of the yaw rate's scale (yaw torque, the z axes of gyro scale and
 #: inertia): at most one of them is accepted.
