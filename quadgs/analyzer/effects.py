@@ -194,6 +194,20 @@ def measured_rate_design(basis: Basis, axes: Sequence[str]) -> Design:
     return basis.cache[key]  # type: ignore[return-value]
 
 
+def every_axis_rate_design(basis: Basis) -> Design:
+    """:func:`measured_rate_design` for one scale per roll and pitch axis, with the yaw gyro's
+    reading at their mean: half the ``r`` column on each. An every-axis gyro scale or inertia
+    moves all three axes together; left out, the yaw reading's share went to whatever yaw
+    column the model had (a yaw torque beside a gyro scale read K times the scale)."""
+    key = ("every_axis_rate",)
+    if key not in basis.cache:
+        rates = measured_rate_design(basis, ("p", "q", "r"))
+        half_r = 0.5 * rates.linear[2]["r"]
+        linear = [{**rates.linear[0], "r": half_r}, {**rates.linear[1], "r": half_r}]
+        basis.cache[key] = Design(linear, None, rates.instruments)
+    return basis.cache[key]  # type: ignore[return-value]
+
+
 def yaw_design(basis: Basis) -> Design:
     """The yaw rate's response to the modelled thrust yaw moment, with its instruments.
 

@@ -22,7 +22,7 @@ from quadgs.analyzer.effects import (
     Candidate,
     Columns,
     Design,
-    measured_rate_design,
+    every_axis_rate_design,
     specific_force_offset,
     yaw_design,
     yaw_scale_implausible,
@@ -155,14 +155,11 @@ class GyroScale(Candidate):
     """
 
     def design(self, basis: Basis, theta: object) -> Design:
-        rates = measured_rate_design(basis, ("p", "q", "r"))
-        x_axis, y_axis = dict(rates.linear[0]), dict(rates.linear[1])
         # The yaw gyro at the roll and pitch gyros' mean scale reads the yaw rate too: left
         # out, a yaw torque beside the scale took the yaw gyro's share (flight 19: K read
         # 0.0230 for 0.0217 under a scale of 1.048; flight 12 a false K 8 % high).
-        half_r = 0.5 * rates.linear[2]["r"]
-        x_axis["r"] = half_r
-        y_axis["r"] = half_r
+        rates = every_axis_rate_design(basis)
+        x_axis, y_axis = dict(rates.linear[0]), dict(rates.linear[1])
         if not _no_turn(basis):
             # The yaw gyro's share of the turn at the roll and pitch gyros' mean scale: an
             # inertia turns the vehicle differently but the compass and the gyro alike. In
@@ -197,7 +194,7 @@ class GyroScale(Candidate):
     def implausible(self, basis, theta, beta, se):
         error = np.abs(1 / (1 - np.minimum(beta, 0.9)) - 1)
         if np.max(error) > GYRO_SCALE_MAX_ERROR:
-            return "a scale error over 25 % is not a gyro's"
+            return f"a scale error over {100 * GYRO_SCALE_MAX_ERROR:.0f} % is not a gyro's"
         return "every axis within 2 %" if np.max(error) < 0.02 else ""
 
 
@@ -224,7 +221,7 @@ class GyroScaleZ(Candidate):
         # no scale but lets the compass's own errors (its whole-degree reading) pass for one.
         if _no_turn(basis):
             return yaw
-        psi = basis.psi_gyro_deg[basis.channels["heading_turn"].rows]
+        psi = _turn_column(basis)
         s0 = 1.0 if theta is None else float(theta)  # type: ignore[arg-type]
         # 1 - 1/s = (1 - 1/s0) + (s - s0) / s0^2 to first order; its coefficient is s - 1.
         linear = [{**yaw.linear[0], "heading_turn": psi / s0**2}]
@@ -239,7 +236,10 @@ class GyroScaleZ(Candidate):
 
     def implausible(self, basis, theta, beta, se):
         if abs(beta[0]) > GYRO_SCALE_MAX_ERROR:
-            return f"a yaw gyro scale of {1 + beta[0]:.2f}: a scale error over 25 % is not a gyro's"
+            return (
+                f"a yaw gyro scale of {1 + beta[0]:.2f}: a scale error over "
+                f"{100 * GYRO_SCALE_MAX_ERROR:.0f} % is not a gyro's"
+            )
         return yaw_scale_implausible(beta[0])
 
     def sim_spec(self, params):

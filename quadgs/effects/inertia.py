@@ -21,7 +21,7 @@ from quadgs.analyzer.effect_analysis import (
 from quadgs.analyzer.effects import (
     Candidate,
     Design,
-    measured_rate_design,
+    every_axis_rate_design,
     yaw_design,
     yaw_scale_implausible,
 )
@@ -68,13 +68,9 @@ class Inertia(Candidate):
     """
 
     def design(self, basis: Basis, theta: object) -> Design:
-        rates = measured_rate_design(basis, ("p", "q", "r"))
         # Iz at the mean of Ix's and Iy's scales, as the gyro scale's yaw gyro is read: the
         # yaw reading then weighs the two alike and a yaw torque is judged beside the scale.
-        half_r = 0.5 * rates.linear[2]["r"]
-        x_axis = {**rates.linear[0], "r": half_r}
-        y_axis = {**rates.linear[1], "r": half_r}
-        return Design([x_axis, y_axis], None, rates.instruments)
+        return every_axis_rate_design(basis)
 
     def parameters(self, basis, theta, beta, se, theta_se):
         nominal = basis.params.body.inertia_kgm2
