@@ -25,7 +25,7 @@ from quadgs.groundstation.recorder import FlightRecorder
 from quadgs.groundstation.station import Station, StationConfig
 from quadgs.protocol.links import LinkState, ZenohLink
 from quadgs.protocol.links.zenoh_control import ControlClaim
-from quadgs.protocol.links.zenoh_keys import controller_key
+from quadgs.protocol.links.zenoh_keys import control_key, controller_key
 from quadgs.protocol.links.zenoh_tls import tls_settings
 from quadgs.protocol.links.zenoh_trust import load_trust
 from quadgs.protocol.uplink import Var, encode, height_ref_to_value
@@ -215,8 +215,8 @@ def test_switching_releases_the_old_vehicle_and_follows_the_new_one(router, vehi
         a.pilot_present(True)
         # Generous: the first claim crosses two routers, one of them over TLS, on a shared
         # machine (the suite runs two files at once), and a link that drops here once is
-        # claimed again when it returns: CI saw it drop and not return within 10 s.
-        assert wait_until(lambda: vehicle.control.holder == "A", 25.0) is not None
+        # claimed again when it returns.
+        assert wait_until(lambda: vehicle.control.holder == "A", 25.0) is not None, a.messages
         recorder.start()
         assert wait_until(lambda: recorder.active_name is not None, 3.0) is not None
         first_file = recorder.active_name
@@ -234,6 +234,32 @@ def test_switching_releases_the_old_vehicle_and_follows_the_new_one(router, vehi
     finally:
         a.close()
         other.stop()
+
+
+@pytest.mark.timeout(60)
+def test_a_pilot_the_vehicle_lets_go_of_claims_it_again(router, vehicle, zenoh_sessions):
+    """The vehicle drops the flying station while the link stays up (its token lapsed, or a
+    claim raced a reconnection; here a release in its name): nobody holds the vehicle, the
+    pilot is at the sticks, so the station claims it again. CI met the other outcome: a
+    vehicle that named no holder for good while the station streamed to it."""
+    a = station(router, "A")
+    try:
+        a.pilot_present(True)
+        assert wait_until(lambda: vehicle.control.holder == "A", 10.0) is not None
+        other = zenoh_sessions(connect=router[1], mode="client", role="station")
+        request = json.dumps({"op": "release", "station": "A"})
+        replies = other.get(control_key(VEHICLE), payload=request, timeout=3.0)
+        answers = [json.loads(r.ok.payload.to_bytes()) for r in replies if r.ok is not None]
+        assert answers and answers[0]["granted"], answers  # the vehicle let go of A
+
+        def claimed_again() -> bool:
+            said = any("claiming it again" in text for _, text in a.messages)
+            return said and vehicle.control.holder == "A"
+
+        assert wait_until(claimed_again, 10.0) is not None, a.messages
+        assert a.in_control()
+    finally:
+        a.close()
 
 
 @pytest.mark.timeout(60)

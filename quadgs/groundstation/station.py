@@ -410,11 +410,19 @@ class Station:
             lost = held and holder is not None and holder != me
             if lost:
                 self._scheduler.stop_stream()
+            # The vehicle let go of this station while its pilot flies and the link is up:
+            # its token lapsed on a loaded machine, or a claim raced a reconnection. Nobody
+            # else holds it, so claim it again rather than stream to a vehicle nobody holds
+            # (CI met that: the vehicle named no holder for good, the pilot at the sticks).
+            lapsed = held and holder is None and self._pilot and self._link_up()
         if lost:
             self.log(
                 f"station {holder} took control of {self.config.vehicle_id}: "
                 "this station stopped sending setpoints and watches"
             )
+        if lapsed:
+            self.log(f"{self.config.vehicle_id} let go of this station: claiming it again")
+            self._claim_in_background()
 
     def arm(self) -> Decision:
         """ARM if the rules allow (control.py); the reason is for the pilot."""

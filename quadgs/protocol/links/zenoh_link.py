@@ -178,10 +178,12 @@ class ZenohLink(Link):
         if sample.kind == zenoh.SampleKind.PUT:
             self._set_state(LinkState.UP)
             return
+        self._set_state(LinkState.DOWN)
         claim = self._claim
         if claim is not None:
-            claim.forget()  # before DOWN: a pilot waiting for the vehicle claims it at UP
-        self._set_state(LinkState.DOWN)
+            # After DOWN, so that a station does not claim a vehicle it just lost, and
+            # before UP: a pilot waiting for the vehicle claims it at UP.
+            claim.forget()
 
     def _write(self, data: bytes) -> bool:
         publisher = self._publisher
