@@ -24,8 +24,8 @@ from quadgs.groundstation.fleet import Fleet
 from quadgs.groundstation.recorder import FlightRecorder
 from quadgs.groundstation.station import Station, StationConfig
 from quadgs.protocol.links import LinkState, ZenohLink
-from quadgs.protocol.links.zenoh_control import ControlClaim
-from quadgs.protocol.links.zenoh_keys import control_key, controller_key
+from quadgs.protocol.links.zenoh_control import ControlAuthority, ControlClaim
+from quadgs.protocol.links.zenoh_keys import alive_key, control_key, controller_key
 from quadgs.protocol.links.zenoh_tls import tls_settings
 from quadgs.protocol.links.zenoh_trust import load_trust
 from quadgs.protocol.uplink import Var, encode, height_ref_to_value
@@ -245,7 +245,7 @@ def test_a_pilot_the_vehicle_lets_go_of_claims_it_again(router, vehicle, zenoh_s
     a = station(router, "A")
     try:
         a.pilot_present(True)
-        assert wait_until(lambda: vehicle.control.holder == "A", 10.0) is not None
+        assert wait_until(lambda: vehicle.control.holder == "A", 10.0) is not None, a.messages
         other = zenoh_sessions(connect=router[1], mode="client", role="station")
         request = json.dumps({"op": "release", "station": "A"})
         replies = other.get(control_key(VEHICLE), payload=request, timeout=3.0)
@@ -260,6 +260,30 @@ def test_a_pilot_the_vehicle_lets_go_of_claims_it_again(router, vehicle, zenoh_s
         assert a.in_control()
     finally:
         a.close()
+
+
+@pytest.mark.timeout(60)
+def test_a_claim_the_vehicle_cannot_answer_yet_is_asked_again(router, zenoh_sessions):
+    """The vehicle's token reaches the station before its control queryable does (two
+    routers still joining as the station starts: CI met it). The first claim goes
+    unanswered; the station must ask again rather than take the vehicle for one that does
+    not arbitrate, and fly it meanwhile."""
+    session = zenoh_sessions(connect=router[0], mode="client", role="vehicle")
+    alive = session.liveliness().declare_token(alive_key(VEHICLE))
+    a = station(router, "A")
+    try:
+        a.pilot_present(True)
+        time.sleep(1.5)  # the first claim's 1 s passes unanswered
+        assert a.in_control()  # a vehicle that has not spoken yet is flown meanwhile
+        authority = ControlAuthority(session, VEHICLE, has_kill=True)
+        try:
+            assert wait_until(lambda: authority.holder == "A", 8.0) is not None, a.messages
+            assert wait_until(lambda: a.link.control_holder == "A", 3.0) is not None
+        finally:
+            authority.close()
+    finally:
+        a.close()
+        alive.undeclare()
 
 
 @pytest.mark.timeout(60)

@@ -71,6 +71,12 @@ _PWM = ("pwm1", "pwm2", "pwm3", "pwm4")
 _FAILSAFE_SAG_M = 0.02
 #: A telemetry request is repeated after this long [s] if the other profile still arrives.
 PROFILE_RETRY_S = 1.0
+#: An unanswered claim is asked again this often [s], this many times in all, before the
+#: vehicle is taken for one that does not arbitrate. Its token can reach a station before its
+#: control queryable does (two routers joining as the station starts): CI met a first claim
+#: that went unanswered and a station that never asked again.
+CLAIM_RETRY_S = 1.0
+CLAIM_TRIES = 6
 
 
 class Ring:
@@ -385,15 +391,22 @@ class Station:
     def _claim(self) -> None:
         try:
             reply = self.link.claim(take=False)
+            tries = 1
+            while reply is None and tries < CLAIM_TRIES and self._still_claiming():
+                # Meanwhile fly it as a vehicle that does not arbitrate; a later answer
+                # still stops the stream if another station turns out to hold it.
+                self._stream_if_pilot()
+                self._stop.wait(CLAIM_RETRY_S)
+                if not self._still_claiming():
+                    break
+                reply = self.link.claim(take=False)
+                tries += 1
         finally:
             with self._lock:
                 self._claiming = False
         if reply is None or reply.granted:
             # Granted, or a vehicle that does not arbitrate (or not up: its UP claims again).
-            with self._lock:
-                if self._pilot:
-                    self._scheduler.start_stream(self.clock())
-            self._wake.set()
+            self._stream_if_pilot()
             return
         with self._lock:
             self._scheduler.stop_stream()
@@ -401,6 +414,19 @@ class Station:
             f"{self.config.vehicle_id} is flown by station {reply.holder}: "
             "this station watches (Take control to fly it)"
         )
+
+    def _still_claiming(self) -> bool:
+        """Whether an unanswered claim is worth asking again: a pilot, an open station, a
+        vehicle in reach that has not yet spoken about who holds it."""
+        return (
+            self._pilot and not self._stop.is_set() and self._link_up() and not self.link.arbitrated
+        )
+
+    def _stream_if_pilot(self) -> None:
+        with self._lock:
+            if self._pilot:
+                self._scheduler.start_stream(self.clock())
+        self._wake.set()
 
     def _on_holder(self, holder: str | None) -> None:
         """The vehicle named its holder (zenoh's thread): another station's means we lost it."""
