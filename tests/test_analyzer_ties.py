@@ -7,6 +7,7 @@ import json
 import re
 
 import pytest
+from sim_support import attitude_doublets_35s
 
 from quadgs.analyzer.core import analyze
 from quadgs.analyzer.experiments import north_set_down
@@ -207,3 +208,22 @@ def test_range_steps_tell_the_range_finders_scale_from_its_offset(tmp_path):
         assert [f.variant for f in found] == [variant], (spec, result.verdict)
         assert found[0].parameters[name] == pytest.approx(value, abs=tol), spec
         assert found[0].indistinguishable_from == [], spec
+
+
+def test_a_north_start_names_one_rate_scale_for_a_gyro_scale_and_an_inertia(tmp_path):
+    # Set down facing north there is no take-off turn, and the accelerometers read the tilt
+    # too noisily to split the rates' product s I_nominal / I: beside the inertia the gyro
+    # scale's share reads -0.08 and -0.02 +- 0.10 for a true +0.074 (docs/analyzer.md,
+    # "What stays unread"). The flight names one rate scale, at the product, with the other
+    # as its tie and the east-start doublets that separate them.
+    commands = commands_for(attitude_doublets_35s, 35.0)
+    effects = ["gyro_scale:x=1.08,y=1.08,z=1.08", "inertia:scale=1.15"]
+    path = _fly(tmp_path, commands, 35.0, effects, 40, name="north.csv")
+    result = analyze(path, report_dir=tmp_path / "report", closed_loop=False)
+    scales = [f for f in result.findings if f.effect in ("gyro_scale", "inertia")]
+    assert len(scales) == 1, result.verdict
+    (scale,) = scales
+    other = {"gyro_scale": "inertia", "inertia": "gyro_scale"}[scale.effect]
+    assert other in scale.indistinguishable_from
+    assert [e["separates"] for e in scale.experiments] == [sorted([scale.effect, other])]
+    assert "facing 90 deg" in str(scale.experiments[0]["reason"])
