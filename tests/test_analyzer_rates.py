@@ -12,7 +12,7 @@ import pytest
 from sim_support import attitude_doublets_35s
 
 from quadgs.analyzer import core, registry
-from quadgs.analyzer.effects import Candidate, Design, measured_rate_design
+from quadgs.analyzer.effects import Candidate, Design, gravity_reference, measured_rate_design
 from quadgs.analyzer.fit import Stack, prepare_channel
 from quadgs.analyzer.flight import load_flight
 from quadgs.analyzer.model import Basis
@@ -20,7 +20,6 @@ from quadgs.analyzer.nominal import ThesisTwin
 from quadgs.analyzer.scenarios import commands_for
 from quadgs.analyzer.select import final_fit, fit_candidate
 from quadgs.effects import parse_effects
-from quadgs.effects.gyro_scale import gravity_reference
 from quadgs.simulator.batch import simulate
 from quadgs.simulator.params import NOMINAL
 

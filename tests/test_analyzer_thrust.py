@@ -213,3 +213,29 @@ def test_a_ground_effect_whose_moments_read_nothing_is_not_refused_as_another_mo
     assert ground.implausible(basis, fit.term.theta, nothing, se) == ""
     other = np.array([k, -5.0 * se[1] - 0.1 * k])
     assert "another moment" in ground.implausible(basis, fit.term.theta, other, se)
+
+
+@pytest.mark.timeout(300)
+def test_a_payload_is_read_from_a_specific_force_z_accelerometer(tmp_path):
+    # An accelerometer that reads specific force reads no tilt on x and y, so the firmware's
+    # tilt, and the thrust's vertical part in the height with it, is off by a few percent:
+    # the height's thrust level held a 100 g lighter vehicle at a robust Wald statistic
+    # under 3 and the payload was missed (multi-set flight 33: 53 g). The z accelerometer
+    # reads thrust over the true mass at any tilt.
+    path = _hover_doublets(tmp_path, ["accel_specific_force", "mass:delta_kg=-0.1"], seed=2)
+    basis = Basis(load_flight(path, NOMINAL), NOMINAL)
+    reading = Mass("mass", "z accelerometer", ("delta_kg",), "az", accelerometer=True)
+    assert set(reading.design(basis, None).linear[0]) == {"az"}
+    result = analyze(path, closed_loop=False)
+    (finding,) = [f for f in result.findings if f.effect == "mass"]
+    assert finding.variant == "z accelerometer"
+    assert finding.parameters["delta_kg"] == pytest.approx(-0.1, abs=0.015)
+
+
+def test_a_gravity_reading_accelerometer_offers_no_payload_reading(tmp_path):
+    # The z accelerometer of eq 4.13 reads gravity's component, whatever the mass: the
+    # accelerometer's variant then has no column (the height's variant reads the payload).
+    basis = Basis(load_flight(_hover_doublets(tmp_path, ["mass:delta_kg=0.05"], seed=8)), NOMINAL)
+    reading = Mass("mass", "z accelerometer", ("delta_kg",), "az", accelerometer=True)
+    assert reading.design(basis, None).linear == []
+    assert set(Mass("mass").design(basis, None).linear[0]) == {"z"}

@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.signal import lfilter
 
+from quadgs.analyzer.fit import prepare_channel
 from quadgs.analyzer.model import Basis
 
 Columns = dict[str, np.ndarray]
@@ -139,6 +140,22 @@ class Candidate:
 def thrust_columns(basis: Basis, d_thrust_N: np.ndarray) -> Columns:
     """Height and gyro columns of a thrust perturbation ``(G, 4)`` [N]."""
     return basis.dynamic_columns(basis.accelerations(d_thrust_N))
+
+
+def specific_force_thrust_column(basis: Basis, d_specific_force_mps2: np.ndarray) -> Columns:
+    """The z accelerometer's column [m/s^2] of a change in thrust over mass on the grid, when
+    the accelerometer reads specific force (:func:`gravity_reference` false); else none.
+
+    A specific-force z accelerometer reads the true thrust over the true mass at every tilt,
+    so a payload, a weak motor or the floor's gain shows there directly. The height channel
+    sees the same change only through the thrust's vertical part, and on such a flight the
+    firmware's tilt, which the accelerometer fooled, is 9-16 deg rms off the true one: a
+    1-4 % error of that part that buried a 53 g lighter vehicle (5 % of its thrust) on
+    standard-set flight 33, whose z accelerometer read the 0.55 m/s^2 of it directly.
+    """
+    if gravity_reference(basis):
+        return {}
+    return {"az": basis.at_rows("az", d_specific_force_mps2[basis.tick])}
 
 
 def replay_offset(basis: Basis, key: tuple, **kwargs: object) -> Columns:
@@ -283,3 +300,44 @@ def specific_force_offset(basis: Basis, tau_s: float) -> Columns:
         out["az"] = basis.at_rows("az", thrust - grav["az"])
         basis.cache[key] = out
     return basis.cache[key]  # type: ignore[return-value]
+
+
+#: The z accelerometer reads specific force when the specific-force reading's factor on it
+#: (0: gravity's reading, 1: specific force's) reaches this and ...
+SPECIFIC_FORCE_MIN_FACTOR = 0.5
+#: ... that many standard errors.
+SPECIFIC_FORCE_MIN_SE = 3.0
+
+
+def gravity_reference(basis: Basis) -> bool:
+    """True when the accelerometers read gravity in body axes (eq 4.13), the firmware's
+    assumption, rather than specific force (eq 4.11).
+
+    A specific-force accelerometer reads the drag force on x and y (the tilt low-passed
+    with m / c, several seconds) or, without drag, nothing of the tilt: the one sensor that
+    sees the tilt without the gyros then does not, and a gyro scale and an inertia give the
+    same telemetry in roll and pitch. The z accelerometer tells the two readings apart: it
+    reads thrust over mass instead of gravity's component, with or without drag (on x and
+    y a drifting gyro or blade flapping can pass for a drag's low-passed tilt). The
+    specific-force z reading's factor on the prepared (whitened) channel is 0.63-1.13 on the
+    13 standard-set flights that carry one and at most 0.23 on the other 27; it must reach
+    :data:`SPECIFIC_FORCE_MIN_FACTOR` and :data:`SPECIFIC_FORCE_MIN_SE` standard errors (a
+    hover's z reading hardly differs between the two).
+    """
+    key = ("gravity_reference",)
+    if key not in basis.cache:
+        ch = basis.channels.get("az")
+        reads_gravity = True
+        if ch is not None and ch.n > 20:
+            prep = prepare_channel(ch)
+            y = prep.apply(ch.y)
+            off = prep.apply(specific_force_offset(basis, float("inf"))["az"])
+            info = float(off @ off)
+            if info > 0:
+                factor = float(y @ off) / info
+                reads_gravity = not (
+                    factor >= SPECIFIC_FORCE_MIN_FACTOR
+                    and factor * np.sqrt(info) >= SPECIFIC_FORCE_MIN_SE
+                )
+        basis.cache[key] = reads_gravity
+    return bool(basis.cache[key])

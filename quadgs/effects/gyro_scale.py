@@ -23,12 +23,11 @@ from quadgs.analyzer.effects import (
     Columns,
     Design,
     every_axis_rate_design,
-    specific_force_offset,
+    gravity_reference,
     yaw_design,
     yaw_scale_implausible,
 )
 from quadgs.analyzer.experiments import attitude_doublets
-from quadgs.analyzer.fit import prepare_channel
 from quadgs.analyzer.model import Basis
 from quadgs.simulator import plant
 from quadgs.simulator.effect_defs import EffectDef, param
@@ -60,45 +59,6 @@ DEFINITION = EffectDef(
 #: The largest fractional scale error [1] a gyro is read with (the realistic range is
 #: 0.95-1.15): beyond it the column carries another effect's shape.
 GYRO_SCALE_MAX_ERROR = 0.25
-#: The z accelerometer reads specific force when the specific-force reading's factor on it
-#: (0: gravity's reading, 1: specific force's) reaches this and ...
-SPECIFIC_FORCE_MIN_FACTOR = 0.5
-#: ... that many standard errors.
-SPECIFIC_FORCE_MIN_SE = 3.0
-
-
-def gravity_reference(basis: Basis) -> bool:
-    """True when the accelerometers read gravity in body axes (eq 4.13), the firmware's
-    assumption, rather than specific force (eq 4.11).
-
-    A specific-force accelerometer reads the drag force on x and y (the tilt low-passed
-    with m / c, several seconds) or, without drag, nothing of the tilt: the one sensor that
-    sees the tilt without the gyros then does not, and a gyro scale and an inertia give the
-    same telemetry in roll and pitch. The z accelerometer tells the two readings apart: it
-    reads thrust over mass instead of gravity's component, with or without drag (on x and
-    y a drifting gyro or blade flapping can pass for a drag's low-passed tilt). The
-    specific-force z reading's factor on the prepared (whitened) channel is 0.63-1.13 on the
-    13 standard-set flights that carry one and at most 0.23 on the other 27; it must reach
-    :data:`SPECIFIC_FORCE_MIN_FACTOR` and :data:`SPECIFIC_FORCE_MIN_SE` standard errors (a
-    hover's z reading hardly differs between the two).
-    """
-    key = ("gravity_reference",)
-    if key not in basis.cache:
-        ch = basis.channels.get("az")
-        reads_gravity = True
-        if ch is not None and ch.n > 20:
-            prep = prepare_channel(ch)
-            y = prep.apply(ch.y)
-            off = prep.apply(specific_force_offset(basis, float("inf"))["az"])
-            info = float(off @ off)
-            if info > 0:
-                factor = float(y @ off) / info
-                reads_gravity = not (
-                    factor >= SPECIFIC_FORCE_MIN_FACTOR
-                    and factor * np.sqrt(info) >= SPECIFIC_FORCE_MIN_SE
-                )
-        basis.cache[key] = reads_gravity
-    return bool(basis.cache[key])
 
 
 def _no_turn(basis: Basis) -> bool:

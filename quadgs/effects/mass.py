@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from quadgs.analyzer.effect_analysis import THRUST_HINT, EffectAnalysis, Entry
-from quadgs.analyzer.effects import Candidate, Design
+from quadgs.analyzer.effects import Candidate, Design, specific_force_thrust_column
 from quadgs.analyzer.flight import runs
 from quadgs.analyzer.model import Basis
 from quadgs.simulator import plant
@@ -59,7 +59,19 @@ def delta_kg(coefficient_kg: float, mass_kg: float) -> float:
 
 @dataclass
 class Mass(Candidate):
-    """The mass differs by delta_kg, from the start or from a take-off after a landing."""
+    """The mass differs by delta_kg, from the start or from a take-off after a landing.
+
+    With ``accelerometer`` it is read from the z accelerometer alone, and only where that
+    reads specific force (:func:`~quadgs.analyzer.effects.gravity_reference` false; no
+    columns elsewhere): thrust over the true mass at any tilt, ``-(T / m) / m`` per kg of
+    coefficient as in the height. Without drag such an accelerometer reads no tilt on x and
+    y, so the firmware's tilt and the thrust's vertical part in the height are off by
+    1-4 % (9-16 deg rms), and that error, not the payload, fills the height's thrust level:
+    standard-set flight 33's 53 g lighter vehicle read a robust Wald statistic of 8 in the
+    height and 55 in the z accelerometer.
+    """
+
+    accelerometer: bool = False
 
     def grid(self, basis: Basis) -> Sequence[object]:
         # A payload is put on or taken off while the vehicle sits on the floor (it has no
@@ -71,15 +83,21 @@ class Mass(Candidate):
         return [None, *take_offs]
 
     def design(self, basis: Basis, theta: object) -> Design:
-        key = ("mass", theta)
+        key = ("mass", self.accelerometer, theta)
         if key not in basis.cache:
             m = basis.params.body.mass_kg
-            acc = basis.accelerations(basis.nominal.thrust_N)
-            f = -acc["z"] / m
+            if self.accelerometer:
+                f = -basis.nominal.thrust_N.sum(axis=1) / m**2
+            else:
+                f = -basis.accelerations(basis.nominal.thrust_N)["z"] / m
             if theta is not None:
                 f = np.where(basis.grid_t_s >= float(theta), f, 0.0)  # type: ignore[arg-type]
-            basis.cache[key] = basis.dynamic_columns({"z": f})
-        return Design([basis.cache[key]])
+            if self.accelerometer:
+                basis.cache[key] = specific_force_thrust_column(basis, f)
+            else:
+                basis.cache[key] = basis.dynamic_columns({"z": f})
+        columns = basis.cache[key]
+        return Design([columns] if columns else [])
 
     def extra_dof(self, theta: object) -> int:
         # A free change time is a parameter too (pitfall: steps overfit drifts).
@@ -112,14 +130,29 @@ class Mass(Candidate):
 
 
 def _candidates() -> list[Candidate]:
-    return [Mass("mass", "", ("delta_kg",), "z", "time", THRUST_HINT, "thrust")]
+    return [
+        Mass("mass", "", ("delta_kg",), "z", "time", THRUST_HINT, "thrust"),
+        Mass(
+            "mass",
+            "z accelerometer",
+            ("delta_kg",),
+            "az",
+            "time",
+            THRUST_HINT,
+            "thrust",
+            accelerometer=True,
+        ),
+    ]
 
 
 ANALYSIS = EffectAnalysis(
     "mass",
     _candidates,
-    ("z",),
-    "a constant (or from one moment on) thrust deficit in the height channel",
+    ("z", "az"),
+    "a constant (or from one moment on) thrust deficit in the height channel (or the z "
+    "accelerometer, when it reads specific force)",
+    # One mass per flight: the two variants read the same payload.
+    variants_exclusive=True,
 )
 
 #: The registry's entry: both halves under one id.
