@@ -271,13 +271,17 @@ def specific_force_offset(basis: Basis, tau_s: float) -> Columns:
     key = ("specific_force", tau_s)
     if key not in basis.cache:
         grav = basis.accel_gravity
+        g = basis.params.body.gravity_mps2
+        phd, thd = basis.tilt_debiased()
+        true_grav = {"ax": -g * np.sin(thd), "ay": g * np.cos(thd) * np.sin(phd)}
         out = {}
         for name in ("ax", "ay"):
             if np.isinf(tau_s):
                 reading = np.zeros_like(grav[name])
             else:
                 a = float(np.exp(-basis.params.firmware.period_s / tau_s))
-                reading, _ = lfilter([1.0 - a], [1.0, -a], grav[name], zi=[a * grav[name][0]])
+                x = true_grav[name]
+                reading, _ = lfilter([1.0 - a], [1.0, -a], x, zi=[a * x[0]])
             out[name] = basis.at_rows(name, reading - grav[name])
         thrust = basis.nominal.thrust_N.sum(axis=1)[basis.tick] / basis.params.body.mass_kg
         out["az"] = basis.at_rows("az", thrust - grav["az"])

@@ -336,6 +336,30 @@ class Basis:
             self.cache["tilt"] = (out[0], out[1])
         return self.cache["tilt"]  # type: ignore[return-value]
 
+    def tilt_debiased(self) -> tuple[np.ndarray, np.ndarray]:
+        """Roll and pitch [rad] per row as :meth:`tilt_reference`, every gyro debiased.
+
+        The true tilt as far as the gyros know it: a drifting roll or pitch gyro's offset
+        (tens of deg/s by the end of a flight) carries :meth:`tilt_reference` tens of
+        degrees off, which is gyro_bias_drift's evidence but no tilt for an effect that
+        reads the tilt itself (drag's low-passed reading).
+        """
+        if "tilt_debiased" not in self.cache:
+            col = self.flight.col
+            T = self.params.firmware.period_s
+            phi, theta = col["phi"], col["theta"]
+            pd, qd, rd = self.rates_debiased.T
+            rates = (
+                pd + np.tan(theta) * (qd * np.sin(phi) + rd * np.cos(phi)),
+                qd * np.cos(phi) - rd * np.sin(phi),
+            )
+            out = []
+            for rate, prior in zip(rates, (self.phi_prior, self.theta_prior), strict=True):
+                gyro = np.cumsum(rate) * T
+                out.append(gyro + self.level_lowpass(prior - gyro))
+            self.cache["tilt_debiased"] = (out[0], out[1])
+        return self.cache["tilt_debiased"]  # type: ignore[return-value]
+
     def level_lowpass(self, x: np.ndarray) -> np.ndarray:
         """The causal low-pass of :meth:`tilt_reference` (time constant TILT_LEVEL_S), per row."""
         a = float(np.exp(-self.params.firmware.period_s / TILT_LEVEL_S))
