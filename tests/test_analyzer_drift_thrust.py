@@ -15,6 +15,8 @@ from quadgs.analyzer.model import GRID_S, Basis
 from quadgs.analyzer.scenarios import commands_for
 from quadgs.analyzer.select import fit_candidate
 from quadgs.effects import parse_effects
+from quadgs.effects.accel_specific_force import _candidates as specific_force_candidates
+from quadgs.effects.drag import _candidates as drag_candidates
 from quadgs.effects.gyro_bias_drift import _candidates, drag_lowpass
 from quadgs.simulator.batch import simulate
 from quadgs.simulator.scripts import Script, Segment
@@ -80,6 +82,31 @@ def test_a_drifting_gyro_on_a_vehicle_with_drag_lifts_it_and_is_read_at_its_ramp
     params, _ = drift.parameters(basis, scored.term.theta, scored.beta, scored.se, 0.0)
     assert params["x"] == pytest.approx(0.5, rel=0.01)
     assert params["y"] == pytest.approx(-0.4, rel=0.01)
+
+
+def test_a_drag_beside_a_drifting_gyro_reads_its_time_constant_and_beats_a_bare_specific_force(
+    tmp_path,
+):
+    # A drag's accelerometer reads the tilt low-passed with m / c. Low-passed from the tilt
+    # reference, which a ramping gyro carries tens of degrees off (the landed gyros, not the
+    # accelerometers, carry the drift's evidence), the reading ran to the grid's longest
+    # time constant and gained 142 less than accel_specific_force, whose zero reading takes
+    # any reference error (standard-set flight 24). From the debiased gyros' tilt it reads
+    # m / c and wins.
+    path = tmp_path / "flight.csv"
+    effects = parse_effects(["gyro_bias_drift:x=0.5,y=-0.4,z=0", "drag:c=0.3"])
+    simulate(commands_for(doublet_hover, 45.0), 45.0, seed=7, effects=effects).write_recording(path)
+    basis = Basis(load_flight(path))
+    stack = Stack(basis.channels)
+    (drift,) = _candidates()
+    accepted = [fit_candidate(stack, basis, drift, []).term]
+    (drag,) = drag_candidates()
+    (specific_force,) = specific_force_candidates()
+    with_drag = fit_candidate(stack, basis, drag, accepted)
+    without = fit_candidate(stack, basis, specific_force, accepted)
+    params, _ = drag.parameters(basis, with_drag.term.theta, with_drag.beta, with_drag.se, 0.0)
+    assert params["c"] == pytest.approx(0.3, rel=0.2)
+    assert with_drag.ic_gain > without.ic_gain
 
 
 def test_the_drifts_drag_lowpass_runs_in_seconds_on_the_replay_grid():

@@ -262,7 +262,11 @@ def specific_force_offset(basis: Basis, tau_s: float) -> Columns:
 
     With drag c the body-x velocity obeys ``u' = -g sin(theta) - u / tau`` (tau = m / c) and
     the accelerometer reads the drag force over mass, ``u / tau``: the gravity reading of eq
-    4.13 low-passed with tau. Without drag (tau infinite) x and y read no tilt at all. On z
+    4.13 low-passed with tau, of the tilt the vehicle flies (:meth:`Basis.tilt_detrended`),
+    less the nominal reading of the tilt reference, which a drifting gyro carries tens of
+    degrees off: low-passed from the reference, a drag's reading met that error, which the
+    zero reading below takes whole, and accel_specific_force was named for a drag beside a
+    drift (standard-set flight 24). Without drag (tau infinite) x and y read no tilt at all. On z
     the reading is thrust over mass instead of gravity's component. (The EKF, corrected by
     that reading, then misjudges the tilt and so the thrust's vertical part in the height
     channel; that column is not offered: it is second order in a tilt that only the drifting
@@ -272,7 +276,7 @@ def specific_force_offset(basis: Basis, tau_s: float) -> Columns:
     if key not in basis.cache:
         grav = basis.accel_gravity
         g = basis.params.body.gravity_mps2
-        phd, thd = basis.tilt_debiased()
+        phd, thd = basis.tilt_detrended()
         true_grav = {"ax": -g * np.sin(thd), "ay": g * np.cos(thd) * np.sin(phd)}
         out = {}
         for name in ("ax", "ay"):

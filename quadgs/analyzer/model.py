@@ -336,29 +336,38 @@ class Basis:
             self.cache["tilt"] = (out[0], out[1])
         return self.cache["tilt"]  # type: ignore[return-value]
 
-    def tilt_debiased(self) -> tuple[np.ndarray, np.ndarray]:
-        """Roll and pitch [rad] per row as :meth:`tilt_reference`, every gyro debiased.
+    def tilt_detrended(self) -> tuple[np.ndarray, np.ndarray]:
+        """Roll and pitch [rad] per row as :meth:`tilt_reference`, with the roll and pitch
+        gyros' straight-line trend over the airborne rows taken out.
 
-        The true tilt as far as the gyros know it: a drifting roll or pitch gyro's offset
-        (tens of deg/s by the end of a flight) carries :meth:`tilt_reference` tens of
-        degrees off, which is gyro_bias_drift's evidence but no tilt for an effect that
-        reads the tilt itself (drag's low-passed reading).
+        The true tilt as far as the gyros know it, for an effect that reads the tilt itself
+        (drag's low-passed reading). A drifting gyro's bias ramps since power-on (tens of
+        deg/s by the end of a flight) and carries :meth:`tilt_reference` tens of degrees
+        off (47 deg rms on standard-set flight 24): that is gyro_bias_drift's evidence, not
+        the tilt. A controlled vehicle's own rates average out over a flight, so the line
+        takes little of its tilt; the 8 s running median of :attr:`rates_debiased` took
+        enough of the slow tilt that flights 16 and 25 (a drag, no drift) lost the drag.
         """
-        if "tilt_debiased" not in self.cache:
+        if "tilt_detrended" not in self.cache:
             col = self.flight.col
             T = self.params.firmware.period_s
+            t, air = self.flight.t_s, self.flight.airborne
             phi, theta = col["phi"], col["theta"]
-            pd, qd, rd = self.rates_debiased.T
+            _, qd, rd = self.rates_debiased.T
+            own = []
+            for rate in (col["p"], col["q"]):
+                trend = np.polyfit(t[air], rate[air], 1) if air.sum() > 2 else np.zeros(2)
+                own.append(rate - np.polyval(trend, t))
             rates = (
-                pd + np.tan(theta) * (qd * np.sin(phi) + rd * np.cos(phi)),
-                qd * np.cos(phi) - rd * np.sin(phi),
+                own[0] + np.tan(theta) * (qd * np.sin(phi) + rd * np.cos(phi)),
+                own[1] * np.cos(phi) - rd * np.sin(phi),
             )
             out = []
             for rate, prior in zip(rates, (self.phi_prior, self.theta_prior), strict=True):
                 gyro = np.cumsum(rate) * T
                 out.append(gyro + self.level_lowpass(prior - gyro))
-            self.cache["tilt_debiased"] = (out[0], out[1])
-        return self.cache["tilt_debiased"]  # type: ignore[return-value]
+            self.cache["tilt_detrended"] = (out[0], out[1])
+        return self.cache["tilt_detrended"]  # type: ignore[return-value]
 
     def level_lowpass(self, x: np.ndarray) -> np.ndarray:
         """The causal low-pass of :meth:`tilt_reference` (time constant TILT_LEVEL_S), per row."""
