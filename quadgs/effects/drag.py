@@ -47,7 +47,12 @@ class Drag(Candidate):
 
     Like ``accel_specific_force`` (its limit), each of x and y and z must show the reading:
     refused there on z, blade flapping's and a drifting gyro's x and y residual was named a
-    drag instead (standard-set flight 7)."""
+    drag instead (standard-set flight 7).
+
+    The tilt low-passed is the one flown (:meth:`Basis.tilt_detrended`), not the tilt
+    reference a drifting gyro carries off: beside a drift the reference's error ran the
+    profile to the grid's end and ``accel_specific_force``, whose zero reading takes that
+    error whole, was named in the drag's place (standard-set flight 24)."""
 
     def design(self, basis: Basis, theta: object) -> Design:
         return Design([], specific_force_offset(basis, float(theta)))  # type: ignore[arg-type]
