@@ -65,3 +65,70 @@ def test_the_trace_says_why_a_pair_was_refused(latency_flight):
     _swapped(stack, basis, terms, scores, ties, rivals, {}, {_labels(terms)}, lines.append)
     (line,) = [x for x in lines if x.lstrip().startswith(f"swap for {LAG}")]
     assert "refused in pairs: gyro_scale on latency: " in line
+
+
+@pytest.fixture(scope="module")
+def scale_and_delay(tmp_path_factory):
+    """Standard-set flight 23's script and start with its gyro scale (0.908) and latency
+    (12 ms) alone, and the state its greedy rounds left: a lag on all four motors (a delay
+    and a rate scale at once) in first, the latency profiled beside it at about half its
+    delay."""
+    import numpy as np
+
+    from quadgs.effects import parse_effects
+    from quadgs.simulator.batch import simulate
+    from quadgs.simulator.scripts import random_script
+
+    script = random_script(np.random.default_rng(19023))
+    path = tmp_path_factory.mktemp("scale") / "flight.csv"
+    effects = ["gyro_scale:x=0.9082,y=0.9082,z=0.9082", "latency:s=0.01225"]
+    simulate(
+        script.commands(),
+        script.duration_s,
+        seed=323,
+        effects=parse_effects(effects),
+        heading_deg=-114.0,
+    ).write_recording(path)
+    basis = Basis(load_flight(path))
+    stack = Stack(basis.channels)
+    by_label = {c.label: c for c in library()}
+    scores = []
+    for label in (LAG, "latency"):
+        scores.append(fit_candidate(stack, basis, by_label[label], [s.term for s in scores]))
+    assert scores[1].term.theta < 9
+    return basis, stack, by_label, scores
+
+
+def test_a_motor_lag_leaves_once_the_delay_beside_it_is_re_profiled(scale_and_delay):
+    # With the gyro scale in too, on the others as they were the lag kept a gain of
+    # thousands and the flight named it; with the latency re-profiled without it the lag
+    # is within 0.02 s of nominal and leaves.
+    from quadgs.analyzer.select import _left_once_reprofiled
+
+    basis, stack, by_label, scores = scale_and_delay
+    scores = [
+        *scores,
+        fit_candidate(stack, basis, by_label["gyro_scale"], [s.term for s in scores]),
+    ]
+    terms = [s.term for s in scores]
+    left = _left_once_reprofiled(stack, basis, terms, scores, [[], [], []], {_labels(terms)})
+    assert left is not None
+    new_terms, new_scores, new_ties = left
+    assert [t.cand.label for t in new_terms] == ["latency", "gyro_scale"]
+    assert 10 <= new_terms[0].theta <= 14
+    assert len(new_scores) == len(new_ties) == 2
+
+
+def test_a_swap_judges_the_rival_on_the_others_re_profiled(scale_and_delay):
+    # The gyro scale on the latency as the lag bent it gained 716 less than the lag; on the
+    # latency re-profiled without the lag (11 ms), 42 more: the swap is taken.
+    basis, stack, by_label, scores = scale_and_delay
+    terms = [s.term for s in scores]
+    now = {"gyro_scale": fit_candidate(stack, basis, by_label["gyro_scale"], terms).ic_gain}
+    rivals = {LAG: [by_label["gyro_scale"]]}
+    swap = _swapped(stack, basis, terms, scores, [[], []], rivals, now, {_labels(terms)})
+    assert swap is not None
+    assert [(t.cand.label, 10 <= float(t.theta or 0) <= 14) for t in swap[0]] == [
+        ("latency", True),
+        ("gyro_scale", False),
+    ]

@@ -926,6 +926,13 @@ def forward_select(
         if winner is None:
             for s in scored:
                 s.fit.drop_arrays()
+            left = _left_once_reprofiled(stack, basis, accepted, scores, ties, held, trace)
+            if left is not None:
+                accepted, scores, ties = left
+                for label in _backward(stack, basis, accepted, scores, ties, trace):
+                    dropped[label] = dropped.get(label, 0) + 1
+                held.add(_labels(accepted))
+                continue
             now = {s.term.cand.label: s.ic_gain for s in scored}
             swap = _swapped(
                 stack, basis, accepted, scores, ties, _rivals(rounds, entered), now, held, trace
@@ -978,6 +985,75 @@ def forward_select(
     if trace:
         trace(f"accepted: {_names(accepted)}")
     return Selection(accepted, scores, ties, rounds, failed)
+
+
+def _reprofiled_without(
+    stack: Stack, basis: Basis, others: list[Term], term: Term
+) -> list[Term] | None:
+    """``others`` with each profiled parameter that reads ``term``'s channels re-profiled
+    given the rest of them (``term`` left out), or None when none moves."""
+    moved = list(others)
+    changed = False
+    for j, other in enumerate(others):
+        if len(list(other.cand.grid(basis))) < 2 or not _same_residual(other.cand, term.cand):
+            continue
+        rest = _nuisance_fixed(stack, moved[:j] + moved[j + 1 :])
+        new = fit_candidate(stack, basis, other.cand, rest).term
+        if new.theta != other.theta:
+            moved[j] = new
+            changed = True
+    return moved if changed else None
+
+
+def _moved_text(moved: Sequence[Term], others: Sequence[Term]) -> str:
+    """The re-profiled values, as a trace names them (``latency at 11``)."""
+    return ", ".join(
+        f"{new.cand.label} at "
+        + "/".join(f"{v:.4g}" for v in np.atleast_1d(np.asarray(new.theta, dtype=float)))
+        for new, old in zip(moved, others, strict=True)
+        if new.theta != old.theta
+    )
+
+
+def _left_once_reprofiled(
+    stack: Stack,
+    basis: Basis,
+    accepted: list[Term],
+    scores: list[Scored],
+    ties: list[list[str]],
+    held: set[frozenset[str]],
+    trace: Trace = None,
+) -> tuple[list[Term], list[Scored], list[list[str]]] | None:
+    """The accepted set without the weakest term that fails its tests once the others'
+    profiled parameters are re-profiled without it, or None.
+
+    :func:`_backward` tests a term on the others as they are, but a profiled value chosen
+    with the term in the model (a delay) has bent to share the residual with it: a motor
+    lag on all four motors, a delay and a rate scale at once in closed loop, entered ahead
+    of a latency and a gyro scale, and the latency was then profiled at half its delay
+    beside it (a 12 ms latency read as 6 ms next to a 0.19 s lag), which left the lag a
+    gain of thousands on the others as they were. Refitted with the others' profiled values
+    free, the term is judged against the best model without it, as :func:`_reprofiled`
+    judges an entering one; a set held before is not taken again.
+    """
+    for i in sorted(range(len(accepted)), key=lambda k: scores[k].chi2_gain):
+        term = accepted[i]
+        others = accepted[:i] + accepted[i + 1 :]
+        if _labels(others) in held:
+            continue
+        moved = _reprofiled_without(stack, basis, others, term)
+        if moved is None:
+            continue
+        s = _tested_alone(stack, basis, term.cand, moved)
+        if s.accepted:
+            continue
+        if trace:
+            trace(
+                f"  re-profiled without {term.cand.label} ({_moved_text(moved, others)}): it "
+                "leaves; on them " + described(s)
+            )
+        return moved, scores[:i] + scores[i + 1 :], ties[:i] + ties[i + 1 :]
+    return None
 
 
 #: How much more a swap (:func:`_swapped`) must gain than the term it replaces, both fitted
@@ -1049,11 +1125,15 @@ def _swapped(
     the floor on the others as if it entered then, it gains :data:`SWAP_MARGIN` more in the
     information criterion than the term it replaces (a pair's second candidate less what it
     gains on the set as it is, ``now``), and it predicts the held-out time blocks better in
-    total; the best such replacement over all terms is made. Only candidates that pass what
-    forward selection demands come in, so a flight without effects (nothing accepted) is
-    never touched; a set held before (``held``) is never taken again.
+    total; the best such replacement over all terms is made. The rivals are fitted on the
+    others with their profiled values re-profiled without the term
+    (:func:`_reprofiled_without`: a delay profiled beside a motor lag has bent to share its
+    residual), and what that re-profiling alone gains is credited to the replacement. Only
+    candidates that pass what forward selection demands come in, so a flight without
+    effects (nothing accepted) is never touched; a set held before (``held``) is never taken
+    again.
     """
-    best: tuple[float, int, list[Scored], list[Scored]] | None = None
+    best: tuple[float, int, list[Scored], list[Scored], list[Term]] | None = None
     for i, term in enumerate(accepted):
         others, rest = accepted[:i] + accepted[i + 1 :], scores[:i] + scores[i + 1 :]
         names = _labels(accepted)
@@ -1068,6 +1148,16 @@ def _swapped(
         incumbent = fit_candidate(stack, basis, term.cand, model)
         incumbent.fit.drop_arrays()
         held_out = float(_cv(stack, model, incumbent.term).sum())
+        # The rivals come in on the others re-profiled without the term (a delay profiled
+        # beside a motor lag has bent to share its residual); what that alone gains, in
+        # sample and held out, is credited to the replacement.
+        moved = _reprofiled_without(stack, basis, others, term) or others
+        shift_ic = shift_cv = 0.0
+        if moved is not others:
+            bent = model
+            model = Base(stack, _nuisance_fixed(stack, moved))
+            shift_ic = bent.fit.rss - model.fit.rss
+            shift_cv = float((bent.cv_rss(stack) - model.cv_rss(stack)).sum())
         singles = [_entering(stack, basis, c, model, rest) for c in pool]
         options = [[s] for s in singles if s.accepted]
         # Why each pair tried failed: its second's test on the first (the trace says it).
@@ -1075,7 +1165,7 @@ def _swapped(
         for a, first in enumerate(singles):
             if not first.accepted:
                 continue
-            on_first = Base(stack, _nuisance_fixed(stack, [*others, first.term]))
+            on_first = Base(stack, _nuisance_fixed(stack, [*moved, first.term]))
             for c in pool[a + 1 :]:
                 if c.effect == first.term.cand.effect or conflicts(c, first.term.cand):
                     continue
@@ -1095,9 +1185,9 @@ def _swapped(
             # A second candidate is credited only with what it gains beyond its gain on the
             # set as it is: a range-finder scale that would enter beside the incumbent too
             # is no evidence against it.
-            margin = sum(s.ic_gain for s in new) - incumbent.ic_gain
+            margin = sum(s.ic_gain for s in new) - incumbent.ic_gain + shift_ic
             margin -= sum(max(now.get(s.term.cand.label, 0.0), 0.0) for s in new[1:])
-            gain = sum(float(s.cv_gains.sum()) for s in new)
+            gain = sum(float(s.cv_gains.sum()) for s in new) + shift_cv
             after = _labels(others) | {s.term.cand.label for s in new}
             said.append(
                 f"{' + '.join(s.term.cand.label for s in new)} margin {margin:.0f}, "
@@ -1109,26 +1199,27 @@ def _swapped(
                 and after not in held
                 and (best is None or margin > best[0])
             ):
-                best = (margin, i, new, singles)
+                best = (margin, i, new, singles, moved)
         if trace:
             refused = [described(s) for s in singles if not s.accepted]
+            again = f" re-profiled ({_moved_text(moved, others)})" if moved is not others else ""
             trace(
                 f"  swap for {term.cand.label} [ic {incumbent.ic_gain:.0f}, held-out "
-                f"{held_out:.0f}] on the others: "
+                f"{held_out:.0f}] on the others{again}: "
                 + ("; ".join(said) or "no rival passes alone")
                 + (f"; refused alone: {'; '.join(refused)}" if refused else "")
                 + (f"; refused in pairs: {'; '.join(paired)}" if paired else "")
             )
     if best is None:
         return None
-    margin, i, new, singles = best
+    margin, i, new, singles, moved = best
     if trace:
         trace(
             f"  swapped: {accepted[i].cand.label} -> "
             f"{' + '.join(s.term.cand.label for s in new)} (margin {margin:.0f} >= "
             f"{SWAP_MARGIN:.0f})"
         )
-    terms = accepted[:i] + accepted[i + 1 :] + [s.term for s in new]
+    terms = moved + [s.term for s in new]
     tie = [
         s.term.cand.label
         for s in singles
