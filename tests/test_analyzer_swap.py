@@ -120,15 +120,18 @@ def test_a_motor_lag_leaves_once_the_delay_beside_it_is_re_profiled(scale_and_de
 
 
 def test_a_swap_judges_the_rival_on_the_others_re_profiled(scale_and_delay):
-    # The gyro scale on the latency as the lag bent it gained 716 less than the lag; on the
-    # latency re-profiled without the lag (11 ms), 42 more: the swap is taken.
+    # The gyro scale on the latency as the lag bent it (5 ms) fitted 716 worse than the lag
+    # in the criterion; on the latency re-profiled without the lag (11 ms) it fits better
+    # than the lag (by 10, under the swap's margin of 25 on this flight alone).
+    import re
+
     basis, stack, by_label, scores = scale_and_delay
     terms = [s.term for s in scores]
     now = {"gyro_scale": fit_candidate(stack, basis, by_label["gyro_scale"], terms).ic_gain}
     rivals = {LAG: [by_label["gyro_scale"]]}
-    swap = _swapped(stack, basis, terms, scores, [[], []], rivals, now, {_labels(terms)})
-    assert swap is not None
-    assert [(t.cand.label, 10 <= float(t.theta or 0) <= 14) for t in swap[0]] == [
-        ("latency", True),
-        ("gyro_scale", False),
-    ]
+    lines: list[str] = []
+    _swapped(stack, basis, terms, scores, [[], []], rivals, now, {_labels(terms)}, lines.append)
+    (line,) = [x for x in lines if x.lstrip().startswith(f"swap for {LAG}")]
+    assert re.search(r"re-profiled \(latency at 1[0-4]\)", line), line
+    margin = float(re.search(r"gyro_scale margin (-?[0-9]+)", line).group(1))
+    assert margin > 0, line

@@ -1024,8 +1024,8 @@ def _left_once_reprofiled(
     held: set[frozenset[str]],
     trace: Trace = None,
 ) -> tuple[list[Term], list[Scored], list[list[str]]] | None:
-    """The accepted set without the weakest term that fails its tests once the others'
-    profiled parameters are re-profiled without it, or None.
+    """The accepted set without a term that fails its tests once the others' profiled
+    parameters are re-profiled without it, or None.
 
     :func:`_backward` tests a term on the others as they are, but a profiled value chosen
     with the term in the model (a delay) has bent to share the residual with it: a motor
@@ -1036,8 +1036,8 @@ def _left_once_reprofiled(
     free, the term is judged against the best model without it, as :func:`_reprofiled`
     judges an entering one; a set held before is not taken again.
     """
-    for i in sorted(range(len(accepted)), key=lambda k: scores[k].chi2_gain):
-        term = accepted[i]
+    failing: list[tuple[float, int, list[Term], Scored]] = []
+    for i, term in enumerate(accepted):
         others = accepted[:i] + accepted[i + 1 :]
         if _labels(others) in held:
             continue
@@ -1045,15 +1045,23 @@ def _left_once_reprofiled(
         if moved is None:
             continue
         s = _tested_alone(stack, basis, term.cand, moved)
-        if s.accepted:
-            continue
-        if trace:
-            trace(
-                f"  re-profiled without {term.cand.label} ({_moved_text(moved, others)}): it "
-                "leaves; on them " + described(s)
-            )
-        return moved, scores[:i] + scores[i + 1 :], ties[:i] + ties[i + 1 :]
-    return None
+        if not s.accepted:
+            # Of several that fail, the one whose absence leaves the best model (the
+            # criterion's penalty for its parameters counted): beside a motor lag the gyro
+            # scale fails too, but without the lag the model is the better one.
+            k = max(1, term.X.shape[1]) + term.cand.extra_dof(term.theta)
+            rss = Base(stack, _nuisance_fixed(stack, moved)).fit.rss
+            failing.append((rss - k * np.log(stack.n), i, moved, s))
+    if not failing:
+        return None
+    _, i, moved, s = min(failing, key=lambda f: (f[0], f[1]))
+    if trace:
+        others = accepted[:i] + accepted[i + 1 :]
+        trace(
+            f"  re-profiled without {accepted[i].cand.label} ({_moved_text(moved, others)}): "
+            "it leaves; on them " + described(s)
+        )
+    return moved, scores[:i] + scores[i + 1 :], ties[:i] + ties[i + 1 :]
 
 
 #: How much more a swap (:func:`_swapped`) must gain than the term it replaces, both fitted
