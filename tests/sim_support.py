@@ -167,3 +167,21 @@ def fly_pilot(path, pilot, duration_s: float, seed: int, effects=()):
         effects=parse_effects(list(effects)),
     ).write_recording(path)
     return path
+
+
+def fly_standard_flight(path, flight: int, effects, heading_deg: float):
+    """Fly standard-set flight ``flight``'s script and noise (``--multi-seed 300``: script
+    seed 19000 + flight, noise seed 300 + flight) with the effect specs ``effects``, set
+    down facing ``heading_deg`` [deg]; write the recording to ``path``, return ``path``."""
+    from quadgs.simulator.batch import simulate
+    from quadgs.simulator.scripts import random_script
+
+    script = random_script(np.random.default_rng(19000 + flight))
+    simulate(
+        script.commands(),
+        script.duration_s,
+        seed=300 + flight,
+        effects=parse_effects(list(effects)),
+        heading_deg=heading_deg,
+    ).write_recording(path)
+    return path

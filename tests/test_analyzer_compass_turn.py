@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from sim_support import doublet_hover, fly_pilot
+from sim_support import doublet_hover, fly_pilot, fly_standard_flight
 
 from quadgs.analyzer.fit import Stack
 from quadgs.analyzer.flight import load_flight
@@ -47,18 +47,9 @@ def test_a_drifting_roll_gyro_under_blade_flapping_is_not_read_as_a_dipping_fiel
     import numpy as np
 
     from quadgs.analyzer.select import IC_MIN, fit_candidate
-    from quadgs.simulator.scripts import random_script
 
-    script = random_script(np.random.default_rng(19007))
-    path = tmp_path / "flight.csv"
     effects = ["gyro_bias_drift:x=-0.3463,y=0.2607,z=-0.5027", "blade_flapping:k_f=1.523e-05"]
-    simulate(
-        script.commands(),
-        script.duration_s,
-        seed=307,
-        effects=parse_effects(effects),
-        heading_deg=72.0,
-    ).write_recording(path)
+    path = fly_standard_flight(tmp_path / "flight.csv", 7, effects, 72.0)
     basis = Basis(load_flight(path))
     stack = Stack(basis.channels)
     by_label = {c.label: c for c in library()}
@@ -97,13 +88,9 @@ def test_a_lift_off_that_tips_the_vehicle_keeps_the_dip_off_the_turn(tmp_path):
     # the turn's heading, integrated with it, 5-10 deg off. Read there, the dip's column left
     # the compass a yaw drift the flight does not carry (chi-square gain 135, z = -0.63 deg/s
     # per s, named); kept to the flight's heading, 22.
-    import numpy as np
 
     from quadgs.analyzer.select import IC_MIN, fit_candidate
-    from quadgs.simulator.scripts import random_script
 
-    script = random_script(np.random.default_rng(19016))
-    path = tmp_path / "flight.csv"
     effects = [
         "latency:s=0.01049",
         "compass_bias:deg=6.551",
@@ -113,13 +100,7 @@ def test_a_lift_off_that_tips_the_vehicle_keeps_the_dip_off_the_turn(tmp_path):
         "com_offset:x=0.0141,y=0.0183",
         "mag_inclination:deg=42.05",
     ]
-    simulate(
-        script.commands(),
-        script.duration_s,
-        seed=316,
-        effects=parse_effects(effects),
-        heading_deg=-37.0,
-    ).write_recording(path)
+    path = fly_standard_flight(tmp_path / "flight.csv", 16, effects, -37.0)
     basis = Basis(load_flight(path))
     stack = Stack(basis.channels)
     by_label = {c.label: c for c in library()}

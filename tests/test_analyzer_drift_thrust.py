@@ -66,18 +66,24 @@ def test_a_sagging_pack_is_still_named_beside_a_drifting_gyro(tmp_path):
     assert sag.parameters["_thrust_loss_at_end"] == pytest.approx(0.031, rel=0.25)
 
 
+def _drift_beside_drag(tmp_path):
+    """45 s of doublets with gyro ramps of 0.5 and -0.4 deg/s per s beside a drag of 0.3:
+    the basis, its stack and the drift's candidate."""
+    path = tmp_path / "flight.csv"
+    effects = parse_effects(["gyro_bias_drift:x=0.5,y=-0.4,z=0", "drag:c=0.3"])
+    simulate(commands_for(doublet_hover, 45.0), 45.0, seed=7, effects=effects).write_recording(path)
+    basis = Basis(load_flight(path))
+    (drift,) = _candidates()
+    return basis, Stack(basis.channels), drift
+
+
 def test_a_drifting_gyro_on_a_vehicle_with_drag_lifts_it_and_is_read_at_its_ramps(tmp_path):
     # Drag acts along the tilted body: a vehicle the drift tilts is driven until the drag
     # balances the thrust's horizontal part, and the drag then lifts it (1 / cos of the
     # tilt, not cos). Read as a loss, the drift's height column pulled its ramps 2-4 % low
     # and left a "thrust grows" residual a payload stood in for (standard-set flight 24:
     # a -27 g mass). Profiled over the drag rate, the ramps come out within 1 %.
-    path = tmp_path / "flight.csv"
-    effects = parse_effects(["gyro_bias_drift:x=0.5,y=-0.4,z=0", "drag:c=0.3"])
-    simulate(commands_for(doublet_hover, 45.0), 45.0, seed=7, effects=effects).write_recording(path)
-    basis = Basis(load_flight(path))
-    stack = Stack(basis.channels)
-    (drift,) = _candidates()
+    basis, stack, drift = _drift_beside_drag(tmp_path)
     scored = fit_candidate(stack, basis, drift, [])
     params, _ = drift.parameters(basis, scored.term.theta, scored.beta, scored.se, 0.0)
     assert params["x"] == pytest.approx(0.5, rel=0.01)
@@ -93,12 +99,7 @@ def test_a_drag_beside_a_drifting_gyro_reads_its_time_constant_and_beats_a_bare_
     # time constant and gained 142 less than accel_specific_force, whose zero reading takes
     # any reference error (standard-set flight 24). From the debiased gyros' tilt it reads
     # m / c and wins.
-    path = tmp_path / "flight.csv"
-    effects = parse_effects(["gyro_bias_drift:x=0.5,y=-0.4,z=0", "drag:c=0.3"])
-    simulate(commands_for(doublet_hover, 45.0), 45.0, seed=7, effects=effects).write_recording(path)
-    basis = Basis(load_flight(path))
-    stack = Stack(basis.channels)
-    (drift,) = _candidates()
+    basis, stack, drift = _drift_beside_drag(tmp_path)
     accepted = [fit_candidate(stack, basis, drift, []).term]
     (drag,) = drag_candidates()
     (specific_force,) = specific_force_candidates()

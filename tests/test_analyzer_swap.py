@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import pytest
-from sim_support import doublet_hover, fly_pilot
+from sim_support import doublet_hover, fly_pilot, fly_standard_flight
 
 from quadgs.analyzer.fit import Stack
 from quadgs.analyzer.flight import load_flight
@@ -73,22 +73,8 @@ def scale_and_delay(tmp_path_factory):
     (12 ms) alone, and the state its greedy rounds left: a lag on all four motors (a delay
     and a rate scale at once) in first, the latency profiled beside it at about half its
     delay."""
-    import numpy as np
-
-    from quadgs.effects import parse_effects
-    from quadgs.simulator.batch import simulate
-    from quadgs.simulator.scripts import random_script
-
-    script = random_script(np.random.default_rng(19023))
-    path = tmp_path_factory.mktemp("scale") / "flight.csv"
     effects = ["gyro_scale:x=0.9082,y=0.9082,z=0.9082", "latency:s=0.01225"]
-    simulate(
-        script.commands(),
-        script.duration_s,
-        seed=323,
-        effects=parse_effects(effects),
-        heading_deg=-114.0,
-    ).write_recording(path)
+    path = fly_standard_flight(tmp_path_factory.mktemp("scale") / "flight.csv", 23, effects, -114.0)
     basis = Basis(load_flight(path))
     stack = Stack(basis.channels)
     by_label = {c.label: c for c in library()}

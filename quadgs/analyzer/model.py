@@ -318,23 +318,28 @@ class Basis:
         """
         if "tilt" not in self.cache:
             col = self.flight.col
-            T = self.params.firmware.period_s
-            phi, theta = col["phi"], col["theta"]
-            p, q = col["p"], col["q"]
-            # The other axes' rates enter through the tilt, where a drifting yaw gyro's
-            # offset would turn into a roll rate: their debiased values. The axis's own
-            # gyro stays as measured (its offset is gyro_bias_drift's to find).
-            _, qd, rd = self.rates_debiased.T
-            rates = (
-                p + np.tan(theta) * (qd * np.sin(phi) + rd * np.cos(phi)),
-                q * np.cos(phi) - rd * np.sin(phi),
-            )
-            out = []
-            for rate, prior in zip(rates, (self.phi_prior, self.theta_prior), strict=True):
-                gyro = np.cumsum(rate) * T
-                out.append(gyro + self.level_lowpass(prior - gyro))
-            self.cache["tilt"] = (out[0], out[1])
+            # The axis's own gyro stays as measured (its offset is gyro_bias_drift's to find).
+            self.cache["tilt"] = self._tilt_from(col["p"], col["q"])
         return self.cache["tilt"]  # type: ignore[return-value]
+
+    def _tilt_from(self, p: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Roll and pitch [rad] per row from roll and pitch gyro rates ``p``, ``q`` [rad/s],
+        integrated and pulled towards the EKF prior as :meth:`tilt_reference` says."""
+        col = self.flight.col
+        T = self.params.firmware.period_s
+        phi, theta = col["phi"], col["theta"]
+        # The other axes' rates enter through the tilt, where a drifting yaw gyro's offset
+        # would turn into a roll rate: their debiased values.
+        _, qd, rd = self.rates_debiased.T
+        rates = (
+            p + np.tan(theta) * (qd * np.sin(phi) + rd * np.cos(phi)),
+            q * np.cos(phi) - rd * np.sin(phi),
+        )
+        out = []
+        for rate, prior in zip(rates, (self.phi_prior, self.theta_prior), strict=True):
+            gyro = np.cumsum(rate) * T
+            out.append(gyro + self.level_lowpass(prior - gyro))
+        return out[0], out[1]
 
     def tilt_detrended(self) -> tuple[np.ndarray, np.ndarray]:
         """Roll and pitch [rad] per row as :meth:`tilt_reference`, with the roll and pitch
@@ -350,23 +355,12 @@ class Basis:
         """
         if "tilt_detrended" not in self.cache:
             col = self.flight.col
-            T = self.params.firmware.period_s
             t, air = self.flight.t_s, self.flight.airborne
-            phi, theta = col["phi"], col["theta"]
-            _, qd, rd = self.rates_debiased.T
             own = []
             for rate in (col["p"], col["q"]):
                 trend = np.polyfit(t[air], rate[air], 1) if air.sum() > 2 else np.zeros(2)
                 own.append(rate - np.polyval(trend, t))
-            rates = (
-                own[0] + np.tan(theta) * (qd * np.sin(phi) + rd * np.cos(phi)),
-                own[1] * np.cos(phi) - rd * np.sin(phi),
-            )
-            out = []
-            for rate, prior in zip(rates, (self.phi_prior, self.theta_prior), strict=True):
-                gyro = np.cumsum(rate) * T
-                out.append(gyro + self.level_lowpass(prior - gyro))
-            self.cache["tilt_detrended"] = (out[0], out[1])
+            self.cache["tilt_detrended"] = self._tilt_from(own[0], own[1])
         return self.cache["tilt_detrended"]  # type: ignore[return-value]
 
     def level_lowpass(self, x: np.ndarray) -> np.ndarray:
