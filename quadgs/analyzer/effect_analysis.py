@@ -14,11 +14,14 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TypeVar
 
 from quadgs.analyzer.effects import Candidate
 from quadgs.analyzer.experiments import Experiment
 from quadgs.analyzer.model import Basis
 from quadgs.simulator.effect_defs import EffectDef
+
+CandidateT = TypeVar("CandidateT", bound=Candidate)
 
 #: The firmware whose telemetry the analyzer reads (the full profile; ``thesis`` sends only
 #: height and W).
@@ -185,6 +188,29 @@ YAW_HINT = (
 #: The ``shared_column`` of the yaw rate's scale (yaw torque, the z axes of gyro scale and
 #: inertia): at most one of them is accepted.
 YAW_COLUMN = "yaw_rate"
+
+
+def yaw_column_candidate(
+    cls: type[CandidateT],
+    effect: str,
+    variant: str,
+    coef_names: tuple[str, ...],
+    excluded_by: tuple[str, ...],
+) -> CandidateT:
+    """A candidate of class ``cls`` on the yaw rate's scale (:data:`YAW_COLUMN`): read on
+    the yaw gyro over the throttle, with :data:`YAW_HINT`, in the moment family."""
+    return cls(
+        effect,
+        variant,
+        coef_names,
+        "r",
+        "throttle",
+        YAW_HINT,
+        "moment",
+        shared_column=YAW_COLUMN,
+        excluded_by=excluded_by,
+    )
+
 
 #: The channels a thrust perturbation reaches: height and the three gyros.
 THRUST_CHANNELS = ("z", "p", "q", "r")

@@ -12,11 +12,10 @@ import numpy as np
 
 from quadgs.analyzer.effect_analysis import (
     MOMENT_HINT,
-    YAW_COLUMN,
-    YAW_HINT,
     EffectAnalysis,
     Entry,
     Tie,
+    yaw_column_candidate,
 )
 from quadgs.analyzer.effects import (
     Candidate,
@@ -209,19 +208,9 @@ class GyroScaleZ(Candidate):
 def _candidates() -> list[Candidate]:
     return [
         GyroScale("gyro_scale", "", ("x", "y", "z"), "p", "tilt", MOMENT_HINT, "moment"),
-        GyroScaleZ(
-            "gyro_scale",
-            "z",
-            ("z",),
-            "r",
-            "throttle",
-            YAW_HINT,
-            "moment",
-            shared_column=YAW_COLUMN,
-            # Beside a weak motor the nominal yaw column is the trim the controller cancels
-            # (multi-set flight 39: z = 0.916 for a true 1.045 beside motor 2 at 0.92).
-            excluded_by=("motor_gain",),
-        ),
+        # Beside a weak motor the nominal yaw column is the trim the controller cancels
+        # (multi-set flight 39: z = 0.916 for a true 1.045 beside motor 2 at 0.92).
+        yaw_column_candidate(GyroScaleZ, "gyro_scale", "z", ("z",), excluded_by=("motor_gain",)),
     ]
 
 

@@ -12,11 +12,10 @@ import numpy as np
 
 from quadgs.analyzer.effect_analysis import (
     MOMENT_HINT,
-    YAW_COLUMN,
-    YAW_HINT,
     EffectAnalysis,
     Entry,
     Tie,
+    yaw_column_candidate,
 )
 from quadgs.analyzer.effects import (
     Candidate,
@@ -111,18 +110,8 @@ _GYRO = ("p", "q", "r")
 def _candidates() -> list[Candidate]:
     return [
         Inertia("inertia", "", ("ix", "iy", "iz"), "p", "tilt", MOMENT_HINT, "moment"),
-        InertiaZ(
-            "inertia",
-            "z",
-            ("iz",),
-            "r",
-            "throttle",
-            YAW_HINT,
-            "moment",
-            shared_column=YAW_COLUMN,
-            # Beside a weak motor the nominal yaw column is the trim the controller cancels.
-            excluded_by=("motor_gain",),
-        ),
+        # Beside a weak motor the nominal yaw column is the trim the controller cancels.
+        yaw_column_candidate(InertiaZ, "inertia", "z", ("iz",), excluded_by=("motor_gain",)),
     ]
 
 

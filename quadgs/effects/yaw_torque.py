@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from quadgs.analyzer.effect_analysis import YAW_COLUMN, YAW_HINT, EffectAnalysis, Entry
+from quadgs.analyzer.effect_analysis import EffectAnalysis, Entry, yaw_column_candidate
 from quadgs.analyzer.effects import (
     IV_LAG_TICKS,
     Candidate,
@@ -94,33 +94,16 @@ class YawTorqueReading(YawTorque):
 def _candidates() -> list[Candidate]:
     # Alone it is the likelier reading of a yaw-rate scale: first of the yaw column.
     return [
-        YawTorque(
-            "yaw_torque",
-            "",
-            ("k",),
-            "r",
-            "throttle",
-            YAW_HINT,
-            "moment",
-            shared_column=YAW_COLUMN,
-            # An inertia found on every axis reads Iz at the mean of Ix's and Iy's scales,
-            # and the yaw rate only K / Iz: the two are one ratio. A gyro scale reads its
-            # yaw gyro at that mean too, which leaves K to this column. Beside a weak motor
-            # this column is the trim the controller cancels, which it reads instead of K
-            # (multi-set flight 39: K 8 % low for a nominal one, beside motor 2 at 0.92):
-            # the reading variant stands in.
-            excluded_by=("inertia", "motor_gain"),
+        # An inertia found on every axis reads Iz at the mean of Ix's and Iy's scales, and
+        # the yaw rate only K / Iz: the two are one ratio. A gyro scale reads its yaw gyro at
+        # that mean too, which leaves K to this column. Beside a weak motor this column is
+        # the trim the controller cancels, which it reads instead of K (multi-set flight 39:
+        # K 8 % low for a nominal one, beside motor 2 at 0.92): the reading variant stands in.
+        yaw_column_candidate(
+            YawTorque, "yaw_torque", "", ("k",), excluded_by=("inertia", "motor_gain")
         ),
-        YawTorqueReading(
-            "yaw_torque",
-            "reading",
-            ("k",),
-            "r",
-            "throttle",
-            YAW_HINT,
-            "moment",
-            shared_column=YAW_COLUMN,
-            excluded_by=("inertia",),
+        yaw_column_candidate(
+            YawTorqueReading, "yaw_torque", "reading", ("k",), excluded_by=("inertia",)
         ),
     ]
 
