@@ -35,10 +35,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.signal import lfilter
 
 from quadgs.analyzer.fit import prepare_channel
-from quadgs.analyzer.model import Basis
+from quadgs.analyzer.model import Basis, first_order_lowpass
 
 Columns = dict[str, np.ndarray]
 
@@ -211,6 +210,16 @@ def measured_rate_design(basis: Basis, axes: Sequence[str]) -> Design:
     return basis.cache[key]  # type: ignore[return-value]
 
 
+def take_off_turn_deg(basis: Basis) -> float:
+    """How far the take-off turn sweeps the gyro-integrated yaw [deg]: its 2nd to 98th
+    percentile over the ``heading_turn`` channel, 0 where the flight has none."""
+    turn = basis.channels.get("heading_turn")
+    if turn is None or turn.n == 0:
+        return 0.0
+    psi = basis.psi_gyro_deg[turn.rows]
+    return float(np.ptp(np.percentile(psi, [2, 98])))
+
+
 def every_axis_rate_design(basis: Basis) -> Design:
     """:func:`measured_rate_design` for one scale per roll and pitch axis, with the yaw gyro's
     reading at their mean: half the ``r`` column on each. An every-axis gyro scale or inertia
@@ -300,9 +309,8 @@ def specific_force_offset(basis: Basis, tau_s: float) -> Columns:
             if np.isinf(tau_s):
                 reading = np.zeros_like(grav[name])
             else:
-                a = float(np.exp(-basis.params.firmware.period_s / tau_s))
-                x = true_grav[name]
-                reading, _ = lfilter([1.0 - a], [1.0, -a], x, zi=[a * x[0]])
+                pole = float(np.exp(-basis.params.firmware.period_s / tau_s))
+                reading = first_order_lowpass(true_grav[name], pole)
             out[name] = basis.at_rows(name, reading - grav[name])
         thrust = basis.nominal.thrust_N.sum(axis=1)[basis.tick] / basis.params.body.mass_kg
         out["az"] = basis.at_rows("az", thrust - grav["az"])

@@ -192,6 +192,12 @@ def sliding_level(
     return abs(dz_mps2) <= LEVEL_REST_MAX_MPS2 and dz_mps2 - tilted_dz_mps2 > LEVEL_REST_MAX_MPS2
 
 
+def first_order_lowpass(x: np.ndarray, pole: float) -> np.ndarray:
+    """``x`` through the causal first-order low-pass ``y[k] = pole y[k-1] + (1 - pole) x[k]``,
+    settled at ``x[0]``; ``pole`` is exp(-step / time constant) of the samples' step."""
+    return lfilter([1.0 - pole], [1.0, -pole], x, zi=[pole * x[0]])[0]
+
+
 class Basis:
     """The flight on the replay grid: inputs, the nominal replay and the measured channels.
 
@@ -365,9 +371,7 @@ class Basis:
 
     def level_lowpass(self, x: np.ndarray) -> np.ndarray:
         """The causal low-pass of :meth:`tilt_reference` (time constant TILT_LEVEL_S), per row."""
-        a = float(np.exp(-self.params.firmware.period_s / TILT_LEVEL_S))
-        out, _ = lfilter([1.0 - a], [1.0, -a], x, zi=[a * x[0]])
-        return out
+        return first_order_lowpass(x, float(np.exp(-self.params.firmware.period_s / TILT_LEVEL_S)))
 
     # ----------------------------------------------------------------- the actuator chain
     def replay(

@@ -9,11 +9,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import lfilter
 
 from quadgs.analyzer.effect_analysis import EffectAnalysis, Entry
 from quadgs.analyzer.effects import Candidate, Columns, Design
-from quadgs.analyzer.model import GRID_S, Basis
+from quadgs.analyzer.model import GRID_S, Basis, first_order_lowpass
 from quadgs.simulator import plant
 from quadgs.simulator.effect_defs import EffectDef, param
 from quadgs.simulator.params import VehicleParams
@@ -53,8 +52,7 @@ def drag_lowpass(x_grid: np.ndarray, drag_per_s: float) -> np.ndarray:
     """
     if drag_per_s <= 0.0:
         return np.zeros_like(x_grid)
-    a = float(np.exp(-GRID_S * drag_per_s))
-    return lfilter([1.0 - a], [1.0, -a], x_grid, zi=[a * x_grid[0]])[0]
+    return first_order_lowpass(x_grid, float(np.exp(-GRID_S * drag_per_s)))
 
 
 def _split(theta: object) -> tuple[float, tuple[float, float] | None]:

@@ -23,6 +23,7 @@ from quadgs.analyzer.effects import (
     Design,
     every_axis_rate_design,
     gravity_reference,
+    take_off_turn_deg,
     yaw_design,
     yaw_scale_implausible,
 )
@@ -62,11 +63,7 @@ GYRO_SCALE_MAX_ERROR = 0.25
 
 def _no_turn(basis: Basis) -> bool:
     """True when the take-off turn spans under :data:`TURN_MIN_SPAN_DEG` (or there is none)."""
-    turn = basis.channels.get("heading_turn")
-    if turn is None or turn.n == 0:
-        return True
-    psi = basis.psi_gyro_deg[turn.rows]
-    return bool(np.ptp(np.percentile(psi, [2, 98])) < TURN_MIN_SPAN_DEG)
+    return take_off_turn_deg(basis) < TURN_MIN_SPAN_DEG
 
 
 def rates_only(basis: Basis) -> bool:

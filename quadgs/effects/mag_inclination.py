@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from quadgs.analyzer.effect_analysis import EffectAnalysis, Entry
-from quadgs.analyzer.effects import Candidate, Design
+from quadgs.analyzer.effects import Candidate, Design, take_off_turn_deg
 from quadgs.analyzer.model import Basis, compass_reading_deg
 from quadgs.effects.compass_soft_iron import SOFT_IRON_MIN_SPAN_DEG, heading_rad
 from quadgs.simulator import plant
@@ -112,12 +112,9 @@ def _turns(basis: Basis) -> bool:
     there the dip's column left a yaw drift of -0.63 deg/s per s that the flight does not
     carry; on the other 26 flights of the set with a turn, 1.8-5.4 deg rms.
     """
-    turn = basis.channels.get("heading_turn")
-    if turn is None or turn.n == 0:
+    if take_off_turn_deg(basis) < SOFT_IRON_MIN_SPAN_DEG:
         return False
-    psi = basis.psi_gyro_deg[turn.rows]
-    if np.ptp(np.percentile(psi, [2, 98])) < SOFT_IRON_MIN_SPAN_DEG:
-        return False
+    turn = basis.channels["heading_turn"]
     phi, theta = take_off_tilt_rad(basis)
     col = basis.flight.col
     gap = np.hypot(phi - col["phi"][turn.rows], theta - col["theta"][turn.rows])
